@@ -1,0 +1,1 @@
+"""Analysis engine: pure numpy/scipy, no file formats."""

@@ -1,0 +1,166 @@
+"""NumPy archive: the lossless native form of Animation and Analysis (tests, caches).
+
+Arrays are stored as they are; everything else as one JSON document in ``meta``. Loading
+never unpickles (``allow_pickle=False``).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..animation import Animation, Clip, Topology
+from ..errors import ReadError, WriteError
+
+SUFFIXES = (".npz",)
+FORMAT_VERSION = 1
+
+_ANALYSIS_ARRAYS = (
+    "mean", "eigenframes", "weights", "eigenvalues", "explained_variance", "velocity_mean",
+    "velocity_eigenframes", "velocity_weights", "normal_mean", "normal_offsets", "times",
+)
+
+
+def _load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise ReadError(f"not a readable .npz archive ({exc})", path) from None
+    if "meta" not in arrays:
+        raise ReadError("not an assetjump archive (no 'meta' entry)", path)
+    try:
+        meta = json.loads(bytes(arrays.pop("meta")).decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ReadError(f"corrupt 'meta' entry ({exc})", path) from None
+    if not isinstance(meta, dict) or int(meta.get("version", 0)) > FORMAT_VERSION:
+        raise ReadError(f"unsupported archive version {meta.get('version')!r}", path)
+    return arrays, meta
+
+
+def _need(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
+    if key not in arrays:
+        raise ReadError(f"missing array {key!r}", path)
+    return arrays[key]
+
+
+def read(path: Path, **options: Any) -> Animation:
+    """Read an Animation written by :func:`write` (or the animation part of an analysis)."""
+    arrays, meta = _load(path)
+    if meta.get("kind") != "animation":
+        raise ReadError(f"archive holds {meta.get('kind')!r}, not an animation", path)
+    from ..errors import AnimationError
+
+    try:
+        return Animation(
+            points=_need(arrays, "points", path),
+            face_vertex_counts=_need(arrays, "face_vertex_counts", path),
+            face_vertex_indices=_need(arrays, "face_vertex_indices", path),
+            times=_need(arrays, "times", path),
+            normals=arrays.get("normals"),
+            frame_rate=meta["frame_rate"],
+            clips=tuple(Clip.from_json(c) for c in meta.get("clips", [])),
+            name=meta.get("name", path.stem),
+            metadata={**meta.get("metadata", {}), "source": str(path)},
+        )
+    except AnimationError as exc:
+        raise ReadError(str(exc), path) from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ReadError(f"corrupt archive ({type(exc).__name__}: {exc})", path) from None
+
+
+def read_analysis(path: Path, **options: Any) -> Any:
+    """Read an Analysis written by :func:`write`."""
+    from scipy import sparse
+
+    from ..analysis.result import Analysis, LoopTable
+    from ..errors import AssetJumpError
+
+    arrays, meta = _load(path)
+    if meta.get("kind") != "analysis":
+        raise ReadError(f"archive holds {meta.get('kind')!r}, not an analysis", path)
+    try:
+        l = int(_need(arrays, "weights", path).shape[0])
+        jm = sparse.csr_matrix(
+            (_need(arrays, "jump_data", path), _need(arrays, "jump_indices", path),
+             _need(arrays, "jump_indptr", path)), shape=(l, l))
+        loops = LoopTable(
+            _need(arrays, "loop_lengths", path), _need(arrays, "loop_costs", path),
+            _need(arrays, "loop_offsets", path), _need(arrays, "loop_jumps", path),
+            int(meta["loop_max_length"]))
+        fields = {k: arrays.get(k) for k in _ANALYSIS_ARRAYS}
+        return Analysis(
+            **fields, jump_map=jm, loop_table=loops, errors=meta["errors"],
+            compression_ratio=float(meta["compression_ratio"]),
+            clips=tuple(Clip.from_json(c) for c in meta["clips"]),
+            topology=Topology(_need(arrays, "face_vertex_counts", path),
+                              _need(arrays, "face_vertex_indices", path)),
+            frame_rate=float(meta["frame_rate"]), options=meta["options"],
+            diagnostics=meta["diagnostics"], metadata={**meta["metadata"], "source": str(path)},
+            name=meta.get("name", path.stem),
+        )
+    except AssetJumpError as exc:
+        raise ReadError(exc.message, path) from None
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ReadError(f"corrupt analysis archive ({type(exc).__name__}: {exc})", path) from None
+
+
+def _meta(d: dict[str, Any]) -> np.ndarray:
+    return np.frombuffer(json.dumps(d, sort_keys=True).encode("utf-8"), dtype=np.uint8)
+
+
+def write(obj: Any, path: Path, **options: Any) -> None:
+    """Write an Animation or Analysis losslessly (uncompressed, deterministic)."""
+    from ..analysis.result import Analysis
+
+    if isinstance(obj, Animation):
+        arrays = {"points": obj.points, "face_vertex_counts": obj.face_vertex_counts,
+                  "face_vertex_indices": obj.face_vertex_indices, "times": obj.times}
+        if obj.normals is not None:
+            arrays["normals"] = obj.normals
+        meta = {"version": FORMAT_VERSION, "kind": "animation", "frame_rate": obj.frame_rate,
+                "clips": [c.to_json() for c in obj.clips], "name": obj.name,
+                "metadata": _jsonable(obj.metadata)}
+    elif isinstance(obj, Analysis):
+        arrays = {k: getattr(obj, k) for k in _ANALYSIS_ARRAYS if getattr(obj, k) is not None}
+        jm = obj.jump_map.tocsr()
+        lt = obj.loop_table
+        arrays.update(
+            jump_data=jm.data, jump_indices=jm.indices, jump_indptr=jm.indptr,
+            loop_lengths=lt.lengths, loop_costs=lt.costs, loop_offsets=lt.jump_offsets,
+            loop_jumps=lt.jumps, face_vertex_counts=obj.topology.face_vertex_counts,
+            face_vertex_indices=obj.topology.face_vertex_indices)
+        meta = {"version": FORMAT_VERSION, "kind": "analysis", "frame_rate": obj.frame_rate,
+                "clips": [c.to_json() for c in obj.clips], "name": obj.name,
+                "errors": _jsonable(obj.errors), "options": _jsonable(obj.options),
+                "diagnostics": _jsonable(obj.diagnostics), "metadata": _jsonable(obj.metadata),
+                "compression_ratio": obj.compression_ratio, "loop_max_length": lt.max_length}
+    else:
+        raise WriteError(f"npz cannot store {type(obj).__name__}", path)
+    arrays["meta"] = _meta(meta)
+    # np.savez stamps the current time into each zip entry; fixed ZipInfo dates keep the
+    # output byte-identical across runs
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED) as zf:
+        for key in sorted(arrays):
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(arrays[key]), allow_pickle=False)
+
+
+def _jsonable(value: Any) -> Any:
+    """Round-trip through JSON so numpy scalars and tuples become plain values."""
+    return json.loads(json.dumps(value, default=_default))
+
+
+def _default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
