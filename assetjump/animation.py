@@ -186,7 +186,8 @@ class Animation:
     points: np.ndarray
     face_vertex_counts: np.ndarray
     face_vertex_indices: np.ndarray
-    times: np.ndarray | None = None
+    # None means "derive from frame_rate"; after __post_init__ it is always an array
+    times: np.ndarray = None  # type: ignore[assignment]
     frame_rate: float = 30.0
     normals: np.ndarray | None = None
     clips: tuple[Clip, ...] = ()
@@ -209,7 +210,8 @@ class Animation:
         try:
             rate = float(self.frame_rate)
         except (TypeError, ValueError):
-            raise AnimationError(f"frame_rate: expected a number, got {self.frame_rate!r}") from None
+            raise AnimationError(
+                f"frame_rate: expected a number, got {self.frame_rate!r}") from None
         if not np.isfinite(rate) or rate <= 0:
             raise AnimationError(f"frame_rate: must be finite and > 0, got {rate}")
         set_(self, "frame_rate", rate)

@@ -44,7 +44,7 @@ def read(path: str | os.PathLike[str], format: str | None = None, **options: Any
     p = _check_readable(path)
     _, module = find_format(p, format, kind="animation", mode="read")
     try:
-        return module.read(p, **options)  # type: ignore[no-any-return]
+        return module.read(p, **options)
     except AssetJumpError:
         raise
     except (OSError, MemoryError) as exc:
@@ -57,7 +57,7 @@ def read_analysis(path: str | os.PathLike[str], format: str | None = None,
     p = _check_readable(path)
     _, module = find_format(p, format, kind="analysis", mode="read")
     try:
-        return module.read_analysis(p, **options)  # type: ignore[no-any-return]
+        return module.read_analysis(p, **options)
     except AssetJumpError:
         raise
     except (OSError, MemoryError) as exc:

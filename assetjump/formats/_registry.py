@@ -23,7 +23,9 @@ from typing import Any
 
 from ..errors import PluginLoadError, UnknownFormatError
 
-__all__ = ["ENTRY_POINT_GROUP", "FormatSpec", "all_formats", "failed_plugins", "find_format"]
+__all__ = [
+    "ENTRY_POINT_GROUP", "FormatSpec", "all_formats", "failed_plugins", "find_format", "lookup",
+]
 
 ENTRY_POINT_GROUP = "assetjump.formats"
 
@@ -94,7 +96,8 @@ def _entry_point_specs() -> list[FormatSpec]:
             continue
         reads = tuple(k for k, fn in (("animation", "read"), ("analysis", "read_analysis"))
                       if hasattr(module, fn))
-        writes = tuple(getattr(module, "WRITES", ("animation",))) if hasattr(module, "write") else ()
+        writes = (tuple(getattr(module, "WRITES", ("animation",)))
+                  if hasattr(module, "write") else ())
         specs.append(FormatSpec(ep.name, suffixes, module_name, reads, writes,
                                 str(getattr(module, "DESCRIPTION", "")), origin="plugin"))
     _plugins = specs
@@ -129,7 +132,18 @@ def find_format(
     kind: str | None = None,
     mode: str = "read",
 ) -> tuple[FormatSpec, ModuleType]:
-    """Find and import the format for ``path`` (longest matching suffix) or by name.
+    """:func:`lookup` the format, then import its module."""
+    spec = lookup(path, format, kind, mode)
+    return spec, spec.load()
+
+
+def lookup(
+    path: str | os.PathLike[str] | None = None,
+    format: str | None = None,
+    kind: str | None = None,
+    mode: str = "read",
+) -> FormatSpec:
+    """Find the format for ``path`` (longest matching suffix) or by name, without importing.
 
     Parameters
     ----------
@@ -167,7 +181,7 @@ def find_format(
     caps = spec.reads if mode == "read" else spec.writes
     if kind is not None and kind not in caps:
         raise UnknownFormatError(f"format {spec.name!r} cannot {mode} {kind}", path)
-    return spec, spec.load()
+    return spec
 
 
 def describe() -> list[dict[str, Any]]:

@@ -27,7 +27,8 @@ _ANALYSIS_ARRAYS = (
 
 def _load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     try:
-        with np.load(path, allow_pickle=False) as z:
+        # np.load leaks its file handle when the zip is corrupt; own the handle instead
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise ReadError(f"not a readable .npz archive ({exc})", path) from None
@@ -92,7 +93,7 @@ def read_analysis(path: Path, **options: Any) -> Any:
             _need(arrays, "loop_lengths", path), _need(arrays, "loop_costs", path),
             _need(arrays, "loop_offsets", path), _need(arrays, "loop_jumps", path),
             int(meta["loop_max_length"]))
-        fields = {k: arrays.get(k) for k in _ANALYSIS_ARRAYS}
+        fields: dict[str, Any] = {k: arrays.get(k) for k in _ANALYSIS_ARRAYS}
         return Analysis(
             **fields, jump_map=jm, loop_table=loops, errors=meta["errors"],
             compression_ratio=float(meta["compression_ratio"]),
