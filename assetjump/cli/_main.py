@@ -23,6 +23,8 @@ log = logging.getLogger("assetjump")
 #: subcommand name -> module under assetjump.cli
 COMMANDS: dict[str, str] = {
     "inspect": "assetjump.cli.inspect",
+    "process": "assetjump.cli.process",
+    "demo": "assetjump.cli.demo",
     "plugins": "assetjump.cli.plugins",
 }
 
