@@ -11,6 +11,7 @@ import hashlib
 import json
 import logging
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -121,9 +122,9 @@ def load_options(path: str | os.PathLike[str] | None = None,
             raise AssetJumpError(f"cannot read config ({exc.strerror})", p) from None
         try:
             if p.suffix.lower() == ".toml":
-                try:
+                if sys.version_info >= (3, 11):
                     import tomllib
-                except ModuleNotFoundError:  # Python 3.10
+                else:  # Python 3.10
                     import tomli as tomllib
                 data = tomllib.loads(raw.decode("utf-8"))
             else:

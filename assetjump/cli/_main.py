@@ -24,6 +24,7 @@ log = logging.getLogger("assetjump")
 COMMANDS: dict[str, str] = {
     "inspect": "assetjump.cli.inspect",
     "process": "assetjump.cli.process",
+    "batch": "assetjump.cli.batch",
     "demo": "assetjump.cli.demo",
     "plugins": "assetjump.cli.plugins",
 }
