@@ -1,0 +1,419 @@
+"""A software triangle rasterizer in numpy: z-buffer, Phong or Lambert shading, wireframe.
+
+The renderer is deferred: a visibility pass finds, for every pixel, the nearest triangle
+(perspective-correct inverse-depth z-buffer over all fragments of all triangles at once,
+in bounded chunks), then one shading pass interpolates the vertex normals of the visible
+triangle at each covered pixel. Supersampling renders at ``supersample`` times the
+resolution and box-filters down in linear light.
+
+Edge functions are evaluated from coefficients computed once per *undirected* edge with
+its vertices in index order, so two triangles sharing an edge get bit-identical values of
+opposite sign: pixel centres on a shared edge are never lost (no cracks).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..animation import Topology
+from ..errors import RenderError
+from .camera import Camera
+
+__all__ = ["Style", "fan_edge_mask", "linear_to_srgb", "render", "srgb_to_linear"]
+
+#: largest number of candidate fragments evaluated at once (bounds temporary memory)
+_CHUNK = 1 << 18
+
+_BACKFACES = ("tint", "two-sided", "cull")
+_SHADING = ("phong", "lambert")
+
+
+@dataclass(frozen=True)
+class Style:
+    """How a mesh is drawn. Colours are display (sRGB) values in [0, 1].
+
+    Parameters
+    ----------
+    shading : {"phong", "lambert"}
+        Blinn-Phong (diffuse + specular highlight) or diffuse only, from interpolated
+        vertex normals.
+    backfaces : {"tint", "two-sided", "cull"}
+        Back faces are lit with the flipped normal; "tint" also draws them in
+        ``back_color`` so open meshes show their inside, "cull" does not draw them.
+    color, back_color, background : tuple of 3 floats
+    wireframe : bool
+        Overlay the polygon edges (the fan-triangulation diagonals are not drawn) of the
+        visible surface.
+    wire_color : tuple of 3 floats
+    wire_width : float
+        Line width in output pixels.
+    supersample : int
+        Samples per pixel along each axis (1 = aliased, 3 = 9 samples).
+    ambient, specular, shininess : float
+        Lighting terms (ambient fraction, highlight strength, Blinn exponent).
+    """
+
+    shading: str = "phong"
+    backfaces: str = "tint"
+    color: tuple[float, float, float] = (0.78, 0.80, 0.84)
+    back_color: tuple[float, float, float] = (0.85, 0.55, 0.45)
+    background: tuple[float, float, float] = (0.16, 0.17, 0.19)
+    wireframe: bool = False
+    wire_color: tuple[float, float, float] = (0.10, 0.11, 0.13)
+    wire_width: float = 1.0
+    supersample: int = 2
+    ambient: float = 0.12
+    specular: float = 0.25
+    shininess: float = 40.0
+
+    def __post_init__(self) -> None:
+        if self.shading not in _SHADING:
+            raise RenderError(f"shading: expected one of {_SHADING}, got {self.shading!r}")
+        if self.backfaces not in _BACKFACES:
+            raise RenderError(f"backfaces: expected one of {_BACKFACES}, got {self.backfaces!r}")
+        ss = int(self.supersample)
+        if ss != self.supersample or not 1 <= ss <= 8:
+            raise RenderError(f"supersample: expected an integer 1..8, got {self.supersample!r}")
+        for name in ("color", "back_color", "background", "wire_color"):
+            value = getattr(self, name)
+            try:
+                rgb = tuple(float(v) for v in value)
+            except (TypeError, ValueError):
+                raise RenderError(f"{name}: expected 3 numbers, got {value!r}") from None
+            if len(rgb) != 3 or not all(np.isfinite(rgb)):
+                raise RenderError(f"{name}: expected 3 finite numbers, got {value!r}")
+            object.__setattr__(self, name, rgb)
+        if not (self.wire_width > 0):
+            raise RenderError(f"wire_width: must be > 0, got {self.wire_width!r}")
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any]) -> Style:
+        """A style from keyword options; unknown names raise :class:`RenderError`."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(options) - names)
+        if unknown:
+            raise RenderError(f"unknown render option(s) {unknown}; known: {sorted(names)}")
+        return cls(**options)
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """The sRGB decoding curve (IEC 61966-2-1), elementwise on values in [0, 1]."""
+    c = np.asarray(c, dtype=np.float32)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """The sRGB encoding curve, elementwise; input clipped to [0, 1]."""
+    c = np.clip(np.asarray(c, dtype=np.float32), 0.0, 1.0)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055).astype(np.float32)
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit length (zero rows stay zero); einsum is ~5x faster than norm."""
+    length = np.sqrt(np.einsum("ij,ij->i", v, v))
+    return v / np.maximum(length, 1e-20)[:, None]
+
+
+def _downsample(img: np.ndarray, ss: int) -> np.ndarray:
+    """Box filter ``ss x ss`` blocks (strided sums beat a reshape-mean by ~4x)."""
+    acc = np.zeros((img.shape[0] // ss, img.shape[1] // ss, *img.shape[2:]), np.float32)
+    for dy in range(ss):
+        for dx in range(ss):
+            acc += img[dy::ss, dx::ss]
+    acc *= np.float32(1.0 / (ss * ss))
+    return acc
+
+
+def fan_edge_mask(topology: Topology) -> np.ndarray:
+    """Which edges of :meth:`Topology.triangles` are polygon edges (not fan diagonals).
+
+    Returns
+    -------
+    ndarray of bool, shape (n_triangles, 3)
+        Column ``k`` is the edge opposite corner ``k``: (b, c), (c, a), (a, b).
+    """
+    counts = topology.face_vertex_counts.astype(np.int64)
+    if counts.size == 0:
+        return np.zeros((0, 3), bool)
+    ntri = counts - 2
+    local = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+    last = np.repeat(ntri - 1, ntri)
+    # triangle j of a fan is (c0, c[j+1], c[j+2]): (b, c) is always a polygon edge,
+    # (c, a) only for the last triangle and (a, b) only for the first
+    return np.stack([np.ones_like(local, bool), local == last, local == 0], axis=1)
+
+
+def _tri_setup(screen: np.ndarray, tris: np.ndarray, width: int, height: int,
+               cull: bool, flip: bool) -> dict[str, np.ndarray]:
+    """Per-triangle edge coefficients, inverse depths and pixel bounding boxes."""
+    x, y, depth = screen[:, 0], screen[:, 1], screen[:, 2]
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    area2 = (x[b] - x[a]) * (y[c] - y[a]) - (y[b] - y[a]) * (x[c] - x[a])
+    # screen y points down, so counter-clockwise (front, right-handed) triangles have area < 0
+    front = (area2 > 0) if flip else (area2 < 0)
+    keep = np.abs(area2) > 1e-12
+    if cull:
+        keep &= front
+    xs = np.stack([x[a], x[b], x[c]], axis=1)
+    ys = np.stack([y[a], y[b], y[c]], axis=1)
+    x0 = np.maximum(np.ceil(xs.min(1) - 0.5), 0)
+    x1 = np.minimum(np.floor(xs.max(1) - 0.5), width - 1)
+    y0 = np.maximum(np.ceil(ys.min(1) - 0.5), 0)
+    y1 = np.minimum(np.floor(ys.max(1) - 0.5), height - 1)
+    keep &= (x1 >= x0) & (y1 >= y0)
+    idx = np.flatnonzero(keep)
+    a, b, c = a[idx], b[idx], c[idx]
+    sign = np.where(area2[idx] > 0, 1.0, -1.0)
+    coef = np.empty((idx.size, 12), np.float64)
+    for k, (j, m) in enumerate(((b, c), (c, a), (a, b))):  # edge opposite corner k
+        lo, hi = np.minimum(j, m), np.maximum(j, m)
+        dx, dy = x[hi] - x[lo], y[hi] - y[lo]
+        s = np.where(j == lo, sign, -sign)
+        coef[:, 3 * k] = -dy * s
+        coef[:, 3 * k + 1] = dx * s
+        coef[:, 3 * k + 2] = (dy * x[lo] - dx * y[lo]) * s
+    area = np.abs(area2[idx])
+    coef[:, 9] = 1.0 / (depth[a] * area)
+    coef[:, 10] = 1.0 / (depth[b] * area)
+    coef[:, 11] = 1.0 / (depth[c] * area)
+    return {
+        "idx": idx, "coef": coef, "front": front[idx],
+        "x0": x0[idx].astype(np.int64), "y0": y0[idx].astype(np.int64),
+        "w": (x1[idx] - x0[idx] + 1).astype(np.int64),
+        "h": (y1[idx] - y0[idx] + 1).astype(np.int64),
+    }
+
+
+def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.ndarray:
+    """Index (into the setup arrays) of the nearest triangle per pixel, -1 where empty."""
+    n_pix = width * height
+    zbuf = np.zeros(n_pix, np.float64)  # inverse depth; 0 = infinitely far
+    ids = np.full(n_pix, -1, np.int64)
+    counts = setup["w"] * setup["h"]
+    if counts.size == 0:
+        return ids
+    ends = np.cumsum(counts)
+    coef, x0, y0, w = setup["coef"], setup["x0"], setup["y0"], setup["w"]
+    start_tri = 0
+    while start_tri < counts.size:
+        # take triangles until the chunk is full (at least one, however large)
+        base = int(ends[start_tri] - counts[start_tri])
+        stop_tri = int(np.searchsorted(ends, base + _CHUNK, side="right"))
+        stop_tri = max(stop_tri, start_tri + 1)
+        sub = np.arange(start_tri, stop_tri)
+        sub_counts = counts[sub]
+        big = sub_counts.size == 1 and sub_counts[0] > _CHUNK
+        pieces = range(0, int(sub_counts[0]), _CHUNK) if big else [0]
+        for off in pieces:
+            if big:
+                n = min(_CHUNK, int(sub_counts[0]) - off)
+                t = np.full(n, sub[0], np.int64)
+                local = np.arange(off, off + n, dtype=np.int64)
+            else:
+                t = np.repeat(sub, sub_counts)
+                local = np.arange(t.size, dtype=np.int64) - np.repeat(
+                    np.cumsum(sub_counts) - sub_counts, sub_counts)
+            wt = w[t]
+            px = x0[t] + local % wt
+            py = y0[t] + local // wt
+            cx = px + 0.5
+            cy = py + 0.5
+            r = coef[t]
+            e0 = r[:, 0] * cx + r[:, 1] * cy + r[:, 2]
+            e1 = r[:, 3] * cx + r[:, 4] * cy + r[:, 5]
+            e2 = r[:, 6] * cx + r[:, 7] * cy + r[:, 8]
+            inside = (e0 >= 0) & (e1 >= 0) & (e2 >= 0)
+            if not inside.any():
+                continue
+            r = r[inside]
+            iz = e0[inside] * r[:, 9] + e1[inside] * r[:, 10] + e2[inside] * r[:, 11]
+            pix = (py[inside] * width + px[inside])
+            np.maximum.at(zbuf, pix, iz)
+            win = iz >= zbuf[pix]
+            ids[pix[win]] = t[inside][win]
+        start_tri = stop_tri
+    return ids
+
+
+def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int, height: int,
+           normals: np.ndarray | None = None, style: Style | None = None,
+           edge_mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Render one frame of a triangle mesh.
+
+    Parameters
+    ----------
+    points : ndarray of float, shape (n_points, 3)
+        World positions.
+    triangles : ndarray of int, shape (n_triangles, 3)
+        Counter-clockwise (right-handed) vertex indices.
+    camera : Camera
+    width, height : int
+        Output size in pixels.
+    normals : ndarray of float, shape (n_points, 3), optional
+        Vertex normals; flat shading from the geometry is used when None.
+    style : Style, optional
+    edge_mask : ndarray of bool, shape (n_triangles, 3), optional
+        Which triangle edges the wireframe draws (see :func:`fan_edge_mask`); all when None.
+
+    Returns
+    -------
+    rgb : ndarray of float32, shape (height, width, 3)
+        Display (sRGB-encoded) colours in [0, 1], composited over the background.
+    alpha : ndarray of float32, shape (height, width)
+        Coverage of the mesh in [0, 1].
+    """
+    style = style or Style()
+    pts = np.asarray(points, np.float64)
+    tris = np.asarray(triangles, np.int64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise RenderError(f"points: expected shape (n_points, 3), got {pts.shape}")
+    if tris.ndim != 2 or tris.shape[1] != 3:
+        raise RenderError(f"triangles: expected shape (n_triangles, 3), got {tris.shape}")
+    if tris.size and (tris.min() < 0 or tris.max() >= pts.shape[0]):
+        raise RenderError("triangles: vertex index out of range")
+    if width < 1 or height < 1:
+        raise RenderError(f"image size must be positive, got {width}x{height}")
+    ss = int(style.supersample)
+    big_w, big_h = width * ss, height * ss
+    screen = camera.project(pts, big_w, big_h)
+    rot = camera.rotation()
+    # triangles touching the near plane are dropped; fitted cameras keep them all in front
+    in_front = screen[:, 2] > camera.near
+    tri_ok = in_front[tris].all(axis=1)
+    tri_sel = np.flatnonzero(tri_ok)
+    tris_v = tris[tri_sel]
+
+    nrm_view: np.ndarray | None = None
+    flip = False
+    if normals is not None:
+        nrm = np.asarray(normals, np.float64)
+        if nrm.shape != pts.shape:
+            raise RenderError(f"normals: expected shape {pts.shape}, got {nrm.shape}")
+        nrm_view = nrm @ rot.T
+        # trust the normals over the winding when they disagree (left-handed assets)
+        if tris_v.shape[0]:
+            a, b, c = pts[tris_v[:, 0]], pts[tris_v[:, 1]], pts[tris_v[:, 2]]
+            geo = np.cross(b - a, c - a)
+            agree = np.einsum("ij,ij->i", geo, nrm[tris_v[:, 0]] + nrm[tris_v[:, 1]]
+                              + nrm[tris_v[:, 2]])
+            flip = bool(agree.sum() < 0)
+
+    setup = _tri_setup(screen, tris_v, big_w, big_h, style.backfaces == "cull", flip)
+    ids = _visibility(setup, big_w, big_h)
+    linear = np.empty((big_h * big_w, 3), np.float32)
+    linear[:] = srgb_to_linear(np.array(style.background, np.float32))
+    cover = np.zeros(big_h * big_w, np.float32)
+    q = np.flatnonzero(ids >= 0)
+    if q.size:
+        t = ids[q]
+        r = setup["coef"][t]
+        cx = (q % big_w) + 0.5
+        cy = (q // big_w) + 0.5
+        e = np.stack([r[:, 0] * cx + r[:, 1] * cy + r[:, 2],
+                      r[:, 3] * cx + r[:, 4] * cy + r[:, 5],
+                      r[:, 6] * cx + r[:, 7] * cy + r[:, 8]], axis=1)
+        np.maximum(e, 0.0, out=e)
+        persp = e * r[:, 9:12]
+        persp /= persp.sum(axis=1, keepdims=True)
+        corner = tris_v[setup["idx"][t]]  # (q, 3) vertex indices
+        front = setup["front"][t]
+        if nrm_view is not None:
+            n = (persp[:, 0:1] * nrm_view[corner[:, 0]] + persp[:, 1:2] * nrm_view[corner[:, 1]]
+                 + persp[:, 2:3] * nrm_view[corner[:, 2]])
+            # the surface seen from behind is lit from its other side
+            n *= np.where(front, 1.0, -1.0)[:, None]
+        else:
+            pv = pts @ rot.T
+            a, b, c = pv[corner[:, 0]], pv[corner[:, 1]], pv[corner[:, 2]]
+            n = np.cross(b - a, c - a)
+        n = _normalize(n)
+        # view ray per pixel (view space, camera at the origin looking down -z)
+        f = camera.focal()
+        aspect = big_w / big_h
+        ray = np.stack([(cx / big_w * 2.0 - 1.0) * aspect / f, (1.0 - cy / big_h * 2.0) / f,
+                        -np.ones_like(cx)], axis=1)
+        view = -_normalize(ray)
+        if nrm_view is None:  # flat shading: the face turned towards the viewer
+            n *= np.where(np.einsum("ij,ij->i", n, view) < 0, -1.0, 1.0)[:, None]
+        key = np.array([-0.45, 0.65, 0.62])
+        key /= np.linalg.norm(key)
+        fill = np.array([0.70, -0.25, 0.45])
+        fill /= np.linalg.norm(fill)
+        diffuse = 0.78 * np.maximum(n @ key, 0.0) + 0.22 * np.maximum(n @ fill, 0.0)
+        base = srgb_to_linear(np.array(style.color, np.float32)).astype(np.float64)
+        if style.backfaces == "tint":
+            back = srgb_to_linear(np.array(style.back_color, np.float32)).astype(np.float64)
+            albedo = np.where(front[:, None], base[None], back[None])
+        else:
+            albedo = np.broadcast_to(base, (q.size, 3))
+        shade = albedo * (style.ambient + (1.0 - style.ambient) * diffuse)[:, None]
+        if style.shading == "phong" and style.specular > 0:
+            half = _normalize(view + key[None])
+            spec = np.maximum(np.einsum("ij,ij->i", n, half), 0.0) ** style.shininess
+            spec *= (n @ key) > 0
+            shade = shade + (style.specular * spec)[:, None]
+        if style.wireframe:
+            mask = np.ones((tris.shape[0], 3), bool) if edge_mask is None else np.asarray(
+                edge_mask, bool)
+            if mask.shape != (tris.shape[0], 3):
+                raise RenderError(f"edge_mask: expected shape {(tris.shape[0], 3)}, got "
+                                  f"{mask.shape}")
+            mask = mask[tri_sel][setup["idx"][t]]
+            # distance in pixels to edge k: edge function / edge length
+            length = np.stack([np.hypot(r[:, 3 * k], r[:, 3 * k + 1]) for k in range(3)], axis=1)
+            dist = np.where(mask, e / np.maximum(length, 1e-20), np.inf).min(axis=1)
+            half_w = 0.5 * style.wire_width * ss
+            line = np.clip(half_w + 0.5 - dist, 0.0, 1.0)[:, None]
+            wire = srgb_to_linear(np.array(style.wire_color, np.float32)).astype(np.float64)
+            shade = shade * (1.0 - line) + wire[None] * line
+        linear[q] = shade.astype(np.float32)
+        cover[q] = 1.0
+    img = linear.reshape(big_h, big_w, 3)
+    alpha = cover.reshape(big_h, big_w)
+    if ss > 1:
+        img = _downsample(img, ss)
+        alpha = _downsample(alpha, ss)
+    return linear_to_srgb(img), alpha.astype(np.float32)
+
+
+def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, size: int,
+                  normals: np.ndarray | None = None, style: Style | None = None,
+                  edge_mask: np.ndarray | None = None, threads: int | None = None,
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Render several frames (same camera and style), in parallel threads.
+
+    Parameters
+    ----------
+    points : ndarray of float, shape (n_frames, n_points, 3)
+    normals : ndarray of float, shape (n_frames, n_points, 3), optional
+    size : int
+        Square output size in pixels.
+    threads : int, optional
+        Worker threads (numpy releases the GIL in its inner loops); default the CPU count.
+
+    Returns
+    -------
+    list of (rgb, alpha)
+        As :func:`render`, one per frame, in order. Output does not depend on ``threads``.
+    """
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = int(np.asarray(points).shape[0])
+    workers = max(1, min(n, threads or os.cpu_count() or 1))
+
+    def one(i: int) -> tuple[np.ndarray, np.ndarray]:
+        return render(points[i], triangles, camera, size, size,
+                      None if normals is None else normals[i], style, edge_mask)
+
+    if workers == 1:
+        return [one(i) for i in range(n)]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(one, range(n)))

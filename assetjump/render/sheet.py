@@ -1,0 +1,337 @@
+"""Contact sheets: chosen or evenly spaced frames of an animation in a labelled grid."""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..animation import Animation, Topology, vertex_normals
+from ..errors import RenderError
+from ._image import write_image
+from ._text import Label, draw_labels
+from .camera import Camera, fit_camera
+from .raster import Style, fan_edge_mask, render_frames
+
+log = logging.getLogger("assetjump.render")
+
+__all__ = ["contact_sheet", "pick_frames", "render_cells"]
+
+_VIEW_OPTIONS = ("azimuth", "elevation", "fov", "up_axis")
+_SHEET_OPTIONS = ("labels", "title", "threads", "camera")
+
+
+def pick_frames(n_frames: int, count: int = 16, frames: Iterable[int] | None = None) -> np.ndarray:
+    """The frames a sheet shows.
+
+    Parameters
+    ----------
+    n_frames : int
+        Frames available.
+    count : int
+        How many evenly spaced frames (first and last included) when ``frames`` is None;
+        all frames when ``count >= n_frames``.
+    frames : iterable of int, optional
+        Explicit frame indices in [0, n_frames), shown in the given order.
+
+    Returns
+    -------
+    ndarray of int64, shape (k,)
+    """
+    if frames is not None:
+        try:
+            idx = np.asarray(list(frames))
+        except TypeError:
+            raise RenderError("frames: expected a sequence of integers") from None
+        if idx.ndim != 1 or idx.size == 0 or idx.dtype.kind not in "iu":
+            raise RenderError("frames: expected a non-empty sequence of integers")
+        if idx.min() < 0 or idx.max() >= n_frames:
+            raise RenderError(f"frames: indices must lie in [0, {n_frames}), got "
+                              f"[{int(idx.min())}, {int(idx.max())}]")
+        return idx.astype(np.int64)
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise RenderError(f"count: expected a positive integer, got {count!r}")
+    if count >= n_frames:
+        return np.arange(n_frames, dtype=np.int64)
+    return np.round(np.linspace(0, n_frames - 1, int(count))).astype(np.int64)
+
+
+@dataclass
+class _Source:
+    """What a sheet needs from an Animation, a Sequence or an Analysis."""
+
+    kind: str
+    name: str
+    n_frames: int
+    topology: Topology
+    lo: np.ndarray
+    hi: np.ndarray
+    metadata: dict[str, Any]
+    geometry: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray | None]]
+    labels: Callable[[int], tuple[str, str]]
+    provenance: dict[str, Any]
+
+
+def _animation_source(anim: Animation, kind: str = "animation") -> _Source:
+    lo, hi = anim.bounds()
+    rate = anim.frame_rate
+
+    def geometry(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        pts = anim.points[idx]
+        nrm = anim.normals[idx] if anim.normals is not None else vertex_normals(pts,
+                                                                                anim.topology)
+        return pts, nrm
+
+    def labels(i: int) -> tuple[str, str]:
+        return f"frame {i}", f"{anim.times[i]:.3f} s" if kind == "animation" else f"{i / rate:.3f} s"
+
+    return _Source(kind, anim.name, anim.n_frames, anim.topology, lo, hi, dict(anim.metadata),
+                   geometry, labels, {})
+
+
+def _analysis_animation(analysis: Any) -> Animation:
+    """The analysis' reconstruction of its own input (original weights) as an Animation."""
+    pts = analysis.reconstruct_points(analysis.weights)
+    nrm = None
+    if analysis.normal_mean is not None and analysis.normal_offsets is not None:
+        c, n = analysis.n_components, analysis.n_points
+        w = np.asarray(analysis.weights, np.float32)
+        flat = w @ np.asarray(analysis.normal_offsets, np.float32).reshape(c, n * 3)
+        flat += np.asarray(analysis.normal_mean, np.float32).reshape(1, n * 3)
+        nrm = flat.reshape(-1, n, 3)
+        length = np.linalg.norm(nrm, axis=2, keepdims=True)
+        nrm = np.where(length > 1e-12, nrm / np.maximum(length, 1e-12), 0.0).astype(np.float32)
+    topo = analysis.topology
+    return Animation(pts, topo.face_vertex_counts, topo.face_vertex_indices,
+                     times=analysis.times, frame_rate=analysis.frame_rate, normals=nrm,
+                     name=analysis.name, metadata=dict(analysis.metadata))
+
+
+def _sequence_animation(sequence: Any) -> Animation:
+    from .. import synthesis
+
+    return synthesis.reconstruct(sequence.analysis, sequence)
+
+
+def _source(obj: Any) -> _Source:
+    from ..analysis.result import Analysis
+    from ..synthesis.sequence import Sequence
+
+    if isinstance(obj, Animation):
+        src = _animation_source(obj)
+        src.provenance = {"source": obj.metadata.get("source", obj.name)}
+        return src
+    if isinstance(obj, Analysis):
+        src = _animation_source(_analysis_animation(obj), "analysis")
+        src.provenance = {"source": obj.metadata.get("source", obj.name),
+                          "reconstruction": "analysis weights",
+                          "components": obj.n_components}
+        return src
+    if isinstance(obj, Sequence):
+        anim = _sequence_animation(obj)
+        src = _animation_source(anim, "sequence")
+        src.kind = "sequence"
+        source_frames = np.asarray(obj.source_frames)
+
+        def labels(i: int) -> tuple[str, str]:
+            s = int(source_frames[i])
+            return f"out {i}", (f"src {s}" if s >= 0 else "blend")
+
+        src.labels = labels
+        an = obj.analysis
+        src.name = f"{an.name} sequence"
+        src.provenance = {"source": an.metadata.get("source", an.name), "seed": obj.seed,
+                          "is_loop": bool(obj.is_loop), "sequence_frames": obj.n_frames}
+        return src
+    raise RenderError(f"contact_sheet: expected an Animation, Sequence or Analysis, got "
+                      f"{type(obj).__name__}")
+
+
+def _up_axis(metadata: dict[str, Any]) -> str:
+    for key in ("up_axis", "upAxis", "up"):
+        value = metadata.get(key)
+        if isinstance(value, str) and value.strip().upper() in ("X", "Y", "Z"):
+            return value.strip().upper()
+    return "Y"
+
+
+def _split_options(opts: dict[str, Any]) -> tuple[Style, dict[str, Any], dict[str, Any]]:
+    view = {k: opts.pop(k) for k in _VIEW_OPTIONS if k in opts}
+    sheet = {k: opts.pop(k) for k in _SHEET_OPTIONS if k in opts}
+    try:
+        style = Style.from_options(opts)
+    except RenderError as exc:
+        known = sorted(set(_VIEW_OPTIONS) | set(_SHEET_OPTIONS))
+        raise RenderError(f"{exc}; or one of {known}") from None
+    return style, view, sheet
+
+
+def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
+                 **opts: Any) -> tuple[list[np.ndarray], Camera, _Source]:
+    """Render frames of an Animation, Sequence or Analysis as square cells (no labels).
+
+    Parameters
+    ----------
+    obj : Animation, Sequence or Analysis
+    frames : ndarray of int, shape (k,), optional
+        Frame indices; default all.
+    size : int
+        Cell size in pixels.
+    **opts
+        :class:`~assetjump.render.raster.Style` fields, and ``azimuth``, ``elevation``,
+        ``fov``, ``up_axis``, ``camera`` (a :class:`Camera`), ``threads``.
+
+    Returns
+    -------
+    cells : list of ndarray of float32, shape (size, size, 3)
+        Display (sRGB) pixels per frame.
+    camera : Camera
+        The camera used (fitted once to the bounds of all frames unless given).
+    source : object
+        Internal description of ``obj`` (labels, provenance).
+    """
+    style, view, sheet = _split_options(dict(opts))
+    src = _source(obj)
+    idx = np.arange(src.n_frames) if frames is None else pick_frames(src.n_frames, 1, frames)
+    cells, cam = _render(src, idx, int(size), style, view, sheet)
+    return cells, cam, src
+
+
+def _render(src: _Source, idx: np.ndarray, size: int, style: Style, view: dict[str, Any],
+            sheet: dict[str, Any]) -> tuple[list[np.ndarray], Camera]:
+    cam = sheet.get("camera")
+    if cam is None:
+        view.setdefault("up_axis", _up_axis(src.metadata))
+        try:
+            cam = fit_camera(src.lo, src.hi, **view)
+        except TypeError as exc:
+            raise RenderError(f"camera options: {exc}") from None
+    elif not isinstance(cam, Camera):
+        raise RenderError(f"camera: expected a Camera, got {type(cam).__name__}")
+    pts, nrm = src.geometry(idx)
+    tris = src.topology.triangles()
+    mask = fan_edge_mask(src.topology) if style.wireframe else None
+    rendered = render_frames(pts, tris, cam, size, nrm, style, mask,
+                             threads=sheet.get("threads"))
+    return [rgb for rgb, _ in rendered], cam
+
+
+def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size: int = 256,
+                  frames: Iterable[int] | None = None, columns: int | None = None,
+                  **opts: Any) -> Path:
+    """Render frames of an animation into one labelled grid image.
+
+    Parameters
+    ----------
+    obj : Animation, Sequence or Analysis
+        An animation; a generated :class:`~assetjump.Sequence` (reconstructed with
+        :func:`assetjump.synthesis.reconstruct`, each cell labelled with its output frame
+        and the source frame it shows, "blend" inside blends); or an
+        :class:`~assetjump.Analysis` (its reconstruction of the original weights).
+    path : str or PathLike
+        Output image; ``.png``, ``.jpg``, ``.exr`` or ``.tif`` by suffix. Written
+        atomically, with the provenance (source, frames, seed, camera, style) as a JSON
+        string attribute ``assetjump:provenance`` (and ``ImageDescription``).
+    count : int
+        Evenly spaced frames to show (first and last included) when ``frames`` is None.
+    size : int
+        Cell width and height in pixels.
+    frames : iterable of int, optional
+        Explicit frames (output frames for a sequence), in display order.
+    columns : int, optional
+        Grid columns; default ``ceil(sqrt(k))`` for ``k`` frames.
+    **opts
+        Drawing options: ``wireframe``, ``shading`` ("phong" | "lambert"), ``backfaces``
+        ("tint" | "two-sided" | "cull"), ``supersample``, ``color``, ``background``, ...
+        (see :class:`~assetjump.render.raster.Style`); view options ``azimuth``,
+        ``elevation``, ``fov``, ``up_axis``, ``camera``; ``labels`` and ``title``
+        (default True); ``threads``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    RenderError
+        Unknown option, bad frames/size/columns, unsupported suffix, write failure.
+
+    Notes
+    -----
+    The camera is fitted once to the bounds of all frames, so the framing is the same in
+    every cell. The same input and options give the same pixels (and file bytes).
+    """
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 16 <= size <= 4096:
+        raise RenderError(f"size: expected an integer 16..4096, got {size!r}")
+    style, view, sheet = _split_options(dict(opts))
+    show_labels = bool(sheet.get("labels", True))
+    show_title = bool(sheet.get("title", True))
+    src = _source(obj)
+    idx = pick_frames(src.n_frames, count, frames)
+    k = idx.size
+    if columns is None:
+        cols = int(math.ceil(math.sqrt(k)))
+    elif isinstance(columns, bool) or not isinstance(columns, (int, np.integer)) or columns < 1:
+        raise RenderError(f"columns: expected a positive integer, got {columns!r}")
+    else:
+        cols = int(min(columns, k))
+    rows = int(math.ceil(k / cols))
+    cells, cam = _render(src, idx, int(size), style, view, sheet)
+
+    gap = max(2, size // 64)
+    font = max(9, int(round(size / 16)))
+    header = int(round(font * 2.2)) if show_title else 0
+    width = cols * size + (cols + 1) * gap
+    height = header + rows * size + (rows + 1) * gap
+    sheet_bg = np.array(style.background, np.float32) * 0.6
+    img = np.empty((height, width, 3), np.float32)
+    img[:] = sheet_bg
+    labels: list[Label] = []
+    origins = []
+    for n, cell in enumerate(cells):
+        r, c = divmod(n, cols)
+        x0 = gap + c * (size + gap)
+        y0 = header + gap + r * (size + gap)
+        img[y0:y0 + size, x0:x0 + size] = cell
+        origins.append((x0, y0))
+        if show_labels:
+            top, bottom = src.labels(int(idx[n]))
+            pad = max(3, font // 3)
+            labels.append(Label(x0 + pad, y0 + pad, top, font, (0.96, 0.96, 0.92),
+                                aligny="top", bold=True))
+            labels.append(Label(x0 + pad, y0 + size - pad, bottom, max(8, font * 4 // 5),
+                                (0.85, 0.88, 0.95), aligny="bottom"))
+    if show_title:
+        n_pts = int(src.topology.face_vertex_indices.max()) + 1 if src.topology.n_faces else 0
+        title = f"{src.name}  ({src.kind}, {src.n_frames} frames, {k} shown"
+        title += f", {n_pts} points)" if n_pts else ")"
+        labels.append(Label(gap + 2, header // 2 + gap // 2, title, font, (0.92, 0.92, 0.92),
+                            aligny="center"))
+
+    provenance = {
+        "tool": "assetjump", "version": __version__, "kind": src.kind, "name": src.name,
+        **src.provenance,
+        "frames": [int(i) for i in idx],
+        "count": int(count), "size": int(size), "columns": cols,
+        "camera": cam.to_json(), "style": style.to_json(),
+    }
+    if src.kind == "sequence":
+        from ..synthesis.sequence import Sequence
+
+        assert isinstance(obj, Sequence)
+        provenance["source_frames"] = [int(obj.source_frames[i]) for i in idx]
+
+    def text(buf: Any) -> None:
+        draw_labels(buf, labels)
+
+    out = write_image(img, path, provenance, text=text)
+    log.info("contact sheet %s: %d frames of %s", out, k, src.name)
+    return out
