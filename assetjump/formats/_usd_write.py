@@ -1,0 +1,500 @@
+"""Writing USD: plain animations, analysis assets (UsdSkel blend shapes), baked sequences."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import re
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..animation import Animation, Topology, vertex_normals
+from ..errors import WriteError
+from ._usd_common import diagnostics, log, tf_message, time_codes_for
+from ._usd_schema import NAMESPACE, SCHEMA_NAME, TYPES
+
+FORMAT_VERSION = 1
+CHUNK = 512  # frames reconstructed at a time when baking points (bounded memory)
+
+
+# -- small helpers ----------------------------------------------------------------------
+
+def _jsonable(value: Any) -> Any:
+    def default(o: Any) -> Any:
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, Path):
+            return str(o)
+        if isinstance(o, (set, frozenset)):
+            return sorted(o)
+        return repr(o)
+
+    return json.loads(json.dumps(value, default=default))
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(_jsonable(value), sort_keys=True, separators=(",", ":"))
+
+
+def _identifier(name: str, fallback: str) -> str:
+    from pxr import Tf
+
+    ident = Tf.MakeValidIdentifier(str(name)) if name else ""
+    return ident if ident and ident.strip("_") else fallback
+
+
+def _vt(value: np.ndarray, type_name: str) -> Any:
+    """A Vt array of the right type from numpy (FromNumpy copies; that is fine here)."""
+    from pxr import Vt
+
+    base = type_name[:-2]
+    a = np.ascontiguousarray(value)
+    if base in ("point3f", "normal3f", "vector3f", "float3"):
+        return Vt.Vec3fArray.FromNumpy(a.astype(np.float32, copy=False).reshape(-1, 3))
+    if base == "int2":
+        return Vt.Vec2iArray.FromNumpy(a.astype(np.int32, copy=False).reshape(-1, 2))
+    if base == "float":
+        return Vt.FloatArray.FromNumpy(a.astype(np.float32, copy=False).ravel())
+    if base == "double":
+        return Vt.DoubleArray.FromNumpy(a.astype(np.float64, copy=False).ravel())
+    if base == "int":
+        return Vt.IntArray.FromNumpy(a.astype(np.int32, copy=False).ravel())
+    if base == "int64":
+        return Vt.Int64Array.FromNumpy(a.astype(np.int64, copy=False).ravel())
+    if base == "string":
+        return Vt.StringArray([str(x) for x in value])
+    raise ValueError(f"no Vt conversion for {type_name}")
+
+
+def _set_aj(prim: Any, name: str, value: Any) -> None:
+    """Author ``assetjump:<name>`` with the schema's exact type (uniform)."""
+    from pxr import Sdf
+
+    full = f"{NAMESPACE}:{name}"
+    type_name = TYPES[full]
+    attr = prim.CreateAttribute(full, Sdf.ValueTypeNames.Find(type_name), False,
+                                Sdf.VariabilityUniform)
+    if type_name == "string[]":
+        value = _vt(list(value), type_name)
+    elif type_name.endswith("[]"):
+        value = _vt(np.asarray(value), type_name)
+    elif type_name == "double":
+        value = float(value)
+    elif type_name in ("int", "int64"):
+        value = int(value)
+    elif type_name == "bool":
+        value = bool(value)
+    else:
+        value = str(value)
+    attr.Set(value)
+
+
+def _remap(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per component offset ``lo`` and power-of-two scale ``s >= max - min``.
+
+    Blend shape weights ``(w - lo) / s`` lie in [0, 1] (DCC importers clamp to that range);
+    a power of two keeps ``eigenframe * s`` and its inverse exact in float32.
+    """
+    w = np.asarray(weights, np.float64)
+    if w.shape[0] == 0:
+        c = w.shape[1]
+        return np.zeros(c, np.float32), np.ones(c, np.float32)
+    lo = w.min(axis=0).astype(np.float32)
+    rng = w.max(axis=0) - lo.astype(np.float64)
+    with np.errstate(divide="ignore"):
+        exp = np.where(rng > 0, np.ceil(np.log2(np.where(rng > 0, rng, 1.0))), 0.0)
+    scale = np.exp2(exp)
+    scale = np.where(scale < rng, scale * 2, scale)  # log2 rounding must never shrink it
+    scale = np.where((w - lo.astype(np.float64)).max(axis=0) > scale, scale * 2, scale)
+    return lo, scale.astype(np.float32)
+
+
+def _unit_weights(weights: np.ndarray, lo: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    w = ((np.asarray(weights, np.float64) - lo.astype(np.float64)) / scale.astype(np.float64))
+    return np.clip(w, 0.0, 1.0).astype(np.float32)
+
+
+@contextlib.contextmanager
+def _output_layer(path: Path) -> Iterator[tuple[Any, Path]]:
+    """A new stage whose root layer ends up as ``path`` (a usdz package is built for .usdz).
+
+    Yields ``(stage, layer_path)``; the caller saves nothing, this does.
+    """
+    from pxr import Sdf, Tf, Usd
+
+    from . import _usd_schema
+
+    _usd_schema.register()
+    suffix = path.suffix.lower()
+    tmpdir = None
+    if suffix == ".usdz":
+        tmpdir = Path(tempfile.mkdtemp(prefix="assetjump-usdz-"))
+        layer_path = tmpdir / f"{_package_stem(path)}.usdc"
+    else:
+        layer_path = path
+    try:
+        with diagnostics(str(path)):
+            args = {"format": "usda"} if suffix == ".usda" else {}
+            layer = Sdf.Layer.CreateNew(str(layer_path), args)
+            if layer is None:
+                raise WriteError("USD cannot create the layer", path)
+            stage = Usd.Stage.Open(layer)
+            yield stage, layer_path
+            layer.Save()
+            if tmpdir is not None:
+                _package(path, layer_path)
+    except Tf.ErrorException as exc:
+        raise WriteError(f"USD error while writing: {tf_message(exc)}", path) from None
+    finally:
+        if tmpdir is not None:
+            shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _package_stem(path: Path) -> str:
+    """Name of the layer inside a usdz: the target's stem, even for the facade's temp name."""
+    # the facade writes ".<stem>.<random>.tmp.usdz" and renames it; the package must not
+    # contain the random part, or two runs would differ
+    m = re.fullmatch(r"\.(?P<stem>.+)\.[A-Za-z0-9_]+\.tmp", path.stem)
+    stem = m.group("stem") if m else path.stem
+    return _identifier(stem.replace(".", "_"), "asset")
+
+
+def _package(path: Path, layer_path: Path) -> None:
+    from pxr import Sdf
+
+    if path.exists():
+        path.unlink()
+    writer = Sdf.ZipFileWriter.CreateNew(str(path))
+    writer.AddFile(str(layer_path), layer_path.name)
+    if not writer.Save():
+        raise WriteError("could not write the usdz package", path)
+
+
+def _stage_setup(stage: Any, root_name: str, root_type: str, tc: np.ndarray, fps: float,
+                 meta: dict[str, Any], layer_data: dict[str, Any]) -> Any:
+    from pxr import Sdf, UsdGeom
+
+    root = stage.DefinePrim(Sdf.Path.absoluteRootPath.AppendChild(root_name), root_type)
+    stage.SetDefaultPrim(root)
+    up = str(meta.get("up_axis", "Y")).upper()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up == "Z" else UsdGeom.Tokens.y)
+    mpu = meta.get("meters_per_unit", 1.0)
+    try:
+        mpu = float(mpu)
+    except (TypeError, ValueError):
+        mpu = 1.0
+    UsdGeom.SetStageMetersPerUnit(stage, mpu if np.isfinite(mpu) and mpu > 0 else 1.0)
+    stage.SetTimeCodesPerSecond(float(fps))
+    stage.SetFramesPerSecond(float(fps))
+    stage.SetStartTimeCode(float(tc[0]))
+    stage.SetEndTimeCode(float(tc[-1]))
+    stage.GetRootLayer().customLayerData = {"assetjump": {
+        "version": __version__, **{k: v for k, v in layer_data.items() if v is not None}}}
+    return root
+
+
+def _topology_attrs(mesh: Any, topology: Topology) -> None:
+    from pxr import UsdGeom, Vt
+
+    mesh.CreateFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(
+        np.ascontiguousarray(topology.face_vertex_counts, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(
+        np.ascontiguousarray(topology.face_vertex_indices, np.int32)))
+    # the data is a polygon cage sampled from an animation, not a subdivision control cage
+    mesh.CreateSubdivisionSchemeAttr().Set(UsdGeom.Tokens.none)
+
+
+def _extent(lo: np.ndarray, hi: np.ndarray) -> Any:
+    from pxr import Gf, Vt
+
+    return Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))])
+
+
+def _clip_attrs(prim: Any, clips: Any) -> None:
+    if clips:
+        _set_aj(prim, "clips:names", [c.name for c in clips])
+        _set_aj(prim, "clips:starts", np.array([c.start for c in clips], np.int32))
+        _set_aj(prim, "clips:stops", np.array([c.stop for c in clips], np.int32))
+
+
+# -- time-sampled meshes (Animation, or a Sequence baked to points) ----------------------
+
+def _time_sampled_mesh(stage: Any, mesh_path: Any, topology: Topology, tc: np.ndarray,
+                       frames: Iterator[tuple[int, np.ndarray, np.ndarray | None,
+                                              np.ndarray | None]]) -> None:
+    """Author points/normals/velocities/extent samples from ``frames`` chunks."""
+    from pxr import Sdf, UsdGeom, Vt
+
+    mesh = UsdGeom.Mesh.Define(stage, mesh_path)
+    _topology_attrs(mesh, topology)
+    pts_attr = mesh.CreatePointsAttr()
+    nrm_attr = vel_attr = None
+    ext_attr = mesh.CreateExtentAttr()
+    from_numpy = Vt.Vec3fArray.FromNumpy
+    for start, pts, nrm, vel in frames:
+        if nrm is not None and nrm_attr is None:
+            nrm_attr = mesh.CreateNormalsAttr()
+            mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+        if vel is not None and vel_attr is None:
+            vel_attr = mesh.CreateVelocitiesAttr()
+        lo, hi = pts.min(axis=1), pts.max(axis=1)
+        with Sdf.ChangeBlock():
+            for j in range(pts.shape[0]):
+                t = float(tc[start + j])
+                pts_attr.Set(from_numpy(pts[j]), t)
+                if nrm is not None and nrm_attr is not None:
+                    nrm_attr.Set(from_numpy(nrm[j]), t)
+                if vel is not None and vel_attr is not None:
+                    vel_attr.Set(from_numpy(vel[j]), t)
+                ext_attr.Set(_extent(lo[j], hi[j]), t)
+
+
+def write_animation(anim: Animation, path: Path, **opts: Any) -> None:
+    if opts:
+        raise WriteError(f"unknown USD writer option(s) for an animation: "
+                         f"{', '.join(sorted(opts))}", path)
+    meta = dict(anim.metadata)
+    tc = time_codes_for(anim.times, anim.frame_rate)
+    with _output_layer(path) as (stage, _):
+        root = _stage_setup(stage, _identifier(anim.name, "animation"), "Xform", tc,
+                            anim.frame_rate, meta, {"kind": "animation",
+                                                    "source": meta.get("source")})
+        root.ApplyAPI(SCHEMA_NAME)
+        _set_aj(root, "formatVersion", FORMAT_VERSION)
+        _set_aj(root, "kind", "animation")
+        _set_aj(root, "name", anim.name)
+        _set_aj(root, "frameRate", anim.frame_rate)
+        _set_aj(root, "times", anim.times)
+        _set_aj(root, "metadata", _dumps({k: v for k, v in meta.items() if k != "source"}))
+        _clip_attrs(root, anim.clips)
+
+        def frames() -> Iterator[tuple[int, np.ndarray, np.ndarray | None, None]]:
+            for a in range(0, anim.n_frames, CHUNK):
+                b = min(a + CHUNK, anim.n_frames)
+                yield a, anim.points[a:b], (None if anim.normals is None
+                                            else anim.normals[a:b]), None
+
+        _time_sampled_mesh(stage, root.GetPath().AppendChild("Mesh"), anim.topology, tc,
+                           frames())
+
+
+# -- analysis assets ------------------------------------------------------------------------
+
+def _analysis_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -> None:
+    jm = an.jump_map.tocsr()
+    jm.sort_indices()
+    lt = an.loop_table
+    _set_aj(root, "formatVersion", FORMAT_VERSION)
+    _set_aj(root, "name", an.name)
+    _set_aj(root, "frameRate", an.frame_rate)
+    _set_aj(root, "times", an.times)
+    _set_aj(root, "nComponents", an.n_components)
+    _set_aj(root, "nVelocityComponents", an.n_velocity_components)
+    _set_aj(root, "mean", an.mean)
+    if an.normal_mean is not None:
+        _set_aj(root, "normalMean", an.normal_mean)
+    _set_aj(root, "weights", an.weights)
+    _set_aj(root, "weightOffsets", lo)
+    _set_aj(root, "weightScales", scale)
+    _set_aj(root, "eigenvalues", an.eigenvalues)
+    _set_aj(root, "explainedVariance", an.explained_variance)
+    _set_aj(root, "velocityMean", an.velocity_mean)
+    _set_aj(root, "velocityEigenframes", an.velocity_eigenframes)
+    _set_aj(root, "velocityWeights", an.velocity_weights)
+    _set_aj(root, "jumpMap:rowPointers", jm.indptr)
+    _set_aj(root, "jumpMap:columnIndices", jm.indices)
+    _set_aj(root, "jumpMap:probabilities", jm.data)
+    _set_aj(root, "loops:lengths", lt.lengths)
+    _set_aj(root, "loops:costs", lt.costs)
+    _set_aj(root, "loops:jumpOffsets", lt.jump_offsets)
+    _set_aj(root, "loops:jumps", np.asarray(lt.jumps).reshape(-1, 2))
+    _set_aj(root, "loops:maxLength", lt.max_length)
+    _clip_attrs(root, an.clips)
+    _set_aj(root, "compressionRatio", an.compression_ratio)
+    _set_aj(root, "options", _dumps(an.options))
+    _set_aj(root, "errors", _dumps(an.errors))
+    _set_aj(root, "diagnostics", _dumps(an.diagnostics))
+    _set_aj(root, "metadata", _dumps({k: v for k, v in an.metadata.items() if k != "source"}))
+
+
+def _conservative_bounds(rest: np.ndarray, offsets: np.ndarray,
+                         wmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A box holding every pose ``rest + sum_k u_k offsets_k`` with ``u_k in [0, wmax_k]``."""
+    d = offsets.astype(np.float64) * wmax.astype(np.float64)[:, None, None]
+    lo = rest + np.minimum(d, 0).sum(axis=0)
+    hi = rest + np.maximum(d, 0).sum(axis=0)
+    return lo.min(axis=0), hi.max(axis=0)
+
+
+def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
+                unit_weights: np.ndarray, tc: np.ndarray) -> None:
+    """Skeleton (one identity joint), Mesh with blend shapes, SkelAnimation of weights."""
+    from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
+
+    c = an.n_components
+    names = [f"eigenframe{k + 1:03d}" for k in range(c)]
+    root_path = root.GetPath()
+    skel = UsdSkel.Skeleton.Define(stage, root_path.AppendChild("Skeleton"))
+    skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
+    skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
+    skel.CreateRestTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
+    anim = UsdSkel.Animation.Define(stage, root_path.AppendChild("Animation"))
+    anim.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
+    w_attr = anim.CreateBlendShapeWeightsAttr()
+    with Sdf.ChangeBlock():
+        for i in range(unit_weights.shape[0]):
+            w_attr.Set(Vt.FloatArray.FromNumpy(unit_weights[i]), float(tc[i]))
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+        [anim.GetPath()])
+
+    eig = an.eigenframes.astype(np.float32)
+    offsets = eig * scale[:, None, None]  # exact: power-of-two scales
+    rest64 = an.mean.astype(np.float64) + np.tensordot(lo.astype(np.float64),
+                                                       eig.astype(np.float64), axes=1)
+    rest = rest64.astype(np.float32)
+    mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild("Mesh"))
+    _topology_attrs(mesh, an.topology)
+    mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(rest))
+    has_normals = an.normal_mean is not None and an.normal_offsets is not None
+    if has_normals:
+        nrest = an.normal_mean.astype(np.float64) + np.tensordot(
+            lo.astype(np.float64), an.normal_offsets.astype(np.float64), axes=1)
+        mesh.CreateNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(nrest.astype(np.float32)))
+        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    wmax = unit_weights.max(axis=0) if unit_weights.size else np.zeros(c, np.float32)
+    blo, bhi = _conservative_bounds(rest64, offsets, wmax)
+    mesh.CreateExtentAttr().Set(_extent(blo, bhi))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    # a blend-shape-only mesh may draw wrongly in usdview: bind it rigidly to the joint
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+    binding.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
+    targets = []
+    for k, name in enumerate(names):
+        bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(name))
+        bs.CreateOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(offsets[k]))
+        if has_normals:
+            bs.CreateNormalOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(
+                (an.normal_offsets[k] * scale[k]).astype(np.float32)))
+        targets.append(bs.GetPath())
+    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+
+
+def write_analysis(an: Any, path: Path, **opts: Any) -> None:
+    if opts:
+        raise WriteError(f"unknown USD writer option(s) for an analysis: "
+                         f"{', '.join(sorted(opts))}", path)
+    if an.n_frames < 1:
+        raise WriteError("analysis has no frames", path)
+    lo, scale = _remap(an.weights)
+    tc = time_codes_for(an.times, an.frame_rate)
+    meta = dict(an.metadata)
+    with _output_layer(path) as (stage, _):
+        root = _stage_setup(stage, _identifier(an.name, "analysis"), "SkelRoot", tc,
+                            an.frame_rate, meta, {"kind": "analysis",
+                                                  "source": meta.get("source"),
+                                                  "options": _dumps(an.options)})
+        root.ApplyAPI(SCHEMA_NAME)
+        _set_aj(root, "kind", "analysis")
+        _analysis_attrs(root, an, lo, scale)
+        _skel_asset(stage, root, an, lo, scale, _unit_weights(an.weights, lo, scale), tc)
+
+
+# -- sequences --------------------------------------------------------------------------
+
+def _sequence_attrs(root: Any, seq: Any, bake: str) -> None:
+    tr = seq.transitions
+    _set_aj(root, "formatVersion", FORMAT_VERSION)
+    _set_aj(root, "kind", "sequence")
+    _set_aj(root, "name", seq.analysis.name)
+    _set_aj(root, "sequence:sourceFrames", seq.source_frames)
+    _set_aj(root, "sequence:transitionFrom", tr["from"])
+    _set_aj(root, "sequence:transitionTo", tr["to"])
+    _set_aj(root, "sequence:transitionStart", tr["start"])
+    _set_aj(root, "sequence:transitionBlend", tr["blend"])
+    _set_aj(root, "sequence:transitionCost", tr["cost"])
+    if seq.seed is not None:
+        _set_aj(root, "sequence:seed", int(seq.seed))
+    _set_aj(root, "sequence:isLoop", bool(seq.is_loop))
+    _set_aj(root, "sequence:frameRate", seq.frame_rate)
+    _set_aj(root, "sequence:bake", bake)
+    _set_aj(root, "sequence:options", _dumps(seq.options))
+    _set_aj(root, "metadata", _dumps({k: v for k, v in seq.analysis.metadata.items()
+                                      if k != "source"}))
+
+
+def _sequence_frames(seq: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray | None,
+                                                  np.ndarray]]:
+    """Chunks of (start, points, normals, velocities) reconstructed from the weights."""
+    an = seq.analysis
+    c, n = an.n_components, an.n_points
+    w = np.asarray(seq.weights, np.float64)
+    # velocities are linear in the weights: d/dt (F0 + W F) = (dW/dt) F
+    if w.shape[0] > 1:
+        if seq.is_loop:
+            dw = (np.roll(w, -1, axis=0) - np.roll(w, 1, axis=0)) / 2.0
+        else:
+            dw = np.gradient(w, axis=0)
+    else:
+        dw = np.zeros_like(w)
+    dw *= float(seq.frame_rate)
+    basis = an.eigenframes.reshape(c, n * 3).astype(np.float32)
+    nbasis = None if an.normal_offsets is None else an.normal_offsets.reshape(c, n * 3)
+    for a in range(0, w.shape[0], CHUNK):
+        b = min(a + CHUNK, w.shape[0])
+        pts = an.reconstruct_points(w[a:b])
+        vel = (dw[a:b].astype(np.float32) @ basis).reshape(b - a, n, 3)
+        if nbasis is not None and an.normal_mean is not None:
+            nrm = (w[a:b].astype(np.float32) @ nbasis).reshape(b - a, n, 3) + an.normal_mean
+            length = np.linalg.norm(nrm, axis=2, keepdims=True)
+            nrm = (nrm / np.where(length > 0, length, 1)).astype(np.float32)
+        else:
+            nrm = vertex_normals(pts, an.topology)
+        yield a, pts, nrm, vel
+
+
+def write_sequence(seq: Any, path: Path, *, bake: str = "weights", **opts: Any) -> None:
+    if opts:
+        raise WriteError(f"unknown USD writer option(s) for a sequence: "
+                         f"{', '.join(sorted(opts))}", path)
+    if bake not in ("weights", "points"):
+        raise WriteError(f"bake must be 'weights' or 'points', got {bake!r}", path)
+    if seq.n_frames < 1:
+        raise WriteError("sequence has no frames", path)
+    an = seq.analysis
+    tc = time_codes_for(seq.times, seq.frame_rate)
+    meta = dict(an.metadata)
+    layer_data = {"kind": "sequence", "bake": bake, "source": meta.get("source"),
+                  "options": _dumps(seq.options),
+                  "seed": None if seq.seed is None else int(seq.seed),
+                  "analysis_options": _dumps(an.options)}
+    name = _identifier(an.name, "sequence")
+    with _output_layer(path) as (stage, _):
+        if bake == "weights":
+            # the same remap as the analysis asset whenever the weights stay in its range
+            lo, scale = _remap(np.concatenate([an.weights, seq.weights]))
+            root = _stage_setup(stage, name, "SkelRoot", tc, seq.frame_rate, meta, layer_data)
+            root.ApplyAPI(SCHEMA_NAME)
+            _sequence_attrs(root, seq, bake)
+            _set_aj(root, "nComponents", an.n_components)
+            _set_aj(root, "mean", an.mean)
+            _set_aj(root, "weightOffsets", lo)
+            _set_aj(root, "weightScales", scale)
+            _skel_asset(stage, root, an, lo, scale, _unit_weights(seq.weights, lo, scale), tc)
+        else:
+            root = _stage_setup(stage, name, "Xform", tc, seq.frame_rate, meta, layer_data)
+            root.ApplyAPI(SCHEMA_NAME)
+            _sequence_attrs(root, seq, bake)
+            _time_sampled_mesh(stage, root.GetPath().AppendChild("Mesh"), an.topology, tc,
+                               _sequence_frames(seq))
+    log.debug("wrote %d-frame sequence (%s) to %s", seq.n_frames, bake, path)

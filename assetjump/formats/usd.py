@@ -1,0 +1,148 @@
+"""OpenUSD format (usd-core): time-sampled and UsdSkel meshes in, analyses and sequences out.
+
+Reading
+    :func:`read` takes one animated ``UsdGeomMesh``: time-sampled ``points`` (normals from
+    ``primvars:normals`` or ``normals``, vertex or faceVarying), or a UsdSkel-skinned mesh
+    (joints and/or blend shapes), baked with ``UsdSkel.BakeSkinning`` into the stage's
+    session layer so the file is never modified. :func:`read_analysis` restores an
+    :class:`~assetjump.Analysis` from an asset written by :func:`write`.
+
+Writing
+    An Animation becomes a plain time-sampled mesh. An Analysis becomes a ``SkelRoot``
+    asset that plays the compressed original in usdview: one identity joint, a Mesh whose
+    rest points are the mean (plus folded weight offsets), one ``UsdSkelBlendShape`` per
+    eigenframe and a ``SkelAnimation`` of the weights, remapped per component to [0, 1]
+    (DCC importers clamp blend shape weights) with the ranges stored. Everything else
+    (jump map, loop table, velocity basis, options, errors) is in ``assetjump:``
+    attributes on the SkelRoot, described by the codeless ``AssetJumpAPI`` schema.
+    A Sequence is baked as ``weights`` (a SkelAnimation over the same blend shapes) or
+    ``points`` (plain mesh with points, normals and velocities). ``.usdz`` packages hold
+    one usdc layer.
+
+The ``AssetJumpAPI`` plugin is registered when this module is imported, before any stage
+is opened (USD silently ignores schema plugins registered later); files do not need it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence as _Seq
+from pathlib import Path
+from typing import Any
+
+from ..errors import WriteError
+
+SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+WRITES = ("animation", "analysis", "sequence")
+DESCRIPTION = "OpenUSD: time-sampled or UsdSkel meshes; analysis as blend shapes"
+
+__all__ = ["SUFFIXES", "read", "read_analysis", "validate", "write"]
+
+
+def _register() -> None:
+    from . import _usd_schema
+
+    _usd_schema.register()
+
+
+_register()
+
+
+def read(path: str | os.PathLike[str], *, mesh: str | None = None,
+         clip: str | _Seq[str] | None = None, world_space: bool = False,
+         fps: float | None = None, **opts: Any) -> Any:
+    """Read one animated mesh as an :class:`~assetjump.Animation`.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.usd``, ``.usda``, ``.usdc`` or ``.usdz``.
+    mesh : str, optional
+        Prim path of the mesh. By default the one animated mesh of the stage; when several
+        qualify a :class:`~assetjump.ReadError` lists them.
+    clip : str or sequence of str, optional
+        Clip name(s) (stored by assetjump as ``assetjump:clips:*``) to keep.
+    world_space : bool
+        Apply the mesh's (animated) local-to-world transform to points and normals.
+    fps : float, optional
+        Override the stage's ``timeCodesPerSecond``.
+
+    Returns
+    -------
+    Animation
+        ``points`` float32 (n_frames, n_points, 3); ``times`` in seconds from
+        ``startTimeCode``; ``metadata`` with ``source``, ``prim_path``, ``up_axis``,
+        ``meters_per_unit``, ``time_codes_per_second``, ``start_time_code``,
+        ``time_codes`` (first, last), ``skinned``, ``world_space``, ``normals``.
+
+    Raises
+    ------
+    ReadError
+        Unreadable file, no / ambiguous animated mesh, fewer than 3 frames, topology that
+        changes over time, missing samples, NaN points.
+    """
+    from . import _usd_read
+
+    return _usd_read.read(Path(path), mesh=mesh, clip=clip, world_space=world_space, fps=fps,
+                          **opts)
+
+
+def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
+    """Read the :class:`~assetjump.Analysis` stored in an asset written by :func:`write`.
+
+    Eigenframes, weights, jump map and loop table come back bit-exact (float32 data).
+    """
+    from . import _usd_read
+
+    return _usd_read.read_analysis(Path(path), **opts)
+
+
+def write(obj: Any, path: str | os.PathLike[str], *, bake: str = "weights",
+          **opts: Any) -> None:
+    """Write an Animation, Analysis or Sequence to exactly one file at ``path``.
+
+    Parameters
+    ----------
+    obj : Animation, Analysis or Sequence
+    path : path-like
+        The suffix picks usda (text), usdc/usd (crate) or usdz (package of one usdc).
+    bake : {"weights", "points"}
+        Sequences only: a SkelAnimation of generated weights over the analysis' blend
+        shapes (compact), or a plain mesh with time-sampled points, normals, velocities.
+
+    Output is deterministic: the same object and options give byte-identical files.
+    """
+    from ..analysis.result import Analysis
+    from ..animation import Animation
+    from ..synthesis.sequence import Sequence
+    from . import _usd_write
+
+    p = Path(path)
+    if isinstance(obj, Sequence):
+        _usd_write.write_sequence(obj, p, bake=bake, **opts)
+        return
+    if bake != "weights":
+        raise WriteError("bake= applies to sequences only", p)
+    if isinstance(obj, Analysis):
+        _usd_write.write_analysis(obj, p, **opts)
+    elif isinstance(obj, Animation):
+        _usd_write.write_animation(obj, p, **opts)
+    else:
+        raise WriteError(f"USD cannot store {type(obj).__name__}", p)
+
+
+def validate(path: str | os.PathLike[str]) -> list[dict[str, str]]:
+    """Run every ``pxr.UsdValidation`` validator plus assetjump's rules on a file.
+
+    assetjump's rules (registered as UsdValidation validators ``assetjump:*``): jump map
+    rows sum to 1, eigenframe counts agree everywhere, blend shape weights in [0, 1], loops
+    are playable cycles of their length.
+
+    Returns
+    -------
+    list of dict
+        ``{"severity": "error" | "warning", "code": str, "message": str}``, errors first.
+    """
+    from . import _usd_validate
+
+    return _usd_validate.validate(Path(path))
