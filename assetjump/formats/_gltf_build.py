@@ -1,0 +1,141 @@
+"""Deterministic glTF 2.0 writer: one buffer, 4-byte aligned views, GLB or embedded .gltf.
+
+The JSON is written here rather than through pygltflib's dataclasses because pygltflib
+drops empty values inside ``extras`` on save (an empty loop table would vanish), replaces
+``asset`` unless told otherwise, and is very slow turning data URIs into GLB. Output is a
+pure function of the input arrays and the document, so identical input gives identical
+bytes.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "Builder", "f32_list"]
+
+ARRAY_BUFFER = 34962
+ELEMENT_ARRAY_BUFFER = 34963
+_CTYPES = {np.dtype("<f4"): 5126, np.dtype("<u4"): 5125, np.dtype("<u2"): 5123,
+           np.dtype("<u1"): 5121, np.dtype("<i2"): 5122, np.dtype("<i1"): 5120}
+_TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
+
+
+def f32_list(a: np.ndarray) -> list[float]:
+    """Float32 values as the shortest decimal strings that round-trip (JSON-exact)."""
+    return [float(repr_) for repr_ in np.asarray(a, np.float32).ravel().astype(str)]
+
+
+class Builder:
+    """Collects buffer views and accessors for one single-buffer document.
+
+    Parameters
+    ----------
+    doc : dict
+        The glTF JSON being built; ``bufferViews``, ``accessors`` and ``buffers`` are
+        managed here.
+    """
+
+    def __init__(self, doc: dict[str, Any]) -> None:
+        self.doc = doc
+        self._chunks: list[bytes] = []
+        self._size = 0
+        doc.setdefault("bufferViews", [])
+        doc.setdefault("accessors", [])
+
+    def view(self, data: bytes, target: int | None = None, stride: int | None = None) -> int:
+        """Append ``data`` as a new bufferView (4-byte aligned); returns its index."""
+        pad = -self._size % 4
+        if pad:
+            self._chunks.append(b"\0" * pad)
+            self._size += pad
+        bv: dict[str, Any] = {"buffer": 0, "byteOffset": self._size, "byteLength": len(data)}
+        if stride is not None:
+            bv["byteStride"] = stride
+        if target is not None:
+            bv["target"] = target
+        self._chunks.append(data)
+        self._size += len(data)
+        self.doc["bufferViews"].append(bv)
+        return len(self.doc["bufferViews"]) - 1
+
+    def accessor(self, array: np.ndarray, *, target: int | None = None, minmax: bool = False,
+                 name: str | None = None) -> int:
+        """Store ``array`` (shape (count,) or (count, k); k in 1..4 or 16) as an accessor."""
+        a = np.ascontiguousarray(array)
+        if a.dtype.byteorder == ">":
+            a = a.astype(a.dtype.newbyteorder("<"))
+        count = a.shape[0]
+        k = 1 if a.ndim == 1 else int(np.prod(a.shape[1:]))
+        flat = a.reshape(count, k)
+        bv = self.view(flat.tobytes(), target)
+        acc: dict[str, Any] = {"bufferView": bv, "componentType": _CTYPES[a.dtype],
+                               "count": int(count), "type": _TYPES[k]}
+        if minmax:
+            acc["min"], acc["max"] = self.bounds(flat)
+        if name:
+            acc["name"] = name
+        self.doc["accessors"].append(acc)
+        return len(self.doc["accessors"]) - 1
+
+    @staticmethod
+    def bounds(flat: np.ndarray) -> tuple[list[Any], list[Any]]:
+        lo, hi = flat.min(axis=0), flat.max(axis=0)
+        if flat.dtype.kind == "f":
+            return f32_list(lo), f32_list(hi)
+        return [int(x) for x in lo], [int(x) for x in hi]
+
+    def sparse_accessor(self, count: int, k: int, indices: np.ndarray, values: np.ndarray,
+                        *, minmax: bool = False) -> int:
+        """A float32 accessor of zeros with ``values`` (n, k) substituted at ``indices``."""
+        idx = np.ascontiguousarray(indices, dtype=np.uint32)
+        vals = np.ascontiguousarray(values, dtype=np.float32).reshape(-1, k)
+        acc: dict[str, Any] = {
+            "componentType": 5126, "count": int(count), "type": _TYPES[k],
+            "sparse": {"count": int(idx.size),
+                       "indices": {"bufferView": self.view(idx.tobytes()), "componentType": 5125},
+                       "values": {"bufferView": self.view(vals.tobytes())}},
+        }
+        if minmax:
+            lo = np.minimum(vals.min(axis=0), 0) if idx.size < count else vals.min(axis=0)
+            hi = np.maximum(vals.max(axis=0), 0) if idx.size < count else vals.max(axis=0)
+            acc["min"], acc["max"] = f32_list(lo), f32_list(hi)
+        self.doc["accessors"].append(acc)
+        return len(self.doc["accessors"]) - 1
+
+    def _blob(self) -> bytes:
+        pad = -self._size % 4
+        return b"".join(self._chunks) + b"\0" * pad
+
+    def write(self, path: Path, *, binary: bool) -> None:
+        """Write a GLB (``binary``) or a .gltf with the buffer embedded as a data URI."""
+        blob = self._blob()
+        if blob:
+            buf: dict[str, Any] = {"byteLength": len(blob)}
+            if not binary:
+                buf["uri"] = "data:application/octet-stream;base64," + \
+                    base64.b64encode(blob).decode("ascii")
+            self.doc["buffers"] = [buf]
+        else:
+            self.doc.pop("bufferViews", None)
+            self.doc.pop("accessors", None)
+        if not binary:
+            text = json.dumps(self.doc, indent=1, allow_nan=False, ensure_ascii=False)
+            path.write_text(text + "\n", encoding="utf-8")
+            return
+        js = json.dumps(self.doc, separators=(",", ":"), allow_nan=False,
+                        ensure_ascii=False).encode("utf-8")
+        js += b" " * (-len(js) % 4)
+        total = 12 + 8 + len(js) + (8 + len(blob) if blob else 0)
+        with open(path, "wb") as fh:
+            fh.write(struct.pack("<III", 0x46546C67, 2, total))
+            fh.write(struct.pack("<II", len(js), 0x4E4F534A))
+            fh.write(js)
+            if blob:
+                fh.write(struct.pack("<II", len(blob), 0x004E4942))
+                fh.write(blob)
