@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "batch": "assetjump.cli.batch",
     "demo": "assetjump.cli.demo",
     "plugins": "assetjump.cli.plugins",
+    "validate": "assetjump.cli.validate",
 }
 
 
