@@ -1,0 +1,179 @@
+"""Blending at jumps, in weight space (the paper's 2.3 and 2.3.1).
+
+A jump ``e -> j`` (frame ``e`` is shown, then the motion continues at ``j`` instead of
+``e + 1``) is softened over ``b`` output frames, with ``alpha_t = t / (b + 1)`` for
+``t = 1 .. b``:
+
+``freeze`` (the paper, eq. 9-10)
+    ``b`` frames are *inserted* between ``e`` and ``j`` with weights
+    ``(1 - alpha_t) w_e + alpha_t w_j``; the motion stops while it blends.
+``crossfade`` (default)
+    No frames are inserted: the new stream plays ``j, j+1, ..., j+b-1`` while the old one
+    would have played ``e+1, ..., e+b``, and the output is
+    ``(1 - alpha_t) w_old(t) + alpha_t w_(j+t-1)`` with
+    ``old(t) = e + min(t, navail(e))`` (the old stream holds its last frame when it runs out
+    of natural successors). The first pure frame after the blend is ``j + b``.
+
+Blend lengths are fixed per jump before playing: a constant ``b`` or, with ``"auto"``
+(2.3.1), ``b = clamp(ceil(d / s), 1, max_blend)`` where ``s`` is the mean distance between
+naturally consecutive frames and ``d`` the distance the blend has to cover:
+``||w_e - w_j||`` for freeze (as in the paper) and ``||w_x - w_j||`` with
+``x = e + min(1, navail(e))`` for crossfade (the frame the old stream would show next, so
+the actual discontinuity). In crossfade mode ``b`` is further capped by ``navail(j)`` so
+the new stream can play the blend without jumping. Distances are computed in float64 as
+``sqrt(sum_k (w[x, k] - w[j, k])**2)`` with the sum taken in component order, and ``s`` as
+the sequential float64 sum of the natural-step distances in frame order divided by their
+count, so other implementations get identical integers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "BLEND_MODES", "alpha", "assemble", "blend_lengths", "blend_weights", "distances",
+    "mean_step",
+]
+
+BLEND_MODES = ("crossfade", "freeze")
+
+
+def distances(w64: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distances ``||w[a] - w[b]||`` summed in component order.
+
+    Parameters
+    ----------
+    w64 : ndarray of float64, shape (l, c)
+    a, b : ndarray of int, shape (n,)
+
+    Returns
+    -------
+    ndarray of float64, shape (n,)
+    """
+    acc = np.zeros(np.asarray(a).shape[0], np.float64)
+    for k in range(w64.shape[1]):  # fixed summation order, reproducible elsewhere
+        d = w64[a, k] - w64[b, k]
+        acc += d * d
+    return np.sqrt(acc)
+
+
+def mean_step(w64: np.ndarray, natural: np.ndarray) -> float:
+    """Mean distance ``s`` of natural steps ``f -> f+1`` (``natural[f]`` True).
+
+    Returns 0.0 when there are no natural steps.
+    """
+    src = np.flatnonzero(natural)
+    if src.size == 0:
+        return 0.0
+    d = distances(w64, src + 1, src)
+    return float(np.cumsum(d)[-1] / src.size)
+
+
+def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndarray,
+                  dst: np.ndarray, blend: int | str, mode: str, max_blend: int) -> np.ndarray:
+    """Blend length of each jump ``src[i] -> dst[i]``, int64 shape (n,).
+
+    See the module docstring for the rule; ``blend`` is an int >= 0 or ``"auto"``.
+    """
+    src = np.asarray(src, np.int64)
+    dst = np.asarray(dst, np.int64)
+    if blend == "auto":
+        x = src if mode == "freeze" else src + np.minimum(1, navail[src])
+        d = distances(w64, x, dst)
+        if step > 0:
+            b = np.ceil(d / step)
+        else:
+            b = np.where(d > 0, max_blend, 1).astype(np.float64)
+        b = np.clip(b, 1, max_blend).astype(np.int64)
+    else:
+        b = np.full(src.shape, int(blend), np.int64)
+    if mode == "crossfade":
+        b = np.minimum(b, navail[dst])
+    return b
+
+
+def alpha(t: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Blend fractions ``t / (b + 1)`` in float64."""
+    return np.asarray(t, np.float64) / (np.asarray(b, np.float64) + 1.0)
+
+
+def assemble(o_first: int, o_end: int, anchor_frame: int,
+             jumps: np.ndarray, freeze: bool,
+             navail: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-output-frame blend description of a stretch of generated output.
+
+    Parameters
+    ----------
+    o_first, o_end : int
+        Output index range ``[o_first, o_end)``; output ``o_first`` shows ``anchor_frame``
+        and everything up to the first jump follows it naturally.
+    jumps : ndarray of float64, shape (n_jumps, >= 4)
+        Rows ``(start, e, j, b, ...)`` in output order; ``start`` is the output index of
+        the jump's first blend frame.
+    freeze : bool
+        Freeze mode (blend frames inserted) instead of crossfade.
+    navail : ndarray of int64, shape (l,)
+        Natural successors available from each frame (for the crossfade's old stream).
+
+    Returns
+    -------
+    new : ndarray of int64, shape (n,)
+        The frame of the new stream (the path frame; in freeze blends the target ``j``).
+    old : ndarray of int64, shape (n,)
+        The old stream's frame inside a blend, else -1.
+    alpha : ndarray of float64, shape (n,)
+        Weight of ``new`` inside a blend (``(1 - alpha) w_old + alpha w_new``), else 1.
+    """
+    n = o_end - o_first
+    arr = np.asarray(jumps, np.float64).reshape(-1, np.asarray(jumps).shape[-1] or 5)
+    p, e, j, b = (arr[:, i].astype(np.int64) for i in range(4))
+    seg_out = np.concatenate([[o_first], p + b if freeze else p])
+    seg_frame = np.concatenate([[anchor_frame], j])
+    lens = np.diff(np.concatenate([seg_out, [o_end]]))
+    lens = np.maximum(lens, 0)
+    pos = np.arange(o_first, o_first + int(lens.sum()), dtype=np.int64)
+    new = np.repeat(seg_frame - seg_out, lens) + pos
+    new = new[:n] if new.shape[0] >= n else np.concatenate([new, np.full(n - new.shape[0], -1)])
+    old = np.full(n, -1, np.int64)
+    alp = np.ones(n, np.float64)
+    if b.size and int(b.sum()):
+        t = np.arange(int(b.sum()), dtype=np.int64) - np.repeat(np.cumsum(b) - b, b) + 1
+        bp = np.repeat(p, b) + t - 1 - o_first
+        bb = np.repeat(b, b)
+        be = np.repeat(e, b)
+        keep = (bp >= 0) & (bp < n)
+        bp, t, bb, be = bp[keep], t[keep], bb[keep], be[keep]
+        alp[bp] = alpha(t, bb)
+        if freeze:
+            old[bp] = be
+            new[bp] = np.repeat(j, b)[keep]
+        else:
+            old[bp] = be + np.minimum(t, navail[be])
+    return new, old, alp
+
+
+def blend_weights(w64: np.ndarray, new: np.ndarray, old: np.ndarray,
+                  alp: np.ndarray) -> np.ndarray:
+    """Output weights from :func:`assemble`'s description, float32 shape (n, c).
+
+    Blended rows are computed in float64 and rounded once to float32.
+    """
+    w32 = w64.astype(np.float32)  # exact: w64 holds float32 values
+    out = np.take(w32, np.maximum(new, 0), axis=0)
+    inside = np.flatnonzero(old >= 0)
+    if inside.size:
+        a = alp[inside, None]
+        mix = (1.0 - a) * np.take(w64, old[inside], axis=0)
+        mix += a * np.take(w64, new[inside], axis=0)
+        out[inside] = mix
+    return out
+
+
+def _check_blend(blend: object) -> int | str:
+    from ..errors import SynthesisError
+
+    if blend == "auto":
+        return "auto"
+    if isinstance(blend, bool) or not isinstance(blend, (int, np.integer)) or int(blend) < 0:
+        raise SynthesisError(f"blend: expected an int >= 0 or 'auto', got {blend!r}")
+    return int(blend)

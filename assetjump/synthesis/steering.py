@@ -1,0 +1,215 @@
+"""Steering: a schedule of target clips or frame ranges over time (the paper's "control").
+
+A schedule is a list of segments ``(target, frames)``: "walk for 200 frames, then run for
+100, then idle". During a segment whose target frame set is ``G``:
+
+* a frame inside ``G`` plays randomly *within* ``G``: its row keeps only the entries whose
+  target lies in ``G`` (the walk's rules then apply unchanged; ratios need no
+  renormalisation);
+* any other frame (outside ``G``, or inside with no entry staying in ``G``) takes the next
+  hop of a lowest-cost path to ``G``: the entry ``j`` minimising
+  ``(cost(f, j) + EPS) + togo(j)`` (first in index order on ties), where ``togo`` is the
+  cost-to-go to ``G`` from Dijkstra over the kept component with edge weights
+  ``max(cost, 0) + EPS`` (``EPS = 1e-6`` keeps zero-cost natural steps from being free and
+  makes shorter paths win ties). Its row has that single entry.
+
+Costs are :func:`assetjump.synthesis.walk.transition_cost_matrix`. Paths stay inside the
+kept component, so the walk never meets a dead end; a target with no frame in the kept
+component is an error naming it. Segment switches happen at the walk's free positions
+(blends always finish), so a target is reached within its window when the window is
+longer than the path to it (``Sequence.options["schedule_reached"]`` records where).
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..analysis.result import Analysis
+from ..errors import SynthesisError
+
+log = logging.getLogger("assetjump.synthesis")
+
+__all__ = ["EPS", "Segment", "cost_to_go", "parse_schedule", "reached", "schedule_tables"]
+
+EPS = 1e-6
+
+_RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One scheduled segment: ``frames`` output frames (None: the rest) aiming at
+    the input frames ``[start, stop)`` of ``name``'s range(s)."""
+
+    name: str
+    frames: int | None
+    target: tuple[int, ...]
+
+
+def _target(analysis: Analysis, spec: Any) -> tuple[str, tuple[int, ...]]:
+    l = analysis.n_frames
+    if isinstance(spec, str):
+        for clip in analysis.clip_ranges():
+            if clip.name == spec:
+                return spec, tuple(range(clip.start, clip.stop))
+        mt = _RANGE.match(spec)
+        if mt:
+            spec = (int(mt.group(1)), int(mt.group(2)))
+        else:
+            names = [c.name for c in analysis.clip_ranges()]
+            raise SynthesisError(f"schedule: no clip named {spec!r} (clips: {names}; or give "
+                                 f"a frame range 'start-stop')")
+    if isinstance(spec, (tuple, list)) and len(spec) == 2:
+        try:
+            a, b = int(spec[0]), int(spec[1])
+        except (TypeError, ValueError):
+            raise SynthesisError(f"schedule: bad frame range {spec!r}") from None
+        if not 0 <= a < b <= l:
+            raise SynthesisError(f"schedule: frame range {a}-{b} outside [0, {l}]")
+        return f"{a}-{b}", tuple(range(a, b))
+    raise SynthesisError(f"schedule: expected a clip name or a (start, stop) range, got {spec!r}")
+
+
+def parse_schedule(analysis: Analysis, schedule: Any) -> list[Segment]:
+    """Segments from ``"walk:200,run:100,idle"`` or ``[("walk", 200), ((10, 50), 100)]``.
+
+    Every segment needs a frame count except the last, which then lasts to the end.
+    """
+    items: list[tuple[Any, Any]] = []
+    if isinstance(schedule, str):
+        for part in schedule.split(","):
+            part = part.strip()
+            if not part:
+                continue
+            name, sep, count = part.rpartition(":")
+            items.append((name, count) if sep else (count, None))
+    else:
+        try:
+            for entry in schedule:
+                if isinstance(entry, str):
+                    items.append((entry, None))
+                else:
+                    tgt, cnt = entry
+                    items.append((tgt, cnt))
+        except (TypeError, ValueError):
+            raise SynthesisError(f"schedule: expected (target, frames) pairs, got "
+                                 f"{schedule!r}") from None
+    if not items:
+        raise SynthesisError("schedule: empty")
+    segs = []
+    for i, (tgt, cnt) in enumerate(items):
+        name, frames = _target(analysis, tgt)
+        if cnt is None or cnt == "":
+            if i != len(items) - 1:
+                raise SynthesisError(f"schedule: segment {name!r} needs a frame count")
+            n = None
+        else:
+            try:
+                n = int(cnt)
+            except (TypeError, ValueError):
+                raise SynthesisError(f"schedule: bad frame count {cnt!r} for {name!r}") from None
+            if n < 1:
+                raise SynthesisError(f"schedule: frame count of {name!r} must be >= 1")
+        segs.append(Segment(name, n, frames))
+    return segs
+
+
+def cost_to_go(base: Any, goal: np.ndarray) -> np.ndarray:
+    """Lowest path cost from every frame to the set ``goal`` (inf when unreachable).
+
+    Returns
+    -------
+    ndarray of float64, shape (l,)
+    """
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    l = base.l
+    w = np.maximum(base.costs, 0.0) + EPS
+    g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
+    d = csgraph.dijkstra(g.T.tocsr(), directed=True, indices=np.asarray(goal, np.int64),
+                         min_only=True)
+    return np.asarray(d, np.float64)
+
+
+def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode: str,
+                 max_blend: int) -> Any:
+    """The walk :class:`~assetjump.synthesis.walk.Table` steering into ``target`` (cached)."""
+    from .walk import build_table
+
+    key = ("target", target, blend, mode, max_blend)
+    got = base.tables.get(key)
+    if got is not None:
+        return got
+    l = base.l
+    in_g = np.zeros(l, bool)
+    in_g[list(target)] = True
+    goal = np.flatnonzero(in_g & base.keep)
+    if goal.size == 0:
+        raise SynthesisError(f"schedule: target {name!r} cannot be reached (none of its frames "
+                             f"is in the kept component of the jump map)")
+    togo = cost_to_go(base, goal)
+    tg_rows: list[Any] = [None] * l
+    pr_rows: list[Any] = [None] * l
+    for f in base.kept_frames().tolist():
+        tg, pr, co = base.row(f)
+        if in_g[f]:
+            stay = in_g[tg]
+            if stay.any():
+                tg_rows[f], pr_rows[f] = tg[stay], pr[stay]
+                continue
+        score = (np.maximum(co, 0.0) + EPS) + togo[tg]
+        h = int(np.argmin(score))
+        if not np.isfinite(score[h]):
+            raise SynthesisError(f"schedule: target {name!r} cannot be reached from frame {f}")
+        tg_rows[f], pr_rows[f] = tg[h:h + 1], np.ones(1)
+    got = build_table(base, tg_rows, pr_rows, blend, mode, max_blend)
+    base.tables[key] = got
+    return got
+
+
+def schedule_tables(base: Any, segs: list[Segment], blend: Any, mode: str,
+                    max_blend: int) -> tuple[list[Any], list[float], np.ndarray]:
+    """Per-segment tables, segment end bounds (output indices; last inf), first target."""
+    tables, bounds = [], []
+    at = 0
+    for i, seg in enumerate(segs):
+        tables.append(target_table(base, seg.name, seg.target, blend, mode, max_blend))
+        if seg.frames is None or i == len(segs) - 1:
+            bounds.append(float("inf"))
+        else:
+            at += seg.frames
+            bounds.append(float(at))
+    first = np.array([f for f in segs[0].target if base.keep[f]], np.int64)
+    return tables, bounds, first
+
+
+def reached(analysis: Analysis, schedule: list[list[Any]], path: np.ndarray) -> list[Any]:
+    """Where each scheduled segment's target is first shown inside its window.
+
+    Returns a JSON-able list ``[{"target", "start", "stop", "reached_at"}]`` (None when it
+    was not reached); logs a warning for a window the output covers that misses its target.
+    """
+    out: list[Any] = []
+    at = 0
+    n = int(path.shape[0])
+    for name, frames in schedule:
+        stop = n if frames is None else min(n, at + int(frames))
+        if at >= n:
+            break
+        _, tgt = _target(analysis, name)
+        lo, hi = min(tgt), max(tgt) + 1
+        window = path[at:stop]
+        hit = np.flatnonzero((window >= lo) & (window < hi))
+        first = int(at + hit[0]) if hit.size else None
+        if first is None:
+            log.warning("schedule: target %r not reached in output frames [%d, %d)", name, at,
+                        stop)
+        out.append({"target": name, "start": at, "stop": stop, "reached_at": first})
+        at = stop
+    return out

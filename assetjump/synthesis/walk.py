@@ -1,0 +1,717 @@
+"""Random play over the jump map: the walk, its tables and its exact, portable definition.
+
+This docstring is the specification other implementations (the web player) follow to
+reproduce a path bit for bit from the same analysis, seed and options.
+
+Preparation (once per analysis and options)
+-------------------------------------------
+1. *Kept component* ``K``: the largest strongly connected component of the jump map's
+   graph (ties: the one holding the lowest frame). Entries leading out of ``K`` are dropped;
+   the walk never leaves ``K`` and never meets a dead end.
+2. Each row ``f`` of ``K`` lists its entries ``(j, P[f, j])`` in increasing ``j`` (CSR
+   order). The entry ``j = f + 1`` is the *natural successor* when ``f + 1`` lies in the same
+   clip as ``f``; its probability is ``a_f`` (0 when absent). The other entries are the
+   *jumps* ``J_f`` with probabilities ``q``; ``C_f`` is their float64 cumulative sum taken
+   sequentially in index order and ``T_f`` its last value (0 when there are none).
+3. ``p_f = a_f / (a_f + T_f)`` if ``a_f > 0`` else 0 (so ``p_f == 1.0`` exactly when a row
+   has no jumps).
+4. Survival table, window ``W = 32``: ``S_f(0) = 1``, ``S_f(k) = S_f(k-1) * p_(f+k-1)`` in
+   float64 for ``k = 1 .. W`` (``p`` is 0 for frames without a natural successor).
+5. ``navail(f)``: number of natural steps available from ``f`` (0 without a natural
+   successor, else ``1 + navail(f + 1)``). Blend lengths per jump entry: see
+   :mod:`assetjump.synthesis.blending`. Costs per entry: :func:`transition_cost_matrix`.
+
+The walk (``m`` = history length, uniforms ``u`` drawn one at a time from the stream of
+:mod:`assetjump.synthesis._rng`)
+-------------------------------------------------------------------------------------
+Output frame 0 shows the start frame. Then, at a *free position* at frame ``f``:
+
+a. Draw ``v``. ``k = #{i in 1..W : S_f(i) > v}`` natural steps are taken: frames
+   ``f+1 .. f+k`` are emitted. If ``k == W`` this is a new free position at ``f + W``.
+   (Steps are Bernoulli(p) each; drawing the run length at once is what makes the walk
+   fast, see below.) If a schedule boundary falls inside the run, only the frames up to
+   the boundary are emitted and a free position follows at the last one, under the next
+   segment's tables; the rest of that draw is discarded.
+b. Otherwise frame ``e = f + k`` jumps. Its history ``H`` is the last ``m`` emitted path
+   frames up to and including ``e`` (blend frames inserted by freeze mode are not path
+   frames). The allowed jumps are ``J_e`` minus ``H`` (history restricts jumps only; the
+   natural successor is never a jump target).
+   - all of ``J_e`` allowed: draw ``u``; the target is the first entry ``i`` with
+     ``C_e[i] > u * T_e``;
+   - some allowed: the same with ``C'``/``T'``, the sequential float64 cumulative sum of the
+     allowed entries' ``q`` in index order;
+   - none allowed: the natural successor if ``a_e > 0`` (a natural step, no draw, then a
+     free position at ``e + 1``), else the jump with the largest ``q`` (first in index
+     order), no draw.
+c. A jump ``e -> j`` with blend ``b`` is recorded at output index ``o`` (the number of frames
+   emitted so far). Crossfade: frames ``j .. j+b`` are emitted (the first ``b`` blended) and
+   the next free position is at ``j + b``. Freeze: ``b`` inserted blend frames and ``j`` are
+   emitted; the next free position is at ``j``.
+
+Schedules (:mod:`assetjump.synthesis.steering`) swap the per-row tables per segment; the
+procedure is the same. Segment switches happen only at free positions.
+
+Why it is fast
+--------------
+A per-frame Python loop cannot make a million frames in a second. Here Python work happens
+once per *jump* (plus once per ``W`` frames of unbroken natural play): the length of a run
+of natural successors is drawn with one uniform and one ``bisect`` into the precomputed
+survival table (equal in distribution to per-step Bernoulli draws), the jump target with
+one uniform and one ``bisect`` into the row's cumulative table, the history test with one
+``bisect`` on the row's sorted targets, and blends consume no draws (their frames are
+forced). Uniforms come from the vectorised PCG32 in blocks of 65,536. The loop only
+appends one tuple per jump; paths, blend weights and transitions are then built with a
+few vectorised numpy operations per block (:func:`assetjump.synthesis.blending.assemble`).
+"""
+
+from __future__ import annotations
+
+import logging
+import weakref
+from array import array
+from bisect import bisect_left, bisect_right
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from itertools import accumulate
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..analysis.result import Analysis
+from ..errors import SynthesisError
+from . import blending
+from ._rng import UniformStream, make_stream
+from .sequence import TRANSITION_DTYPE, Sequence
+
+log = logging.getLogger("assetjump.synthesis")
+
+__all__ = ["WINDOW", "Frame", "WalkBase", "base_for", "transition_cost_matrix"]
+
+WINDOW = 32
+
+def _neg_log_p(analysis: Analysis) -> Any:
+    """FALLBACK (private): ``-log P`` costs with the jump map's sparsity.
+
+    Used only while :func:`assetjump.analysis.jumpmap.transition_costs` is unavailable.
+    """
+    jm = analysis.jump_map.tocsr(copy=True)
+    jm.data = -np.log(np.clip(jm.data.astype(np.float64), 1e-300, None))
+    return jm
+
+
+def transition_cost_matrix(analysis: Analysis) -> Any:
+    """Cost of every jump-map entry, CSR float64 with the jump map's sparsity.
+
+    ``assetjump.analysis.jumpmap.transition_costs`` when the analysis engine provides it,
+    else ``-log P``.
+    """
+    try:
+        from ..analysis.jumpmap import transition_costs
+    except ImportError:
+        return _neg_log_p(analysis)
+    return transition_costs(analysis)
+
+
+@dataclass(eq=False)
+class WalkBase:
+    """Per-analysis preparation shared by every walk (see the module docstring).
+
+    Attributes
+    ----------
+    l : int
+    keep : ndarray of bool, shape (l,)
+        The kept component ``K``.
+    indptr, indices : ndarray of int64
+        CSR structure of the jump map restricted to ``K`` (sorted indices).
+    probs, costs : ndarray of float64
+        Probabilities and costs of those entries.
+    natural : ndarray of bool, shape (l,)
+        ``f -> f+1`` is a natural step inside ``K``.
+    navail : ndarray of int64, shape (l,)
+    w64 : ndarray of float64, shape (l, c)
+    step : float
+        Mean natural-step distance ``s``.
+    """
+
+    analysis: Analysis
+    l: int
+    keep: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    probs: np.ndarray
+    costs: np.ndarray
+    natural: np.ndarray
+    navail: np.ndarray
+    w64: np.ndarray
+    step: float
+    clip_of: np.ndarray
+    tables: dict[Any, Any] = field(default_factory=dict)
+
+    def row(self, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Targets, probabilities and costs of row ``f``."""
+        a, b = int(self.indptr[f]), int(self.indptr[f + 1])
+        return self.indices[a:b], self.probs[a:b], self.costs[a:b]
+
+    def kept_frames(self) -> np.ndarray:
+        return np.flatnonzero(self.keep)
+
+
+_bases: weakref.WeakKeyDictionary[Analysis, WalkBase] = weakref.WeakKeyDictionary()
+
+
+def _aligned_costs(jm: Any, costs: Any) -> np.ndarray:
+    """Cost values aligned with ``jm``'s entries (same sparsity, maybe another order)."""
+    c = costs.tocsr(copy=True)
+    c.sort_indices()
+    if c.shape == jm.shape and np.array_equal(c.indptr, jm.indptr) and np.array_equal(
+            c.indices, jm.indices):
+        return np.asarray(c.data, np.float64)
+    lookup = c.todok()
+    rows = np.repeat(np.arange(jm.shape[0]), np.diff(jm.indptr))
+    return np.array([float(lookup.get((int(r), int(j)), 0.0))
+                     for r, j in zip(rows, jm.indices)], np.float64)
+
+
+def base_for(analysis: Analysis) -> WalkBase:
+    """The (cached) :class:`WalkBase` of an analysis."""
+    got = _bases.get(analysis)
+    if got is None:
+        got = _build_base(analysis)
+        _bases[analysis] = got
+    return got
+
+
+def _build_base(analysis: Analysis) -> WalkBase:
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    l = analysis.n_frames
+    jm = sparse.csr_matrix(analysis.jump_map, dtype=np.float64, copy=True)
+    jm.sum_duplicates()
+    jm.sort_indices()
+    jm.data[~np.isfinite(jm.data)] = 0.0
+    jm.eliminate_zeros()
+    cost_all = _aligned_costs(jm, transition_cost_matrix(analysis))
+    if jm.nnz == 0:
+        raise SynthesisError(f"jump_map of {analysis.name!r} has no transitions")
+    n_comp, labels = csgraph.connected_components(jm, directed=True, connection="strong")
+    sizes = np.bincount(labels, minlength=n_comp)
+    # a single frame is only a component worth keeping if it has a self loop (never)
+    best = int(labels[np.flatnonzero(sizes == sizes.max())].min()) if sizes.max() > 1 else -1
+    if best < 0:
+        raise SynthesisError(f"jump_map of {analysis.name!r} has no cycle to play")
+    keep = labels == best
+    rows = np.repeat(np.arange(l), np.diff(jm.indptr))
+    ok = keep[rows] & keep[jm.indices]
+    dropped = int((keep[rows] & ~keep[jm.indices]).sum())
+    if dropped:
+        log.debug("%s: %d transitions leave the kept component; not used", analysis.name,
+                  dropped)
+    rows_k = rows[ok]
+    indices = jm.indices[ok].astype(np.int64)
+    probs = jm.data[ok].astype(np.float64)
+    costs = cost_all[ok]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows_k, minlength=l))]).astype(np.int64)
+
+    clip_of = np.full(l, -1, np.int64)
+    for ci, clip in enumerate(analysis.clip_ranges()):
+        clip_of[clip.start:clip.stop] = ci
+    natural = np.zeros(l, bool)
+    nat_entry = (indices == rows_k + 1) & (clip_of[rows_k] == clip_of[np.minimum(rows_k + 1,
+                                                                                 l - 1)])
+    nat_entry &= clip_of[rows_k] >= 0
+    natural[rows_k[nat_entry]] = True
+    navail = np.zeros(l, np.int64)
+    for f in range(l - 2, -1, -1):
+        if natural[f]:
+            navail[f] = navail[f + 1] + 1
+    w64 = analysis.weights.astype(np.float64)
+    step = blending.mean_step(w64, natural)
+    return WalkBase(analysis, l, keep, indptr, indices, probs, costs, natural, navail, w64,
+                    step, clip_of)
+
+
+# -- per-row tables -----------------------------------------------------------------------
+
+@dataclass(eq=False)
+class Table:
+    """Per-row Python lists the walk indexes (one set per schedule segment)."""
+
+    neg_s: list[Any]      # -S_f(1..W), ascending, or None for frames outside K
+    targets: list[Any]    # jump targets J_f (sorted)
+    cum: list[Any]        # C_f
+    total: list[float]    # T_f
+    q: list[Any]          # jump probabilities
+    blend: list[Any]      # blend length per jump entry
+    cost: list[Any]       # cost per jump entry
+    has_nat: list[bool]   # a_f > 0
+    target_sets: list[Any]
+
+
+def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
+                row_probs: list[np.ndarray | None], blend: int | str, mode: str,
+                max_blend: int) -> Table:
+    """Tables from explicit rows (``None`` for frames the walk never visits)."""
+    l = base.l
+    p = np.zeros(l + WINDOW, np.float64)
+    neg_s: list[Any] = [None] * l
+    targets: list[Any] = [None] * l
+    cum: list[Any] = [None] * l
+    total = [0.0] * l
+    q: list[Any] = [None] * l
+    has_nat = [False] * l
+    sets: list[Any] = [None] * l
+    j_src, j_dst = [], []
+    for f in range(l):
+        tg, pr = row_targets[f], row_probs[f]
+        if tg is None or pr is None:
+            continue
+        tg = np.asarray(tg, np.int64)
+        pr = np.asarray(pr, np.float64)
+        nat = (tg == f + 1) & bool(base.natural[f])
+        a = float(pr[nat].sum()) if nat.any() else 0.0
+        jt = tg[~nat]
+        jq = pr[~nat].tolist()
+        c = list(accumulate(jq))
+        t = c[-1] if c else 0.0
+        targets[f] = jt.tolist()
+        sets[f] = frozenset(targets[f])
+        cum[f] = c
+        total[f] = t
+        q[f] = jq
+        has_nat[f] = a > 0
+        p[f] = a / (a + t) if a > 0 else 0.0
+        j_src.append(np.full(jt.shape[0], f, np.int64))
+        j_dst.append(jt)
+    s = np.ones(l, np.float64)
+    cols = np.empty((l, WINDOW), np.float64)
+    for k in range(WINDOW):
+        s = s * p[k:k + l]
+        cols[:, k] = s
+    neg = (-cols).tolist()
+    src = np.concatenate(j_src) if j_src else np.zeros(0, np.int64)
+    dst = np.concatenate(j_dst) if j_dst else np.zeros(0, np.int64)
+    bl = blending.blend_lengths(base.w64, base.navail, base.step, src, dst, blend, mode,
+                                max_blend)
+    co = _entry_costs(base, src, dst)
+    blend_rows: list[Any] = [None] * l
+    cost_rows: list[Any] = [None] * l
+    at = 0
+    for f in range(l):
+        if targets[f] is None:
+            continue
+        neg_s[f] = neg[f]
+        n = len(targets[f])
+        blend_rows[f] = bl[at:at + n].tolist()
+        cost_rows[f] = co[at:at + n].tolist()
+        at += n
+    return Table(neg_s, targets, cum, total, q, blend_rows, cost_rows, has_nat, sets)
+
+
+def _entry_costs(base: WalkBase, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Base costs of arbitrary kept edges ``src -> dst`` (inf when not an entry)."""
+    out = np.full(src.shape[0], np.inf)
+    for i, (f, j) in enumerate(zip(src.tolist(), dst.tolist())):
+        tg, _, co = base.row(f)
+        k = int(np.searchsorted(tg, j))
+        if k < tg.shape[0] and int(tg[k]) == j:
+            out[i] = co[k]
+    return out
+
+
+def free_table(base: WalkBase, blend: int | str, mode: str, max_blend: int) -> Table:
+    """The table of unrestricted random play (cached)."""
+    key = ("free", blend, mode, max_blend)
+    got = base.tables.get(key)
+    if got is None:
+        tg: list[np.ndarray | None] = [None] * base.l
+        pr: list[np.ndarray | None] = [None] * base.l
+        for f in base.kept_frames().tolist():
+            t, p, _ = base.row(f)
+            tg[f], pr[f] = t, p
+        got = build_table(base, tg, pr, blend, mode, max_blend)
+        base.tables[key] = got
+    return got
+
+
+# -- the engine ---------------------------------------------------------------------------
+
+class Block(NamedTuple):
+    """A stretch of walk output: outputs ``[o_first, o_end)``; ``o_first`` shows ``anchor``."""
+
+    o_first: int
+    o_end: int
+    anchor: int
+    include_anchor: bool
+    jumps: np.ndarray  # float64 (n_jumps, 5): start, e, j, b, cost
+
+
+def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, freeze: bool,
+                stream: UniformStream, block: int = 65536) -> Iterator[Block]:
+    """Run the walk forever, yielding :class:`Block` s of at least ``block`` outputs.
+
+    ``tables[s]`` governs outputs before ``bounds[s]`` (the last bound is ``inf``).
+    """
+    w = WINDOW
+    seg = 0
+    bound = bounds[0]
+    tab = tables[0]
+    neg_s, targets, cum, total = tab.neg_s, tab.targets, tab.cum, tab.total
+    qs, blends, costs, has_nat, sets = tab.q, tab.blend, tab.cost, tab.has_nat, tab.target_sets
+    buf = stream.next_block()
+    bi, nbuf = 0, len(buf)
+    f = start
+    out = 1
+    rs = start                 # first frame of the current contiguous run
+    prev: tuple[Any, ...] = ((), start, start - 1)  # history before the run: tail, lo, hi
+    jumps = array("d")
+    jext = jumps.extend
+    o_first, anchor, include = 0, start, True
+    block_end = block
+    while True:
+        if out >= block_end:
+            yield Block(o_first, out, anchor, include, np.frombuffer(jumps).reshape(-1, 5))
+            jumps = array("d")
+            jext = jumps.extend
+            o_first, anchor, include = out - 1, f, False
+            block_end = out + block
+        if out >= bound:
+            while out >= bound:
+                seg += 1
+                bound = bounds[seg]
+            tab = tables[seg]
+            neg_s, targets, cum, total = tab.neg_s, tab.targets, tab.cum, tab.total
+            qs, blends, costs, has_nat = tab.q, tab.blend, tab.cost, tab.has_nat
+            sets = tab.target_sets
+        if bi == nbuf:
+            buf = stream.next_block()
+            bi, nbuf = 0, len(buf)
+        v = buf[bi]
+        bi += 1
+        k = bisect_left(neg_s[f], -v)
+        if k:
+            room = bound - out
+            if k >= room:
+                f += int(room)
+                out += int(room)
+                continue
+            f += k
+            out += k
+            if k == w:
+                continue
+        # frame f jumps
+        tg = targets[f]
+        idx = -1
+        if m:
+            n_run = f - rs + 1
+            if n_run >= m:
+                lo = f - m + 1
+                tail: tuple[int, ...] = ()
+            else:
+                lo = rs
+                ptail, plo, phi = prev
+                full = (*ptail, *range(plo, phi + 1))
+                tail = full[max(0, len(full) - (m - n_run)):]
+            i0 = bisect_left(tg, lo)
+            conflict = i0 < len(tg) and tg[i0] <= f
+            if not conflict and tail:
+                st = sets[f]
+                conflict = any(h in st for h in tail)
+            if conflict:
+                hist = set(tail)
+                hist.update(range(lo, f + 1))
+                allowed = [i for i, t in enumerate(tg) if t not in hist]
+                if not allowed:
+                    if has_nat[f]:
+                        f += 1
+                        out += 1
+                        continue
+                    qf = qs[f]
+                    idx = qf.index(max(qf))
+                else:
+                    qf = qs[f]
+                    c2 = list(accumulate(qf[i] for i in allowed))
+                    if bi == nbuf:
+                        buf = stream.next_block()
+                        bi, nbuf = 0, len(buf)
+                    u = buf[bi]
+                    bi += 1
+                    kk = bisect_right(c2, u * c2[-1])
+                    idx = allowed[min(kk, len(allowed) - 1)]
+            prev = (tail, lo, f)
+        if idx < 0:
+            if bi == nbuf:
+                buf = stream.next_block()
+                bi, nbuf = 0, len(buf)
+            u = buf[bi]
+            bi += 1
+            cf = cum[f]
+            idx = bisect_right(cf, u * total[f])
+            if idx >= len(cf):
+                idx = len(cf) - 1
+        j = tg[idx]
+        b = blends[f][idx]
+        jext((out, f, j, b, costs[f][idx]))
+        out += b + 1
+        rs = j
+        f = j if freeze else j + b
+
+
+# -- public entry points ------------------------------------------------------------------
+
+class Frame(NamedTuple):
+    """One output frame of :func:`generate_endless`."""
+
+    index: int
+    source_frame: int   # -1 inside a blend
+    weights: np.ndarray  # float32 (c,)
+
+
+@dataclass
+class _Plan:
+    tables: list[Table]
+    bounds: list[float]
+    start: int
+    history: int
+    freeze: bool
+    blend: int | str
+    mode: str
+    max_blend: int
+    options: dict[str, Any]
+
+
+def _resolve_start(analysis: Analysis, base: WalkBase, start: Any,
+                   first_target: np.ndarray | None) -> int:
+    if start is None:
+        pool = base.kept_frames() if first_target is None else first_target
+        return int(pool[0])
+    if isinstance(start, str):
+        for clip in analysis.clip_ranges():
+            if clip.name == start:
+                kept = np.flatnonzero(base.keep[clip.start:clip.stop])
+                if kept.size == 0:
+                    raise SynthesisError(f"start: clip {start!r} has no frame in the kept "
+                                         f"component of the jump map")
+                return int(clip.start + kept[0])
+        names = [c.name for c in analysis.clip_ranges()]
+        raise SynthesisError(f"start: no clip named {start!r} (clips: {names})")
+    if isinstance(start, bool) or not isinstance(start, (int, np.integer)):
+        raise SynthesisError(f"start: expected a frame index or clip name, got {start!r}")
+    s = int(start)
+    if not 0 <= s < base.l:
+        raise SynthesisError(f"start: frame {s} outside [0, {base.l})")
+    if not base.keep[s]:
+        raise SynthesisError(f"start: frame {s} is not in the kept component of the jump map "
+                             f"(a dead end or dropped frame)")
+    return s
+
+
+def _plan(analysis: Analysis, *, start: Any, schedule: Any, blend: Any, blend_mode: str,
+          history: Any, max_blend: int) -> _Plan:
+    from . import steering
+
+    if blend_mode not in blending.BLEND_MODES:
+        raise SynthesisError(f"blend_mode: expected one of {blending.BLEND_MODES}, "
+                             f"got {blend_mode!r}")
+    blend_v = blending._check_blend(blend)
+    if isinstance(max_blend, bool) or int(max_blend) < 1:
+        raise SynthesisError(f"max_blend: expected an int >= 1, got {max_blend!r}")
+    if history is None:
+        history = int(dict(analysis.options).get("history", 3))
+    if isinstance(history, bool) or int(history) < 0:
+        raise SynthesisError(f"history: expected an int >= 0, got {history!r}")
+    m = int(history)
+    base = base_for(analysis)
+    options: dict[str, Any] = {"blend": blend_v, "blend_mode": blend_mode, "history": m,
+                               "max_blend": int(max_blend)}
+    if schedule is None:
+        tables = [free_table(base, blend_v, blend_mode, int(max_blend))]
+        bounds: list[float] = [float("inf")]
+        first = None
+    else:
+        segs = steering.parse_schedule(analysis, schedule)
+        tables, bounds, first = steering.schedule_tables(base, segs, blend_v, blend_mode,
+                                                         int(max_blend))
+        options["schedule"] = [[s.name, s.frames] for s in segs]
+    s0 = _resolve_start(analysis, base, start, first)
+    options["start"] = s0
+    return _Plan(tables, bounds, s0, m, blend_mode == "freeze", blend_v, blend_mode,
+                 int(max_blend), options)
+
+
+def _transitions(jumps: np.ndarray) -> np.ndarray:
+    """TRANSITION_DTYPE records from (n, 5) float64 jump rows (start, e, j, b, cost)."""
+    out = np.zeros(jumps.shape[0], TRANSITION_DTYPE)
+    out["start"] = jumps[:, 0]
+    out["from"] = jumps[:, 1]
+    out["to"] = jumps[:, 2]
+    out["blend"] = jumps[:, 3]
+    out["cost"] = jumps[:, 4]
+    return out
+
+
+def _describe(base: WalkBase, blk: Block, freeze: bool) -> tuple[np.ndarray, ...]:
+    new, old, alp = blending.assemble(blk.o_first, blk.o_end, blk.anchor, blk.jumps, freeze,
+                                      base.navail)
+    if not blk.include_anchor:
+        new, old, alp = new[1:], old[1:], alp[1:]
+    return new, old, alp
+
+
+def _n_frames(analysis: Analysis, n_frames: Any, seconds: Any) -> int | None:
+    if n_frames is not None and seconds is not None:
+        raise SynthesisError("give n_frames or seconds, not both")
+    if seconds is not None:
+        try:
+            sec = float(seconds)
+        except (TypeError, ValueError):
+            raise SynthesisError(f"seconds: expected a number, got {seconds!r}") from None
+        if not np.isfinite(sec) or sec <= 0:
+            raise SynthesisError(f"seconds: must be > 0, got {seconds!r}")
+        return max(1, int(round(sec * float(analysis.frame_rate))))
+    if n_frames is None:
+        return None
+    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
+        raise SynthesisError(f"n_frames: expected an int >= 1, got {n_frames!r}")
+    return int(n_frames)
+
+
+def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float | None = None,
+             loop_length: int | None = None, seed: int | None = 0, start: int | str | None = None,
+             schedule: Any = None, blend: int | str = 3, blend_mode: str = "crossfade",
+             history: int | None = None, rng: Any = "portable",
+             max_blend: int = 10) -> Sequence:
+    """Generate a new frame sequence from an analysis.
+
+    Random play (``n_frames`` or ``seconds``), a fixed-length loop (``loop_length``) or a
+    steered schedule (``schedule``; its total length unless ``n_frames``/``seconds`` say
+    otherwise). The walk is specified exactly in :mod:`assetjump.synthesis.walk`.
+
+    Parameters
+    ----------
+    analysis : Analysis
+    n_frames : int, optional
+        Output frames.
+    seconds : float, optional
+        Output duration; ``round(seconds * analysis.frame_rate)`` frames.
+    loop_length : int, optional
+        Exact length of a loop from the loop table (see
+        :func:`assetjump.synthesis.loops.loop_sequence`); the error names the nearest
+        achievable length when there is none.
+    seed : int
+        Seeds the random stream (PCG32 ``initstate``; ``numpy.random.default_rng(seed)``
+        with ``rng="numpy"``).
+    start : int or str, optional
+        First frame, or a clip name (its first kept frame). Default: the first kept frame
+        of the first scheduled target, else the first kept frame.
+    schedule : str or list of (target, frames), optional
+        Steering, e.g. ``[("walk", 200), ("run", 100)]`` or ``"walk:200,run:100"``; a target
+        is a clip name or a frame range ``(start, stop)`` / ``"start-stop"`` (stop exclusive).
+    blend : int or "auto"
+        Blend length at every jump (0: cut) or the paper's variable length (2.3.1).
+    blend_mode : {"crossfade", "freeze"}
+    history : int, optional
+        Frames of history that are not jump targets (default
+        ``analysis.options["history"]`` or 3).
+    rng : "portable", "numpy" or numpy.random.Generator
+        "portable" (default) is PCG32, reproducible in any language.
+    max_blend : int
+        Upper clamp of ``"auto"`` blend lengths.
+
+    Returns
+    -------
+    Sequence
+        ``source_frames`` int32 (n,), -1 inside blends; ``weights`` float32 (n, c);
+        ``transitions`` of every jump with its blend and cost.
+
+    Raises
+    ------
+    SynthesisError
+        Bad options, an unknown or unreachable schedule target, no loop of that length.
+    """
+    n = _n_frames(analysis, n_frames, seconds)
+    if loop_length is not None:
+        if schedule is not None:
+            raise SynthesisError("loop_length and schedule cannot be combined")
+        from .loops import loop_sequence
+
+        seq = loop_sequence(analysis, loop_length, blend=blend, blend_mode=blend_mode,
+                            start=start, max_blend=max_blend, seed=seed)
+        if n is not None and n != seq.n_frames:
+            raise SynthesisError(f"n_frames/seconds ({n}) contradict loop_length "
+                                 f"({loop_length})")
+        return seq
+    plan = _plan(analysis, start=start, schedule=schedule, blend=blend, blend_mode=blend_mode,
+                 history=history, max_blend=max_blend)
+    if n is None:
+        if schedule is None:
+            raise SynthesisError("give n_frames, seconds, loop_length or a schedule")
+        counts = [c for _, c in plan.options["schedule"]]
+        if any(c is None for c in counts):
+            raise SynthesisError("schedule: the last segment has no frame count; give "
+                                 "n_frames or seconds")
+        n = int(sum(counts))
+    stream, rng_name = make_stream(rng, seed)
+    base = base_for(analysis)
+    news, olds, alps, jumps = [], [], [], [np.zeros((0, 5))]
+    got = 0
+    for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
+                           stream, block=min(65536, n)):
+        new, old, alp = _describe(base, blk, plan.freeze)
+        news.append(new)
+        olds.append(old)
+        alps.append(alp)
+        jumps.append(blk.jumps)
+        got += new.shape[0]
+        if got >= n:
+            break
+    new = np.concatenate(news)[:n]
+    old = np.concatenate(olds)[:n]
+    alp = np.concatenate(alps)[:n]
+    jall = np.concatenate(jumps)
+    trans = _transitions(jall[jall[:, 0] < n])
+    weights = blending.blend_weights(base.w64, new, old, alp)
+    source = np.where(old >= 0, -1, new).astype(np.int32)
+    opts = dict(plan.options, mode="schedule" if schedule is not None else "random",
+                rng=rng_name, n_frames=n)
+    if plan.options.get("schedule"):
+        from .steering import reached
+
+        opts["schedule_reached"] = reached(analysis, plan.options["schedule"], new)
+    return Sequence(source, weights, trans, analysis,
+                    seed=None if isinstance(rng, np.random.Generator) else seed,
+                    is_loop=False, frame_rate=float(analysis.frame_rate), options=opts)
+
+
+def generate_endless(analysis: Analysis, *, seed: int | None = 0,
+                     start: int | str | None = None, schedule: Any = None,
+                     blend: int | str = 3, blend_mode: str = "crossfade",
+                     history: int | None = None, rng: Any = "portable", max_blend: int = 10,
+                     block: int = 4096) -> Iterator[Frame]:
+    """Random play forever, one :class:`Frame` at a time, in constant memory.
+
+    Same walk as :func:`generate` (the first ``n`` frames equal ``generate(n_frames=n)``
+    with the same arguments); after a schedule's last segment its target is kept.
+
+    Yields
+    ------
+    Frame
+        ``(index, source_frame, weights)``; ``weights`` float32 shape (c,).
+    """
+    plan = _plan(analysis, start=start, schedule=schedule, blend=blend, blend_mode=blend_mode,
+                 history=history, max_blend=max_blend)
+    stream, _ = make_stream(rng, seed)
+    base = base_for(analysis)
+    return _endless(base, plan, stream, max(1, int(block)))
+
+
+def _endless(base: WalkBase, plan: _Plan, stream: UniformStream, block: int) -> Iterator[Frame]:
+    index = 0
+    for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
+                           stream, block=block):
+        new, old, alp = _describe(base, blk, plan.freeze)
+        weights = blending.blend_weights(base.w64, new, old, alp)
+        source = np.where(old >= 0, -1, new).tolist()
+        for i in range(len(source)):
+            yield Frame(index, int(source[i]), weights[i])
+            index += 1
