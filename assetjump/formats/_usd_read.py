@@ -103,18 +103,44 @@ def _select(path: Path, stage: Any, mesh: str | None) -> tuple[Any, Any | None]:
 
 # -- baking and sampling ----------------------------------------------------------------
 
-def _bake(path: Path, stage: Any, root: Any) -> None:
-    """UsdSkel's own skinning, written into the session layer (the file stays untouched)."""
+def _skel_time_codes(stage: Any, root: Any, mesh_path: str) -> np.ndarray:
+    """Time codes of the joint and blend-shape animation that deforms ``mesh_path``."""
+    from pxr import Usd, UsdSkel
+
+    cache = UsdSkel.Cache()
+    sroot = UsdSkel.Root(root)
+    cache.Populate(sroot, Usd.PrimDefaultPredicate)
+    times: set[float] = set()
+    for binding in cache.ComputeSkelBindings(sroot, Usd.PrimDefaultPredicate):
+        if not any(str(t.GetPrim().GetPath()) == mesh_path for t in binding.GetSkinningTargets()):
+            continue
+        q = cache.GetSkelQuery(binding.GetSkeleton())
+        anim = q.GetAnimQuery() if q else None
+        if anim:
+            times.update(anim.GetJointTransformTimeSamples())
+            times.update(anim.GetBlendShapeWeightTimeSamples())
+    tc = np.array(sorted(times), dtype=np.float64)
+    if stage.HasAuthoredTimeCodeRange() and tc.size:
+        inside = (tc >= stage.GetStartTimeCode()) & (tc <= stage.GetEndTimeCode())
+        tc = tc[inside] if inside.sum() >= MIN_FRAMES else tc
+    return tc
+
+
+def _bake(path: Path, stage: Any, root: Any, tc: np.ndarray) -> None:
+    """UsdSkel's own skinning at ``tc``, written into the session layer (file untouched)."""
     from pxr import Gf, Tf, UsdSkel
 
-    if stage.HasAuthoredTimeCodeRange():
-        interval = Gf.Interval(stage.GetStartTimeCode(), stage.GetEndTimeCode())
-    else:
-        interval = Gf.Interval.GetFullInterval()
-    stage.SetEditTarget(stage.GetSessionLayer())
+    session = stage.GetSessionLayer()
+    stage.SetEditTarget(session)
+    # measured (usd-core 26.11): BakeSkinning authors whole time codes of the edit layer,
+    # and a session layer keeps its default 24 timeCodesPerSecond, so in a 30 fps stage
+    # the samples land every 1.25 codes. With the session layer at the stage's rate they
+    # land on the animation's (whole) time codes. It stays set: the stage is ours alone
+    # and clearing it would rescale the baked samples again.
+    session.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
     try:
         with diagnostics(str(path)):
-            ok = UsdSkel.BakeSkinning(UsdSkel.Root(root), interval)
+            ok = UsdSkel.BakeSkinning(UsdSkel.Root(root), Gf.Interval(tc[0], tc[-1]))
     except Tf.ErrorException as exc:
         raise ReadError(f"UsdSkel could not bake {root.GetPath()}: {tf_message(exc)}",
                         path) from None
@@ -227,7 +253,9 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
         elif arr is None or arr.shape[0] != n_points:
             return None, f"{interp} (wrong length, ignored)"
         length = np.linalg.norm(arr, axis=1, keepdims=True)
-        out[i] = np.where(length > 0, arr / np.where(length > 0, length, 1), arr)
+        # unit normals pass unchanged (bit-exact round trips); others are normalised
+        fix = (np.abs(length - 1) > 1e-6) & (length > 0)
+        out[i] = np.where(fix, arr / np.where(fix, length, 1), arr)
     return out, str(interp)
 
 
@@ -294,19 +322,27 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
     stage = open_stage(path)
     try:
         prim, skel_root = _select(path, stage, mesh)
-        if skel_root is not None:
-            _bake(path, stage, skel_root)
         geom = UsdGeom.Mesh(prim)
         prim_path = str(prim.GetPath())
         attr = geom.GetPointsAttr()
-        tc = np.array(attr.GetTimeSamples(), dtype=np.float64)
-        if stage.HasAuthoredTimeCodeRange() and tc.size:
-            inside = (tc >= stage.GetStartTimeCode()) & (tc <= stage.GetEndTimeCode())
-            tc = tc[inside] if inside.sum() >= MIN_FRAMES else tc
+        if skel_root is not None:
+            tc = _skel_time_codes(stage, skel_root, prim_path)
+        else:
+            tc = np.array(attr.GetTimeSamples(), dtype=np.float64)
+            if stage.HasAuthoredTimeCodeRange() and tc.size:
+                inside = (tc >= stage.GetStartTimeCode()) & (tc <= stage.GetEndTimeCode())
+                tc = tc[inside] if inside.sum() >= MIN_FRAMES else tc
         if tc.size < MIN_FRAMES:
             raise ReadError(f"mesh {prim_path} has {tc.size} frame(s); an analysis needs at "
                             f"least {MIN_FRAMES} frames", path)
         step = _check_spacing(path, prim_path, tc)
+        if skel_root is not None:
+            _bake(path, stage, skel_root, tc)
+            baked = np.array(attr.GetTimeSamples(), dtype=np.float64)
+            near = np.abs(baked[np.clip(np.searchsorted(baked, tc), 0, baked.size - 1)] - tc)
+            if not baked.size or near.max() > 1e-6 * max(1.0, float(np.abs(tc).max())):
+                raise ReadError(f"UsdSkel did not bake {prim_path} on the animation's time "
+                                f"codes", path)
         counts, indices = _topology(path, geom)
         with diagnostics(str(path)):
             points = _sample_points(path, attr, tc, prim_path)
@@ -381,7 +417,7 @@ def asset_root(path: Path, stage: Any, kind: str | None = None) -> Any:
         if k is not None and (kind is None or k == kind):
             return prim
     found = [f"{p.GetPath()} ({_get(p, 'kind')})" for p in prims if _get(p, "kind")]
-    what = f"an assetjump {kind}" if kind else "assetjump data"
+    what = f"assetjump {kind}" if kind else "assetjump data"
     raise ReadError(f"no {what} in this file (no root prim with assetjump:kind"
                     f"{' = ' + repr(kind) if kind else ''}; found: {', '.join(found) or 'none'})",
                     path)
