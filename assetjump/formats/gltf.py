@@ -643,7 +643,17 @@ def _jsonable(value: Any) -> Any:
             return o.to_json()
         return repr(o)
 
-    return json.loads(json.dumps(value, default=default, allow_nan=False))
+    def finite(o: Any) -> Any:
+        # glTF JSON has no NaN/Infinity: non-finite metrics become null
+        if isinstance(o, float):
+            return o if np.isfinite(o) else None
+        if isinstance(o, dict):
+            return {k: finite(v) for k, v in o.items()}
+        if isinstance(o, list):
+            return [finite(v) for v in o]
+        return o
+
+    return finite(json.loads(json.dumps(value, default=default)))
 
 
 def _remap(weights: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -732,13 +742,16 @@ def _analysis_parts(an: Any, offset: np.ndarray, scale: np.ndarray
     return base.astype(np.float32), base_n, tpos.astype(np.float32), tnrm
 
 
-def _csr_json(jm: Any) -> dict[str, Any]:
+def _csr_json(jm: Any, costs: list[float] | None = None) -> dict[str, Any]:
     m = jm.tocsr()
     m.sort_indices()
-    return {"format": "csr", "shape": [int(m.shape[0]), int(m.shape[1])],
-            "indptr": m.indptr.astype(np.int64).tolist(),
-            "indices": m.indices.astype(np.int64).tolist(),
-            "data": m.data.astype(np.float64).tolist()}
+    out = {"format": "csr", "shape": [int(m.shape[0]), int(m.shape[1])],
+           "indptr": m.indptr.astype(np.int64).tolist(),
+           "indices": m.indices.astype(np.int64).tolist(),
+           "data": m.data.astype(np.float64).tolist()}
+    if costs is not None:
+        out["costs"] = costs
+    return out
 
 
 def _loops_json(lt: Any) -> dict[str, Any]:
@@ -749,19 +762,57 @@ def _loops_json(lt: Any) -> dict[str, Any]:
 
 
 def _player_block(an: Any) -> dict[str, Any]:
-    """What a browser needs besides the jump map to replay the engine's random walk."""
-    opts = dict(an.options or {})
-    synth = opts.get("synthesis") if isinstance(opts.get("synthesis"), dict) else {}
-    defaults: dict[str, Any] = {}
-    try:  # the synthesis engine's own defaults, when it exposes them
-        from .. import synthesis as _syn
+    """What a browser needs besides the jump map to replay ``assetjump.generate``.
 
-        getter = getattr(_syn, "player_defaults", None)
-        if callable(getter):
-            defaults = dict(getter(an))
-    except Exception as exc:  # a broken or missing engine must not stop a write
-        log.debug("no synthesis defaults for the player block: %s", exc)
-    return _jsonable({**defaults, **synth})
+    The defaults of :func:`assetjump.generate` (blend, blend mode, max blend, rng), the
+    history length it resolves from the analysis, the portable PCG32 stream and the walk's
+    survival window. The exact procedure is the docstring of
+    :mod:`assetjump.synthesis.walk`.
+    """
+    import inspect
+
+    out: dict[str, Any] = {"spec": "assetjump.synthesis.walk"}
+    try:
+        from ..synthesis import generate
+        from ..synthesis import walk as _walk
+        from ..synthesis._rng import STREAM
+    except ImportError as exc:  # synthesis engine absent: the block stays minimal
+        log.debug("no synthesis engine for the player block: %s", exc)
+        return out
+    defaults = {}
+    for name, par in inspect.signature(generate).parameters.items():
+        if par.default is not inspect.Parameter.empty and (
+                par.default is None or isinstance(par.default, (bool, int, float, str))):
+            defaults[name] = par.default
+    opts = dict(an.options or {})
+    out.update({
+        "generateDefaults": defaults,
+        "history": int(opts.get("history", 3)),
+        "window": int(getattr(_walk, "WINDOW", 32)),
+        "rng": {"algorithm": "pcg32", "reference": "pcg_basic.c pcg32_srandom_r",
+                "initstate": "seed mod 2**64", "initseq": int(STREAM),
+                "uniform": "(out + 0.5) / 2**32"},
+    })
+    return _jsonable(out)
+
+
+def _jump_costs(an: Any) -> list[float] | None:
+    """Transition costs aligned with the CSR entries of the jump map (None if unknown)."""
+    try:
+        from ..synthesis.walk import transition_cost_matrix
+
+        costs = transition_cost_matrix(an).tocsr()
+    except Exception as exc:  # costs are a convenience for players, never fatal
+        log.debug("no transition costs for %s: %s", an.name, exc)
+        return None
+    costs.sort_indices()
+    jm = an.jump_map.tocsr()
+    jm.sort_indices()
+    if not (np.array_equal(costs.indptr, jm.indptr) and np.array_equal(costs.indices,
+                                                                        jm.indices)):
+        return None
+    data = np.asarray(costs.data, np.float64)
+    return data.tolist() if np.isfinite(data).all() else None
 
 
 def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
@@ -777,7 +828,8 @@ def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
         if an.weights.size else [[] for _ in range(an.n_frames)],
         "times": np.asarray(an.times, np.float64).tolist(),
         "clips": [c.to_json() for c in an.clips],
-        "jumpMap": _csr_json(an.jump_map), "loopTable": _loops_json(an.loop_table),
+        "jumpMap": _csr_json(an.jump_map, _jump_costs(an)),
+        "loopTable": _loops_json(an.loop_table),
         "eigenvalues": np.asarray(an.eigenvalues, np.float64).tolist(),
         "explainedVariance": np.asarray(an.explained_variance, np.float64).tolist(),
         "errors": _jsonable(an.errors), "compressionRatio": float(an.compression_ratio),

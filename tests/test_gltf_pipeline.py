@@ -1,0 +1,72 @@
+"""glTF with the real engines: Fox through analyze -> .glb -> read_analysis -> generate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import assetjump as aj
+from assetjump.formats import gltf
+
+DATA = Path(__file__).parents[1] / ".." / "shared" / "data" / "gltf"
+pytest.importorskip("assetjump.analysis.jumpmap", reason="analysis engine not present")
+pytest.importorskip("assetjump.synthesis.walk", reason="synthesis engine not present")
+VALIDATOR = gltf._tools_dir() is not None and gltf.shutil.which("node") is not None
+
+
+@pytest.fixture(scope="module")
+def fox_analysis():
+    path = DATA / "Fox" / "Fox.glb"
+    if not path.is_file():
+        pytest.skip("../shared/data/gltf/Fox/Fox.glb not present")
+    return aj.analyze(aj.read(path), n_components=8, n_velocity_components=4)
+
+
+@pytest.fixture(scope="module")
+def fox_file(fox_analysis, tmp_path_factory):
+    return aj.write(fox_analysis, tmp_path_factory.mktemp("fox") / "fox.jump.glb")
+
+
+def test_fox_analysis_round_trip_gives_same_walk(fox_analysis, fox_file):
+    back = aj.read_analysis(fox_file)
+    assert [c.name for c in back.clips] == ["Survey", "Walk", "Run"]
+    for seed in (0, 7):
+        a = aj.generate(fox_analysis, n_frames=2000, seed=seed)
+        b = aj.generate(back, n_frames=2000, seed=seed)
+        np.testing.assert_array_equal(a.source_frames, b.source_frames)
+        np.testing.assert_allclose(a.weights, b.weights, atol=1e-6)
+    sched = "Survey:60,Run:60"
+    a = aj.generate(fox_analysis, n_frames=240, seed=3, schedule=sched)
+    b = aj.generate(back, n_frames=240, seed=3, schedule=sched)
+    np.testing.assert_array_equal(a.source_frames, b.source_frames)
+
+
+def test_fox_extras_carry_the_walk(fox_analysis, fox_file):
+    import json
+    import struct
+
+    raw = fox_file.read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    block = json.loads(raw[20:20 + n])["nodes"][0]["extras"]["assetjump"]
+    jm = fox_analysis.jump_map.tocsr()
+    assert block["jumpMap"]["indptr"] == jm.indptr.tolist()
+    assert len(block["jumpMap"]["costs"]) == jm.nnz
+    assert block["player"]["history"] == fox_analysis.options.get("history", 3)
+    assert block["player"]["rng"]["algorithm"] == "pcg32"
+    assert len(block["weights"]) == fox_analysis.n_frames
+
+
+@pytest.mark.skipif(not VALIDATOR, reason="node or tests/js/node_modules/gltf-validator missing")
+def test_fox_outputs_validate_clean(fox_analysis, fox_file, tmp_path):
+    assert gltf.validate(fox_file) == []
+    loop = aj.generate(fox_analysis, loop_length=40)
+    assert loop.is_loop
+    seq = aj.generate(fox_analysis, n_frames=300, seed=1)
+    for f in (aj.write(loop, tmp_path / "loop.glb"), aj.write(seq, tmp_path / "seq.gltf"),
+              aj.write(loop, tmp_path / "loop_pts.glb", bake="points")):
+        assert gltf.validate(f) == [], f.name
+    back = aj.read(tmp_path / "loop.glb")
+    np.testing.assert_allclose(back.points, aj.reconstruct(fox_analysis, loop).points,
+                               atol=1e-3 * np.abs(back.points).max())
