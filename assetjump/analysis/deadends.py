@@ -1,0 +1,420 @@
+"""Dead-end removal: anticipated future cost (Schödl et al. 2000) and strong connectivity.
+
+``dead_ends="future-cost"`` (default) runs Schödl's min-form recursion on the transition
+costs ``C`` (never on ``D``, whose zero diagonal makes every minimum zero)::
+
+    F_ij = C_ij^p + alpha * m_j,     m_j = min_k F_jk
+
+by reverse Gauss-Seidel sweeps (rows from last to first, each using the values already
+updated in the sweep) until ``max |m_new - m_old| <= tol * max(1, max m)``. As costs are
+>= 0 and ``alpha < 1`` the recursion is a contraction with a unique fixed point; backward
+sweeps follow the natural successor chains, so a handful of sweeps suffice. The
+transition scores become ``P^_ij * exp(C_ij - F_ij)``: for ``q = q* = 0`` that is
+``exp(-F_ij)`` up to a per-row factor, Schödl's rule; ``alpha = 0, p = 1`` gives the paper.
+
+After pruning, ``"future-cost"`` first bridges the strongly connected components with
+their cheapest transitions (``connect=True``, default). Then ``"future-cost"`` and
+``"scc"`` restrict the map to its largest strongly
+connected component (Kovar et al. 2002): transitions from kept frames to other frames are
+removed, and every frame outside the component that cannot reach it any more gets its row
+replaced by its cheapest transition into the component. Result: every frame has an outgoing
+transition, every kept frame reaches every other kept frame, and every frame reaches the
+component. ``"none"`` (the paper) skips both steps.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import AnalysisError
+
+__all__ = [
+    "DeadEndOptions",
+    "anticipate",
+    "clip_reachability",
+    "future_cost",
+    "restrict",
+]
+
+log = logging.getLogger("assetjump.analysis.deadends")
+
+METHODS = ("future-cost", "scc", "none")
+
+
+@dataclass(frozen=True)
+class DeadEndOptions:
+    """Options of the dead-end stage.
+
+    Attributes
+    ----------
+    dead_ends : {"future-cost", "scc", "none"}
+    p : float
+        Exponent of the transition cost in the recursion (> 0); larger values prefer many
+        small jumps over a few big ones.
+    alpha : float
+        Discount of the anticipated future cost, in [0, 1).
+    tol : float
+        Relative convergence tolerance of the sweeps.
+    max_sweeps : int
+    connect : bool
+        With ``"future-cost"``: before restricting, bridge the pruned map's strongly
+        connected components with their cheapest transitions (the component that is not
+        reachable gets the cheapest jump into it, the one that cannot leave gets the
+        cheapest jump out), so clips that share no good transition stay reachable;
+        nothing is then dropped. The bridges are listed in the diagnostics.
+    """
+
+    dead_ends: str = "future-cost"
+    p: float = 1.0
+    alpha: float = 0.99
+    tol: float = 1e-10
+    max_sweeps: int = 10000
+    connect: bool = True
+
+    def __post_init__(self) -> None:
+        if self.dead_ends not in METHODS:
+            raise AnalysisError(
+                f"dead_ends: expected one of {', '.join(METHODS)}, got {self.dead_ends!r}"
+            )
+        if not (isinstance(self.p, (int, float)) and self.p > 0):
+            raise AnalysisError(f"p: expected a number > 0, got {self.p!r}")
+        if not (isinstance(self.alpha, (int, float)) and 0 <= self.alpha < 1):
+            raise AnalysisError(f"alpha: expected a number in [0, 1), got {self.alpha!r}")
+        if not self.tol > 0 or self.max_sweeps < 1:
+            raise AnalysisError("tol must be > 0 and max_sweeps >= 1")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _policy_value(cp: np.ndarray, policy: np.ndarray, alpha: float) -> np.ndarray:
+    """Exact ``m`` of a fixed policy: ``m_i = cp[i, policy_i] + alpha m_{policy_i}``."""
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    l = cp.shape[0]
+    c = cp[np.arange(l), policy]
+    fin = np.isfinite(c)
+    if not fin.all():
+        return np.full(l, np.nan)
+    a = sparse.identity(l, format="csc") - alpha * sparse.csc_matrix(
+        (np.ones(l), (np.arange(l), policy)), shape=(l, l))
+    return np.asarray(spsolve(a, c), dtype=np.float64)
+
+
+def future_cost(
+    costs: np.ndarray, p: float = 1.0, alpha: float = 0.99, tol: float = 1e-10,
+    max_sweeps: int = 10000,
+) -> tuple[np.ndarray, int, bool]:
+    """Anticipated future cost per frame by reverse Gauss-Seidel sweeps.
+
+    Sweeps go from the last row to the first, each row using the values already updated
+    in the sweep. A short cycle (a clip's last frames jumping a frame back) contracts only
+    by ``alpha^length`` per sweep, so every 8 sweeps without convergence the greedy policy
+    of the current values is evaluated exactly (one sparse solve) and its values are taken
+    when they shrink the Bellman residual; the sweeps then finish the job, so the result
+    is a Gauss-Seidel fixed point either way.
+
+    Parameters
+    ----------
+    costs : ndarray of float64, shape (l, l)
+        ``C_ij >= 0``; ``inf`` where there is no transition.
+    p, alpha, tol, max_sweeps : see :class:`DeadEndOptions`.
+
+    Returns
+    -------
+    m : ndarray of float64, shape (l,)
+        ``m_j = min_k (C_jk^p + alpha m_k)`` (``inf`` for a frame without transitions).
+    sweeps : int
+    converged : bool
+    """
+    c = np.asarray(costs, dtype=np.float64)
+    l = c.shape[0]
+    cp = c if p == 1 else np.power(c, p)
+    m = np.zeros(l)
+    buf = np.empty(l)
+    am = np.empty(l)
+    converged = False
+    sweeps = 0
+
+    def residual(v: np.ndarray) -> float:
+        with np.errstate(invalid="ignore"):
+            t = (cp + alpha * v[None, :]).min(axis=1)
+            fin = np.isfinite(t)
+            return float(np.abs(t[fin] - v[fin]).max(initial=0.0))
+
+    for sweeps in range(1, max_sweeps + 1):
+        old = m.copy()
+        np.multiply(m, alpha, out=am)
+        for i in range(l - 1, -1, -1):
+            np.add(cp[i], am, out=buf)
+            v = buf.min()
+            m[i] = v
+            am[i] = alpha * v
+        fin = np.isfinite(m)
+        delta = np.abs(m[fin] - old[fin]).max(initial=0.0)
+        scale = max(1.0, float(np.abs(m[fin]).max(initial=0.0)))
+        if delta <= tol * scale:
+            converged = True
+            break
+        if sweeps % 8 == 0 and fin.all():
+            policy = np.argmin(cp + alpha * m[None, :], axis=1)
+            cand = _policy_value(cp, policy, alpha)
+            if np.all(np.isfinite(cand)) and residual(cand) < residual(m):
+                m = cand
+    return m, sweeps, converged
+
+
+def anticipate(
+    p_hat: np.ndarray, costs: np.ndarray, options: DeadEndOptions | None = None
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Transition scores before pruning.
+
+    Parameters
+    ----------
+    p_hat : ndarray of float64, shape (l, l)
+        Eq. 8, 0 where there is no transition.
+    costs : ndarray of float64, shape (l, l)
+        Transition costs, ``inf`` where there is no transition.
+    options : DeadEndOptions, optional
+
+    Returns
+    -------
+    scores : ndarray of float64, shape (l, l)
+        ``p_hat`` itself (``"scc"``, ``"none"``) or ``p_hat * exp(C - F)``.
+    info : dict
+        JSON-able: sweeps, convergence, the range of ``m``.
+    """
+    opts = options or DeadEndOptions()
+    if opts.dead_ends != "future-cost":
+        return p_hat, {}
+    m, sweeps, ok = future_cost(costs, opts.p, opts.alpha, opts.tol, opts.max_sweeps)
+    if not ok:
+        log.warning("future cost did not converge in %d sweeps", sweeps)
+    valid = np.isfinite(costs)
+    cv = np.where(valid, costs, 0.0)
+    cp = cv if opts.p == 1 else np.power(cv, opts.p)
+    with np.errstate(under="ignore", over="ignore", invalid="ignore"):
+        factor = np.exp(cv - cp - opts.alpha * np.where(np.isfinite(m), m, 0.0)[None, :])
+    scores = np.where(valid & np.isfinite(m)[None, :], p_hat * factor, 0.0)
+    # a row whose every score underflowed keeps eq. 8 so pruning still finds its best
+    dead = ~(scores > 0).any(axis=1)
+    scores[dead] = p_hat[dead]
+    fin = m[np.isfinite(m)]
+    info = {"sweeps": int(sweeps), "converged": bool(ok),
+            "m_min": float(fin.min(initial=0.0)), "m_max": float(fin.max(initial=0.0))}
+    return scores, info
+
+
+def _reaches(graph: Any, targets: np.ndarray) -> np.ndarray:
+    """Boolean mask of frames with a path into ``targets`` (targets included)."""
+    from scipy import sparse
+    from scipy.sparse.csgraph import breadth_first_order
+
+    l = graph.shape[0]
+    # reverse edges plus a super node pointing at every target: one BFS from it
+    rev = graph.T.tocsr()
+    tgt = np.nonzero(targets)[0]
+    extra = sparse.csr_matrix((np.ones(tgt.size), (np.full(tgt.size, l), tgt)),
+                              shape=(l + 1, l + 1))
+    big = sparse.bmat([[rev, None], [None, sparse.csr_matrix((1, 1))]]).tocsr() + extra
+    order = breadth_first_order(big, l, directed=True, return_predecessors=False)
+    out = np.zeros(l, bool)
+    out[order[order < l]] = True
+    return out
+
+
+def _largest(labels: np.ndarray, n: int) -> int:
+    l = labels.size
+    sizes = np.bincount(labels, minlength=n)
+    first = np.full(n, l)
+    np.minimum.at(first, labels, np.arange(l))
+    # the largest component; among equals the one holding the earliest frame
+    return int(np.lexsort((first, -sizes))[0])
+
+
+def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray) -> tuple[Any, list[list[Any]]]:
+    """Add the cheapest transitions that make a jump map strongly connected.
+
+    Repeatedly, with ``K`` the largest strongly connected component: a source component of
+    the frames ``K`` cannot reach gets the cheapest transition from ``K`` into it, then a
+    sink component of the frames that cannot reach ``K`` gets the cheapest transition from
+    it into ``K``; until one component remains.
+
+    Parameters
+    ----------
+    jump_map : scipy.sparse.csr_matrix, shape (l, l)
+    scores : ndarray of float64, shape (l, l)
+        Weights of the new entries (floored to a tiny positive value).
+    costs : ndarray of float64, shape (l, l)
+        Transition costs (``inf``: none).
+
+    Returns
+    -------
+    jump_map : scipy.sparse.csr_matrix of float64
+        Rows renormalised.
+    bridges : list of [int, int, float]
+        ``[from, to, cost]`` of every transition added.
+    """
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
+    jm = jump_map.tocsr()
+    l = jm.shape[0]
+    coo = jm.tocoo()
+    rows, cols, vals = list(coo.row), list(coo.col), list(coo.data)
+    bridges: list[list[Any]] = []
+    g = jm
+    for _ in range(l):
+        n, labels = connected_components(g, directed=True, connection="strong")
+        if n == 1:
+            break
+        k = _largest(labels, n)
+        kmask = labels == k
+        gb = (g > 0).astype(np.float64)
+        from_k = _reaches(gb.T.tocsr(), kmask)  # reachable from K
+        to_k = _reaches(gb, kmask)  # can reach K
+        cond = sparse.csr_matrix(
+            (np.ones(gb.nnz), (labels[gb.tocoo().row], labels[gb.tocoo().col])), shape=(n, n))
+        cond.setdiag(0)
+        cond.eliminate_zeros()
+        indeg = np.asarray((cond > 0).sum(axis=0)).ravel()
+        outdeg = np.asarray((cond > 0).sum(axis=1)).ravel()
+        comp_of = np.arange(n)
+        unreached = np.unique(labels[~from_k])
+        stuck = np.unique(labels[~to_k])
+        if unreached.size:
+            # a source among the unreached components (nothing else leads into it)
+            src = [x for x in comp_of[unreached] if indeg[x] == 0] or list(unreached)
+            x = int(src[0])
+            sub = np.where(kmask[:, None] & (labels == x)[None, :], costs, np.inf)
+        else:
+            snk = [x for x in comp_of[stuck] if outdeg[x] == 0] or list(stuck)
+            x = int(snk[0])
+            sub = np.where((labels == x)[:, None] & kmask[None, :], costs, np.inf)
+        flat = int(np.argmin(sub))
+        u, v = divmod(flat, l)
+        if not np.isfinite(sub[u, v]):
+            raise AnalysisError("jump map: components cannot be bridged by any transition")
+        rows.append(u)
+        cols.append(v)
+        row_max = max((vals[i] for i in range(len(vals)) if rows[i] == u), default=1.0)
+        vals.append(max(float(scores[u, v]), 1e-12 * row_max))
+        bridges.append([int(u), int(v), float(costs[u, v])])
+        g = sparse.csr_matrix((np.asarray(vals), (np.asarray(rows), np.asarray(cols))),
+                              shape=(l, l))
+    r, c, dat = np.asarray(rows), np.asarray(cols), np.asarray(vals, np.float64)
+    sums = np.bincount(r, weights=dat, minlength=l)
+    out = sparse.csr_matrix((dat / sums[r], (r, c)), shape=(l, l))
+    out.sort_indices()
+    return out, bridges
+
+
+def restrict(
+    jump_map: Any, scores: np.ndarray, costs: np.ndarray, options: DeadEndOptions | None = None
+) -> tuple[Any, dict[str, Any]]:
+    """Restrict a pruned jump map to its largest strongly connected component.
+
+    Parameters
+    ----------
+    jump_map : scipy.sparse.csr_matrix, shape (l, l)
+        Pruned, row-stochastic.
+    scores : ndarray of float64, shape (l, l)
+        The scores it was pruned from (weights of bridging transitions).
+    costs : ndarray of float64, shape (l, l)
+        Transition costs (``inf``: none); choose the redirect targets.
+    options : DeadEndOptions, optional
+
+    Returns
+    -------
+    jump_map : scipy.sparse.csr_matrix of float64, shape (l, l)
+        Rows sum to 1 (unchanged for ``"none"``).
+    info : dict
+        JSON-able: ``kept_frames``, ``dropped_frames`` (outside the component),
+        ``redirected_frames``, ``removed_transitions``, ``n_components``.
+    """
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
+    opts = options or DeadEndOptions()
+    jm = jump_map.tocsr()
+    l = jm.shape[0]
+    if opts.dead_ends == "none":
+        n, labels = connected_components(jm, directed=True, connection="strong")
+        sizes = np.bincount(labels)
+        return jm, {"n_components": int(n), "largest_component": int(sizes.max()),
+                    "dropped_frames": [], "redirected_frames": [], "removed_transitions": 0}
+    bridges: list[list[Any]] = []
+    if opts.dead_ends == "future-cost" and opts.connect:
+        jm, bridges = bridge(jm, scores, costs)
+    n, labels = connected_components(jm, directed=True, connection="strong")
+    sizes = np.bincount(labels, minlength=n)
+    best = _largest(labels, n)
+    kept = labels == best
+    if sizes[best] < 2:
+        raise AnalysisError("jump map: no cycle of transitions exists")
+    coo = jm.tocoo()
+    bad = kept[coo.row] & ~kept[coo.col]
+    removed = int(bad.sum())
+    r, c, data = coo.row[~bad], coo.col[~bad], coo.data[~bad]
+    g = sparse.csr_matrix((np.ones(r.size), (r, c)), shape=(l, l))
+    drains = _reaches(g, kept)
+    redirected = np.nonzero(~drains)[0]
+    keep_rows = np.isin(r, redirected, invert=True)
+    r, c, data = r[keep_rows], c[keep_rows], data[keep_rows]
+    if redirected.size:
+        sub = np.where(kept[None, :], costs[redirected], np.inf)
+        tgt = np.argmin(sub, axis=1)
+        if not np.all(np.isfinite(sub[np.arange(redirected.size), tgt])):
+            raise AnalysisError("jump map: a frame has no transition into the kept component")
+        r = np.concatenate([r, redirected])
+        c = np.concatenate([c, tgt])
+        # a redirected row has this single entry: probability 1
+        data = np.concatenate([data, np.ones(redirected.size)])
+    sums = np.bincount(r, weights=data, minlength=l)
+    out = sparse.csr_matrix((data / sums[r], (r, c)), shape=(l, l))
+    out.sort_indices()
+    info = {
+        "bridges": bridges,
+        "n_components": int(n),
+        "kept_frames": int(kept.sum()),
+        "dropped_frames": np.nonzero(~kept)[0].tolist(),
+        "redirected_frames": redirected.tolist(),
+        "removed_transitions": removed,
+    }
+    return out, info
+
+
+def clip_reachability(jump_map: Any, clips: Any) -> dict[str, Any]:
+    """Which clips can reach which through the jump map.
+
+    Parameters
+    ----------
+    jump_map : scipy.sparse matrix, shape (l, l)
+    clips : sequence of Clip
+
+    Returns
+    -------
+    dict
+        ``{"clips": [names], "reach": [[bool]]}``: ``reach[a][b]`` is True when some frame
+        of clip ``a`` has a path to some frame of clip ``b``; plus ``"strongly_connected"``
+        (every frame reaches every frame).
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    jm = jump_map.tocsr()
+    l = jm.shape[0]
+    names = [c.name for c in clips]
+    reach = []
+    for a in clips:
+        # frames reachable from clip a = frames that reach a in the reversed graph
+        mask = np.zeros(l, bool)
+        mask[a.start : a.stop] = True
+        fwd = _reaches(jm.T.tocsr(), mask)
+        reach.append([bool(fwd[b.start : b.stop].any()) for b in clips])
+    n, _ = connected_components(jm, directed=True, connection="strong")
+    return {"clips": names, "reach": reach, "strongly_connected": bool(n == 1)}

@@ -1,0 +1,460 @@
+"""Position and velocity PCA by the snapshot (Gram) method, plus fitted normal offsets.
+
+Eq. 1 of the paper: every frame ``A_i`` (a 3N vector) is approximated by the mean ``F0``
+plus ``c`` eigenframes ``F_k`` weighted by ``w_ik = <A_i - F0, F_k>``. With 3N much larger
+than the frame count ``l`` we never form the 3N x 3N covariance nor run a full SVD: the
+centred frames' ``l x l`` Gram matrix ``G = Xc Xc^T`` is accumulated in float64 over column
+chunks (so no float64 copy of the animation exists), its top eigenpairs ``G u_k = lam_k u_k``
+give ``w_ik = sqrt(lam_k) u_ik`` and ``F_k = Xc^T u_k / sqrt(lam_k)``.
+
+Velocities (eq. 4) are a linear map of the frames, ``V = D A`` with the difference operator
+``D`` (central differences, one-sided or zero at a segment's ends). Because every row of
+``D`` sums to zero, ``V`` is also ``D Xc`` and the centred velocity Gram matrix is
+``H D G D^T H`` (``H`` the centring matrix): the velocity PCA (eq. 5) costs no second pass
+over the vertices except the one projection that maps the eigenvectors back to eigenframes.
+
+Normals get no PCA of their own: each eigenframe receives normal offsets fitted by least
+squares to the position weights, ``n_i ~ n_mean + sum_k w_ik O_k``; as the weights are
+centred and mutually orthogonal this is ``O_k = u_k^T N / sqrt(lam_k)``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..animation import Topology, vertex_normals
+from ..errors import AnalysisError
+from ._segments import Segments
+
+__all__ = ["PCAOptions", "PCAResult", "eigenframes"]
+
+log = logging.getLogger("assetjump.analysis.eigenframes")
+
+
+@dataclass(frozen=True)
+class PCAOptions:
+    """Options of the eigenframe stage.
+
+    Attributes
+    ----------
+    n_components : int or "auto"
+        Position components ``c``. ``"auto"``: the smallest ``c`` whose explained variance
+        reaches ``explained_variance`` (or, when ``max_error`` is set, whose per-frame mean
+        ``E(c)`` is at most ``max_error``), at most ``max_components``.
+    n_velocity_components : int or "auto"
+        Velocity components ``c*``; ``"auto"`` as above with ``E*``.
+    explained_variance : float
+        Target fraction of the variance for ``"auto"`` (default 0.99).
+    max_error : float or None
+        Alternative ``"auto"`` target: per-frame mean of eq. 12 (13 for velocities).
+    max_components : int
+        Upper bound for ``"auto"``.
+    velocity_ends : {"one-sided", "zero"}
+        Velocity of a segment's first/last frame: one-sided difference (default) or the
+        paper's zero, which makes end frames look "still".
+    normals : {"auto", "input", "computed", "none"}
+        Which normals the offsets are fitted to: the input's when it has them, else
+        area-weighted normals from the topology (``"auto"``); ``"none"`` skips them.
+    rank_tolerance : float
+        Components whose eigenvalue is below ``rank_tolerance * lam_1`` are dropped (the
+        data has lower rank than asked for).
+    chunk_bytes : int
+        Size of the float64 column chunks streamed through the Gram product.
+    """
+
+    n_components: int | str = 10
+    n_velocity_components: int | str = 5
+    explained_variance: float = 0.99
+    max_error: float | None = None
+    max_components: int = 64
+    velocity_ends: str = "one-sided"
+    normals: str = "auto"
+    rank_tolerance: float = 1e-10
+    chunk_bytes: int = 4 * 2**20
+
+    def __post_init__(self) -> None:
+        for name in ("n_components", "n_velocity_components"):
+            v = getattr(self, name)
+            if isinstance(v, str):
+                if v != "auto":
+                    raise AnalysisError(f"{name}: expected an integer or 'auto', got {v!r}")
+            elif isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise AnalysisError(f"{name}: expected an integer >= 0 or 'auto', got {v!r}")
+        if self.n_components == 0:
+            raise AnalysisError("n_components: need at least one position component")
+        if not 0 < self.explained_variance <= 1:
+            raise AnalysisError(
+                f"explained_variance: expected a fraction in (0, 1], got {self.explained_variance}"
+            )
+        if self.max_error is not None and not self.max_error >= 0:
+            raise AnalysisError(f"max_error: expected >= 0, got {self.max_error}")
+        if self.max_components < 1:
+            raise AnalysisError(f"max_components: expected >= 1, got {self.max_components}")
+        if self.velocity_ends not in ("one-sided", "zero"):
+            raise AnalysisError(
+                f"velocity_ends: expected 'one-sided' or 'zero', got {self.velocity_ends!r}"
+            )
+        if self.normals not in ("auto", "input", "computed", "none"):
+            raise AnalysisError(
+                f"normals: expected auto, input, computed or none, got {self.normals!r}"
+            )
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        for k in ("n_components", "n_velocity_components"):
+            d[k] = d[k] if isinstance(d[k], str) else int(d[k])
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class PCAResult:
+    """Everything the eigenframe stage computes (float64 unless noted).
+
+    Shapes: ``l`` frames, ``N`` points, ``c``/``c*`` kept position/velocity components.
+
+    Attributes
+    ----------
+    mean : (N, 3)
+    eigenframes : (c, N, 3)
+        Orthonormal as 3N vectors.
+    weights : (l, c)
+    gram_eigenvalues : (c,)
+        ``lam_k``, eigenvalues of the centred Gram matrix (= sum of squared weights).
+    total_variance : float
+        ``trace(G)``, the sum of squared centred frame norms.
+    velocity_mean, velocity_eigenframes, velocity_weights, velocity_gram_eigenvalues,
+    velocity_total_variance
+        The same for the velocities ``V = D A``.
+    normal_mean : (N, 3) or None
+    normal_offsets : (c, N, 3) or None
+    normal_source : "input", "computed" or None
+    frame_sq, frame_centered_sq, frame_centroid_sq : (l,)
+        Per frame ``||A_i||^2``, ``||A_i - F0||^2`` and ``N |centroid(A_i)|^2``.
+    velocity_sq, velocity_centered_sq, velocity_centroid_sq : (l,)
+        The same for the velocities.
+    normal_sq, normal_residual_sq, normal_centroid_sq : (l,) or None
+        ``||n_i||^2``, ``||n_i - n~_i||^2`` of the fit, ``N |centroid(n_i)|^2``.
+    info : dict
+        JSON-able: requested and kept component counts, why they differ.
+    """
+
+    mean: np.ndarray
+    eigenframes: np.ndarray
+    weights: np.ndarray
+    gram_eigenvalues: np.ndarray
+    total_variance: float
+    velocity_mean: np.ndarray
+    velocity_eigenframes: np.ndarray
+    velocity_weights: np.ndarray
+    velocity_gram_eigenvalues: np.ndarray
+    velocity_total_variance: float
+    normal_mean: np.ndarray | None
+    normal_offsets: np.ndarray | None
+    normal_source: str | None
+    frame_sq: np.ndarray
+    frame_centered_sq: np.ndarray
+    frame_centroid_sq: np.ndarray
+    velocity_sq: np.ndarray
+    velocity_centered_sq: np.ndarray
+    velocity_centroid_sq: np.ndarray
+    normal_sq: np.ndarray | None
+    normal_residual_sq: np.ndarray | None
+    normal_centroid_sq: np.ndarray | None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.weights.shape[0])
+
+    def explained_variance(self) -> np.ndarray:
+        """Fraction of the position variance per component, shape (c,)."""
+        tv = self.total_variance
+        return self.gram_eigenvalues / tv if tv > 0 else np.zeros_like(self.gram_eigenvalues)
+
+    def velocity_explained_variance(self) -> np.ndarray:
+        tv = self.velocity_total_variance
+        lv = self.velocity_gram_eigenvalues
+        return lv / tv if tv > 0 else np.zeros_like(lv)
+
+
+def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
+    # a multiple of 3 so every chunk holds whole points (for the per-frame centroids)
+    b = max(3, (chunk_bytes // (8 * max(n_rows, 1))) // 3 * 3)
+    return min(b, n_cols)
+
+
+def _top_eigh(gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Top-``k`` eigenpairs of a symmetric PSD matrix, descending, deterministic signs."""
+    import scipy.linalg
+
+    n = gram.shape[0]
+    k = min(k, n)
+    if k <= 0:
+        return np.zeros(0), np.zeros((n, 0))
+    if n <= 1200 or 4 * k >= n:
+        vals, vecs = scipy.linalg.eigh(gram, subset_by_index=[n - k, n - 1])
+    else:
+        from scipy.sparse.linalg import eigsh
+
+        # a fixed pseudo-random start keeps ARPACK deterministic; a vector of ones would lie
+        # in the null space of a centred Gram matrix
+        v0 = np.random.default_rng(0).standard_normal(n)
+        vals, vecs = eigsh(gram, k=k, which="LA", v0=v0, tol=0.0)
+    order = np.argsort(vals)[::-1]
+    vals, vecs = vals[order], vecs[:, order]
+    # sign convention: the entry of largest magnitude of every eigenvector is positive
+    pick = np.argmax(np.abs(vecs), axis=0)
+    signs = np.sign(vecs[pick, np.arange(vecs.shape[1])])
+    signs[signs == 0] = 1.0
+    return vals, vecs * signs
+
+
+def _center_gram(k: np.ndarray) -> np.ndarray:
+    """``H K H`` for the centring matrix ``H = I - 11^T / l``."""
+    r = k.mean(axis=1, keepdims=True)
+    c = k.mean(axis=0, keepdims=True)
+    return k - r - c + k.mean()
+
+
+def _choose(
+    requested: int | str,
+    vals: np.ndarray,
+    total: float,
+    residual_curve: Any,
+    options: PCAOptions,
+    what: str,
+    info: dict[str, Any],
+) -> int:
+    """Number of components to keep from the descending eigenvalues ``vals``."""
+    tol = options.rank_tolerance * (vals[0] if vals.size and vals[0] > 0 else 0.0)
+    rank = int(np.count_nonzero(vals > max(tol, np.finfo(np.float64).tiny)))
+    if requested == "auto":
+        if options.max_error is not None:
+            curve = residual_curve(rank)
+            ok = np.nonzero(curve <= options.max_error)[0]
+            c = int(ok[0]) + 1 if ok.size else rank
+            info[f"{what}_auto_target"] = {"max_error": options.max_error}
+        else:
+            ev = np.cumsum(vals[:rank]) / total if total > 0 else np.ones(rank)
+            ok = np.nonzero(ev >= options.explained_variance - 1e-12)[0]
+            c = int(ok[0]) + 1 if ok.size else rank
+            info[f"{what}_auto_target"] = {"explained_variance": options.explained_variance}
+    else:
+        c = min(int(requested), rank)
+        if c < int(requested):
+            info[f"{what}_reduced"] = (
+                f"{what} components reduced from {int(requested)} to {c}: the data has rank {rank}"
+            )
+            log.info(info[f"{what}_reduced"])
+    info[f"{what}_rank"] = rank
+    return c
+
+
+def _normals_for(
+    points: np.ndarray, normals: np.ndarray | None, topology: Topology, mode: str
+) -> tuple[np.ndarray | None, str | None]:
+    if mode == "none":
+        return None, None
+    if mode == "input" and normals is None:
+        raise AnalysisError("normals='input' but the animation has no normals")
+    if normals is not None and mode in ("auto", "input"):
+        return normals, "input"
+    if topology.n_faces == 0:
+        if mode == "computed":
+            raise AnalysisError("normals='computed' but the mesh has no faces")
+        return None, None
+    # batches of frames keep vertex_normals' per-triangle temporaries small
+    n_frames = points.shape[0]
+    per_frame = max(1, topology.triangles().shape[0]) * 3 * 4 * 6
+    step = max(1, (64 * 2**20) // per_frame)
+    out = np.empty(points.shape, np.float32)
+    for a in range(0, n_frames, step):
+        out[a : a + step] = vertex_normals(points[a : a + step], topology)
+    return out, "computed"
+
+
+def eigenframes(
+    points: np.ndarray,
+    segments: Segments,
+    *,
+    normals: np.ndarray | None = None,
+    topology: Topology | None = None,
+    options: PCAOptions | None = None,
+) -> PCAResult:
+    """Position PCA, velocity PCA and normal offsets of an animation.
+
+    Parameters
+    ----------
+    points : ndarray of float32, shape (l, N, 3)
+        Vertex positions, ``l >= 3``.
+    segments : Segments
+        Runs of naturally successive frames (clips); velocities never cross a boundary.
+    normals : ndarray of float32, shape (l, N, 3), optional
+        Input normals (see ``PCAOptions.normals``).
+    topology : Topology, optional
+        Needed to compute normals when the input has none.
+    options : PCAOptions, optional
+
+    Returns
+    -------
+    PCAResult
+        Float64 bases, weights and the per-frame norms the metrics need.
+
+    Raises
+    ------
+    AnalysisError
+        Fewer than 3 frames, or all frames identical.
+    """
+    opts = options or PCAOptions()
+    pts = np.asarray(points)
+    if pts.ndim != 3 or pts.shape[2] != 3:
+        raise AnalysisError(f"points: expected shape (l, N, 3), got {pts.shape}")
+    l, n_points, _ = pts.shape
+    if l < 3:
+        raise AnalysisError(f"points: need at least 3 frames to analyse, got {l}")
+    n3 = 3 * n_points
+    x = pts.reshape(l, n3)
+    b = _chunk_cols(l, n3, opts.chunk_bytes)
+    info: dict[str, Any] = {}
+
+    # pass 1: centred Gram matrix and per-frame norms, float64 chunk by chunk
+    gram = np.zeros((l, l))
+    frame_sq = np.zeros(l)
+    centroid = np.zeros((l, 3))
+    mean = np.empty(n3)
+    for a in range(0, n3, b):
+        chunk = x[:, a : a + b].astype(np.float64)
+        centroid += chunk.reshape(l, -1, 3).sum(axis=1)
+        frame_sq += np.einsum("ij,ij->i", chunk, chunk)
+        mu = chunk.mean(axis=0)
+        mean[a : a + b] = mu
+        chunk -= mu
+        gram += chunk @ chunk.T
+    centroid /= n_points
+    frame_centroid_sq = n_points * np.einsum("ij,ij->i", centroid, centroid)
+    frame_centered_sq = np.diag(gram).copy()
+    total = float(np.trace(gram))
+    if not total > 0:
+        raise AnalysisError("points: all frames are identical, there is no motion to analyse")
+
+    from . import metrics
+
+    frames = metrics.summed_frames(l)
+    k_pos = min(l - 1, opts.max_components if opts.n_components == "auto"
+                else int(opts.n_components))
+    vals, vecs = _top_eigh(gram, max(k_pos, 1))
+
+    def pos_curve(c_max: int) -> np.ndarray:
+        w2 = (vecs[:, :c_max] ** 2) * vals[:c_max]
+        res = np.maximum(frame_centered_sq[:, None] - np.cumsum(w2, axis=1), 0.0)
+        return metrics.relative_curve(res, frame_sq, frames)[1]
+
+    c = _choose(opts.n_components, vals, total, pos_curve, opts, "position", info)
+    lam, u = vals[:c], vecs[:, :c]
+    weights = u * np.sqrt(lam)
+
+    # velocities: V = D Xc, so their Gram matrix follows from G without touching vertices
+    dop = segments.difference_operator(opts.velocity_ends)
+    kd = dop @ (dop @ gram).T  # D G D^T (G symmetric)
+    kd = 0.5 * (kd + kd.T)
+    vgram = _center_gram(kd)
+    ones = np.ones(l)
+    k1 = kd @ ones
+    vmean_sq = float(ones @ k1) / l**2
+    vc_dot_vmean = (k1 - k1.mean()) / l  # (H D G D^T 1) / l
+    velocity_centered_sq = np.diag(vgram).copy()
+    velocity_sq = np.maximum(velocity_centered_sq + 2 * vc_dot_vmean + vmean_sq, 0.0)
+    vel_centroid = dop @ centroid
+    velocity_centroid_sq = n_points * np.einsum("ij,ij->i", vel_centroid, vel_centroid)
+    vtotal = float(np.trace(vgram))
+    if opts.n_velocity_components == 0 or not vtotal > 0:
+        cv = 0
+        vvals, vvecs = np.zeros(0), np.zeros((l, 0))
+        if not vtotal > 0:
+            info["velocity_reduced"] = "all frame velocities are equal: no velocity components"
+    else:
+        k_vel = min(l - 1, opts.max_components if opts.n_velocity_components == "auto"
+                    else int(opts.n_velocity_components))
+        vvals, vvecs = _top_eigh(vgram, max(k_vel, 1))
+
+        def vel_curve(c_max: int) -> np.ndarray:
+            w2 = (vvecs[:, :c_max] ** 2) * vvals[:c_max]
+            res = np.maximum(velocity_centered_sq[:, None] - np.cumsum(w2, axis=1), 0.0)
+            return metrics.relative_curve(res, velocity_sq, frames)[1]
+
+        cv = _choose(opts.n_velocity_components, vvals, vtotal, vel_curve, opts, "velocity", info)
+    lv, uv = vvals[:cv], vvecs[:, :cv]
+    velocity_weights = uv * np.sqrt(lv)
+
+    # pass 2: map eigenvectors back to eigenframes (one product with the frames for all)
+    rows = np.vstack([
+        (u / np.sqrt(lam)).T,
+        (dop.T @ (uv / np.sqrt(lv) if cv else uv)).T,
+        (dop.T @ ones)[None] / l,
+    ])
+    proj = np.empty((rows.shape[0], n3))
+    for a in range(0, n3, b):
+        chunk = x[:, a : a + b].astype(np.float64)
+        chunk -= mean[a : a + b]
+        proj[:, a : a + b] = rows @ chunk
+    efr = proj[:c].reshape(c, n_points, 3)
+    vefr = proj[c : c + cv].reshape(cv, n_points, 3)
+    vmean = proj[-1].reshape(n_points, 3)
+
+    # normals: least-squares offsets per eigenframe, and the fit's per-frame residuals
+    topo = topology if topology is not None else Topology(np.zeros(0, np.int32),
+                                                          np.zeros(0, np.int32))
+    nrm, source = _normals_for(pts, normals, topo, opts.normals)
+    normal_mean = normal_offsets = normal_sq = normal_res = normal_centroid_sq = None
+    if nrm is not None:
+        nf = np.asarray(nrm).reshape(l, n3)
+        nmean = np.empty(n3)
+        offs = np.empty((c, n3))
+        nsq = np.zeros(l)
+        ncsq = np.zeros(l)
+        ncent = np.zeros((l, 3))
+        m = np.zeros((c, c))
+        for a in range(0, n3, b):
+            chunk = nf[:, a : a + b].astype(np.float64)
+            ncent += chunk.reshape(l, -1, 3).sum(axis=1)
+            nsq += np.einsum("ij,ij->i", chunk, chunk)
+            mu = chunk.mean(axis=0)
+            nmean[a : a + b] = mu
+            chunk -= mu
+            ncsq += np.einsum("ij,ij->i", chunk, chunk)
+            p = u.T @ chunk
+            offs[:, a : a + b] = p
+            m += p @ p.T
+        # ||U U^T Nc||^2 per frame is u_i^T (P P^T) u_i with P = U^T Nc
+        normal_res = np.maximum(ncsq - np.einsum("ik,kj,ij->i", u, m, u), 0.0)
+        normal_offsets = (offs / np.sqrt(lam)[:, None]).reshape(c, n_points, 3)
+        normal_mean = nmean.reshape(n_points, 3)
+        normal_sq = nsq
+        ncent /= n_points
+        normal_centroid_sq = n_points * np.einsum("ij,ij->i", ncent, ncent)
+
+    info.update(
+        n_components_requested=opts.n_components if isinstance(opts.n_components, str)
+        else int(opts.n_components),
+        n_velocity_components_requested=opts.n_velocity_components
+        if isinstance(opts.n_velocity_components, str) else int(opts.n_velocity_components),
+        n_components=c,
+        n_velocity_components=cv,
+        normal_source=source,
+    )
+    return PCAResult(
+        mean=mean.reshape(n_points, 3), eigenframes=efr, weights=weights,
+        gram_eigenvalues=lam, total_variance=total,
+        velocity_mean=vmean, velocity_eigenframes=vefr, velocity_weights=velocity_weights,
+        velocity_gram_eigenvalues=lv, velocity_total_variance=vtotal,
+        normal_mean=normal_mean, normal_offsets=normal_offsets, normal_source=source,
+        frame_sq=frame_sq, frame_centered_sq=frame_centered_sq,
+        frame_centroid_sq=frame_centroid_sq, velocity_sq=velocity_sq,
+        velocity_centered_sq=velocity_centered_sq, velocity_centroid_sq=velocity_centroid_sq,
+        normal_sq=normal_sq, normal_residual_sq=normal_res,
+        normal_centroid_sq=normal_centroid_sq, info=info,
+    )

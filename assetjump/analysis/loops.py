@@ -1,0 +1,314 @@
+"""The loop table: the cheapest compound loop of every exact length (Schödl et al. 2000).
+
+A primitive loop is one backward transition ``s -> d`` (``d < s``, same segment, every
+natural successor ``d -> d+1 ... s-1 -> s`` present in the jump map): it plays ``d..s``
+and has length ``s - d + 1``. A compound loop is a multiset of primitive loops whose frame
+ranges ``[d, s]`` form one connected interval (ranges overlap or share a frame); exactly
+those can be ordered into one playable cycle (an Euler circuit of the forward-play and
+jump edges), whose length is the sum of the primitive lengths and whose cost is the sum of
+the jumps' transition costs.
+
+The candidates are the ``K`` cheapest backward transitions. The table is a dynamic
+programme over (length, candidate): sorted by destination, candidates are added one after
+another (any number of copies); ``f[L, r]`` is the cheapest connected compound loop of
+total length ``L`` whose rightmost frame is candidate ``r``'s source. This is exact over
+all compound loops of the candidates, ``O(K^2 L_max)``. Every reconstructed loop is
+scheduled and verified by playing it before it enters the table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import AnalysisError
+from ._segments import Segments
+from .result import LoopTable, cycle_frames
+
+__all__ = ["LoopOptions", "candidates", "loop_table", "schedule", "solve"]
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """Options of the loop-table stage.
+
+    Attributes
+    ----------
+    loop_candidates : int
+        ``K``: how many of the cheapest backward transitions to combine (default 40).
+    max_loop_length : int or None
+        ``L_max``; default the number of frames, capped at ``max_loop_length_cap``.
+    max_loop_length_cap : int
+    """
+
+    loop_candidates: int = 40
+    max_loop_length: int | None = None
+    max_loop_length_cap: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.loop_candidates < 0:
+            raise AnalysisError(f"loop_candidates: expected >= 0, got {self.loop_candidates}")
+        if self.max_loop_length is not None and self.max_loop_length < 0:
+            raise AnalysisError(f"max_loop_length: expected >= 0, got {self.max_loop_length}")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def resolved_max_length(self, n_frames: int) -> int:
+        if self.max_loop_length is not None:
+            return int(self.max_loop_length)
+        return int(min(n_frames, self.max_loop_length_cap))
+
+
+def candidates(jump_map: Any, costs: Any, segments: Segments, k: int) -> np.ndarray:
+    """The ``k`` cheapest primitive loops of a jump map.
+
+    Parameters
+    ----------
+    jump_map, costs : scipy.sparse.csr_matrix, shape (l, l)
+        Same sparsity; ``costs`` holds the transition costs.
+    segments : Segments
+    k : int
+
+    Returns
+    -------
+    ndarray, shape (n, 3) of float64
+        ``(source, destination, cost)`` rows, cheapest first (ties: by source, destination).
+    """
+    jm = jump_map.tocsr()
+    cs = costs.tocsr()
+    l = jm.shape[0]
+    rows = np.repeat(np.arange(l), np.diff(jm.indptr))
+    cols = jm.indices
+    cost = np.asarray(cs[rows, cols]).ravel()
+    # a natural step i -> i+1 must exist for forward play through i
+    step = np.zeros(l, bool)
+    is_step = (cols == rows + 1) & (segments.successor[rows] == cols)
+    step[rows[is_step]] = True
+    broken = np.concatenate([[0], np.cumsum(~step)])
+    lab = segments.label
+    ok = (cols < rows) & (lab[rows] == lab[cols])
+    ok &= (broken[rows] - broken[cols]) == 0
+    s, d, c = rows[ok], cols[ok], cost[ok]
+    order = np.lexsort((d, s, c))[:k]
+    return np.stack([s[order], d[order], c[order]], axis=1).astype(np.float64)
+
+
+def schedule(jumps: np.ndarray) -> np.ndarray:
+    """Order a compound loop's jumps into a playable cycle (Euler circuit).
+
+    Parameters
+    ----------
+    jumps : ndarray of int, shape (k, 2)
+        ``(source, destination)`` backward jumps (repetitions allowed) whose ranges form one
+        connected interval.
+
+    Returns
+    -------
+    ndarray of int64, shape (k, 2)
+        The jumps in an order :func:`~assetjump.analysis.result.cycle_frames` plays.
+
+    Raises
+    ------
+    AnalysisError
+        If the ranges are not connected (no cycle exists).
+    """
+    j = np.asarray(jumps, dtype=np.int64).reshape(-1, 2)
+    k = j.shape[0]
+    if k == 1:
+        return j.copy()
+    events = np.unique(j)
+    pos = {int(f): a for a, f in enumerate(events.tolist())}
+    n = events.size
+    # forward edges between consecutive event frames, one per jump covering the gap
+    src = np.searchsorted(events, j[:, 0])
+    dst = np.searchsorted(events, j[:, 1])
+    cover = np.zeros(n + 1, np.int64)
+    np.add.at(cover, dst, 1)
+    np.add.at(cover, src, -1)
+    fwd = np.cumsum(cover)[: n - 1].tolist()  # jumps covering gap a -> a+1
+    out_jumps: list[list[int]] = [[] for _ in range(n)]
+    for idx in range(k - 1, -1, -1):
+        out_jumps[pos[int(j[idx, 0])]].append(idx)
+    # Hierholzer from the top event (a source); edges: ("j", jump) or ("f", None)
+    stack: list[tuple[int, int]] = [(n - 1, -2)]
+    circuit: list[int] = []
+    while stack:
+        v, _ = stack[-1]
+        if out_jumps[v]:
+            e = out_jumps[v].pop()
+            stack.append((int(dst[e]), e))
+        elif v < n - 1 and fwd[v] > 0:
+            fwd[v] -= 1
+            stack.append((v + 1, -1))
+        else:
+            circuit.append(stack.pop()[1])
+    used = [e for e in reversed(circuit) if e >= 0]
+    if len(used) != k or any(x > 0 for x in fwd):
+        raise AnalysisError(f"loop jumps {j.tolist()} do not form one connected cycle")
+    return j[used]
+
+
+def solve(cands: np.ndarray, max_length: int) -> dict[int, tuple[float, list[int]]]:
+    """Cheapest connected compound loop of every exact length (the DP table).
+
+    Parameters
+    ----------
+    cands : ndarray, shape (K, 3)
+        ``(source, destination, cost)`` primitive loops.
+    max_length : int
+        ``L_max``.
+
+    Returns
+    -------
+    dict of int to (float, list of int)
+        Length -> (cost, candidate indices with repetitions) for lengths that have a loop.
+    """
+    kk = cands.shape[0]
+    lmax = int(max_length)
+    if kk == 0 or lmax < 2:
+        return {}
+    order = np.lexsort((cands[:, 0], cands[:, 1]))  # by destination, then source
+    s = cands[order, 0].astype(np.int64)
+    d = cands[order, 1].astype(np.int64)
+    cost = cands[order, 2].astype(np.float64)
+    length = s - d + 1
+    inf = np.inf
+    f = np.full((lmax + 1, kk), inf)
+    snaps = []
+    cols = np.arange(kk)
+    for t in range(kk):
+        lt, ct = int(length[t]), float(cost[t])
+        snaps.append(f.copy())
+        if lt > lmax:
+            continue
+        base = np.full((lmax + 1, kk), inf)
+        base[lt, t] = ct
+        conn = (s >= d[t]) & (cols < t)
+        stay = conn & (s >= s[t])
+        move = conn & (s < s[t])
+        if stay.any():
+            base[lt:, stay] = f[: lmax + 1 - lt, stay] + ct
+        if move.any():
+            best = f[: lmax + 1 - lt, move].min(axis=1) + ct
+            base[lt:, t] = np.minimum(base[lt:, t], best)
+        # any number of further copies: min-plus doubling of the shift by lt
+        ext = base
+        step, sc = lt, ct
+        while step <= lmax:
+            ext[step:] = np.minimum(ext[step:], ext[: lmax + 1 - step] + sc)
+            step *= 2
+            sc *= 2
+        np.minimum(f, ext, out=f)
+    snaps.append(f)
+
+    out: dict[int, tuple[float, list[int]]] = {}
+    for big_l in range(2, lmax + 1):
+        r = int(np.argmin(f[big_l]))
+        val = float(f[big_l, r])
+        if not np.isfinite(val):
+            continue
+        picked = _backtrack(snaps, s, d, length, cost, big_l, r)
+        out[big_l] = (float(cost[picked].sum()), [int(order[x]) for x in picked])
+    return out
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+
+
+def _backtrack(snaps: list[np.ndarray], s: np.ndarray, d: np.ndarray, length: np.ndarray,
+               cost: np.ndarray, big_l: int, r: int) -> list[int]:
+    picked: list[int] = []
+    t = len(snaps) - 2
+    cur_l, cur_r = big_l, r
+    while cur_l > 0:
+        if t < 0:
+            raise AnalysisError("loop table: backtracking failed")
+        v = snaps[t + 1][cur_l, cur_r]
+        if snaps[t][cur_l, cur_r] == v:
+            t -= 1
+            continue
+        lt, ct = int(length[t]), float(cost[t])
+        prev = snaps[t]
+        found = False
+        n = 1
+        while n * lt <= cur_l and not found:
+            l0 = cur_l - n * lt
+            if l0 == 0:
+                if cur_r == t and _close(n * ct, v):
+                    picked += [t] * n
+                    cur_l, found = 0, True
+            else:
+                conn = (s >= d[t]) & (np.arange(s.size) < t)
+                maps = np.where(s >= s[t], np.arange(s.size), t)
+                cand = np.nonzero(conn & (maps == cur_r) & np.isfinite(prev[l0]))[0]
+                for r0 in cand.tolist():
+                    if _close(prev[l0, r0] + n * ct, v):
+                        picked += [t] * n
+                        cur_l, cur_r, found = l0, r0, True
+                        break
+            n += 1
+        if not found:
+            raise AnalysisError("loop table: backtracking failed")
+        t -= 1
+    return picked
+
+
+def loop_table(
+    jump_map: Any, costs: Any, segments: Segments, options: LoopOptions | None = None
+) -> tuple[LoopTable, dict[str, Any]]:
+    """Build and verify the loop table of a jump map.
+
+    Parameters
+    ----------
+    jump_map, costs : scipy.sparse.csr_matrix of float64, shape (l, l)
+        The final jump map and its transition costs (same sparsity).
+    segments : Segments
+    options : LoopOptions, optional
+
+    Returns
+    -------
+    LoopTable
+        Every loop's jumps are ordered so that ``cycle_frames(jumps)`` plays it, with
+        exactly the stated length; its cost is the sum of its jumps' costs.
+    info : dict
+        JSON-able: candidates used, lengths found and missing.
+    """
+    opts = options or LoopOptions()
+    l = jump_map.shape[0]
+    lmax = opts.resolved_max_length(l)
+    cands = candidates(jump_map, costs, segments, opts.loop_candidates)
+    table = solve(cands, lmax)
+    jm = jump_map.tocsr()
+    lengths, costs_out, offsets, jumps = [], [], [0], []
+    for big_l in sorted(table):
+        cost, idx = table[big_l]
+        raw = cands[idx, :2].astype(np.int64)
+        ordered = schedule(raw)
+        frames = cycle_frames(ordered)
+        if frames.size != big_l:
+            raise AnalysisError(f"loop table: loop of length {big_l} plays {frames.size} frames")
+        nxt = np.roll(frames, -1)
+        if not np.all(np.asarray(jm[frames, nxt]).ravel() > 0):
+            raise AnalysisError(f"loop table: loop of length {big_l} uses a missing transition")
+        lengths.append(big_l)
+        costs_out.append(cost)
+        jumps.append(ordered)
+        offsets.append(offsets[-1] + ordered.shape[0])
+    lt = LoopTable(
+        np.asarray(lengths, np.int32),
+        np.asarray(costs_out, np.float64),
+        np.asarray(offsets, np.int32),
+        (np.concatenate(jumps) if jumps else np.zeros((0, 2))).astype(np.int32).reshape(-1, 2),
+        lmax,
+    )
+    info = {
+        "candidates": int(cands.shape[0]),
+        "max_length": lmax,
+        "n_lengths": len(lengths),
+        "n_missing": int(max(lmax - 1, 0) - len(lengths)),
+    }
+    return lt, info
