@@ -155,14 +155,16 @@ def _tri_setup(screen: np.ndarray, tris: np.ndarray, width: int, height: int,
     """Per-triangle edge coefficients, inverse depths and pixel bounding boxes."""
     x, y, depth = screen[:, 0], screen[:, 1], screen[:, 2]
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-    area2 = (x[b] - x[a]) * (y[c] - y[a]) - (y[b] - y[a]) * (x[c] - x[a])
+    xa, xb, xc = np.take(x, a), np.take(x, b), np.take(x, c)
+    ya, yb, yc = np.take(y, a), np.take(y, b), np.take(y, c)
+    area2 = (xb - xa) * (yc - ya) - (yb - ya) * (xc - xa)
     # screen y points down, so counter-clockwise (front, right-handed) triangles have area < 0
     front = (area2 > 0) if flip else (area2 < 0)
     keep = np.abs(area2) > 1e-12
     if cull:
         keep &= front
-    xs = np.stack([x[a], x[b], x[c]], axis=1)
-    ys = np.stack([y[a], y[b], y[c]], axis=1)
+    xs = np.stack([xa, xb, xc], axis=1)
+    ys = np.stack([ya, yb, yc], axis=1)
     x0 = np.maximum(np.ceil(xs.min(1) - 0.5), 0)
     x1 = np.minimum(np.floor(xs.max(1) - 0.5), width - 1)
     y0 = np.maximum(np.ceil(ys.min(1) - 0.5), 0)
@@ -191,54 +193,73 @@ def _tri_setup(screen: np.ndarray, tris: np.ndarray, width: int, height: int,
     }
 
 
+def _take(a: np.ndarray, i: np.ndarray) -> np.ndarray:
+    """Row gather; ``np.take`` releases the GIL where fancy indexing does not (threads)."""
+    return np.take(a, i, axis=0)
+
+
+def _size_class(n: np.ndarray) -> np.ndarray:
+    """Bounding-box side classes: exact up to 8 pixels, then the next power of two."""
+    pow2 = np.left_shift(1, np.ceil(np.log2(np.maximum(n, 1))).astype(np.int64))
+    return np.where(n <= 8, n, pow2)
+
+
 def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.ndarray:
-    """Index (into the setup arrays) of the nearest triangle per pixel, -1 where empty."""
+    """Index (into the setup arrays) of the nearest triangle per pixel, -1 where empty.
+
+    Triangles are grouped by the size class of their pixel bounding box, so each group is
+    one dense (triangles x candidate pixels) block evaluated by broadcasting, without
+    per-fragment gathers.
+    """
     n_pix = width * height
     zbuf = np.zeros(n_pix, np.float64)  # inverse depth; 0 = infinitely far
     ids = np.full(n_pix, -1, np.int64)
-    counts = setup["w"] * setup["h"]
-    if counts.size == 0:
+    n_tri = setup["w"].size
+    if n_tri == 0:
         return ids
-    ends = np.cumsum(counts)
-    coef, x0, y0, w = setup["coef"], setup["x0"], setup["y0"], setup["w"]
-    start_tri = 0
-    while start_tri < counts.size:
-        # take triangles until the chunk is full (at least one, however large)
-        base = int(ends[start_tri] - counts[start_tri])
-        stop_tri = int(np.searchsorted(ends, base + _CHUNK, side="right"))
-        stop_tri = max(stop_tri, start_tri + 1)
-        sub = np.arange(start_tri, stop_tri)
-        sub_counts = counts[sub]
-        big = sub_counts.size == 1 and sub_counts[0] > _CHUNK
-        pieces = range(0, int(sub_counts[0]), _CHUNK) if big else [0]
-        for off in pieces:
-            if big:
-                n = min(_CHUNK, int(sub_counts[0]) - off)
-                t = np.full(n, sub[0], np.int64)
-                local = np.arange(off, off + n, dtype=np.int64)
-            else:
-                t = np.repeat(sub, sub_counts)
-                local = np.arange(t.size, dtype=np.int64) - np.repeat(
-                    np.cumsum(sub_counts) - sub_counts, sub_counts)
-            wt = w[t]
-            px = x0[t] + local % wt
-            py = y0[t] + local // wt
+    cw, ch = _size_class(setup["w"]), _size_class(setup["h"])
+    key = cw * 65536 + ch
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    bounds = np.flatnonzero(np.diff(skey)) + 1
+    group_starts = np.concatenate([[0], bounds])
+    group_stops = np.concatenate([bounds, [n_tri]])
+    coef = _take(setup["coef"], order)
+    x0 = _take(setup["x0"], order)
+    y0 = _take(setup["y0"], order)
+    w = _take(setup["w"], order)
+    h = _take(setup["h"], order)
+    for g0, g1 in zip(group_starts, group_stops):
+        big_w, big_h = int(skey[g0] // 65536), int(skey[g0] % 65536)
+        k = big_w * big_h
+        dx = np.tile(np.arange(big_w), big_h)
+        dy = np.repeat(np.arange(big_h), big_w)
+        exact = big_w <= 8 and big_h <= 8
+        step = max(1, _CHUNK // k)
+        for a in range(int(g0), int(g1), step):
+            b = min(int(g1), a + step)
+            px = x0[a:b, None] + dx[None]
+            py = y0[a:b, None] + dy[None]
             cx = px + 0.5
             cy = py + 0.5
-            r = coef[t]
-            e0 = r[:, 0] * cx + r[:, 1] * cy + r[:, 2]
-            e1 = r[:, 3] * cx + r[:, 4] * cy + r[:, 5]
-            e2 = r[:, 6] * cx + r[:, 7] * cy + r[:, 8]
+            r = coef[a:b]
+            e0 = r[:, 0:1] * cx + r[:, 1:2] * cy + r[:, 2:3]
+            e1 = r[:, 3:4] * cx + r[:, 4:5] * cy + r[:, 5:6]
+            e2 = r[:, 6:7] * cx + r[:, 7:8] * cy + r[:, 8:9]
             inside = (e0 >= 0) & (e1 >= 0) & (e2 >= 0)
-            if not inside.any():
+            if not exact:  # padded candidates outside the true box (and the screen)
+                inside &= (dx[None] < w[a:b, None]) & (dy[None] < h[a:b, None])
+            sel = np.flatnonzero(inside)
+            if sel.size == 0:
                 continue
-            r = r[inside]
-            iz = e0[inside] * r[:, 9] + e1[inside] * r[:, 10] + e2[inside] * r[:, 11]
-            pix = (py[inside] * width + px[inside])
+            tri = sel // k
+            rs = _take(r[:, 9:12], tri)
+            iz = (np.take(e0, sel) * rs[:, 0] + np.take(e1, sel) * rs[:, 1]
+                  + np.take(e2, sel) * rs[:, 2])
+            pix = np.take(py, sel) * width + np.take(px, sel)
             np.maximum.at(zbuf, pix, iz)
-            win = iz >= zbuf[pix]
-            ids[pix[win]] = t[inside][win]
-        start_tri = stop_tri
+            win = np.flatnonzero(iz >= _take(zbuf, pix))
+            np.put(ids, _take(pix, win), _take(order[a:b], _take(tri, win)))
     return ids
 
 
@@ -312,8 +333,8 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     cover = np.zeros(big_h * big_w, np.float32)
     q = np.flatnonzero(ids >= 0)
     if q.size:
-        t = ids[q]
-        r = setup["coef"][t]
+        t = _take(ids, q)
+        r = _take(setup["coef"], t)
         cx = (q % big_w) + 0.5
         cy = (q // big_w) + 0.5
         e = np.stack([r[:, 0] * cx + r[:, 1] * cy + r[:, 2],
@@ -322,16 +343,17 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         np.maximum(e, 0.0, out=e)
         persp = e * r[:, 9:12]
         persp /= persp.sum(axis=1, keepdims=True)
-        corner = tris_v[setup["idx"][t]]  # (q, 3) vertex indices
-        front = setup["front"][t]
+        corner = _take(tris_v, _take(setup["idx"], t))  # (q, 3) vertex indices
+        front = _take(setup["front"], t)
         if nrm_view is not None:
-            n = (persp[:, 0:1] * nrm_view[corner[:, 0]] + persp[:, 1:2] * nrm_view[corner[:, 1]]
-                 + persp[:, 2:3] * nrm_view[corner[:, 2]])
+            n = (persp[:, 0:1] * _take(nrm_view, corner[:, 0])
+                 + persp[:, 1:2] * _take(nrm_view, corner[:, 1])
+                 + persp[:, 2:3] * _take(nrm_view, corner[:, 2]))
             # the surface seen from behind is lit from its other side
             n *= np.where(front, 1.0, -1.0)[:, None]
         else:
             pv = pts @ rot.T
-            a, b, c = pv[corner[:, 0]], pv[corner[:, 1]], pv[corner[:, 2]]
+            a, b, c = (_take(pv, corner[:, k]) for k in range(3))
             n = np.cross(b - a, c - a)
         n = _normalize(n)
         # view ray per pixel (view space, camera at the origin looking down -z)
@@ -365,7 +387,7 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
             if mask.shape != (tris.shape[0], 3):
                 raise RenderError(f"edge_mask: expected shape {(tris.shape[0], 3)}, got "
                                   f"{mask.shape}")
-            mask = mask[tri_sel][setup["idx"][t]]
+            mask = _take(_take(mask, tri_sel), _take(setup["idx"], t))
             # distance in pixels to edge k: edge function / edge length
             length = np.stack([np.hypot(r[:, 3 * k], r[:, 3 * k + 1]) for k in range(3)], axis=1)
             dist = np.where(mask, e / np.maximum(length, 1e-20), np.inf).min(axis=1)
@@ -374,7 +396,7 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
             wire = srgb_to_linear(np.array(style.wire_color, np.float32)).astype(np.float64)
             shade = shade * (1.0 - line) + wire[None] * line
         linear[q] = shade.astype(np.float32)
-        cover[q] = 1.0
+        np.put(cover, q, 1.0)
     img = linear.reshape(big_h, big_w, 3)
     alpha = cover.reshape(big_h, big_w)
     if ss > 1:

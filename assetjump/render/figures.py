@@ -1,0 +1,357 @@
+"""The paper's figures for one's own data, drawn with numpy and OpenImageIO only.
+
+- :func:`jump_map_figure` is Figure 2: the difference matrix ``D``, the velocity term
+  ``P*`` and the final (pruned, row-normalised) jump map side by side, colour-mapped with
+  titles and colour bars, plus the reconstruction error curves ``E(c)`` and ``E*(c)``.
+- :func:`used_frames_figure` is Figure 3: the source ("used") frame over output time of a
+  generated sequence, with its jumps and blends marked.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..errors import RenderError
+from . import colormap
+from ._canvas import INK, Axes, Canvas, fmt, nice_ticks
+from ._image import write_image
+from ._text import draw_labels
+
+log = logging.getLogger("assetjump.render")
+
+__all__ = ["jump_map_figure", "matrix_panel", "used_frames_figure"]
+
+E_COLOR = (0.10, 0.38, 0.72)
+ESTAR_COLOR = (0.86, 0.36, 0.08)
+JUMP_COLOR = (0.84, 0.12, 0.15)
+BLEND_COLOR = (0.98, 0.85, 0.80)
+PLAY_COLOR = (0.10, 0.38, 0.72)
+
+#: largest matrix side drawn one cell per pixel; larger matrices are reduced by blocks
+MAX_CELLS = 400
+
+
+def matrix_panel(matrix: np.ndarray, reduce: str = "max", target: int = 320,
+                 ) -> tuple[np.ndarray, int, int]:
+    """Resample a square matrix to a panel image of whole pixels per cell.
+
+    Parameters
+    ----------
+    matrix : ndarray of float, shape (l, l)
+    reduce : {"max", "mean"}
+        How blocks are combined when ``l > MAX_CELLS`` (max keeps isolated
+        probabilities visible; mean suits distances).
+    target : int
+        Smallest panel side for small matrices: each cell is drawn as
+        ``ceil(target / l)`` pixels.
+
+    Returns
+    -------
+    values : ndarray of float64, shape (side, side)
+        Panel pixel values.
+    scale : int
+        Pixels per cell (1 when reduced).
+    factor : int
+        Cells per pixel along each axis (1 when not reduced).
+    """
+    m = np.asarray(matrix, np.float64)
+    n = m.shape[0]
+    if n <= MAX_CELLS:
+        scale = max(1, math.ceil(target / n))
+        return np.repeat(np.repeat(m, scale, axis=0), scale, axis=1), scale, 1
+    factor = math.ceil(n / MAX_CELLS)
+    side = math.ceil(n / factor)
+    pad = side * factor - n
+    padded = np.pad(m, ((0, pad), (0, pad)), mode="edge")
+    blocks = padded.reshape(side, factor, side, factor)
+    values = blocks.max(axis=(1, 3)) if reduce == "max" else blocks.mean(axis=(1, 3))
+    return values, 1, factor
+
+
+def _dense(matrix: Any, n: int, name: str) -> np.ndarray:
+    m = matrix.toarray() if hasattr(matrix, "toarray") else np.asarray(matrix)
+    m = np.asarray(m, np.float64)
+    if m.shape != (n, n):
+        raise RenderError(f"{name}: expected shape {(n, n)}, got {m.shape}")
+    return np.nan_to_num(m, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+def _provenance(kind: str, name: str, source: Any, **extra: Any) -> dict[str, Any]:
+    return {"tool": "assetjump", "version": __version__, "kind": kind, "name": name,
+            "source": source, **extra}
+
+
+def _colorbar(canvas: Canvas, x: int, y: int, height: int, vmax: float, width: int = 14) -> None:
+    t = np.linspace(1.0, 0.0, height)
+    bar = colormap.apply(np.repeat(t[:, None], width, axis=1))
+    canvas.image(x, y, bar)
+    canvas.frame(x - 1, y - 1, x + width + 1, y + height + 1, INK)
+    for tick in nice_ticks(0.0, vmax, 4):
+        v = y + (1.0 - tick / vmax) * (height - 1) if vmax > 0 else y + height - 1
+        canvas.rect(x + width, v, x + width + 4, v + 1, INK)
+        canvas.text(x + width + 6, v, fmt(float(tick)), 11, INK, "left", "center")
+
+
+def jump_map_figure(analysis: Any, path: str | os.PathLike[str], *,
+                    matrices: Mapping[str, np.ndarray] | None = None,
+                    panel: int = 320) -> Path:
+    """Draw the paper's Figure 2 for an analysis, plus its error curves.
+
+    Parameters
+    ----------
+    analysis : Analysis
+    path : str or PathLike
+        Output image (``.png``, ``.jpg``, ``.exr``, ``.tif``), written atomically with a
+        JSON provenance attribute that records each panel's pixel box, value range and
+        cell scale (so the pixels can be mapped back to values, see
+        :func:`assetjump.render.colormap.invert`).
+    matrices : mapping, optional
+        Dense float64 (l, l) ``"D"`` and ``"P_star"``; default
+        :func:`assetjump.analysis.jumpmap.matrices` of ``analysis``.
+    panel : int
+        Smallest matrix panel side in pixels.
+
+    Returns
+    -------
+    Path
+
+    Notes
+    -----
+    Rows are the frame jumped from (top to bottom), columns the frame jumped to (left to
+    right). Each panel has its own linear colour scale from 0 to its maximum. The error
+    panel plots ``analysis.errors["curve"]`` (``E`` over ``c`` and ``E_star`` over
+    ``c_star``) on two y axes, with the chosen component counts dashed; it is left out
+    when the analysis has no curve.
+    """
+    n = int(analysis.n_frames)
+    if matrices is None:
+        from ..analysis import jumpmap
+
+        matrices = jumpmap.matrices(analysis)
+    try:
+        d = _dense(matrices["D"], n, "D")
+        p_star = _dense(matrices["P_star"], n, "P_star")
+    except KeyError as exc:
+        raise RenderError(f"jump_map_figure: matrices lack {exc}") from None
+    jump = _dense(analysis.jump_map, n, "jump_map")
+    specs = [("D", "D: frame distances", d, "mean"),
+             ("P_star", "P*: velocity probabilities", p_star, "max"),
+             ("jump_map", "Jump map (pruned, rows sum to 1)", jump, "max")]
+    images = [matrix_panel(m, reduce, panel) for _, _, m, reduce in specs]
+    side = images[0][0].shape[0]
+
+    margin, left, bar_gap, bar_w, bar_lab = 24, 44, 10, 14, 52
+    block = left + side + bar_gap + bar_w + bar_lab
+    title_h, ptitle_h, xlab_h = 44, 26, 40
+    curve = dict(analysis.errors.get("curve") or {}) if hasattr(analysis, "errors") else {}
+    has_curve = bool(curve.get("c")) and bool(curve.get("E"))
+    curve_h = 300 if has_curve else 0
+    width = 2 * margin + 3 * block
+    height = title_h + ptitle_h + side + xlab_h + curve_h + margin
+    canvas = Canvas(width, height)
+    canvas.text(margin, 28, f"{analysis.name}: difference matrix and jump maps ({n} frames)",
+                17, INK, bold=True)
+
+    panels = []
+    top = title_h + ptitle_h
+    ticks = nice_ticks(0, n - 1, 4)
+    for k, ((key, title, matrix, reduce), (values, scale, factor)) in enumerate(
+            zip(specs, images)):
+        x = margin + k * block + left
+        vmax = float(matrix.max()) if matrix.size and matrix.max() > 0 else 1.0
+        canvas.image(x, top, colormap.apply(values, 0.0, vmax))
+        canvas.frame(x - 1, top - 1, x + side + 1, top + side + 1, INK)
+        canvas.text(x + side / 2, top - 8, title, 13, INK, "center", "bottom", bold=True)
+        cell = scale / factor
+        for t in ticks:
+            c = (t + 0.5) * cell
+            canvas.rect(x + c, top + side, x + c + 1, top + side + 4, INK)
+            canvas.text(x + c, top + side + 6, fmt(float(t)), 11, INK, "center", "top")
+            canvas.rect(x - 4, top + c, x, top + c + 1, INK)
+            canvas.text(x - 6, top + c, fmt(float(t)), 11, INK, "right", "center")
+        canvas.text(x + side / 2, top + side + 24, "to frame j", 11, INK, "center", "top")
+        canvas.vtext(x - 34, top + side / 2, "from frame i", 11, INK)
+        _colorbar(canvas, x + side + bar_gap, top, side, vmax, bar_w)
+        panels.append({"key": key, "title": title, "box": [x, top, x + side, top + side],
+                       "vmin": 0.0, "vmax": vmax, "scale": scale, "factor": factor,
+                       "reduce": reduce if factor > 1 else "none"})
+
+    curve_info: dict[str, Any] | None = None
+    if has_curve:
+        curve_info = _error_curves(canvas, analysis, curve,
+                                   (margin + 70, top + side + xlab_h + 40,
+                                    width - margin - 70, height - margin - 40))
+    else:
+        log.info("jump_map_figure: analysis.errors has no 'curve'; error panel left out")
+
+    source = analysis.metadata.get("source", analysis.name)
+    prov = _provenance("jump_map_figure", analysis.name, source, frames=n, panels=panels,
+                       colormap="assetjump-oklab", curve=curve_info)
+    return write_image(canvas.pixels, path, prov, text=lambda buf: draw_labels(buf,
+                                                                               canvas.labels))
+
+
+def _error_curves(canvas: Canvas, analysis: Any, curve: Mapping[str, Any],
+                  box: tuple[float, float, float, float]) -> dict[str, Any]:
+    c = np.asarray(curve.get("c", []), np.float64)
+    e = np.asarray(curve.get("E", []), np.float64)
+    cs = np.asarray(curve.get("c_star", []), np.float64)
+    es = np.asarray(curve.get("E_star", []), np.float64)
+    if c.shape != e.shape:
+        raise RenderError("errors['curve']: 'c' and 'E' differ in length")
+    if cs.shape != es.shape:
+        raise RenderError("errors['curve']: 'c_star' and 'E_star' differ in length")
+    xs = np.concatenate([c, cs]) if cs.size else c
+    xlim = (float(xs.min()), float(xs.max()) if xs.max() > xs.min() else float(xs.min()) + 1)
+    elim = (0.0, float(e.max()) * 1.05 if e.size and e.max() > 0 else 1.0)
+    eslim = (0.0, float(es.max()) * 1.05 if es.size and es.max() > 0 else 1.0)
+    ax = Axes(canvas, box, xlim, elim)
+    ax2 = Axes(canvas, box, xlim, eslim)
+    x0, y0, x1, y1 = box
+    xt = nice_ticks(*xlim, 8)
+    xt = xt[np.isclose(xt, np.round(xt))]  # component counts are whole numbers
+    ax.grid_and_ticks(xt, nice_ticks(*elim, 5), ycolor=E_COLOR)
+    if cs.size:
+        ax2.grid_and_ticks(None, nice_ticks(*eslim, 5), right=True, ycolor=ESTAR_COLOR,
+                           grid=False)
+    ax.outline()
+    for count, col in ((analysis.n_components, E_COLOR),
+                       (analysis.n_velocity_components, ESTAR_COLOR)):
+        if xlim[0] <= count <= xlim[1]:
+            u = ax.px(count, 0)[0, 0]
+            canvas.segments(np.array([[u, y0]]), np.array([[u, y1]]), col, 1.2, dash=5)
+    canvas.polyline(ax.px(c, e), E_COLOR, 2.0)
+    canvas.markers(ax.px(c, e), E_COLOR, 3.0)
+    if cs.size:
+        canvas.polyline(ax2.px(cs, es), ESTAR_COLOR, 2.0)
+        canvas.markers(ax2.px(cs, es), ESTAR_COLOR, 3.0)
+    canvas.text((x0 + x1) / 2, y0 - 12, "Reconstruction error over the number of components",
+                13, INK, "center", "bottom", bold=True)
+    canvas.text((x0 + x1) / 2, y1 + 24, "components c", 11, INK, "center", "top")
+    canvas.vtext(x0 - 52, (y0 + y1) / 2, "E(c)  positions", 11, E_COLOR)
+    if cs.size:
+        canvas.vtext(x1 + 58, (y0 + y1) / 2, "E*(c)  velocities", 11, ESTAR_COLOR)
+    # legend
+    lx, ly = x1 - 190, y0 + 14
+    canvas.rect(lx - 8, ly - 10, x1 - 6, ly + 38, (1.0, 1.0, 1.0), 0.9)
+    canvas.segments(np.array([[lx, ly]]), np.array([[lx + 22, ly]]), E_COLOR, 2.0)
+    canvas.text(lx + 28, ly, f"E(c), chosen c = {analysis.n_components}", 11, INK,
+                aligny="center")
+    if cs.size:
+        canvas.segments(np.array([[lx, ly + 20]]), np.array([[lx + 22, ly + 20]]),
+                        ESTAR_COLOR, 2.0)
+        canvas.text(lx + 28, ly + 20, f"E*(c), chosen c* = {analysis.n_velocity_components}",
+                    11, INK, aligny="center")
+    return {"box": [float(v) for v in box], "xlim": list(xlim), "E_lim": list(elim),
+            "E_star_lim": list(eslim)}
+
+
+def used_frames_figure(sequence: Any, path: str | os.PathLike[str], *, width: int = 960,
+                       height: int = 440) -> Path:
+    """Draw the paper's Figure 3: the source frame shown at each output frame.
+
+    Parameters
+    ----------
+    sequence : Sequence
+    path : str or PathLike
+        Output image, written atomically with a JSON provenance attribute (plot box and
+        axis ranges included).
+    width, height : int
+        Image size in pixels.
+
+    Returns
+    -------
+    Path
+
+    Notes
+    -----
+    Forward play is drawn as connected lines; each jump ``from -> to`` is a red vertical
+    segment at the output frame where it starts, blends (source frame -1) are shaded,
+    and the analysis clips are alternating horizontal bands.
+    """
+    if width < 200 or height < 160:
+        raise RenderError(f"used_frames_figure: size {width}x{height} too small (>= 200x160)")
+    an = sequence.analysis
+    src = np.asarray(sequence.source_frames, np.int64)
+    n_out, l = int(src.size), int(an.n_frames)
+    trans = np.asarray(sequence.transitions)
+    canvas = Canvas(int(width), int(height))
+    box = (70.0, 56.0, width - 110.0, height - 56.0)
+    x0, y0, x1, y1 = box
+    ax = Axes(canvas, box, (0.0, max(1.0, n_out - 1.0)), (0.0, max(1.0, l - 1.0)))
+    # clips as bands behind everything
+    for k, clip in enumerate(an.clip_ranges()):
+        if len(an.clip_ranges()) > 1:
+            top = ax.px(0, clip.stop - 0.5)[0, 1]
+            bottom = ax.px(0, clip.start - 0.5)[0, 1]
+            if k % 2 == 0:
+                canvas.rect(x0, max(y0, top), x1, min(y1, bottom), (0.95, 0.96, 0.98))
+            canvas.text(x1 + 8, (max(y0, top) + min(y1, bottom)) / 2, clip.name, 11,
+                        (0.35, 0.37, 0.42), "left", "center")
+    # blends
+    blend = src < 0
+    if blend.any():
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], blend.astype(np.int8), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            ua = ax.px(a - 0.5, 0)[0, 0]
+            ub = ax.px(b - 0.5, 0)[0, 0]
+            canvas.rect(max(x0, ua), y0, min(x1, ub), y1, BLEND_COLOR)
+    ax.grid_and_ticks(nice_ticks(0, n_out - 1, 8), nice_ticks(0, l - 1, 6))
+    # forward play: connect consecutive outputs that advance by one source frame
+    xs = np.arange(n_out)
+    ok = src >= 0
+    link = ok[:-1] & ok[1:] & (np.diff(src) == 1)
+    breaks = np.flatnonzero(~link) + 1
+    starts = np.concatenate([[0], breaks])
+    stops = np.concatenate([breaks, [n_out]])
+    for a, b in zip(starts, stops):
+        if not ok[a]:
+            continue
+        if b - a == 1:
+            canvas.markers(ax.px(xs[a], src[a]), PLAY_COLOR, 1.5)
+        else:
+            canvas.polyline(ax.px(xs[a:b], src[a:b]), PLAY_COLOR, 1.6)
+    # jumps
+    jumps = []
+    if trans.size:
+        for row in trans:
+            s, fr, to = float(row["start"]), float(row["from"]), float(row["to"])
+            p = ax.px([s, s], [fr, to])
+            canvas.segments(p[:1], p[1:], JUMP_COLOR, 1.2)
+            jumps.append(p)
+        if len(jumps) <= 2000:
+            ends = np.concatenate(jumps)
+            canvas.markers(ends, JUMP_COLOR, 2.2)
+    ax.outline()
+    loop = ", loop" if sequence.is_loop else ""
+    seed = "" if sequence.seed is None else f", seed {sequence.seed}"
+    canvas.text(x0, 34, f"{an.name}: used frames of a generated sequence "
+                f"({n_out} frames, {len(trans)} jumps{seed}{loop})", 15, INK, bold=True)
+    canvas.text((x0 + x1) / 2, y1 + 26, "output frame", 11, INK, "center", "top")
+    canvas.vtext(x0 - 50, (y0 + y1) / 2, "used frame", 11, INK)
+    # legend
+    lx = x0 + 10
+    ly = y1 + 40
+    canvas.segments(np.array([[lx, ly]]), np.array([[lx + 20, ly]]), PLAY_COLOR, 1.6)
+    canvas.text(lx + 26, ly, "forward play", 11, INK, aligny="center")
+    canvas.segments(np.array([[lx + 130, ly - 6]]), np.array([[lx + 130, ly + 6]]),
+                    JUMP_COLOR, 1.2)
+    canvas.text(lx + 140, ly, "jump (from -> to)", 11, INK, aligny="center")
+    canvas.rect(lx + 270, ly - 6, lx + 288, ly + 6, BLEND_COLOR)
+    canvas.text(lx + 294, ly, "blend", 11, INK, aligny="center")
+
+    source = an.metadata.get("source", an.name)
+    prov = _provenance("used_frames_figure", an.name, source, frames=n_out,
+                       source_frames=l, jumps=len(trans), seed=sequence.seed,
+                       is_loop=bool(sequence.is_loop), box=list(box),
+                       xlim=list(ax.xlim), ylim=list(ax.ylim))
+    return write_image(canvas.pixels, path, prov, text=lambda buf: draw_labels(buf,
+                                                                               canvas.labels))
