@@ -332,3 +332,34 @@ def test_animation_round_trip(tmp_path: Path, suffix: str) -> None:
     np.testing.assert_array_equal(run.points, anim.points[12:22])
     with pytest.raises(ReadError, match=r"no clip 'jog' \(clips: walk, run, idle\)"):
         aj.read(f, clip="jog")
+
+
+# -- with the real engines -------------------------------------------------------------
+
+def test_engines_end_to_end_match_reconstruct(tmp_path: Path) -> None:
+    """aj.analyze -> write -> UsdSkel plays it == aj.reconstruct, for every frame."""
+    try:
+        from assetjump.analysis import analyze  # noqa: F401
+        from assetjump.synthesis import generate, reconstruct  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - engines are written in parallel
+        pytest.skip(f"analysis/synthesis engines not importable yet: {exc}")
+    from assetjump.testing.synthetic import wave
+
+    an = aj.analyze(wave(60, 400, seed=2), n_components=6, n_velocity_components=3)
+    f = aj.write(an, tmp_path / "w.jump.usdz")
+    back = aj.read_analysis(f)
+    for name in ("mean", "eigenframes", "weights", "velocity_eigenframes", "velocity_weights"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(an, name), name)
+    np.testing.assert_array_equal(back.jump_map.toarray(), an.jump_map.toarray())
+    np.testing.assert_array_equal(back.loop_table.jumps, an.loop_table.jumps)
+    ref = aj.reconstruct(an, an.weights)
+    assert _relative(aj.read(f).points, ref.points).max() < 1e-5
+    seq = aj.generate(back, n_frames=120, seed=7)
+    for bake in ("weights", "points"):
+        g = aj.write(seq, tmp_path / f"long.{bake}.usdc", bake=bake)
+        played = aj.read(g)
+        expect = aj.reconstruct(an, seq)
+        assert _relative(played.points, expect.points).max() < 1e-5, bake
+        if bake == "points" and expect.normals is not None:
+            assert played.normals is not None
+            np.testing.assert_allclose(played.normals, expect.normals, atol=1e-5)

@@ -56,19 +56,24 @@ def _vt(value: np.ndarray, type_name: str) -> Any:
     from pxr import Vt
 
     base = type_name[:-2]
-    a = np.ascontiguousarray(value)
+
+    def arr(dtype: Any) -> np.ndarray:
+        # a fresh native array: fields of structured arrays export a '=d' buffer format
+        # that FromNumpy rejects
+        return np.array(value, dtype=np.dtype(dtype).newbyteorder("="), order="C")
+
     if base in ("point3f", "normal3f", "vector3f", "float3"):
-        return Vt.Vec3fArray.FromNumpy(a.astype(np.float32, copy=False).reshape(-1, 3))
+        return Vt.Vec3fArray.FromNumpy(arr(np.float32).reshape(-1, 3))
     if base == "int2":
-        return Vt.Vec2iArray.FromNumpy(a.astype(np.int32, copy=False).reshape(-1, 2))
+        return Vt.Vec2iArray.FromNumpy(arr(np.int32).reshape(-1, 2))
     if base == "float":
-        return Vt.FloatArray.FromNumpy(a.astype(np.float32, copy=False).ravel())
+        return Vt.FloatArray.FromNumpy(arr(np.float32).ravel())
     if base == "double":
-        return Vt.DoubleArray.FromNumpy(a.astype(np.float64, copy=False).ravel())
+        return Vt.DoubleArray.FromNumpy(arr(np.float64).ravel())
     if base == "int":
-        return Vt.IntArray.FromNumpy(a.astype(np.int32, copy=False).ravel())
+        return Vt.IntArray.FromNumpy(arr(np.int32).ravel())
     if base == "int64":
-        return Vt.Int64Array.FromNumpy(a.astype(np.int64, copy=False).ravel())
+        return Vt.Int64Array.FromNumpy(arr(np.int64).ravel())
     if base == "string":
         return Vt.StringArray([str(x) for x in value])
     raise ValueError(f"no Vt conversion for {type_name}")
