@@ -247,6 +247,10 @@ class Document:
             if off % item:
                 raise ReadError(f"{what}.byteOffset {off} not a multiple of the component "
                                 f"size {item}", self.path)
+            if stride is not None and stride < elem:
+                raise ReadError(f"{what}: byteStride {stride} of bufferView "
+                                f"{acc['bufferView']} is smaller than the {elem}-byte element",
+                                self.path)
             step = stride or elem
             need = off + step * (count - 1) + elem
             if need > view_len:
@@ -290,6 +294,8 @@ class Document:
         if indices.size and int(indices.max()) >= count:
             raise ReadError(f"{what}.sparse.indices: index {int(indices.max())} >= count "
                             f"{count}", self.path)
+        if indices.size > 1 and not (np.diff(indices.astype(np.int64)) > 0).all():
+            raise ReadError(f"{what}.sparse.indices: not strictly increasing", self.path)
         # matrices are still in storage (column-major) order here, like the packed values
         out.reshape(count, ncomp)[indices.astype(np.int64)] = values
 
@@ -372,7 +378,7 @@ def load_document(path: Path, *, max_elements: int = DEFAULT_MAX_ELEMENTS,
     else:
         text = raw
     try:
-        doc_json = json.loads(text)
+        doc_json = json.loads(bytes(text).decode("utf-8"))  # glTF JSON is UTF-8 only
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise ReadError(f"not glTF JSON ({type(exc).__name__}: {exc})", path) from None
     if not isinstance(doc_json, dict):
