@@ -23,6 +23,8 @@ log = logging.getLogger("assetjump")
 #: subcommand name -> module under assetjump.cli
 COMMANDS: dict[str, str] = {
     "inspect": "assetjump.cli.inspect",
+    "analyze": "assetjump.cli.analyze",
+    "generate": "assetjump.cli.generate",
     "process": "assetjump.cli.process",
     "batch": "assetjump.cli.batch",
     "demo": "assetjump.cli.demo",

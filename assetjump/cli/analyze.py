@@ -1,0 +1,87 @@
+"""``assetjump analyze FILE -o ANALYSIS``: analyse an animation and write the analysis asset."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from .inspect import reader_options
+
+HELP = "analyse an animation (PCA, jump map, loop table) and write the analysis asset"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..analysis import STAGE_OPTIONS
+    from ._options import _value, add_dataclass_options
+
+    parser.add_argument("file", help="animation file (USD, glTF, npz)")
+    parser.add_argument("-o", "--output", required=True, metavar="ANALYSIS",
+                        help="analysis asset: .usda .usdc .usdz .gltf .glb or .npz")
+    src = parser.add_argument_group("input")
+    src.add_argument("--mesh", help="mesh prim path / glTF mesh or node (default: first animated)")
+    src.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
+    src.add_argument("--fps", type=float, help="sampling rate for non-uniform keyframes")
+    src.add_argument("--components", dest="opt_n_components", type=_value,
+                     default=argparse.SUPPRESS, metavar="N|auto",
+                     help="position components c (default: 10)")
+    src.add_argument("--velocity-components", dest="opt_n_velocity_components", type=_value,
+                     default=argparse.SUPPRESS, metavar="N|auto",
+                     help="velocity components c* (default: 5)")
+    for stage, (mod, cls_name) in STAGE_OPTIONS.items():
+        cls = getattr(importlib.import_module(f"assetjump.analysis.{mod}"), cls_name)
+        add_dataclass_options(parser, cls, f"{stage.replace('_', ' ')} options",
+                              skip=("n_components", "n_velocity_components"))
+
+
+def summary_text(path: str, summary: dict) -> str:  # type: ignore[type-arg]
+    e = summary["errors"]
+
+    def g(key: str) -> float:
+        value = e.get(key)
+        return float(value) if isinstance(value, (int, float)) else float("nan")
+
+    loops = summary["loop_lengths"]
+    d = summary["diagnostics"]
+    dead = d.get("dead_ends", d)
+    loop_text = (f"{loops['count']} lengths in {loops['min']}..{loops['max']}"
+                 if loops["count"] else "none")
+    return "\n".join([
+        f"{path}: {summary['frames']} frames x {summary['points']} points",
+        f"  components  c={summary['components']} ({summary['explained_variance'] * 100:.3f}% "
+        f"variance), c*={summary['velocity_components']}",
+        f"  errors      E={g('E'):.4g} E*={g('E_star'):.4g} "
+        f"(per frame {g('E_mean'):.3g} / {g('E_star_mean'):.3g}), KG={g('KG'):.4g}",
+        f"  compression 1:{summary['compression_ratio']:.1f}",
+        f"  jump map    {summary['transitions']} transitions",
+        f"  loops       {loop_text}",
+        f"  dead ends   {_dead_end_text(dead)}",
+    ])
+
+
+def _dead_end_text(info: object) -> str:
+    if not isinstance(info, dict):
+        return str(info)
+    keys = ("method", "removed", "dropped_frames", "bridges")
+    parts = [f"{k}={info[k] if not isinstance(info[k], list) else len(info[k])}"
+             for k in keys if k in info]
+    return ", ".join(parts) or "-"
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import formats
+    from ..analysis import analyze
+    from ..pipeline import summarize
+    from ._main import emit
+    from ._options import collected
+
+    opts = reader_options(args)
+    if args.fps:
+        opts["fps"] = args.fps
+    anim = formats.read(args.file, **opts)
+    an = analyze(anim, **collected(args))
+    out = formats.write(an, args.output)
+    summary = summarize(an)
+    report = {"input": args.file, "output": str(out), "bytes": out.stat().st_size,
+              "analysis": summary, "errors": dict(an.errors), "options": dict(an.options)}
+    emit(args, report, summary_text(str(out), summary))
+    return 0
