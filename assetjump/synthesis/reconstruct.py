@@ -146,7 +146,7 @@ def encode_source_frames(source: np.ndarray) -> list[list[int]]:
     if s.size == 0:
         return []
     d = np.diff(s)
-    brk = np.flatnonzero(~(((d == 1) & (s[1:] >= 0)) | ((s[1:] < 0) & (s[:-1] < 0)))) + 1
+    brk = np.flatnonzero(~(((d == 1) & (s[:-1] >= 0)) | ((s[1:] < 0) & (s[:-1] < 0)))) + 1
     starts = np.concatenate([[0], brk])
     counts = np.diff(np.concatenate([starts, [s.size]]))
     return [[int(s[a]), int(c)] for a, c in zip(starts, counts)]
