@@ -30,6 +30,8 @@ COMMANDS: dict[str, str] = {
     "demo": "assetjump.cli.demo",
     "plugins": "assetjump.cli.plugins",
     "validate": "assetjump.cli.validate",
+    "thumbnails": "assetjump.cli.thumbnails",
+    "plot": "assetjump.cli.plot",
 }
 
 

@@ -27,7 +27,7 @@ from ._text import draw_labels
 
 log = logging.getLogger("assetjump.render")
 
-__all__ = ["jump_map_figure", "matrix_panel", "used_frames_figure"]
+__all__ = ["jump_map_figure", "matrix_panel", "plot_used_frames", "used_frames_figure"]
 
 E_COLOR = (0.10, 0.38, 0.72)
 ESTAR_COLOR = (0.86, 0.36, 0.08)
@@ -277,19 +277,46 @@ def used_frames_figure(sequence: Any, path: str | os.PathLike[str], *, width: in
     segment at the output frame where it starts, blends (source frame -1) are shaded,
     and the analysis clips are alternating horizontal bands.
     """
+    an = sequence.analysis
+    return plot_used_frames(sequence.source_frames, sequence.transitions, path,
+                            n_source=an.n_frames, clips=an.clip_ranges(), name=an.name,
+                            seed=sequence.seed, is_loop=bool(sequence.is_loop),
+                            source=an.metadata.get("source", an.name), width=width,
+                            height=height)
+
+
+def plot_used_frames(source_frames: np.ndarray, transitions: np.ndarray,
+                     path: str | os.PathLike[str], *, n_source: int,
+                     clips: Any = (), name: str = "sequence", seed: int | None = None,
+                     is_loop: bool = False, source: Any = None, width: int = 960,
+                     height: int = 440) -> Path:
+    """:func:`used_frames_figure` from plain arrays (e.g. read back from a sequence asset).
+
+    Parameters
+    ----------
+    source_frames : ndarray of int, shape (n_out,)
+        Source frame per output frame, -1 inside blends.
+    transitions : ndarray with fields "from", "to", "start" (TRANSITION_DTYPE), shape (k,)
+    n_source : int
+        Frames of the analysed animation (the y range).
+    clips : sequence of Clip
+        Shown as bands when there are several.
+    """
     if width < 200 or height < 160:
         raise RenderError(f"used_frames_figure: size {width}x{height} too small (>= 200x160)")
-    an = sequence.analysis
-    src = np.asarray(sequence.source_frames, np.int64)
-    n_out, l = int(src.size), int(an.n_frames)
-    trans = np.asarray(sequence.transitions)
+    src = np.asarray(source_frames, np.int64).reshape(-1)
+    n_out, l = int(src.size), int(n_source)
+    if n_out < 1 or l < 1:
+        raise RenderError("used_frames_figure: the sequence has no frames")
+    trans = np.asarray(transitions)
     canvas = Canvas(int(width), int(height))
     box = (70.0, 56.0, width - 110.0, height - 56.0)
     x0, y0, x1, y1 = box
     ax = Axes(canvas, box, (0.0, max(1.0, n_out - 1.0)), (0.0, max(1.0, l - 1.0)))
     # clips as bands behind everything
-    for k, clip in enumerate(an.clip_ranges()):
-        if len(an.clip_ranges()) > 1:
+    clips = tuple(clips)
+    for k, clip in enumerate(clips):
+        if len(clips) > 1:
             top = ax.px(0, clip.stop - 0.5)[0, 1]
             bottom = ax.px(0, clip.start - 0.5)[0, 1]
             if k % 2 == 0:
@@ -331,10 +358,10 @@ def used_frames_figure(sequence: Any, path: str | os.PathLike[str], *, width: in
             ends = np.concatenate(jumps)
             canvas.markers(ends, JUMP_COLOR, 2.2)
     ax.outline()
-    loop = ", loop" if sequence.is_loop else ""
-    seed = "" if sequence.seed is None else f", seed {sequence.seed}"
-    canvas.text(x0, 34, f"{an.name}: used frames of a generated sequence "
-                f"({n_out} frames, {len(trans)} jumps{seed}{loop})", 15, INK, bold=True)
+    loop = ", loop" if is_loop else ""
+    seed_txt = "" if seed is None else f", seed {seed}"
+    canvas.text(x0, 34, f"{name}: used frames of a generated sequence "
+                f"({n_out} frames, {len(trans)} jumps{seed_txt}{loop})", 15, INK, bold=True)
     canvas.text((x0 + x1) / 2, y1 + 26, "output frame", 11, INK, "center", "top")
     canvas.vtext(x0 - 50, (y0 + y1) / 2, "used frame", 11, INK)
     # legend
@@ -348,10 +375,9 @@ def used_frames_figure(sequence: Any, path: str | os.PathLike[str], *, width: in
     canvas.rect(lx + 270, ly - 6, lx + 288, ly + 6, BLEND_COLOR)
     canvas.text(lx + 294, ly, "blend", 11, INK, aligny="center")
 
-    source = an.metadata.get("source", an.name)
-    prov = _provenance("used_frames_figure", an.name, source, frames=n_out,
-                       source_frames=l, jumps=len(trans), seed=sequence.seed,
-                       is_loop=bool(sequence.is_loop), box=list(box),
+    prov = _provenance("used_frames_figure", name, source, frames=n_out,
+                       source_frames=l, jumps=len(trans), seed=seed,
+                       is_loop=bool(is_loop), box=list(box),
                        xlim=list(ax.xlim), ylim=list(ax.ylim))
     return write_image(canvas.pixels, path, prov, text=lambda buf: draw_labels(buf,
                                                                                canvas.labels))

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
-from ..animation import Animation, Topology, vertex_normals
+from ..animation import Animation, Clip, Topology, vertex_normals
 from ..errors import RenderError
 from ._image import write_image
 from ._text import Label, draw_labels
@@ -25,7 +25,7 @@ log = logging.getLogger("assetjump.render")
 __all__ = ["contact_sheet", "pick_frames", "render_cells"]
 
 _VIEW_OPTIONS = ("azimuth", "elevation", "fov", "up_axis")
-_SHEET_OPTIONS = ("labels", "title", "threads", "camera")
+_SHEET_OPTIONS = ("labels", "title", "threads", "camera", "source_frames")
 
 
 def pick_frames(n_frames: int, count: int = 16, frames: Iterable[int] | None = None) -> np.ndarray:
@@ -79,9 +79,17 @@ class _Source:
     provenance: dict[str, Any]
 
 
-def _animation_source(anim: Animation, kind: str = "animation") -> _Source:
+def _clip_names(clips: tuple[Clip, ...], n_frames: int) -> list[str]:
+    names = [""] * n_frames
+    if len(clips) > 1:
+        for clip in clips:
+            names[clip.start:clip.stop] = [clip.name] * (clip.stop - clip.start)
+    return names
+
+
+def _animation_source(anim: Animation) -> _Source:
     lo, hi = anim.bounds()
-    rate = anim.frame_rate
+    clip_of = _clip_names(anim.clips, anim.n_frames)
 
     def geometry(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         pts = anim.points[idx]
@@ -90,62 +98,82 @@ def _animation_source(anim: Animation, kind: str = "animation") -> _Source:
         return pts, nrm
 
     def labels(i: int) -> tuple[str, str]:
-        return f"frame {i}", f"{anim.times[i]:.3f} s" if kind == "animation" else f"{i / rate:.3f} s"
+        clip = f"{clip_of[i]} · " if clip_of[i] else ""
+        return f"frame {i}", f"{clip}{anim.times[i]:.3f} s"
 
-    return _Source(kind, anim.name, anim.n_frames, anim.topology, lo, hi, dict(anim.metadata),
+    return _Source("animation", anim.name, anim.n_frames, anim.topology, lo, hi,
+                   dict(anim.metadata), geometry, labels, {})
+
+
+def _reconstructed_source(analysis: Any, weights: np.ndarray, kind: str,
+                          labels: Callable[[int], tuple[str, str]]) -> _Source:
+    """Geometry of ``weights`` through :func:`assetjump.synthesis.reconstruct`.
+
+    The bounds are taken over every frame in memory-bounded chunks; only the frames a
+    sheet shows are reconstructed with normals.
+    """
+    from ..synthesis import reconstruct, reconstruct_chunks
+
+    w = np.asarray(weights, np.float32)
+    lo = np.full(3, np.inf, np.float32)
+    hi = np.full(3, -np.inf, np.float32)
+    for chunk in reconstruct_chunks(analysis, w, 256, normals=False):
+        lo = np.minimum(lo, chunk.points.min(axis=(0, 1)))
+        hi = np.maximum(hi, chunk.points.max(axis=(0, 1)))
+    topo = analysis.topology
+
+    def geometry(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        anim = reconstruct(analysis, w[idx])
+        nrm = anim.normals if anim.normals is not None else vertex_normals(anim.points, topo)
+        return anim.points, nrm
+
+    return _Source(kind, analysis.name, int(w.shape[0]), topo, lo, hi, dict(analysis.metadata),
                    geometry, labels, {})
 
 
-def _analysis_animation(analysis: Any) -> Animation:
-    """The analysis' reconstruction of its own input (original weights) as an Animation."""
-    pts = analysis.reconstruct_points(analysis.weights)
-    nrm = None
-    if analysis.normal_mean is not None and analysis.normal_offsets is not None:
-        c, n = analysis.n_components, analysis.n_points
-        w = np.asarray(analysis.weights, np.float32)
-        flat = w @ np.asarray(analysis.normal_offsets, np.float32).reshape(c, n * 3)
-        flat += np.asarray(analysis.normal_mean, np.float32).reshape(1, n * 3)
-        nrm = flat.reshape(-1, n, 3)
-        length = np.linalg.norm(nrm, axis=2, keepdims=True)
-        nrm = np.where(length > 1e-12, nrm / np.maximum(length, 1e-12), 0.0).astype(np.float32)
-    topo = analysis.topology
-    return Animation(pts, topo.face_vertex_counts, topo.face_vertex_indices,
-                     times=analysis.times, frame_rate=analysis.frame_rate, normals=nrm,
-                     name=analysis.name, metadata=dict(analysis.metadata))
-
-
-def _sequence_animation(sequence: Any) -> Animation:
-    from .. import synthesis
-
-    return synthesis.reconstruct(sequence.analysis, sequence)
-
-
-def _source(obj: Any) -> _Source:
+def _source(obj: Any, source_frames: Any = None) -> _Source:
     from ..analysis.result import Analysis
     from ..synthesis.sequence import Sequence
 
     if isinstance(obj, Animation):
         src = _animation_source(obj)
         src.provenance = {"source": obj.metadata.get("source", obj.name)}
+        if source_frames is not None:
+            recorded = np.asarray(source_frames).reshape(-1)
+            if recorded.shape != (obj.n_frames,) or recorded.dtype.kind not in "iu":
+                raise RenderError(f"source_frames: expected {obj.n_frames} integers, got "
+                                  f"shape {recorded.shape}")
+
+            def baked_labels(i: int) -> tuple[str, str]:
+                s = int(recorded[i])
+                return f"out {i}", (f"src {s}" if s >= 0 else "blend")
+
+            src.labels = baked_labels
+            src.kind = "sequence"
+            src.provenance["source_frames_recorded"] = True
         return src
     if isinstance(obj, Analysis):
-        src = _animation_source(_analysis_animation(obj), "analysis")
+        times = np.asarray(obj.times)
+        clip_of = _clip_names(obj.clips, obj.n_frames)
+
+        def frame_labels(i: int) -> tuple[str, str]:
+            clip = f"{clip_of[i]} · " if clip_of[i] else ""
+            return f"frame {i}", f"{clip}{times[i]:.3f} s"
+
+        src = _reconstructed_source(obj, obj.weights, "analysis", frame_labels)
         src.provenance = {"source": obj.metadata.get("source", obj.name),
                           "reconstruction": "analysis weights",
                           "components": obj.n_components}
         return src
     if isinstance(obj, Sequence):
-        anim = _sequence_animation(obj)
-        src = _animation_source(anim, "sequence")
-        src.kind = "sequence"
         source_frames = np.asarray(obj.source_frames)
 
-        def labels(i: int) -> tuple[str, str]:
+        def seq_labels(i: int) -> tuple[str, str]:
             s = int(source_frames[i])
             return f"out {i}", (f"src {s}" if s >= 0 else "blend")
 
-        src.labels = labels
         an = obj.analysis
+        src = _reconstructed_source(an, obj.weights, "sequence", seq_labels)
         src.name = f"{an.name} sequence"
         src.provenance = {"source": an.metadata.get("source", an.name), "seed": obj.seed,
                           "is_loop": bool(obj.is_loop), "sequence_frames": obj.n_frames}
@@ -198,7 +226,7 @@ def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
         Internal description of ``obj`` (labels, provenance).
     """
     style, view, sheet = _split_options(dict(opts))
-    src = _source(obj)
+    src = _source(obj, sheet.get("source_frames"))
     idx = np.arange(src.n_frames) if frames is None else pick_frames(src.n_frames, 1, frames)
     cells, cam = _render(src, idx, int(size), style, view, sheet)
     return cells, cam, src
@@ -252,7 +280,8 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         ("tint" | "two-sided" | "cull"), ``supersample``, ``color``, ``background``, ...
         (see :class:`~assetjump.render.raster.Style`); view options ``azimuth``,
         ``elevation``, ``fov``, ``up_axis``, ``camera``; ``labels`` and ``title``
-        (default True); ``threads``.
+        (default True); ``threads``; ``source_frames`` (int array, one per frame) to
+        label an Animation baked from a generated sequence like a Sequence.
 
     Returns
     -------
@@ -274,7 +303,7 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
     style, view, sheet = _split_options(dict(opts))
     show_labels = bool(sheet.get("labels", True))
     show_title = bool(sheet.get("title", True))
-    src = _source(obj)
+    src = _source(obj, sheet.get("source_frames"))
     idx = pick_frames(src.n_frames, count, frames)
     k = idx.size
     if columns is None:
@@ -323,11 +352,11 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         "count": int(count), "size": int(size), "columns": cols,
         "camera": cam.to_json(), "style": style.to_json(),
     }
-    if src.kind == "sequence":
-        from ..synthesis.sequence import Sequence
-
-        assert isinstance(obj, Sequence)
-        provenance["source_frames"] = [int(obj.source_frames[i]) for i in idx]
+    recorded = sheet.get("source_frames")
+    if recorded is None and src.kind == "sequence":
+        recorded = obj.source_frames
+    if recorded is not None:
+        provenance["source_frames"] = [int(np.asarray(recorded).reshape(-1)[i]) for i in idx]
 
     def text(buf: Any) -> None:
         draw_labels(buf, labels)
