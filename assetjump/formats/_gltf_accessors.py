@@ -101,10 +101,10 @@ class Document:
 
     path: Path
     json: dict[str, Any]
-    glb_bin: bytes | None = None
+    glb_bin: bytes | memoryview | None = None
     max_elements: int = DEFAULT_MAX_ELEMENTS
     max_bytes: int = DEFAULT_MAX_BYTES
-    _buffers: dict[int, bytes] = field(default_factory=dict)
+    _buffers: dict[int, bytes | memoryview] = field(default_factory=dict)
 
     # -- top-level arrays ---------------------------------------------------------------
     def array(self, key: str) -> list[Any]:
@@ -130,7 +130,7 @@ class Document:
                 f"(raise max_elements= to read it)", self.path)
 
     # -- buffers ------------------------------------------------------------------------
-    def buffer(self, index: int) -> bytes:
+    def buffer(self, index: int) -> bytes | memoryview:
         """Bytes of buffer ``index`` (GLB chunk, data URI or a file inside the folder)."""
         if index in self._buffers:
             return self._buffers[index]
@@ -176,7 +176,7 @@ class Document:
         return file.read_bytes()
 
     # -- accessors ----------------------------------------------------------------------
-    def _view(self, index: Any, what: str) -> tuple[bytes, int, int, int | None]:
+    def _view(self, index: Any, what: str) -> tuple[bytes | memoryview, int, int, int | None]:
         """(buffer bytes, absolute offset, byteLength, byteStride) of a bufferView."""
         bv = self.item("bufferViews", index)
         if "extensions" in bv and isinstance(bv["extensions"], dict):
@@ -211,9 +211,18 @@ class Document:
             raise ReadError(f"{what}.type {atype!r} is not a glTF accessor type", self.path)
         ncomp = TYPE_SIZES[atype]
         self.check_elements(count * ncomp, what)
-        return acc, count, ncomp, COMPONENT_DTYPES[ctype]
+        dtype = COMPONENT_DTYPES[ctype]
+        if "bufferView" in acc:
+            # bound the count by the bytes behind it before any caller sizes arrays by it
+            bv = acc["bufferView"]
+            view_len = self._view(bv, f"bufferViews[{bv}]")[2]
+            if count * ncomp * dtype.itemsize > view_len:
+                raise ReadError(f"{what}: {count} elements need "
+                                f"{count * ncomp * dtype.itemsize} bytes, bufferView {bv} has "
+                                f"{view_len}", self.path)
+        return acc, count, ncomp, dtype
 
-    def accessor(self, index: Any, *, as_float: bool = True) -> np.ndarray:
+    def accessor(self, index: Any, *, as_float: bool = True, view: bool = False) -> np.ndarray:
         """Decode accessor ``index``.
 
         Parameters
@@ -222,6 +231,10 @@ class Document:
         as_float : bool
             Convert to float32, applying the ``normalized`` integer mapping; otherwise
             keep the stored integer/float type (indices, joints).
+        view : bool
+            Allow returning a read-only strided view into the buffer instead of a copy
+            (when no conversion or sparse substitution is needed), for callers that copy
+            the values into an array of their own anyway.
 
         Returns
         -------
@@ -261,6 +274,9 @@ class Document:
                                  (step, col_bytes, item))
             else:
                 raw = np.ndarray((count, ncomp), dtype, data, view_off + off, (step, item))
+            if view and dim is None and "sparse" not in acc and (
+                    not as_float or dtype == np.float32):
+                return raw
             out = np.array(raw)  # owns its memory, C order
         else:
             out = np.zeros((count, dim, dim) if dim else (count, ncomp), dtype)
@@ -372,7 +388,7 @@ def load_document(path: Path, *, max_elements: int = DEFAULT_MAX_ELEMENTS,
     if size > max_bytes:
         raise ReadError(f"file is {size} bytes, above the limit {max_bytes}", path)
     raw = path.read_bytes()
-    glb_bin: bytes | None = None
+    glb_bin: memoryview | None = None
     if raw[:4] == b"glTF":
         text, glb_bin = _split_glb(raw, path)
     else:
@@ -397,7 +413,7 @@ def load_document(path: Path, *, max_elements: int = DEFAULT_MAX_ELEMENTS,
     return doc
 
 
-def _split_glb(raw: bytes, path: Path) -> tuple[bytes, bytes | None]:
+def _split_glb(raw: bytes, path: Path) -> tuple[bytes, memoryview | None]:
     if len(raw) < 20:
         raise ReadError("truncated GLB header", path)
     magic, version, length = struct.unpack_from("<III", raw, 0)
@@ -418,7 +434,7 @@ def _split_glb(raw: bytes, path: Path) -> tuple[bytes, bytes | None]:
                 raise ReadError("GLB: the first chunk is not JSON", path)
             text = raw[start:end]
         elif ctype == _CHUNK_BIN and binary is None:
-            binary = raw[start:end]
+            binary = memoryview(raw)[start:end]  # no copy of what may be most of the file
         pos = end + (-clen % 4)
     if text is None:
         raise ReadError("GLB has no JSON chunk", path)
