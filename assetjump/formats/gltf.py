@@ -212,6 +212,7 @@ def _channel_nodes(doc: Document, index: int) -> set[tuple[int, str]]:
     for ch in anim.get("channels", []) if isinstance(anim.get("channels"), list) else []:
         tgt = ch.get("target") if isinstance(ch, dict) else None
         if isinstance(tgt, dict) and isinstance(tgt.get("node"), int):
+            doc.item("nodes", tgt["node"])  # a channel on a missing node is a broken file
             out.add((int(tgt["node"]), str(tgt.get("path"))))
     return out
 
@@ -470,6 +471,13 @@ def _evaluate(doc: Document, parents: np.ndarray, node_index: int, geo: _Geometr
             if ibm.shape != (len(joints), 4, 4):
                 raise ReadError("skin inverseBindMatrices: expected one MAT4 per joint",
                                 doc.path)
+            finite = np.isfinite(ibm).all(axis=(1, 2))
+            # a zero (or NaN) inverse bind matrix collapses or poisons every vertex it moves
+            det = np.linalg.det(np.where(finite[:, None, None], ibm, 0.0)[:, :3, :3])
+            bad = np.flatnonzero(~finite | (np.abs(det) <= 1e-24))
+            if bad.size:
+                raise ReadError(f"skin inverseBindMatrices[{int(bad[0])}] is singular or not "
+                                "finite", doc.path)
         else:
             ibm = np.broadcast_to(np.eye(4), (len(joints), 4, 4))
         mats = np.stack([world[j] @ ibm[k] for k, j in enumerate(joints)], axis=1)
