@@ -231,7 +231,8 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
     """
     from . import formats
     from .analysis import analyze
-    from .render import contact_sheet, jump_map_figure, used_frames_figure
+    from .render import contact_sheet
+    from .render.figures import jump_map_figure, used_frames_figure
     from .synthesis import generate
 
     opts = load_options(None, options or {})
