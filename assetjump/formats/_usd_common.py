@@ -16,7 +16,7 @@ log = logging.getLogger("assetjump.formats.usd")
 
 
 @contextlib.contextmanager
-def diagnostics(where: str = "") -> Iterator[None]:
+def diagnostics(where: str = "") -> Iterator[Any]:
     """Route USD warnings and status messages raised inside the block into logging.
 
     Tf errors surface in Python as ``Tf.ErrorException`` (callers turn them into
@@ -28,7 +28,7 @@ def diagnostics(where: str = "") -> Iterator[None]:
     prefix = f"{where}: " if where else ""
     with Tf.DiagnosticTrap() as trap:
         try:
-            yield
+            yield trap  # callers may clear warnings they turn into an error themselves
         finally:
             for w in trap.GetWarnings():
                 log.warning("%sUSD: %s", prefix, w.commentary)
@@ -66,12 +66,19 @@ def open_stage(path: Path) -> Any:
 
     _usd_schema.register()
     try:
-        with diagnostics(str(path)):
+        with diagnostics(str(path)) as trap:
             stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
+            # a missing reference, payload or sublayer leaves a silently incomplete stage
+            unresolved = [str(e) for e in stage.GetCompositionErrors()] if stage else []
+            if unresolved:
+                trap.ClearWarnings()  # reported once, by the error below
     except Tf.ErrorException as exc:
         raise ReadError(f"USD cannot open the file: {tf_message(exc)}", path) from None
     if stage is None:
         raise ReadError("USD cannot open the file", path)
+    if unresolved:
+        more = f" (and {len(unresolved) - 1} more)" if len(unresolved) > 1 else ""
+        raise ReadError(f"unresolved composition: {unresolved[0]}{more}", path)
     # anything assetjump computes (BakeSkinning) lands in the session layer, never the file
     stage.SetEditTarget(stage.GetSessionLayer())
     return stage
