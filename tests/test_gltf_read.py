@@ -34,12 +34,11 @@ class Raw:
         self.g = pygltflib.GLTF2().load(str(path))
         self.path = path
         self.blobs = []
-        for i, buf in enumerate(self.g.buffers):
+        for buf in self.g.buffers:
             if buf.uri is None:
                 self.blobs.append(self.g.binary_blob())
             else:
                 self.blobs.append((path.parent / buf.uri).read_bytes())
-        assert i >= 0
 
     def acc(self, i: int) -> np.ndarray:
         a = self.g.accessors[i]

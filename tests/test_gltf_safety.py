@@ -67,7 +67,7 @@ def test_image_uri_outside_folder_refused(tmp_path):
 def test_accessor_past_buffer_end(tmp_path):
     p = _write(tmp_path, _doc("g.bin", count=4))
     (p.parent / "g.bin").write_bytes(BASE.tobytes())
-    with pytest.raises(ReadError, match="accessors\\[0\\].*need 48 bytes"):
+    with pytest.raises(ReadError, match=r"accessors\[0\].*need 48 bytes"):
         aj.read(p)
 
 
@@ -117,7 +117,7 @@ def test_huge_animation_span_refused(tmp_path):
 def test_draco_gives_fix(tmp_path):
     doc = _doc("g.bin")
     doc["extensionsUsed"] = doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    with pytest.raises(ReadError, match="KHR_draco_mesh_compression.*gltf-transform"):
+    with pytest.raises(ReadError, match=r"KHR_draco_mesh_compression.*gltf-transform"):
         aj.read(_write(tmp_path, doc))
 
 
@@ -156,5 +156,5 @@ def test_index_out_of_range(tmp_path):
     doc["meshes"][0]["primitives"][0]["indices"] = 1
     p = _write(tmp_path, doc)
     (p.parent / "g.bin").write_bytes(blob)
-    with pytest.raises(ReadError, match="index 7 out of range"):
+    with pytest.raises(ReadError, match=r"index 7 out of range"):
         aj.read(p)

@@ -33,12 +33,12 @@ def make_analysis(anim: aj.Animation, c: int = 4, cv: int = 2) -> Analysis:
     l, n = anim.n_frames, anim.n_points
     x = anim.points.reshape(l, -1).astype(np.float64)
     mean = x.mean(0)
-    u, s, vt = np.linalg.svd(x - mean, full_matrices=False)
+    _, s, vt = np.linalg.svd(x - mean, full_matrices=False)
     eig = vt[:c]
     w = (x - mean) @ eig.T
     v = np.gradient(x, axis=0)
     vmean = v.mean(0)
-    _, vs, vvt = np.linalg.svd(v - vmean, full_matrices=False)
+    _, _, vvt = np.linalg.svd(v - vmean, full_matrices=False)
     veig = vvt[:cv]
     vw = (v - vmean) @ veig.T
     nrm = anim.normals_or_computed().reshape(l, -1).astype(np.float64)

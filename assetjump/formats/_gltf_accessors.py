@@ -423,7 +423,7 @@ def _split_glb(raw: bytes, path: Path) -> tuple[bytes, memoryview | None]:
         raise ReadError(f"GLB header claims {length} bytes, file has {len(raw)}", path)
     pos = 12
     text: bytes | None = None
-    binary: bytes | None = None
+    binary: memoryview | None = None
     while pos + 8 <= length:
         clen, ctype = struct.unpack_from("<II", raw, pos)
         start, end = pos + 8, pos + 8 + clen

@@ -153,7 +153,8 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
     pos = np.empty((total, 3), np.float32)
     has_normals = all("NORMAL" in p["attrs"] for p in parts)
     nrm = np.empty((total, 3), np.float32) if has_normals else None
-    tpos = np.zeros((t_count, total, 3), np.float32)
+    full = all("POSITION" in t for p in parts for t in p["targets"])
+    tpos = (np.empty if full else np.zeros)((t_count, total, 3), np.float32)
     has_tnrm = has_normals and any("NORMAL" in t for p in parts for t in p["targets"])
     tnrm = np.zeros((t_count, total, 3), np.float32) if has_tnrm else None
     sets = max((sum(1 for k in p["attrs"] if k.startswith("JOINTS_")) for p in parts),
@@ -184,14 +185,12 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
                     joints[sl, 4 * s: 4 * s + 4] = j
                     weights[sl, 4 * s: 4 * s + 4] = w
         off += n
-    if not (np.isfinite(pos).all() and np.isfinite(tpos).all()):
-        raise ReadError(f"meshes[{mesh_index}]: non-finite vertex positions", doc.path)
     tris = np.concatenate(tris_all).astype(np.int32)
     return _Geometry(pos, nrm, tpos, tnrm, tris, joints, weights)
 
 
 def _vec3(doc: Document, index: Any, n: int, what: str) -> np.ndarray:
-    a = doc.accessor(index)
+    a = doc.accessor(index, view=True)  # callers copy into their own arrays
     if a.shape != (n, 3):
         raise ReadError(f"{what}: expected {n} VEC3 values, got shape {a.shape}", doc.path)
     return a
@@ -377,7 +376,9 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
 
     pts_parts, nrm_parts, clips, clip_times = [], [], [], []
     start = 0
-    for ci, chs, t in zip(clip_ids or [None], channels or [[]], frame_times or [np.zeros(1)]):
+    plan: list[tuple[int | None, list[sk.Channel], np.ndarray]] = list(
+        zip(clip_ids, channels, frame_times)) or [(None, [], np.zeros(1))]  # static mesh
+    for ci, chs, t in plan:
         pts, nrm = _evaluate(doc, parents, node_index, geo, joints, chs, t, default_w,
                              space, n_targets)
         pts_parts.append(pts)
@@ -471,7 +472,7 @@ def _evaluate(doc: Document, parents: np.ndarray, node_index: int, geo: _Geometr
             if ibm.shape != (len(joints), 4, 4):
                 raise ReadError("skin inverseBindMatrices: expected one MAT4 per joint",
                                 doc.path)
-            finite = np.isfinite(ibm).all(axis=(1, 2))
+            finite = np.asarray(np.isfinite(ibm).all(axis=(1, 2)))
             # a zero (or NaN) inverse bind matrix collapses or poisons every vertex it moves
             det = np.linalg.det(np.where(finite[:, None, None], ibm, 0.0)[:, :3, :3])
             bad = np.flatnonzero(~finite | (np.abs(det) <= 1e-24))
@@ -483,9 +484,9 @@ def _evaluate(doc: Document, parents: np.ndarray, node_index: int, geo: _Geometr
         mats = np.stack([world[j] @ ibm[k] for k, j in enumerate(joints)], axis=1)
         return sk.skin(pts, nrm, geo.joints, geo.weights, mats)
     if space == "world":
-        world = sk.global_transforms(doc, parents, [node_index], chs, t)[node_index]
-        if not np.allclose(world, np.eye(4), rtol=0, atol=1e-12):
-            return sk.transform(pts, nrm, world)
+        node_world = sk.global_transforms(doc, parents, [node_index], chs, t)[node_index]
+        if not np.allclose(node_world, np.eye(4), rtol=0, atol=1e-12):
+            return sk.transform(pts, nrm, node_world)
     if nrm is not None:
         sk._normalise(nrm)
     return pts, nrm
