@@ -473,6 +473,12 @@ def read_analysis(path: Path, **opts: Any) -> Any:
     stage = open_stage(path)
     try:
         root = asset_root(path, stage, "analysis")
+        from ._usd_write import FORMAT_VERSION
+
+        version = _get(root, "formatVersion")
+        if version is not None and not 1 <= int(version) <= FORMAT_VERSION:
+            raise ReadError(f"assetjump:formatVersion {int(version)} not supported (this "
+                            f"reader knows 1..{FORMAT_VERSION})", path)
         c = int(_need(path, root, "nComponents"))
         cv = int(_need(path, root, "nVelocityComponents"))
         times = _need(path, root, "times", np.float64)
