@@ -25,6 +25,10 @@ from .camera import Camera
 
 __all__ = ["Style", "fan_edge_mask", "linear_to_srgb", "render", "srgb_to_linear"]
 
+#: view-space directions towards the key and fill lights (camera looks down -z)
+KEY_LIGHT = np.array([-0.45, 0.65, 0.62]) / np.linalg.norm([-0.45, 0.65, 0.62])
+FILL_LIGHT = np.array([0.70, -0.25, 0.45]) / np.linalg.norm([0.70, -0.25, 0.45])
+
 #: largest number of candidate fragments evaluated at once (bounds temporary memory)
 _CHUNK = 1 << 18
 
@@ -364,10 +368,7 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         view = -_normalize(ray)
         if nrm_view is None:  # flat shading: the face turned towards the viewer
             n *= np.where(np.einsum("ij,ij->i", n, view) < 0, -1.0, 1.0)[:, None]
-        key = np.array([-0.45, 0.65, 0.62])
-        key /= np.linalg.norm(key)
-        fill = np.array([0.70, -0.25, 0.45])
-        fill /= np.linalg.norm(fill)
+        key, fill = KEY_LIGHT, FILL_LIGHT
         diffuse = 0.78 * np.maximum(n @ key, 0.0) + 0.22 * np.maximum(n @ fill, 0.0)
         base = srgb_to_linear(np.array(style.color, np.float32)).astype(np.float64)
         if style.backfaces == "tint":
