@@ -27,6 +27,7 @@ _ANALYSIS_ARRAYS = (
 
 def _load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     try:
+        _check_entry_sizes(path)
         # np.load leaks its file handle when the zip is corrupt; own the handle instead
         with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -41,6 +42,30 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     if not isinstance(meta, dict) or int(meta.get("version", 0)) > FORMAT_VERSION:
         raise ReadError(f"unsupported archive version {meta.get('version')!r}", path)
     return arrays, meta
+
+
+def _check_entry_sizes(path: Path) -> None:
+    """Refuse an entry whose .npy header claims more bytes than the entry holds.
+
+    ``np.load`` allocates the claimed shape before reading, so a 200-byte archive could
+    otherwise ask for terabytes.
+    """
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with zf.open(info) as fh:
+                major, _ = np.lib.format.read_magic(fh)
+                read_header = (np.lib.format.read_array_header_1_0 if major == 1
+                               else np.lib.format.read_array_header_2_0)
+                shape, _, dtype = read_header(fh)
+            if dtype.hasobject:
+                raise ReadError(f"entry {info.filename!r} holds Python objects (pickles are "
+                                "never loaded)", path)
+            claimed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if claimed > info.file_size:
+                raise ReadError(f"entry {info.filename!r} claims {claimed} bytes but holds "
+                                f"{info.file_size}", path)
 
 
 def _need(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
