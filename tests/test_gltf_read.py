@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import assetjump as aj
 from assetjump.errors import ReadError
@@ -407,3 +409,57 @@ def test_external_buffer_inside_folder(tmp_path):
     doc["buffers"] = [{"byteLength": 36, "uri": "sub/g%20e%20o.bin"}]
     anim = aj.read(_gltf(tmp_path, doc, b"", embed=False))
     np.testing.assert_allclose(anim.points[0], base)
+
+
+_CT = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+
+
+@settings(max_examples=60, deadline=None)
+@given(ctype=st.sampled_from(sorted(_CT)), ncomp=st.sampled_from([1, 2, 3, 4]),
+       count=st.integers(1, 9), pad=st.integers(0, 3), normalized=st.booleans(),
+       sparse_n=st.integers(0, 3), seed=st.integers(0, 2**16))
+def test_accessor_decoding_matches_spec(ctype, ncomp, count, pad, normalized, sparse_n, seed):
+    from assetjump.formats._gltf_accessors import Document
+
+    dt = np.dtype(_CT[ctype])
+    rng = np.random.default_rng(seed)
+    if dt.kind == "f":
+        normalized = False
+        vals = rng.standard_normal((count, ncomp)).astype(dt)
+    else:
+        info = np.iinfo(dt)
+        vals = rng.integers(info.min, int(info.max) + 1, (count, ncomp)).astype(dt)
+    elem = dt.itemsize * ncomp
+    stride = -(-elem // 4) * 4 + 4 * pad  # multiple of 4, >= element size
+    buf = bytearray(stride * count + 16)
+    for i in range(count):
+        buf[8 + i * stride: 8 + i * stride + elem] = vals[i].tobytes()
+    acc = {"bufferView": 0, "byteOffset": 8, "componentType": ctype, "count": count,
+           "type": ["SCALAR", "VEC2", "VEC3", "VEC4"][ncomp - 1], "normalized": normalized}
+    views = [{"buffer": 0, "byteLength": len(buf), "byteStride": stride}]
+    expect = vals.astype(np.float64)
+    sparse_n = min(sparse_n, count)
+    if sparse_n:
+        idx = np.sort(rng.choice(count, sparse_n, replace=False)).astype("<u2")
+        sub = vals[::-1][:sparse_n].copy()
+        off = len(buf)
+        buf += idx.tobytes() + b"\0" * (-idx.nbytes % 4)
+        voff = len(buf)
+        buf += sub.tobytes()
+        views += [{"buffer": 0, "byteOffset": off, "byteLength": idx.nbytes},
+                  {"buffer": 0, "byteOffset": voff, "byteLength": sub.nbytes}]
+        acc["sparse"] = {"count": sparse_n,
+                         "indices": {"bufferView": 1, "componentType": 5123},
+                         "values": {"bufferView": 2}}
+        expect[idx.astype(int)] = sub.astype(np.float64)
+    if normalized:  # glTF 2.0 spec: signed max(c / (2^(b-1) - 1), -1), unsigned c / (2^b - 1)
+        expect = np.maximum(expect / np.iinfo(dt).max, -1.0)
+    doc = Document(Path("mem.gltf"), {"asset": {"version": "2.0"}, "accessors": [acc],
+                                      "bufferViews": views,
+                                      "buffers": [{"byteLength": len(buf)}]},
+                   glb_bin=bytes(buf))
+    got = doc.accessor(0)
+    assert got.dtype == np.float32 and got.shape == (count, ncomp)
+    np.testing.assert_allclose(got, expect.astype(np.float32), rtol=1e-6)
+    raw = doc.accessor(0, as_float=False)
+    assert raw.dtype == dt

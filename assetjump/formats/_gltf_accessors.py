@@ -69,6 +69,17 @@ _COMPRESSION = {
 }
 
 
+# required extensions that do not change vertex positions, or that the decoder implements
+_GEOMETRY_NEUTRAL = frozenset({
+    "KHR_mesh_quantization", "KHR_texture_transform", "KHR_materials_unlit",
+    "KHR_materials_emissive_strength", "KHR_materials_ior", "KHR_materials_specular",
+    "KHR_materials_transmission", "KHR_materials_volume", "KHR_materials_clearcoat",
+    "KHR_materials_sheen", "KHR_materials_iridescence", "KHR_materials_anisotropy",
+    "KHR_materials_dispersion", "KHR_texture_basisu", "EXT_texture_webp", "EXT_texture_avif",
+    "KHR_lights_punctual", "KHR_materials_variants",
+})
+
+
 def _int(value: Any, what: str, path: Path, *, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ReadError(f"{what}: expected an integer >= {minimum}, got {value!r}", path)
@@ -408,6 +419,9 @@ def load_document(path: Path, *, max_elements: int = DEFAULT_MAX_ELEMENTS,
         for name in required:
             if name in _COMPRESSION:
                 raise ReadError(compression_message(name), path)
+            if name not in _GEOMETRY_NEUTRAL:
+                log.warning("%s: required extension %s is not implemented; geometry may "
+                            "differ from what a viewer supporting it shows", path, name)
     doc = Document(path, doc_json, glb_bin, max_elements=max_elements, max_bytes=max_bytes)
     check_image_uris(doc)
     return doc

@@ -259,11 +259,15 @@ def _select_node(doc: Document, parents: np.ndarray, mesh: Any, anim_nodes: list
             if animated(i):
                 return i
         return cands[0]
-    for i in cands:
+    for i in cands:  # names first, so a node literally named "2" still wins
         n = nodes[i]
         m = doc.item("meshes", n["mesh"])
-        if (isinstance(mesh, int) and not isinstance(mesh, bool) and n["mesh"] == mesh) or (
-                isinstance(mesh, str) and mesh in (n.get("name"), m.get("name"))):
+        if isinstance(mesh, str) and mesh in (n.get("name"), m.get("name")):
+            return i
+    # an int, or a digit string from the command line, is a mesh index
+    index = int(mesh) if isinstance(mesh, str) and mesh.isdigit() else mesh
+    for i in cands:
+        if isinstance(index, int) and not isinstance(index, bool) and nodes[i]["mesh"] == index:
             return i
     raise ReadError(f"no mesh {mesh!r}; candidates: {'; '.join(describe(i) for i in cands)}",
                     doc.path)
@@ -276,10 +280,12 @@ def _select_clips(doc: Document, clip: Any, names: list[str], affecting: list[bo
     wanted = [clip] if isinstance(clip, (str, int)) else list(clip)
     out = []
     for w in wanted:
-        if isinstance(w, int) and not isinstance(w, bool) and 0 <= w < len(names):
-            out.append(w)
-        elif w in names:
+        if w in names:
             out.append(names.index(w))
+        elif isinstance(w, str) and w.isdigit() and int(w) < len(names):
+            out.append(int(w))
+        elif isinstance(w, int) and not isinstance(w, bool) and 0 <= w < len(names):
+            out.append(w)
         else:
             raise ReadError(f"no animation {w!r}; available: {', '.join(names) or '(none)'}",
                             doc.path)
