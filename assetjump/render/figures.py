@@ -352,7 +352,7 @@ def plot_used_frames(source_frames: np.ndarray, transitions: np.ndarray,
         for row in trans:
             s, fr, to = float(row["start"]), float(row["from"]), float(row["to"])
             p = ax.px([s, s], [fr, to])
-            canvas.segments(p[:1], p[1:], JUMP_COLOR, 1.2)
+            canvas.segments(p[:1], p[1:], JUMP_COLOR, 1.6)
             jumps.append(p)
         if len(jumps) <= 2000:
             ends = np.concatenate(jumps)
