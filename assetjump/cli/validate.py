@@ -28,6 +28,30 @@ def _normalise(finding: Any) -> dict[str, str]:
             "code": str(finding.get("code", "")), "message": str(finding.get("message", ""))}
 
 
+def _readability(path: Any, fmt: str | None) -> list[dict[str, str]]:
+    """One error finding when assetjump can load FILE neither as animation nor analysis.
+
+    A format's own rules (or a format without a validator) can pass a file the reader
+    refuses (NaN points, changing topology, a truncated archive); validate must not.
+    """
+    from .. import formats
+    from ..errors import AssetJumpError, UnknownFormatError
+
+    problems = []
+    for kind, fn in (("animation", formats.read), ("analysis", formats.read_analysis)):
+        try:
+            fn(path, format=fmt)
+            return []
+        except UnknownFormatError:
+            continue  # the format cannot hold this kind at all
+        except AssetJumpError as exc:
+            problems.append(f"as {kind}: {exc.message}")
+    if not problems:
+        return []
+    return [{"severity": "error", "code": "assetjump:Unreadable",
+             "message": "; ".join(problems)}]
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -42,13 +66,15 @@ def run(args: argparse.Namespace) -> int:
         raise ReadError("is a folder, not a file", path)
     spec, module = find_format(path, args.format)
     validator = getattr(module, "validate", None)
-    if validator is None:
+    unreadable = _readability(path, args.format)
+    if validator is None and not unreadable:
         report = {"file": str(path), "format": spec.name, "validated": False,
                   "findings": [], "errors": 0, "warnings": 0,
                   "message": "no validator for this format"}
         emit(args, report, f"{path}: no validator for this format ({spec.name})")
         return 0
-    findings = [_normalise(f) for f in validator(path)]
+    findings = [_normalise(f) for f in validator(path)] if validator is not None else []
+    findings += unreadable
     n_err = sum(f["severity"] == "error" for f in findings)
     n_warn = len(findings) - n_err
     lines = [f"{path}: {f['severity']}: {f['code']}: {f['message']}" for f in findings]
