@@ -57,11 +57,15 @@ def main() -> None:
 
     print(f"mesh: {anim.n_points} vertices, {tris.shape[0]} triangles; 16 cells of 256 px, "
           f"supersample {Style().supersample}x{Style().supersample}")
-    print(f"contact_sheet (2 threads)       {sheet:7.3f} s   ratio to 2 s budget {sheet / BUDGET:.2f}")
-    print(f"contact_sheet (1 thread)        {single:7.3f} s   thread speed-up {single / sheet:.2f}x")
-    print(f"  of which rasterizing 16 frames {raster:7.3f} s   ({raster / sheet:.0%} of the sheet)")
-    print(f"contact_sheet, normals computed {computed:7.3f} s   ratio to budget {computed / BUDGET:.2f}")
-    print(f"contact_sheet, wireframe        {wire:7.3f} s   ratio to budget {wire / BUDGET:.2f}")
+    rows = [
+        ("contact_sheet (default threads)", sheet, f"ratio to 2 s budget {sheet / BUDGET:.2f}"),
+        ("contact_sheet (1 thread)", single, f"thread speed-up {single / sheet:.2f}x"),
+        ("  rasterizing the 16 frames", raster, f"{raster / sheet:.0%} of the sheet"),
+        ("contact_sheet, normals computed", computed, f"ratio to budget {computed / BUDGET:.2f}"),
+        ("contact_sheet, wireframe", wire, f"ratio to budget {wire / BUDGET:.2f}"),
+    ]
+    for label, seconds, note in rows:
+        print(f"{label:34s} {seconds:7.3f} s   {note}")
     try:
         import moderngl  # noqa: F401
     except ImportError:

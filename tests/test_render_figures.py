@@ -330,7 +330,8 @@ def test_cli_plot_sequence_from_usd_matches_the_sequence(tmp_path, assets, engin
 
 def test_cli_plot_errors(tmp_path, assets):
     out = str(tmp_path / "f.png")
-    assert main(["plot", str(assets["an_glb"]), "-o", out, "--sequence", str(assets["an_glb"])]) == 1
+    an_glb = str(assets["an_glb"])
+    assert main(["plot", an_glb, "-o", out, "--sequence", an_glb]) == 1
     assert main(["plot", str(assets["an_glb"]), "-o", out, "--sequence", "x",
                  "--generate", "3"]) == 2
     assert main(["plot", str(assets["an_glb"]), "-o", out, "--generate", "0"]) == 2

@@ -83,7 +83,7 @@ def test_fitted_camera_sees_every_corner(lo, ext, az, el, up, aspect):
     cam = fit_camera(lo, hi, up_axis=up, azimuth=az, elevation=el, aspect=aspect)
     corners = np.array([[(lo, hi)[(k >> i) & 1][i] for i in range(3)] for k in range(8)])
     h = 200
-    w = int(round(h * aspect))
+    w = round(h * aspect)
     xy, depth = look_at_project(corners, cam.eye, cam.target, cam.up, cam.fov, w, h)
     assert (depth > 0).all()
     assert (xy[:, 0] >= -1e-6).all() and (xy[:, 0] <= w + 1e-6).all()
@@ -317,7 +317,7 @@ def test_sheet_layout_frames_and_provenance(tmp_path, small_wave):
     assert prov["kind"] == "animation" and prov["columns"] == 2 and prov["size"] == 64
     img = load(out)
     gap = max(2, 64 // 64)
-    header = int(round(max(9, round(64 / 16)) * 2.2))
+    header = round(max(9, round(64 / 16)) * 2.2)
     assert img.shape[1] == 2 * 64 + 3 * gap
     assert img.shape[0] == header + 3 * 64 + 4 * gap
     chosen = aj.contact_sheet(small_wave, tmp_path / "c.png", frames=[23, 2], size=32)
@@ -419,7 +419,8 @@ def test_animation_without_normals_and_z_up(tmp_path):
     assert np.abs(a - b).mean() < 0.01
 
 
-@pytest.mark.parametrize("rel", ["gltf/Fox/Fox.glb", "gltf/AnimatedMorphCube/AnimatedMorphCube.gltf",
+@pytest.mark.parametrize("rel", ["gltf/Fox/Fox.glb",
+                                 "gltf/AnimatedMorphCube/AnimatedMorphCube.gltf",
                                  "usd/RiggedSimple.usdz"])
 def test_real_assets_render(tmp_path, rel):
     path = DATA / rel

@@ -163,10 +163,10 @@ class Canvas:
 
     def markers(self, xy: np.ndarray, color: Color, radius: float = 3.0) -> None:
         """Filled anti-aliased discs at the points ``xy`` (shape (n, 2))."""
-        r = int(math.ceil(radius + 1))
+        r = math.ceil(radius + 1)
         offs = np.arange(-r, r + 1)
         for x, y in np.asarray(xy, np.float64).reshape(-1, 2):
-            cx, cy = int(math.floor(x)), int(math.floor(y))
+            cx, cy = math.floor(x), math.floor(y)
             gx, gy = np.meshgrid(cx + offs + 0.5 - x, cy + offs + 0.5 - y)
             cover = np.clip(radius + 0.5 - np.hypot(gx, gy), 0.0, 1.0)
             self._splat(cx - r, cy - r, cover, color)

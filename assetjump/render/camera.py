@@ -149,7 +149,8 @@ def fit_camera(lo: np.ndarray, hi: np.ndarray, *, up_axis: str | None = "Y",
     """
     lo = np.asarray(lo, np.float64)
     hi = np.asarray(hi, np.float64)
-    if lo.shape != (3,) or hi.shape != (3,) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+    finite = bool(np.isfinite(lo).all() and np.isfinite(hi).all())
+    if lo.shape != (3,) or hi.shape != (3,) or not finite:
         raise RenderError("camera bounds: expected two finite 3-vectors")
     up = up_vector(up_axis)
     axis = int(np.argmax(up))

@@ -307,17 +307,17 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
     idx = pick_frames(src.n_frames, count, frames)
     k = idx.size
     if columns is None:
-        cols = int(math.ceil(math.sqrt(k)))
+        cols = math.ceil(math.sqrt(k))
     elif isinstance(columns, bool) or not isinstance(columns, (int, np.integer)) or columns < 1:
         raise RenderError(f"columns: expected a positive integer, got {columns!r}")
     else:
         cols = int(min(columns, k))
-    rows = int(math.ceil(k / cols))
+    rows = math.ceil(k / cols)
     cells, cam = _render(src, idx, int(size), style, view, sheet)
 
     gap = max(2, size // 64)
-    font = max(9, int(round(size / 16)))
-    header = int(round(font * 2.2)) if show_title else 0
+    font = max(9, round(size / 16))
+    header = round(font * 2.2) if show_title else 0
     width = cols * size + (cols + 1) * gap
     height = header + rows * size + (rows + 1) * gap
     sheet_bg = np.array(style.background, np.float32) * 0.6
