@@ -83,7 +83,7 @@ def test_streams_and_modes():
     g1 = UniformStream(np.random.default_rng(4), block=8).next_block()
     g2 = UniformStream(np.random.default_rng(4), block=8).next_block()
     assert g1 == g2 and all(0 < x < 1 for x in g1)
-    s3, name3 = make_stream(np.random.default_rng(1), None)
+    _, name3 = make_stream(np.random.default_rng(1), None)
     assert name3 == "numpy-generator"
     assert make_stream("numpy", 4)[0].next_block()[:3] == \
         UniformStream(np.random.default_rng(4)).next_block()[:3]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy import sparse
@@ -23,7 +25,7 @@ def an():
 
 def _kept(an):
     jm = sparse.csr_matrix(an.jump_map)
-    n, lab = csgraph.connected_components(jm, directed=True, connection="strong")
+    _, lab = csgraph.connected_components(jm, directed=True, connection="strong")
     big = np.bincount(lab).argmax()
     return lab == big
 
@@ -66,7 +68,7 @@ def test_steering_follows_lowest_cost_path(an):
     assert arrive > 0
     costs = transition_cost_matrix(an).tocsr()
     total = 0.0
-    for a, b in zip(src[:arrive], src[1:arrive + 1]):
+    for a, b in itertools.pairwise(src[:arrive + 1].tolist()):
         hit = np.flatnonzero(costs.indices[costs.indptr[a]:costs.indptr[a + 1]] == b)
         assert hit.size  # only jump-map entries
         total += max(0.0, float(costs.data[costs.indptr[a] + hit[0]])) + 1e-6
@@ -81,7 +83,8 @@ def test_parse_schedule_forms(an):
     assert parse_schedule(an, "10-50:7")[0].frames == 7
     for bad, msg in [("jog:10", "jog"), ("walk:x", "frame count"), ("walk:0", ">= 1"),
                      ("walk,run:5", "needs a frame count"), ("", "empty"),
-                     ([(5, 10, 3)], "pairs"), ([(5, 10)], "clip name or a"), ("180-200:5", "outside")]:
+                     ([(5, 10, 3)], "pairs"), ([(5, 10)], "clip name or a"),
+                     ("180-200:5", "outside")]:
         with pytest.raises(SynthesisError, match=msg):
             parse_schedule(an, bad)
     seq = generate(an, schedule="walk:50,idle", n_frames=120, seed=0)

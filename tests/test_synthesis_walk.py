@@ -15,7 +15,7 @@ from assetjump.errors import SynthesisError
 from assetjump.synthesis import generate, generate_endless
 from assetjump.testing import multi_clip, wave
 
-W = 32
+W = 64
 
 
 # -- fixtures -----------------------------------------------------------------------------
@@ -340,7 +340,7 @@ def test_prefix_property_and_endless(multi_an):
     assert np.array_equal(long.source_frames[:1234], short.source_frames)
     it = generate_endless(multi_an, seed=4, blend="auto", block=100)
     frames = [next(it) for _ in range(3000)]
-    assert [f.index for f in frames] == list(range(3000))
+    assert [f.position for f in frames] == list(range(3000))
     assert np.array_equal([f.source_frame for f in frames], long.source_frames)
     assert np.array_equal(np.stack([f.weights for f in frames]), long.weights)
 

@@ -22,8 +22,8 @@ from ..animation import Animation
 from ..errors import SynthesisError
 from .sequence import Sequence
 
-__all__ = ["Chunk", "decode_source_frames", "encode_source_frames", "reconstruct",
-           "reconstruct_chunks"]
+__all__ = ["Chunk", "decode_source_frames", "encode_source_frames", "points_into",
+           "reconstruct", "reconstruct_chunks"]
 
 
 class Chunk(NamedTuple):
@@ -63,6 +63,26 @@ def _augment(w: np.ndarray) -> np.ndarray:
     out = np.empty((w.shape[0], w.shape[1] + 1), np.float32)
     out[:, :-1] = w
     out[:, -1] = 1.0
+    return out
+
+
+def points_into(analysis: Analysis, weights: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The batched product ``[w, 1] @ [F; F_0]`` written into ``out``.
+
+    Parameters
+    ----------
+    analysis : Analysis
+    weights : ndarray of float32, shape (n, c)
+    out : ndarray of float32, shape (n, N, 3), C-contiguous
+
+    Returns
+    -------
+    ndarray
+        ``out``.
+    """
+    n = weights.shape[0]
+    flat = out.reshape(n, analysis.n_points * 3)
+    np.matmul(_augment(weights), _basis(analysis.eigenframes, analysis.mean), out=flat)
     return out
 
 
@@ -185,8 +205,7 @@ def reconstruct(analysis: Analysis, sequence: Any, *, normals: bool = True,
     n, n_pts = w.shape[0], analysis.n_points
     if n == 0:
         raise SynthesisError("reconstruct: the sequence has no frames")
-    points = np.matmul(_augment(w), _basis(analysis.eigenframes, analysis.mean))
-    points = points.reshape(n, n_pts, 3)
+    points = points_into(analysis, w, np.empty((n, n_pts, 3), np.float32))
     nrm = None
     if normals and analysis.normal_offsets is not None and analysis.normal_mean is not None:
         nrm = np.empty((n, n_pts, 3), np.float32)

@@ -15,7 +15,7 @@ Preparation (once per analysis and options)
    sequentially in index order and ``T_f`` its last value (0 when there are none).
 3. ``p_f = a_f / (a_f + T_f)`` if ``a_f > 0`` else 0 (so ``p_f == 1.0`` exactly when a row
    has no jumps).
-4. Survival table, window ``W = 32``: ``S_f(0) = 1``, ``S_f(k) = S_f(k-1) * p_(f+k-1)`` in
+4. Survival table, window ``W = 64``: ``S_f(0) = 1``, ``S_f(k) = S_f(k-1) * p_(f+k-1)`` in
    float64 for ``k = 1 .. W`` (``p`` is 0 for frames without a natural successor).
 5. ``navail(f)``: number of natural steps available from ``f`` (0 without a natural
    successor, else ``1 + navail(f + 1)``). Blend lengths per jump entry: see
@@ -87,7 +87,7 @@ log = logging.getLogger("assetjump.synthesis")
 
 __all__ = ["WINDOW", "Frame", "WalkBase", "base_for", "transition_cost_matrix"]
 
-WINDOW = 32
+WINDOW = 64
 
 def _neg_log_p(analysis: Analysis) -> Any:
     """FALLBACK (private): ``-log P`` costs with the jump map's sparsity.
@@ -462,7 +462,7 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
 class Frame(NamedTuple):
     """One output frame of :func:`generate_endless`."""
 
-    index: int
+    position: int       # output frame index
     source_frame: int   # -1 inside a blend
     weights: np.ndarray  # float32 (c,)
 
@@ -568,7 +568,7 @@ def _n_frames(analysis: Analysis, n_frames: Any, seconds: Any) -> int | None:
             raise SynthesisError(f"seconds: expected a number, got {seconds!r}") from None
         if not np.isfinite(sec) or sec <= 0:
             raise SynthesisError(f"seconds: must be > 0, got {seconds!r}")
-        return max(1, int(round(sec * float(analysis.frame_rate))))
+        return max(1, round(sec * float(analysis.frame_rate)))
     if n_frames is None:
         return None
     if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
@@ -696,7 +696,7 @@ def generate_endless(analysis: Analysis, *, seed: int | None = 0,
     Yields
     ------
     Frame
-        ``(index, source_frame, weights)``; ``weights`` float32 shape (c,).
+        ``(position, source_frame, weights)``; ``weights`` float32 shape (c,).
     """
     plan = _plan(analysis, start=start, schedule=schedule, blend=blend, blend_mode=blend_mode,
                  history=history, max_blend=max_blend)
