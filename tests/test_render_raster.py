@@ -435,3 +435,17 @@ def test_real_assets_render(tmp_path, rel):
         cell = img[2:66, 2 + k * 66:66 + k * 66]
         covered = np.abs(cell - bg).max(axis=2) > 0.05
         assert covered.mean() > 0.02, f"cell {k} of {rel} is empty"
+
+
+def test_degenerate_meshes_render_the_background(tmp_path):
+    one = Animation(np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]], np.float32), [3], [0, 1, 2])
+    prov = read_provenance(aj.contact_sheet(one, tmp_path / "one.png", count=16, size=32))
+    assert prov["frames"] == [0]
+    flat = Animation(np.zeros((2, 3, 3), np.float32), [3], [0, 1, 2])
+    img = load(aj.contact_sheet(flat, tmp_path / "flat.png", size=32, title=False,
+                                labels=False))
+    bg = np.array(Style().background, np.float32)
+    assert np.abs(img[2:34, 2:34] - bg).max() < 1 / 255 + 1e-6
+    cloud = Animation(np.random.default_rng(0).random((2, 5, 3)).astype(np.float32),
+                      np.zeros(0, np.int32), np.zeros(0, np.int32))
+    assert aj.contact_sheet(cloud, tmp_path / "cloud.png", size=32).exists()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from ._image import read_provenance
 from .camera import Camera, fit_camera
+from .figures import jump_map_figure, used_frames_figure
 from .raster import Style, render
 from .sheet import contact_sheet, render_cells
 
@@ -16,7 +17,9 @@ __all__ = [
     "Style",
     "contact_sheet",
     "fit_camera",
+    "jump_map_figure",
     "read_provenance",
     "render",
     "render_cells",
+    "used_frames_figure",
 ]

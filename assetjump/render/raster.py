@@ -32,6 +32,9 @@ FILL_LIGHT = np.array([0.70, -0.25, 0.45]) / np.linalg.norm([0.70, -0.25, 0.45])
 #: largest number of candidate fragments evaluated at once (bounds temporary memory)
 _CHUNK = 1 << 18
 
+#: most samples (pixels x supersample^2) of one frame; larger frames supersample less
+_MAX_SAMPLES = 1 << 24
+
 _BACKFACES = ("tint", "two-sided", "cull")
 _SHADING = ("phong", "lambert")
 
@@ -306,6 +309,9 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     if width < 1 or height < 1:
         raise RenderError(f"image size must be positive, got {width}x{height}")
     ss = int(style.supersample)
+    # bound the supersampled buffers (float64 z-buffer + ids: 16 bytes a sample)
+    while ss > 1 and width * height * ss * ss > _MAX_SAMPLES:
+        ss -= 1
     big_w, big_h = width * ss, height * ss
     screen = camera.project(pts, big_w, big_h)
     rot = camera.rotation()
