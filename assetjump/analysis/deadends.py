@@ -106,6 +106,27 @@ def _policy_value(cp: np.ndarray, policy: np.ndarray, alpha: float) -> np.ndarra
     return np.asarray(spsolve(a, c), dtype=np.float64)
 
 
+def _policy_iteration(cp: np.ndarray, m: np.ndarray, alpha: float, tol: float) -> np.ndarray:
+    """Howard's policy iteration from the greedy policy of ``m`` (exact when it settles)."""
+    policy = np.argmin(cp + alpha * m[None, :], axis=1)
+    best = m
+    for _ in range(100):
+        v = _policy_value(cp, policy, alpha)
+        if not np.all(np.isfinite(v)):
+            return best
+        best = v
+        new = np.argmin(cp + alpha * v[None, :], axis=1)
+        # keep the current choice on ties so the iteration cannot cycle
+        same = (cp[np.arange(cp.shape[0]), new] + alpha * v[new]
+                >= cp[np.arange(cp.shape[0]), policy] + alpha * v[policy]
+                - tol * max(1.0, float(np.abs(v).max())))
+        new[same] = policy[same]
+        if np.array_equal(new, policy):
+            break
+        policy = new
+    return best
+
+
 def future_cost(
     costs: np.ndarray, p: float = 1.0, alpha: float = 0.99, tol: float = 1e-10,
     max_sweeps: int = 10000,
@@ -141,12 +162,6 @@ def future_cost(
     converged = False
     sweeps = 0
 
-    def residual(v: np.ndarray) -> float:
-        with np.errstate(invalid="ignore"):
-            t = (cp + alpha * v[None, :]).min(axis=1)
-            fin = np.isfinite(t)
-            return float(np.abs(t[fin] - v[fin]).max(initial=0.0))
-
     for sweeps in range(1, max_sweeps + 1):
         old = m.copy()
         np.multiply(m, alpha, out=am)
@@ -162,10 +177,7 @@ def future_cost(
             converged = True
             break
         if sweeps % 8 == 0 and fin.all():
-            policy = np.argmin(cp + alpha * m[None, :], axis=1)
-            cand = _policy_value(cp, policy, alpha)
-            if np.all(np.isfinite(cand)) and residual(cand) < residual(m):
-                m = cand
+            m = _policy_iteration(cp, m, alpha, tol)
     return m, sweeps, converged
 
 

@@ -213,6 +213,17 @@ def _top_eigh(gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     return vals, vecs * signs
 
 
+def _mirror_upper(g: np.ndarray, block: int = 256) -> None:
+    """Copy the upper triangle onto the lower one in place (blockwise, no l x l temporary)."""
+    n = g.shape[0]
+    for a in range(0, n, block):
+        b = min(a + block, n)
+        tile = g[a:b, a:b]
+        g[a:b, a:b] = np.triu(tile) + np.triu(tile, 1).T
+        if b < n:
+            g[b:, a:b] = g[a:b, b:].T
+
+
 def _center_gram(k: np.ndarray) -> np.ndarray:
     """``H K H`` for the centring matrix ``H = I - 11^T / l``."""
     r = k.mean(axis=1, keepdims=True)
@@ -322,18 +333,25 @@ def eigenframes(
     info: dict[str, Any] = {}
 
     # pass 1: centred Gram matrix and per-frame norms, float64 chunk by chunk
-    gram = np.zeros((l, l))
+    from scipy.linalg.blas import dsyrk
+
+    # BLAS syrk accumulates into one triangle in place: half the flops of a product and
+    # no l x l temporary per chunk
+    gram = np.zeros((l, l), order="F")
     frame_sq = np.zeros(l)
     centroid = np.zeros((l, 3))
     mean = np.empty(n3)
+    # per-point xyz sums as a small product (a strided axis-1 reduction is much slower)
+    sel = np.tile(np.eye(3), (b // 3, 1))
     for a in range(0, n3, b):
         chunk = x[:, a : a + b].astype(np.float64)
-        centroid += chunk.reshape(l, -1, 3).sum(axis=1)
+        centroid += chunk @ sel[: chunk.shape[1]]
         frame_sq += np.einsum("ij,ij->i", chunk, chunk)
         mu = chunk.mean(axis=0)
         mean[a : a + b] = mu
         chunk -= mu
-        gram += chunk @ chunk.T
+        gram = dsyrk(1.0, chunk.T, beta=1.0, c=gram, trans=1, overwrite_c=1)
+    _mirror_upper(gram)
     centroid /= n_points
     frame_centroid_sq = n_points * np.einsum("ij,ij->i", centroid, centroid)
     frame_centered_sq = np.diag(gram).copy()
@@ -418,9 +436,10 @@ def eigenframes(
         ncsq = np.zeros(l)
         ncent = np.zeros((l, 3))
         m = np.zeros((c, c))
+        q = np.zeros((l, c))
         for a in range(0, n3, b):
             chunk = nf[:, a : a + b].astype(np.float64)
-            ncent += chunk.reshape(l, -1, 3).sum(axis=1)
+            ncent += chunk @ sel[: chunk.shape[1]]
             nsq += np.einsum("ij,ij->i", chunk, chunk)
             mu = chunk.mean(axis=0)
             nmean[a : a + b] = mu
@@ -429,8 +448,11 @@ def eigenframes(
             p = u.T @ chunk
             offs[:, a : a + b] = p
             m += p @ p.T
-        # ||U U^T Nc||^2 per frame is u_i^T (P P^T) u_i with P = U^T Nc
-        normal_res = np.maximum(ncsq - np.einsum("ik,kj,ij->i", u, m, u), 0.0)
+            q += chunk @ p.T
+        # the fit is U P with P = U^T Nc; per frame |Nc_i - u_i^T P|^2 expands into
+        # |Nc_i|^2 - 2 u_i^T (P Nc_i^T) + u_i^T (P P^T) u_i
+        fit_sq = np.einsum("ik,kj,ij->i", u, m, u)
+        normal_res = np.maximum(ncsq - 2 * np.einsum("ik,ik->i", u, q) + fit_sq, 0.0)
         normal_offsets = (offs / np.sqrt(lam)[:, None]).reshape(c, n_points, 3)
         normal_mean = nmean.reshape(n_points, 3)
         normal_sq = nsq

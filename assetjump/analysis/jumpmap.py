@@ -12,8 +12,8 @@ Jumping ``i -> j`` costs the distance between ``i``'s successor and ``j``: after
 see ``j`` where we expected ``i + 1``. Following the equation (not the paper's prose in 3.3),
 ``q = 1`` drops the position term and ``q* = 1`` the velocity term. ``i + 1`` is the natural
 successor inside ``i``'s segment (clip); a segment's last frame has none, and its row uses
-``D_{i, j-1}`` instead: jump to a frame whose predecessor looks like ``i`` (``j`` must have a
-predecessor in its segment; without any such ``j``, ``D_ij``). Self loops ``i -> i`` are
+``D_{i, j-1}`` instead: jump to a frame whose predecessor looks like ``i`` (``D_ij`` for a
+``j`` that starts a segment and so has no predecessor). Self loops ``i -> i`` are
 never transitions.
 
 Transition cost (what synthesis records and steers by, what the future cost and the loop
@@ -218,34 +218,32 @@ def _resolve_sigma(value: float, mode: str, d: np.ndarray) -> float:
     return float(value) * (float(nz.mean()) if nz.size else 1.0)
 
 
-def _arguments(d: np.ndarray, segments: Segments) -> tuple[np.ndarray, np.ndarray]:
-    """``A_ij = D_{i+1,j}`` (or the segment-end fallback) and the validity mask."""
+def _arguments(d: np.ndarray, segments: Segments) -> np.ndarray:
+    """``A_ij = D_{i+1,j}`` (or the segment-end fallback); ``inf`` where no transition."""
     l = d.shape[0]
     succ = segments.successor
     pred = segments.predecessor
-    a = np.empty_like(d)
-    valid = np.ones((l, l), bool)
     has = succ >= 0
-    a[has] = d[succ[has]]
+    a = d[np.where(has, succ, np.arange(l))]
     ends = np.nonzero(~has)[0]
     if ends.size:
-        with_pred = pred >= 0
-        if with_pred.any():
-            a[np.ix_(ends, np.arange(l))] = d[np.ix_(ends, np.where(with_pred, pred, 0))]
-            valid[ends] = with_pred[None, :]
-        else:
-            a[ends] = d[ends]
-    valid[np.arange(l), np.arange(l)] = False
-    return a, valid
+        # D_{i, j-1}; a segment's first frame has no predecessor and is compared itself
+        a[ends] = d[np.ix_(ends, np.where(pred >= 0, pred, np.arange(l)))]
+    a[np.arange(l), np.arange(l)] = np.inf
+    return a
 
 
-def _row_softmax(a: np.ndarray, valid: np.ndarray, sigma: float) -> np.ndarray:
-    big = np.where(valid, a, np.inf)
-    lo = big.min(axis=1, keepdims=True)
-    lo = np.where(np.isfinite(lo), lo, 0.0)
-    e = np.where(valid, np.exp(-(np.where(valid, a, 0.0) - lo) / sigma), 0.0)
-    s = e.sum(axis=1, keepdims=True)
-    return e / np.where(s > 0, s, 1.0)
+def _row_softmax_inplace(x: np.ndarray) -> np.ndarray:
+    """``exp(-x)`` normalised per row, in place (``inf`` entries become 0)."""
+    lo = x.min(axis=1, keepdims=True)
+    lo[~np.isfinite(lo)] = 0.0
+    x -= lo
+    np.negative(x, out=x)
+    np.exp(x, out=x)
+    s = x.sum(axis=1, keepdims=True)
+    s[s <= 0] = 1.0
+    x /= s
+    return x
 
 
 def _log_mix(q: float, x: np.ndarray) -> np.ndarray:
@@ -282,16 +280,26 @@ def dense(
     ds = binomial_filter(distances(velocity_weights, opts.metric), segments, opts.filter_taps)
     sigma = _resolve_sigma(opts.sigma, opts.sigma_mode, d)
     sigma_s = _resolve_sigma(opts.sigma_star, opts.sigma_star_mode, ds)
-    a, valid = _arguments(d, segments)
-    a_s, _ = _arguments(ds, segments)
-    p = _row_softmax(a, valid, sigma)
-    p_s = _row_softmax(a_s, valid, sigma_s)
-    p_hat = np.where(valid, (opts.q + (1 - opts.q) * p) * (opts.q_star + (1 - opts.q_star) * p_s),
-                     0.0)
-    x = np.where(valid, a, 0.0) / sigma
-    xs = np.where(valid, a_s, 0.0) / sigma_s
-    cost = -(_log_mix(opts.q, x) + _log_mix(opts.q_star, xs))
-    cost = np.where(valid, np.maximum(cost, 0.0), np.inf)
+    x = _arguments(d, segments)
+    x /= sigma
+    xs = _arguments(ds, segments)
+    xs /= sigma_s
+    valid = np.isfinite(x)
+    if opts.q == 0 and opts.q_star == 0:
+        cost = x + xs
+    else:
+        with np.errstate(invalid="ignore"):
+            cost = -(_log_mix(opts.q, np.where(valid, x, 0.0))
+                     + _log_mix(opts.q_star, np.where(valid, xs, 0.0)))
+        np.maximum(cost, 0.0, out=cost)
+        cost[~valid] = np.inf
+    p = _row_softmax_inplace(x)
+    p_s = _row_softmax_inplace(xs)
+    if opts.q == 0 and opts.q_star == 0:
+        p_hat = p * p_s
+    else:
+        p_hat = (opts.q + (1 - opts.q) * p) * (opts.q_star + (1 - opts.q_star) * p_s)
+        p_hat[~valid] = 0.0
     return DenseJumpMap(d, ds, p, p_s, p_hat, cost, sigma, sigma_s)
 
 
@@ -340,13 +348,15 @@ def prune(scores: np.ndarray, segments: Segments, options: JumpMapOptions | None
         right[b, b - 1] = np.where(succ[b] >= 0, s[b, np.minimum(b + 1, l - 1)], -np.inf)
         keep &= s >= right
         del right
-    if 0 < opts.top_k < l:
-        masked = np.where(keep, s, 0.0)
-        kth = np.partition(masked, l - opts.top_k, axis=1)[:, l - opts.top_k]
-        keep &= masked >= kth[:, None]
-        del masked
     rows = np.arange(l)
     has = segments.successor >= 0
+    if 0 < opts.top_k < l:
+        masked = np.where(keep, s, 0.0)
+        masked[rows[has], segments.successor[has]] = 0.0  # ranked besides the successor
+        kth = np.partition(masked, l - opts.top_k, axis=1)[:, l - opts.top_k]
+        keep &= masked >= kth[:, None]
+        keep[rows[has], segments.successor[has]] = True
+        del masked
     keep[rows[has], segments.successor[has]] = True
     empty = ~keep.any(axis=1)
     if empty.any():

@@ -1,0 +1,164 @@
+"""Eigenframe stage: compared with numpy's SVD and explicit velocities, not with itself."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import assetjump as aj
+from assetjump.analysis._segments import Segments
+from assetjump.analysis.eigenframes import PCAOptions, eigenframes
+from assetjump.animation import Animation, Clip
+from assetjump.testing import multi_clip, wave
+
+
+def _random_anim(n_frames=12, n_points=40, seed=0, clips=()):
+    rng = np.random.default_rng(seed)
+    pts = rng.standard_normal((n_frames, n_points, 3)).astype(np.float32) + 5.0
+    return Animation(pts, np.zeros(0, np.int32), np.zeros(0, np.int32), clips=clips)
+
+
+def _explicit_velocities(pts, bounds, ends="one-sided"):
+    p = pts.astype(np.float64)
+    v = np.zeros_like(p)
+    for a, b in bounds:
+        for i in range(a, b):
+            if b - a < 2:
+                continue
+            if a < i < b - 1:
+                v[i] = (p[i + 1] - p[i - 1]) / 2
+            elif ends == "one-sided":
+                v[i] = p[a + 1] - p[a] if i == a else p[b - 1] - p[b - 2]
+    return v
+
+
+def _subspace_close(a, b, tol):
+    # principal angles: singular values of Qa^T Qb are all ~1
+    qa, _ = np.linalg.qr(a.T)
+    qb, _ = np.linalg.qr(b.T)
+    s = np.linalg.svd(qa.T @ qb, compute_uv=False)
+    assert np.all(s > 1 - tol), s
+
+
+def test_subspace_matches_numpy_svd():
+    anim = _random_anim()
+    r = eigenframes(anim.points, Segments.from_clips(12, ()),
+                    options=PCAOptions(n_components=4, normals="none"))
+    x = anim.points.reshape(12, -1).astype(np.float64)
+    xc = x - x.mean(0)
+    _, s, vt = np.linalg.svd(xc, full_matrices=False)
+    _subspace_close(r.eigenframes.reshape(4, -1), vt[:4], 1e-9)
+    np.testing.assert_allclose(r.gram_eigenvalues, s[:4] ** 2, rtol=1e-9)
+    np.testing.assert_allclose(r.mean.ravel(), x.mean(0), rtol=1e-12)
+    # orthonormal eigenframes, weights are the projections
+    f = r.eigenframes.reshape(4, -1)
+    np.testing.assert_allclose(f @ f.T, np.eye(4), atol=1e-10)
+    np.testing.assert_allclose(r.weights, xc @ f.T, atol=1e-9)
+
+
+def test_full_rank_reconstruction_is_exact():
+    anim = _random_anim(n_frames=9, n_points=30, seed=3)
+    an = aj.analyze(anim, n_components=8, n_velocity_components=8)
+    assert an.n_components == 8
+    rec = an.reconstruct_points(an.weights)
+    np.testing.assert_allclose(rec, anim.points, atol=2e-5)
+    assert an.errors["E"] < 1e-9
+    assert an.errors["KG"] < 1e-3
+
+
+def test_deterministic_signs_and_chunking():
+    anim = wave(40, 300, seed=2)
+    seg = Segments.from_clips(40, ())
+    a = eigenframes(anim.points, seg, options=PCAOptions(n_components=4, normals="none"))
+    b = eigenframes(anim.points, seg, options=PCAOptions(n_components=4, normals="none",
+                                                         chunk_bytes=1000))
+    np.testing.assert_allclose(a.eigenframes, b.eigenframes, atol=1e-9)
+    np.testing.assert_allclose(a.weights, b.weights, atol=1e-9)
+    # the largest-magnitude entry of each eigenvector (weights column) is positive
+    u = a.weights / np.sqrt(a.gram_eigenvalues)
+    assert np.all(u[np.argmax(np.abs(u), axis=0), np.arange(u.shape[1])] > 0)
+
+
+@pytest.mark.parametrize("ends", ["one-sided", "zero"])
+def test_velocity_pca_matches_explicit_velocities(ends):
+    clips = (Clip("a", 0, 7), Clip("b", 7, 10), Clip("c", 12, 15))
+    anim = _random_anim(n_frames=15, n_points=25, seed=4, clips=clips)
+    seg = Segments.from_clips(15, clips)
+    r = eigenframes(anim.points, seg, options=PCAOptions(
+        n_components=3, n_velocity_components=4, velocity_ends=ends, normals="none"))
+    v = _explicit_velocities(anim.points, seg.bounds.tolist(), ends).reshape(15, -1)
+    vm = v.mean(0)
+    vc = v - vm
+    _, s, vt = np.linalg.svd(vc, full_matrices=False)
+    np.testing.assert_allclose(r.velocity_mean.ravel(), vm, atol=1e-9)
+    _subspace_close(r.velocity_eigenframes.reshape(4, -1), vt[:4], 1e-8)
+    np.testing.assert_allclose(r.velocity_gram_eigenvalues, s[:4] ** 2, rtol=1e-8)
+    np.testing.assert_allclose(r.velocity_weights, vc @ r.velocity_eigenframes.reshape(4, -1).T,
+                               atol=1e-8)
+    np.testing.assert_allclose(r.velocity_sq, (v**2).sum(1), rtol=1e-9, atol=1e-9)
+    # the gap frames 10, 11 form their own segment: velocity never crosses clip bounds
+    assert list(seg.bounds.tolist()) == [[0, 7], [7, 10], [10, 12], [12, 15]]
+
+
+def test_normal_offsets_are_least_squares_fit():
+    anim = wave(30, 200, seed=1)
+    seg = Segments.from_clips(30, ())
+    r = eigenframes(anim.points, seg, normals=anim.normals, topology=anim.topology,
+                    options=PCAOptions(n_components=4))
+    assert r.normal_source == "input"
+    n = anim.normals.reshape(30, -1).astype(np.float64)
+    design = np.hstack([np.ones((30, 1)), r.weights])
+    coef, *_ = np.linalg.lstsq(design, n, rcond=None)
+    np.testing.assert_allclose(r.normal_mean.ravel(), coef[0], atol=1e-9)
+    np.testing.assert_allclose(r.normal_offsets.reshape(4, -1), coef[1:], atol=1e-8)
+    resid = ((n - design @ coef) ** 2).sum(1)
+    np.testing.assert_allclose(r.normal_residual_sq, resid, atol=1e-9)
+
+
+def test_normals_computed_when_absent():
+    anim = wave(20, 150, normals=False)
+    an = aj.analyze(anim, n_components=3)
+    assert an.normal_offsets is not None
+    assert an.diagnostics["pca"]["normal_source"] == "computed"
+    ref = aj.analyze(wave(20, 150, normals=True), n_components=3)
+    np.testing.assert_allclose(an.normal_offsets, ref.normal_offsets, atol=1e-5)
+    none = aj.analyze(anim, n_components=3, normals="none")
+    assert none.normal_offsets is None and none.errors["normal_fit_error"] is None
+
+
+def test_auto_components_and_rank_reduction():
+    anim = wave(60, 300)
+    an = aj.analyze(anim, n_components="auto", explained_variance=0.9)
+    ev = np.cumsum(an.explained_variance)
+    assert ev[-1] >= 0.9 and (an.n_components == 1 or ev[-2] < 0.9)
+    an2 = aj.analyze(anim, n_components="auto", max_error=1e-4)
+    assert an2.errors["E_mean"] <= 1e-4
+    # the synthetic sheet has rank 6: asking for 10 keeps 6 and says so
+    an3 = aj.analyze(anim, n_components=10)
+    assert an3.n_components == np.linalg.matrix_rank(
+        anim.points.reshape(60, -1) - anim.points.reshape(60, -1).mean(0), tol=1e-3)
+    assert "position_reduced" in an3.diagnostics["pca"]
+
+
+def test_errors_for_bad_input():
+    anim = _random_anim(n_frames=2)
+    with pytest.raises(aj.AnalysisError, match="3 frames"):
+        aj.analyze(anim)
+    still = Animation(np.ones((4, 5, 3), np.float32), np.zeros(0, np.int32),
+                      np.zeros(0, np.int32))
+    with pytest.raises(aj.AnalysisError, match="identical"):
+        aj.analyze(still)
+    with pytest.raises(aj.AnalysisError, match="n_components"):
+        aj.analyze(_random_anim(), n_components="many")
+    with pytest.raises(aj.AnalysisError, match="unknown analysis option"):
+        aj.analyze(_random_anim(), bogus=1)
+
+
+def test_input_is_not_modified_and_outputs_are_float32():
+    anim = multi_clip(200, frames=(20, 15, 12))
+    before = anim.points.copy()
+    an = aj.analyze(anim)
+    np.testing.assert_array_equal(anim.points, before)
+    for name in ("mean", "eigenframes", "weights", "velocity_mean", "velocity_eigenframes",
+                 "velocity_weights", "normal_mean", "normal_offsets"):
+        assert getattr(an, name).dtype == np.float32, name
