@@ -201,7 +201,9 @@ class Animation:
             raise AnimationError(f"points: expected shape (n_frames, n_points, 3), got {pts.shape}")
         if pts.shape[0] < 1 or pts.shape[1] < 1:
             raise AnimationError(f"points: need at least one frame and one point, got {pts.shape}")
-        if not np.isfinite(pts).all():
+        # any NaN/Inf makes the float32 sum non-finite; only then (or on an overflowing sum)
+        # pay for the exact elementwise test, which allocates a mask as large as the points
+        if not np.isfinite(pts.sum()) and not np.isfinite(pts).all():
             bad = int(np.argwhere(~np.isfinite(pts))[0][0])
             raise AnimationError(f"points: non-finite value (NaN or Inf) in frame {bad}")
         set_(self, "points", pts)

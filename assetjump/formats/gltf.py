@@ -74,6 +74,8 @@ class _Geometry:
     triangles: np.ndarray  # (n_tri, 3) int32
     joints: np.ndarray | None  # (V, K) int64
     weights: np.ndarray | None  # (V, K) float32
+    position_block: np.ndarray  # (T + 1, V, 3): targets, then the base
+    normal_block: np.ndarray | None  # (T + 1, V, 3) when there are normal targets
 
 
 def _triangles_of(doc: Document, prim: dict[str, Any], n_verts: int, where: str
@@ -150,13 +152,19 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
         raise ReadError(f"meshes[{mesh_index}] has no triangle primitives", doc.path)
     t_count = n_targets or 0
     doc.check_elements(total * 3 * (t_count + 2), f"meshes[{mesh_index}] vertices")
-    pos = np.empty((total, 3), np.float32)
-    has_normals = all("NORMAL" in p["attrs"] for p in parts)
-    nrm = np.empty((total, 3), np.float32) if has_normals else None
+    # targets and base share one (T + 1, V, 3) block, base last: evaluation is then a single
+    # product [w, 1] @ block instead of a product plus a pass adding the base
     full = all("POSITION" in t for p in parts for t in p["targets"])
-    tpos = (np.empty if full else np.zeros)((t_count, total, 3), np.float32)
+    pos_block = (np.empty if full else np.zeros)((t_count + 1, total, 3), np.float32)
+    pos, tpos = pos_block[t_count], pos_block[:t_count]
+    has_normals = all("NORMAL" in p["attrs"] for p in parts)
     has_tnrm = has_normals and any("NORMAL" in t for p in parts for t in p["targets"])
-    tnrm = np.zeros((t_count, total, 3), np.float32) if has_tnrm else None
+    nrm_block = np.zeros((t_count + 1, total, 3), np.float32) if has_tnrm else None
+    if nrm_block is not None:
+        nrm, tnrm = nrm_block[t_count], nrm_block[:t_count]
+    else:
+        nrm = np.empty((total, 3), np.float32) if has_normals else None
+        tnrm = None
     sets = max((sum(1 for k in p["attrs"] if k.startswith("JOINTS_")) for p in parts),
                default=0) if skinned else 0
     joints = np.zeros((total, 4 * sets), np.int64) if sets else None
@@ -186,7 +194,7 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
                     weights[sl, 4 * s: 4 * s + 4] = w
         off += n
     tris = np.concatenate(tris_all).astype(np.int32)
-    return _Geometry(pos, nrm, tpos, tnrm, tris, joints, weights)
+    return _Geometry(pos, nrm, tpos, tnrm, tris, joints, weights, pos_block, nrm_block)
 
 
 def _vec3(doc: Document, index: Any, n: int, what: str) -> np.ndarray:
@@ -452,15 +460,16 @@ def _evaluate(doc: Document, parents: np.ndarray, node_index: int, geo: _Geometr
                 raise ReadError(f"weights channel drives {sampled.shape[1]} targets, the mesh "
                                 f"has {n_targets}", doc.path)
             w = sampled.astype(np.float32)
-        flat_t = geo.target_positions.reshape(n_targets, n_verts * 3)
-        pts = w @ flat_t
-        pts += geo.positions.reshape(1, -1)
-        pts = pts.reshape(t.size, n_verts, 3)
+        w1 = np.empty((t.size, n_targets + 1), np.float32)
+        w1[:, :n_targets] = w
+        w1[:, n_targets] = 1.0  # the base rides along as one more target
+        pts = (w1 @ geo.position_block.reshape(n_targets + 1, n_verts * 3)).reshape(
+            t.size, n_verts, 3)
         nrm = None
         if geo.normals is not None:
-            if geo.target_normals is not None:
-                nrm = (w @ geo.target_normals.reshape(n_targets, -1)).reshape(t.size, n_verts, 3)
-                nrm += geo.normals
+            if geo.normal_block is not None:
+                nrm = (w1 @ geo.normal_block.reshape(n_targets + 1, -1)).reshape(
+                    t.size, n_verts, 3)
             else:
                 nrm = np.broadcast_to(geo.normals, (t.size, n_verts, 3)).copy()
     else:
@@ -1135,6 +1144,12 @@ def _consistency(doc: Document, node: dict[str, Any], b: dict[str, Any], where: 
         for clip in b["clips"]:
             if not 0 <= clip["start"] < clip["stop"] <= l:
                 err("ASSETJUMP_CLIPS", f"{where}/clips: {clip['name']!r} outside [0, {l})")
+        from . import read_analysis as facade_read_analysis
+
+        try:  # what synthesis needs (rows sum to 1, finite values, playable loops)
+            facade_read_analysis(doc.path)
+        except AssetJumpError as exc:
+            err("ASSETJUMP_ANALYSIS", f"{where}: {exc.message}")
     if "weightRemap" in b:
         c = int(b.get("nComponents", 0))
         if len(b["weightRemap"]["offset"]) != c or len(b["weightRemap"]["scale"]) != c:
