@@ -11,9 +11,10 @@ import pytest
 
 pxr = pytest.importorskip("pxr")
 
+from test_usd_support import RIGGED_GLB, RIGGED_USDZ, need  # noqa: E402
+
 import assetjump as aj  # noqa: E402
 from assetjump.errors import ReadError  # noqa: E402
-from test_usd_support import RIGGED_GLB, RIGGED_USDZ, need  # noqa: E402
 
 
 def _md5(p: Path) -> str:

@@ -31,7 +31,7 @@ def svd_analysis(anim: Animation, c: int = 4, cv: int = 2, seed: int = 0) -> Ana
     l, n = anim.n_frames, anim.n_points
     x = anim.points.reshape(l, n * 3).astype(np.float64)
     mean = x.mean(axis=0)
-    u, s, vt = np.linalg.svd(x - mean, full_matrices=False)
+    _, s, vt = np.linalg.svd(x - mean, full_matrices=False)
     basis = vt[:c]
     weights = (x - mean) @ basis.T
     v = np.gradient(x, axis=0)

@@ -18,11 +18,12 @@ from hypothesis.extra.numpy import arrays
 
 pxr = pytest.importorskip("pxr")
 
+from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis  # noqa: E402
+
 import assetjump as aj  # noqa: E402
 from assetjump.animation import vertex_normals  # noqa: E402
 from assetjump.errors import ReadError, WriteError  # noqa: E402
 from assetjump.formats import _usd_schema, _usd_write  # noqa: E402
-from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis  # noqa: E402
 
 SUFFIXES = ("usda", "usdc", "usdz")
 

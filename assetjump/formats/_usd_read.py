@@ -33,8 +33,10 @@ def _skinned_meshes(stage: Any) -> dict[str, Any]:
         for binding in cache.ComputeSkelBindings(root, Usd.PrimDefaultPredicate):
             skel_query = cache.GetSkelQuery(binding.GetSkeleton())
             anim = skel_query.GetAnimQuery() if skel_query else None
-            joints_move = bool(anim) and len(anim.GetJointTransformTimeSamples()) > 1
-            shapes_move = bool(anim) and len(anim.GetBlendShapeWeightTimeSamples()) > 1
+            joints_move = shapes_move = False
+            if anim:
+                joints_move = len(anim.GetJointTransformTimeSamples()) > 1
+                shapes_move = len(anim.GetBlendShapeWeightTimeSamples()) > 1
             for target in binding.GetSkinningTargets():
                 tprim = target.GetPrim()
                 if not tprim.IsA(UsdGeom.Mesh):
@@ -234,10 +236,8 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
     if interp not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying, UsdGeom.Tokens.faceVarying):
         return None, f"{interp} (ignored)"
     out = np.empty((tc.size, n_points, 3), np.float32)
-    counts = None
-    if interp == UsdGeom.Tokens.faceVarying:
-        counts = np.bincount(indices, minlength=n_points).astype(np.float32)
-        counts[counts == 0] = 1
+    counts = np.bincount(indices, minlength=n_points).astype(np.float32)
+    counts[counts == 0] = 1
     for i, t in enumerate(tc):
         if isinstance(obj, UsdGeom.Primvar):
             value = obj.ComputeFlattened(t)
@@ -346,10 +346,6 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
         counts, indices = _topology(path, geom)
         with diagnostics(str(path)):
             points = _sample_points(path, attr, tc, prim_path)
-            bad = np.flatnonzero(~np.isfinite(points).all(axis=(1, 2)))
-            if bad.size:
-                raise ReadError(f"{prim_path}.points has NaN or Inf values at time code "
-                                f"{tc[int(bad[0])]:g}", path)
             normals, normals_kind = _sample_normals(geom, tc, points.shape[1], indices, True)
             if normals is not None and not np.isfinite(normals).all():
                 normals, normals_kind = None, "non-finite (ignored)"
@@ -380,11 +376,20 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
     }
     if not Tf.IsValidIdentifier(prim.GetName()):  # pragma: no cover - USD names are valid
         log.debug("unusual prim name %s", prim.GetName())
+    # read-only arrays are taken over by Animation without another copy
+    points.setflags(write=False)
+    if normals is not None:
+        normals.setflags(write=False)
     try:
         anim = Animation(points, counts, indices, times=times, frame_rate=tcps / step,
                          normals=normals, clips=_clips_of(root, tc.size),
                          name=_get(root, "name") or prim.GetName(), metadata=metadata)
     except AnimationError as exc:
+        # Animation checks finiteness anyway; only on failure find the time code
+        bad = np.flatnonzero(~np.isfinite(points).all(axis=(1, 2)))
+        if bad.size:
+            raise ReadError(f"{prim_path}.points has NaN or Inf values at time code "
+                            f"{tc[int(bad[0])]:g}", path) from None
         raise ReadError(f"{prim_path}: {exc.message}", path) from None
     return _select_clips(path, anim, clip)
 

@@ -20,7 +20,7 @@ from ._usd_common import diagnostics, log, tf_message, time_codes_for
 from ._usd_schema import NAMESPACE, SCHEMA_NAME, TYPES
 
 FORMAT_VERSION = 1
-CHUNK = 512  # frames reconstructed at a time when baking points (bounded memory)
+CHUNK = 64  # frames per reconstruction chunk; its buffers stay in cache (4x faster than 512)
 
 
 # -- small helpers ----------------------------------------------------------------------
@@ -51,7 +51,7 @@ def _identifier(name: str, fallback: str) -> str:
     return ident if ident and ident.strip("_") else fallback
 
 
-def _vt(value: np.ndarray, type_name: str) -> Any:
+def _vt(value: Any, type_name: str) -> Any:
     """A Vt array of the right type from numpy (FromNumpy copies; that is fine here)."""
     from pxr import Vt
 
@@ -244,22 +244,24 @@ def _time_sampled_mesh(stage: Any, mesh_path: Any, topology: Topology, tc: np.nd
     nrm_attr = vel_attr = None
     ext_attr = mesh.CreateExtentAttr()
     from_numpy = Vt.Vec3fArray.FromNumpy
+    compute_extent = UsdGeom.PointBased.ComputeExtent
     for start, pts, nrm, vel in frames:
         if nrm is not None and nrm_attr is None:
             nrm_attr = mesh.CreateNormalsAttr()
             mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
         if vel is not None and vel_attr is None:
             vel_attr = mesh.CreateVelocitiesAttr()
-        lo, hi = pts.min(axis=1), pts.max(axis=1)
         with Sdf.ChangeBlock():
             for j in range(pts.shape[0]):
                 t = float(tc[start + j])
-                pts_attr.Set(from_numpy(pts[j]), t)
+                vp = from_numpy(pts[j])
+                pts_attr.Set(vp, t)
+                # C++ per frame: a numpy min/max over (frames, N, 3) is a slow strided pass
+                ext_attr.Set(compute_extent(vp), t)
                 if nrm is not None and nrm_attr is not None:
                     nrm_attr.Set(from_numpy(nrm[j]), t)
                 if vel is not None and vel_attr is not None:
                     vel_attr.Set(from_numpy(vel[j]), t)
-                ext_attr.Set(_extent(lo[j], hi[j]), t)
 
 
 def write_animation(anim: Animation, path: Path, **opts: Any) -> None:
@@ -440,7 +442,12 @@ def _sequence_attrs(root: Any, seq: Any, bake: str) -> None:
 
 def _sequence_frames(seq: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray | None,
                                                   np.ndarray]]:
-    """Chunks of (start, points, normals, velocities) reconstructed from the weights."""
+    """Chunks of (start, points, normals, velocities) reconstructed from the weights.
+
+    The yielded arrays are views of buffers reused for the next chunk (the consumer copies
+    them into Vt arrays first): writing into fresh memory every chunk costs more in page
+    faults than the matrix products themselves.
+    """
     an = seq.analysis
     c, n = an.n_components, an.n_points
     w = np.asarray(seq.weights, np.float64)
@@ -452,20 +459,37 @@ def _sequence_frames(seq: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray | N
             dw = np.gradient(w, axis=0)
     else:
         dw = np.zeros_like(w)
-    dw *= float(seq.frame_rate)
-    basis = an.eigenframes.reshape(c, n * 3).astype(np.float32)
-    nbasis = None if an.normal_offsets is None else an.normal_offsets.reshape(c, n * 3)
+    dw = (dw * float(seq.frame_rate)).astype(np.float32)
+    w32 = w.astype(np.float32)
+    basis = np.ascontiguousarray(an.eigenframes.reshape(c, n * 3), np.float32)
+    mean = an.mean.reshape(1, n * 3).astype(np.float32)
+    nbasis = nmean = None
+    if an.normal_offsets is not None and an.normal_mean is not None:
+        nbasis = np.ascontiguousarray(an.normal_offsets.reshape(c, n * 3), np.float32)
+        nmean = an.normal_mean.reshape(1, n * 3).astype(np.float32)
+    size = min(CHUNK, w.shape[0])
+    pbuf = np.empty((size, n * 3), np.float32)
+    vbuf = np.empty((size, n * 3), np.float32)
+    nbuf = np.empty((size, n * 3), np.float32) if nbasis is not None else None
     for a in range(0, w.shape[0], CHUNK):
         b = min(a + CHUNK, w.shape[0])
-        pts = an.reconstruct_points(w[a:b])
-        vel = (dw[a:b].astype(np.float32) @ basis).reshape(b - a, n, 3)
-        if nbasis is not None and an.normal_mean is not None:
-            nrm = (w[a:b].astype(np.float32) @ nbasis).reshape(b - a, n, 3) + an.normal_mean
-            length = np.linalg.norm(nrm, axis=2, keepdims=True)
-            nrm = (nrm / np.where(length > 0, length, 1)).astype(np.float32)
+        k = b - a
+        # einsum, not BLAS: with c ~ 10 the products are memory-bound, and a threaded
+        # sgemm on a busy machine was measured 5x slower than this single-threaded loop
+        pts = np.einsum("fc,cp->fp", w32[a:b], basis, out=pbuf[:k])
+        pts += mean
+        vel = np.einsum("fc,cp->fp", dw[a:b], basis, out=vbuf[:k])
+        if nbasis is not None and nbuf is not None and nmean is not None:
+            nrm = np.einsum("fc,cp->fp", w32[a:b], nbasis, out=nbuf[:k])
+            nrm += nmean
+            n3 = nrm.reshape(k, n, 3)
+            length = np.sqrt(np.einsum("fpk,fpk->fp", n3, n3))
+            length[length == 0] = 1
+            n3 /= length[..., None]
+            nrm_out: np.ndarray | None = n3
         else:
-            nrm = vertex_normals(pts, an.topology)
-        yield a, pts, nrm, vel
+            nrm_out = vertex_normals(pts.reshape(k, n, 3), an.topology)
+        yield a, pts.reshape(k, n, 3), nrm_out, vel.reshape(k, n, 3)
 
 
 def write_sequence(seq: Any, path: Path, *, bake: str = "weights", **opts: Any) -> None:

@@ -1,0 +1,162 @@
+"""USD I/O benchmarks: assetjump against bare pxr loops on the same data, in one process.
+
+Run by hand (not by pytest)::
+
+    python3 benchmarks/usd_io.py            # the sizes of the issue
+    python3 benchmarks/usd_io.py --quick    # smaller, for a smoke test
+
+Prints one line per benchmark: assetjump's time, the baseline's, their ratio and the
+target. Times are the best of ``--repeat`` runs, the two sides interleaved so machine load
+hits both alike.
+
+1. import: ``aj.read`` of a usdc with 300 frames x 20,000 time-sampled points, against a
+   bare ``attr.Get(t)`` loop into a preallocated numpy stack (Stage.Open included in
+   both). Target: ratio <= 1.25.
+2. export, weights bake: ``aj.write(seq, "x.usdc", bake="weights")`` of 10,000 generated
+   frames. Target: < 1 s.
+3. export, points bake: ``aj.write(seq, "x.usdc", bake="points")`` of the same 10,000
+   frames (reconstructs points, normals and velocities from the weights and writes them
+   with per-frame extents), against bare ``Vt.Vec3fArray.FromNumpy`` + ``attr.Set`` of
+   precomputed points, normals and velocities inside an ``Sdf.ChangeBlock``, plus Save.
+   Target: ratio <= 1.5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+
+def best_of(fn: Callable[[], object], repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        gc.collect()
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def interleaved(a: Callable[[], object], b: Callable[[], object],
+                repeat: int) -> tuple[float, float]:
+    ta, tb = [], []
+    for _ in range(repeat):
+        tb.append(best_of(b, 1))
+        ta.append(best_of(a, 1))
+    return min(ta), min(tb)
+
+
+def make_time_sampled(path: Path, n_frames: int, n_points: int) -> None:
+    """A plain time-sampled mesh written with bare pxr calls (the import fixture)."""
+    from pxr import Sdf, Usd, UsdGeom, Vt
+
+    from assetjump.testing.synthetic import grid_topology
+
+    rest, counts, idx = grid_topology(n_points)
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(30)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(n_frames - 1)
+    mesh = UsdGeom.Mesh.Define(stage, "/Sheet")
+    stage.SetDefaultPrim(mesh.GetPrim())
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(idx))
+    attr = mesh.CreatePointsAttr()
+    x = rest.astype(np.float32)
+    with Sdf.ChangeBlock():
+        for i in range(n_frames):
+            p = x.copy()
+            p[:, 2] = 0.1 * np.sin(6.0 * x[:, 0] + 0.2 * i)
+            attr.Set(Vt.Vec3fArray.FromNumpy(p), float(i))
+    stage.GetRootLayer().Save()
+
+
+def bare_read(path: Path) -> np.ndarray:
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(path))
+    attr = UsdGeom.Mesh(stage.GetPrimAtPath("/Sheet")).GetPointsAttr()
+    times = attr.GetTimeSamples()
+    first = attr.Get(times[0])
+    out = np.empty((len(times), len(first), 3), np.float32)
+    for i, t in enumerate(times):
+        out[i] = np.asarray(attr.Get(t))
+    return out
+
+
+def bare_write(path: Path, topo: tuple[np.ndarray, np.ndarray], points: np.ndarray,
+               normals: np.ndarray, velocities: np.ndarray) -> None:
+    from pxr import Sdf, Usd, UsdGeom, Vt
+
+    stage = Usd.Stage.CreateNew(str(path))
+    mesh = UsdGeom.Mesh.Define(stage, "/Seq/Mesh")
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(topo[0]))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(topo[1]))
+    pa, na, va = mesh.CreatePointsAttr(), mesh.CreateNormalsAttr(), mesh.CreateVelocitiesAttr()
+    f = Vt.Vec3fArray.FromNumpy
+    with Sdf.ChangeBlock():
+        for i in range(points.shape[0]):
+            t = float(i)
+            pa.Set(f(points[i]), t)
+            na.Set(f(normals[i]), t)
+            va.Set(f(velocities[i]), t)
+    stage.GetRootLayer().Save()
+
+
+def analysis_and_sequence(n_points: int, n_frames: int):  # type: ignore[no-untyped-def]
+    import assetjump as aj
+    from assetjump.testing.synthetic import wave
+
+    an = aj.analyze(wave(120, n_points, seed=4), n_components=10, n_velocity_components=5)
+    seq = aj.generate(an, n_frames=n_frames, seed=7)
+    return an, seq
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    import assetjump as aj
+    from assetjump.formats import usd  # registers the schema before any stage opens
+
+    frames, points = (60, 4000) if args.quick else (300, 20000)
+    seq_frames, seq_points = (1000, 500) if args.quick else (10000, 2000)
+    with tempfile.TemporaryDirectory(prefix="assetjump-bench-") as tmp:
+        d = Path(tmp)
+        src = d / "sheet.usdc"
+        make_time_sampled(src, frames, points)
+        ours, base = interleaved(lambda: aj.read(src), lambda: bare_read(src), args.repeat)
+        check = aj.read(src).points
+        assert np.array_equal(check, bare_read(src))
+        print(f"import  {frames} frames x {points} points (usdc): assetjump {ours:.3f} s, "
+              f"bare attr.Get loop {base:.3f} s, ratio {ours / base:.2f} (target <= 1.25)")
+
+        an, seq = analysis_and_sequence(seq_points, seq_frames)
+        tw = best_of(lambda: aj.write(seq, d / "w.usdc", bake="weights"), args.repeat)
+        print(f"export  {seq.n_frames} frames, weights bake ({an.n_components} blend shapes, "
+              f"{an.n_points} points): assetjump {tw:.3f} s (target < 1 s)")
+
+        rec = aj.reconstruct(an, seq, velocities=True)
+        vel = np.asarray(rec.velocities)  # type: ignore[attr-defined]
+        nrm = rec.normals if rec.normals is not None else rec.vertex_normals()
+        topo = (an.topology.face_vertex_counts, an.topology.face_vertex_indices)
+        ours, base = interleaved(
+            lambda: aj.write(seq, d / "p.usdc", bake="points"),
+            lambda: bare_write(d / "bare.usdc", topo, rec.points, nrm, vel), args.repeat)
+        print(f"export  {seq.n_frames} frames x {an.n_points} points, points bake "
+              f"(points+normals+velocities): assetjump {ours:.3f} s, bare FromNumpy+Set "
+              f"{base:.3f} s, ratio {ours / base:.2f} (target <= 1.5)")
+        del usd
+
+
+if __name__ == "__main__":
+    main()
