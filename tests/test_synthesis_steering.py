@@ -13,7 +13,7 @@ import assetjump as aj
 from assetjump.animation import Clip
 from assetjump.errors import SynthesisError
 from assetjump.synthesis import generate, generate_endless, parse_schedule
-from assetjump.synthesis.steering import cost_to_go
+from assetjump.synthesis.steering import STEP, cost_to_go
 from assetjump.synthesis.walk import base_for, transition_cost_matrix
 from assetjump.testing import multi_clip
 
@@ -71,7 +71,7 @@ def test_steering_follows_lowest_cost_path(an):
     for a, b in itertools.pairwise(src[:arrive + 1].tolist()):
         hit = np.flatnonzero(costs.indices[costs.indptr[a]:costs.indptr[a + 1]] == b)
         assert hit.size  # only jump-map entries
-        total += max(0.0, float(costs.data[costs.indptr[a] + hit[0]])) + 1e-6
+        total += max(0.0, float(costs.data[costs.indptr[a] + hit[0]])) + STEP
     assert total == pytest.approx(togo[0], rel=1e-9, abs=1e-9)
 
 

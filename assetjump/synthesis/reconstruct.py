@@ -104,12 +104,25 @@ def _velocity_weights(w: np.ndarray, lo: int, hi: int, rate: float, cyclic: bool
 
 def _normalise(nrm: np.ndarray) -> None:
     """Unit vectors in place (zero vectors become +z), float32 (..., 3)."""
-    length = np.sqrt(np.einsum("...i,...i->...", nrm, nrm))
+    length = np.einsum("...i,...i->...", nrm, nrm)
+    np.sqrt(length, out=length)
     zero = length == 0
     length[zero] = 1.0
     nrm /= length[..., None]
     if zero.any():
         nrm[zero] = (0.0, 0.0, 1.0)
+
+
+def _normals_into(analysis: Analysis, w: np.ndarray, out: np.ndarray,
+                  chunk: int = 256) -> np.ndarray:
+    """Renormalised ``normal_mean + w @ normal_offsets`` into ``out`` (n, N, 3) float32."""
+    assert analysis.normal_offsets is not None and analysis.normal_mean is not None
+    nbasis = _basis(analysis.normal_offsets, analysis.normal_mean)
+    # one product (many small BLAS calls are much slower), then normalise in chunks
+    np.matmul(_augment(w), nbasis, out=out.reshape(out.shape[0], -1))
+    for lo in range(0, w.shape[0], chunk):
+        _normalise(out[lo:lo + chunk])
+    return out
 
 
 def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
@@ -137,9 +150,8 @@ def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
     chunk = max(1, int(chunk))
     n_pts = analysis.n_points
     pbasis = _basis(analysis.eigenframes, analysis.mean)
-    nbasis = None
-    if normals and analysis.normal_offsets is not None and analysis.normal_mean is not None:
-        nbasis = _basis(analysis.normal_offsets, analysis.normal_mean)
+    with_normals = bool(normals and analysis.normal_offsets is not None
+                        and analysis.normal_mean is not None)
     vbasis = analysis.eigenframes.reshape(analysis.n_components, n_pts * 3) if velocities \
         else None
     for lo in range(0, w.shape[0], chunk):
@@ -147,9 +159,8 @@ def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
         wa = _augment(w[lo:hi])
         pts = np.matmul(wa, pbasis).reshape(hi - lo, n_pts, 3)
         nrm = None
-        if nbasis is not None:
-            nrm = np.matmul(wa, nbasis).reshape(hi - lo, n_pts, 3)
-            _normalise(nrm)
+        if with_normals:
+            nrm = _normals_into(analysis, w[lo:hi], np.empty((hi - lo, n_pts, 3), np.float32))
         vel = None
         if vbasis is not None:
             dw = _velocity_weights(w, lo, hi, rate, cyclic)
@@ -208,10 +219,7 @@ def reconstruct(analysis: Analysis, sequence: Any, *, normals: bool = True,
     points = points_into(analysis, w, np.empty((n, n_pts, 3), np.float32))
     nrm = None
     if normals and analysis.normal_offsets is not None and analysis.normal_mean is not None:
-        nrm = np.empty((n, n_pts, 3), np.float32)
-        for c in reconstruct_chunks(analysis, w, 512, normals=True):
-            assert c.normals is not None
-            nrm[c.start:c.start + c.points.shape[0]] = c.normals
+        nrm = _normals_into(analysis, w, np.empty((n, n_pts, 3), np.float32))
     vel = None
     if velocities:
         cyclic = isinstance(sequence, Sequence) and sequence.is_loop

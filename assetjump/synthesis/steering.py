@@ -8,10 +8,12 @@ A schedule is a list of segments ``(target, frames)``: "walk for 200 frames, the
   renormalisation);
 * any other frame (outside ``G``, or inside with no entry staying in ``G``) takes the next
   hop of a lowest-cost path to ``G``: the entry ``j`` minimising
-  ``(cost(f, j) + EPS) + togo(j)`` (first in index order on ties), where ``togo`` is the
-  cost-to-go to ``G`` from Dijkstra over the kept component with edge weights
-  ``max(cost, 0) + EPS`` (``EPS = 1e-6`` keeps zero-cost natural steps from being free and
-  makes shorter paths win ties). Its row has that single entry.
+  ``(max(cost(f, j), 0) + STEP) + togo(j)`` (first in index order on ties), where ``togo``
+  is the cost-to-go to ``G`` from Dijkstra over the kept component with edge weights
+  ``max(cost, 0) + STEP``. Its row has that single entry. ``STEP = 0.25`` (in cost units)
+  charges every move for the time it takes: without it, zero-cost natural play makes the
+  "cheapest" path wander through whole clips to a slightly cheaper jump (measured on the
+  Fox asset: up to 95 frames to reach "Walk" with ``STEP = 0``, at most 30 with 0.25).
 
 Costs are :func:`assetjump.synthesis.walk.transition_cost_matrix`. Paths stay inside the
 kept component, so the walk never meets a dead end; a target with no frame in the kept
@@ -34,9 +36,9 @@ from ..errors import SynthesisError
 
 log = logging.getLogger("assetjump.synthesis")
 
-__all__ = ["EPS", "Segment", "cost_to_go", "parse_schedule", "reached", "schedule_tables"]
+__all__ = ["STEP", "Segment", "cost_to_go", "parse_schedule", "reached", "schedule_tables"]
 
-EPS = 1e-6
+STEP = 0.25
 
 _RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
 
@@ -130,7 +132,7 @@ def cost_to_go(base: Any, goal: np.ndarray) -> np.ndarray:
     from scipy.sparse import csgraph
 
     l = base.l
-    w = np.maximum(base.costs, 0.0) + EPS
+    w = np.maximum(base.costs, 0.0) + STEP
     g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
     d = csgraph.dijkstra(g.T.tocsr(), directed=True, indices=np.asarray(goal, np.int64),
                          min_only=True)
@@ -163,7 +165,7 @@ def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode
             if stay.any():
                 tg_rows[f], pr_rows[f] = tg[stay], pr[stay]
                 continue
-        score = (np.maximum(co, 0.0) + EPS) + togo[tg]
+        score = (np.maximum(co, 0.0) + STEP) + togo[tg]
         h = int(np.argmin(score))
         if not np.isfinite(score[h]):
             raise SynthesisError(f"schedule: target {name!r} cannot be reached from frame {f}")
