@@ -798,6 +798,7 @@ def _player_block(an: Any) -> dict[str, Any]:
     out: dict[str, Any] = {"spec": "assetjump.synthesis.walk"}
     try:
         from ..synthesis import generate
+        from ..synthesis import steering as _steering
         from ..synthesis import walk as _walk
         from ..synthesis._rng import STREAM
     except ImportError as exc:  # synthesis engine absent: the block stays minimal
@@ -813,6 +814,8 @@ def _player_block(an: Any) -> dict[str, Any]:
         "generateDefaults": defaults,
         "history": int(opts.get("history", 3)),
         "window": int(getattr(_walk, "WINDOW", 32)),
+        # steering's per-move time cost (steering.STEP): the web player's cost-to-go needs it
+        "steerStep": float(getattr(_steering, "STEP", 0.0)),
         "rng": {"algorithm": "pcg32", "reference": "pcg_basic.c pcg32_srandom_r",
                 "initstate": "seed mod 2**64", "initseq": int(STREAM),
                 "uniform": "(out + 0.5) / 2**32"},
