@@ -1,0 +1,57 @@
+// Run assetjump/web/player.js simulatePath on the analysis block of a glTF/GLB, for the
+// Python-vs-JavaScript equality tests (tests/test_web_player.py).
+// Usage: node simulate.mjs JOB.json OUT.json
+//   JOB: {"file": "a.glb", "cases": [{"seed": 0, "nFrames": 10000, "schedule": ..., ...}],
+//         "pcg": [{"seed": "123", "n": 8}]}
+//   OUT: {"cases": [{"sourceFrames": base64 int32, "weights": base64 float32, ...} or
+//         {"error": "..."}], "pcg": [[uint32, ...]]}
+import { readFileSync, writeFileSync } from "node:fs";
+import { PCG32, simulatePath } from "../../assetjump/web/player.js";
+
+export function gltfJson(path) {
+  const raw = readFileSync(path);
+  if (raw.readUInt32LE(0) === 0x46546c67) {
+    const n = raw.readUInt32LE(12);
+    return JSON.parse(raw.subarray(20, 20 + n).toString("utf8"));
+  }
+  return JSON.parse(raw.toString("utf8"));
+}
+
+export function analysisExtras(doc) {
+  for (const node of doc.nodes || []) {
+    const b = node.extras && node.extras.assetjump;
+    if (b && b.kind === "analysis") return b;
+  }
+  throw new Error("no analysis block in node extras");
+}
+
+const b64 = (a) => Buffer.from(a.buffer, a.byteOffset, a.byteLength).toString("base64");
+
+const [jobPath, outPath] = process.argv.slice(2);
+const job = JSON.parse(readFileSync(jobPath, "utf8"));
+const out = { cases: [], pcg: [] };
+if (job.file) {
+  const extras = analysisExtras(gltfJson(job.file));
+  for (const c of job.cases || []) {
+    try {
+      const t0 = performance.now();
+      const r = simulatePath(extras, { ...c, weights: true });
+      out.cases.push({
+        sourceFrames: b64(r.sourceFrames), weights: b64(r.weights), nComponents: r.nComponents,
+        transitions: r.transitions, start: r.options.start, ms: performance.now() - t0,
+      });
+    } catch (err) {
+      out.cases.push({ error: String(err && err.message || err), name: err && err.name });
+    }
+  }
+}
+for (const p of job.pcg || []) {
+  const g = new PCG32(BigInt(p.seed));
+  const vals = [];
+  const uni = [];
+  for (let i = 0; i < p.n; i++) vals.push(g.nextUint32());
+  const g2 = new PCG32(BigInt(p.seed));
+  for (let i = 0; i < p.n; i++) uni.push(g2.uniform());
+  out.pcg.push({ raw: vals, uniform: uni });
+}
+writeFileSync(outPath, JSON.stringify(out));
