@@ -463,3 +463,55 @@ def test_accessor_decoding_matches_spec(ctype, ncomp, count, pad, normalized, sp
     np.testing.assert_allclose(got, expect.astype(np.float32), rtol=1e-6)
     raw = doc.accessor(0, as_float=False)
     assert raw.dtype == dt
+
+
+def _skin_morph_doc(tmp_path, interp):
+    """One joint rotating 0 -> 90 degrees about z, one morph target pushing +x, weights 0 -> 1."""
+    s = np.sqrt(0.5)
+    base = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1]], "<f4")
+    tgt = np.array([[1, 0, 0], [1, 0, 0], [1, 0, 0]], "<f4")
+    joints = np.zeros((3, 4), "<u1")
+    wts = np.tile(np.array([[1, 0, 0, 0]], "<f4"), (3, 1))
+    t = np.array([0, 1], "<f4")
+    q = [[0, 0, 0, 1], [0, 0, s, s]]
+    if interp == "CUBICSPLINE":  # zero tangents around each value
+        q = [[0, 0, 0, 0], q[0], [0, 0, 0, 0], [0, 0, 0, 0], q[1], [0, 0, 0, 0]]
+    rot = np.asarray(q, "<f4")
+    w = np.array([0, 1], "<f4")
+    parts = [base, tgt, joints, wts, t, rot, w]
+    views, blob = [], b""
+    for a in parts:
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": a.nbytes})
+        blob += a.tobytes() + b"\0" * (-a.nbytes % 4)
+    acc = [
+        {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+        {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3"},
+        {"bufferView": 2, "componentType": 5121, "count": 3, "type": "VEC4"},
+        {"bufferView": 3, "componentType": 5126, "count": 3, "type": "VEC4"},
+        {"bufferView": 4, "componentType": 5126, "count": 2, "type": "SCALAR"},
+        {"bufferView": 5, "componentType": 5126, "count": rot.shape[0], "type": "VEC4"},
+        {"bufferView": 6, "componentType": 5126, "count": 2, "type": "SCALAR"}]
+    doc = _tri_doc(acc, views, {"POSITION": 0, "JOINTS_0": 2, "WEIGHTS_0": 3})
+    doc["meshes"][0]["primitives"][0]["targets"] = [{"POSITION": 1}]
+    # the mesh node's own transform must be ignored for a skinned mesh
+    doc["nodes"] = [{"mesh": 0, "skin": 0, "translation": [50, 0, 0]}, {"name": "joint"}]
+    doc["scenes"] = [{"nodes": [0, 1]}]
+    doc["skins"] = [{"joints": [1]}]
+    doc["animations"] = [{"name": "bend", "samplers": [
+        {"input": 4, "output": 5, "interpolation": interp},
+        {"input": 4, "output": 6, "interpolation": "LINEAR"}],
+        "channels": [{"sampler": 0, "target": {"node": 1, "path": "rotation"}},
+                     {"sampler": 1, "target": {"node": 0, "path": "weights"}}]}]
+    return _gltf(tmp_path, doc, blob)
+
+
+@pytest.mark.parametrize("interp", ["LINEAR", "CUBICSPLINE"])
+def test_morph_and_skin_together(tmp_path, interp):
+    anim = aj.read(_skin_morph_doc(tmp_path, interp), fps=2)
+    assert anim.metadata["skinned"] and anim.n_frames == 3
+    # t = 1: vertex 0 is (1,0,0) + (1,0,0) = (2,0,0), rotated 90 degrees: (0,2,0)
+    np.testing.assert_allclose(anim.points[2, 0], [0, 2, 0], atol=1e-6)
+    np.testing.assert_allclose(anim.points[2, 2], [0, 1, 1], atol=1e-6)
+    # t = 0.5: weight 0.5 and 45 degrees (slerp; cubic with zero tangents is symmetric too)
+    c = np.cos(np.pi / 4)
+    np.testing.assert_allclose(anim.points[1, 0], [1.5 * c, 1.5 * c, 0], atol=1e-6)
