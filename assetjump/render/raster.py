@@ -170,33 +170,35 @@ def _tri_setup(screen: np.ndarray, tris: np.ndarray, width: int, height: int,
     keep = np.abs(area2) > 1e-12
     if cull:
         keep &= front
-    xs = np.stack([xa, xb, xc], axis=1)
-    ys = np.stack([ya, yb, yc], axis=1)
-    x0 = np.maximum(np.ceil(xs.min(1) - 0.5), 0)
-    x1 = np.minimum(np.floor(xs.max(1) - 0.5), width - 1)
-    y0 = np.maximum(np.ceil(ys.min(1) - 0.5), 0)
-    y1 = np.minimum(np.floor(ys.max(1) - 0.5), height - 1)
+    # elementwise min/max: reductions over a length-3 axis are several times slower
+    x0 = np.maximum(np.ceil(np.minimum(np.minimum(xa, xb), xc) - 0.5), 0)
+    x1 = np.minimum(np.floor(np.maximum(np.maximum(xa, xb), xc) - 0.5), width - 1)
+    y0 = np.maximum(np.ceil(np.minimum(np.minimum(ya, yb), yc) - 0.5), 0)
+    y1 = np.minimum(np.floor(np.maximum(np.maximum(ya, yb), yc) - 0.5), height - 1)
     keep &= (x1 >= x0) & (y1 >= y0)
     idx = np.flatnonzero(keep)
-    a, b, c = a[idx], b[idx], c[idx]
-    sign = np.where(area2[idx] > 0, 1.0, -1.0)
+    a, b, c = np.take(a, idx), np.take(b, idx), np.take(c, idx)
+    area2 = np.take(area2, idx)
+    sign = np.where(area2 > 0, 1.0, -1.0)
     coef = np.empty((idx.size, 12), np.float64)
     for k, (j, m) in enumerate(((b, c), (c, a), (a, b))):  # edge opposite corner k
         lo, hi = np.minimum(j, m), np.maximum(j, m)
-        dx, dy = x[hi] - x[lo], y[hi] - y[lo]
+        xl, yl = np.take(x, lo), np.take(y, lo)
+        dx, dy = np.take(x, hi) - xl, np.take(y, hi) - yl
         s = np.where(j == lo, sign, -sign)
         coef[:, 3 * k] = -dy * s
         coef[:, 3 * k + 1] = dx * s
-        coef[:, 3 * k + 2] = (dy * x[lo] - dx * y[lo]) * s
-    area = np.abs(area2[idx])
-    coef[:, 9] = 1.0 / (depth[a] * area)
-    coef[:, 10] = 1.0 / (depth[b] * area)
-    coef[:, 11] = 1.0 / (depth[c] * area)
+        coef[:, 3 * k + 2] = (dy * xl - dx * yl) * s
+    area = np.abs(area2)
+    coef[:, 9] = 1.0 / (np.take(depth, a) * area)
+    coef[:, 10] = 1.0 / (np.take(depth, b) * area)
+    coef[:, 11] = 1.0 / (np.take(depth, c) * area)
+    x0, y0 = np.take(x0, idx), np.take(y0, idx)
     return {
-        "idx": idx, "coef": coef, "front": front[idx],
-        "x0": x0[idx].astype(np.int64), "y0": y0[idx].astype(np.int64),
-        "w": (x1[idx] - x0[idx] + 1).astype(np.int64),
-        "h": (y1[idx] - y0[idx] + 1).astype(np.int64),
+        "idx": idx, "coef": coef, "front": np.take(front, idx),
+        "x0": x0.astype(np.int64), "y0": y0.astype(np.int64),
+        "w": (np.take(x1, idx) - x0 + 1).astype(np.int64),
+        "h": (np.take(y1, idx) - y0 + 1).astype(np.int64),
     }
 
 
@@ -270,9 +272,27 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.nda
     return ids
 
 
+def winding_flipped(points: np.ndarray, triangles: np.ndarray, normals: np.ndarray) -> bool:
+    """True when the vertex normals point against the triangles' right-handed winding.
+
+    Left-handed assets (USD ``orientation = "leftHanded"``) wind clockwise; the renderer
+    trusts the normals over the winding when they disagree on the whole.
+    """
+    tris = np.asarray(triangles, np.int64)
+    if tris.shape[0] == 0:
+        return False
+    pts = np.asarray(points, np.float64)
+    nrm = np.asarray(normals, np.float64)
+    a, b, c = (np.take(pts, tris[:, k], axis=0) for k in range(3))
+    geo = np.cross(b - a, c - a)
+    summed = sum(np.take(nrm, tris[:, k], axis=0) for k in range(3))
+    return bool(np.einsum("ij,ij->i", geo, summed).sum() < 0)
+
+
 def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int, height: int,
            normals: np.ndarray | None = None, style: Style | None = None,
-           edge_mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+           edge_mask: np.ndarray | None = None,
+           flipped: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Render one frame of a triangle mesh.
 
     Parameters
@@ -289,6 +309,9 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     style : Style, optional
     edge_mask : ndarray of bool, shape (n_triangles, 3), optional
         Which triangle edges the wireframe draws (see :func:`fan_edge_mask`); all when None.
+    flipped : bool, optional
+        Whether the normals point against the winding (see :func:`winding_flipped`);
+        detected from this frame when None.
 
     Returns
     -------
@@ -317,9 +340,14 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     rot = camera.rotation()
     # triangles touching the near plane are dropped; fitted cameras keep them all in front
     in_front = screen[:, 2] > camera.near
-    tri_ok = in_front[tris].all(axis=1)
-    tri_sel = np.flatnonzero(tri_ok)
-    tris_v = tris[tri_sel]
+    if in_front.all():
+        tri_sel = np.arange(tris.shape[0])
+        tris_v = tris
+    else:
+        tri_ok = (np.take(in_front, tris[:, 0]) & np.take(in_front, tris[:, 1])
+                  & np.take(in_front, tris[:, 2]))
+        tri_sel = np.flatnonzero(tri_ok)
+        tris_v = np.take(tris, tri_sel, axis=0)
 
     nrm_view: np.ndarray | None = None
     flip = False
@@ -327,14 +355,8 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         nrm = np.asarray(normals, np.float64)
         if nrm.shape != pts.shape:
             raise RenderError(f"normals: expected shape {pts.shape}, got {nrm.shape}")
-        nrm_view = nrm @ rot.T
-        # trust the normals over the winding when they disagree (left-handed assets)
-        if tris_v.shape[0]:
-            a, b, c = pts[tris_v[:, 0]], pts[tris_v[:, 1]], pts[tris_v[:, 2]]
-            geo = np.cross(b - a, c - a)
-            agree = np.einsum("ij,ij->i", geo, nrm[tris_v[:, 0]] + nrm[tris_v[:, 1]]
-                              + nrm[tris_v[:, 2]])
-            flip = bool(agree.sum() < 0)
+        nrm_view = (nrm @ rot.T).astype(np.float32)
+        flip = winding_flipped(pts, tris_v, nrm) if flipped is None else bool(flipped)
 
     setup = _tri_setup(screen, tris_v, big_w, big_h, style.backfaces == "cull", flip)
     ids = _visibility(setup, big_w, big_h)
@@ -351,8 +373,8 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
                       r[:, 3] * cx + r[:, 4] * cy + r[:, 5],
                       r[:, 6] * cx + r[:, 7] * cy + r[:, 8]], axis=1)
         np.maximum(e, 0.0, out=e)
-        persp = e * r[:, 9:12]
-        persp /= persp.sum(axis=1, keepdims=True)
+        persp = (e * r[:, 9:12]).astype(np.float32)
+        persp /= persp[:, 0:1] + persp[:, 1:2] + persp[:, 2:3]
         corner = _take(tris_v, _take(setup["idx"], t))  # (q, 3) vertex indices
         front = _take(setup["front"], t)
         if nrm_view is not None:
@@ -360,7 +382,7 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
                  + persp[:, 1:2] * _take(nrm_view, corner[:, 1])
                  + persp[:, 2:3] * _take(nrm_view, corner[:, 2]))
             # the surface seen from behind is lit from its other side
-            n *= np.where(front, 1.0, -1.0)[:, None]
+            n *= np.where(front, np.float32(1), np.float32(-1))[:, None]
         else:
             pv = pts @ rot.T
             a, b, c = (_take(pv, corner[:, k]) for k in range(3))
@@ -370,24 +392,25 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         f = camera.focal()
         aspect = big_w / big_h
         ray = np.stack([(cx / big_w * 2.0 - 1.0) * aspect / f, (1.0 - cy / big_h * 2.0) / f,
-                        -np.ones_like(cx)], axis=1)
+                        -np.ones_like(cx)], axis=1).astype(np.float32)
         view = -_normalize(ray)
         if nrm_view is None:  # flat shading: the face turned towards the viewer
             n *= np.where(np.einsum("ij,ij->i", n, view) < 0, -1.0, 1.0)[:, None]
-        key, fill = KEY_LIGHT, FILL_LIGHT
+        key, fill = KEY_LIGHT.astype(np.float32), FILL_LIGHT.astype(np.float32)
         diffuse = 0.78 * np.maximum(n @ key, 0.0) + 0.22 * np.maximum(n @ fill, 0.0)
-        base = srgb_to_linear(np.array(style.color, np.float32)).astype(np.float64)
+        base = srgb_to_linear(np.array(style.color, np.float32))
         if style.backfaces == "tint":
-            back = srgb_to_linear(np.array(style.back_color, np.float32)).astype(np.float64)
+            back = srgb_to_linear(np.array(style.back_color, np.float32))
             albedo = np.where(front[:, None], base[None], back[None])
         else:
             albedo = np.broadcast_to(base, (q.size, 3))
-        shade = albedo * (style.ambient + (1.0 - style.ambient) * diffuse)[:, None]
+        shade = albedo * (np.float32(style.ambient)
+                          + np.float32(1.0 - style.ambient) * diffuse)[:, None]
         if style.shading == "phong" and style.specular > 0:
             half = _normalize(view + key[None])
-            spec = np.maximum(np.einsum("ij,ij->i", n, half), 0.0) ** style.shininess
+            spec = np.maximum(np.einsum("ij,ij->i", n, half), 0) ** np.float32(style.shininess)
             spec *= (n @ key) > 0
-            shade = shade + (style.specular * spec)[:, None]
+            shade = shade + (np.float32(style.specular) * spec)[:, None]
         if style.wireframe:
             mask = np.ones((tris.shape[0], 3), bool) if edge_mask is None else np.asarray(
                 edge_mask, bool)
@@ -400,7 +423,7 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
             dist = np.where(mask, e / np.maximum(length, 1e-20), np.inf).min(axis=1)
             half_w = 0.5 * style.wire_width * ss
             line = np.clip(half_w + 0.5 - dist, 0.0, 1.0)[:, None]
-            wire = srgb_to_linear(np.array(style.wire_color, np.float32)).astype(np.float64)
+            wire = srgb_to_linear(np.array(style.wire_color, np.float32))
             shade = shade * (1.0 - line) + wire[None] * line
         linear[q] = shade.astype(np.float32)
         np.put(cover, q, 1.0)
@@ -438,9 +461,13 @@ def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, siz
     n = int(np.asarray(points).shape[0])
     workers = max(1, min(n, threads or os.cpu_count() or 1))
 
+    flipped = None
+    if normals is not None and n:
+        flipped = winding_flipped(points[0], triangles, normals[0])
+
     def one(i: int) -> tuple[np.ndarray, np.ndarray]:
         return render(points[i], triangles, camera, size, size,
-                      None if normals is None else normals[i], style, edge_mask)
+                      None if normals is None else normals[i], style, edge_mask, flipped)
 
     if workers == 1:
         return [one(i) for i in range(n)]
