@@ -90,6 +90,21 @@ def test_rigged_simple_is_baked_by_usdskel(rigged: aj.Animation) -> None:
     np.testing.assert_allclose(rigged.points[0], rigged.points[-1], atol=1e-5)
 
 
+def test_rigged_simple_normals_are_skinned_too(rigged: aj.Animation) -> None:
+    """primvars:normals are skinned by UsdSkel (not left static): they follow the bend."""
+    from assetjump.animation import vertex_normals
+
+    assert rigged.normals is not None and rigged.metadata["normals"] == "vertex"
+    np.testing.assert_allclose(np.linalg.norm(rigged.normals, axis=2), 1.0, atol=1e-5)
+    geometric = vertex_normals(rigged.points, rigged.topology)
+    cos = (geometric * rigged.normals).sum(axis=2)
+    assert cos.mean() > 0.99 and cos.min() > 0.95
+    # frame 24 is bent: its normals differ from the rest pose's where the mesh moved
+    moved = np.linalg.norm(rigged.points[24] - rigged.points[0], axis=1) > 0.5
+    turn = (rigged.normals[24][moved] * rigged.normals[0][moved]).sum(axis=1)
+    assert turn.min() < 0.95
+
+
 def test_source_is_never_modified(tmp_path: Path) -> None:
     src = need(RIGGED_USDZ)
     before = _md5(src)

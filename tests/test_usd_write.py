@@ -361,6 +361,6 @@ def test_engines_end_to_end_match_reconstruct(tmp_path: Path) -> None:
         played = aj.read(g)
         expect = aj.reconstruct(an, seq)
         assert _relative(played.points, expect.points).max() < 1e-5, bake
-        if bake == "points" and expect.normals is not None:
+        if expect.normals is not None:  # UsdSkel applies the normalOffsets, too
             assert played.normals is not None
             np.testing.assert_allclose(played.normals, expect.normals, atol=1e-5)

@@ -128,6 +128,28 @@ def _skel_time_codes(stage: Any, root: Any, mesh_path: str) -> np.ndarray:
     return tc
 
 
+def _normals_for_baking(mesh: Any) -> None:
+    """Move authored ``primvars:normals`` to ``normals`` in the session layer.
+
+    Measured: BakeSkinning skins the ``normals`` attribute but leaves ``primvars:normals``
+    static (which would then be wrong on every moved frame). The primvar is blocked in the
+    session layer so the baked attribute is the one read back.
+    """
+    from pxr import UsdGeom
+
+    pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+    if not pv or not pv.HasAuthoredValue() or pv.GetAttr().GetNumTimeSamples() > 1:
+        return
+    value = pv.ComputeFlattened()
+    if value is None:
+        return
+    mesh.CreateNormalsAttr().Set(value)
+    mesh.SetNormalsInterpolation(pv.GetInterpolation())
+    pv.GetAttr().Block()
+    if pv.GetIndicesAttr().HasAuthoredValue():
+        pv.GetIndicesAttr().Block()
+
+
 def _bake(path: Path, stage: Any, root: Any, tc: np.ndarray) -> None:
     """UsdSkel's own skinning at ``tc``, written into the session layer (file untouched)."""
     from pxr import Gf, Tf, UsdSkel
@@ -337,6 +359,7 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
                             f"least {MIN_FRAMES} frames", path)
         step = _check_spacing(path, prim_path, tc)
         if skel_root is not None:
+            _normals_for_baking(geom)
             _bake(path, stage, skel_root, tc)
             baked = np.array(attr.GetTimeSamples(), dtype=np.float64)
             near = np.abs(baked[np.clip(np.searchsorted(baked, tc), 0, baked.size - 1)] - tc)
