@@ -387,3 +387,38 @@ def test_clip_boundary_is_not_a_natural_step():
     seq = generate(an, n_frames=60, seed=0, blend=1, history=0)
     pairs = {(int(t["from"]), int(t["to"])) for t in seq.transitions}
     assert pairs == {(2, 3), (5, 0)}
+
+
+def _golden_analysis():
+    l = 12
+    p = np.zeros((l, l))
+    for f in range(l - 1):
+        p[f, f + 1] = 3.0
+    for f in range(l):
+        p[f, (f * 5 + 3) % l] += 1.0
+        p[f, (f * 7 + 1) % l] += 0.5
+    np.fill_diagonal(p, 0)
+    t = np.arange(l) * 0.7
+    w = np.stack([np.cos(t), np.sin(t)], 1).astype(np.float32)
+    return hand_analysis(p, weights=w, clips=(Clip("a", 0, 7), Clip("b", 7, 12)))
+
+
+def test_golden_paths_of_the_portable_walk():
+    # the contract with other implementations (web player): these must never change
+    an = _golden_analysis()
+    s0 = generate(an, n_frames=40, seed=0, blend=2, history=3)
+    assert s0.source_frames.tolist() == [
+        0, 1, 2, 3, -1, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, -1, -1, 2, 3, 4, 5, -1, -1,
+        2, 3, 6, -1, -1, 9, -1, -1, 2, 3, 6, -1, -1, 9, 10, 11]
+    assert [(int(t["from"]), int(t["to"]), int(t["start"]), int(t["blend"]))
+            for t in s0.transitions[:4]] == [(3, 10, 4, 1), (11, 6, 6, 0), (6, 7, 7, 2),
+                                              (11, 6, 12, 0)]
+    s5 = generate(an, n_frames=40, seed=5, blend="auto", blend_mode="freeze", history=2)
+    assert s5.source_frames.tolist() == [
+        0, 1, -1, -1, 8, -1, 7, -1, -1, -1, 2, -1, -1, 1, 2, 3, 4, 5, -1, -1, -1, 0, -1, -1,
+        -1, 3, 4, 5, 6, -1, -1, -1, 9, 10, -1, -1, -1, 5, -1, 4]
+    for seed, kw in ((0, {"blend": 2, "history": 3}),
+                     (5, {"blend": "auto", "blend_mode": "freeze", "history": 2})):
+        src, _, _ = reference_walk(an, 40, seed, kw["history"], kw["blend"],
+                                   kw.get("blend_mode", "crossfade"))
+        assert np.array_equal(generate(an, n_frames=40, seed=seed, **kw).source_frames, src)
