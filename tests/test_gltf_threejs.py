@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import http.server
+import itertools
 import json
 import shutil
 import subprocess
@@ -131,3 +132,34 @@ def _png_pixels(path: Path) -> np.ndarray:
 
     buf = oiio.ImageBuf(str(path))
     return np.asarray(buf.get_pixels(oiio.UINT8))
+
+
+def test_readme_snippet_walks_the_jump_map(tmp_path, server):
+    try:
+        from assetjump.analysis import analyze
+    except ImportError:
+        pytest.skip("analysis engine not present")
+    anim = synthetic.multi_clip(n_points=200, frames=(30, 24, 20), seed=4)
+    an = analyze(anim, n_components=5, n_velocity_components=2)
+    aj.write(an, tmp_path / "walk.jump.glb")
+    url = f"{server}/readme_walk.html?file=/asset/walk.jump.glb"
+    proc = subprocess.run([NODE, str(JS / "three_check.mjs"), url, str(tmp_path / "w.png")],
+                          capture_output=True, text=True, timeout=180, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout)
+    assert result["ok"], result
+    path = [0, *result["path"]]
+    assert len(path) > 100  # 240 display frames at 60 Hz, 30 source frames per second
+    jm = an.jump_map.tocsr()
+    for a, b in itertools.pairwise(path):
+        assert jm[a, b] > 0, (a, b)
+    offset, scale = gltf_remap(an)
+    np.testing.assert_allclose(result["influences"],
+                               (an.weights[result["last"]] - offset) / scale, atol=1e-6)
+
+
+def gltf_remap(an):
+    from assetjump.formats import gltf
+
+    offset, scale = gltf._remap(an.weights)
+    return offset, scale
