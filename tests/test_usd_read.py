@@ -14,6 +14,7 @@ pxr = pytest.importorskip("pxr")
 from test_usd_support import RIGGED_GLB, RIGGED_USDZ, need  # noqa: E402
 
 import assetjump as aj  # noqa: E402
+import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
 from assetjump.errors import ReadError  # noqa: E402
 
 

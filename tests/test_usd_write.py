@@ -21,6 +21,7 @@ pxr = pytest.importorskip("pxr")
 from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis  # noqa: E402
 
 import assetjump as aj  # noqa: E402
+import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
 from assetjump.animation import vertex_normals  # noqa: E402
 from assetjump.errors import ReadError, WriteError  # noqa: E402
 from assetjump.formats import _usd_schema, _usd_write  # noqa: E402
@@ -364,3 +365,27 @@ def test_engines_end_to_end_match_reconstruct(tmp_path: Path) -> None:
         if expect.normals is not None:  # UsdSkel applies the normalOffsets, too
             assert played.normals is not None
             np.testing.assert_allclose(played.normals, expect.normals, atol=1e-5)
+
+
+def test_output_does_not_depend_on_the_plugin(tmp_path: Path) -> None:
+    """A process that opened a stage before assetjump writes the very same bytes."""
+    from assetjump.testing.synthetic import wave
+
+    an = svd_analysis(wave(20, 64, seed=3), c=3, cv=2)
+    here = aj.write(an, tmp_path / "here.usda")
+    code = (
+        "import sys\n"
+        "from pxr import Usd, Plug\n"
+        "Usd.Stage.CreateInMemory()\n"
+        "import assetjump as aj\n"
+        "from assetjump.testing.synthetic import wave\n"
+        "from test_usd_support import svd_analysis\n"
+        "aj.write(svd_analysis(wave(20, 64, seed=3), c=3, cv=2), sys.argv[1])\n"
+    )
+    there = tmp_path / "there.usda"
+    env = {**__import__("os").environ, "PYTHONPATH": str(Path(__file__).parent)}
+    subprocess.run([sys.executable, "-c", code, str(there)], check=True, timeout=120, env=env,
+                   capture_output=True)
+    text = there.read_text().replace(str(there), "X")
+    assert '"AssetJumpAPI"' in text
+    assert text == here.read_text().replace(str(here), "X")

@@ -274,7 +274,7 @@ def write_animation(anim: Animation, path: Path, **opts: Any) -> None:
         root = _stage_setup(stage, _identifier(anim.name, "animation"), "Xform", tc,
                             anim.frame_rate, meta, {"kind": "animation",
                                                     "source": meta.get("source")})
-        root.ApplyAPI(SCHEMA_NAME)
+        root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
         _set_aj(root, "formatVersion", FORMAT_VERSION)
         _set_aj(root, "kind", "animation")
         _set_aj(root, "name", anim.name)
@@ -411,7 +411,7 @@ def write_analysis(an: Any, path: Path, **opts: Any) -> None:
                             an.frame_rate, meta, {"kind": "analysis",
                                                   "source": meta.get("source"),
                                                   "options": _dumps(an.options)})
-        root.ApplyAPI(SCHEMA_NAME)
+        root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
         _set_aj(root, "kind", "analysis")
         _analysis_attrs(root, an, lo, scale)
         _skel_asset(stage, root, an, lo, scale, _unit_weights(an.weights, lo, scale), tc)
@@ -513,7 +513,7 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights", **opts: Any) 
             # the same remap as the analysis asset whenever the weights stay in its range
             lo, scale = _remap(np.concatenate([an.weights, seq.weights]))
             root = _stage_setup(stage, name, "SkelRoot", tc, seq.frame_rate, meta, layer_data)
-            root.ApplyAPI(SCHEMA_NAME)
+            root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
             _sequence_attrs(root, seq, bake)
             _set_aj(root, "nComponents", an.n_components)
             _set_aj(root, "mean", an.mean)
@@ -522,7 +522,7 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights", **opts: Any) 
             _skel_asset(stage, root, an, lo, scale, _unit_weights(seq.weights, lo, scale), tc)
         else:
             root = _stage_setup(stage, name, "Xform", tc, seq.frame_rate, meta, layer_data)
-            root.ApplyAPI(SCHEMA_NAME)
+            root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
             _sequence_attrs(root, seq, bake)
             _time_sampled_mesh(stage, root.GetPath().AppendChild("Mesh"), an.topology, tc,
                                _sequence_frames(seq))
