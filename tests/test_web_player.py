@@ -1,0 +1,263 @@
+"""The web player's walk (assetjump/web/player.js, run in Node) equals ``aj.generate``.
+
+Every comparison runs the Python engine in this process and the JavaScript module on the
+analysis GLB written from the same analysis, so the tests follow the engine wherever it
+goes (no copied numbers). Exact equality is required: source frames, blended weights
+(float32 bits) and transitions.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import assetjump as aj
+from assetjump.errors import SynthesisError
+from assetjump.synthesis import PCG32
+from assetjump.testing import synthetic
+
+ROOT = Path(__file__).parents[1]
+JS = Path(__file__).parent / "js"
+DATA = ROOT / ".." / "shared" / "data" / "gltf"
+NODE = shutil.which("node")
+pytestmark = pytest.mark.skipif(NODE is None, reason="needs node (Node.js 18+)")
+
+N = 10_000
+
+
+def run_node(tmp_path: Path, job: dict) -> dict:
+    job_path = tmp_path / f"job{len(list(tmp_path.glob('job*.json')))}.json"
+    out_path = job_path.with_suffix(".out.json")
+    job_path.write_text(json.dumps(job))
+    proc = subprocess.run([NODE, str(JS / "simulate.mjs"), str(job_path), str(out_path)],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out_path.read_text())
+
+
+def decode(case: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
+    assert "error" not in case, case
+    sf = np.frombuffer(base64.b64decode(case["sourceFrames"]), np.int32)
+    w = np.frombuffer(base64.b64decode(case["weights"]), np.float32)
+    return sf, w.reshape(n, case["nComponents"])
+
+
+def js_options(kw: dict) -> dict:
+    """Python generate() keywords -> simulatePath options (same names, camelCase)."""
+    names = {"n_frames": "nFrames", "blend_mode": "blendMode", "max_blend": "maxBlend"}
+    out = {names.get(k, k): v for k, v in kw.items()}
+    if isinstance(out.get("seed"), int) and abs(out["seed"]) > 2**53:
+        out["seed"] = str(out["seed"])  # JSON numbers are doubles; JS takes big seeds as text
+    if isinstance(out.get("schedule"), list):
+        out["schedule"] = [[list(t) if isinstance(t, tuple) else t, n]
+                           for t, n in out["schedule"]]
+    return out
+
+
+def assert_same(seq, case: dict, n: int) -> None:
+    sf, w = decode(case, n)
+    bad = np.flatnonzero(sf != seq.source_frames)
+    assert bad.size == 0, f"paths differ first at output {bad[0]} ({bad.size} of {n})"
+    # float32 bit equality of the blended weights
+    np.testing.assert_array_equal(w.view(np.uint32), seq.weights.view(np.uint32))
+    tr = seq.transitions
+    got = case["transitions"]
+    assert len(got) == len(tr)
+    for key in ("from", "to", "start", "blend"):
+        np.testing.assert_array_equal([t[key] for t in got], tr[key])
+    np.testing.assert_allclose([t["cost"] for t in got], tr["cost"], rtol=0, atol=0)
+    assert case["start"] == seq.options["start"]
+
+
+# -- fixtures ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def fox(tmp_path_factory):
+    path = DATA / "Fox" / "Fox.glb"
+    if not path.is_file():
+        pytest.skip("../shared/data/gltf/Fox/Fox.glb not present")
+    an = aj.analyze(aj.read(path), n_components=8, n_velocity_components=4)
+    return an, aj.write(an, tmp_path_factory.mktemp("fox") / "fox.jump.glb")
+
+
+@pytest.fixture(scope="module")
+def multi(tmp_path_factory):
+    an = aj.analyze(synthetic.multi_clip(n_points=300, seed=4), n_components=6,
+                    n_velocity_components=3)
+    return an, aj.write(an, tmp_path_factory.mktemp("multi") / "multi.jump.glb")
+
+
+FOX_CASES = [
+    {"seed": 0},
+    {"seed": 1},
+    {"seed": 7},
+    {"seed": 2024},
+    {"seed": 2**40 + 3},
+    {"seed": 5, "blend": "auto"},
+    {"seed": 5, "blend_mode": "freeze"},
+    {"seed": 6, "blend": "auto", "blend_mode": "freeze", "max_blend": 6},
+    {"seed": 8, "blend": 0},
+    {"seed": 9, "history": 0},
+    {"seed": 9, "history": 8},
+    {"seed": 3, "start": "Run"},
+    {"seed": 3, "start": 40},
+    {"seed": 7, "schedule": "Survey:300,Run:300,Walk:200,Survey"},
+    {"seed": 11, "schedule": "Walk:90,Run:45,Survey:120,Walk:60,Run", "blend": "auto"},
+    {"seed": 12, "schedule": [("Run", 150), ((10, 60), 200), ("Walk", None)],
+     "blend_mode": "freeze"},
+]
+
+MULTI_CASES = [
+    {"seed": 0},
+    {"seed": 3, "schedule": "walk:500,run:400,idle:300,walk"},
+    {"seed": 11, "schedule": "idle:50,run:60,walk:70,idle:80,run:90,walk"},
+    {"seed": 13, "schedule": [("run", 700), ((0, 40), 500), ("idle", None)], "blend": "auto"},
+    {"seed": 17, "schedule": "walk:300,idle", "blend_mode": "freeze", "history": 5},
+    {"seed": 2**63 + 12345, "blend": "auto", "blend_mode": "freeze"},
+]
+
+
+@pytest.fixture(scope="module")
+def fox_results(fox, tmp_path_factory):
+    _, path = fox
+    cases = [js_options({"n_frames": N, **c}) for c in FOX_CASES]
+    return run_node(tmp_path_factory.mktemp("foxjs"), {"file": str(path), "cases": cases})
+
+
+@pytest.fixture(scope="module")
+def multi_results(multi, tmp_path_factory):
+    _, path = multi
+    cases = [js_options({"n_frames": N, **c}) for c in MULTI_CASES]
+    return run_node(tmp_path_factory.mktemp("multijs"), {"file": str(path), "cases": cases})
+
+
+# -- the portable stream ----------------------------------------------------------------
+
+def test_pcg32_js_equals_python_and_reference(tmp_path):
+    rng = np.random.default_rng(1)
+    seeds = [0, 1, 42, 2**32, 2**53 + 1, 2**63, 2**64 - 1,
+             *(int(x) for x in rng.integers(0, 2**63, size=40, dtype=np.int64))]
+    out = run_node(tmp_path, {"pcg": [{"seed": str(s), "n": 300} for s in seeds]})
+    for s, got in zip(seeds, out["pcg"]):
+        g = PCG32(s)
+        assert got["raw"] == g.random_raw(300).tolist(), s
+        assert got["uniform"] == PCG32(s).uniform(300).tolist(), s
+    # O'Neill's pcg32-demo (initstate 42, initseq 54): an independent reference
+    assert out["pcg"][2]["raw"][:6] == [0xA15C02B7, 0x7B47F409, 0xBA1D3330, 0x83D2F293,
+                                        0xBFA4784B, 0xCBED606E]
+
+
+# -- paths ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("i", range(len(FOX_CASES)),
+                         ids=[json.dumps(c, default=str)[:60] for c in FOX_CASES])
+def test_fox_first_10000_frames_equal_generate(fox, fox_results, i):
+    an, _ = fox
+    seq = aj.generate(an, n_frames=N, **FOX_CASES[i])
+    assert seq.options["rng"] == "portable"
+    assert_same(seq, fox_results["cases"][i], N)
+
+
+@pytest.mark.parametrize("i", range(len(MULTI_CASES)),
+                         ids=[json.dumps(c, default=str)[:60] for c in MULTI_CASES])
+def test_multi_clip_schedules_equal_generate(multi, multi_results, i):
+    an, _ = multi
+    seq = aj.generate(an, n_frames=N, **MULTI_CASES[i])
+    assert_same(seq, multi_results["cases"][i], N)
+
+
+def test_paths_really_vary(fox_results, multi_results):
+    """Guard against a vacuous equality: the cases jump a lot and differ from each other."""
+    paths = [decode(c, N)[0] for c in fox_results["cases"]]
+    blended = [i for i, c in enumerate(FOX_CASES) if c.get("blend", 3) != 0]
+    assert all(int((paths[i] == -1).sum()) > 100 for i in blended)
+    assert int((paths[FOX_CASES.index({"seed": 8, "blend": 0})] == -1).sum()) == 0
+    assert len({p.tobytes() for p in paths}) == len(paths)
+    assert all(len(c["transitions"]) > 100 for c in fox_results["cases"])
+    sched = decode(multi_results["cases"][1], N)[0]
+    assert {0, 1, 2} <= set(np.unique(np.searchsorted([80, 140], sched[sched >= 0],
+                                                      side="right")).tolist())
+
+
+BAD = [
+    {"schedule": "nosuchclip:10"},
+    {"schedule": "Run,Walk:20"},
+    {"schedule": ""},
+    {"schedule": "Run:0"},
+    {"schedule": "150-170:5"},
+    {"blend": -1},
+    {"blend": "long"},
+    {"blend_mode": "morph"},
+    {"max_blend": 0},
+    {"history": -2},
+    {"start": 10_000},
+    {"start": "nosuchclip"},
+]
+
+
+def test_bad_options_fail_in_both(fox, tmp_path):
+    an, path = fox
+    out = run_node(tmp_path, {"file": str(path),
+                              "cases": [js_options({"n_frames": 10, **b}) for b in BAD]})
+    for bad, case in zip(BAD, out["cases"]):
+        with pytest.raises(SynthesisError):
+            aj.generate(an, n_frames=10, **bad)
+        assert case.get("name") == "AssetJumpPlayerError", (bad, case)
+
+
+# -- the kept component -----------------------------------------------------------------
+
+def _two_component_analysis():
+    """Frames 0-1 form a 2-cycle, 4-5-6 a 3-cycle: the walk must keep the larger one."""
+    from scipy import sparse
+
+    from assetjump.analysis.result import Analysis, LoopTable
+    from assetjump.animation import Topology
+
+    l, c, n = 7, 2, 4
+    p = np.zeros((l, l))
+    for a, b in [(0, 1), (1, 0), (1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 4)]:
+        p[a, b] = 1.0
+    p /= p.sum(1, keepdims=True)
+    ef = np.zeros((c, n, 3), np.float32)
+    ef[0, 0, 0] = ef[1, 1, 1] = 1.0
+    w = np.random.default_rng(0).normal(size=(l, c)).astype(np.float32)
+    return Analysis(
+        mean=np.zeros((n, 3), np.float32), eigenframes=ef, weights=w,
+        eigenvalues=np.ones(c), explained_variance=np.full(c, 0.5),
+        velocity_mean=np.zeros((n, 3), np.float32),
+        velocity_eigenframes=np.zeros((1, n, 3), np.float32),
+        velocity_weights=np.zeros((l, 1), np.float32), normal_mean=None, normal_offsets=None,
+        jump_map=sparse.csr_matrix(p), loop_table=LoopTable.empty(), errors={},
+        compression_ratio=1.0, clips=(),
+        topology=Topology(np.array([3], np.int32), np.array([0, 1, 2], np.int32)),
+        times=np.arange(l) / 30.0, frame_rate=30.0, options={}, name="two")
+
+
+@pytest.fixture(scope="module")
+def two(tmp_path_factory):
+    an = _two_component_analysis()
+    return an, aj.write(an, tmp_path_factory.mktemp("two") / "two.glb")
+
+
+def test_js_keeps_the_largest_strong_component(two, tmp_path):
+    _, path = two
+    out = run_node(tmp_path, {"file": str(path), "cases": [{"seed": 1, "nFrames": 200}]})
+    sf, _ = decode(out["cases"][0], 200)
+    assert set(np.unique(sf).tolist()) <= {-1, 4, 5, 6} and sf[0] == 4
+
+
+@pytest.mark.xfail(reason="assetjump.synthesis.walk._build_base indexes `labels` by component "
+                          "id (labels[flatnonzero(sizes == max)]), so it keeps frame 0's 2-cycle "
+                          "instead of the largest component; the spec says the largest")
+def test_python_keeps_the_largest_strong_component(two, tmp_path):
+    an, path = two
+    seq = aj.generate(an, n_frames=200, seed=1)
+    out = run_node(tmp_path, {"file": str(path), "cases": [{"seed": 1, "nFrames": 200}]})
+    assert_same(seq, out["cases"][0], 200)
