@@ -331,3 +331,18 @@ def test_khronos_validator_clean_on_everything_we_write(tmp_path, analysis, anim
     for f in files:
         msgs = gltf.validate(f)
         assert msgs == [], (f.name, msgs)
+
+
+def test_read_analysis_survives_pruned_or_renumbered_side_accessors(tmp_path, analysis):
+    path = aj.write(analysis, tmp_path / "a.gltf")
+    doc = json.loads(path.read_text())
+    block = doc["nodes"][0]["extras"]["assetjump"]
+    # a tool that drops accessors referenced only from extras (gltf-transform prune)
+    for key in ("velocityMean", "velocityEigenframes", "velocityWeights"):
+        doc["accessors"][block["accessors"][key]] = {
+            "componentType": 5126, "count": 1, "type": "SCALAR", "name": "pruned"}
+    path.write_text(json.dumps(doc))
+    back = aj.read_analysis(path)
+    assert back.n_velocity_components == 0
+    np.testing.assert_array_equal(back.normal_mean, analysis.normal_mean)
+    np.testing.assert_array_equal(back.weights, analysis.weights)

@@ -593,10 +593,18 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         weights = np.asarray(b["weights"], np.float32).reshape(l, c)
         acc = b.get("accessors", {})
 
+        # tools such as gltf-transform prune and renumber accessors referenced only from
+        # extras: find them by name, accept the stored index only if it still carries it
+        named = {a.get("name"): i for i, a in enumerate(doc.array("accessors"))
+                 if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
+
         def data(key: str, shape: tuple[int, ...]) -> np.ndarray | None:
-            if key not in acc:
+            index = named.get(f"assetjump.{key}")
+            if index is None:
                 return None
-            a = doc.accessor(acc[key])
+            if acc.get(key) != index:
+                log.info("%s: accessor %s moved from %s to %s", p, key, acc.get(key), index)
+            a = doc.accessor(index)
             if a.size != int(np.prod(shape)):
                 raise ReadError(f"extras.assetjump.accessors.{key}: expected {shape} values", p)
             return a.reshape(shape)
@@ -878,12 +886,16 @@ def _write_analysis(an: Any, path: Path, binary: bool) -> None:
     _morph_mesh(b, an.name, base, base_n, tpos, tnrm, tris, names, u[0] if u.size else [])
     acc: dict[str, int] = {}
     if an.n_velocity_components:
-        acc["velocityMean"] = b.accessor(an.velocity_mean.astype(np.float32))
+        acc["velocityMean"] = b.accessor(an.velocity_mean.astype(np.float32),
+                                         name="assetjump.velocityMean")
         acc["velocityEigenframes"] = b.accessor(
-            an.velocity_eigenframes.astype(np.float32).reshape(-1, 3))
-        acc["velocityWeights"] = b.accessor(an.velocity_weights.astype(np.float32).reshape(-1))
+            an.velocity_eigenframes.astype(np.float32).reshape(-1, 3),
+            name="assetjump.velocityEigenframes")
+        acc["velocityWeights"] = b.accessor(an.velocity_weights.astype(np.float32).reshape(-1),
+                                            name="assetjump.velocityWeights")
     if an.normal_mean is not None:
-        acc["normalMean"] = b.accessor(an.normal_mean.astype(np.float32))
+        acc["normalMean"] = b.accessor(an.normal_mean.astype(np.float32),
+                                       name="assetjump.normalMean")
     if an.n_components:
         doc["animations"] = [
             _weights_animation(b, c.name, an.times[c.start:c.stop], u[c.start:c.stop])
