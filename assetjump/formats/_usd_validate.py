@@ -165,7 +165,24 @@ def loop_table_findings(root: Any) -> list[tuple[str, str, str]]:
     return []
 
 
+def readable_findings(root: Any) -> list[tuple[str, str, str]]:
+    """An analysis asset must load with :func:`assetjump.read_analysis` (version, arrays)."""
+    from . import read_analysis
+
+    if _get(root, "kind") != "analysis":
+        return []
+    if any(fn(root) for name, (fn, _) in RULES.items() if fn is not readable_findings):
+        return []  # the specific rules already say what is wrong
+    try:
+        read_analysis(root.GetStage().GetRootLayer().realPath)
+    except AssetJumpError as exc:
+        return [("AnalysisUnreadable", exc.message, str(root.GetPath()))]
+    return []
+
+
 RULES = {
+    "AnalysisReadable": (readable_findings,
+                         "An assetjump analysis loads with assetjump.read_analysis."),
     "JumpMapRowsSumToOne": (jump_map_findings,
                             "Jump map rows of an assetjump analysis sum to 1."),
     "EigenframeCountsConsistent": (eigenframe_findings,
