@@ -2,8 +2,8 @@
 
 Run by hand: ``python3 benchmarks/render.py [--repeat 5]``. Prints the best-of-N wall
 time of ``aj.contact_sheet`` (render + labels + PNG write), its ratio to the 2 s budget,
-the single-thread time and the thread speed-up, and the moderngl path when installed
-(it is not a dependency; without it that line says so).
+the single-thread wall and CPU time and the thread speed-up, and the moderngl path when
+installed (it is not a dependency; without it that line says so).
 """
 
 from __future__ import annotations
@@ -23,12 +23,12 @@ from assetjump.testing.synthetic import paper_avatar
 BUDGET = 2.0
 
 
-def best(fn, repeat: int) -> float:
+def best(fn, repeat: int, clock=time.perf_counter) -> float:
     times = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return min(times)
 
 
@@ -55,11 +55,17 @@ def main() -> None:
     wire = best(lambda: aj.contact_sheet(anim, out, count=16, size=256, wireframe=True),
                 args.repeat)
 
+    import os
+
+    print(f"load average before: {os.getloadavg()[0]:.2f} (wall times need an idle machine)")
     print(f"mesh: {anim.n_points} vertices, {tris.shape[0]} triangles; 16 cells of 256 px, "
           f"supersample {Style().supersample}x{Style().supersample}")
+    cpu = best(lambda: aj.contact_sheet(anim, out, count=16, size=256, threads=1),
+               args.repeat, time.process_time)
     rows = [
         ("contact_sheet (default threads)", sheet, f"ratio to 2 s budget {sheet / BUDGET:.2f}"),
         ("contact_sheet (1 thread)", single, f"thread speed-up {single / sheet:.2f}x"),
+        ("contact_sheet (1 thread), CPU time", cpu, "unaffected by other processes' load"),
         ("  rasterizing the 16 frames", raster, f"{raster / sheet:.0%} of the sheet"),
         ("contact_sheet, normals computed", computed, f"ratio to budget {computed / BUDGET:.2f}"),
         ("contact_sheet, wireframe", wire, f"ratio to budget {wire / BUDGET:.2f}"),
