@@ -1,0 +1,203 @@
+"""Every case of the hostile-input corpus (tests/corpus) is refused cleanly.
+
+For each case: the Python API raises the manifest's AssetJumpError subclass with the
+manifest's message, within a memory bound relative to the file size; ``inspect`` and
+``validate`` exit 1 without a traceback and name the file; ``process`` leaves no output;
+the input and its folder are unchanged.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import assetjump as aj
+from assetjump import errors
+from assetjump.cli._main import COMMANDS, main
+
+CORPUS_DIR = Path(__file__).resolve().parent / "corpus"
+sys.path.insert(0, str(CORPUS_DIR))
+import make_corpus  # noqa: E402
+
+MANIFEST = json.loads((CORPUS_DIR / "manifest.json").read_text())
+IDS = [c["name"] for c in MANIFEST]
+
+#: every case may use this much traced memory plus a multiple of its file size ...
+BASE_BYTES = 48 << 20
+PER_BYTE = 64
+#: ... and a case that claims far more data than it holds much less
+HUGE_BASE_BYTES = 8 << 20
+HUGE_PER_BYTE = 16
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    out = tmp_path_factory.mktemp("corpus")
+    cases = make_corpus.build(out)
+    return out, {c.name: c for c in cases}
+
+
+def _case(corpus: tuple[Path, dict[str, Any]], name: str) -> tuple[Path, Any]:
+    out, cases = corpus
+    if name not in cases:
+        pytest.skip(f"case {name} needs ../shared/data, which is absent")
+    return out / cases[name].file, cases[name]
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _listing(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+def test_manifest_matches_generator(corpus):
+    _, cases = corpus
+    built = make_corpus.manifest(list(cases.values()))
+    expected = [c for c in MANIFEST if c["name"] in cases]
+    assert built == expected, "run: python tests/corpus/make_corpus.py --manifest"
+    assert len(MANIFEST) >= 60
+    assert {c["error"] for c in MANIFEST} <= set(errors.__all__)
+
+
+def test_valid_bases_read(corpus):
+    """The files the cases are made from are valid, so each case breaks one thing."""
+    out, _ = corpus
+    bases = sorted(out.glob("valid_*"))
+    assert len(bases) >= 10
+    for p in bases:
+        if "analysis" in p.name:
+            an = aj.read_analysis(p)
+            assert an.n_frames == 12
+        else:
+            anim = aj.read(p)
+            assert anim.n_frames >= 5
+
+
+@pytest.mark.parametrize("name", IDS)
+def test_api_refuses(corpus, name):
+    path, case = _case(corpus, name)
+    folder_before = _listing(path.parent)
+    digest = _sha(path)
+    fn = aj.read if case.api == "read" else aj.read_analysis
+    tracemalloc.start()
+    try:
+        with pytest.raises(errors.AssetJumpError) as info:
+            fn(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    exc = info.value
+    assert type(exc).__name__ == case.error, f"{type(exc).__name__}: {exc}"
+    assert case.match.lower() in str(exc).lower(), str(exc)
+    assert "\n" not in str(exc)
+    assert str(path) in str(exc)  # names the file
+    size = path.stat().st_size
+    if "huge" in case.tags:
+        assert peak <= HUGE_BASE_BYTES + HUGE_PER_BYTE * size, f"peak {peak} for {size} B"
+    else:
+        assert peak <= BASE_BYTES + PER_BYTE * size, f"peak {peak} for {size} B"
+    assert _sha(path) == digest
+    assert _listing(path.parent) == folder_before
+
+
+def _one_line_error(err: str, path: Path) -> str:
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert str(path) in lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize("name", IDS)
+def test_cli_inspect_one_line(corpus, name, capsys):
+    path, case = _case(corpus, name)
+    args = ["inspect", str(path)]
+    if case.api == "read_analysis":
+        pytest.skip("analysis-only case: inspect reads the animation, see validate")
+    assert main(args) == 1
+    out, err = capsys.readouterr()
+    assert out == ""
+    line = _one_line_error(err, path)
+    assert line.startswith("assetjump: error: ")
+    assert case.match.lower() in line.lower()
+
+
+@pytest.fixture
+def no_khronos(monkeypatch):
+    """The Khronos validator is a node subprocess per file; its own test runs a few."""
+    from assetjump.formats import gltf
+
+    monkeypatch.setattr(gltf, "khronos_validate", lambda path: None)
+
+
+@pytest.mark.parametrize("name", IDS)
+def test_cli_validate_fails(corpus, name, capsys, no_khronos):
+    path, case = _case(corpus, name)
+    if "wrong_kind" in case.tags:
+        pytest.skip("a valid animation: only read_analysis must refuse it")
+    assert main(["validate", str(path)]) == 1
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err and "internal error" not in out + err
+    assert len(err.splitlines()) <= 1, err
+    lines = (out + err).splitlines()
+    assert lines and all(str(path) in ln for ln in lines), out + err
+
+
+def test_khronos_validator_on_hostile_files(corpus, capsys):
+    """The real validator (node) on a few cases: findings, exit 1, no crash."""
+    from assetjump.formats import gltf
+
+    if gltf.khronos_validate(corpus[0] / "valid_morph.glb") is None:
+        pytest.skip("node or tests/js/node_modules/gltf-validator not available")
+    for name in ("glb_bin_chunk_cut", "accessor_past_buffer_end", "uri_dotdot",
+                 "sparse_indices_not_increasing", "byte_stride_smaller_than_element",
+                 "data_uri_gigabytes_claimed"):
+        path, _ = _case(corpus, name)
+        assert main(["validate", str(path)]) == 1
+        out, err = capsys.readouterr()
+        assert "Traceback" not in out + err
+        assert len(err.splitlines()) <= 1
+
+
+@pytest.mark.parametrize("name", IDS)
+def test_process_leaves_no_output(corpus, name, tmp_path, capsys):
+    path, case = _case(corpus, name)
+    if case.api != "read":
+        pytest.skip("an analysis asset with an intact mesh animation is a valid process input")
+    out_dir = tmp_path / "out"
+    assert main(["process", str(path), "-o", str(out_dir)]) == 1
+    _, err = capsys.readouterr()
+    _one_line_error(err, path)
+    assert not out_dir.exists() or not any(out_dir.iterdir())
+
+
+@pytest.mark.skipif("analyze" not in COMMANDS, reason="no 'analyze' subcommand yet")
+@pytest.mark.parametrize("name", IDS)
+def test_analyze_leaves_no_output(corpus, name, tmp_path, capsys):
+    path, case = _case(corpus, name)
+    if case.api != "read":
+        pytest.skip("analysis assets are inputs of generate, not analyze")
+    target = tmp_path / "x.jump.usda"
+    assert main(["analyze", str(path), "-o", str(target)]) == 1
+    _one_line_error(capsys.readouterr()[1], path)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif("generate" not in COMMANDS, reason="no 'generate' subcommand yet")
+@pytest.mark.parametrize("name", IDS)
+def test_generate_leaves_no_output(corpus, name, tmp_path, capsys):
+    path, case = _case(corpus, name)
+    if case.api != "read_analysis":
+        pytest.skip("animation cases are inputs of analyze")
+    target = tmp_path / "x.long.glb"
+    assert main(["generate", str(path), "-o", str(target), "--frames", "20"]) == 1
+    _one_line_error(capsys.readouterr()[1], path)
+    assert list(tmp_path.iterdir()) == []
