@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "validate": "assetjump.cli.validate",
     "thumbnails": "assetjump.cli.thumbnails",
     "plot": "assetjump.cli.plot",
+    "view": "assetjump.cli.view",
 }
 
 
