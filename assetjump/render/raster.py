@@ -208,9 +208,9 @@ def _take(a: np.ndarray, i: np.ndarray) -> np.ndarray:
 
 
 def _size_class(n: np.ndarray) -> np.ndarray:
-    """Bounding-box side classes: exact up to 8 pixels, then the next power of two."""
+    """Bounding-box side classes: exact up to 4 pixels, then the next power of two."""
     pow2 = np.left_shift(1, np.ceil(np.log2(np.maximum(n, 1))).astype(np.int64))
-    return np.where(n <= 8, n, pow2)
+    return np.where(n <= 4, n, pow2)
 
 
 def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.ndarray:
@@ -243,7 +243,7 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.nda
         k = big_w * big_h
         dx = np.tile(np.arange(big_w), big_h)
         dy = np.repeat(np.arange(big_h), big_w)
-        exact = big_w <= 8 and big_h <= 8
+        exact = big_w <= 4 and big_h <= 4
         step = max(1, _CHUNK // k)
         for a in range(int(g0), int(g1), step):
             b = min(int(g1), a + step)
