@@ -84,7 +84,8 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
     l = an.n_frames
     ncomp, lab = csgraph.connected_components(jm, directed=True, connection="strong")
     sizes = np.bincount(lab)
-    big = min(i for i in range(ncomp) if sizes[i] == sizes.max())
+    first_of = {int(c): min(np.flatnonzero(lab == c)) for c in range(ncomp)}
+    big = min((c for c in range(ncomp) if sizes[c] == sizes.max()), key=first_of.get)
     keep = lab == big
     clip_of = np.full(l, -1)
     for ci, c in enumerate(an.clip_ranges()):
@@ -375,6 +376,22 @@ def test_dead_end_frames_are_never_visited():
     assert set(seq.source_frames.tolist()) <= set(range(6))
     with pytest.raises(SynthesisError, match="kept component"):
         generate(an, n_frames=5, start=6)
+
+
+def test_largest_component_is_kept():
+    # frames 0-1 form a 2-cycle, 4-5-6 a 3-cycle (4 is not frame 0's component)
+    p = np.zeros((7, 7))
+    for a, b in [(0, 1), (1, 0), (1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 4)]:
+        p[a, b] = 1.0
+    an = hand_analysis(p)
+    seq = generate(an, n_frames=100, seed=1, blend=0)
+    assert seq.source_frames[0] == 4 and set(seq.source_frames.tolist()) == {4, 5, 6}
+    # equal sizes: the component holding the lowest frame (here 3-5, not 0-2's twin 6-8)
+    q = np.zeros((9, 9))
+    for a, b in [(3, 4), (4, 5), (5, 3), (6, 7), (7, 8), (8, 6), (0, 3), (1, 6)]:
+        q[a, b] = 1.0
+    seq = generate(hand_analysis(q), n_frames=30, seed=0, blend=0)
+    assert set(seq.source_frames.tolist()) == {3, 4, 5}
 
 
 def test_clip_boundary_is_not_a_natural_step():

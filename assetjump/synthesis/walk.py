@@ -197,9 +197,10 @@ def _build_base(analysis: Analysis) -> WalkBase:
     n_comp, labels = csgraph.connected_components(jm, directed=True, connection="strong")
     sizes = np.bincount(labels, minlength=n_comp)
     # a single frame is only a component worth keeping if it has a self loop (never)
-    best = int(labels[np.flatnonzero(sizes == sizes.max())].min()) if sizes.max() > 1 else -1
-    if best < 0:
+    if sizes.max() < 2:
         raise SynthesisError(f"jump_map of {analysis.name!r} has no cycle to play")
+    # the largest component; among equally large ones, the one holding the lowest frame
+    best = int(labels[int(np.flatnonzero(sizes[labels] == sizes.max())[0])])
     keep = labels == best
     rows = np.repeat(np.arange(l), np.diff(jm.indptr))
     ok = keep[rows] & keep[jm.indices]
