@@ -16,7 +16,7 @@ from .._version import __version__
 from ..animation import Animation, Clip, Topology, vertex_normals
 from ..errors import RenderError
 from ._image import write_image
-from ._text import Label, draw_labels
+from ._text import Label, draw_labels, text_width
 from .camera import Camera, fit_camera
 from .raster import Style, fan_edge_mask, render_frames
 
@@ -77,6 +77,14 @@ class _Source:
     geometry: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray | None]]
     labels: Callable[[int], tuple[str, str]]
     provenance: dict[str, Any]
+    source_frames: np.ndarray | None = None
+
+    def short_label(self, i: int) -> str:
+        """Frame number, and ``>source`` (``>b`` in a blend) for sequences."""
+        if self.source_frames is None:
+            return str(i)
+        s = int(self.source_frames[i])
+        return f"{i}>{s}" if s >= 0 else f"{i}>b"
 
 
 def _clip_names(clips: tuple[Clip, ...], n_frames: int) -> list[str]:
@@ -155,6 +163,7 @@ def _source(obj: Any, source_frames: Any = None) -> _Source:
                 return f"out {i}", (f"src {s}" if s >= 0 else "blend")
 
             src.labels = baked_labels
+            src.source_frames = recorded
             src.kind = "sequence"
             src.provenance["source_frames_recorded"] = True
         return src
@@ -180,6 +189,7 @@ def _source(obj: Any, source_frames: Any = None) -> _Source:
 
         an = obj.analysis
         src = _reconstructed_source(an, obj.weights, "sequence", seq_labels)
+        src.source_frames = source_frames
         src.name = f"{an.name} sequence"
         src.provenance = {"source": an.metadata.get("source", an.name), "seed": obj.seed,
                           "is_loop": bool(obj.is_loop), "sequence_frames": obj.n_frames}
@@ -208,7 +218,7 @@ def _split_options(opts: dict[str, Any]) -> tuple[Style, dict[str, Any], dict[st
 
 
 def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
-                 **opts: Any) -> tuple[list[np.ndarray], Camera, _Source]:
+                 **opts: Any) -> tuple[list[np.ndarray], Camera]:
     """Render frames of an Animation, Sequence or Analysis as square cells (no labels).
 
     Parameters
@@ -228,14 +238,12 @@ def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
         Display (sRGB) pixels per frame.
     camera : Camera
         The camera used (fitted once to the bounds of all frames unless given).
-    source : object
-        Internal description of ``obj`` (labels, provenance).
     """
     style, view, sheet = _split_options(dict(opts))
     src = _source(obj, sheet.get("source_frames"))
     idx = np.arange(src.n_frames) if frames is None else pick_frames(src.n_frames, 1, frames)
     cells, cam = _render(src, idx, int(size), style, view, sheet)
-    return cells, cam, src
+    return cells, cam
 
 
 def _render(src: _Source, idx: np.ndarray, size: int, style: Style, view: dict[str, Any],
@@ -340,6 +348,8 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         if show_labels:
             top, bottom = src.labels(int(idx[n]))
             pad = max(3, font // 3)
+            if size < 64:  # too narrow for words: only the numbers, on one line
+                top, bottom = src.short_label(int(idx[n])), ""
             labels.append(Label(x0 + pad, y0 + pad, top, font, (0.96, 0.96, 0.92),
                                 aligny="top", bold=True))
             labels.append(Label(x0 + pad, y0 + size - pad, bottom, max(8, font * 4 // 5),
@@ -348,6 +358,8 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         n_pts = int(src.topology.face_vertex_indices.max()) + 1 if src.topology.n_faces else 0
         title = f"{src.name}  ({src.kind}, {src.n_frames} frames, {k} shown"
         title += f", {n_pts} points)" if n_pts else ")"
+        if text_width(title, font) > width - 2 * gap:
+            title = src.name
         labels.append(Label(gap + 2, header // 2 + gap // 2, title, font, (0.92, 0.92, 0.92),
                             aligny="center"))
 
