@@ -343,14 +343,30 @@ def test_unreadable_and_unknown_options(tmp_path: Path) -> None:
         aj.read(f, colour="red")
 
 
-def test_usd_warnings_go_to_logging(caplog: pytest.LogCaptureFixture,
-                                    capfd: pytest.CaptureFixture[str]) -> None:
+def test_usd_warnings_go_to_logging(capfd: pytest.CaptureFixture[str]) -> None:
     from pxr import Sdf
 
     from assetjump.formats._usd_common import diagnostics
 
-    with caplog.at_level(logging.WARNING, logger="assetjump"):
+    records: list[logging.LogRecord] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            records.append(record)
+
+    logger = logging.getLogger("assetjump.formats.usd")
+    handler, old_level = Keep(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING)
+    try:
+        capfd.readouterr()
         with diagnostics("here"):
             Sdf.Path("not a valid path !!")
-    assert any("Ill-formed SdfPath" in r.getMessage() for r in caplog.records)
-    assert "Ill-formed" not in capfd.readouterr().err
+        # USD itself printed nothing: the warning arrives only through logging
+        err = capfd.readouterr().err
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(old_level)
+    assert any("Ill-formed SdfPath" in r.getMessage() and r.levelno == logging.WARNING
+               for r in records)
+    assert "Warning: in SdfPath" not in err  # USD's own stderr format
