@@ -19,7 +19,8 @@ import json
 import logging
 import os
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -224,13 +225,38 @@ def _run_pool(todo: list[tuple[str, str, str]], opts: Mapping[str, Any], schedul
     # spawn: forking a process that already loaded pxr is not safe
     ctx = multiprocessing.get_context("spawn")
     results = []
-    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+    with _worker_threads(n_workers), ProcessPoolExecutor(max_workers=n_workers,
+                                                         mp_context=ctx) as pool:
         futures = [pool.submit(run_one, s, f, opts, k) for s, f, k in todo]
         for i, fut in enumerate(as_completed(futures), 1):
             results.append(fut.result())
             if progress:
                 progress(results[-1]["source"], i, len(todo))
     return results
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def _worker_threads(n_workers: int) -> Iterator[None]:
+    """Share the cores between worker processes (as Dask's nanny does for its workers).
+
+    Without this every worker's BLAS starts one thread per core and N workers fight over
+    the same cores. Spawned workers inherit the environment, so it is set around the pool.
+    """
+    threads = str(max(1, (os.cpu_count() or 1) // n_workers))
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in _THREAD_VARS:
+        os.environ.setdefault(k, threads)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _run_dask(todo: list[tuple[str, str, str]], opts: Mapping[str, Any], scheduler: str | None,
