@@ -253,9 +253,6 @@ def test_js_keeps_the_largest_strong_component(two, tmp_path):
     assert set(np.unique(sf).tolist()) <= {-1, 4, 5, 6} and sf[0] == 4
 
 
-@pytest.mark.xfail(reason="assetjump.synthesis.walk._build_base indexes `labels` by component "
-                          "id (labels[flatnonzero(sizes == max)]), so it keeps frame 0's 2-cycle "
-                          "instead of the largest component; the spec says the largest")
 def test_python_keeps_the_largest_strong_component(two, tmp_path):
     an, path = two
     seq = aj.generate(an, n_frames=200, seed=1)

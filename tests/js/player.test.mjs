@@ -1,0 +1,155 @@
+// node --test tests/js/player.test.mjs, with ASSETJUMP_TEST_GLB=analysis.glb (run by
+// tests/test_web_player_node.py). createPlayer on a stand-in mesh (no three.js): its
+// influences follow simulatePath, steering reaches its target, seeking is reproducible,
+// memory stays bounded in endless play.
+import assert from "node:assert/strict";
+import { readFileSync } from "node:fs";
+import test from "node:test";
+import { createPlayer, parseSchedule, prepare, simulatePath } from "../../assetjump/web/player.js";
+
+function analysisExtras(path) {
+  const raw = readFileSync(path);
+  const n = raw.readUInt32LE(12);
+  const doc = JSON.parse(raw.subarray(20, 20 + n).toString("utf8"));
+  return doc.nodes.find((nd) => nd.extras && nd.extras.assetjump).extras.assetjump;
+}
+
+const extras = analysisExtras(process.env.ASSETJUMP_TEST_GLB);
+const c = extras.nComponents;
+const fps = extras.frameRate;
+const { offset, scale } = extras.weightRemap;
+
+function fakeMesh() {
+  return { userData: { assetjump: extras }, morphTargetInfluences: new Array(c).fill(0) };
+}
+
+function expected(weights, t) {
+  const pos = t * fps;
+  const i = Math.floor(pos);
+  const f = pos - i;
+  const out = [];
+  for (let k = 0; k < c; k++) {
+    const w = (1 - f) * weights[i * c + k] + f * weights[(i + 1) * c + k];
+    out.push(Math.min(1, Math.max(0, (w - offset[k]) / scale[k])));
+  }
+  return out;
+}
+
+function close(a, b, tol = 1e-12) {
+  assert.equal(a.length, b.length);
+  for (let i = 0; i < a.length; i++) assert.ok(Math.abs(a[i] - b[i]) <= tol, `${i}: ${a[i]} vs ${b[i]}`);
+}
+
+test("influences follow simulatePath with a fixed clock", () => {
+  let now = 100; // the clock's origin is arbitrary: play starts when the player is made
+  const mesh = fakeMesh();
+  const player = createPlayer(mesh, { seed: 9, clock: () => now });
+  const ref = simulatePath(extras, { seed: 9, nFrames: 2000, weights: true });
+  for (const t of [0, 0.01, 1.234, 10, 33.3, 60.5]) {
+    now = 100 + t;
+    const st = player.update();
+    assert.ok(Math.abs(st.time - t) < 1e-9);
+    close(mesh.morphTargetInfluences, expected(ref.weights, st.time));
+    assert.equal(st.frame, Math.floor(st.time * fps));
+    assert.equal(st.sourceFrame, ref.sourceFrames[st.frame]);
+  }
+});
+
+test("no interpolation shows whole output frames", () => {
+  const mesh = fakeMesh();
+  const player = createPlayer(mesh, { seed: 2, interpolate: false, clock: () => 0 });
+  const ref = simulatePath(extras, { seed: 2, nFrames: 400, weights: true });
+  player.setTime(7.49 / fps);
+  close(mesh.morphTargetInfluences, expected(ref.weights, 7 / fps));
+});
+
+test("seeking backwards replays the same frames", () => {
+  const mesh = fakeMesh();
+  const player = createPlayer(mesh, { seed: 4, clock: () => 0 });
+  player.setTime(500); // 15000 frames: the buffer has dropped the start
+  const late = Array.from(mesh.morphTargetInfluences);
+  player.setTime(1.5);
+  const early = Array.from(mesh.morphTargetInfluences);
+  player.setTime(500);
+  close(mesh.morphTargetInfluences, late, 0);
+  const ref = simulatePath(extras, { seed: 4, nFrames: 100, weights: true });
+  close(early, expected(ref.weights, 1.5));
+});
+
+test("setSeed restarts play with the new seed", () => {
+  const mesh = fakeMesh();
+  let now = 0;
+  const player = createPlayer(mesh, { seed: 1, clock: () => now });
+  now = 5;
+  player.update();
+  player.setSeed(77);
+  now = 7;
+  player.update();
+  const ref = simulatePath(extras, { seed: 77, nFrames: 200, weights: true });
+  close(mesh.morphTargetInfluences, expected(ref.weights, 2));
+});
+
+test("a schedule plays as in simulatePath", () => {
+  const sched = extras.clips.map((cl) => `${cl.name}:90`).join(",");
+  const mesh = fakeMesh();
+  const player = createPlayer(mesh, { seed: 5, schedule: sched, blend: "auto", clock: () => 0 });
+  const ref = simulatePath(extras, { seed: 5, nFrames: 2000, schedule: sched, blend: "auto", weights: true });
+  for (const t of [0.5, 3.1, 8.9, 20]) {
+    player.setTime(t);
+    close(mesh.morphTargetInfluences, expected(ref.weights, t));
+  }
+  assert.equal(parseSchedule(extras, sched).length, extras.clips.length);
+});
+
+test("live steering reaches and stays in the target clip", () => {
+  const base = prepare(extras);
+  for (const clip of base.clips) {
+    const mesh = fakeMesh();
+    const player = createPlayer(mesh, { seed: 3, clock: () => 0 });
+    player.setTime(2);
+    player.steer(clip.name);
+    let reached = -1;
+    for (let i = 0; i < 600; i++) {
+      const st = player.setTime(2 + i / fps);
+      const inside = st.pathFrame >= clip.start && st.pathFrame < clip.stop;
+      if (reached < 0 && inside) reached = i;
+      if (reached >= 0 && i > reached + 2 * 10 + 2) {
+        assert.ok(inside, `left ${clip.name} at ${i}: frame ${st.pathFrame}`);
+      }
+    }
+    assert.ok(reached >= 0 && reached < 200, `${clip.name} reached at ${reached}`);
+    assert.equal(player.options.steering, clip.name);
+  }
+});
+
+test("setBlend changes later jumps only; freeze inserts frames", () => {
+  const mesh = fakeMesh();
+  const player = createPlayer(mesh, { seed: 6, blend: 0, clock: () => 0 });
+  player.setTime(10);
+  assert.equal(player.state.sourceFrame >= 0, true);
+  player.setBlend(8, "freeze");
+  let blended = 0;
+  for (let i = 1; i < 900; i++) if (player.setTime(10 + i / fps).sourceFrame < 0) blended += 1;
+  assert.ok(blended > 50, `blend frames after setBlend: ${blended}`);
+  assert.equal(player.options.blendMode, "freeze");
+});
+
+test("endless play keeps memory bounded", () => {
+  const mesh = fakeMesh();
+  const player = createPlayer(mesh, { seed: 8, clock: () => 0 });
+  for (let t = 0; t < 3000; t += 7.3) player.setTime(t);
+  const st = player.setTime(3000);
+  assert.equal(st.frame, 3000 * fps);
+  for (const v of mesh.morphTargetInfluences) assert.ok(v >= 0 && v <= 1);
+});
+
+test("bad input is refused with an AssetJumpPlayerError", () => {
+  assert.throws(() => createPlayer({ userData: {} }), { name: "AssetJumpPlayerError" });
+  assert.throws(() => createPlayer({ userData: { assetjump: extras }, morphTargetInfluences: [] }),
+    /morph targets/);
+  const player = createPlayer(fakeMesh(), { clock: () => 0 });
+  assert.throws(() => player.steer("no such clip"), { name: "AssetJumpPlayerError" });
+  assert.throws(() => player.setBlend(-3), { name: "AssetJumpPlayerError" });
+  assert.throws(() => player.setSeed(1.5), { name: "AssetJumpPlayerError" });
+  assert.throws(() => simulatePath({ ...extras, kind: "sequence" }, { nFrames: 3 }), /analysis/);
+});
