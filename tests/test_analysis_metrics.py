@@ -113,6 +113,10 @@ def test_npz_round_trip(tmp_path: Path):
 
     np.testing.assert_allclose(jumpmap.transition_costs(back).data,
                                jumpmap.transition_costs(an).data)
+    an.save(tmp_path / "c.npz")
+    again = aj.Analysis.load(tmp_path / "c.npz")
+    np.testing.assert_array_equal(again.weights, an.weights)
+    assert (tmp_path / "c.npz").read_bytes() == path.read_bytes()
     # deterministic bytes
     path2 = tmp_path / "b.npz"
     aj.write(aj.analyze(multi_clip(150, frames=(30, 25, 20))), path2)

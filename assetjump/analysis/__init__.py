@@ -58,6 +58,21 @@ def _stage_options(kwargs: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+class _Clock:
+    """Stage durations for debug logs (never stored: results must stay byte-identical)."""
+
+    def __init__(self) -> None:
+        import time
+
+        self._now = time.perf_counter
+        self._t = self._now()
+
+    def lap(self, what: str) -> None:
+        t = self._now()
+        log.debug("%s: %.3f s", what, t - self._t)
+        self._t = t
+
+
 def _readonly(a: np.ndarray | None) -> Any:
     if a is not None:
         a.setflags(write=False)
@@ -118,25 +133,33 @@ def analyze(
     l = animation.n_frames
     segments = Segments.from_clips(l, animation.clips)
 
+    clock = _Clock()
     pca = eigenframes.eigenframes(
         animation.points, segments, normals=animation.normals, topology=animation.topology,
         options=stage["pca"],
     )
+    clock.lap("eigenframes")
     weights = pca.weights.astype(np.float32)
     vweights = pca.velocity_weights.astype(np.float32)
 
     jm_opts = stage["jump_map"]
     dj = jumpmap.dense(weights, vweights, segments, jm_opts)
+    clock.lap("jump map (dense)")
     scores, fc_info = deadends.anticipate(dj.P_hat, dj.cost, stage["dead_ends"])
+    clock.lap("future cost")
     pruned = jumpmap.prune(scores, segments, jm_opts)
+    clock.lap("prune")
     jm, de_info = deadends.restrict(pruned, scores, dj.cost, stage["dead_ends"])
+    clock.lap("dead ends")
     costs = jumpmap.sparse_costs(jm, dj.cost)
     del scores
 
     table, loop_info = loops.loop_table(jm, costs, segments, stage["loops"])
+    clock.lap("loop table")
     extra = (jm.data.nbytes + jm.indices.nbytes + jm.indptr.nbytes + table.lengths.nbytes
              + table.costs.nbytes + table.jump_offsets.nbytes + table.jumps.nbytes)
     errs = metrics.errors(pca, stage["metrics"], extra_bytes=extra)
+    clock.lap("metrics")
 
     succ = segments.successor
     opts_json: dict[str, Any] = {name: o.to_json() for name, o in stage.items()}
@@ -198,6 +221,7 @@ def analyze(
         metadata=dict(animation.metadata),
         name=animation.name,
     )
+    clock.lap("diagnostics")
     jumpmap._remember_costs(an, costs)
     log.info("analysed %s: %d frames x %d points, c=%d, c*=%d, %d transitions, %d loops",
              animation.name, l, n_pts, an.n_components, an.n_velocity_components, jm.nnz,

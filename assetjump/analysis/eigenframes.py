@@ -21,6 +21,7 @@ centred and mutually orthogonal this is ``O_k = u_k^T N / sqrt(lam_k)``.
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -74,7 +75,7 @@ class PCAOptions:
     velocity_ends: str = "one-sided"
     normals: str = "auto"
     rank_tolerance: float = 1e-10
-    chunk_bytes: int = 4 * 2**20
+    chunk_bytes: int = 16 * 2**20
 
     def __post_init__(self) -> None:
         for name in ("n_components", "n_velocity_components"):
@@ -181,6 +182,12 @@ class PCAResult:
         return lv / tv if tv > 0 else np.zeros_like(lv)
 
 
+def _lap(t0: float, what: str) -> float:
+    t = time.perf_counter()
+    log.debug("%s: %.3f s", what, t - t0)
+    return t
+
+
 def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
     # a multiple of 3 so every chunk holds whole points (for the per-frame centroids)
     b = max(3, (chunk_bytes // (8 * max(n_rows, 1))) // 3 * 3)
@@ -225,10 +232,14 @@ def _mirror_upper(g: np.ndarray, block: int = 256) -> None:
 
 
 def _center_gram(k: np.ndarray) -> np.ndarray:
-    """``H K H`` for the centring matrix ``H = I - 11^T / l``."""
+    """``H K H`` for the centring matrix ``H = I - 11^T / l``, in place."""
     r = k.mean(axis=1, keepdims=True)
     c = k.mean(axis=0, keepdims=True)
-    return k - r - c + k.mean()
+    g = float(r.mean())
+    k -= r
+    k -= c
+    k += g
+    return k
 
 
 def _choose(
@@ -332,6 +343,7 @@ def eigenframes(
     b = _chunk_cols(l, n3, opts.chunk_bytes)
     info: dict[str, Any] = {}
 
+    t0 = time.perf_counter()
     # pass 1: centred Gram matrix and per-frame norms, float64 chunk by chunk
     from scipy.linalg.blas import dsyrk
 
@@ -353,6 +365,7 @@ def eigenframes(
         gram = dsyrk(1.0, chunk.T, beta=1.0, c=gram, trans=1, overwrite_c=1)
     _mirror_upper(gram)
     centroid /= n_points
+    t0 = _lap(t0, "gram pass")
     frame_centroid_sq = n_points * np.einsum("ij,ij->i", centroid, centroid)
     frame_centered_sq = np.diag(gram).copy()
     total = float(np.trace(gram))
@@ -372,16 +385,16 @@ def eigenframes(
         return metrics.relative_curve(res, frame_sq, frames)[1]
 
     c = _choose(opts.n_components, vals, total, pos_curve, opts, "position", info)
+    t0 = _lap(t0, "position eigenpairs")
     lam, u = vals[:c], vecs[:, :c]
     weights = u * np.sqrt(lam)
 
     # velocities: V = D Xc, so their Gram matrix follows from G without touching vertices
     dop = segments.difference_operator(opts.velocity_ends)
-    kd = dop @ (dop @ gram).T  # D G D^T (G symmetric)
-    kd = 0.5 * (kd + kd.T)
-    vgram = _center_gram(kd)
+    kd = np.asarray(dop @ np.asarray(dop @ gram).T)  # D G D^T (G symmetric)
     ones = np.ones(l)
     k1 = kd @ ones
+    vgram = _center_gram(kd)  # in place: kd is not used afterwards
     vmean_sq = float(ones @ k1) / l**2
     vc_dot_vmean = (k1 - k1.mean()) / l  # (H D G D^T 1) / l
     velocity_centered_sq = np.diag(vgram).copy()
@@ -389,6 +402,7 @@ def eigenframes(
     vel_centroid = dop @ centroid
     velocity_centroid_sq = n_points * np.einsum("ij,ij->i", vel_centroid, vel_centroid)
     vtotal = float(np.trace(vgram))
+    t0 = _lap(t0, "velocity gram")
     if opts.n_velocity_components == 0 or not vtotal > 0:
         cv = 0
         vvals, vvecs = np.zeros(0), np.zeros((l, 0))
@@ -407,6 +421,7 @@ def eigenframes(
         cv = _choose(opts.n_velocity_components, vvals, vtotal, vel_curve, opts, "velocity", info)
     lv, uv = vvals[:cv], vvecs[:, :cv]
     velocity_weights = uv * np.sqrt(lv)
+    t0 = _lap(t0, "velocity eigenpairs")
 
     # pass 2: map eigenvectors back to eigenframes (one product with the frames for all)
     rows = np.vstack([
@@ -419,6 +434,7 @@ def eigenframes(
         chunk = x[:, a : a + b].astype(np.float64)
         chunk -= mean[a : a + b]
         proj[:, a : a + b] = rows @ chunk
+    t0 = _lap(t0, "projection pass")
     efr = proj[:c].reshape(c, n_points, 3)
     vefr = proj[c : c + cv].reshape(cv, n_points, 3)
     vmean = proj[-1].reshape(n_points, 3)
@@ -459,6 +475,7 @@ def eigenframes(
         ncent /= n_points
         normal_centroid_sq = n_points * np.einsum("ij,ij->i", ncent, ncent)
 
+    t0 = _lap(t0, "normals")
     info.update(
         n_components_requested=opts.n_components if isinstance(opts.n_components, str)
         else int(opts.n_components),

@@ -243,6 +243,26 @@ class Analysis:
         """The clips, or one clip spanning every frame when there are none."""
         return self.clips or (Clip(self.name, 0, self.n_frames),)
 
+    def save(self, path: Any) -> None:
+        """Write the lossless native form (an ``.npz`` archive, deterministic bytes)."""
+        from pathlib import Path
+
+        from .._fileio import atomic_path
+        from ..formats import npz
+
+        with atomic_path(Path(path)) as tmp:
+            npz.write(self, tmp)
+
+    @classmethod
+    def load(cls, path: Any) -> Analysis:
+        """Read an analysis written by :meth:`save` (or ``aj.write(analysis, "x.npz")``)."""
+        from pathlib import Path
+
+        from ..formats import npz
+
+        result: Analysis = npz.read_analysis(Path(path))
+        return result
+
     def reconstruct_points(self, weights: np.ndarray) -> np.ndarray:
         """Positions from position weights.
 

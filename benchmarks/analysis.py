@@ -1,0 +1,142 @@
+"""Benchmark of the analysis engine; ratios against baselines measured in the same process.
+
+Run by hand (not by pytest)::
+
+    python3 benchmarks/analysis.py            # all cases
+    python3 benchmarks/analysis.py --quick    # fewer repeats
+
+Cases (targets from the analysis issue):
+
+* the paper's sizes (AVATAR 115 x 20,948, SKELETON 190 x 12,427; synthetic, normals given):
+  ``analyze`` in total within 2x the float64 Gram product of the positions alone, and at
+  least 10x faster than a scikit-learn style full-SVD PCA (centre + thin SVD, numpy);
+* a 3,000-frame x 2,000-vertex clip analysed in under 5 s;
+* the loop table for K = 40, L_max = 200 in under 50 ms;
+* peak traced memory under 2x the input arrays plus O(frames^2).
+
+Timings are the minimum of several repeats (the machine may be shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tracemalloc
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+
+def _best(fn: Callable[[], Any], repeats: int) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def _gram(x: np.ndarray) -> np.ndarray:
+    x64 = x.astype(np.float64)
+    return x64 @ x64.T
+
+
+def _svd_pca(x: np.ndarray) -> np.ndarray:
+    x64 = x.astype(np.float64)
+    x64 -= x64.mean(axis=0)
+    _, _, vt = np.linalg.svd(x64, full_matrices=False)
+    return vt
+
+
+def _peak(fn: Callable[[], Any]) -> int:
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    fn()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one repeat per timing")
+    args = ap.parse_args()
+    reps = 1 if args.quick else 3
+
+    import assetjump as aj
+    from assetjump.analysis import jumpmap, loops
+    from assetjump.analysis._segments import Segments
+    from assetjump.testing import paper_avatar, paper_skeleton, wave
+
+    rows: list[tuple[str, str, str, str]] = []
+
+    def row(case: str, what: str, value: str, target: str) -> None:
+        rows.append((case, what, value, target))
+
+    for anim in (paper_avatar(), paper_skeleton()):
+        x = anim.points.reshape(anim.n_frames, -1)
+        aj.analyze(anim)  # warm up imports and caches
+        t_an = _best(lambda a=anim: aj.analyze(a), reps)
+        t_gram = _best(lambda x=x: _gram(x), reps)
+        t_svd = _best(lambda x=x: _svd_pca(x), 1 if args.quick else 2)
+        case = f"{anim.name} {anim.n_frames}x{anim.n_points}"
+        row(case, "analyze [s]", f"{t_an:.3f}", "")
+        row(case, "float64 Gram [s]", f"{t_gram:.3f}", "")
+        row(case, "full SVD PCA [s]", f"{t_svd:.3f}", "")
+        row(case, "analyze / Gram", f"{t_an / t_gram:.2f}", "<= 2")
+        row(case, "SVD / analyze", f"{t_svd / t_an:.1f}", ">= 10")
+        inp = anim.points.nbytes + (anim.normals.nbytes if anim.normals is not None else 0)
+        peak = _peak(lambda a=anim: aj.analyze(a))
+        l2 = anim.n_frames**2 * 8
+        row(case, "peak / input", f"{peak / inp:.2f}", "")
+        row(case, "(peak - 16 l^2 doubles) / input", f"{(peak - 16 * l2) / inp:.2f}", "< 2")
+
+    big = wave(3000, 2000, normals=True)
+    aj.analyze(wave(300, 200))
+    t_big = _best(lambda: aj.analyze(big), 1)
+    row("clip 3000x2000", "analyze [s]", f"{t_big:.2f}", "< 5")
+    t_g = _best(lambda: _gram(big.points.reshape(3000, -1)), 1)
+    row("clip 3000x2000", "Gram [s]", f"{t_g:.2f}", "")
+    inp = big.points.nbytes + big.normals.nbytes
+    peak = _peak(lambda: aj.analyze(big))
+    row("clip 3000x2000", "peak / input", f"{peak / inp:.2f}", "")
+    row("clip 3000x2000", "peak - input [MB]", f"{(peak - inp) / 2**20:.0f}",
+        f"O(l^2): l^2 doubles = {3000**2 * 8 / 2**20:.0f} MB")
+
+    # loop table, K = 40, L_max = 200: a real jump map and a dense random candidate set
+    an = aj.analyze(wave(600, 300, cycles=20.0))
+    costs = jumpmap.transition_costs(an)
+    seg = Segments.from_clips(an.n_frames, an.clips)
+    opts = loops.LoopOptions(loop_candidates=40, max_loop_length=200)
+    t_lt = _best(lambda: loops.loop_table(an.jump_map, costs, seg, opts), reps)
+    lt, _ = loops.loop_table(an.jump_map, costs, seg, opts)
+    row("loop table wave 600", "K=40, L_max=200 [ms]", f"{1000 * t_lt:.1f}", "< 50")
+    row("loop table wave 600", "lengths found", f"{len(lt)} / 199", "")
+    rng = np.random.default_rng(0)
+    d = rng.integers(0, 500, 40)
+    s = d + rng.integers(1, 120, 40)
+    cands = np.stack([s, d, rng.exponential(1.0, 40)], axis=1).astype(np.float64)
+
+    def dp_and_schedule() -> int:
+        table = loops.solve(cands, 200)
+        for _, idx in table.values():
+            loops.schedule(cands[idx, :2].astype(np.int64))
+        return len(table)
+
+    t_dp = _best(dp_and_schedule, reps)
+    row("loop table random", "K=40, L_max=200 DP+schedule [ms]", f"{1000 * t_dp:.1f}", "< 50")
+    row("loop table random", "lengths found", f"{dp_and_schedule()} / 199", "")
+
+    w = [max(len(r[i]) for r in rows) for i in range(4)]
+    head = ("case", "measure", "value", "target")
+    w = [max(a, len(b)) for a, b in zip(w, head)]
+    print("  ".join(h.ljust(n) for h, n in zip(head, w)))
+    print("  ".join("-" * n for n in w))
+    for r in rows:
+        print("  ".join(v.ljust(n) for v, n in zip(r, w)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
