@@ -49,25 +49,53 @@ function toU64(seed) {
 
 // -- the portable random stream -----------------------------------------------------------
 
+// MULT in 16-bit limbs (low word) and its high word, for exact 64-bit products in doubles
+const M_LO = Number(MULT & 0xffffffffn);
+const M_HI = Number(MULT >> 32n);
+const M_LO0 = M_LO & 0xffff;
+const M_LO1 = M_LO >>> 16;
+
 /**
  * O'Neill's pcg32 (pcg_basic.c: XSH RR output, 64-bit LCG state), seeded as
- * pcg32_srandom_r(initstate = seed mod 2**64, initseq = stream).
+ * pcg32_srandom_r(initstate = seed mod 2**64, initseq = stream). The state is kept as two
+ * 32-bit words so each step costs a few double and Math.imul operations (no BigInt).
  */
 export class PCG32 {
   constructor(seed = 0, stream = PCG32_STREAM) {
-    this.inc = ((BigInt(stream) << 1n) | 1n) & MASK64;
-    this.state = 0n;
-    this.state = (this.state * MULT + this.inc) & MASK64;
-    this.state = (this.state + toU64(seed)) & MASK64;
-    this.state = (this.state * MULT + this.inc) & MASK64;
+    const inc = ((BigInt(stream) << 1n) | 1n) & MASK64;
+    let state = (0n * MULT + inc) & MASK64;
+    state = (state + toU64(seed)) & MASK64;
+    state = (state * MULT + inc) & MASK64;
+    this.incHi = Number(inc >> 32n);
+    this.incLo = Number(inc & 0xffffffffn);
+    this.hi = Number(state >> 32n);
+    this.lo = Number(state & 0xffffffffn);
+  }
+
+  /** The 64-bit state as a BigInt. */
+  get state() {
+    return (BigInt(this.hi) << 32n) | BigInt(this.lo);
   }
 
   /** Next 32-bit output (a Number in [0, 2**32)). */
   nextUint32() {
-    const old = this.state;
-    this.state = (old * MULT + this.inc) & MASK64;
-    const xs = Number((((old >> 18n) ^ old) >> 27n) & 0xffffffffn);
-    const rot = Number(old >> 59n);
+    const hi = this.hi;
+    const lo = this.lo;
+    // state * MULT + inc (mod 2**64): lo * M_LO exactly via 16-bit limbs, cross terms mod 2**32
+    const a0 = lo & 0xffff;
+    const a1 = lo >>> 16;
+    const mid = a0 * M_LO1 + a1 * M_LO0;
+    const t = a0 * M_LO0 + (mid % 65536) * 65536;
+    const pHi = a1 * M_LO1 + Math.floor(mid / 65536) + Math.floor(t / TWO32);
+    const cross = (Math.imul(hi, M_LO) + Math.imul(lo, M_HI)) | 0;
+    const sumLo = (t % TWO32) + this.incLo;
+    this.lo = sumLo >>> 0;
+    this.hi = (pHi + cross + this.incHi + (sumLo >= TWO32 ? 1 : 0)) >>> 0;
+    // XSH RR output of the old state
+    const xh = hi ^ (hi >>> 18);
+    const xl = lo ^ ((lo >>> 18) | (hi << 14));
+    const xs = ((xl >>> 27) | (xh << 5)) >>> 0;
+    const rot = hi >>> 27;
     return ((xs >>> rot) | (xs << ((-rot) & 31))) >>> 0;
   }
 
