@@ -128,6 +128,10 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
         targets = prim.get("targets", [])
         if not isinstance(targets, list) or not all(isinstance(t, dict) for t in targets):
             raise ReadError(f"{where}.targets: expected an array of objects", doc.path)
+        for name, value in [*attrs.items(), *(kv for t in targets for kv in t.items())]:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ReadError(f"{where}: attribute {name!r} must be an accessor index, got "
+                                f"{value!r}", doc.path)
         if n_targets is None:
             n_targets = len(targets)
         elif len(targets) != n_targets:
@@ -355,6 +359,7 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
     anim_nodes = [_channel_nodes(doc, i) for i in range(len(names))]
     node_index = _select_node(doc, parents, mesh, anim_nodes)
     node = doc.item("nodes", node_index)
+    doc.item("meshes", node["mesh"])  # range- and type-checks the index
     mesh_index = int(node["mesh"])
     moved, joints = _affecting(doc, parents, node_index)
     skinned = bool(joints)
@@ -441,7 +446,10 @@ def _default_weights(doc: Document, node: dict[str, Any], mesh_index: int, n: in
     w = node.get("weights", doc.item("meshes", mesh_index).get("weights"))
     if w is None:
         return np.zeros(n)
-    arr = np.asarray(w, dtype=np.float64) if isinstance(w, list) else None
+    try:
+        arr = np.asarray(w, dtype=np.float64) if isinstance(w, list) else None
+    except (TypeError, ValueError):  # strings, objects or ragged lists in place of numbers
+        arr = None
     if arr is None or arr.shape != (n,) or not np.isfinite(arr).all():
         raise ReadError(f"meshes[{mesh_index}].weights: expected {n} numbers", doc.path)
     return arr
@@ -654,7 +662,7 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         if isinstance(exc, ReadError):
             raise
         raise ReadError(exc.message, p) from None
-    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         raise ReadError(f"extras.assetjump: malformed analysis block ({type(exc).__name__}: "
                         f"{exc})", p) from None
 
