@@ -207,12 +207,17 @@ def anticipate(
     m, sweeps, ok = future_cost(costs, opts.p, opts.alpha, opts.tol, opts.max_sweeps)
     if not ok:
         log.warning("future cost did not converge in %d sweeps", sweeps)
-    valid = np.isfinite(costs)
-    cv = np.where(valid, costs, 0.0)
-    cp = cv if opts.p == 1 else np.power(cv, opts.p)
+    mfin = np.isfinite(m)
     with np.errstate(under="ignore", over="ignore", invalid="ignore"):
-        factor = np.exp(cv - cp - opts.alpha * np.where(np.isfinite(m), m, 0.0)[None, :])
-    scores = np.where(valid & np.isfinite(m)[None, :], p_hat * factor, 0.0)
+        col = np.where(mfin, np.exp(-opts.alpha * np.where(mfin, m, 0.0)), 0.0)
+        if opts.p == 1:
+            # C - F = -alpha m_j depends on the column only: one product
+            scores = p_hat * col[None, :]
+        else:
+            valid = np.isfinite(costs)
+            cv = np.where(valid, costs, 0.0)
+            scores = np.where(valid, p_hat * np.exp(cv - np.power(cv, opts.p)), 0.0)
+            scores *= col[None, :]
     # a row whose every score underflowed keeps eq. 8 so pruning still finds its best
     dead = ~(scores > 0).any(axis=1)
     scores[dead] = p_hat[dead]
