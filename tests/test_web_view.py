@@ -93,7 +93,7 @@ def test_find_three_missing_says_how_to_install(monkeypatch, tmp_path):
         view.find_three()
     monkeypatch.delenv("ASSETJUMP_THREE_DIR")
     monkeypatch.setattr(view, "_three_in", lambda d: None)
-    with pytest.raises(MissingDependencyError, match="three.js not found.*npm install"):
+    with pytest.raises(MissingDependencyError, match=r"three\.js not found.*npm install"):
         view.find_three()
 
 
@@ -243,3 +243,42 @@ def test_viewer_plays_fox_like_python(fox, tmp_path, query, kw):
     background = np.array([0x1D, 0x1F, 0x22], np.float64)
     lit = np.abs(px - background).sum(-1) > 40
     assert px.std() > 5 and lit.mean() > 0.02, "screenshot is blank"
+
+
+@needs_browser
+def test_viewer_controls_drive_the_player(fox):
+    _, path = fox
+    with Served(path) as srv:
+        proc = subprocess.run([NODE, str(JS / "viewer_ui.mjs"), srv.url], capture_output=True,
+                              text=True, timeout=240, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    r = json.loads(proc.stdout)
+    assert r["ok"], r
+    assert r["logs"] == []
+    assert r["clips"] == ["", "Survey", "Walk", "Run"]
+    assert r["steered"]["clip"] == "Run" and r["steered"]["options"]["steering"] == "Run"
+    assert r["blend"]["options"]["blend"] == "auto"
+    assert r["blend"]["options"]["blendMode"] == "freeze"
+    assert r["reseeded"]["options"]["seed"] == 12345 and r["reseeded"]["frame"] < 30
+    assert "nosuchclip" in r["error"]
+    # the bad schedule was refused before touching play: still steering, same seed
+    assert r["afterError"]["options"]["steering"] == "Run"
+    assert r["afterError"]["options"]["schedule"] is None
+    assert r["afterError"]["time"] > r["reseeded"]["time"]
+    assert r["stats"].startswith("fps") and "output frame" in r["stats"]
+
+
+def test_busy_port_is_a_clear_error(small):
+    import socket
+
+    from assetjump.errors import AssetJumpError
+
+    _, path = small
+    if not HAVE_THREE:
+        pytest.skip("needs tests/js/node_modules (npm ci --prefix tests/js)")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        with pytest.raises(AssetJumpError, match=rf"127\.0\.0\.1:{port}.*--port"):
+            view.make_server(path, port)

@@ -11,7 +11,7 @@
 import * as THREE from "three";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
-import { createPlayer } from "./player.js";
+import { createPlayer, parseSchedule } from "./player.js";
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -112,9 +112,11 @@ async function main() {
   }));
   $("steer").addEventListener("change", guard(() => player.steer($("steer").value || null)));
   $("schedule").addEventListener("change", guard(() => {
+    const text = $("schedule").value.trim() || null;
+    if (text) parseSchedule(extras, text); // refuse a bad schedule before stopping play
     $("steer").value = "";
     player.steer(undefined);
-    player.setSchedule($("schedule").value.trim() || null);
+    player.setSchedule(text);
   }));
   const onBlend = guard(() => player.setBlend(parseBlend($("blend").value), $("mode").value));
   $("blend").addEventListener("change", onBlend);
