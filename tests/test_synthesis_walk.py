@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy import sparse, stats
 from scipy.sparse import csgraph
 
@@ -129,7 +131,11 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
     def blen(e, j):
         if blend == "auto":
             x = e if mode == "freeze" else e + min(1, navail[e])
-            b = min(max(int(np.ceil(dist(x, j) / s)), 1), max_blend)
+            d = dist(x, j)
+            if s > 0:
+                b = min(max(int(np.ceil(d / s)), 1), max_blend)
+            else:  # no natural motion at all: the documented degenerate rule
+                b = max_blend if d > 0 else 1
         else:
             b = blend
         return min(b, navail[j]) if mode == "crossfade" else b
@@ -439,3 +445,33 @@ def test_golden_paths_of_the_portable_walk():
         src, _, _ = reference_walk(an, 40, seed, kw["history"], kw["blend"],
                                    kw.get("blend_mode", "crossfade"))
         assert np.array_equal(generate(an, n_frames=40, seed=seed, **kw).source_frames, src)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_random_maps_match_reference(data):
+    # arbitrary small jump maps, clips, weights and options: engine == literal reference
+    l = data.draw(st.integers(min_value=3, max_value=14), label="frames")
+    dense = data.draw(st.lists(st.lists(st.sampled_from([0.0, 0.0, 0.0, 0.1, 0.5, 1.0, 3.0]),
+                                        min_size=l, max_size=l), min_size=l, max_size=l))
+    p = np.array(dense)
+    np.fill_diagonal(p, 0.0)
+    for f in range(l - 1):  # natural play dominates, as in real maps
+        p[f, f + 1] += data.draw(st.sampled_from([0.5, 2.0, 8.0, 50.0]))
+    p[l - 1, 0] += 1.0
+    cut = data.draw(st.integers(min_value=0, max_value=l - 1))
+    clips = (Clip("a", 0, cut), Clip("b", cut, l)) if cut > 0 else ()
+    w = np.asarray(data.draw(st.lists(st.floats(-2, 2, width=32), min_size=2 * l,
+                                      max_size=2 * l)), np.float32).reshape(l, 2)
+    an = hand_analysis(p, weights=w, clips=clips)
+    seed = data.draw(st.integers(min_value=0, max_value=2**64 - 1))
+    m = data.draw(st.integers(min_value=0, max_value=4))
+    mode = data.draw(st.sampled_from(["crossfade", "freeze"]))
+    blend = data.draw(st.sampled_from([0, 1, 3, "auto"]))
+    seq = generate(an, n_frames=300, seed=seed, history=m, blend=blend, blend_mode=mode,
+                   max_blend=5)
+    src, wts, taken = reference_walk(an, 300, seed, m, blend, mode, max_blend=5)
+    assert np.array_equal(seq.source_frames, src)
+    assert np.array_equal(seq.weights, wts)
+    assert [tuple(int(t[k]) for k in ("start", "from", "to", "blend"))
+            for t in seq.transitions] == taken

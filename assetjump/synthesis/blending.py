@@ -19,7 +19,8 @@ Blend lengths are fixed per jump before playing: a constant ``b`` or, with ``"au
 naturally consecutive frames and ``d`` the distance the blend has to cover:
 ``||w_e - w_j||`` for freeze (as in the paper) and ``||w_x - w_j||`` with
 ``x = e + min(1, navail(e))`` for crossfade (the frame the old stream would show next, so
-the actual discontinuity). In crossfade mode ``b`` is further capped by ``navail(j)`` so
+the actual discontinuity); if ``s == 0`` (no natural motion at all) ``b = max_blend`` when
+``d > 0`` else 1. In crossfade mode ``b`` is further capped by ``navail(j)`` so
 the new stream can play the blend without jumping. Distances are computed in float64 as
 ``sqrt(sum_k (w[x, k] - w[j, k])**2)`` with the sum taken in component order, and ``s`` as
 the sequential float64 sum of the natural-step distances in frame order divided by their
