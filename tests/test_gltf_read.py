@@ -515,3 +515,25 @@ def test_morph_and_skin_together(tmp_path, interp):
     # t = 0.5: weight 0.5 and 45 degrees (slerp; cubic with zero tangents is symmetric too)
     c = np.cos(np.pi / 4)
     np.testing.assert_allclose(anim.points[1, 0], [1.5 * c, 1.5 * c, 0], atol=1e-6)
+
+
+def test_matrix_accessors_with_column_padding():
+    from assetjump.formats._gltf_accessors import Document
+
+    # MAT2 of normalized uint8: each 2-byte column padded to 4 bytes (glTF 2.0 3.6.2.4)
+    m2 = bytes([255, 0, 0, 0, 51, 102, 0, 0])  # columns (1, 0) and (0.2, 0.4)
+    # MAT3 of int16: each 6-byte column padded to 8 bytes
+    cols = np.array([[1, 2, 3], [4, 5, 6], [7, 8, 9]], "<i2")
+    m3 = b"".join(c.tobytes() + b"\0\0" for c in cols)
+    blob = m2 + m3
+    doc = Document(Path("mem.gltf"), {
+        "asset": {"version": "2.0"},
+        "accessors": [
+            {"bufferView": 0, "componentType": 5121, "normalized": True, "count": 1,
+             "type": "MAT2"},
+            {"bufferView": 0, "byteOffset": 8, "componentType": 5122, "count": 1,
+             "type": "MAT3"}],
+        "bufferViews": [{"buffer": 0, "byteLength": len(blob)}],
+        "buffers": [{"byteLength": len(blob)}]}, glb_bin=blob)
+    np.testing.assert_allclose(doc.accessor(0)[0], [[1, 0.2], [0, 0.4]], atol=1e-7)
+    np.testing.assert_array_equal(doc.accessor(1)[0], cols.T)  # row-major from column-major
