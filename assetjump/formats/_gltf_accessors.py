@@ -214,11 +214,11 @@ class Document:
         what = f"accessors[{index}]"
         count = _int(acc.get("count"), f"{what}.count", self.path, minimum=1)
         ctype = acc.get("componentType")
-        if ctype not in COMPONENT_DTYPES:
+        if not isinstance(ctype, int) or ctype not in COMPONENT_DTYPES:
             raise ReadError(f"{what}.componentType {ctype!r} is not a glTF component type",
                             self.path)
         atype = acc.get("type")
-        if atype not in TYPE_SIZES:
+        if not isinstance(atype, str) or atype not in TYPE_SIZES:
             raise ReadError(f"{what}.type {atype!r} is not a glTF accessor type", self.path)
         ncomp = TYPE_SIZES[atype]
         self.check_elements(count * ncomp, what)
