@@ -88,7 +88,10 @@ def ancestors(parents: np.ndarray, node: int) -> list[int]:
 def _vec(doc: Document, node: dict[str, object], key: str, default: list[float],
          i: int) -> np.ndarray:
     value = node.get(key, default)
-    arr = np.asarray(value, dtype=np.float64) if isinstance(value, list) else None
+    try:
+        arr = np.asarray(value, dtype=np.float64) if isinstance(value, list) else None
+    except (TypeError, ValueError):  # strings or nested lists in place of numbers
+        arr = None
     if arr is None or arr.shape != (len(default),) or not np.isfinite(arr).all():
         raise ReadError(f"nodes[{i}].{key}: expected {len(default)} finite numbers", doc.path)
     return arr
@@ -157,8 +160,10 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None)
         if isinstance(si, bool) or not isinstance(si, int) or not 0 <= si < len(samplers):
             raise ReadError(f"{what}.channels[{ci}].sampler: bad index {si!r}", doc.path)
         smp = samplers[si]
+        if not isinstance(smp, dict):
+            raise ReadError(f"{what}.samplers[{si}]: expected a JSON object", doc.path)
         interp = smp.get("interpolation", "LINEAR")
-        if interp not in _INTERPOLATIONS:
+        if not isinstance(interp, str) or interp not in _INTERPOLATIONS:
             raise ReadError(f"{what}.samplers[{si}].interpolation {interp!r} unknown", doc.path)
         times = doc.accessor(smp.get("input")).astype(np.float64).ravel()
         if not np.isfinite(times).all() or (times.size > 1 and not (np.diff(times) > 0).all()):
