@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,8 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         # np.load leaks its file handle when the zip is corrupt; own the handle instead
         with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, NotImplementedError,
+            zlib.error) as exc:  # unsupported or corrupt zip compression
         raise ReadError(f"not a readable .npz archive ({exc})", path) from None
     if "meta" not in arrays:
         raise ReadError("not an assetjump archive (no 'meta' entry)", path)
