@@ -203,7 +203,9 @@ class Animation:
             raise AnimationError(f"points: need at least one frame and one point, got {pts.shape}")
         # any NaN/Inf makes the float32 sum non-finite; only then (or on an overflowing sum)
         # pay for the exact elementwise test, which allocates a mask as large as the points
-        if not np.isfinite(pts.sum()) and not np.isfinite(pts).all():
+        with np.errstate(invalid="ignore", over="ignore"):  # inf - inf: no RuntimeWarning
+            total = pts.sum()
+        if not np.isfinite(total) and not np.isfinite(pts).all():
             bad = int(np.argwhere(~np.isfinite(pts))[0][0])
             raise AnimationError(f"points: non-finite value (NaN or Inf) in frame {bad}")
         set_(self, "points", pts)
