@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import struct
+import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,6 +26,18 @@ def _check_readable(path: str | os.PathLike[str]) -> Path:
     if p.is_dir():
         raise ReadError("is a folder, not a file", p)
     return p
+
+
+#: what a format reader raises on malformed input it did not check for; the facade turns
+#: them into ReadError so callers see one exception tree (tests flag these messages)
+_UNANTICIPATED = (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError,
+                  RecursionError, struct.error, zipfile.BadZipFile, EOFError, UnicodeError)
+
+
+def _unanticipated(exc: BaseException, path: Path) -> ReadError:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return ReadError(f"malformed input the reader did not anticipate ({type(exc).__name__}: "
+                     f"{text[:200]})", path)
 
 
 def read(path: str | os.PathLike[str], format: str | None = None, **options: Any) -> Animation:
@@ -49,6 +63,8 @@ def read(path: str | os.PathLike[str], format: str | None = None, **options: Any
         raise
     except (OSError, MemoryError) as exc:
         raise ReadError(f"{type(exc).__name__}: {exc}", p) from exc
+    except _UNANTICIPATED as exc:
+        raise _unanticipated(exc, p) from exc
 
 
 def read_analysis(path: str | os.PathLike[str], format: str | None = None,
@@ -62,6 +78,8 @@ def read_analysis(path: str | os.PathLike[str], format: str | None = None,
         raise
     except (OSError, MemoryError) as exc:
         raise ReadError(f"{type(exc).__name__}: {exc}", p) from exc
+    except _UNANTICIPATED as exc:
+        raise _unanticipated(exc, p) from exc
     _check_analysis(an, p)
     return an
 
