@@ -429,6 +429,8 @@ GLTF_CASES: list[tuple[str, str, Mut, str, tuple[str, ...]]] = [
     ("times_span_huge", "morph", _tiny_times_long_span, "limit", ("huge",)),
     ("positions_nan", "morph", _write_floats(0, [[np.nan, 0, 0]]), "non-finite", ()),
     ("positions_inf", "morph", _write_floats(0, [[0, np.inf, 0]]), "non-finite", ()),
+    ("positions_inf_both_signs", "morph", _write_floats(0, [[np.inf, -np.inf, 0]]),
+     "non-finite", ()),
     ("target_positions_nan", "morph", _write_floats(3, [[0, 0, np.nan]]), "finite", ()),
     ("weights_output_nan", "morph", _write_floats(6, [np.nan, 0.5]), "finite", ()),
     ("no_mesh_node", "morph", _set("nodes", [{"name": "empty"}]), "no node with a mesh", ()),
@@ -590,6 +592,9 @@ def _usd_cases(out: Path) -> list[Case]:
     inf[4] = inf[4].copy()
     inf[4][0, 0] = np.inf
     add("usd_points_inf", usda_mesh(inf), "nan or inf")
+    inf[1] = inf[1].copy()
+    inf[1][2] = [-np.inf, np.inf, 0]
+    add("usd_points_inf_both_signs", usda_mesh(inf), "nan or inf")
     add("usd_indices_out_of_range", usda_mesh(_frames(), indices=(0, 1, 2, 9)),
         "face_vertex_indices")
     add("usd_counts_indices_disagree", usda_mesh(_frames(), counts=(4, 4)),
@@ -803,6 +808,12 @@ def _analysis_cases(out: Path) -> list[Case]:
     add("npz_not_zip", b"this is not a zip archive" * 4, "not a readable", ".npz")
     add("npz_huge_array_header", _huge_npy_zip(), "claims", ".npz", ("huge",))
     add("npz_pickled_object_array", _pickled_npz(), "pickles", ".npz")
+    unknown = bytearray(raw)
+    for sig, at in ((b"PK\x03\x04", 8), (b"PK\x01\x02", 10)):  # local + central headers
+        pos = unknown.find(sig)
+        struct.pack_into("<H", unknown, pos + at, 99)  # compression method 99: AES / unknown
+    add("npz_unknown_compression", bytes(unknown), "not a readable", ".npz")
+    add("npz_deflate_corrupt", _corrupt_deflated(npz0), "not a readable", ".npz")
     return cases
 
 
@@ -822,6 +833,20 @@ def _huge_npy_zip() -> bytes:
         np.lib.format.write_array(mbuf, np.frombuffer(meta, np.uint8))
         zf.writestr("meta.npy", mbuf.getvalue())
     return out.getvalue()
+
+
+def _corrupt_deflated(path: Path) -> bytes:
+    """The archive re-packed with deflate, then bytes inside the compressed data zeroed."""
+    import io
+
+    out = io.BytesIO()
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            dst.writestr(info.filename, src.read(info))
+    raw = bytearray(out.getvalue())
+    start = raw.find(b"PK\x03\x04") + 30 + len(b"eigenframes.npy") + 40
+    raw[start:start + 32] = b"\xff" * 32
+    return bytes(raw)
 
 
 def _pickled_npz() -> bytes:
