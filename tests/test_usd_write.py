@@ -389,3 +389,22 @@ def test_output_does_not_depend_on_the_plugin(tmp_path: Path) -> None:
     text = there.read_text().replace(str(there), "X")
     assert '"AssetJumpAPI"' in text
     assert text == here.read_text().replace(str(here), "X")
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(3, 6), st.integers(2, 4), st.sampled_from([12.0, 24.0, 29.97, 60.0]),
+       st.sampled_from(SUFFIXES), st.data())
+def test_animation_storage_is_lossless(tmp_path_factory: pytest.TempPathFactory, n_frames: int,
+                                       side: int, fps: float, suffix: str,
+                                       data: st.DataObject) -> None:
+    from assetjump.testing.synthetic import grid_topology
+
+    rest, counts, idx = grid_topology(side * side)
+    pts = data.draw(arrays(np.float32, (n_frames, side * side, 3),
+                           elements=st.floats(-1e6, 1e6, width=32)))
+    anim = aj.Animation(pts, counts, idx, frame_rate=fps, name="prop")
+    f = aj.write(anim, tmp_path_factory.mktemp("prop") / f"a.{suffix}")
+    back = aj.read(f)
+    np.testing.assert_array_equal(back.points, anim.points)
+    assert back.frame_rate == pytest.approx(fps, rel=1e-12)
+    np.testing.assert_allclose(back.times, anim.times, rtol=0, atol=1e-9)

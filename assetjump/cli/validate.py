@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.exists():
         raise ReadError("no such file", path)
-    if path.is_dir() and path.suffix.lower() not in (".gltf",):
+    if path.is_dir():
         raise ReadError("is a folder, not a file", path)
     spec, module = find_format(path, args.format)
     validator = getattr(module, "validate", None)

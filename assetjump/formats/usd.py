@@ -21,6 +21,10 @@ Writing
 
 The ``AssetJumpAPI`` plugin is registered when this module is imported, before any stage
 is opened (USD silently ignores schema plugins registered later); files do not need it.
+Other USD tools load it from the environment, e.g. for usdview::
+
+    PXR_PLUGINPATH_NAME="$(python3 -c 'import assetjump.formats._usd_schema as s; \
+print(s.SCHEMA_DIR)')" usdview walk.jump.usda
 """
 
 from __future__ import annotations
