@@ -399,7 +399,7 @@ def test_animation_storage_is_lossless(tmp_path_factory: pytest.TempPathFactory,
                                        data: st.DataObject) -> None:
     from assetjump.testing.synthetic import grid_topology
 
-    rest, counts, idx = grid_topology(side * side)
+    _, counts, idx = grid_topology(side * side)
     pts = data.draw(arrays(np.float32, (n_frames, side * side, 3),
                            elements=st.floats(-1e6, 1e6, width=32)))
     anim = aj.Animation(pts, counts, idx, frame_rate=fps, name="prop")
