@@ -282,3 +282,43 @@ def test_busy_port_is_a_clear_error(small):
         port = s.getsockname()[1]
         with pytest.raises(AssetJumpError, match=rf"127\.0\.0\.1:{port}.*--port"):
             view.make_server(path, port)
+
+
+@needs_browser
+def test_readme_snippet_plays(fox, tmp_path):
+    import functools
+    import http.server
+
+    _, path = fox
+    routes = {"/snippet_page.html": JS / "snippet_page.html",
+              "/player.js": ROOT / "assetjump" / "web" / "player.js",
+              "/walk.jump.glb": path}
+
+    class Handler(http.server.SimpleHTTPRequestHandler):
+        extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map,  # noqa: RUF012
+                          ".js": "text/javascript", ".glb": "model/gltf-binary"}
+
+        def translate_path(self, p: str) -> str:
+            p = p.split("?", 1)[0]
+            if p.startswith("/three/"):
+                return str(THREE / p[len("/three/"):])
+            return str(routes.get(p, tmp_path / "missing"))
+
+        def log_message(self, *args):
+            pass
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                            functools.partial(Handler, directory=str(tmp_path)))
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    try:
+        url = f"http://127.0.0.1:{httpd.server_address[1]}/snippet_page.html"
+        result = run_page(url, tmp_path / "snippet.png")
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+    st = result["state"]
+    assert st["frame"] > 20 and st["jumps"] > 0, st
+    assert st["clip"] == "Run", st  # steered within two seconds
+    assert result["now"] != result["first"]
+    assert all(0 <= v <= 1 for v in result["now"])
