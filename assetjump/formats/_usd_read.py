@@ -11,7 +11,7 @@ import numpy as np
 
 from ..animation import Animation, Clip, Topology
 from ..errors import AnimationError, AssetJumpError, ReadError
-from ._usd_common import diagnostics, log, open_stage, stage_meta, tf_message
+from ._usd_common import diagnostics, open_stage, stage_meta, tf_message
 
 MIN_FRAMES = 3
 _NS = "assetjump:"
@@ -397,8 +397,6 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
         "world_space": bool(world_space),
         "normals": normals_kind,
     }
-    if not Tf.IsValidIdentifier(prim.GetName()):  # pragma: no cover - USD names are valid
-        log.debug("unusual prim name %s", prim.GetName())
     # read-only arrays are taken over by Animation without another copy
     points.setflags(write=False)
     if normals is not None:
@@ -467,9 +465,9 @@ def _need(path: Path, prim: Any, name: str, dtype: Any = None, shape: tuple[int,
 
 def skel_mesh(path: Path, root: Any) -> tuple[Any, list[Any]]:
     """The mesh under ``root`` and its blend shape prims in ``skel:blendShapes`` order."""
-    from pxr import UsdGeom, UsdSkel
+    from pxr import Usd, UsdGeom, UsdSkel
 
-    for prim in root.GetDescendants() if hasattr(root, "GetDescendants") else root.GetChildren():
+    for prim in Usd.PrimRange(root):
         if prim.IsA(UsdGeom.Mesh):
             binding = UsdSkel.BindingAPI(prim)
             names = binding.GetBlendShapesAttr().Get() or []
