@@ -1,0 +1,117 @@
+// Type declarations for assetjump/web/player.js (no runtime code).
+
+/** node.extras.assetjump of an analysis asset (three.js: mesh.userData.assetjump). */
+export interface AssetJumpExtras {
+  kind: "analysis";
+  nFrames: number;
+  nComponents: number;
+  frameRate: number;
+  weights: number[][];
+  weightRemap: { offset: number[]; scale: number[] };
+  clips: { name: string; start: number; stop: number }[];
+  jumpMap: { indptr: number[]; indices: number[]; data: number[]; costs?: number[] };
+  targets?: { first: number; count: number };
+  player?: { history?: number; window?: number; steerStep?: number };
+  [key: string]: unknown;
+}
+
+/** A schedule target: a clip name, "start-stop" or [start, stop) frames. */
+export type Target = string | [number, number];
+/** "walk:200,run:100,idle" or [["walk", 200], [[10, 50], 100], "idle"]. */
+export type Schedule = string | (string | [Target, number | null])[];
+export type Seed = number | bigint | string;
+
+export interface WalkOptions {
+  seed?: Seed;
+  schedule?: Schedule | null;
+  blend?: number | "auto";
+  blendMode?: "crossfade" | "freeze";
+  history?: number;
+  maxBlend?: number;
+  start?: number | string;
+}
+
+export interface Transition {
+  start: number;
+  from: number;
+  to: number;
+  blend: number;
+  cost: number;
+}
+
+export interface Path {
+  /** Input frame shown by each output frame, -1 inside a blend (Sequence.source_frames). */
+  sourceFrames: Int32Array;
+  newFrames: Int32Array;
+  oldFrames: Int32Array;
+  alpha: Float64Array;
+  transitions: Transition[];
+  /** Row-major (nFrames, nComponents) when options.weights is true. */
+  weights?: Float32Array;
+  nComponents: number;
+  frameRate: number;
+  options: Record<string, unknown>;
+}
+
+export function simulatePath(
+  extras: AssetJumpExtras,
+  options: WalkOptions & { nFrames: number; weights?: boolean },
+): Path;
+
+export function parseSchedule(
+  extras: AssetJumpExtras,
+  schedule: Schedule,
+): { name: string; frames: number | null; target: [number, number] }[];
+
+export interface PlayerState {
+  time: number;
+  frame: number;
+  sourceFrame: number;
+  pathFrame: number;
+  clip: string | null;
+  jumps: number;
+}
+
+export interface Player {
+  update(): PlayerState;
+  setTime(seconds: number): PlayerState;
+  reset(): PlayerState;
+  setSeed(seed: Seed): PlayerState;
+  setSchedule(schedule: Schedule | null): PlayerState;
+  steer(target: Target | null | undefined): PlayerState;
+  setBlend(blend: number | "auto", blendMode?: "crossfade" | "freeze"): PlayerState;
+  speed: number;
+  readonly state: PlayerState;
+  readonly options: Record<string, unknown>;
+  readonly clips: { name: string; start: number; stop: number }[];
+  readonly frameRate: number;
+  readonly nComponents: number;
+}
+
+export interface MeshLike {
+  userData?: { assetjump?: AssetJumpExtras };
+  morphTargetInfluences?: number[];
+}
+
+export function createPlayer(
+  mesh: MeshLike,
+  options?: WalkOptions & {
+    clock?: () => number;
+    speed?: number;
+    interpolate?: boolean;
+    extras?: AssetJumpExtras;
+  },
+): Player;
+
+export class PCG32 {
+  constructor(seed?: Seed, stream?: number);
+  readonly state: bigint;
+  nextUint32(): number;
+  uniform(): number;
+}
+
+export class AssetJumpPlayerError extends Error {}
+export function prepare(extras: AssetJumpExtras): unknown;
+export const PCG32_STREAM: number;
+export const DEFAULT_STEER_STEP: number;
+export const BLEND_MODES: readonly ["crossfade", "freeze"];
