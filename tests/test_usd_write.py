@@ -408,3 +408,23 @@ def test_animation_storage_is_lossless(tmp_path_factory: pytest.TempPathFactory,
     np.testing.assert_array_equal(back.points, anim.points)
     assert back.frame_rate == pytest.approx(fps, rel=1e-12)
     np.testing.assert_allclose(back.times, anim.times, rtol=0, atol=1e-9)
+
+
+def test_pxr_pluginpath_loads_the_schema_without_assetjump(tmp_path: Path,
+                                                           analysis: aj.Analysis) -> None:
+    """What the README tells usdview users: PXR_PLUGINPATH_NAME=<package>/schemas/usd."""
+    import os
+
+    f = aj.write(analysis, tmp_path / "rig.jump.usda")
+    code = (
+        "import sys\n"
+        "from pxr import Usd\n"
+        "r = Usd.Stage.Open(sys.argv[1]).GetDefaultPrim()\n"
+        "d = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition('AssetJumpAPI')\n"
+        "print(r.HasAPI('AssetJumpAPI'), len(d.GetPropertyNames()))\n"
+    )
+    env = {**os.environ, "PXR_PLUGINPATH_NAME": str(_usd_schema.SCHEMA_DIR)}
+    out = subprocess.run([sys.executable, "-c", code, str(f)], capture_output=True, text=True,
+                         check=True, timeout=60, env=env)
+    assert out.stdout.split() == ["True", str(len(_usd_schema.TYPES))]
+    assert out.stderr == ""
