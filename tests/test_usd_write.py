@@ -419,12 +419,14 @@ def test_pxr_pluginpath_loads_the_schema_without_assetjump(tmp_path: Path,
     code = (
         "import sys\n"
         "from pxr import Usd\n"
-        "r = Usd.Stage.Open(sys.argv[1]).GetDefaultPrim()\n"
+        "s = Usd.Stage.Open(sys.argv[1])\n"
+        "r = s.GetDefaultPrim()\n"
         "d = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition('AssetJumpAPI')\n"
         "print(r.HasAPI('AssetJumpAPI'), len(d.GetPropertyNames()))\n"
     )
     env = {**os.environ, "PXR_PLUGINPATH_NAME": str(_usd_schema.SCHEMA_DIR)}
     out = subprocess.run([sys.executable, "-c", code, str(f)], capture_output=True, text=True,
-                         check=True, timeout=60, env=env)
+                         timeout=60, env=env)
+    assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", str(len(_usd_schema.TYPES))]
     assert out.stderr == ""
