@@ -335,3 +335,22 @@ def test_cli_plot_errors(tmp_path, assets):
     assert main(["plot", str(assets["an_glb"]), "-o", out, "--sequence", "x",
                  "--generate", "3"]) == 2
     assert main(["plot", str(assets["an_glb"]), "-o", out, "--generate", "0"]) == 2
+
+
+def test_large_sparse_jump_map_is_reduced_without_densifying(tmp_path):
+    from scipy import sparse
+
+    n = 3 * MAX_CELLS + 1
+    m = sparse.csr_matrix(([0.25, 0.75], ([5, n - 1], [n - 2, 0])), shape=(n, n))
+    values, scale, factor = matrix_panel(m, "max")
+    assert factor == 4 and scale == 1 and values.shape == (301, 301)
+    assert values[1, (n - 2) // 4] == 0.25 and values[(n - 1) // 4, 0] == 0.75
+    assert np.count_nonzero(values) == 2
+    dense, _, _ = matrix_panel(m.toarray(), "max")
+    np.testing.assert_array_equal(values, dense)
+
+
+def test_huge_sheets_are_refused_before_rendering(tmp_path):
+    anim = wave(3000, 16)
+    with pytest.raises(RenderError, match="limit"):
+        aj.contact_sheet(anim, tmp_path / "x.png", count=3000, size=512)

@@ -45,7 +45,8 @@ def matrix_panel(matrix: np.ndarray, reduce: str = "max", target: int = 320,
 
     Parameters
     ----------
-    matrix : ndarray of float, shape (l, l)
+    matrix : ndarray of float, shape (l, l), or a scipy.sparse matrix
+        A sparse matrix larger than the panel is reduced without densifying it.
     reduce : {"max", "mean"}
         How blocks are combined when ``l > MAX_CELLS`` (max keeps isolated
         probabilities visible; mean suits distances).
@@ -62,8 +63,21 @@ def matrix_panel(matrix: np.ndarray, reduce: str = "max", target: int = 320,
     factor : int
         Cells per pixel along each axis (1 when not reduced).
     """
-    m = np.asarray(matrix, np.float64)
-    n = m.shape[0]
+    n = int(matrix.shape[0])
+    if n > MAX_CELLS and hasattr(matrix, "tocoo"):
+        factor = math.ceil(n / MAX_CELLS)
+        side = math.ceil(n / factor)
+        coo = matrix.tocoo()
+        cells = (coo.row // factor, coo.col // factor)
+        values = np.zeros((side, side), np.float64)
+        if reduce == "max":
+            np.maximum.at(values, cells, np.maximum(coo.data, 0.0))
+        else:
+            np.add.at(values, cells, coo.data)
+            values /= factor * factor
+        return values, 1, factor
+    m = matrix.toarray() if hasattr(matrix, "toarray") else matrix
+    m = np.asarray(m, np.float64)
     if n <= MAX_CELLS:
         scale = max(1, math.ceil(target / n))
         return np.repeat(np.repeat(m, scale, axis=0), scale, axis=1), scale, 1
@@ -141,7 +155,11 @@ def jump_map_figure(analysis: Any, path: str | os.PathLike[str], *,
         p_star = _dense(matrices["P_star"], n, "P_star")
     except KeyError as exc:
         raise RenderError(f"jump_map_figure: matrices lack {exc}") from None
-    jump = _dense(analysis.jump_map, n, "jump_map")
+    jump = analysis.jump_map
+    if tuple(jump.shape) != (n, n):
+        raise RenderError(f"jump_map: expected shape {(n, n)}, got {tuple(jump.shape)}")
+    if not hasattr(jump, "tocoo") or n <= MAX_CELLS:
+        jump = _dense(jump, n, "jump_map")
     specs = [("D", "D: frame distances", d, "mean"),
              ("P_star", "P*: velocity probabilities", p_star, "max"),
              ("jump_map", "Jump map (pruned, rows sum to 1)", jump, "max")]
@@ -166,7 +184,8 @@ def jump_map_figure(analysis: Any, path: str | os.PathLike[str], *,
     for k, ((key, title, matrix, reduce), (values, scale, factor)) in enumerate(
             zip(specs, images)):
         x = margin + k * block + left
-        vmax = float(matrix.max()) if matrix.size and matrix.max() > 0 else 1.0
+        peak = float(matrix.max()) if matrix.shape[0] else 0.0
+        vmax = peak if np.isfinite(peak) and peak > 0 else 1.0
         canvas.image(x, top, colormap.apply(values, 0.0, vmax))
         canvas.frame(x - 1, top - 1, x + side + 1, top + side + 1, INK)
         canvas.text(x + side / 2, top - 8, title, 13, INK, "center", "bottom", bold=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import math
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -246,23 +246,44 @@ def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
     return cells, cam
 
 
-def _render(src: _Source, idx: np.ndarray, size: int, style: Style, view: dict[str, Any],
-            sheet: dict[str, Any]) -> tuple[list[np.ndarray], Camera]:
+#: frames reconstructed and rasterized together (bounds memory for very long sheets)
+_BATCH = 32
+
+#: largest sheet in pixels (about 8000 x 8000)
+MAX_SHEET_PIXELS = 64_000_000
+
+
+def _camera(src: _Source, view: dict[str, Any], sheet: dict[str, Any]) -> Camera:
     cam = sheet.get("camera")
     if cam is None:
         view.setdefault("up_axis", _up_axis(src.metadata))
         try:
-            cam = fit_camera(src.lo, src.hi, **view)
+            return fit_camera(src.lo, src.hi, **view)
         except TypeError as exc:
             raise RenderError(f"camera options: {exc}") from None
-    elif not isinstance(cam, Camera):
+    if not isinstance(cam, Camera):
         raise RenderError(f"camera: expected a Camera, got {type(cam).__name__}")
-    pts, nrm = src.geometry(idx)
+    return cam
+
+
+def _render_batches(src: _Source, idx: np.ndarray, size: int, style: Style, cam: Camera,
+                    sheet: dict[str, Any]) -> Iterator[tuple[int, np.ndarray]]:
+    """``(position in idx, rgb)`` of every frame, a batch of frames at a time."""
     tris = src.topology.triangles()
     mask = fan_edge_mask(src.topology) if style.wireframe else None
-    rendered = render_frames(pts, tris, cam, size, nrm, style, mask,
-                             threads=sheet.get("threads"))
-    return [rgb for rgb, _ in rendered], cam
+    for start in range(0, idx.size, _BATCH):
+        batch = idx[start:start + _BATCH]
+        pts, nrm = src.geometry(batch)
+        rendered = render_frames(pts, tris, cam, size, nrm, style, mask,
+                                 threads=sheet.get("threads"))
+        for k, (rgb, _) in enumerate(rendered):
+            yield start + k, rgb
+
+
+def _render(src: _Source, idx: np.ndarray, size: int, style: Style, view: dict[str, Any],
+            sheet: dict[str, Any]) -> tuple[list[np.ndarray], Camera]:
+    cam = _camera(src, view, sheet)
+    return [rgb for _, rgb in _render_batches(src, idx, size, style, cam, sheet)], cam
 
 
 def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size: int = 256,
@@ -327,19 +348,21 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
     else:
         cols = int(min(columns, k))
     rows = math.ceil(k / cols)
-    cells, cam = _render(src, idx, int(size), style, view, sheet)
-
     gap = max(2, size // 64)
     font = max(9, round(size / 16))
     header = round(font * 2.2) if show_title else 0
     width = cols * size + (cols + 1) * gap
     height = header + rows * size + (rows + 1) * gap
+    if width * height > MAX_SHEET_PIXELS:
+        raise RenderError(f"sheet of {k} cells at {size} px would be {width}x{height} pixels "
+                          f"(limit {MAX_SHEET_PIXELS}); use fewer frames or a smaller size")
+    cam = _camera(src, view, sheet)
     sheet_bg = np.array(style.background, np.float32) * 0.6
     img = np.empty((height, width, 3), np.float32)
     img[:] = sheet_bg
     labels: list[Label] = []
     origins = []
-    for n, cell in enumerate(cells):
+    for n, cell in _render_batches(src, idx, int(size), style, cam, sheet):
         r, c = divmod(n, cols)
         x0 = gap + c * (size + gap)
         y0 = header + gap + r * (size + gap)
