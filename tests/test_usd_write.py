@@ -430,3 +430,17 @@ def test_pxr_pluginpath_loads_the_schema_without_assetjump(tmp_path: Path,
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", str(len(_usd_schema.TYPES))]
     assert out.stderr == ""
+
+
+def test_local_space_assets_keep_their_placement(tmp_path: Path, analysis: aj.Analysis) -> None:
+    """RiggedSimple's Z_UP group: a written asset is placed like its source mesh."""
+    src = aj.read(need(RIGGED_USDZ))
+    m = src.metadata["local_to_world"]
+    assert len(m) == 16 and "local_to_world_varies" not in src.metadata
+    for obj, name in ((src, "anim.usdc"), (analysis, "rig.jump.usdc")):
+        f = aj.write(obj, tmp_path / name)
+        np.testing.assert_allclose(aj.read(f).metadata["local_to_world"], m, atol=1e-15)
+    world_src = aj.read(RIGGED_USDZ, world_space=True)
+    world_back = aj.read(tmp_path / "anim.usdc", world_space=True)
+    np.testing.assert_allclose(world_back.points, world_src.points, atol=1e-6)
+    assert "local_to_world" not in world_back.metadata

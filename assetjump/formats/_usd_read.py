@@ -299,6 +299,31 @@ def _world(stage: Any, prim: Any, tc: np.ndarray, points: np.ndarray,
     return pts, nrm
 
 
+_PLACEMENT_KEYS = ("local_to_world", "local_to_world_varies")
+
+
+def _placement(prim: Any, tc: np.ndarray) -> dict[str, Any]:
+    """The mesh's local-to-world matrix at the first frame (when not the identity).
+
+    Local-space points lose the asset's orientation (RiggedSimple's Z_UP group); writers
+    author this matrix on the root prim so a written asset is placed like its source.
+    """
+    from pxr import UsdGeom
+
+    def at(t: float) -> np.ndarray:
+        return np.array(UsdGeom.XformCache(t).GetLocalToWorldTransform(prim), np.float64)
+
+    m0 = at(float(tc[0]))
+    if np.array_equal(m0, np.eye(4)):
+        out: dict[str, Any] = {}
+    else:
+        out = {"local_to_world": [float(v) for v in m0.ravel()]}
+    varies = any(not np.allclose(at(float(t)), m0) for t in (tc[tc.size // 2], tc[-1]))
+    if varies:
+        out["local_to_world_varies"] = True
+    return out
+
+
 def _root_of(prim: Any) -> Any:
     """The top-level ancestor (where assetjump authors its attributes)."""
     while prim.GetParent() and not prim.GetParent().IsPseudoRoot():
@@ -374,6 +399,9 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
                 normals, normals_kind = None, "non-finite (ignored)"
             if world_space:
                 points, normals = _world(stage, prim, tc, points, normals)
+                placement: dict[str, Any] = {}
+            else:
+                placement = _placement(prim, tc)
     except Tf.ErrorException as exc:
         raise ReadError(f"USD error while reading {mesh or 'the mesh'}: {tf_message(exc)}",
                         path) from None
@@ -384,7 +412,8 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
     root = _root_of(prim)
     extra = _json(root, "metadata") or {}
     metadata = {
-        **{k: v for k, v in extra.items() if k not in ("source",)},
+        **{k: v for k, v in extra.items() if k not in ("source", *_PLACEMENT_KEYS)},
+        **placement,
         "source": str(path),
         "format": "usd",
         "prim_path": prim_path,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
 import shutil
 import tempfile
@@ -177,6 +178,8 @@ def _package(path: Path, layer_path: Path) -> None:
 
     if path.exists():
         path.unlink()
+    # the zip entry's date is the layer file's mtime: pin it so packages are reproducible
+    os.utime(layer_path, (315532800, 315532800))  # 1980-01-01, the earliest zip date
     writer = Sdf.ZipFileWriter.CreateNew(str(path))
     writer.AddFile(str(layer_path), layer_path.name)
     if not writer.Save():
@@ -185,10 +188,16 @@ def _package(path: Path, layer_path: Path) -> None:
 
 def _stage_setup(stage: Any, root_name: str, root_type: str, tc: np.ndarray, fps: float,
                  meta: dict[str, Any], layer_data: dict[str, Any]) -> Any:
-    from pxr import Sdf, UsdGeom
+    from pxr import Gf, Sdf, UsdGeom
 
     root = stage.DefinePrim(Sdf.Path.absoluteRootPath.AppendChild(root_name), root_type)
     stage.SetDefaultPrim(root)
+    m = meta.get("local_to_world")
+    if isinstance(m, (list, tuple)) and len(m) == 16:
+        mat = np.asarray(m, np.float64)
+        if np.isfinite(mat).all() and not np.array_equal(mat, np.eye(4).ravel()):
+            # local-space points keep their source's placement (e.g. a Z-up group)
+            UsdGeom.Xformable(root).AddTransformOp().Set(Gf.Matrix4d(*map(float, mat)))
     up = str(meta.get("up_axis", "Y")).upper()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up == "Z" else UsdGeom.Tokens.y)
     mpu = meta.get("meters_per_unit", 1.0)
