@@ -3,6 +3,7 @@ Fox analysis in headless Chromium against the Python reference."""
 
 from __future__ import annotations
 
+import base64
 import json
 import shutil
 import subprocess
@@ -135,7 +136,7 @@ def test_server_routes_and_confinement(small, tmp_path):
         assert cfg["file"] == "/asset/small.jump.glb"
         code, body, ctype = srv.get(cfg["file"])
         assert code == 200 and body == path.read_bytes() and ctype == "model/gltf-binary"
-        assert srv.get("/asset/beside.bin")[0] == 200
+        assert srv.get("/asset/beside.bin")[0] == 404  # not referenced by the asset
         code, body, _ = srv.get("/three/build/three.module.js")
         assert code == 200 and body == (THREE / "build" / "three.module.js").read_bytes()
         assert srv.get("/three/examples/jsm/loaders/GLTFLoader.js")[0] == 200
@@ -143,6 +144,35 @@ def test_server_routes_and_confinement(small, tmp_path):
                     "/asset/../../etc/passwd", "/asset/%2e%2e/x", "/etc/passwd",
                     "/web/player.js", "/three/", "/asset/"):
             assert srv.get(bad)[0] == 404, bad
+
+
+@needs_three
+def test_server_serves_the_buffers_a_gltf_names_and_checks_host(small, tmp_path):
+    an, _ = small
+    path = aj.write(an, tmp_path / "ext.gltf")
+    doc = json.loads(path.read_text())
+    uri = doc["buffers"][0]["uri"]
+    assert uri.startswith("data:")
+    (tmp_path / "ext data.bin").write_bytes(base64.b64decode(uri.split(",", 1)[1]))
+    doc["buffers"][0]["uri"] = "ext%20data.bin"
+    path.write_text(json.dumps(doc))
+    (tmp_path / "other.bin").write_bytes(b"secret")
+    with Served(path) as srv:
+        assert srv.summary["files"] == ["ext data.bin"]
+        assert srv.get("/asset/ext.gltf")[0] == 200
+        code, body, _ = srv.get("/asset/ext%20data.bin")
+        assert code == 200 and body == (tmp_path / "ext data.bin").read_bytes()
+        assert srv.get("/asset/other.bin")[0] == 404
+        port = srv.httpd.server_address[1]
+        for host, code in ((f"localhost:{port}", 200), ("evil.example", 403),
+                           (f"evil.example:{port}", 403)):
+            req = urllib.request.Request(f"{srv.url}config.json", headers={"Host": host})
+            try:
+                with urllib.request.urlopen(req, timeout=10) as r:
+                    got = r.status
+            except urllib.error.HTTPError as e:
+                got = e.code
+            assert got == code, host
 
 
 @needs_three

@@ -128,25 +128,43 @@ def analysis_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ReadError("the viewer plays glTF analysis assets (.glb/.gltf); write one with "
                         "`assetjump analyze IN -o OUT.glb`", p)
     doc = _gltf_json(p)
+    files = _referenced_files(doc)
     for node in doc.get("nodes") or []:
         extras = node.get("extras") if isinstance(node, dict) else None
         block = extras.get("assetjump") if isinstance(extras, dict) else None
         if isinstance(block, dict) and block.get("kind") == "analysis" and "mesh" in node:
             return {"name": block.get("name", p.stem), "frames": block.get("nFrames"),
                     "frameRate": block.get("frameRate"), "components": block.get("nComponents"),
-                    "clips": [c.get("name") for c in block.get("clips") or []]}
+                    "clips": [c.get("name") for c in block.get("clips") or []],
+                    "files": files}
     raise ReadError("no node with an assetjump analysis in extras.assetjump (the viewer needs "
                     "an analysis asset from `assetjump analyze ... -o OUT.glb`)", p)
 
 
+def _referenced_files(doc: dict[str, Any]) -> list[str]:
+    """Relative file URIs of a glTF's buffers and images (what a loader fetches beside it)."""
+    out = []
+    for key in ("buffers", "images"):
+        for item in doc.get(key) or []:
+            uri = item.get("uri") if isinstance(item, dict) else None
+            if isinstance(uri, str) and uri and not uri.startswith("data:") and ":" not in uri:
+                out.append(urllib.parse.unquote(uri))
+    return out
+
+
 class _Handler(http.server.BaseHTTPRequestHandler):
-    """GET-only, allow-listed routes; nothing outside the three folders is reachable."""
+    """GET-only, allow-listed routes: the page, three.js, the asset and the files it names.
+
+    Requests must name this server in ``Host`` (127.0.0.1 or localhost with our port), so a
+    web page that rebinds its DNS name to 127.0.0.1 cannot read through the server.
+    """
 
     server_version = "assetjump-view"
 
     def __init__(self, *args: Any, asset: Path, three: Path, config: dict[str, Any],
-                 **kwargs: Any) -> None:
+                 allowed: frozenset[Path], **kwargs: Any) -> None:
         self.asset = asset
+        self.allowed = allowed
         self.three = three
         self.config = config
         super().__init__(*args, **kwargs)
@@ -186,7 +204,10 @@ class _Handler(http.server.BaseHTTPRequestHandler):
 
     def do_GET(self) -> None:
         route = urllib.parse.unquote(urllib.parse.urlsplit(self.path).path)
-        if route in ("/", "/index.html"):
+        port = self.server.server_address[1]  # type: ignore[index]
+        if self.headers.get("Host", "") not in (f"127.0.0.1:{port}", f"localhost:{port}"):
+            self._send(403, b"forbidden host\n", "text/plain")
+        elif route in ("/", "/index.html"):
             self._file(WEB_DIR / "index.html")
         elif route.lstrip("/") in WEB_FILES:
             self._file(WEB_DIR / route.lstrip("/"))
@@ -195,9 +216,12 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         elif route == "/config.json":
             self._send(200, json.dumps(self.config).encode(), "application/json")
         elif route.startswith("/asset/"):
-            # the asset and the files beside it (external buffers/images of a .gltf)
+            # the asset and the files it references (external buffers/images of a .gltf)
             hit = self._inside(self.asset.parent, route[len("/asset/"):])
-            self._file(hit) if hit else self._send(404, b"not found\n", "text/plain")
+            if hit is not None and hit in self.allowed:
+                self._file(hit)
+            else:
+                self._send(404, b"not found\n", "text/plain")
         elif route.startswith("/three/"):
             hit = self._inside(self.three, route[len("/three/"):])
             self._file(hit) if hit else self._send(404, b"not found\n", "text/plain")
@@ -221,7 +245,9 @@ def make_server(path: str | os.PathLike[str], port: int = 0,
     three = find_three(three_dir)
     config = {"file": "/asset/" + urllib.parse.quote(asset.name), "name": summary["name"],
               "seed": int(seed)}
-    handler = functools.partial(_Handler, asset=asset, three=three, config=config)
+    allowed = frozenset([asset, *((asset.parent / f).resolve() for f in summary["files"])])
+    handler = functools.partial(_Handler, asset=asset, three=three, config=config,
+                                allowed=allowed)
     try:
         httpd = http.server.ThreadingHTTPServer(("127.0.0.1", int(port)), handler)
     except OSError as exc:
