@@ -449,3 +449,16 @@ def test_degenerate_meshes_render_the_background(tmp_path):
     cloud = Animation(np.random.default_rng(0).random((2, 5, 3)).astype(np.float32),
                       np.zeros(0, np.int32), np.zeros(0, np.int32))
     assert aj.contact_sheet(cloud, tmp_path / "cloud.png", size=32).exists()
+
+
+@settings(max_examples=12, deadline=None)
+@given(exponent=st.integers(-30, 30), shift=st.floats(-100, 100))
+def test_pictures_do_not_depend_on_scene_scale(tmp_path_factory, exponent, shift):
+    anim = wave(3, 100, normals=False)
+    kw = dict(count=2, size=32, title=False, labels=False)
+    tmp = tmp_path_factory.mktemp("scale")
+    ref = load(aj.contact_sheet(anim, tmp / "ref.png", **kw))
+    scale = 10.0 ** exponent
+    moved = anim.with_points((anim.points.astype(np.float64) + shift) * scale)
+    img = load(aj.contact_sheet(moved, tmp / "s.png", **kw))
+    assert np.abs(img - ref).mean() < 0.004

@@ -102,7 +102,7 @@ class Camera:
         """
         v = self.to_view(points)
         depth = -v[:, 2]
-        safe = np.where(np.abs(depth) > 1e-12, depth, 1e-12)
+        safe = np.where(depth != 0, depth, np.finfo(np.float64).tiny)
         f = self.focal()
         aspect = width / height
         x = (f / aspect * v[:, 0] / safe + 1.0) * 0.5 * width
@@ -176,7 +176,8 @@ def fit_camera(lo: np.ndarray, hi: np.ndarray, *, up_axis: str | None = "Y",
     # a corner at lateral offset x and depth offset z (towards the camera) stays inside when
     # |x| <= tan * (d - z), i.e. d >= |x| / tan + z
     need = np.maximum(np.abs(rel[:, 0]) / tan_x, np.abs(rel[:, 1]) / tan_y) + rel[:, 2]
-    dist = float(max(need.max(), 1e-6))
-    # keep the near plane in front of the closest corner
-    near = max(1e-6, 0.01 * (dist - float(rel[:, 2].max())))
+    dist = float(max(need.max(), 1e-6 * scale))
+    # keep the near plane in front of the closest corner (relative: any scene scale works)
+    gap = dist - float(rel[:, 2].max())
+    near = 0.01 * gap if gap > 0 else 1e-3 * dist
     return Camera(centre + direction * dist, centre, up, float(fov), near)

@@ -95,14 +95,24 @@ def _clip_names(clips: tuple[Clip, ...], n_frames: int) -> list[str]:
     return names
 
 
+def _normals(points: np.ndarray, topology: Topology, lo: np.ndarray,
+             hi: np.ndarray) -> np.ndarray:
+    """Vertex normals computed on unit-scaled points (normals do not depend on scale, and
+    float32 cross products of very large or small coordinates would overflow)."""
+    centre = (lo.astype(np.float64) + hi) / 2
+    scale = float(np.max(hi.astype(np.float64) - lo)) or 1.0
+    unit = ((np.asarray(points, np.float64) - centre) / scale).astype(np.float32)
+    return vertex_normals(unit, topology)
+
+
 def _animation_source(anim: Animation) -> _Source:
     lo, hi = _axis_bounds(anim.points, np.min), _axis_bounds(anim.points, np.max)
     clip_of = _clip_names(anim.clips, anim.n_frames)
 
     def geometry(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         pts = anim.points[idx]
-        nrm = anim.normals[idx] if anim.normals is not None else vertex_normals(pts,
-                                                                                anim.topology)
+        nrm = anim.normals[idx] if anim.normals is not None else _normals(pts, anim.topology,
+                                                                          lo, hi)
         return pts, nrm
 
     def labels(i: int) -> tuple[str, str]:
@@ -138,7 +148,7 @@ def _reconstructed_source(analysis: Any, weights: np.ndarray, kind: str,
 
     def geometry(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         anim = reconstruct(analysis, w[idx])
-        nrm = anim.normals if anim.normals is not None else vertex_normals(anim.points, topo)
+        nrm = anim.normals if anim.normals is not None else _normals(anim.points, topo, lo, hi)
         return anim.points, nrm
 
     return _Source(kind, analysis.name, int(w.shape[0]), topo, lo, hi, dict(analysis.metadata),
