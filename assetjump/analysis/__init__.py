@@ -176,9 +176,8 @@ def analyze(
         max_loop_length=loop_info["max_length"],
         cost="-log([q+(1-q)exp(-D_{i+1,j}/sigma)][q*+(1-q*)exp(-D*_{i+1,j}/sigma*)])",
     )
-    kept_succ = int(np.count_nonzero(
-        [jm[i, succ[i]] > 0 for i in np.nonzero(succ >= 0)[0]]
-    )) if l <= 4000 else None
+    has_succ = np.nonzero(succ >= 0)[0]
+    kept_succ = int(np.count_nonzero(np.asarray(jm[has_succ, succ[has_succ]]).ravel() > 0))
     diagnostics: dict[str, Any] = {
         "pca": pca.info,
         "dead_ends": {"method": stage["dead_ends"].dead_ends, **de_info,

@@ -319,7 +319,8 @@ def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray) -> tuple[Any, l
             raise AnalysisError("jump map: components cannot be bridged by any transition")
         rows.append(u)
         cols.append(v)
-        row_max = max((vals[i] for i in range(len(vals)) if rows[i] == u), default=1.0)
+        row = g.getrow(u).data
+        row_max = float(row.max()) if row.size else 1.0
         vals.append(max(float(scores[u, v]), 1e-12 * row_max))
         bridges.append([int(u), int(v), float(costs[u, v])])
         g = sparse.csr_matrix((np.asarray(vals), (np.asarray(rows), np.asarray(cols))),

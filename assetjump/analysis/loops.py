@@ -115,7 +115,19 @@ def schedule(jumps: np.ndarray) -> np.ndarray:
     AnalysisError
         If the ranges are not connected (no cycle exists).
     """
-    j = np.asarray(jumps, dtype=np.int64).reshape(-1, 2)
+    j_all = np.asarray(jumps, dtype=np.int64).reshape(-1, 2)
+    if j_all.shape[0] == 0:
+        raise AnalysisError("loop has no jumps")
+    # copies of a jump can follow each other (after s -> d, play d..s and take it again),
+    # so only the distinct jumps need a circuit; the copies are inserted after it
+    j, counts = np.unique(j_all, axis=0, return_counts=True)
+    ordered = _circuit(j)
+    reps = counts[[int(np.nonzero((j == row).all(axis=1))[0][0]) for row in ordered]]
+    return np.repeat(ordered, reps, axis=0)
+
+
+def _circuit(j: np.ndarray) -> np.ndarray:
+    """Euler-circuit order of distinct backward jumps (see :func:`schedule`)."""
     k = j.shape[0]
     if k == 1:
         return j.copy()
@@ -215,13 +227,11 @@ def solve(cands: np.ndarray, max_length: int) -> dict[int, tuple[float, list[int
     return out
 
 
-def _close(a: float, b: float) -> bool:
-    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
-
-
 def _backtrack(snaps: list[np.ndarray], s: np.ndarray, d: np.ndarray, length: np.ndarray,
                cost: np.ndarray, big_l: int, r: int) -> list[int]:
+    """Candidates (with repetitions) of the table entry ``(big_l, r)``, from the snapshots."""
     picked: list[int] = []
+    idx = np.arange(s.size)
     t = len(snaps) - 2
     cur_l, cur_r = big_l, r
     while cur_l > 0:
@@ -229,28 +239,29 @@ def _backtrack(snaps: list[np.ndarray], s: np.ndarray, d: np.ndarray, length: np
             raise AnalysisError("loop table: backtracking failed")
         v = snaps[t + 1][cur_l, cur_r]
         if snaps[t][cur_l, cur_r] == v:
-            t -= 1
+            t -= 1  # the entry did not change when candidate t was added: t is not in it
             continue
         lt, ct = int(length[t]), float(cost[t])
         prev = snaps[t]
+        ns = np.arange(1, cur_l // lt + 1)
+        l0s = cur_l - ns * lt
+        tol = 1e-9 * max(1.0, abs(float(v)))
         found = False
-        n = 1
-        while n * lt <= cur_l and not found:
-            l0 = cur_l - n * lt
-            if l0 == 0:
-                if cur_r == t and _close(n * ct, v):
+        if cur_r == t and l0s[-1] == 0 and abs(ns[-1] * ct - v) <= tol:
+            picked += [t] * int(ns[-1])
+            cur_l, found = 0, True
+        else:
+            ok = (s >= d[t]) & (idx < t) & (np.where(s >= s[t], idx, t) == cur_r)
+            cols = np.nonzero(ok)[0]
+            pos = l0s > 0
+            if cols.size and pos.any():
+                sub = prev[np.ix_(l0s[pos], cols)] + (ns[pos] * ct)[:, None]
+                hit = np.argwhere(np.abs(sub - v) <= tol)
+                if hit.size:
+                    a, b = hit[0]
+                    n = int(ns[pos][a])
                     picked += [t] * n
-                    cur_l, found = 0, True
-            else:
-                conn = (s >= d[t]) & (np.arange(s.size) < t)
-                maps = np.where(s >= s[t], np.arange(s.size), t)
-                cand = np.nonzero(conn & (maps == cur_r) & np.isfinite(prev[l0]))[0]
-                for r0 in cand.tolist():
-                    if _close(prev[l0, r0] + n * ct, v):
-                        picked += [t] * n
-                        cur_l, cur_r, found = l0, r0, True
-                        break
-            n += 1
+                    cur_l, cur_r, found = int(l0s[pos][a]), int(cols[b]), True
         if not found:
             raise AnalysisError("loop table: backtracking failed")
         t -= 1
