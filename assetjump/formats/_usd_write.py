@@ -148,13 +148,15 @@ def _output_layer(path: Path) -> Iterator[tuple[Any, Path]]:
         layer_path = path
     try:
         with diagnostics(str(path)):
-            args = {"format": "usda"} if suffix == ".usda" else {}
-            layer = Sdf.Layer.CreateNew(str(layer_path), args)
+            # an anonymous layer exported at the end: no clash with a layer of the same
+            # path that is open elsewhere in the process, nothing on disk until complete
+            layer = Sdf.Layer.CreateAnonymous("assetjump" + layer_path.suffix.lower())
             if layer is None:
                 raise WriteError("USD cannot create the layer", path)
             stage = Usd.Stage.Open(layer)
             yield stage, layer_path
-            layer.Save()
+            if not layer.Export(str(layer_path)):
+                raise WriteError("USD could not write the layer", path)
             if tmpdir is not None:
                 _package(path, layer_path)
     except Tf.ErrorException as exc:
