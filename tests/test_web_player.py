@@ -258,3 +258,101 @@ def test_python_keeps_the_largest_strong_component(two, tmp_path):
     seq = aj.generate(an, n_frames=200, seed=1)
     out = run_node(tmp_path, {"file": str(path), "cases": [{"seed": 1, "nFrames": 200}]})
     assert_same(seq, out["cases"][0], 200)
+
+
+# -- random small graphs: every branch of the walk ---------------------------------------
+
+def _random_analysis(rng: np.random.Generator, i: int):
+    """A small analysis around a random sparse jump map: dead ends, several strong
+    components, rows without jumps, clips, history conflicts (tiny graphs, long history)."""
+    from scipy import sparse
+
+    from assetjump.analysis.result import Analysis, LoopTable
+    from assetjump.animation import Clip, Topology
+
+    l = int(rng.integers(4, 40))
+    c, n = int(rng.integers(1, 4)), 4
+    cuts = sorted(set(rng.integers(1, l, size=int(rng.integers(0, 3))).tolist()))
+    bounds = [0, *cuts, l]
+    clips = tuple(Clip(f"c{k}", bounds[k], bounds[k + 1]) for k in range(len(bounds) - 1))
+    p = np.zeros((l, l))
+    for f in range(l):
+        if f + 1 < l and rng.random() < 0.85:
+            p[f, f + 1] = rng.uniform(0.2, 3.0)
+        if rng.random() < 0.75:
+            k = int(rng.integers(1, 5))
+            p[f, rng.integers(0, l, size=k)] = rng.uniform(0.01, 1.0, size=k)
+    if rng.random() < 0.3:
+        p[int(rng.integers(0, l))] = 0.0  # a dead end
+    p[np.arange(l), np.arange(l)] = 0.0
+    sums = p.sum(1, keepdims=True)
+    p = np.divide(p, sums, out=np.zeros_like(p), where=sums > 0)
+    ef = np.zeros((c, n, 3), np.float32)
+    for k in range(c):
+        ef[k, k % n, k % 3] = 1.0
+    w = rng.normal(size=(l, c)).astype(np.float32)
+    return Analysis(
+        mean=np.zeros((n, 3), np.float32), eigenframes=ef, weights=w,
+        eigenvalues=np.ones(c), explained_variance=np.full(c, 1.0 / c),
+        velocity_mean=np.zeros((n, 3), np.float32),
+        velocity_eigenframes=np.zeros((1, n, 3), np.float32),
+        velocity_weights=rng.normal(size=(l, 1)).astype(np.float32), normal_mean=None,
+        normal_offsets=None, jump_map=sparse.csr_matrix(p), loop_table=LoopTable.empty(),
+        errors={}, compression_ratio=1.0, clips=clips,
+        topology=Topology(np.array([3], np.int32), np.array([0, 1, 2], np.int32)),
+        times=np.arange(l) / 30.0, frame_rate=30.0, options={"history": int(rng.integers(0, 4))},
+        name=f"random{i}")
+
+
+def _random_options(rng: np.random.Generator, an) -> dict:
+    kw: dict = {"seed": int(rng.integers(0, 2**31))}
+    if rng.random() < 0.5:
+        kw["history"] = int(rng.integers(0, 8))
+    kw["blend"] = "auto" if rng.random() < 0.4 else int(rng.integers(0, 5))
+    kw["blend_mode"] = "freeze" if rng.random() < 0.4 else "crossfade"
+    kw["max_blend"] = int(rng.integers(1, 8))
+    if rng.random() < 0.5:
+        segs = []
+        for _ in range(int(rng.integers(1, 4))):
+            if rng.random() < 0.5:
+                tgt = an.clips[int(rng.integers(0, len(an.clips)))].name
+            else:
+                a = int(rng.integers(0, an.n_frames - 1))
+                tgt = (a, int(rng.integers(a + 1, an.n_frames + 1)))
+            segs.append((tgt, int(rng.integers(5, 60))))
+        kw["schedule"] = segs
+    return kw
+
+
+def test_random_graphs_equal_generate(tmp_path):
+    """Property: for any jump map and options, JS and Python agree (or both refuse)."""
+    rng = np.random.default_rng(20261214)
+    n = 600
+    jobs, expected = [], []
+    for i in range(40):
+        an = _random_analysis(rng, i)
+        try:
+            path = aj.write(an, tmp_path / f"r{i}.glb")
+        except aj.AssetJumpError:
+            continue
+        cases, refs = [], []
+        for _ in range(4):
+            kw = _random_options(rng, an)
+            try:
+                refs.append(aj.generate(an, n_frames=n, **kw))
+            except SynthesisError as exc:
+                refs.append(exc)
+            cases.append(js_options({"n_frames": n, **kw}))
+        jobs.append({"file": str(path), "cases": cases})
+        expected.append(refs)
+    out = run_node(tmp_path, {"files": jobs})
+    played = refused = 0
+    for refs, got in zip(expected, out["files"]):
+        for ref, case in zip(refs, got):
+            if isinstance(ref, SynthesisError):
+                assert case.get("name") == "AssetJumpPlayerError", (str(ref), case)
+                refused += 1
+            else:
+                assert_same(ref, case, n)
+                played += 1
+    assert played >= 100 and refused >= 5, (played, refused)

@@ -2,9 +2,10 @@
 // Python-vs-JavaScript equality tests (tests/test_web_player.py).
 // Usage: node simulate.mjs JOB.json OUT.json
 //   JOB: {"file": "a.glb", "cases": [{"seed": 0, "nFrames": 10000, "schedule": ..., ...}],
-//         "pcg": [{"seed": "123", "n": 8}]}
+//         "files": [{"file": "b.glb", "cases": [...]}, ...], "pcg": [{"seed": "123", "n": 8}]}
 //   OUT: {"cases": [{"sourceFrames": base64 int32, "weights": base64 float32, ...} or
-//         {"error": "..."}], "pcg": [[uint32, ...]]}
+//         {"error": "...", "name": ...}], "files": [[...cases of b.glb...], ...],
+//         "pcg": [{"raw": [uint32, ...], "uniform": [...]}]}
 import { readFileSync, writeFileSync } from "node:fs";
 import { PCG32, simulatePath } from "../../assetjump/web/player.js";
 
@@ -29,22 +30,28 @@ const b64 = (a) => Buffer.from(a.buffer, a.byteOffset, a.byteLength).toString("b
 
 const [jobPath, outPath] = process.argv.slice(2);
 const job = JSON.parse(readFileSync(jobPath, "utf8"));
-const out = { cases: [], pcg: [] };
-if (job.file) {
-  const extras = analysisExtras(gltfJson(job.file));
-  for (const c of job.cases || []) {
+function runCases(file, cases) {
+  const extras = analysisExtras(gltfJson(file));
+  const results = [];
+  for (const c of cases || []) {
     try {
       const t0 = performance.now();
       const r = simulatePath(extras, { ...c, weights: true });
-      out.cases.push({
+      results.push({
         sourceFrames: b64(r.sourceFrames), weights: b64(r.weights), nComponents: r.nComponents,
         transitions: r.transitions, start: r.options.start, ms: performance.now() - t0,
       });
     } catch (err) {
-      out.cases.push({ error: String(err && err.message || err), name: err && err.name });
+      results.push({ error: String(err && err.message || err), name: err && err.name });
     }
   }
+  return results;
 }
+
+const out = { cases: [], pcg: [], files: [] };
+if (job.file) out.cases = runCases(job.file, job.cases);
+// several assets in one run: "files": [{"file": ..., "cases": [...]}]
+for (const f of job.files || []) out.files.push(runCases(f.file, f.cases));
 for (const p of job.pcg || []) {
   const g = new PCG32(BigInt(p.seed));
   const vals = [];
