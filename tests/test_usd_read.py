@@ -106,6 +106,26 @@ def test_rigged_simple_normals_are_skinned_too(rigged: aj.Animation) -> None:
     assert turn.min() < 0.95
 
 
+def test_time_sampled_file_baked_from_rigged_simple(tmp_path: Path,
+                                                    rigged: aj.Animation) -> None:
+    """UsdSkel bakes RiggedSimple, the stage is flattened: a plain time-sampled usdc."""
+    from pxr import Gf, Usd, UsdSkel
+
+    stage = Usd.Stage.Open(str(RIGGED_USDZ))
+    stage.SetEditTarget(stage.GetSessionLayer())
+    root = UsdSkel.Root(stage.GetPrimAtPath("/RiggedSimple/Geom/Z_UP/Armature/Bone_3"))
+    assert UsdSkel.BakeSkinning(root, Gf.Interval(1, 50))
+    flat = tmp_path / "rigged_baked.usdc"
+    assert stage.Export(str(flat))
+    baked = aj.read(flat)
+    assert baked.metadata["skinned"] is False and baked.n_frames == 50
+    np.testing.assert_array_equal(baked.points, rigged.points)
+    np.testing.assert_array_equal(baked.face_vertex_indices, rigged.face_vertex_indices)
+    np.testing.assert_allclose(baked.times, rigged.times)
+    # the flattened file keeps only static primvars:normals: they are not used for moving points
+    assert baked.normals is None and baked.metadata["normals"] == "static (ignored)"
+
+
 def test_source_is_never_modified(tmp_path: Path) -> None:
     src = need(RIGGED_USDZ)
     before = _md5(src)
