@@ -462,3 +462,62 @@ def test_pictures_do_not_depend_on_scene_scale(tmp_path_factory, exponent, shift
     moved = anim.with_points((anim.points.astype(np.float64) + shift) * scale)
     img = load(aj.contact_sheet(moved, tmp / "s.png", **kw))
     assert np.abs(img - ref).mean() < 0.004
+
+
+def ray_cast_ids(pts, tris, cam, w, h):
+    """Nearest triangle per pixel centre by brute-force ray casting (Moller-Trumbore),
+    and whether the answer is robust (hit well inside, clear depth order)."""
+    eye = np.asarray(cam.eye, float)
+    f = np.asarray(cam.target, float) - eye
+    f /= np.linalg.norm(f)
+    s = np.cross(f, cam.up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    t = np.tan(np.radians(cam.fov) / 2)
+    ids = np.full((h, w), -1)
+    robust = np.ones((h, w), bool)
+    for py in range(h):
+        for px in range(w):
+            nx = ((px + 0.5) / w * 2 - 1) * t * w / h
+            ny = (1 - (py + 0.5) / h * 2) * t
+            d = f + nx * s + ny * u
+            hits = []
+            for k, (a, b, c) in enumerate(pts[tris]):
+                e1, e2 = b - a, c - a
+                p = np.cross(d, e2)
+                det = e1 @ p
+                if abs(det) < 1e-12:
+                    continue
+                tv = eye - a
+                bu = (tv @ p) / det
+                q = np.cross(tv, e1)
+                bv = (d @ q) / det
+                dist = (e2 @ q) / det
+                margin = min(bu, bv, 1 - bu - bv)
+                if margin > -1e-9 and dist > 0:
+                    hits.append((dist, k, margin))
+            if hits:
+                hits.sort()
+                ids[py, px] = hits[0][1]
+                robust[py, px] = hits[0][2] > 1e-3 and (
+                    len(hits) == 1 or hits[1][0] - hits[0][0] > 1e-6)
+    return ids, robust
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 100_000))
+def test_visibility_matches_brute_force_ray_casting(seed):
+    rng = np.random.default_rng(seed)
+    n_tri = 8
+    centres = rng.uniform(-1, 1, (n_tri, 1, 3))
+    pts = (centres + rng.normal(0, 0.6, (n_tri, 3, 3))).reshape(-1, 3)
+    tris = np.arange(n_tri * 3).reshape(n_tri, 3)
+    cam = Camera(np.array([0.3, 0.4, 5.0]), np.zeros(3), np.array([0, 1.0, 0]), 45.0)
+    w, h = 24, 20
+    screen = cam.project(pts, w, h)
+    setup = raster._tri_setup(screen, tris, w, h, False, False)
+    got = raster._visibility(setup, w, h).reshape(h, w)
+    got = np.where(got >= 0, setup["idx"][np.maximum(got, 0)], -1)
+    want, robust = ray_cast_ids(pts, tris, cam, w, h)
+    assert robust.mean() > 0.5
+    np.testing.assert_array_equal(got[robust], want[robust])
