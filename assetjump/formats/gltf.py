@@ -398,8 +398,11 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
     plan: list[tuple[int | None, list[sk.Channel], np.ndarray]] = list(
         zip(clip_ids, channels, frame_times)) or [(None, [], np.zeros(1))]  # static mesh
     for ci, chs, t in plan:
-        pts, nrm = _evaluate(doc, parents, node_index, geo, joints, chs, t, default_w,
-                             space, n_targets)
+        # overflowing or NaN transforms/weights propagate as Inf/NaN, which Animation's
+        # finiteness check then reports as one ReadError naming the frame
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            pts, nrm = _evaluate(doc, parents, node_index, geo, joints, chs, t, default_w,
+                                 space, n_targets)
         pts_parts.append(pts)
         nrm_parts.append(nrm)
         if ci is not None:
@@ -598,7 +601,16 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         tp = geo.target_positions[first:first + c].astype(np.float64)
         eig = tp / scale[:, None, None]
         mean = geo.positions.astype(np.float64) - np.einsum("k,kvi->vi", offset, eig)
-        weights = np.asarray(b["weights"], np.float32).reshape(l, c)
+        with np.errstate(over="ignore", invalid="ignore"):
+            weights = np.asarray(b["weights"], np.float64).reshape(l, c).astype(np.float32)
+        times = np.asarray(b["times"], np.float64)
+        rate = float(b["frameRate"])
+        if not np.isfinite(weights).all():
+            raise ReadError("extras.assetjump.weights: non-finite or out-of-range values", p)
+        if times.shape != (l,) or not np.isfinite(times).all() or np.any(np.diff(times) <= 0):
+            raise ReadError(f"extras.assetjump.times: expected {l} increasing finite values", p)
+        if not (np.isfinite(rate) and rate > 0):
+            raise ReadError(f"extras.assetjump.frameRate: must be > 0, got {rate!r}", p)
         acc = b.get("accessors", {})
 
         # tools such as gltf-transform prune and renumber accessors referenced only from
@@ -632,14 +644,31 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
             normal_offsets = (geo.target_normals[first:first + c].astype(np.float64)
                               / scale[:, None, None]).astype(np.float32)
         jm = b["jumpMap"]
-        jump = sparse.csr_matrix(
-            (np.asarray(jm["data"], np.float64), np.asarray(jm["indices"], np.int32),
-             np.asarray(jm["indptr"], np.int32)), shape=(l, l))
+        data_ = _list_array(jm["data"], np.float64, "jumpMap.data", p)
+        cols = _list_array(jm["indices"], np.int64, "jumpMap.indices", p)
+        indptr = _list_array(jm["indptr"], np.int64, "jumpMap.indptr", p)
+        if (indptr.size != l + 1 or indptr[0] != 0 or np.any(np.diff(indptr) < 0)
+                or indptr[-1] != data_.size or cols.size != data_.size
+                or (cols.size and (cols.min() < 0 or cols.max() >= l))
+                or not np.isfinite(data_).all()):
+            raise ReadError(f"extras.assetjump.jumpMap: not a valid {l}x{l} CSR matrix", p)
+        jump = sparse.csr_matrix((data_, cols.astype(np.int32), indptr.astype(np.int32)),
+                                 shape=(l, l))
         lt = b["loopTable"]
-        loops = LoopTable(
-            np.asarray(lt["lengths"], np.int32), np.asarray(lt["costs"], np.float64),
-            np.asarray(lt["jumpOffsets"], np.int32),
-            np.asarray(lt["jumps"], np.int32).reshape(-1, 2), int(lt["maxLength"]))
+        lengths = _list_array(lt["lengths"], np.int64, "loopTable.lengths", p)
+        costs = _list_array(lt["costs"], np.float64, "loopTable.costs", p)
+        offsets = _list_array(lt["jumpOffsets"], np.int64, "loopTable.jumpOffsets", p)
+        ljumps = np.asarray(lt["jumps"], np.int64)
+        if ljumps.size == 0:
+            ljumps = ljumps.reshape(0, 2)
+        if (costs.size != lengths.size or offsets.size != lengths.size + 1
+                or ljumps.ndim != 2 or ljumps.shape[1] != 2 or offsets[0] != 0
+                or np.any(np.diff(offsets) < 0) or offsets[-1] != ljumps.shape[0]
+                or (ljumps.size and (ljumps.min() < 0 or ljumps.max() >= l))):
+            raise ReadError("extras.assetjump.loopTable: lengths, costs, jumpOffsets and "
+                            "jumps do not fit together", p)
+        loops = LoopTable(lengths.astype(np.int32), costs, offsets.astype(np.int32),
+                          ljumps.astype(np.int32), int(lt["maxLength"]))
         tris = geo.triangles
         counts, indices = _regroup(b, tris, np.full(tris.shape[0], 3, np.int32),
                                    tris.reshape(-1))
@@ -653,7 +682,7 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
             compression_ratio=float(b.get("compressionRatio", 0.0)),
             clips=tuple(Clip.from_json(x) for x in b.get("clips", [])),
             topology=Topology(counts, indices),
-            times=np.asarray(b["times"], np.float64), frame_rate=float(b["frameRate"]),
+            times=times, frame_rate=rate,
             options=b.get("options", {}), diagnostics=b.get("diagnostics", {}),
             metadata={**b.get("metadata", {}), "source": str(p), "node": node_index},
             name=str(b.get("name", p.stem)),
@@ -665,6 +694,20 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         raise ReadError(f"extras.assetjump: malformed analysis block ({type(exc).__name__}: "
                         f"{exc})", p) from None
+
+
+def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
+    """A 1-D array from a JSON list of numbers, or a ReadError naming the field."""
+    if not isinstance(value, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise ReadError(f"extras.assetjump.{what}: expected an array of numbers", path)
+    with np.errstate(over="ignore", invalid="ignore"):
+        arr = np.asarray(value, dtype=np.float64)
+    if np.dtype(dtype).kind in "iu":
+        if not np.isfinite(arr).all() or np.any(arr != np.round(arr)) or (
+                arr.size and np.abs(arr).max() > 2**31):
+            raise ReadError(f"extras.assetjump.{what}: expected integers", path)
+    return arr.astype(dtype)
 
 
 # ======================================================================================
