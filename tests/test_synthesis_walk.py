@@ -364,7 +364,10 @@ def test_seconds_start_and_errors(multi_an):
                      ({"n_frames": 5, "history": -1}, "history"),
                      ({"n_frames": 5, "start": "jog"}, "jog"),
                      ({"n_frames": 5, "start": 10_000}, "start"),
-                     ({"n_frames": 5, "rng": "x"}, "rng")]:
+                     ({"n_frames": 5, "rng": "x"}, "rng"),
+                     ({"n_frames": 5, "seed": "7"}, "seed"),
+                     ({"n_frames": 5, "max_blend": "big"}, "max_blend"),
+                     ({"n_frames": 5, "history": 1.5}, "history")]:
         with pytest.raises(SynthesisError, match=msg):
             generate(multi_an, **bad)
 

@@ -173,6 +173,8 @@ def make_stream(rng: Any, seed: int | None) -> tuple[UniformStream, str]:
 
     if isinstance(rng, np.random.Generator):
         return UniformStream(rng), "numpy-generator"
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise SynthesisError(f"seed: expected an integer, got {seed!r}")
     if rng == "portable":
         return UniformStream(PCG32(0 if seed is None else int(seed))), "portable"
     if rng == "numpy":

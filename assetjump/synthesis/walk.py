@@ -515,11 +515,12 @@ def _plan(analysis: Analysis, *, start: Any, schedule: Any, blend: Any, blend_mo
         raise SynthesisError(f"blend_mode: expected one of {blending.BLEND_MODES}, "
                              f"got {blend_mode!r}")
     blend_v = blending._check_blend(blend)
-    if isinstance(max_blend, bool) or int(max_blend) < 1:
+    if isinstance(max_blend, bool) or not isinstance(max_blend, (int, np.integer)) \
+            or max_blend < 1:
         raise SynthesisError(f"max_blend: expected an int >= 1, got {max_blend!r}")
     if history is None:
         history = int(dict(analysis.options).get("history", 3))
-    if isinstance(history, bool) or int(history) < 0:
+    if isinstance(history, bool) or not isinstance(history, (int, np.integer)) or history < 0:
         raise SynthesisError(f"history: expected an int >= 0, got {history!r}")
     m = int(history)
     base = base_for(analysis)
