@@ -81,6 +81,8 @@ class _Geometry:
 def _triangles_of(doc: Document, prim: dict[str, Any], n_verts: int, where: str
                   ) -> np.ndarray | None:
     mode = prim.get("mode", 4)
+    if isinstance(mode, bool) or not isinstance(mode, int) or not 0 <= mode <= 6:
+        raise ReadError(f"{where}.mode: expected a primitive mode 0..6, got {mode!r}", doc.path)
     if mode not in (4, 5, 6):
         log.warning("%s: %s has mode %r (points/lines), skipped", doc.path, where, mode)
         return None
