@@ -221,7 +221,7 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.nda
     per-fragment gathers.
     """
     n_pix = width * height
-    zbuf = np.zeros(n_pix, np.float64)  # inverse depth; 0 = infinitely far
+    zbuf = np.zeros(n_pix, np.float32)  # inverse depth; 0 = infinitely far
     ids = np.full(n_pix, -1, np.int64)
     n_tri = setup["w"].size
     if n_tri == 0:
@@ -233,7 +233,9 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.nda
     bounds = np.flatnonzero(np.diff(skey)) + 1
     group_starts = np.concatenate([[0], bounds])
     group_stops = np.concatenate([bounds, [n_tri]])
-    coef = _take(setup["coef"], order)
+    # float32 halves the memory traffic; every triangle sharing an edge still evaluates it
+    # with the same float32 operations, so shared edges stay watertight
+    coef = _take(setup["coef"], order).astype(np.float32)
     x0 = _take(setup["x0"], order)
     y0 = _take(setup["y0"], order)
     w = _take(setup["w"], order)
@@ -249,8 +251,8 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.nda
             b = min(int(g1), a + step)
             px = x0[a:b, None] + dx[None]
             py = y0[a:b, None] + dy[None]
-            cx = px + 0.5
-            cy = py + 0.5
+            cx = (px + 0.5).astype(np.float32)
+            cy = (py + 0.5).astype(np.float32)
             r = coef[a:b]
             e0 = r[:, 0:1] * cx + r[:, 1:2] * cy + r[:, 2:3]
             e1 = r[:, 3:4] * cx + r[:, 4:5] * cy + r[:, 5:6]
