@@ -68,7 +68,6 @@ from __future__ import annotations
 
 import logging
 import weakref
-from array import array
 from bisect import bisect_left, bisect_right
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -365,14 +364,15 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
     out = 1
     rs = start                 # first frame of the current contiguous run
     prev: tuple[Any, ...] = ((), start, start - 1)  # history before the run: tail, lo, hi
-    jumps = array("d")
+    jumps: list[float] = []  # flat (start, e, j, b, cost) records; list.extend is fastest
     jext = jumps.extend
     o_first, anchor, include = 0, start, True
     block_end = block
     while True:
         if out >= block_end:
-            yield Block(o_first, out, anchor, include, np.frombuffer(jumps).reshape(-1, 5))
-            jumps = array("d")
+            yield Block(o_first, out, anchor, include,
+                        np.array(jumps, np.float64).reshape(-1, 5))
+            jumps = []
             jext = jumps.extend
             o_first, anchor, include = out - 1, f, False
             block_end = out + block
@@ -655,31 +655,34 @@ def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float 
         n = int(sum(counts))
     stream, rng_name = make_stream(rng, seed)
     base = base_for(analysis)
-    news, olds, alps, jumps = [], [], [], [np.zeros((0, 5))]
+    # weights and source frames are built per block (cache-sized temporaries), then joined
+    wparts, sparts, pparts, jumps = [], [], [], [np.zeros((0, 5))]
+    keep_path = bool(plan.options.get("schedule"))
     got = 0
     for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
                            stream, block=min(65536, n)):
         new, old, alp = _describe(base, blk, plan.freeze)
-        news.append(new)
-        olds.append(old)
-        alps.append(alp)
+        take = min(new.shape[0], n - got)
+        new, old, alp = new[:take], old[:take], alp[:take]
+        wparts.append(blending.blend_weights(base.w64, new, old, alp))
+        sparts.append(np.where(old >= 0, -1, new).astype(np.int32))
+        if keep_path:
+            pparts.append(new.astype(np.int32))
         jumps.append(blk.jumps)
-        got += new.shape[0]
+        got += take
         if got >= n:
             break
-    new = np.concatenate(news)[:n]
-    old = np.concatenate(olds)[:n]
-    alp = np.concatenate(alps)[:n]
+    weights = np.concatenate(wparts)
+    source = np.concatenate(sparts)
     jall = np.concatenate(jumps)
     trans = _transitions(jall[jall[:, 0] < n])
-    weights = blending.blend_weights(base.w64, new, old, alp)
-    source = np.where(old >= 0, -1, new).astype(np.int32)
     opts = dict(plan.options, mode="schedule" if schedule is not None else "random",
                 rng=rng_name, n_frames=n)
     if plan.options.get("schedule"):
         from .steering import reached
 
-        opts["schedule_reached"] = reached(analysis, plan.options["schedule"], new)
+        opts["schedule_reached"] = reached(analysis, plan.options["schedule"],
+                                           np.concatenate(pparts))
     return Sequence(source, weights, trans, analysis,
                     seed=None if isinstance(rng, np.random.Generator) else seed,
                     is_loop=False, frame_rate=float(analysis.frame_rate), options=opts)
