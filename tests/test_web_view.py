@@ -84,6 +84,8 @@ def test_find_three_in_the_checkout_and_explicit_dirs(monkeypatch, tmp_path):
     assert view.find_three(THREE) == THREE.resolve()
     monkeypatch.setenv("ASSETJUMP_THREE_DIR", str(JS))  # a prefix holding node_modules
     assert view.find_three() == THREE.resolve()
+    monkeypatch.setenv("HOME", str(JS))
+    assert view.find_three("~/node_modules") == THREE.resolve()
 
 
 def test_find_three_missing_says_how_to_install(monkeypatch, tmp_path):

@@ -77,7 +77,7 @@ def find_three(three_dir: str | os.PathLike[str] | None = None) -> Path:
                                              os.environ.get("ASSETJUMP_THREE_DIR"))]
     for what, value in explicit:
         if value:
-            got = _three_in(Path(value))
+            got = _three_in(Path(value).expanduser())
             if got is None:
                 raise MissingDependencyError(
                     f"{what}={value}: no three.js package there (need build/three.module.js); "
