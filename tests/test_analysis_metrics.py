@@ -61,13 +61,19 @@ def _explicit_errors(anim, an, c, cv):
     vf = an.velocity_eigenframes[:cv].reshape(cv, -1).astype(np.float64)
     vm = an.velocity_mean.reshape(-1).astype(np.float64)
     vw = (v.reshape(l, -1) - vm) @ vf.T
-    vrec = vm + vw @ vf
-    es = sum(((v[i].ravel() - vrec[i]) ** 2).sum() / (v[i] ** 2).sum() for i in range(1, l - 1))
+    vrec = (vm + vw @ vf).reshape(l, -1, 3)
+    es = 0.0
+    n = anim.n_points
+    for i in range(1, l - 1):  # eq. 13: mean over vertices of per-vertex relative errors
+        for k in range(n):
+            den = (v[i, k] ** 2).sum()
+            if den > 0:
+                es += ((v[i, k] - vrec[i, k]) ** 2).sum() / den / n
     return e, es
 
 
 def test_errors_match_explicit_reconstruction():
-    anim = wave(50, 400, seed=5)
+    anim = wave(30, 150, seed=5)
     an = aj.analyze(anim, n_components=4, n_velocity_components=3)
     e, es = _explicit_errors(anim, an, 4, 3)
     assert an.errors["E"] == pytest.approx(e, rel=1e-4)
@@ -80,7 +86,8 @@ def test_errors_match_explicit_reconstruction():
                 "compression_formula", "explained_variance_total", "curve"):
         assert key in an.errors
     json.dumps(an.errors, allow_nan=False)
-    assert len(an.errors["per_frame"]["E"]) == 50
+    assert len(an.errors["per_frame"]["E"]) == 30
+    assert an.errors["E_star_zero_velocity_vertices"] == 0
 
 
 def test_error_table_has_the_shape_of_table_1():

@@ -51,7 +51,8 @@ class PCAOptions:
     explained_variance : float
         Target fraction of the variance for ``"auto"`` (default 0.99).
     max_error : float or None
-        Alternative ``"auto"`` target: per-frame mean of eq. 12 (13 for velocities).
+        Alternative ``"auto"`` target: per-frame mean of eq. 12 (for velocities in the
+        same ratio-of-sums form, ``E_star_ratio_mean``).
     max_components : int
         Upper bound for ``"auto"``.
     velocity_ends : {"one-sided", "zero"}
@@ -139,6 +140,11 @@ class PCAResult:
         The same for the velocities.
     normal_sq, normal_residual_sq, normal_centroid_sq : (l,) or None
         ``||n_i||^2``, ``||n_i - n~_i||^2`` of the fit, ``N |centroid(n_i)|^2``.
+    velocity_vertex_error : (l, c* + 1)
+        ``sum_n |v_in - v~_in|^2 / |v_in|^2`` per frame with ``0..c*`` velocity components
+        (vertices with ``v_in = 0`` contribute nothing), for eq. 13.
+    velocity_zero_vertices : (l,) int64
+        Vertices with zero velocity per frame (left out of eq. 13).
     info : dict
         JSON-able: requested and kept component counts, why they differ.
     """
@@ -165,6 +171,8 @@ class PCAResult:
     normal_sq: np.ndarray | None
     normal_residual_sq: np.ndarray | None
     normal_centroid_sq: np.ndarray | None
+    velocity_vertex_error: np.ndarray | None = None
+    velocity_zero_vertices: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -186,6 +194,11 @@ def _lap(t0: float, what: str) -> float:
     t = time.perf_counter()
     log.debug("%s: %.3f s", what, t - t0)
     return t
+
+
+def _per_vertex(sq: np.ndarray) -> np.ndarray:
+    """Sum consecutive xyz triples of the columns: (l, 3n) -> (l, n)."""
+    return sq[:, 0::3] + sq[:, 1::3] + sq[:, 2::3]
 
 
 def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
@@ -430,10 +443,25 @@ def eigenframes(
         (dop.T @ ones)[None] / l,
     ])
     proj = np.empty((rows.shape[0], n3))
+    # eq. 13 is a per-vertex relative error, so the velocities are reconstructed here,
+    # chunk by chunk, for every c* = 0..cv: vertex_err[i, k] = sum_n |v - v~|^2 / |v|^2
+    vertex_err = np.zeros((l, cv + 1))
+    zero_vertices = np.zeros(l, np.int64)
     for a in range(0, n3, b):
         chunk = x[:, a : a + b].astype(np.float64)
         chunk -= mean[a : a + b]
-        proj[:, a : a + b] = rows @ chunk
+        pr = rows @ chunk
+        proj[:, a : a + b] = pr
+        v = np.asarray(dop @ chunk)
+        vn = _per_vertex(v * v)
+        ok = vn > 0
+        inv = np.divide(1.0, vn, out=np.zeros_like(vn), where=ok)
+        zero_vertices += (~ok).sum(axis=1)
+        v -= pr[-1]
+        vertex_err[:, 0] += (_per_vertex(v * v) * inv).sum(axis=1)
+        for k in range(cv):
+            v -= np.outer(velocity_weights[:, k], pr[c + k])
+            vertex_err[:, k + 1] += (_per_vertex(v * v) * inv).sum(axis=1)
     t0 = _lap(t0, "projection pass")
     efr = proj[:c].reshape(c, n_points, 3)
     vefr = proj[c : c + cv].reshape(cv, n_points, 3)
@@ -495,5 +523,6 @@ def eigenframes(
         frame_centroid_sq=frame_centroid_sq, velocity_sq=velocity_sq,
         velocity_centered_sq=velocity_centered_sq, velocity_centroid_sq=velocity_centroid_sq,
         normal_sq=normal_sq, normal_residual_sq=normal_res,
-        normal_centroid_sq=normal_centroid_sq, info=info,
+        normal_centroid_sq=normal_centroid_sq, velocity_vertex_error=vertex_err,
+        velocity_zero_vertices=zero_vertices, info=info,
     )

@@ -18,6 +18,7 @@ scheduled and verified by playing it before it enters the table.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -120,38 +121,39 @@ def schedule(jumps: np.ndarray) -> np.ndarray:
         raise AnalysisError("loop has no jumps")
     # copies of a jump can follow each other (after s -> d, play d..s and take it again),
     # so only the distinct jumps need a circuit; the copies are inserted after it
-    j, counts = np.unique(j_all, axis=0, return_counts=True)
-    ordered = _circuit(j)
-    reps = counts[[int(np.nonzero((j == row).all(axis=1))[0][0]) for row in ordered]]
-    return np.repeat(ordered, reps, axis=0)
+    counts: dict[tuple[int, int], int] = {}
+    for s, d in j_all.tolist():
+        counts[(s, d)] = counts.get((s, d), 0) + 1
+    ordered = _circuit(sorted(counts))
+    out = [jp for jp in ordered for _ in range(counts[jp])]
+    return np.asarray(out, dtype=np.int64).reshape(-1, 2)
 
 
-def _circuit(j: np.ndarray) -> np.ndarray:
+def _circuit(jumps: list[tuple[int, int]]) -> list[tuple[int, int]]:
     """Euler-circuit order of distinct backward jumps (see :func:`schedule`)."""
-    k = j.shape[0]
+    k = len(jumps)
     if k == 1:
-        return j.copy()
-    events = np.unique(j)
-    pos = {int(f): a for a, f in enumerate(events.tolist())}
-    n = events.size
+        return list(jumps)
+    events = sorted({f for jp in jumps for f in jp})
+    pos = {f: a for a, f in enumerate(events)}
+    n = len(events)
     # forward edges between consecutive event frames, one per jump covering the gap
-    src = np.searchsorted(events, j[:, 0])
-    dst = np.searchsorted(events, j[:, 1])
-    cover = np.zeros(n + 1, np.int64)
-    np.add.at(cover, dst, 1)
-    np.add.at(cover, src, -1)
-    fwd = np.cumsum(cover)[: n - 1].tolist()  # jumps covering gap a -> a+1
+    cover = [0] * (n + 1)
+    for s, d in jumps:
+        cover[pos[d]] += 1
+        cover[pos[s]] -= 1
+    fwd = list(itertools.accumulate(cover))[: n - 1]  # jumps covering gap a -> a+1
     out_jumps: list[list[int]] = [[] for _ in range(n)]
     for idx in range(k - 1, -1, -1):
-        out_jumps[pos[int(j[idx, 0])]].append(idx)
-    # Hierholzer from the top event (a source); edges: ("j", jump) or ("f", None)
+        out_jumps[pos[jumps[idx][0]]].append(idx)
+    # Hierholzer from the top event (always a source); edge labels: jump index or -1
     stack: list[tuple[int, int]] = [(n - 1, -2)]
     circuit: list[int] = []
     while stack:
-        v, _ = stack[-1]
+        v = stack[-1][0]
         if out_jumps[v]:
             e = out_jumps[v].pop()
-            stack.append((int(dst[e]), e))
+            stack.append((pos[jumps[e][1]], e))
         elif v < n - 1 and fwd[v] > 0:
             fwd[v] -= 1
             stack.append((v + 1, -1))
@@ -159,8 +161,9 @@ def _circuit(j: np.ndarray) -> np.ndarray:
             circuit.append(stack.pop()[1])
     used = [e for e in reversed(circuit) if e >= 0]
     if len(used) != k or any(x > 0 for x in fwd):
-        raise AnalysisError(f"loop jumps {j.tolist()} do not form one connected cycle")
-    return j[used]
+        raise AnalysisError(f"loop jumps {[list(jp) for jp in jumps]} do not form one "
+                            "connected cycle")
+    return [jumps[e] for e in used]
 
 
 def solve(cands: np.ndarray, max_length: int) -> dict[int, tuple[float, list[int]]]:
@@ -251,7 +254,9 @@ def _backtrack(snaps: list[np.ndarray], s: np.ndarray, d: np.ndarray, length: np
             picked += [t] * int(ns[-1])
             cur_l, found = 0, True
         else:
-            ok = (s >= d[t]) & (idx < t) & (np.where(s >= s[t], idx, t) == cur_r)
+            # predecessors r0 whose right end maps to cur_r once t is added
+            maps = ((s >= s[t]) & (idx == cur_r)) | ((s < s[t]) & (cur_r == t))
+            ok = (s >= d[t]) & (idx < t) & maps
             cols = np.nonzero(ok)[0]
             pos = l0s > 0
             if cols.size and pos.any():

@@ -3,15 +3,17 @@
 Definitions (``l`` frames numbered ``0..l-1``, ``N`` points, ``~`` the PCA reconstruction
 with ``c`` components; the paper numbers its frames ``0..l`` and sums ``i = 1..l-1``)::
 
-    E(c)  = sum_{i=1}^{l-2} sum_n |p_in - p~_in|^2 / sum_n |p_in|^2            (eq. 12)
-    E*(c*) = sum_{i=1}^{l-2} sum_n |v_in - v~_in|^2 / sum_n |v_in|^2          (eq. 13)
+    E(c)   = sum_{i=1}^{l-2} sum_n |p_in - p~_in|^2 / sum_n |p_in|^2              (eq. 12)
+    E*(c*) = sum_{i=1}^{l-2} (1/N) sum_n |v_in - v~_in|^2 / |v_in|^2              (eq. 13)
 
-i.e. sums over frames (not means) of each frame's relative squared error, leaving out the
-first and the last frame like the paper (its end velocities are zero by definition). Terms
-whose denominator is zero (a frame at the origin, a still frame) are skipped and counted.
-``E_mean``/``E_star_mean`` divide by the number of terms summed. Eq. 13 is printed with a
-1/N factor inside the sum; a ratio of two sums over the same N has it cancel, so we read
-it, like eq. 12, as the ratio of the sums.
+i.e. sums over frames (not means), leaving out the first and the last frame like the paper
+(its end velocities are zero by definition). E is each frame's relative squared error of
+the geometry; E* is, as the paper says, "a relative velocity error per vertex": the mean
+over the vertices of each vertex's relative squared error, which is why it exceeds 100 in
+Table 1. Terms whose denominator is zero are skipped (a frame at the origin for E; a
+vertex that does not move in that frame for E*, counted in
+``E_star_zero_velocity_vertices``). ``E_mean``/``E_star_mean`` divide by the number of
+frames summed. ``E_star_ratio`` is the velocity error in eq. 12's ratio-of-sums form.
 
 KG error (Karni and Gotsman): ``100 * ||A - A~|| / ||A - E(A)||`` over all frames, with
 ``E(A)`` every vertex replaced by its frame's centroid (Frobenius norms).
@@ -176,7 +178,8 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
     -------
     dict
         ``E``, ``E_star`` (eq. 12-13 sums over :data:`FRAME_RANGE`), ``E_mean``,
-        ``E_star_mean``, ``KG``, ``KG_velocity``, ``normal_fit_error`` (relative RMS
+        ``E_star_mean``, ``E_star_ratio`` (velocities in eq. 12's form), ``KG``,
+        ``KG_velocity``, ``normal_fit_error`` (relative RMS
         ``sqrt(sum |n - n~|^2 / sum |n|^2)`` over all frames, None without normals),
         ``E_normals``/``E_normals_mean`` (eq. 12 applied to normals), the explained
         variances, ``compression_ratio``/``compression_formula``/``compression`` (see
@@ -200,8 +203,22 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
         vres_curve = np.maximum(pca.velocity_centered_sq[:, None] - v2, 0.0)
     else:
         vres_curve = pca.velocity_centered_sq[:, None].copy()
-    es_sum, es_mean, n_es = relative_curve(vres_curve, pca.velocity_sq, frames)
+    # ratio-of-sums form (like eq. 12) for velocities, kept as E_star_ratio
+    esr_sum, esr_mean, _ = relative_curve(vres_curve, pca.velocity_sq, frames)
     vres = vres_curve[:, -1]
+    # eq. 13: (1/N) sum_n |v_in - v~_in|^2 / |v_in|^2 per frame, summed over the frames
+    n_pts = pca.mean.shape[0]
+    if pca.velocity_vertex_error is not None and pca.velocity_zero_vertices is not None:
+        per_vertex = pca.velocity_vertex_error / n_pts  # (l, cv + 1), column k: k components
+        es_all = per_vertex[frames].sum(axis=0)
+        n_es = int(frames.size)
+        zero_terms = int(pca.velocity_zero_vertices[frames].sum())
+    else:
+        per_vertex = np.full((l, cv + 1), np.nan)
+        es_all = np.full(cv + 1, np.nan)
+        n_es, zero_terms = 0, 0
+    es_sum = es_all[1:] if cv else es_all[:1]
+    es_mean = es_sum / max(n_es, 1)
 
     comp = compression(l, pca.mean.shape[0], c, cv, pca.normal_offsets is not None,
                        extra_bytes)
@@ -213,6 +230,9 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
         "E_star_mean": float(es_mean[-1]),
         "E_terms": n_e,
         "E_star_terms": n_es,
+        "E_star_zero_velocity_vertices": zero_terms,
+        "E_star_ratio": float(esr_sum[-1]),
+        "E_star_ratio_mean": float(esr_mean[-1]),
         "KG": _kg(res, pca.frame_sq, pca.frame_centroid_sq),
         "KG_velocity": _kg(vres, pca.velocity_sq, pca.velocity_centroid_sq),
         "explained_variance_total": float(pca.explained_variance().sum()),
@@ -256,7 +276,7 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
     if opts.per_frame:
         out["per_frame"] = {
             "E": _per_frame(res, pca.frame_sq),
-            "E_star": _per_frame(vres, pca.velocity_sq),
+            "E_star": [float(x) for x in per_vertex[:, -1].tolist()],
         }
     return out
 
