@@ -60,8 +60,10 @@ survival table (equal in distribution to per-step Bernoulli draws), the jump tar
 one uniform and one ``bisect`` into the row's cumulative table, the history test with one
 ``bisect`` on the row's sorted targets, and blends consume no draws (their frames are
 forced). Uniforms come from the vectorised PCG32 in blocks of 65,536. The loop only
-appends one tuple per jump; paths, blend weights and transitions are then built with a
-few vectorised numpy operations per block (:func:`assetjump.synthesis.blending.assemble`).
+records ``(start, e, j, b, cost)`` per jump; paths, blend weights and transitions are then
+built with a few vectorised numpy operations per block of 65,536 output frames
+(:func:`assetjump.synthesis.blending.assemble`). Measured: a 1,000,000-frame path with
+history 3 and blends takes about 0.4 s (``benchmarks/synthesis.py``).
 """
 
 from __future__ import annotations
