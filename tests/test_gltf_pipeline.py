@@ -64,9 +64,10 @@ def test_fox_outputs_validate_clean(fox_analysis, fox_file, tmp_path):
     loop = aj.generate(fox_analysis, loop_length=40)
     assert loop.is_loop
     seq = aj.generate(fox_analysis, n_frames=300, seed=1)
-    for f in (aj.write(loop, tmp_path / "loop.glb"), aj.write(seq, tmp_path / "seq.gltf"),
-              aj.write(loop, tmp_path / "loop_pts.glb", bake="points")):
-        assert gltf.validate(f) == [], f.name
+    files = [aj.write(loop, tmp_path / "loop.glb"), aj.write(seq, tmp_path / "seq.gltf"),
+             aj.write(loop, tmp_path / "loop_pts.glb", bake="points")]
+    for f, msgs in zip(files, gltf.khronos_validate_many(files)):
+        assert msgs == [] and gltf.extras_messages(f) == [], f.name
     back = aj.read(tmp_path / "loop.glb")
     np.testing.assert_allclose(back.points, aj.reconstruct(fox_analysis, loop).points,
                                atol=1e-3 * np.abs(back.points).max())

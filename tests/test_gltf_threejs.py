@@ -106,21 +106,6 @@ def test_threejs_plays_exported_sequence(tmp_path, server):
     assert pixels.shape[0] == 240 and pixels.std() > 5, "screenshot is blank"
 
 
-def test_threejs_sees_analysis_extras(tmp_path, server):
-    import test_gltf_write as tw
-
-    an = tw.make_analysis(synthetic.multi_clip(n_points=120, frames=(20, 16, 12), seed=1))
-    aj.write(an, tmp_path / "a.glb")
-    url = f"{server}/three_page.html?file=/asset/a.glb&times=0"
-    proc = subprocess.run([NODE, str(JS / "three_check.mjs"), url, str(tmp_path / "a.png")],
-                          capture_output=True, text=True, timeout=180, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    result = json.loads(proc.stdout)
-    assert result["ok"], result
-    assert {"jumpMap", "loopTable", "weightRemap", "weights", "frameRate", "clips",
-            "player"} <= set(result["userData"])
-
-
 def _json_chunk(path: Path) -> bytes:
     raw = path.read_bytes()
     n = int.from_bytes(raw[12:16], "little")
@@ -135,12 +120,15 @@ def _png_pixels(path: Path) -> np.ndarray:
 
 
 def test_readme_snippet_walks_the_jump_map(tmp_path, server):
+    anim = synthetic.multi_clip(n_points=200, frames=(30, 24, 20), seed=4)
     try:
         from assetjump.analysis import analyze
-    except ImportError:
-        pytest.skip("analysis engine not present")
-    anim = synthetic.multi_clip(n_points=200, frames=(30, 24, 20), seed=4)
-    an = analyze(anim, n_components=5, n_velocity_components=2)
+    except ImportError:  # the format alone: a hand-made analysis
+        import test_gltf_write as tw
+
+        an = tw.make_analysis(anim)
+    else:
+        an = analyze(anim, n_components=5, n_velocity_components=2)
     aj.write(an, tmp_path / "walk.jump.glb")
     url = f"{server}/readme_walk.html?file=/asset/walk.jump.glb"
     proc = subprocess.run([NODE, str(JS / "three_check.mjs"), url, str(tmp_path / "w.png")],
@@ -148,6 +136,9 @@ def test_readme_snippet_walks_the_jump_map(tmp_path, server):
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout)
     assert result["ok"], result
+    # three.js puts node extras into the mesh's userData
+    assert {"jumpMap", "loopTable", "weightRemap", "weights", "frameRate", "clips",
+            "player"} <= set(result["userData"])
     path = [0, *result["path"]]
     assert len(path) > 100  # 240 display frames at 60 Hz, 30 source frames per second
     jm = an.jump_map.tocsr()

@@ -328,9 +328,11 @@ def test_khronos_validator_clean_on_everything_we_write(tmp_path, analysis, anim
              aj.write(seq, tmp_path / "s.glb"), aj.write(seq, tmp_path / "p.glb", bake="points"),
              aj.write(make_sequence(analysis), tmp_path / "s2.gltf"),
              aj.write(anim, tmp_path / "anim.glb")]
-    for f in files:
-        msgs = gltf.validate(f)
+    reports = gltf.khronos_validate_many(files)  # one node process for all
+    for f, msgs in zip(files, reports):
         assert msgs == [], (f.name, msgs)
+        assert gltf.extras_messages(f) == [], f.name
+    assert gltf.validate(files[0]) == []  # the public entry point, once
 
 
 def test_read_analysis_survives_pruned_or_renumbered_side_accessors(tmp_path, analysis):

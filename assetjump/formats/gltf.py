@@ -1120,30 +1120,42 @@ def khronos_validate(path: Path) -> list[dict[str, Any]] | None:
     Runs ``validate.mjs`` with node from ``$ASSETJUMP_GLTF_TOOLS`` or the source tree's
     ``tests/js`` (with ``npm ci`` done there).
     """
+    out = khronos_validate_many([path])
+    return None if out is None else out[0]
+
+
+def khronos_validate_many(paths: SequenceABC[Path]) -> list[list[dict[str, Any]]] | None:
+    """:func:`khronos_validate` for several files with one node process."""
     node = shutil.which("node")
     tools = _tools_dir()
     if node is None or tools is None:
         return None
     try:
-        proc = subprocess.run([node, str(tools / "validate.mjs"), str(path)],
+        proc = subprocess.run([node, str(tools / "validate.mjs"), *map(str, paths)],
                               capture_output=True, text=True, timeout=300, check=False)
     except (OSError, subprocess.TimeoutExpired) as exc:
-        return [{"severity": "error", "code": "VALIDATOR_FAILED",
-                 "message": f"could not run the Khronos validator: {exc}"}]
+        return [[{"severity": "error", "code": "VALIDATOR_FAILED",
+                  "message": f"could not run the Khronos validator: {exc}"}] for _ in paths]
     try:
         reports = json.loads(proc.stdout)
-        report = reports[0]
-    except (json.JSONDecodeError, IndexError, KeyError, TypeError):
-        return [{"severity": "error", "code": "VALIDATOR_FAILED",
-                 "message": f"Khronos validator failed: {proc.stderr.strip()[:500]}"}]
-    out = []
-    for m in report.get("issues", {}).get("messages", []):
-        sev = {0: "error", 1: "warning"}.get(m.get("severity"))
-        if sev is not None:
-            where = f" at {m['pointer']}" if m.get("pointer") else ""
-            out.append({"severity": sev, "code": str(m.get("code")),
-                        "message": f"{m.get('message')}{where}"})
-    return out
+        if not isinstance(reports, list) or len(reports) != len(paths):
+            raise ValueError("one report per file expected")
+    except ValueError:
+        return [[{"severity": "error", "code": "VALIDATOR_FAILED",
+                  "message": f"Khronos validator failed: {proc.stderr.strip()[:500]}"}]
+                for _ in paths]
+    result = []
+    for report in reports:
+        out = []
+        issues = report.get("issues", {}) if isinstance(report, dict) else {}
+        for m in issues.get("messages", []):
+            sev = {0: "error", 1: "warning"}.get(m.get("severity"))
+            if sev is not None:
+                where = f" at {m['pointer']}" if m.get("pointer") else ""
+                out.append({"severity": sev, "code": str(m.get("code")),
+                            "message": f"{m.get('message')}{where}"})
+        result.append(out)
+    return result
 
 
 def extras_messages(path: Path) -> list[dict[str, Any]]:
