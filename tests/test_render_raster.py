@@ -315,6 +315,7 @@ def test_sheet_layout_frames_and_provenance(tmp_path, small_wave):
     prov = read_provenance(out)
     assert prov["frames"] == [0, 6, 12, 17, 23]  # evenly spaced, ends included
     assert prov["kind"] == "animation" and prov["columns"] == 2 and prov["size"] == 64
+    assert prov["seed"] == 3 and prov["source"] == "wave"
     img = load(out)
     gap = max(2, 64 // 64)
     header = round(max(9, round(64 / 16)) * 2.2)

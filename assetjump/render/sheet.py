@@ -161,7 +161,8 @@ def _source(obj: Any, source_frames: Any = None) -> _Source:
 
     if isinstance(obj, Animation):
         src = _animation_source(obj)
-        src.provenance = {"source": obj.metadata.get("source", obj.name)}
+        src.provenance = {"source": obj.metadata.get("source", obj.name),
+                          "seed": obj.metadata.get("seed")}
         if source_frames is not None:
             recorded = np.asarray(source_frames).reshape(-1)
             if recorded.shape != (obj.n_frames,) or recorded.dtype.kind not in "iu":
