@@ -142,8 +142,28 @@ async function main() {
     renderer.render(scene, camera);
     return st;
   }
+  // timeline of the source frames: one band per clip, a marker on the frame shown
+  const nFrames = extras.nFrames;
+  const colours = ["#4f8fd6", "#d6874f", "#6fbf73", "#c36fbf", "#bfb36f", "#6fbfbf"];
+  const bands = player.clips.map((cl, i) => {
+    const d = document.createElement("div");
+    d.className = "clip";
+    d.title = cl.name;
+    d.style.left = `${(100 * cl.start) / nFrames}%`;
+    d.style.width = `calc(${(100 * (cl.stop - cl.start)) / nFrames}% - 1px)`;
+    d.style.background = colours[i % colours.length];
+    $("timeline").appendChild(d);
+    return d;
+  });
+  function drawTimeline(st) {
+    player.clips.forEach((cl, i) => bands[i].classList.toggle("on", cl.name === st.clip));
+    $("marker").style.left = `calc(${(100 * (st.pathFrame + 0.5)) / nFrames}% - 1px)`;
+    $("marker").classList.toggle("blend", st.sourceFrame < 0);
+  }
+
   let lastText = 0;
   function showStats(st) {
+    drawTimeline(st);
     const now = performance.now();
     if (now - lastText < 200) return;
     lastText = now;
