@@ -445,7 +445,14 @@ def eigenframes(
     proj = np.empty((rows.shape[0], n3))
     # eq. 13 is a per-vertex relative error, so the velocities are reconstructed here,
     # chunk by chunk, for every c* = 0..cv: vertex_err[i, k] = sum_n |v - v~|^2 / |v|^2
-    vertex_err = np.zeros((l, cv + 1))
+    # With r = v - v_mean, F the velocity eigenframes and omega_in = 1/|v_in|^2:
+    #   sum_n omega_in |r_in - sum_k w_ik F_kn|^2
+    #     = t1_i - 2 sum_k w_ik t2_ik + sum_kk' w_ik w_ik' t3_ikk'
+    # t1 = sum_n omega |r|^2, t2 = (omega r) F^T, t3 = omega <F_k, F_k'> per vertex:
+    # a few passes over each chunk instead of one per component count.
+    t1 = np.zeros(l)
+    t2 = np.zeros((l, cv))
+    t3 = np.zeros((l, cv * cv))
     zero_vertices = np.zeros(l, np.int64)
     for a in range(0, n3, b):
         chunk = x[:, a : a + b].astype(np.float64)
@@ -455,13 +462,25 @@ def eigenframes(
         v = np.asarray(dop @ chunk)
         vn = _per_vertex(v * v)
         ok = vn > 0
-        inv = np.divide(1.0, vn, out=np.zeros_like(vn), where=ok)
+        omega = np.divide(1.0, vn, out=np.zeros_like(vn), where=ok)
         zero_vertices += (~ok).sum(axis=1)
         v -= pr[-1]
-        vertex_err[:, 0] += (_per_vertex(v * v) * inv).sum(axis=1)
-        for k in range(cv):
-            v -= np.outer(velocity_weights[:, k], pr[c + k])
-            vertex_err[:, k + 1] += (_per_vertex(v * v) * inv).sum(axis=1)
+        t1 += np.einsum("ij,ij->i", _per_vertex(v * v), omega)
+        if cv:
+            fk = pr[c : c + cv]
+            v *= np.repeat(omega, 3, axis=1)
+            t2 += v @ fk.T
+            prod = _per_vertex((fk[:, None, :] * fk[None, :, :]).reshape(cv * cv, -1))
+            t3 += omega @ prod.T
+    vertex_err = np.empty((l, cv + 1))
+    vertex_err[:, 0] = t1
+    vw = velocity_weights
+    t3 = t3.reshape(l, cv, cv)
+    for k in range(1, cv + 1):
+        w = vw[:, :k]
+        vertex_err[:, k] = (t1 - 2 * np.einsum("ik,ik->i", w, t2[:, :k])
+                            + np.einsum("ik,ikm,im->i", w, t3[:, :k, :k], w))
+    np.maximum(vertex_err, 0.0, out=vertex_err)
     t0 = _lap(t0, "projection pass")
     efr = proj[:c].reshape(c, n_points, 3)
     vefr = proj[c : c + cv].reshape(cv, n_points, 3)
