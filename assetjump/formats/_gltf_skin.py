@@ -66,13 +66,19 @@ def node_parents(doc: Document) -> np.ndarray:
             if parents[c] != -1 or c == i:
                 raise ReadError(f"nodes[{c}] has more than one parent", doc.path)
             parents[c] = i
-    for i in range(len(nodes)):  # every chain must reach a root within len(nodes) steps
-        j, steps = i, 0
-        while j != -1:
+    # every chain must reach a root; each node is walked once (O(n) even for deep chains,
+    # where walking every chain to the root took minutes for a 20,000-node file)
+    state = np.zeros(len(nodes), np.int8)  # 0 unseen, 1 on the chain being walked, 2 ok
+    for i in range(len(nodes)):
+        chain = []
+        j = i
+        while j != -1 and state[j] == 0:
+            state[j] = 1
+            chain.append(j)
             j = int(parents[j])
-            steps += 1
-            if steps > len(nodes):
-                raise ReadError(f"nodes[{i}]: the node hierarchy has a cycle", doc.path)
+        if j != -1 and state[j] == 1:
+            raise ReadError(f"nodes[{i}]: the node hierarchy has a cycle", doc.path)
+        state[chain] = 2
     return parents
 
 
@@ -266,8 +272,14 @@ def global_transforms(doc: Document, parents: np.ndarray, nodes: Iterable[int],
         return out
 
     for i in nodes:
-        # iterative warm-up from the root keeps recursion shallow for deep rigs
-        for a in reversed(ancestors(parents, i)):
+        # iterative warm-up from the root keeps recursion shallow for deep rigs; stop at
+        # the first cached ancestor so many joints on one deep chain stay O(n)
+        chain = []
+        a = int(i)
+        while a != -1 and a not in cache:
+            chain.append(a)
+            a = int(parents[a])
+        for a in reversed(chain):
             world(a)
     return cache
 
