@@ -241,8 +241,11 @@ def _affecting(doc: Document, parents: np.ndarray, node: int) -> tuple[set[int],
         for j in joints:
             doc.item("nodes", j)
         moved: set[int] = set()
-        for j in joints:
-            moved.update(sk.ancestors(parents, int(j)))
+        for j in joints:  # stop at a node already seen: O(n) for long joint chains
+            a = int(j)
+            while a != -1 and a not in moved:
+                moved.add(a)
+                a = int(parents[a])
         return moved, [int(j) for j in joints]
     return set(sk.ancestors(parents, node)), []
 
