@@ -354,3 +354,24 @@ def test_huge_sheets_are_refused_before_rendering(tmp_path):
     anim = wave(3000, 16)
     with pytest.raises(RenderError, match="limit"):
         aj.contact_sheet(anim, tmp_path / "x.png", count=3000, size=512)
+
+
+def test_long_sequences_are_drawn_as_column_occupancy(tmp_path, engine):
+    an, _ = engine
+    seq = aj.generate(an, n_frames=6000, seed=9)
+    out = used_frames_figure(seq, tmp_path / "long.png")
+    img = load(out)
+    info = read_provenance(out)
+    assert info["dense"] is True
+    src = np.asarray(seq.source_frames)
+    # away from the axes' frame lines
+    inner = (src >= 2) & (src <= an.n_frames - 3)
+    inner[:120] = inner[-120:] = False
+    shown = np.flatnonzero(inner)[::97]
+    assert shown.size > 30
+    for i in shown:
+        px = sample(img, info, float(i), float(src[i]))
+        assert ((px[:, 0] < 0.6) & (px[:, 2] > 0.7)).any(), i
+    # a source frame never shown in a stretch of output stays white there
+    x0, y0, x1, y1 = info["box"]
+    assert (img[int(y0) + 2:int(y1) - 2, int(x0) + 2:int(x1) - 2] > 0.99).all(axis=2).mean() > 0.2

@@ -273,6 +273,33 @@ def _error_curves(canvas: Canvas, analysis: Any, curve: Mapping[str, Any],
             "E_star_lim": list(eslim)}
 
 
+def _occupancy(canvas: Canvas, ax: Axes, out_frames: np.ndarray, src: np.ndarray) -> None:
+    """Shade the pixels whose (output bin, source bin) holds at least one shown frame."""
+    x0, y0, x1, y1 = (round(v) for v in ax.box)
+    w, h = x1 - x0, y1 - y0
+    if out_frames.size == 0 or w <= 0 or h <= 0:
+        return
+    p = ax.px(out_frames, src)
+    cols = np.clip(np.floor(p[:, 0]).astype(np.int64) - x0, 0, w - 1)
+    yl, yh = ax.ylim
+    n_src = round(float(yh) - float(yl)) + 1
+    if n_src <= h:
+        # fewer source frames than pixel rows: each frame fills its whole band of rows
+        per_frame = np.zeros((n_src, w), np.float32)
+        np.add.at(per_frame, (np.clip(src - round(float(yl)), 0, n_src - 1), cols), 1.0)
+        value = yh - (np.arange(h) + 0.5) / h * (yh - yl)
+        band = np.clip(np.rint(value - yl).astype(np.int64), 0, n_src - 1)
+        counts = per_frame[band]
+    else:
+        rows = np.clip(np.floor(p[:, 1]).astype(np.int64) - y0, 0, h - 1)
+        counts = np.zeros((h, w), np.float32)
+        np.add.at(counts, (rows, cols), 1.0)
+    # one frame in a pixel is drawn half strength, two or more fully
+    alpha = np.clip(counts / 2.0, 0.0, 1.0)[..., None]
+    region = canvas.pixels[y0:y1, x0:x1]
+    region[:] = region * (1 - alpha) + np.asarray(PLAY_COLOR, np.float32) * alpha
+
+
 def used_frames_figure(sequence: Any, path: str | os.PathLike[str], *, width: int = 960,
                        height: int = 440) -> Path:
     """Draw the paper's Figure 3: the source frame shown at each output frame.
@@ -342,40 +369,44 @@ def plot_used_frames(source_frames: np.ndarray, transitions: np.ndarray,
                 canvas.rect(x0, max(y0, top), x1, min(y1, bottom), (0.95, 0.96, 0.98))
             canvas.text(x1 + 8, (max(y0, top) + min(y1, bottom)) / 2, clip.name, 11,
                         (0.35, 0.37, 0.42), "left", "center")
-    # blends
-    blend = src < 0
-    if blend.any():
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], blend.astype(np.int8), [0]])))
-        for a, b in zip(edges[::2], edges[1::2]):
-            ua = ax.px(a - 0.5, 0)[0, 0]
-            ub = ax.px(b - 0.5, 0)[0, 0]
-            canvas.rect(max(x0, ua), y0, min(x1, ub), y1, BLEND_COLOR)
+    # more than two output frames per pixel column: lines and markers would be a smear,
+    # so draw which source frames each column uses instead
+    dense = n_out > 2 * (x1 - x0)
+    if not dense:
+        blend = src < 0
+        if blend.any():
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], blend.astype(np.int8), [0]])))
+            for a, b in zip(edges[::2], edges[1::2]):
+                ua = ax.px(a - 0.5, 0)[0, 0]
+                ub = ax.px(b - 0.5, 0)[0, 0]
+                canvas.rect(max(x0, ua), y0, min(x1, ub), y1, BLEND_COLOR)
     ax.grid_and_ticks(nice_ticks(0, n_out - 1, 8), nice_ticks(0, l - 1, 6))
-    # forward play: connect consecutive outputs that advance by one source frame
-    xs = np.arange(n_out)
     ok = src >= 0
-    link = ok[:-1] & ok[1:] & (np.diff(src) == 1)
-    breaks = np.flatnonzero(~link) + 1
-    starts = np.concatenate([[0], breaks])
-    stops = np.concatenate([breaks, [n_out]])
-    for a, b in zip(starts, stops):
-        if not ok[a]:
-            continue
-        if b - a == 1:
-            canvas.markers(ax.px(xs[a], src[a]), PLAY_COLOR, 1.5)
-        else:
-            canvas.polyline(ax.px(xs[a:b], src[a:b]), PLAY_COLOR, 1.6)
-    # jumps
-    jumps = []
-    if trans.size:
-        for row in trans:
-            s, fr, to = float(row["start"]), float(row["from"]), float(row["to"])
-            p = ax.px([s, s], [fr, to])
-            canvas.segments(p[:1], p[1:], JUMP_COLOR, 1.6)
-            jumps.append(p)
-        if len(jumps) <= 2000:
-            ends = np.concatenate(jumps)
-            canvas.markers(ends, JUMP_COLOR, 2.2)
+    if dense:
+        _occupancy(canvas, ax, np.flatnonzero(ok), src[ok])
+    else:
+        # forward play: connect consecutive outputs that advance by one source frame
+        xs = np.arange(n_out)
+        link = ok[:-1] & ok[1:] & (np.diff(src) == 1)
+        breaks = np.flatnonzero(~link) + 1
+        starts = np.concatenate([[0], breaks])
+        stops = np.concatenate([breaks, [n_out]])
+        for a, b in zip(starts, stops):
+            if not ok[a]:
+                continue
+            if b - a == 1:
+                canvas.markers(ax.px(xs[a], src[a]), PLAY_COLOR, 1.5)
+            else:
+                canvas.polyline(ax.px(xs[a:b], src[a:b]), PLAY_COLOR, 1.6)
+        if trans.size:
+            ends = []
+            for row in trans:
+                st, fr, to = float(row["start"]), float(row["from"]), float(row["to"])
+                p = ax.px([st, st], [fr, to])
+                canvas.segments(p[:1], p[1:], JUMP_COLOR, 1.6)
+                ends.append(p)
+            if len(ends) <= 400:
+                canvas.markers(np.concatenate(ends), JUMP_COLOR, 2.2)
     ax.outline()
     loop = ", loop" if is_loop else ""
     seed_txt = "" if seed is None else f", seed {seed}"
@@ -386,17 +417,23 @@ def plot_used_frames(source_frames: np.ndarray, transitions: np.ndarray,
     # legend
     lx = x0 + 10
     ly = y1 + 40
-    canvas.segments(np.array([[lx, ly]]), np.array([[lx + 20, ly]]), PLAY_COLOR, 1.6)
-    canvas.text(lx + 26, ly, "forward play", 11, INK, aligny="center")
-    canvas.segments(np.array([[lx + 130, ly - 6]]), np.array([[lx + 130, ly + 6]]),
-                    JUMP_COLOR, 1.2)
-    canvas.text(lx + 140, ly, "jump (from -> to)", 11, INK, aligny="center")
-    canvas.rect(lx + 270, ly - 6, lx + 288, ly + 6, BLEND_COLOR)
-    canvas.text(lx + 294, ly, "blend", 11, INK, aligny="center")
+    if dense:
+        canvas.rect(lx, ly - 6, lx + 18, ly + 6, PLAY_COLOR)
+        canvas.text(lx + 24, ly, f"source frames shown in each pixel column "
+                    f"(~{n_out / (x1 - x0):.0f} output frames); jumps and blends not drawn",
+                    11, INK, aligny="center")
+    else:
+        canvas.segments(np.array([[lx, ly]]), np.array([[lx + 20, ly]]), PLAY_COLOR, 1.6)
+        canvas.text(lx + 26, ly, "forward play", 11, INK, aligny="center")
+        canvas.segments(np.array([[lx + 130, ly - 6]]), np.array([[lx + 130, ly + 6]]),
+                        JUMP_COLOR, 1.2)
+        canvas.text(lx + 140, ly, "jump (from -> to)", 11, INK, aligny="center")
+        canvas.rect(lx + 270, ly - 6, lx + 288, ly + 6, BLEND_COLOR)
+        canvas.text(lx + 294, ly, "blend", 11, INK, aligny="center")
 
     prov = _provenance("used_frames_figure", name, source, frames=n_out,
                        source_frames=l, jumps=len(trans), seed=seed,
                        is_loop=bool(is_loop), box=list(box),
-                       xlim=list(ax.xlim), ylim=list(ax.ylim))
+                       xlim=list(ax.xlim), ylim=list(ax.ylim), dense=bool(dense))
     return write_image(canvas.pixels, path, prov, text=lambda buf: draw_labels(buf,
                                                                                canvas.labels))
