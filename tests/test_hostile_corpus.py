@@ -201,3 +201,61 @@ def test_generate_leaves_no_output(corpus, name, tmp_path, capsys):
     assert main(["generate", str(path), "-o", str(target), "--frames", "20"]) == 1
     _one_line_error(capsys.readouterr()[1], path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_huge_claims_bounded_rss(corpus, tmp_path):
+    """Resident memory (C++ allocations included) stays small over every "huge" case."""
+    out, cases = corpus
+    files = [str(out / c.file) for c in cases.values() if "huge" in c.tags]
+    script = (
+        "import json, resource, sys\n"
+        "import assetjump as aj\n"
+        "from assetjump.errors import AssetJumpError\n"
+        "aj.read(sys.argv[1])\n"  # warm: imports, USD plugins
+        "base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "for f in json.loads(sys.argv[2]):\n"
+        "    for fn in (aj.read, aj.read_analysis):\n"
+        "        try:\n"
+        "            fn(f)\n"
+        "        except AssetJumpError:\n"
+        "            pass\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base)\n")
+    import subprocess
+
+    proc = subprocess.run([sys.executable, "-c", script, str(out / "valid_usd.usda"),
+                           json.dumps(files)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    grown_kib = int(proc.stdout.strip().splitlines()[-1])
+    assert len(files) >= 8
+    assert grown_kib < 64 * 1024, f"max RSS grew by {grown_kib} KiB over {len(files)} cases"
+
+
+def _chain_doc(n: int) -> tuple[dict[str, Any], bytes]:
+    """The morph quad under a chain of ``n`` nodes, each translating by (0, 0.001, 0)."""
+    doc, binary = make_corpus.morph_base()
+    mesh_node = dict(doc["nodes"][0])
+    doc["nodes"] = [{"name": f"n{i}", "translation": [0.0, 0.001, 0.0],
+                     "children": [i + 1]} for i in range(n)] + [mesh_node]
+    doc["scenes"][0]["nodes"] = [0]
+    doc["animations"][0]["channels"][0]["target"]["node"] = n
+    return doc, binary
+
+
+def test_deep_node_chain_reads_in_world_space(tmp_path):
+    """20,000 nested nodes: no recursion error, world transform composed down the chain."""
+    import numpy as np
+
+    n = 20_000
+    p = tmp_path / "deep.glb"
+    p.write_bytes(make_corpus.glb_bytes(*_chain_doc(n)))
+    flat = aj.read(p, space="local")
+    anim = aj.read(p)
+    np.testing.assert_allclose(anim.points - flat.points,
+                               np.broadcast_to([0.0, n * 0.001, 0.0], anim.points.shape),
+                               atol=1e-3)
+    cyc_doc, binary = _chain_doc(n)
+    cyc_doc["nodes"][n]["children"] = [0]  # the mesh node closes the chain into a cycle
+    q = tmp_path / "cycle.glb"
+    q.write_bytes(make_corpus.glb_bytes(cyc_doc, binary))
+    with pytest.raises(errors.ReadError, match=r"cycle|more than one parent"):
+        aj.read(q)

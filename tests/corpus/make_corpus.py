@@ -584,6 +584,10 @@ def _usd_cases(out: Path) -> list[Case]:
     add("usd_empty_time_samples", usda_mesh(None, points_line="point3f[] points.timeSamples"
                                             " = {\n        }"), "no animated mesh")
     add("usd_single_frame", usda_mesh(_frames(1)), "frame")
+    gap = _frames(4)
+    gap[10**9] = gap.pop(3)
+    add("usd_time_code_gap", usda_mesh(gap).replace("endTimeCode = 4", "endTimeCode = 1e9"),
+        "missing samples", tags=("huge",))
     nan = _frames()
     nan[2] = nan[2].copy()
     nan[2][1, 1] = np.nan
