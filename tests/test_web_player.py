@@ -50,7 +50,8 @@ def decode(case: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def js_options(kw: dict) -> dict:
     """Python generate() keywords -> simulatePath options (same names, camelCase)."""
-    names = {"n_frames": "nFrames", "blend_mode": "blendMode", "max_blend": "maxBlend"}
+    names = {"n_frames": "nFrames", "blend_mode": "blendMode", "max_blend": "maxBlend",
+             "loop_length": "loopLength"}
     out = {names.get(k, k): v for k, v in kw.items()}
     if isinstance(out.get("seed"), int) and abs(out["seed"]) > 2**53:
         out["seed"] = str(out["seed"])  # JSON numbers are doubles; JS takes big seeds as text
@@ -72,7 +73,8 @@ def assert_same(seq, case: dict, n: int) -> None:
     for key in ("from", "to", "start", "blend"):
         np.testing.assert_array_equal([t[key] for t in got], tr[key])
     np.testing.assert_allclose([t["cost"] for t in got], tr["cost"], rtol=0, atol=0)
-    assert case["start"] == seq.options["start"]
+    if "start" in seq.options:
+        assert case["start"] == seq.options["start"]
 
 
 # -- fixtures ---------------------------------------------------------------------------
@@ -258,6 +260,59 @@ def test_python_keeps_the_largest_strong_component(two, tmp_path):
     seq = aj.generate(an, n_frames=200, seed=1)
     out = run_node(tmp_path, {"file": str(path), "cases": [{"seed": 1, "nFrames": 200}]})
     assert_same(seq, out["cases"][0], 200)
+
+
+# -- fixed-length loops -----------------------------------------------------------------
+
+def _loop_cases(an) -> list[dict]:
+    from assetjump.synthesis import achievable_lengths
+
+    lengths = np.asarray(an.loop_table.lengths)
+    pick = sorted({int(lengths[0]), int(lengths[len(lengths) // 3]),
+                   int(lengths[len(lengths) // 2]), int(lengths[-1])})
+    cases = [{"loop_length": n} for n in pick]
+    cases += [{"loop_length": n, "blend": "auto"} for n in pick[1:3]]
+    cases += [{"loop_length": pick[-1], "blend": 0}]
+    freeze = sorted(achievable_lengths(an, blend="auto", blend_mode="freeze"))
+    cases += [{"loop_length": n, "blend": "auto", "blend_mode": "freeze"}
+              for n in (freeze[0], freeze[len(freeze) // 2], freeze[-1])]
+    # rotations: a frame (and the clip of a frame) the loop shows past its middle
+    sf = np.asarray(aj.generate(an, loop_length=pick[-1]).source_frames)
+    frame = int(sf[sf.shape[0] // 2:][sf[sf.shape[0] // 2:] >= 0][-1])
+    clip = next(c.name for c in an.clips if c.start <= frame < c.stop)
+    cases += [{"loop_length": pick[-1], "start": frame},
+              {"loop_length": pick[-1], "start": clip},
+              {"loop_length": pick[1], "start": an.n_frames - 1}]  # maybe not shown: both refuse
+    return cases
+
+
+@pytest.mark.parametrize("which", ["fox", "multi"])
+def test_loops_equal_generate(which, fox, multi, tmp_path):
+    an, path = fox if which == "fox" else multi
+    cases = _loop_cases(an)
+    refs = []
+    for kw in cases:
+        try:
+            refs.append(aj.generate(an, **kw))
+        except SynthesisError as exc:  # e.g. the start frame is not in that loop
+            refs.append(exc)
+    bad = [{"loop_length": int(an.loop_table.max_length) + 5},
+           {"loop_length": 1}, {"loop_length": 10, "schedule": "walk:5"}]
+    out = run_node(tmp_path, {"file": str(path),
+                              "cases": [js_options(c) for c in cases + bad]})
+    played = 0
+    for ref, case in zip(refs, out["cases"]):
+        if isinstance(ref, SynthesisError):
+            assert case.get("name") == "AssetJumpPlayerError", (str(ref), case)
+            continue
+        assert ref.is_loop and ref.n_frames == ref.options["loop_length"]
+        assert_same(ref, case, ref.n_frames)
+        played += 1
+    assert played >= len(cases) - 2
+    for b, case in zip(bad, out["cases"][len(cases):]):
+        with pytest.raises(SynthesisError):
+            aj.generate(an, **b)
+        assert case.get("name") == "AssetJumpPlayerError", (b, case)
 
 
 # -- random small graphs: every branch of the walk ---------------------------------------

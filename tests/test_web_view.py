@@ -279,10 +279,11 @@ def test_viewer_plays_fox_like_python(fox, tmp_path, query, kw):
 
 @needs_browser
 def test_viewer_controls_drive_the_player(fox):
-    _, path = fox
+    an, path = fox
+    n_loop = int(an.loop_table.lengths[len(an.loop_table) // 2])
     with Served(path) as srv:
-        proc = subprocess.run([NODE, str(JS / "viewer_ui.mjs"), srv.url], capture_output=True,
-                              text=True, timeout=240, check=False)
+        proc = subprocess.run([NODE, str(JS / "viewer_ui.mjs"), srv.url, str(n_loop)],
+                              capture_output=True, text=True, timeout=240, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     r = json.loads(proc.stdout)
     assert r["ok"], r
@@ -298,6 +299,8 @@ def test_viewer_controls_drive_the_player(fox):
     assert r["afterError"]["options"]["schedule"] is None
     assert r["afterError"]["time"] > r["reseeded"]["time"]
     assert r["stats"].startswith("fps") and "output frame" in r["stats"]
+    assert r["loop"] == n_loop and f"loop         {n_loop} frames" in r["loopStats"]
+    assert r["endless"] == 0
 
 
 def test_busy_port_is_a_clear_error(small):

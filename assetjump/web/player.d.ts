@@ -11,6 +11,8 @@ export interface AssetJumpExtras {
   clips: { name: string; start: number; stop: number }[];
   jumpMap: { indptr: number[]; indices: number[]; data: number[]; costs?: number[] };
   targets?: { first: number; count: number };
+  loopTable?: { maxLength: number; lengths: number[]; costs: number[]; jumpOffsets: number[];
+                jumps: [number, number][] };
   player?: { history?: number; window?: number; steerStep?: number };
   [key: string]: unknown;
 }
@@ -50,12 +52,13 @@ export interface Path {
   weights?: Float32Array;
   nComponents: number;
   frameRate: number;
+  isLoop: boolean;
   options: Record<string, unknown>;
 }
 
 export function simulatePath(
   extras: AssetJumpExtras,
-  options: WalkOptions & { nFrames: number; weights?: boolean },
+  options: WalkOptions & { nFrames?: number; loopLength?: number; weights?: boolean },
 ): Path;
 
 export function parseSchedule(
@@ -80,6 +83,10 @@ export interface Player {
   setSchedule(schedule: Schedule | null): PlayerState;
   steer(target: Target | null | undefined): PlayerState;
   setBlend(blend: number | "auto", blendMode?: "crossfade" | "freeze"): PlayerState;
+  /** Play the fixed loop of n output frames cyclically; null: endless random play. */
+  setLoop(n: number | null): PlayerState;
+  /** Frames of one period in loop mode, else 0. */
+  readonly loopLength: number;
   speed: number;
   readonly state: PlayerState;
   readonly options: Record<string, unknown>;
@@ -99,6 +106,7 @@ export function createPlayer(
     clock?: () => number;
     speed?: number;
     interpolate?: boolean;
+    loopLength?: number | null;
     extras?: AssetJumpExtras;
   },
 ): Player;

@@ -368,10 +368,10 @@ function dist(w64, c, a, b) {
 
 // -- per-row tables (walk.py build_table) --------------------------------------------------
 
-function blendLength(base, src, dst, blend, mode, maxBlend) {
+function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail) {
   let b;
   if (blend === "auto") {
-    const x = mode === "freeze" ? src : src + Math.min(1, base.navail[src]);
+    const x = mode === "freeze" ? src : src + Math.min(1, navail[src]);
     const d = dist(base.w64, base.c, x, dst);
     if (base.step > 0) b = Math.ceil(d / base.step);
     else b = d > 0 ? maxBlend : 1;
@@ -379,7 +379,7 @@ function blendLength(base, src, dst, blend, mode, maxBlend) {
   } else {
     b = blend;
   }
-  if (mode === "crossfade") b = Math.min(b, base.navail[dst]);
+  if (mode === "crossfade") b = Math.min(b, navail[dst]);
   return b;
 }
 
@@ -958,11 +958,29 @@ function makeWalker(base, options, sink) {
  */
 export function simulatePath(extras, options = {}) {
   const base = prepare(extras);
-  const n = options.nFrames ?? options.n_frames;
-  if (!isInt(n) || n < 1) fail(`nFrames: expected an int >= 1, got ${n}`);
-  const buf = new FrameBuffer(n + 64);
-  const { walker, resolved } = makeWalker(base, options, buf);
-  while (walker.out < n) walker.step();
+  const loopLength = options.loopLength ?? options.loop_length;
+  let n = options.nFrames ?? options.n_frames;
+  let resolved;
+  let buf;
+  if (loopLength !== undefined && loopLength !== null) {
+    if (options.schedule !== undefined && options.schedule !== null) {
+      fail("loop_length and schedule cannot be combined");
+    }
+    const o = resolveOptions(base, options);
+    if (n !== undefined && n !== null && n !== loopLength) {
+      fail(`n_frames (${n}) contradicts loop_length (${loopLength})`);
+    }
+    n = loopLength;
+    buf = new FrameBuffer(Math.max(1, n));
+    const loop = buildLoop(base, loopLength, o, options.start, buf);
+    resolved = { ...o, loopLength, loopIndex: loop.index, loopCost: loop.cost };
+  } else {
+    if (!isInt(n) || n < 1) fail(`nFrames: expected an int >= 1, got ${n}`);
+    buf = new FrameBuffer(n + 64);
+    let walker;
+    ({ walker, resolved } = makeWalker(base, options, buf));
+    while (walker.out < n) walker.step();
+  }
   const newFrames = buf.newF.slice(0, n);
   const oldFrames = buf.oldF.slice(0, n);
   const alpha = buf.alpha.slice(0, n);
@@ -971,7 +989,7 @@ export function simulatePath(extras, options = {}) {
   const result = {
     sourceFrames, newFrames, oldFrames, alpha,
     transitions: buf.jumps.filter((t) => t.start < n), nComponents: base.c,
-    frameRate: base.frameRate, options: resolved,
+    frameRate: base.frameRate, options: resolved, isLoop: loopLength !== undefined && loopLength !== null,
   };
   if (options.weights) {
     const c = base.c;
@@ -984,6 +1002,132 @@ export function simulatePath(extras, options = {}) {
     result.weights = w;
   }
   return result;
+}
+
+// -- fixed-length loops (loops.py loop_sequence) ---------------------------------------------
+
+/** Frames after each frame inside its clip (the old stream of a loop's crossfade). */
+function clipAvail(base) {
+  if (!base.clipAvail) {
+    const a = new Int32Array(base.l);
+    for (const cl of base.clips) for (let f = cl.start; f < cl.stop; f++) a[f] = cl.stop - 1 - f;
+    base.clipAvail = a;
+  }
+  return base.clipAvail;
+}
+
+function loopTable(base) {
+  const lt = base.extras.loopTable;
+  if (!lt || !Array.isArray(lt.lengths) || !lt.lengths.length) {
+    fail(`the analysis ${JSON.stringify(base.extras.name)} has no loops`);
+  }
+  return lt;
+}
+
+/** Blend length of each jump [s, d] of one loop (crossfade: capped by its landing segment). */
+function loopBlends(base, jumps, blend, mode, maxBlend) {
+  const avail = clipAvail(base);
+  const k = jumps.length;
+  return jumps.map(([s, d], i) => {
+    let b = blendLength(base, s, d, blend, mode, maxBlend, avail);
+    if (mode === "crossfade") b = Math.min(b, jumps[(i + 1) % k][0] - d);
+    return Math.max(b, 0);
+  });
+}
+
+function loopJumps(lt, i) {
+  return lt.jumps.slice(lt.jumpOffsets[i], lt.jumpOffsets[i + 1]).map(([s, d]) => [s, d]);
+}
+
+function rawCost(base, s, d) {
+  const jm = base.extras.jumpMap;
+  for (let i = jm.indptr[s]; i < jm.indptr[s + 1]; i++) {
+    if (jm.indices[i] === d) {
+      return Array.isArray(jm.costs) ? jm.costs[i] : -Math.log(Math.max(jm.data[i], 1e-300));
+    }
+  }
+  return NaN;
+}
+
+/** The loop of exactly n output frames, written into `sink` (as aj.generate(loop_length=n)). */
+function buildLoop(base, n, o, start, sink) {
+  if (!isInt(n)) fail(`loop_length: expected an int, got ${n}`);
+  const lt = loopTable(base);
+  let index = -1;
+  if (o.blendMode === "crossfade") {
+    index = lt.lengths.indexOf(n);
+    if (index < 0) {
+      let near = lt.lengths[0];
+      for (const len of lt.lengths) if (Math.abs(len - n) < Math.abs(near - n)) near = len;
+      fail(`loop_length=${n}: no loop of that length; nearest achievable length is ${near}`);
+    }
+  } else {
+    const best = new Map();
+    for (let i = 0; i < lt.lengths.length; i++) {
+      const bl = loopBlends(base, loopJumps(lt, i), o.blend, o.blendMode, o.maxBlend);
+      const len = lt.lengths[i] + bl.reduce((x, y) => x + y, 0);
+      if (!best.has(len) || lt.costs[i] < best.get(len)[0]) best.set(len, [lt.costs[i], i]);
+    }
+    if (!best.has(n)) {
+      let near = null;
+      for (const len of [...best.keys()].sort((x, y) => x - y)) {
+        if (near === null || Math.abs(len - n) < Math.abs(near - n)) near = len;
+      }
+      fail(`loop_length=${n}: no loop of that length with freeze blends; nearest achievable length is ${near}`);
+    }
+    index = best.get(n)[1];
+  }
+  const jumps = loopJumps(lt, index);
+  const k = jumps.length;
+  for (let i = 0; i < k; i++) {
+    if (jumps[(i + k - 1) % k][1] > jumps[i][0]) fail(`loop table entry ${index} cannot be played as a cycle`);
+  }
+  const bl = loopBlends(base, jumps, o.blend, o.blendMode, o.maxBlend);
+  const avail = clipAvail(base);
+  const freeze = o.blendMode === "freeze";
+  const newF = [];
+  const oldF = [];
+  const alpha = [];
+  const recs = [];
+  for (let seg = 0; seg < k; seg++) {
+    const jj = (seg + k - 1) % k;
+    const [e, j] = jumps[jj];
+    const b = bl[jj];
+    const stop = jumps[seg][0];
+    recs.push({ start: newF.length, from: e, to: j, blend: b, cost: rawCost(base, e, j) });
+    for (let t = 1; t <= b; t++) {
+      newF.push(freeze ? j : j + t - 1);
+      oldF.push(freeze ? e : e + Math.min(t, avail[e]));
+      alpha.push(t / (b + 1));
+    }
+    for (let f = freeze ? j : j + b; f <= stop; f++) {
+      newF.push(f);
+      oldF.push(-1);
+      alpha.push(1);
+    }
+  }
+  if (newF.length !== n) fail(`loop_length=${n}: loop table entry ${index} has ${newF.length} frames`);
+  let shift = 0;
+  if (start !== undefined && start !== null) {
+    let lo = start;
+    let hi = start + 1;
+    if (typeof start === "string") {
+      const clip = base.clips.find((cl) => cl.name === start);
+      if (!clip) fail(`start: no clip named ${JSON.stringify(start)}`);
+      [lo, hi] = [clip.start, clip.stop];
+    }
+    shift = -1;
+    for (let i = 0; i < n && shift < 0; i++) if (oldF[i] < 0 && newF[i] >= lo && newF[i] < hi) shift = i;
+    if (shift < 0) fail(`start: the loop does not show ${JSON.stringify(start)}`);
+  }
+  for (let i = 0; i < n; i++) {
+    const at = (i + shift) % n;
+    sink.push(newF[at], oldF[at], alpha[at]);
+  }
+  for (const r of recs) r.start = (r.start - shift + n) % n;
+  recs.sort((x, y) => x.start - y.start);
+  for (const r of recs) sink.jump(r.start, r.from, r.to, r.blend, r.cost);
+  return { index, cost: lt.costs[index] };
 }
 
 // -- the three.js player --------------------------------------------------------------------
@@ -1021,7 +1165,7 @@ export function createPlayer(mesh, options = {}) {
   const cfg = {
     seed: options.seed ?? 0, schedule: options.schedule ?? null, blend: options.blend ?? 3,
     blendMode: options.blendMode ?? "crossfade", history: options.history, maxBlend: options.maxBlend ?? 10,
-    start: options.start,
+    start: options.start, loopLength: options.loopLength ?? null,
   };
   const clock = options.clock ?? defaultClock;
   const interpolate = options.interpolate ?? true;
@@ -1038,15 +1182,34 @@ export function createPlayer(mesh, options = {}) {
   // live steering: undefined follows cfg.schedule; null is free play; else a target
   let live;
 
+  // a fixed loop (cfg.loopLength) fills the buffer once and plays it cyclically
+  let loopN = 0;
+
   function restart() {
-    buf = new FrameBuffer(4096);
-    buf.keepJumps = false;
-    state.jumps = 0;
+    const next = new FrameBuffer(4096);
+    next.keepJumps = false;
+    let jumps = 0;
+    next.jump = () => {
+      jumps += 1;
+    };
+    if (cfg.loopLength !== null && cfg.loopLength !== undefined) {
+      const o = resolveOptions(base, cfg);
+      const loop = buildLoop(base, cfg.loopLength, o, cfg.start, next);
+      walker = null;
+      resolved = { ...o, start: cfg.start, schedule: null, loopIndex: loop.index };
+      loopN = cfg.loopLength;
+    } else {
+      const made = makeWalker(base, cfg, next);
+      walker = made.walker;
+      resolved = made.resolved;
+      loopN = 0;
+    }
+    buf = next;
+    state.jumps = jumps;
     buf.jump = () => {
       state.jumps += 1;
     };
-    ({ walker, resolved } = makeWalker(base, cfg, buf));
-    if (live !== undefined) applySteering();
+    if (live !== undefined && walker) applySteering();
   }
 
   function applySteering() {
@@ -1057,6 +1220,7 @@ export function createPlayer(mesh, options = {}) {
   }
 
   function ensure(o) {
+    if (loopN) return;
     if (o < buf.offset) restart(); // seeking back past the buffer: replay deterministically
     while (walker.out <= o) walker.step();
   }
@@ -1066,23 +1230,24 @@ export function createPlayer(mesh, options = {}) {
     const i = Math.floor(pos);
     const frac = interpolate ? pos - i : 0;
     ensure(i + 1);
-    frameWeights(base, buf, i, wa);
+    const o = loopN ? i % loopN : i;
+    frameWeights(base, buf, o, wa);
     if (frac > 0) {
-      frameWeights(base, buf, i + 1, wb);
+      frameWeights(base, buf, loopN ? (i + 1) % loopN : i + 1, wb);
       for (let k = 0; k < base.c; k++) wa[k] = (1 - frac) * wa[k] + frac * wb[k];
     }
     for (let k = 0; k < base.c; k++) {
       const u = (wa[k] - offset[k]) / scale[k];
       influences[first + k] = u < 0 ? 0 : u > 1 ? 1 : u;
     }
-    const at = i - buf.offset;
+    const at = o - buf.offset;
     state.time = time;
     state.frame = i;
     state.pathFrame = buf.newF[at];
     state.sourceFrame = buf.oldF[at] >= 0 ? -1 : buf.newF[at];
     state.clip = base.clipOf[state.pathFrame] >= 0 ? base.clips[base.clipOf[state.pathFrame]].name : null;
     // keep a short history for small backward seeks; memory stays constant
-    if (i - buf.offset > 8192) buf.dropBefore(i - 1024);
+    if (!loopN && i - buf.offset > 8192) buf.dropBefore(i - 1024);
     return state;
   }
 
@@ -1112,7 +1277,22 @@ export function createPlayer(mesh, options = {}) {
     },
     /** A new schedule from time 0 (null: free play). */
     setSchedule(schedule) {
-      cfg.schedule = schedule ?? null;
+      const next = { ...cfg, schedule: schedule ?? null, loopLength: null };
+      if (next.schedule !== null) parseScheduleBase(base, next.schedule);
+      Object.assign(cfg, next);
+      return player.reset();
+    },
+    /**
+     * Play the fixed loop of exactly `n` output frames cyclically (as
+     * aj.generate(loop_length=n)); null returns to endless random play.
+     */
+    setLoop(n) {
+      const next = { ...cfg, loopLength: n ?? null };
+      if (next.loopLength !== null) {
+        buildLoop(base, next.loopLength, resolveOptions(base, next), next.start, new FrameBuffer(16));
+        live = undefined;
+      }
+      Object.assign(cfg, next);
       return player.reset();
     },
     /**
@@ -1122,6 +1302,7 @@ export function createPlayer(mesh, options = {}) {
      * blend ahead of the shown frame) are kept.
      */
     steer(target) {
+      if (loopN && target !== undefined) fail("steering needs random play: setLoop(null) first");
       if (target === undefined) {
         live = undefined;
         return player.reset();
@@ -1135,6 +1316,14 @@ export function createPlayer(mesh, options = {}) {
     setBlend(blend, blendMode = cfg.blendMode) {
       const next = { ...cfg, blend: checkBlend(blend), blendMode };
       const o = resolveOptions(base, next);
+      if (loopN) {
+        // a loop's blends are part of the loop: rebuild it and keep the time
+        buildLoop(base, next.loopLength, o, next.start, new FrameBuffer(16));
+        Object.assign(cfg, next);
+        const time = state.time;
+        restart();
+        return player.setTime(time);
+      }
       Object.assign(cfg, next);
       if (live !== undefined) {
         applySteering();
@@ -1160,6 +1349,10 @@ export function createPlayer(mesh, options = {}) {
     },
     get options() {
       return { ...resolved, ...cfg, start: resolved.start, steering: live };
+    },
+    /** Output frames of one period in loop mode, else 0. */
+    get loopLength() {
+      return loopN;
     },
     clips: base.clips.map((cl) => ({ ...cl })),
     frameRate: base.frameRate,

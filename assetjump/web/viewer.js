@@ -3,7 +3,7 @@
 // readout.
 //
 // URL parameters (all optional): file (asset URL; default from config.json), seed, blend,
-// mode, schedule, steer. Test mode, used by the headless-browser tests:
+// mode, schedule, steer, loop (frames of a fixed loop instead of endless play). Test mode, used by the headless-browser tests:
 //   clock=fixed&duration=10&tick=60&samples=1.5,3.25,...&size=320x240
 // plays `duration` seconds of simulated time in steps of 1/tick s (plus the sample times)
 // without waiting for real time, then publishes window.__result =
@@ -80,6 +80,7 @@ async function main() {
     blend: parseBlend(params.get("blend") ?? extras.player?.generateDefaults?.blend ?? 3),
     blendMode: params.get("mode") ?? "crossfade",
     schedule: params.get("schedule") || null,
+    loopLength: params.get("loop") ? Number(params.get("loop")) : null,
   };
   if (fixedClock) options.clock = () => simTime;
   const player = createPlayer(mesh, options);
@@ -92,6 +93,11 @@ async function main() {
   $("blend").value = String(options.blend);
   $("mode").value = options.blendMode;
   $("schedule").value = options.schedule ?? "";
+  $("loop").value = options.loopLength ?? "";
+  const lengths = extras.loopTable?.lengths ?? [];
+  $("loop").title = lengths.length
+    ? `seamless loops of ${lengths[0]}..${lengths[lengths.length - 1]} frames (${lengths.length} lengths)`
+    : "this analysis has no loops";
   for (const clip of player.clips) {
     const opt = document.createElement("option");
     opt.value = opt.textContent = clip.name;
@@ -111,6 +117,11 @@ async function main() {
     player.setSeed(parseSeed($("seed").value));
   }));
   $("steer").addEventListener("change", guard(() => player.steer($("steer").value || null)));
+  $("loop").addEventListener("change", guard(() => {
+    const v = $("loop").value.trim();
+    if (v) $("steer").value = "";
+    player.setLoop(v ? Number(v) : null);
+  }));
   $("schedule").addEventListener("change", guard(() => {
     const text = $("schedule").value.trim() || null;
     if (text) parseSchedule(extras, text); // refuse a bad schedule before stopping play
@@ -174,6 +185,7 @@ async function main() {
       `output frame ${st.frame}\n` +
       `source frame ${src}\n` +
       `clip         ${st.clip ?? "-"}\n` +
+      (player.loopLength ? `loop         ${player.loopLength} frames\n` : "") +
       `jumps        ${st.jumps}`;
   }
 

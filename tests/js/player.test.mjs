@@ -153,3 +153,35 @@ test("bad input is refused with an AssetJumpPlayerError", () => {
   assert.throws(() => player.setSeed(1.5), { name: "AssetJumpPlayerError" });
   assert.throws(() => simulatePath({ ...extras, kind: "sequence" }, { nFrames: 3 }), /analysis/);
 });
+
+test("loop mode plays the fixed loop cyclically", () => {
+  const lengths = extras.loopTable.lengths;
+  const n = lengths[Math.floor(lengths.length / 2)];
+  const mesh = fakeMesh();
+  const player = createPlayer(mesh, { loopLength: n, clock: () => 0 });
+  assert.equal(player.loopLength, n);
+  const ref = simulatePath(extras, { loopLength: n, weights: true });
+  assert.equal(ref.sourceFrames.length, n);
+  assert.ok(ref.isLoop);
+  // the period wraps: time t and t + n/fps show the same influences
+  for (const t of [0.2, 1.01, (n - 0.5) / fps]) {
+    player.setTime(t);
+    const a = Array.from(mesh.morphTargetInfluences);
+    player.setTime(t + (3 * n) / fps);
+    close(mesh.morphTargetInfluences, a, 1e-9);
+  }
+  // across the seam: between the last frame and the first
+  player.setTime((n - 0.5) / fps);
+  const w = new Float64Array(c);
+  for (let k = 0; k < c; k++) w[k] = 0.5 * ref.weights[(n - 1) * c + k] + 0.5 * ref.weights[k];
+  close(mesh.morphTargetInfluences, Array.from(w, (x, k) => Math.min(1, Math.max(0, (x - offset[k]) / scale[k]))), 1e-9);
+  assert.throws(() => player.steer(extras.clips[0].name), /setLoop\(null\)/);
+  player.setBlend("auto");  // rebuilds the loop, keeps the time
+  assert.equal(player.loopLength, n);
+  player.setLoop(null);
+  assert.equal(player.loopLength, 0);
+  player.setTime(100);
+  assert.equal(player.state.frame, 100 * fps);
+  assert.throws(() => player.setLoop(extras.loopTable.maxLength + 7), /no loop of that length/);
+  assert.equal(player.loopLength, 0);  // a refused loop leaves play unchanged
+});

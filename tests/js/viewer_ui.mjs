@@ -1,9 +1,9 @@
 // Drive the viewer page's controls in headless Chromium with the real clock and print what
 // the player did as JSON (tests/test_web_view.py).
-// Usage: node viewer_ui.mjs URL
+// Usage: node viewer_ui.mjs URL LOOP_LENGTH
 import { chromium } from "playwright-core";
 
-const [url] = process.argv.slice(2);
+const [url, loopLength] = process.argv.slice(2);
 const browser = await chromium.launch({
   executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
   headless: true,
@@ -42,6 +42,15 @@ try {
   out.error = await page.textContent("#error");
   await page.waitForTimeout(300);
   out.afterError = await state(page);
+  // a fixed loop, then back to endless play
+  await page.fill("#loop", String(loopLength));
+  await page.dispatchEvent("#loop", "change");
+  out.loop = await page.evaluate(() => window.__player.loopLength);
+  await page.waitForTimeout(200);
+  out.loopStats = await page.textContent("#stats");
+  await page.fill("#loop", "");
+  await page.dispatchEvent("#loop", "change");
+  out.endless = await page.evaluate(() => window.__player.loopLength);
   out.stats = await page.textContent("#stats");
   out.ok = true;
 } catch (err) {
