@@ -375,3 +375,15 @@ def test_long_sequences_are_drawn_as_column_occupancy(tmp_path, engine):
     # a source frame never shown in a stretch of output stays white there
     x0, y0, x1, y1 = info["box"]
     assert (img[int(y0) + 2:int(y1) - 2, int(x0) + 2:int(x1) - 2] > 0.99).all(axis=2).mean() > 0.2
+
+
+def test_small_cells_get_short_labels(tmp_path, engine):
+    _, seq = engine
+    kw = dict(frames=[0, 1, 2, 3], size=48, columns=4, title=False)
+    with_labels = load(aj.contact_sheet(seq, tmp_path / "l.png", **kw))
+    without = load(aj.contact_sheet(seq, tmp_path / "n.png", labels=False, **kw))
+    diff = np.abs(with_labels - without).max(axis=2) > 0.05
+    for k in range(4):
+        x0 = 2 + k * 50
+        assert diff[2:20, x0:x0 + 48].sum() > 10  # "i>src" on one line at the top
+        assert not diff[30:50, x0:x0 + 48].any()  # nothing at the bottom
