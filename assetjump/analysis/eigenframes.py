@@ -220,8 +220,8 @@ def _top_eigh(gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     else:
         from scipy.sparse.linalg import eigsh
 
-        # a fixed pseudo-random start keeps ARPACK deterministic; a vector of ones would lie
-        # in the null space of a centred Gram matrix
+        # a fixed pseudo-random start keeps ARPACK deterministic; a vector of ones would
+        # lie in the null space of a centred Gram matrix
         v0 = np.random.default_rng(0).standard_normal(n)
         vals, vecs = eigsh(gram, k=k, which="LA", v0=v0, tol=0.0)
     order = np.argsort(vals)[::-1]
@@ -242,6 +242,34 @@ def _mirror_upper(g: np.ndarray, block: int = 256) -> None:
         g[a:b, a:b] = np.triu(tile) + np.triu(tile, 1).T
         if b < n:
             g[b:, a:b] = g[a:b, b:].T
+
+
+def _diff_rows(m: np.ndarray, segments: Segments, ends: str) -> np.ndarray:
+    """``D @ m`` for the velocity operator of :meth:`Segments.difference_operator`."""
+    out = np.zeros((m.shape[0], m.shape[1]))
+    for a, b in segments.bounds.tolist():
+        if b - a < 2:
+            continue
+        np.subtract(m[a + 2 : b], m[a : b - 2], out=out[a + 1 : b - 1])
+        out[a + 1 : b - 1] *= 0.5
+        if ends == "one-sided":
+            out[a] = m[a + 1] - m[a]
+            out[b - 1] = m[b - 1] - m[b - 2]
+    return out
+
+
+def _diff_cols(m: np.ndarray, segments: Segments, ends: str) -> np.ndarray:
+    """``m @ D^T``."""
+    out = np.zeros((m.shape[0], m.shape[1]))
+    for a, b in segments.bounds.tolist():
+        if b - a < 2:
+            continue
+        np.subtract(m[:, a + 2 : b], m[:, a : b - 2], out=out[:, a + 1 : b - 1])
+        out[:, a + 1 : b - 1] *= 0.5
+        if ends == "one-sided":
+            out[:, a] = m[:, a + 1] - m[:, a]
+            out[:, b - 1] = m[:, b - 1] - m[:, b - 2]
+    return out
 
 
 def _center_gram(k: np.ndarray) -> np.ndarray:
@@ -404,7 +432,10 @@ def eigenframes(
 
     # velocities: V = D Xc, so their Gram matrix follows from G without touching vertices
     dop = segments.difference_operator(opts.velocity_ends)
-    kd = np.asarray(dop @ np.asarray(dop @ gram).T)  # D G D^T (G symmetric)
+    # D G D^T by differences of rows, then of columns (G symmetric: its transpose is a
+    # C-ordered view of the same numbers)
+    kd = _diff_cols(_diff_rows(gram.T, segments, opts.velocity_ends), segments,
+                    opts.velocity_ends)
     ones = np.ones(l)
     k1 = kd @ ones
     vgram = _center_gram(kd)  # in place: kd is not used afterwards
