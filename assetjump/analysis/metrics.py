@@ -13,7 +13,10 @@ over the vertices of each vertex's relative squared error, which is why it excee
 Table 1. Terms whose denominator is zero are skipped (a frame at the origin for E; a
 vertex that does not move in that frame for E*, counted in
 ``E_star_zero_velocity_vertices``). ``E_mean``/``E_star_mean`` divide by the number of
-frames summed. ``E_star_ratio`` is the velocity error in eq. 12's ratio-of-sums form.
+frames summed. ``E_star_ratio`` is the velocity error in eq. 12's ratio-of-sums form:
+eq. 13 taken literally is dominated by vertices that barely move (a rounding-level velocity
+with an ordinary reconstruction error gives a huge ratio), so compare assets by
+``E_star_ratio`` when a mesh has nearly static parts.
 
 KG error (Karni and Gotsman): ``100 * ||A - A~|| / ||A - E(A)||`` over all frames, with
 ``E(A)`` every vertex replaced by its frame's centroid (Frobenius norms).
