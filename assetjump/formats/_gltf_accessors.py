@@ -181,10 +181,8 @@ class Document:
             except ValueError as exc:
                 raise ReadError(f"{what}: bad base64 in data URI ({exc})", self.path) from None
         file = resolve_uri(self.path, uri, what)
-        size = file.stat().st_size
-        if size > self.max_bytes:
-            raise ReadError(f"{what}: {uri!r} is {size} bytes, above the limit", self.path)
-        return file.read_bytes()
+        with open(file, "rb") as fh:  # only the declared bytes: the file may be far larger
+            return fh.read(length)
 
     # -- accessors ----------------------------------------------------------------------
     def _view(self, index: Any, what: str) -> tuple[bytes | memoryview, int, int, int | None]:
