@@ -46,6 +46,12 @@ def _load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     return arrays, meta
 
 
+#: an entry this large that compressed better than this ratio is refused (assetjump writes
+#: uncompressed archives; real float data never deflates 50:1)
+_BOMB_BYTES = 16 << 20
+_BOMB_RATIO = 50
+
+
 def _check_entry_sizes(path: Path) -> None:
     """Refuse an entry whose .npy header claims more bytes than the entry holds.
 
@@ -68,6 +74,10 @@ def _check_entry_sizes(path: Path) -> None:
             if claimed > info.file_size:
                 raise ReadError(f"entry {info.filename!r} claims {claimed} bytes but holds "
                                 f"{info.file_size}", path)
+            if info.file_size > _BOMB_BYTES and info.file_size > _BOMB_RATIO * max(
+                    info.compress_size, 1):
+                raise ReadError(f"entry {info.filename!r} expands {info.compress_size} bytes "
+                                f"to {info.file_size} (a zip bomb?)", path)
 
 
 def _need(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
