@@ -69,7 +69,8 @@ def open_stage(path: Path) -> Any:
         with diagnostics(str(path)) as trap:
             stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
             # a missing reference, payload or sublayer leaves a silently incomplete stage
-            unresolved = [str(e) for e in stage.GetCompositionErrors()] if stage else []
+            unresolved = [" ".join(str(e).split())  # some span lines (cycles)
+                          for e in stage.GetCompositionErrors()] if stage else []
             if unresolved:
                 trap.ClearWarnings()  # reported once, by the error below
     except Tf.ErrorException as exc:
