@@ -259,3 +259,23 @@ def test_deep_node_chain_reads_in_world_space(tmp_path):
     q.write_bytes(make_corpus.glb_bytes(cyc_doc, binary))
     with pytest.raises(errors.ReadError, match=r"cycle|more than one parent"):
         aj.read(q)
+
+
+def test_huge_sidecar_reads_only_declared_bytes(tmp_path):
+    """A 1 GiB (sparse) .bin behind a 200-byte buffer: only byteLength bytes are read."""
+    doc, binary = make_corpus.morph_base()
+    big = tmp_path / "quad.bin"
+    with open(big, "wb") as fh:
+        fh.write(binary)
+        fh.truncate(1 << 30)
+    doc["buffers"][0]["uri"] = "quad.bin"
+    p = tmp_path / "quad.gltf"
+    p.write_text(json.dumps(doc))
+    tracemalloc.start()
+    try:
+        anim = aj.read(p)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert anim.n_frames == 5
+    assert peak < 16 << 20

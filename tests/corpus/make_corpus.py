@@ -610,6 +610,10 @@ def _usd_cases(out: Path) -> list[Case]:
     add("usd_unresolvable_sublayer",
         valid.replace("(\n", "(\n    subLayers = [@./no_such_layer.usda@]\n", 1),
         "no_such_layer.usda")
+    add("usd_self_reference",
+        usda_mesh(_frames()).replace('def Xform "Root"\n',
+                                     'def Xform "Root" (\n    references = '
+                                     '@./usd_self_reference.usda@</Root>\n)\n'), "cycle")
     add("usd_syntax_error", valid.replace("def Mesh", "def Mesh {{ oops"), "cannot open")
     add("usd_truncated_text", valid[: len(valid) // 2], "cannot open")
     add("usd_not_usd_text", "hello, this is not a USD layer\n", "cannot open")
@@ -818,6 +822,7 @@ def _analysis_cases(out: Path) -> list[Case]:
         struct.pack_into("<H", unknown, pos + at, 99)  # compression method 99: AES / unknown
     add("npz_unknown_compression", bytes(unknown), "not a readable", ".npz")
     add("npz_deflate_corrupt", _corrupt_deflated(npz0), "not a readable", ".npz")
+    add("npz_zip_bomb", _zip_bomb(), "zip bomb", ".npz", ("huge",))
     return cases
 
 
@@ -836,6 +841,29 @@ def _huge_npy_zip() -> bytes:
         mbuf = io.BytesIO()
         np.lib.format.write_array(mbuf, np.frombuffer(meta, np.uint8))
         zf.writestr("meta.npy", mbuf.getvalue())
+    return out.getvalue()
+
+
+def _zip_bomb() -> bytes:
+    """An archive whose 'mean.npy' is 64 MiB of zeros deflated to ~64 KiB."""
+    import io
+
+    n = 16 << 20
+    arr = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        arr, {"descr": "<f4", "fortran_order": False, "shape": (n // 3, 3)})
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:
+        with zf.open("mean.npy", "w", force_zip64=True) as fh:
+            fh.write(arr.getvalue())
+            zeros = bytes(1 << 20)
+            for _ in range(4 * (n // 3 * 3) // len(zeros)):
+                fh.write(zeros)
+            fh.write(bytes(4 * (n // 3 * 3) % len(zeros)))
+        meta = io.BytesIO()
+        np.lib.format.write_array(meta, np.frombuffer(b'{"version": 1, "kind": "analysis"}',
+                                                      np.uint8))
+        zf.writestr("meta.npy", meta.getvalue())
     return out.getvalue()
 
 
