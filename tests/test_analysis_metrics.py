@@ -41,7 +41,8 @@ def test_hand_computed_three_frame_example():
     np.testing.assert_allclose(an.velocity_mean[0], [2, 0, 0], atol=1e-6)
     assert e["curve"] == {"c": [1], "E": [pytest.approx(1 / 51)], "E_mean": [pytest.approx(1 / 51)],
                           "c_star": [1], "E_star": [pytest.approx(0.0, abs=1e-12)],
-                          "E_star_mean": [pytest.approx(0.0, abs=1e-12)]}
+                          "E_star_mean": [pytest.approx(0.0, abs=1e-12)],
+                          "E_star_ratio": [pytest.approx(0.0, abs=1e-12)]}
     # compression: raw 4*3*6 bytes; stored positions 4*((1+1)*6 + 3*1)
     assert e["compression"]["positions"] == pytest.approx(72 / 60)
     assert "raw/stored" in e["compression_formula"]

@@ -187,8 +187,8 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
         ``E_normals``/``E_normals_mean`` (eq. 12 applied to normals), the explained
         variances, ``compression_ratio``/``compression_formula``/``compression`` (see
         :func:`compression`), ``curve`` (``c``, ``E``, ``E_mean``, ``c_star``, ``E_star``,
-        ``E_star_mean`` for every component count up to the kept one), ``streams`` and
-        optionally ``per_frame``.
+        ``E_star_mean``, ``E_star_ratio`` for every component count up to the kept one),
+        ``streams`` and optionally ``per_frame``.
     """
     opts = options or MetricsOptions()
     l = pca.n_frames
@@ -250,6 +250,7 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
             "c_star": list(range(1, cv + 1)),
             "E_star": es_sum.tolist() if cv else [],
             "E_star_mean": es_mean.tolist() if cv else [],
+            "E_star_ratio": esr_sum.tolist() if cv else [],
         },
     }
     streams: dict[str, Any] = {
