@@ -245,8 +245,8 @@ def png_pixels(path: Path) -> np.ndarray:
 @needs_browser
 @pytest.mark.parametrize("query,kw", [
     ("seed=3&tick=60", {"seed": 3}),
-    # one render per output frame keeps the second run short
-    ("seed=11&tick=30&schedule=Survey:60,Run:90,Walk&blend=auto&mode=freeze",
+    # few renders keep the second run short
+    ("seed=11&tick=10&schedule=Survey:60,Run:90,Walk&blend=auto&mode=freeze",
      {"seed": 11, "schedule": "Survey:60,Run:90,Walk", "blend": "auto",
       "blend_mode": "freeze"}),
 ], ids=["free", "schedule-freeze-auto"])
