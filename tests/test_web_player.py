@@ -174,6 +174,15 @@ def test_multi_clip_schedules_equal_generate(multi, multi_results, i):
     assert_same(seq, multi_results["cases"][i], N)
 
 
+def test_long_play_stays_equal(fox, tmp_path):
+    """300,000 frames: past the engine's 65,536-frame blocks and many survival windows."""
+    an, path = fox
+    n = 300_000
+    kw = {"seed": 99, "blend": "auto"}
+    out = run_node(tmp_path, {"file": str(path), "cases": [js_options({"n_frames": n, **kw})]})
+    assert_same(aj.generate(an, n_frames=n, **kw), out["cases"][0], n)
+
+
 def test_paths_really_vary(fox_results, multi_results):
     """Guard against a vacuous equality: the cases jump a lot and differ from each other."""
     paths = [decode(c, N)[0] for c in fox_results["cases"]]
