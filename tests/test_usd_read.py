@@ -252,6 +252,23 @@ def test_time_sampled_points_and_vertex_normals(tmp_path: Path) -> None:
     assert a.metadata["skinned"] is False and a.metadata["prim_path"] == "/World/Sheet"
 
 
+def test_mesh_inside_an_instance_is_found(tmp_path: Path) -> None:
+    from pxr import Sdf, Usd
+
+    w = _wave()
+    proto = _author(tmp_path / "proto.usdc", w.points, prim="/Proto/Sheet", start=0)
+    f = tmp_path / "instanced.usda"
+    stage = Usd.Stage.CreateNew(str(f))
+    stage.SetTimeCodesPerSecond(30)
+    inst = stage.DefinePrim("/Inst")
+    inst.GetReferences().AddReference(str(proto), Sdf.Path("/Proto"))
+    inst.SetInstanceable(True)
+    stage.GetRootLayer().Save()
+    a = aj.read(f)
+    assert a.metadata["prim_path"] == "/Inst/Sheet"
+    np.testing.assert_array_equal(a.points, w.points)
+
+
 def test_every_other_time_code_gives_the_right_frame_rate(tmp_path: Path) -> None:
     w = _wave()
     a = aj.read(_author(tmp_path / "s.usda", w.points, tcps=24, start=0, step=2))

@@ -52,10 +52,13 @@ def _candidates(stage: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
     """Animated mesh paths in traversal order, their SkelRoots, and sample counts."""
     from pxr import UsdGeom
 
+    from pxr import Usd
+
     skinned = _skinned_meshes(stage)
     animated: list[str] = []
     counts: dict[str, int] = {}
-    for prim in stage.Traverse():
+    # instance proxies too: a mesh inside an instanced prototype is still readable by path
+    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
         if not prim.IsA(UsdGeom.Mesh):
             continue
         p = str(prim.GetPath())
