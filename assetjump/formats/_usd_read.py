@@ -50,9 +50,7 @@ def _skinned_meshes(stage: Any) -> dict[str, Any]:
 
 def _candidates(stage: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
     """Animated mesh paths in traversal order, their SkelRoots, and sample counts."""
-    from pxr import UsdGeom
-
-    from pxr import Usd
+    from pxr import Usd, UsdGeom
 
     skinned = _skinned_meshes(stage)
     animated: list[str] = []
