@@ -490,7 +490,7 @@ def eigenframes(
         chunk -= mean[a : a + b]
         pr = rows @ chunk
         proj[:, a : a + b] = pr
-        v = np.asarray(dop @ chunk)
+        v = _diff_rows(chunk, segments, opts.velocity_ends)
         vn = _per_vertex(v * v)
         ok = vn > 0
         omega = np.divide(1.0, vn, out=np.zeros_like(vn), where=ok)
@@ -499,7 +499,7 @@ def eigenframes(
         t1 += np.einsum("ij,ij->i", _per_vertex(v * v), omega)
         if cv:
             fk = pr[c : c + cv]
-            v *= np.repeat(omega, 3, axis=1)
+            v.reshape(l, -1, 3)[...] *= omega[:, :, None]
             t2 += v @ fk.T
             prod = _per_vertex((fk[:, None, :] * fk[None, :, :]).reshape(cv * cv, -1))
             t3 += omega @ prod.T
