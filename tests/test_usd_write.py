@@ -174,6 +174,8 @@ def test_usdz_is_one_self_contained_package(tmp_path: Path, analysis: aj.Analysi
     assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.jump.usdz"]
     with zipfile.ZipFile(f) as z:
         names = z.namelist()
+        # no clock in the package: the entry date is pinned (runs seconds apart match)
+        assert [i.date_time for i in z.infolist()] == [(1980, 1, 1, 0, 0, 0)]
     assert names == ["walk_jump.usdc"]
     assert aj.read_analysis(f).n_components == analysis.n_components
 
