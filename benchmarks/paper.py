@@ -80,7 +80,7 @@ ASSETS: list[dict[str, Any]] = [
 ]
 
 #: the sweeps run on these assets: (key, label, reader options, in the reduced setting)
-SWEEP_ASSETS = (
+SWEEP_ASSETS: tuple[tuple[str, str, dict[str, Any], bool], ...] = (
     ("fox_survey", "Fox, clip Survey", {"clip": "Survey"}, True),
     ("fox_all", "Fox, all clips (Survey, Walk, Run)", {}, False),
 )
@@ -274,7 +274,8 @@ def sweep_row(anim, input_step: float, **options: Any) -> dict[str, Any]:
     worst = int(np.argmax(steps)) if steps.size else 0
     # the jump whose blend (or cut) covers the largest output step, if any
     ends = tr["start"] + np.maximum(tr["blend"], 1).astype(np.int64)
-    hit = np.nonzero((tr["start"] <= worst + 1) & (worst + 1 <= ends))[0] if tr.size else []
+    hit = (np.nonzero((tr["start"] <= worst + 1) & (worst + 1 <= ends))[0] if tr.size
+           else np.zeros(0, np.int64))
     cause = None
     if len(hit):
         k = int(hit[-1])
@@ -648,7 +649,25 @@ def render_markdown(res: dict[str, Any]) -> str:
         + "; SKELETON E/188 = " + ", ".join(_g(x / 188, 3) for x in pt["skeleton"]["E"])
         + ", E*/188 = " + ", ".join(_g(x / 188, 3) for x in pt["skeleton"]["E_star"]) + ".")
     add("")
-    add("Ours:")
+    add("At a glance, beside the paper: the paper's four rows in their order (their c is "
+        "unknown), ours at c = 1, 2, 5, 10 (fewer columns when the asset has fewer frames; "
+        "values at or above an asset's rank are exact up to rounding). Sums over frames, "
+        "as defined above.")
+    add("")
+    add("| animation | frames | E, 4 rows | E*, 4 rows | E* pooled, 4 rows |")
+    add("|---|---|---|---|---|")
+    for k, name in (("avatar", "paper AVATAR"), ("skeleton", "paper SKELETON")):
+        add(f"| {name} | {PAPER_SIZES[k][0]} | "
+            + " / ".join(str(x) for x in pt[k]["E"]) + " | "
+            + " / ".join(str(x) for x in pt[k]["E_star"]) + " | – |")
+    for t in res["table1"].values():
+        rows4 = [r for r in t["rows"] if r["c"] in (1, 2, 5, 10)]
+        add(f"| {t['label']} | {t['frames']} | "
+            + " / ".join(_g(r["E"], 3) for r in rows4) + " | "
+            + " / ".join(_g(r["E_star"], 3) for r in rows4) + " | "
+            + " / ".join(_g(r["E_star_pooled"], 3) for r in rows4) + " |")
+    add("")
+    add("Ours in full:")
     add("")
     for t in res["table1"].values():
         clips = ", ".join(f"{n} [{a}, {b})" for n, a, b in t["clips"]) or "none"
@@ -909,10 +928,19 @@ def render_markdown(res: dict[str, Any]) -> str:
            "error" if per_vertex else "")
         + ". The pooled column is the robust number to compare; the paper's values "
         "(E* between 26 and 189) suggest its data had no such vertices.")
+    nonmono = [t["label"] for t in res["table1"].values()
+                if any(b["E_star"] is not None and a["E_star"] is not None
+                       and b["E_star"] > a["E_star"] * (1 + 1e-9)
+                       for a, b in zip(t["rows"], t["rows"][1:]))]
     add("- **The lost c column.** The paper's four rows have no component counts; we "
-        "cannot say which of our rows they correspond to, only that in both tables E and "
-        "E* fall monotonically with c and E* stays far above E (differencing amplifies "
-        "the small, high-frequency components that a few eigenframes leave out).")
+        "cannot say which of our rows they correspond to. In both tables E falls with c "
+        "(it must: every frame's residual shrinks as the subspace grows) and E* stays far "
+        "above E (differencing amplifies the small, high-frequency components that a few "
+        "eigenframes leave out). "
+        + (("Our E* is not monotone in c for "
+            + ", ".join(nonmono) + ": a per-vertex relative error can grow when a "
+            "component is added, because PCA minimises the total squared error, not each "
+            "vertex's relative one.") if nonmono else "Our E* falls with c too."))
     fw = res["table1"].get("fox_walk")
     add("- **Compression accounting is unstated.** The paper's ratios and MB figures cannot "
         "be reconciled with one accounting (see above). We print our formula beside every "
