@@ -104,8 +104,17 @@ def parse_schedule(analysis: Analysis, schedule: Any) -> list[Segment]:
     if not items:
         raise SynthesisError("schedule: empty")
     segs = []
+    seen: dict[Any, tuple[str, tuple[int, ...]]] = {}
     for i, (tgt, cnt) in enumerate(items):
-        name, frames = _target(analysis, tgt)
+        key = tuple(tgt) if isinstance(tgt, list) else tgt
+        try:
+            name, frames = seen[key]
+        except (KeyError, TypeError):
+            name, frames = _target(analysis, tgt)
+            try:
+                seen[key] = (name, frames)
+            except TypeError:  # an unhashable spec: resolved every time
+                pass
         if cnt is None or cnt == "":
             if i != len(items) - 1:
                 raise SynthesisError(f"schedule: segment {name!r} needs a frame count")
@@ -179,9 +188,13 @@ def schedule_tables(base: Any, segs: list[Segment], blend: Any, mode: str,
                     max_blend: int) -> tuple[list[Any], list[float], np.ndarray]:
     """Per-segment tables, segment end bounds (output indices; last inf), first target."""
     tables, bounds = [], []
+    by_name: dict[str, Any] = {}
     at = 0
     for i, seg in enumerate(segs):
-        tables.append(target_table(base, seg.name, seg.target, blend, mode, max_blend))
+        if seg.name not in by_name:
+            by_name[seg.name] = target_table(base, seg.name, seg.target, blend, mode,
+                                             max_blend)
+        tables.append(by_name[seg.name])
         if seg.frames is None or i == len(segs) - 1:
             bounds.append(float("inf"))
         else:
@@ -197,21 +210,38 @@ def reached(analysis: Analysis, schedule: list[list[Any]], path: np.ndarray) -> 
     Returns a JSON-able list ``[{"target", "start", "stop", "reached_at"}]`` (None when it
     was not reached); logs a warning for a window the output covers that misses its target.
     """
-    out: list[Any] = []
-    at = 0
     n = int(path.shape[0])
+    ranges: dict[str, tuple[int, int]] = {}
+    names, starts, stops, los, his = [], [], [], [], []
+    at = 0
     for name, frames in schedule:
-        stop = n if frames is None else min(n, at + int(frames))
         if at >= n:
             break
-        _, tgt = _target(analysis, name)
-        lo, hi = min(tgt), max(tgt) + 1
-        window = path[at:stop]
-        hit = np.flatnonzero((window >= lo) & (window < hi))
-        first = int(at + hit[0]) if hit.size else None
-        if first is None:
-            log.warning("schedule: target %r not reached in output frames [%d, %d)", name, at,
-                        stop)
-        out.append({"target": name, "start": at, "stop": stop, "reached_at": first})
+        stop = n if frames is None else min(n, at + int(frames))
+        if name not in ranges:  # targets are contiguous: clips or start-stop ranges
+            _, tgt = _target(analysis, name)
+            ranges[name] = (tgt[0], tgt[-1] + 1)
+        lo, hi = ranges[name]
+        names.append(name)
+        starts.append(at)
+        stops.append(stop)
+        los.append(lo)
+        his.append(hi)
         at = stop
+    out: list[Any] = []
+    if not names:
+        return out
+    st = np.array(starts, np.int64)
+    lens = np.array(stops, np.int64) - st
+    seg = np.repeat(np.arange(st.size), lens)
+    window = path[:int(lens.sum())]
+    inside = (window >= np.array(los)[seg]) & (window < np.array(his)[seg])
+    pos = np.where(inside, np.arange(window.size), n)
+    first = np.minimum.reduceat(pos, st)
+    for i, name in enumerate(names):
+        hit = int(first[i]) if first[i] < stops[i] else None
+        if hit is None:
+            log.warning("schedule: target %r not reached in output frames [%d, %d)", name,
+                        starts[i], stops[i])
+        out.append({"target": name, "start": starts[i], "stop": stops[i], "reached_at": hit})
     return out
