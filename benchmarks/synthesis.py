@@ -125,7 +125,13 @@ def _copy_and_product(an, w: np.ndarray, repeat: int) -> tuple[float, float, flo
     out.fill(0.0)  # touch the pages so neither timing pays for first faults
     t_copy, _ = best(lambda: np.copyto(out, src), repeat)
     t_prod, _ = best(lambda: points_into(an, w, out), repeat)
-    return t_copy, t_prod, out.nbytes / 1e9
+    out = None  # free it before the allocating pair
+    # the same pair when both allocate their output (page faults included in both)
+    t_copy_a, _ = best(lambda: src.copy(), repeat)
+    t_prod_a, _ = best(lambda: points_into(an, w, np.empty_like(src)), repeat)
+    print(f"  allocating forms: copy {t_copy_a:6.3f} s, product {t_prod_a:6.3f} s, ratio "
+          f"{t_copy_a / t_prod_a:.2f}")
+    return t_copy, t_prod, src.nbytes / 1e9
 
 
 def bench_reconstruct(n: int, n_points: int, c: int, repeat: int, full: bool) -> None:
