@@ -652,11 +652,17 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         data_ = _list_array(jm["data"], np.float64, "jumpMap.data", p)
         cols = _list_array(jm["indices"], np.int64, "jumpMap.indices", p)
         indptr = _list_array(jm["indptr"], np.int64, "jumpMap.indptr", p)
-        if (indptr.size != l + 1 or indptr[0] != 0 or np.any(np.diff(indptr) < 0)
-                or indptr[-1] != data_.size or cols.size != data_.size
-                or (cols.size and (cols.min() < 0 or cols.max() >= l))
-                or not np.isfinite(data_).all()):
-            raise ReadError(f"extras.assetjump.jumpMap: not a valid {l}x{l} CSR matrix", p)
+        what = "extras.assetjump.jumpMap"
+        if indptr.size != l + 1:
+            raise ReadError(f"{what}: the jump map's index pointer has {indptr.size} entries, "
+                            f"expected {l + 1}", p)
+        if (indptr[0] != 0 or np.any(np.diff(indptr) < 0) or indptr[-1] != data_.size
+                or cols.size != data_.size):
+            raise ReadError(f"{what}: the jump map is not a valid {l} x {l} CSR matrix", p)
+        if cols.size and (cols.min() < 0 or cols.max() >= l):
+            raise ReadError(f"{what}: jump map column index outside [0, {l})", p)
+        if not np.isfinite(data_).all() or np.any(data_ < 0):
+            raise ReadError(f"{what}: jump map probabilities must be finite and >= 0", p)
         jump = sparse.csr_matrix((data_, cols.astype(np.int32), indptr.astype(np.int32)),
                                  shape=(l, l))
         lt = b["loopTable"]
@@ -670,8 +676,9 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
                 or ljumps.ndim != 2 or ljumps.shape[1] != 2 or offsets[0] != 0
                 or np.any(np.diff(offsets) < 0) or offsets[-1] != ljumps.shape[0]
                 or (ljumps.size and (ljumps.min() < 0 or ljumps.max() >= l))):
-            raise ReadError("extras.assetjump.loopTable: lengths, costs, jumpOffsets and "
-                            "jumps do not fit together", p)
+            raise ReadError("extras.assetjump.loopTable: the loop table's lengths, costs, "
+                            "jumpOffsets and jumps do not fit together (or a jump leaves the "
+                            "frames)", p)
         loops = LoopTable(lengths.astype(np.int32), costs, offsets.astype(np.int32),
                           ljumps.astype(np.int32), int(lt["maxLength"]))
         tris = geo.triangles
