@@ -345,6 +345,7 @@ def test_prefix_property_and_endless(multi_an):
     long = generate(multi_an, n_frames=3000, seed=4, blend="auto")
     short = generate(multi_an, n_frames=1234, seed=4, blend="auto")
     assert np.array_equal(long.source_frames[:1234], short.source_frames)
+    assert aj.generate_endless is generate_endless and aj.generate is generate
     it = generate_endless(multi_an, seed=4, blend="auto", block=100)
     frames = [next(it) for _ in range(3000)]
     assert [f.position for f in frames] == list(range(3000))
