@@ -366,7 +366,7 @@ class Animation:
             self,
             points=pts,
             normals=normals,
-            times=self.times if same_len else None,
+            times=self.times if same_len else None,  # type: ignore[arg-type]
             clips=self.clips if same_len else (),
         )
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+from typing import Any
 
 from .inspect import reader_options
 
@@ -33,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                               skip=("n_components", "n_velocity_components"))
 
 
-def summary_text(path: str, summary: dict) -> str:  # type: ignore[type-arg]
+def summary_text(path: str, summary: dict[str, Any]) -> str:
     e = summary["errors"]
 
     def g(key: str) -> float:

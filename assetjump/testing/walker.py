@@ -18,13 +18,13 @@ _RINGS = 20  # rings along a limb
 _SIDES = 20  # vertices around a ring
 
 
-def _tube_faces(n_rings: int, n_sides: int, offset: int) -> np.ndarray:
+def _tube_faces(n_rings: int, n_sides: int, offset: int) -> tuple[np.ndarray, list[np.ndarray]]:
     r, s = np.meshgrid(np.arange(n_rings - 1), np.arange(n_sides), indexing="ij")
     a = offset + r * n_sides + s
     b = offset + r * n_sides + (s + 1) % n_sides
     quads = np.stack([a, b, b + n_sides, a + n_sides], axis=-1).reshape(-1, 4)
+    # fans of quads would need a centre vertex; close each end with one polygon instead
     caps = []
-    # end caps as fans of quads would need a centre vertex; close them with one polygon each
     caps.append(offset + np.arange(n_sides)[::-1])
     caps.append(offset + (n_rings - 1) * n_sides + np.arange(n_sides))
     return quads, caps
