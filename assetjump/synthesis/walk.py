@@ -73,7 +73,7 @@ import weakref
 from bisect import bisect_left, bisect_right
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from itertools import accumulate
+from itertools import accumulate, chain
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -360,8 +360,8 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
     tab = tables[0]
     neg_s, targets, cum, total = tab.neg_s, tab.targets, tab.cum, tab.total
     qs, blends, costs, has_nat, sets = tab.q, tab.blend, tab.cost, tab.has_nat, tab.target_sets
-    buf = stream.next_block()
-    bi, nbuf = 0, len(buf)
+    # one C-level iterator over the endless sequence of uniform blocks
+    draw = chain.from_iterable(iter(stream.next_block, None)).__next__
     f = start
     out = 1
     rs = start                 # first frame of the current contiguous run
@@ -370,27 +370,26 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
     jext = jumps.extend
     o_first, anchor, include = 0, start, True
     block_end = block
+    nxt = min(block_end, bound)  # the next output count at which something must happen
     while True:
-        if out >= block_end:
-            yield Block(o_first, out, anchor, include,
-                        np.array(jumps, np.float64).reshape(-1, 5))
-            jumps = []
-            jext = jumps.extend
-            o_first, anchor, include = out - 1, f, False
-            block_end = out + block
-        if out >= bound:
-            while out >= bound:
-                seg += 1
-                bound = bounds[seg]
-            tab = tables[seg]
-            neg_s, targets, cum, total = tab.neg_s, tab.targets, tab.cum, tab.total
-            qs, blends, costs, has_nat = tab.q, tab.blend, tab.cost, tab.has_nat
-            sets = tab.target_sets
-        if bi == nbuf:
-            buf = stream.next_block()
-            bi, nbuf = 0, len(buf)
-        v = buf[bi]
-        bi += 1
+        if out >= nxt:
+            if out >= block_end:
+                yield Block(o_first, out, anchor, include,
+                            np.array(jumps, np.float64).reshape(-1, 5))
+                jumps = []
+                jext = jumps.extend
+                o_first, anchor, include = out - 1, f, False
+                block_end = out + block
+            if out >= bound:
+                while out >= bound:
+                    seg += 1
+                    bound = bounds[seg]
+                tab = tables[seg]
+                neg_s, targets, cum, total = tab.neg_s, tab.targets, tab.cum, tab.total
+                qs, blends, costs, has_nat = tab.q, tab.blend, tab.cost, tab.has_nat
+                sets = tab.target_sets
+            nxt = min(block_end, bound)
+        v = draw()
         k = bisect_left(neg_s[f], -v)
         if k:
             room = bound - out
@@ -434,20 +433,12 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
                 else:
                     qf = qs[f]
                     c2 = list(accumulate(qf[i] for i in allowed))
-                    if bi == nbuf:
-                        buf = stream.next_block()
-                        bi, nbuf = 0, len(buf)
-                    u = buf[bi]
-                    bi += 1
+                    u = draw()
                     kk = bisect_right(c2, u * c2[-1])
                     idx = allowed[min(kk, len(allowed) - 1)]
             prev = (tail, lo, f)
         if idx < 0:
-            if bi == nbuf:
-                buf = stream.next_block()
-                bi, nbuf = 0, len(buf)
-            u = buf[bi]
-            bi += 1
+            u = draw()
             cf = cum[f]
             idx = bisect_right(cf, u * total[f])
             if idx >= len(cf):
