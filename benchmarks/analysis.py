@@ -58,6 +58,17 @@ def _peak(fn: Callable[[], Any]) -> int:
     return peak
 
 
+def _memory_rows(row: Callable[..., None], case: str, anim: Any, peak: int) -> None:
+    """Peak traced allocations beside the input (points + normals) and l^2 doubles."""
+    inp = anim.points.nbytes + (anim.normals.nbytes if anim.normals is not None else 0)
+    l2 = anim.n_frames**2 * 8
+    row(case, "peak traced [MB]", f"{peak / 2**20:.0f}",
+        f"input {inp / 2**20:.0f} MB, l^2 doubles {l2 / 2**20:.1f} MB")
+    row(case, "peak / input", f"{peak / inp:.2f}", "")
+    k = max(0.0, (peak - 2 * inp) / l2)
+    row(case, "peak - 2 x input, in l^2 doubles", f"{k:.1f}", "O(l^2): a constant")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one repeat per timing")
@@ -86,11 +97,7 @@ def main() -> int:
         row(case, "full SVD PCA [s]", f"{t_svd:.3f}", "")
         row(case, "analyze / Gram", f"{t_an / t_gram:.2f}", "<= 2")
         row(case, "SVD / analyze", f"{t_svd / t_an:.1f}", ">= 10")
-        inp = anim.points.nbytes + (anim.normals.nbytes if anim.normals is not None else 0)
-        peak = _peak(lambda a=anim: aj.analyze(a))
-        l2 = anim.n_frames**2 * 8
-        row(case, "peak / input", f"{peak / inp:.2f}", "")
-        row(case, "(peak - 16 l^2 doubles) / input", f"{(peak - 16 * l2) / inp:.2f}", "< 2")
+        _memory_rows(row, case, anim, _peak(lambda a=anim: aj.analyze(a)))
 
     big = wave(3000, 2000, normals=True)
     aj.analyze(wave(300, 200))
@@ -98,11 +105,7 @@ def main() -> int:
     row("clip 3000x2000", "analyze [s]", f"{t_big:.2f}", "< 5")
     t_g = _best(lambda: _gram(big.points.reshape(3000, -1)), 1)
     row("clip 3000x2000", "Gram [s]", f"{t_g:.2f}", "")
-    inp = big.points.nbytes + big.normals.nbytes
-    peak = _peak(lambda: aj.analyze(big))
-    row("clip 3000x2000", "peak / input", f"{peak / inp:.2f}", "")
-    row("clip 3000x2000", "peak - input [MB]", f"{(peak - inp) / 2**20:.0f}",
-        f"O(l^2): l^2 doubles = {3000**2 * 8 / 2**20:.0f} MB")
+    _memory_rows(row, "clip 3000x2000", big, _peak(lambda: aj.analyze(big)))
 
     # loop table, K = 40, L_max = 200: a real jump map and a dense random candidate set
     an = aj.analyze(wave(600, 300, cycles=20.0))

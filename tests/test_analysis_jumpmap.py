@@ -244,3 +244,19 @@ def test_history_and_sigma_recorded():
 
     json.dumps(an.options, allow_nan=False)
     json.dumps(an.diagnostics, allow_nan=False)
+
+
+@pytest.mark.parametrize("q", [0.0, 0.4])
+def test_analyze_jump_map_equals_the_dense_pipeline(q):
+    from assetjump.analysis import deadends
+
+    anim = multi_clip(150, frames=(30, 25, 20))
+    an = aj.analyze(anim, q=q)
+    seg = Segments.from_clips(an.n_frames, an.clips)
+    opts = JumpMapOptions(q=q)
+    dj = jumpmap.dense(an.weights, an.velocity_weights, seg, opts)
+    scores, _ = deadends.anticipate(dj.P_hat, dj.cost)
+    ref, _ = deadends.restrict(jumpmap.prune(scores, seg, opts), scores, dj.cost)
+    np.testing.assert_array_equal(ref.indptr, an.jump_map.indptr)
+    np.testing.assert_array_equal(ref.indices, an.jump_map.indices)
+    np.testing.assert_allclose(ref.data, an.jump_map.data, rtol=1e-9)

@@ -143,15 +143,18 @@ def analyze(
     vweights = pca.velocity_weights.astype(np.float32)
 
     jm_opts = stage["jump_map"]
-    dj = jumpmap.dense(weights, vweights, segments, jm_opts)
+    p_hat, cost, sigma, sigma_star = jumpmap.scores_and_costs(weights, vweights, segments,
+                                                              jm_opts)
     clock.lap("jump map (dense)")
-    scores, fc_info = deadends.anticipate(dj.P_hat, dj.cost, stage["dead_ends"])
+    scores, fc_info = deadends.anticipate(p_hat, cost, stage["dead_ends"])
+    del p_hat
     clock.lap("future cost")
     pruned = jumpmap.prune(scores, segments, jm_opts)
     clock.lap("prune")
-    jm, de_info = deadends.restrict(pruned, scores, dj.cost, stage["dead_ends"])
+    jm, de_info = deadends.restrict(pruned, scores, cost, stage["dead_ends"])
     clock.lap("dead ends")
-    costs = jumpmap.sparse_costs(jm, dj.cost)
+    costs = jumpmap.sparse_costs(jm, cost)
+    del cost
     del scores
 
     table, loop_info = loops.loop_table(jm, costs, segments, stage["loops"])
@@ -163,21 +166,25 @@ def analyze(
 
     succ = segments.successor
     opts_json: dict[str, Any] = {name: o.to_json() for name, o in stage.items()}
-    opts_json["jump_map"].update(sigma_value=dj.sigma, sigma_star_value=dj.sigma_star)
+    opts_json["jump_map"].update(sigma_value=sigma, sigma_star_value=sigma_star)
     opts_json.update(
         n_components=pca.info["n_components_requested"],
         n_velocity_components=pca.info["n_velocity_components_requested"],
         history=int(jm_opts.history),
-        sigma=dj.sigma,
-        sigma_star=dj.sigma_star,
+        sigma=sigma,
+        sigma_star=sigma_star,
         q=float(jm_opts.q),
         q_star=float(jm_opts.q_star),
         dead_ends=stage["dead_ends"].dead_ends,
         max_loop_length=loop_info["max_length"],
         cost="-log([q+(1-q)exp(-D_{i+1,j}/sigma)][q*+(1-q*)exp(-D*_{i+1,j}/sigma*)])",
     )
+    from scipy import sparse
+
     has_succ = np.nonzero(succ >= 0)[0]
-    kept_succ = int(np.count_nonzero(np.asarray(jm[has_succ, succ[has_succ]]).ravel() > 0))
+    steps = sparse.csr_matrix((np.ones(has_succ.size), (has_succ, succ[has_succ])),
+                              shape=(l, l))
+    kept_succ = int((jm.multiply(steps) > 0).nnz)
     diagnostics: dict[str, Any] = {
         "pca": pca.info,
         "dead_ends": {"method": stage["dead_ends"].dead_ends, **de_info,

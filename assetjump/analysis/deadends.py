@@ -317,11 +317,15 @@ def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray) -> tuple[Any, l
         u, v = divmod(flat, l)
         if not np.isfinite(sub[u, v]):
             raise AnalysisError("jump map: components cannot be bridged by any transition")
+        # the row holds probabilities scores[u, k] / sum_k scores[u, k]: put the new entry
+        # on the same scale (so a factor common to the row changes nothing)
+        row = g.getrow(u)
+        ref = float(scores[u, row.indices].sum())
+        w = float(scores[u, v]) / ref if ref > 0 else 0.0
+        row_max = float(row.data.max()) if row.nnz else 1.0
         rows.append(u)
         cols.append(v)
-        row = g.getrow(u).data
-        row_max = float(row.max()) if row.size else 1.0
-        vals.append(max(float(scores[u, v]), 1e-12 * row_max))
+        vals.append(max(w, 1e-12 * row_max))
         bridges.append([int(u), int(v), float(costs[u, v])])
         g = sparse.csr_matrix((np.asarray(vals), (np.asarray(rows), np.asarray(cols))),
                               shape=(l, l))

@@ -303,6 +303,49 @@ def dense(
     return DenseJumpMap(d, ds, p, p_s, p_hat, cost, sigma, sigma_s)
 
 
+def scores_and_costs(
+    weights: np.ndarray,
+    velocity_weights: np.ndarray,
+    segments: Segments,
+    options: JumpMapOptions | None = None,
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Transition scores (eq. 8 up to a factor per row) and costs, for pruning.
+
+    Pruning and the final row normalisation do not see a factor common to a row, so with
+    ``q = q* = 0`` eq. 8 is ``exp(-(C_ij - min_j C_ij))`` up to such a factor: one
+    exponential instead of two normalised ones. Otherwise this is :func:`dense`'s
+    ``P_hat``.
+
+    Returns
+    -------
+    scores : ndarray of float64, shape (l, l)
+        0 where there is no transition.
+    cost : ndarray of float64, shape (l, l)
+        ``C_ij``, ``inf`` where there is no transition.
+    sigma, sigma_star : float
+        Resolved absolute values.
+    """
+    opts = options or JumpMapOptions()
+    if opts.q != 0 or opts.q_star != 0:
+        dj = dense(weights, velocity_weights, segments, opts)
+        return dj.P_hat, dj.cost, dj.sigma, dj.sigma_star
+    d = binomial_filter(distances(weights, opts.metric), segments, opts.filter_taps)
+    sigma = _resolve_sigma(opts.sigma, opts.sigma_mode, d)
+    cost = _arguments(d, segments)
+    del d
+    cost /= sigma
+    ds = binomial_filter(distances(velocity_weights, opts.metric), segments, opts.filter_taps)
+    sigma_s = _resolve_sigma(opts.sigma_star, opts.sigma_star_mode, ds)
+    xs = _arguments(ds, segments)
+    del ds
+    xs /= sigma_s
+    cost += xs
+    np.subtract(cost, cost.min(axis=1, keepdims=True), out=xs)
+    np.negative(xs, out=xs)
+    np.exp(xs, out=xs)  # inf costs give exactly 0
+    return xs, cost, sigma, sigma_s
+
+
 def prune(scores: np.ndarray, segments: Segments, options: JumpMapOptions | None = None):
     """Sparse, row-stochastic jump map from dense transition scores.
 
