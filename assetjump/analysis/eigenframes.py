@@ -506,11 +506,11 @@ def eigenframes(
     vertex_err = np.empty((l, cv + 1))
     vertex_err[:, 0] = t1
     vw = velocity_weights
-    t3 = t3.reshape(l, cv, cv)
+    t3m = t3.reshape(l, cv, cv)
     for k in range(1, cv + 1):
         w = vw[:, :k]
         vertex_err[:, k] = (t1 - 2 * np.einsum("ik,ik->i", w, t2[:, :k])
-                            + np.einsum("ik,ikm,im->i", w, t3[:, :k, :k], w))
+                            + np.einsum("ik,ikm,im->i", w, t3m[:, :k, :k], w))
     np.maximum(vertex_err, 0.0, out=vertex_err)
     t0 = _lap(t0, "projection pass")
     efr = proj[:c].reshape(c, n_points, 3)
