@@ -29,9 +29,10 @@ Output frame 0 shows the start frame. Then, at a *free position* at frame ``f``:
 a. Draw ``v``. ``k = #{i in 1..W : S_f(i) > v}`` natural steps are taken: frames
    ``f+1 .. f+k`` are emitted. If ``k == W`` this is a new free position at ``f + W``.
    (Steps are Bernoulli(p) each; drawing the run length at once is what makes the walk
-   fast, see below.) If a schedule boundary falls inside the run, only the frames up to
-   the boundary are emitted and a free position follows at the last one, under the next
-   segment's tables; the rest of that draw is discarded.
+   fast, see below.) With ``o`` frames emitted so far and the current schedule segment
+   ending at output ``B``: if ``k >= B - o`` only ``B - o`` frames are emitted and a free
+   position follows at the last of them, under the next segment's tables; the rest of that
+   draw (including a jump it would have ended with) is discarded.
 b. Otherwise frame ``e = f + k`` jumps. Its history ``H`` is the last ``m`` emitted path
    frames up to and including ``e`` (blend frames inserted by freeze mode are not path
    frames). The allowed jumps are ``J_e`` minus ``H`` (history restricts jumps only; the
