@@ -27,8 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from ..animation import Topology, vertex_normals
+from ..animation import Topology
 from ..errors import AnalysisError
+from ._chunked import ComputedNormals
 from ._segments import Segments
 
 __all__ = ["PCAOptions", "PCAResult", "eigenframes"]
@@ -66,6 +67,13 @@ class PCAOptions:
         data has lower rank than asked for).
     chunk_bytes : int
         Size of the float64 column chunks streamed through the Gram product.
+    chunk_size : int or None
+        Vertices per chunk instead (overrides ``chunk_bytes``). Every pass over the
+        vertices (Gram matrix, eigenframes, velocity errors, computed normals, normal
+        offsets) works on one chunk of vertices for all frames, so peak memory is about
+        ``8 l^2 + 8 * 3 * l * chunk_size`` bytes (times a small constant) whatever the
+        vertex count: with ``points`` a read-only ``np.memmap`` the animation is analysed
+        out of core.
     """
 
     n_components: int | str = 10
@@ -77,6 +85,7 @@ class PCAOptions:
     normals: str = "auto"
     rank_tolerance: float = 1e-10
     chunk_bytes: int = 16 * 2**20
+    chunk_size: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("n_components", "n_velocity_components"):
@@ -100,6 +109,10 @@ class PCAOptions:
             raise AnalysisError(
                 f"velocity_ends: expected 'one-sided' or 'zero', got {self.velocity_ends!r}"
             )
+        cs = self.chunk_size
+        if cs is not None and (isinstance(cs, bool) or not isinstance(cs, (int, np.integer))
+                               or cs < 1):
+            raise AnalysisError(f"chunk_size: expected an integer >= 1, got {self.chunk_size!r}")
         if self.normals not in ("auto", "input", "computed", "none"):
             raise AnalysisError(
                 f"normals: expected auto, input, computed or none, got {self.normals!r}"
@@ -319,7 +332,7 @@ def _choose(
 
 def _normals_for(
     points: np.ndarray, normals: np.ndarray | None, topology: Topology, mode: str
-) -> tuple[np.ndarray | None, str | None]:
+) -> tuple[np.ndarray | ComputedNormals | None, str | None]:
     if mode == "none":
         return None, None
     if mode == "input" and normals is None:
@@ -330,14 +343,9 @@ def _normals_for(
         if mode == "computed":
             raise AnalysisError("normals='computed' but the mesh has no faces")
         return None, None
-    # batches of frames keep vertex_normals' per-triangle temporaries small
-    n_frames = points.shape[0]
-    per_frame = max(1, topology.triangles().shape[0]) * 3 * 4 * 6
-    step = max(1, (64 * 2**20) // per_frame)
-    out = np.empty(points.shape, np.float32)
-    for a in range(0, n_frames, step):
-        out[a : a + step] = vertex_normals(points[a : a + step], topology)
-    return out, "computed"
+    # computed per chunk of vertices when the offsets are fitted: never all frames' normals
+    # at once (they would be as large as the points, the O(l N) term out-of-core avoids)
+    return ComputedNormals(points, topology), "computed"
 
 
 def eigenframes(
@@ -381,7 +389,8 @@ def eigenframes(
         raise AnalysisError(f"points: need at least 3 frames to analyse, got {l}")
     n3 = 3 * n_points
     x = pts.reshape(l, n3)
-    b = _chunk_cols(l, n3, opts.chunk_bytes)
+    b = (min(3 * int(opts.chunk_size), n3) if opts.chunk_size is not None
+         else _chunk_cols(l, n3, opts.chunk_bytes))
     info: dict[str, Any] = {}
 
     t0 = time.perf_counter()
@@ -523,7 +532,7 @@ def eigenframes(
     nrm, source = _normals_for(pts, normals, topo, opts.normals)
     normal_mean = normal_offsets = normal_sq = normal_res = normal_centroid_sq = None
     if nrm is not None:
-        nf = np.asarray(nrm).reshape(l, n3)
+        nf = nrm if isinstance(nrm, ComputedNormals) else np.asarray(nrm).reshape(l, n3)
         nmean = np.empty(n3)
         offs = np.empty((c, n3))
         nsq = np.zeros(l)

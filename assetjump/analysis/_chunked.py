@@ -1,0 +1,140 @@
+"""Out-of-core helpers: vertex normals of a column chunk, animations spilled to disk.
+
+The eigenframe stage streams the frames through float64 column chunks (whole vertices
+each), so its memory is ``O(l^2 + l * chunk)`` whatever the vertex count. What used to
+break that bound were the computed normals, which were materialised for every frame and
+vertex at once (as large as the points themselves). :class:`ComputedNormals` computes the
+area-weighted normals of one chunk of vertices on demand, from only the triangles that
+touch the chunk, with the same float32 arithmetic (and summation order) as
+:func:`assetjump.animation.vertex_normals`, so the chunked normals equal the whole-mesh
+ones.
+
+:func:`write_npy` writes frames from any iterable into a ``.npy`` file chunk by chunk and
+returns it memory-mapped read-only: an :class:`~assetjump.animation.Animation` accepts
+such a memmap without copying (``np.load(path, mmap_mode="r")`` does the same), so an
+animation larger than memory can be analysed with ``aj.analyze(anim, chunk_size=...)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..animation import Topology
+
+__all__ = ["ComputedNormals", "write_npy"]
+
+
+class ComputedNormals:
+    """Area-weighted vertex normals of an animation, computed per column chunk.
+
+    Parameters
+    ----------
+    points : ndarray of float32, shape (l, N, 3)
+        May be a read-only memmap; only the corners of the triangles touching a chunk are
+        read for it.
+    topology : Topology
+        At least one face.
+
+    Indexing ``normals[:, a:b]`` with ``a``, ``b`` multiples of 3 (a column range of the
+    ``(l, 3N)`` view) returns float32 ``(l, b - a)``; nothing else is supported.
+    """
+
+    def __init__(self, points: np.ndarray, topology: Topology) -> None:
+        from scipy import sparse
+
+        self.points = points
+        self.shape = (int(points.shape[0]), 3 * int(points.shape[1]))
+        n_points = int(points.shape[1])
+        tris = topology.triangles()
+        n_tris = tris.shape[0]
+        rows = tris.reshape(-1)
+        cols = np.repeat(np.arange(n_tris), 3)
+        # the same scatter matrix as vertex_normals: its row sums run in the same order
+        self._scatter = sparse.csr_matrix(
+            (np.ones(rows.size, np.float32), (rows, cols)), shape=(n_points, n_tris)
+        )
+        self._tris = tris
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        rows, cols = key
+        if rows != slice(None) or not isinstance(cols, slice) or cols.step not in (None, 1):
+            raise IndexError("ComputedNormals supports [:, a:b] only")
+        a, b, _ = cols.indices(self.shape[1])
+        if a % 3 or (b % 3 and b != self.shape[1]):
+            raise IndexError("ComputedNormals: column chunks must hold whole vertices")
+        return self.vertices(a // 3, -(-b // 3)).reshape(self.shape[0], -1)
+
+    def vertices(self, p0: int, p1: int) -> np.ndarray:
+        """Normals of vertices ``p0..p1-1`` in every frame, float32 (l, p1 - p0, 3)."""
+        l = self.shape[0]
+        sub = self._scatter[p0:p1]
+        touching = np.unique(sub.indices)
+        out = np.zeros((l, p1 - p0, 3), np.float32)
+        if touching.size == 0:
+            out[..., 2] = 1.0
+            return out
+        sub = sub[:, touching]
+        tri = self._tris[touching]
+        corners, inverse = np.unique(tri, return_inverse=True)
+        local = inverse.reshape(tri.shape)
+        # one fancy read of the corner columns (a memmap reads just those pages)
+        pts = np.asarray(self.points[:, corners], dtype=np.float32)
+        corner0 = pts[:, local[:, 0]]
+        e1 = pts[:, local[:, 1]] - corner0
+        e2 = pts[:, local[:, 2]] - corner0
+        del pts, corner0
+        cross = np.cross(e1, e2)
+        del e1, e2
+        nt = touching.size
+        flat = np.ascontiguousarray(cross.transpose(1, 0, 2)).reshape(nt, l * 3)
+        del cross
+        acc = np.asarray(sub @ flat).reshape(p1 - p0, l, 3).transpose(1, 0, 2)
+        length = np.linalg.norm(acc, axis=-1, keepdims=True)
+        res = np.where(length > 0, acc / np.where(length > 0, length, 1), np.float32(0))
+        res[..., 2] = np.where(length[..., 0] > 0, res[..., 2], 1.0)
+        out[...] = res
+        return out
+
+
+def write_npy(
+    frames: Iterable[np.ndarray], path: str | Path, n_frames: int, n_points: int
+) -> np.ndarray:
+    """Write frames to a ``.npy`` file one block at a time; return it memory-mapped.
+
+    Parameters
+    ----------
+    frames : iterable of ndarray of float, shape (k, N, 3) or (N, 3)
+        Blocks of consecutive frames (or single frames), ``n_frames`` in total, for
+        example decoded lazily from a USD stage or a glTF accessor.
+    path : str or Path
+        Destination ``.npy`` (overwritten).
+    n_frames, n_points : int
+
+    Returns
+    -------
+    numpy.memmap of float32, shape (n_frames, n_points, 3)
+        Read-only; pass it as ``Animation(points=...)`` (not copied).
+    """
+    from ..errors import AnalysisError
+
+    mm = np.lib.format.open_memmap(Path(path), mode="w+", dtype=np.float32,
+                                   shape=(n_frames, n_points, 3))
+    at = 0
+    for block in frames:
+        blk = np.asarray(block, dtype=np.float32)
+        if blk.ndim == 2:
+            blk = blk[None]
+        if blk.shape[1:] != (n_points, 3) or at + blk.shape[0] > n_frames:
+            raise AnalysisError(f"{path}: frame block of shape {blk.shape} does not fit "
+                                f"({n_frames}, {n_points}, 3) at frame {at}")
+        mm[at : at + blk.shape[0]] = blk
+        at += blk.shape[0]
+    if at != n_frames:
+        raise AnalysisError(f"{path}: got {at} frames, expected {n_frames}")
+    mm.flush()
+    del mm
+    return np.load(Path(path), mmap_mode="r")
