@@ -37,6 +37,7 @@ STAGE_OPTIONS = {
     "dead_ends": ("deadends", "DeadEndOptions"),
     "loops": ("loops", "LoopOptions"),
     "metrics": ("metrics", "MetricsOptions"),
+    "sparse": ("_sparse", "SparseOptions"),
 }
 
 
@@ -117,7 +118,7 @@ def analyze(
         Fewer than 3 frames, no motion, an unknown or invalid option.
     """
     from ..animation import Animation
-    from . import deadends, eigenframes, jumpmap, loops, metrics
+    from . import _sparse, deadends, eigenframes, jumpmap, loops, metrics
     from ._segments import Segments
     from .result import Analysis
 
@@ -143,19 +144,26 @@ def analyze(
     vweights = pca.velocity_weights.astype(np.float32)
 
     jm_opts = stage["jump_map"]
-    p_hat, cost, sigma, sigma_star = jumpmap.scores_and_costs(weights, vweights, segments,
-                                                              jm_opts)
-    clock.lap("jump map (dense)")
-    scores, fc_info = deadends.anticipate(p_hat, cost, stage["dead_ends"])
-    del p_hat
-    clock.lap("future cost")
-    pruned = jumpmap.prune(scores, segments, jm_opts)
-    clock.lap("prune")
-    jm, de_info = deadends.restrict(pruned, scores, cost, stage["dead_ends"])
-    clock.lap("dead ends")
-    costs = jumpmap.sparse_costs(jm, cost)
-    del cost
-    del scores
+    sparse_info: dict[str, Any] | None = None
+    if _sparse.use_sparse(l, stage["sparse"]):
+        # long inputs: candidate transitions only, nothing l x l is ever stored
+        jm, costs, sigma, sigma_star, fc_info, de_info, sparse_info = _sparse.jump_map(
+            weights, vweights, segments, jm_opts, stage["dead_ends"], stage["sparse"])
+        clock.lap("jump map (sparse candidates)")
+    else:
+        p_hat, cost, sigma, sigma_star = jumpmap.scores_and_costs(weights, vweights, segments,
+                                                                  jm_opts)
+        clock.lap("jump map (dense)")
+        scores, fc_info = deadends.anticipate(p_hat, cost, stage["dead_ends"])
+        del p_hat
+        clock.lap("future cost")
+        pruned = jumpmap.prune(scores, segments, jm_opts)
+        clock.lap("prune")
+        jm, de_info = deadends.restrict(pruned, scores, cost, stage["dead_ends"])
+        clock.lap("dead ends")
+        costs = jumpmap.sparse_costs(jm, cost)
+        del cost
+        del scores
 
     table, loop_info = loops.loop_table(jm, costs, segments, stage["loops"])
     clock.lap("loop table")
@@ -196,6 +204,8 @@ def analyze(
             "natural_successors_kept": kept_succ,
             "segments": [{"name": n, "start": int(a), "stop": int(b)}
                          for n, (a, b) in zip(segments.names, segments.bounds.tolist())],
+            "mode": "sparse" if sparse_info is not None else "dense",
+            **({"sparse": sparse_info} if sparse_info is not None else {}),
         },
         "clip_reachability": deadends.clip_reachability(jm, animation.clip_ranges()),
         "loop_table": {**loop_info, "missing_lengths": table.missing_lengths().tolist()},
