@@ -85,6 +85,10 @@ SWEEP_ASSETS: tuple[tuple[str, str, dict[str, Any], bool], ...] = (
     ("fox_all", "Fox, all clips (Survey, Walk, Run)", {}, False),
 )
 SWEEP_PATH = "gltf/Fox/Fox.glb"
+#: blend settings compared at one sigma where pops occur (full run, first sweep asset)
+BLENDS = ((0, "crossfade"), (3, "crossfade"), ("auto", "crossfade"), (3, "freeze"),
+          ("auto", "freeze"))
+BLEND_SIGMA = 1.0
 SWEEP_FRAMES = 3000
 SWEEP_SEED = 0
 SWEEP_BLEND = "auto"
@@ -259,12 +263,14 @@ def _max_step(points: np.ndarray, segments: Iterable[tuple[int, int]] | None = N
     return best
 
 
-def sweep_row(anim, input_step: float, **options: Any) -> dict[str, Any]:
+def sweep_row(anim, input_step: float, blend: int | str = SWEEP_BLEND,
+              blend_mode: str = "crossfade", **options: Any) -> dict[str, Any]:
     """Analyse with ``options``, play SWEEP_FRAMES frames, measure the output."""
     import assetjump as aj
 
     an = aj.analyze(anim, n_components=10, n_velocity_components=5, **options)
-    seq = aj.generate(an, n_frames=SWEEP_FRAMES, seed=SWEEP_SEED, blend=SWEEP_BLEND)
+    seq = aj.generate(an, n_frames=SWEEP_FRAMES, seed=SWEEP_SEED, blend=blend,
+                      blend_mode=blend_mode)
     out = aj.reconstruct(an, seq, normals=False)
     tr = seq.transitions
     pairs = {(int(a), int(b)) for a, b in zip(tr["from"], tr["to"])}
@@ -284,6 +290,7 @@ def sweep_row(anim, input_step: float, **options: Any) -> dict[str, Any]:
     shown = np.unique(src[src >= 0])
     return {
         **{k: float(v) for k, v in options.items()},
+        "blend_setting": blend, "blend_mode": blend_mode,
         "sigma_value": float(an.options["sigma"]),
         "sigma_star_value": float(an.options["sigma_star"]),
         "jump_map_nnz": int(an.jump_map.nnz),
@@ -301,15 +308,23 @@ def sweep_row(anim, input_step: float, **options: Any) -> dict[str, Any]:
     }
 
 
-def sweeps(anim) -> dict[str, Any]:
-    """The sigma sweep (sigma = sigma*) and the q/q* sweep of one animation."""
+def sweeps(anim, blends: bool = False) -> dict[str, Any]:
+    """The sigma sweep (sigma = sigma*) and the q/q* sweep of one animation.
+
+    With ``blends``, also the blend settings of :data:`BLENDS` at sigma = BLEND_SIGMA.
+    """
     spans = [(c.start, c.stop) for c in anim.clip_ranges()]
     input_step = _max_step(anim.points, spans)
     sig = [sweep_row(anim, input_step, sigma=s, sigma_star=s) for s in SIGMAS]
     qs = [sweep_row(anim, input_step, q=q, q_star=qs) for q, qs in QS]
-    return {"frames": SWEEP_FRAMES, "seed": SWEEP_SEED, "blend": SWEEP_BLEND,
-            "input_frames": anim.n_frames, "input_max_step": input_step,
-            "sigma": sig, "q": qs}
+    out = {"frames": SWEEP_FRAMES, "seed": SWEEP_SEED, "blend": SWEEP_BLEND,
+           "input_frames": anim.n_frames, "input_max_step": input_step,
+           "sigma": sig, "q": qs}
+    if blends:
+        out["blend_sigma"] = BLEND_SIGMA
+        out["blends"] = [sweep_row(anim, input_step, blend=b, blend_mode=m, sigma=BLEND_SIGMA,
+                                   sigma_star=BLEND_SIGMA) for b, m in BLENDS]
+    return out
 
 
 # ---------------------------------------------------------------------------- timing
@@ -434,7 +449,8 @@ def compute(reduced: bool = False, out_dir: Path | None = None,
             continue
         anim = aj.read(DATA / SWEEP_PATH, **read)
         log(f"sweeps: {label}")
-        res["sweeps"][key] = {"label": label, "read_options": read, **sweeps(anim)}
+        res["sweeps"][key] = {"label": label, "read_options": read,
+                              **sweeps(anim, blends=not reduced and key == SWEEP_ASSETS[0][0])}
     if timing:
         res["timing"] = {
             "machine": {"python": platform.python_version(), "numpy": np.__version__,
@@ -484,13 +500,19 @@ def compared_values(res: dict[str, Any]) -> dict[str, tuple[float, str]]:
             for f in ("E", "E_mean", "E_star", "E_star_mean", "E_star_pooled", "KG"):
                 if r.get(f) is not None:
                     out[f"table1.{key}.c{r['c']}.{f}"] = (r[f], "error")
-        for f in ("total", "positions", "velocities"):
+        for f in ("positions", "velocities"):
             out[f"table1.{key}.compression.{f}"] = (t["compression"][f], "ratio")
+        out[f"table1.{key}.compression.total"] = (t["compression"]["total"], "ratio_total")
     for key, sw in res.get("sweeps", {}).items():
-        for name, rows in (("sigma", sw["sigma"]), ("q", sw["q"])):
+        for name, rows in (("sigma", sw["sigma"]), ("q", sw["q"]),
+                           ("blend", sw.get("blends", []))):
             for r in rows:
-                tag = key + "." + (f"sigma={r['sigma']:g}" if name == "sigma"
-                                   else f"q={r['q']:g},q*={r['q_star']:g}")
+                if name == "blend":
+                    tag = f"{key}.blend={r['blend_setting']},{r['blend_mode']}"
+                elif name == "sigma":
+                    tag = f"{key}.sigma={r['sigma']:g}"
+                else:
+                    tag = f"{key}.q={r['q']:g},q*={r['q_star']:g}"
                 for f in ("distinct_transitions", "jumps", "frames_shown", "cuts"):
                     out[f"sweeps.{tag}.{f}"] = (r[f], "count")
                 for f in ("mean_blend", "pop"):
@@ -502,9 +524,12 @@ def compared_values(res: dict[str, Any]) -> dict[str, tuple[float, str]]:
 
 
 #: kind -> (relative, absolute) tolerance. Errors and ratios are deterministic up to BLAS
-#: rounding; the random walk's counts may shift a little when a probability's last bits
-#: move a draw across a bin edge, so they get a looser band.
+#: rounding (the total compression ratio also counts the jump map's and loop table's bytes,
+#: which move a little whenever pruning or the loop search changes); the random walk's
+#: counts may shift a little when a probability's last bits move a draw across a bin edge,
+#: so they get a looser band.
 TOLERANCE = {"exact": (0.0, 0.0), "error": (2e-3, 1e-7), "ratio": (1e-6, 1e-9),
+             "ratio_total": (0.02, 0.0),
              "count": (0.10, 2.0), "stat": (0.10, 0.05), "fraction": (0.0, 0.03)}
 
 
@@ -538,6 +563,17 @@ def _g(x: Any, digits: int = 4) -> str:
     if abs(x) >= 1e5 or abs(x) < 1e-3:
         return f"{x:.{max(digits - 1, 1)}e}"
     return f"{x:.{digits}g}"
+
+
+def _blend_summary(res: dict[str, Any]) -> str:
+    for sw in res.get("sweeps", {}).values():
+        rows = {(str(r["blend_setting"]), r["blend_mode"]): r for r in sw.get("blends", [])}
+        a, b = rows.get(("auto", "crossfade")), rows.get(("auto", "freeze"))
+        if a and b and a["pop"] is not None and b["pop"] is not None:
+            return (f" (on {sw['label']} at sigma = {sw['blend_sigma']:g}: pop "
+                    f"{a['pop']:.3g} with {a['cuts']} cuts in crossfade, {b['pop']:.3g} with "
+                    f"{b['cuts']} in freeze, both `auto` length)")
+    return ""
 
 
 def _entries(sw: dict[str, Any]) -> str:
@@ -829,6 +865,21 @@ def render_markdown(res: dict[str, Any]) -> str:
                     f"{r['highest_frame_shown']} | {_g(r['mean_jump_cost'], 3)} | "
                     f"{_g(r['pop'], 3)} | {_cause(r)} |")
             add("")
+            if sw.get("blends"):
+                add(f"Blending at sigma = {sw['blend_sigma']:g}, where the jumps pop (the "
+                    "paper uses a constant b = 3 with linear interpolation of the weights, "
+                    "our `freeze` mode; `crossfade` blends the two advancing streams; "
+                    "`auto` is the variable length of 2.3.1, at most 10 frames):")
+                add("")
+                add("| blend | mode | jumps | distinct | blend mean | cuts | in blends | "
+                    "shown | pop | largest step at |")
+                add("|---|---|---|---|---|---|---|---|---|---|")
+                for r in sw["blends"]:
+                    add(f"| {r['blend_setting']} | {r['blend_mode']} | {r['jumps']} | "
+                        f"{r['distinct_transitions']} | {r['mean_blend']:.2f} | {r['cuts']} | "
+                        f"{r['blend_fraction']:.3f} | {r['frames_shown']} | "
+                        f"{_g(r['pop'], 3)} | {_cause(r)} |")
+                add("")
         add("The paper reports the same shape for sigma (\"if sigma is too low or too high, "
             "instability occurs and only a specific range results in proper new "
             "animations\"), at sigma = 0.05 (AVATAR) and 0.30 (SKELETON) in its own, "
@@ -965,9 +1016,10 @@ def render_markdown(res: dict[str, Any]) -> str:
     add("- **Pops come from cuts into clip ends.** At large sigma the largest output step is "
         "a jump into the last frame of a clip played as a cut (*largest step at* in the "
         "sweeps): the crossfade blends over the frames *after* the jump target, and a "
-        "clip's last frame has none, so `blend=\"auto\"` is clamped to 0 there. Jumps "
-        "into the last few frames of a clip cannot be blended in crossfade mode "
-        "(`blend_mode=\"freeze\"` can); a smaller sigma prunes such jumps away.")
+        "clip's last frame has none, so the blend is clamped to 0 there. Jumps "
+        "into the last few frames of a clip cannot be blended in crossfade mode; "
+        "`blend_mode=\"freeze\"` (the paper's interpolation) can"
+        + _blend_summary(res) + "; a smaller sigma prunes such jumps away.")
     fa = res.get("sweeps", {}).get("fox_all")
     if fa:
         leave = [r["sigma"] for r in fa["sigma"] if r["highest_frame_shown"] >= 103]
