@@ -947,14 +947,22 @@ def render_markdown(res: dict[str, Any]) -> str:
     # --- discussion
     add("## Where our numbers differ from the paper's, and why")
     add("")
+    t1 = res["table1"]
+    real = [t for k, t in t1.items() if not k.startswith("synthetic")]
+    ranks = "; ".join(f"{t['label']}: {t['rank']}" for t in real)
+    synth = sorted({t["rank"] for k, t in t1.items() if k.startswith("synthetic")})
     add("- **Different data.** The paper's AVATAR and SKELETON are not public. Our real "
-        "assets are smaller (160-1,876 points against 12-21 thousand) and mostly "
-        "low-rank: morph-target animations have rank at most their target count "
-        "(AnimatedMorphSphere 2, MorphStressTest 8), and skinned meshes a handful of "
-        "bones. Once `c` reaches the rank the reconstruction is exact and E drops to "
-        "rounding noise, which the paper's characters never reach at c = 10-20. "
-        "The synthetic paper-size animations are a waving sheet of rank 6, useful only for "
-        "sizes and timing.")
+        + (f"assets are smaller ({min(t['points'] for t in real):,}-"
+           f"{max(t['points'] for t in real):,} points against 12-21 thousand) "
+           if real else "assets are smaller ")
+        + "and low-rank: a morph-target animation has rank at most its target count, a "
+        "linear-blend-skinned one at most 12 per bone (each point is linear in the 3 x 4 "
+        f"bone matrices). Position ranks found (asked for at most min(20, l - 1)): {ranks}. "
+        "Once c reaches "
+        "the rank the reconstruction is exact and E drops to rounding noise, which the "
+        "paper's table never shows (its smallest E is 0.99). The synthetic paper-size "
+        "animations are a waving sheet of rank "
+        + "/".join(str(r) for r in synth) + ", useful only for sizes and timing.")
     add("- **E sums over frames.** E and E* are sums of per-frame relative errors (so they "
         "grow with l), which is why the paper's E* passes 100. We report them exactly so, "
         "with the per-frame means beside them; compare means across assets of different "
