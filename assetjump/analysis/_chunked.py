@@ -81,22 +81,29 @@ class ComputedNormals:
         tri = self._tris[touching]
         corners, inverse = np.unique(tri, return_inverse=True)
         local = inverse.reshape(tri.shape)
-        # one fancy read of the corner columns (a memmap reads just those pages)
-        pts = np.asarray(self.points[:, corners], dtype=np.float32)
-        corner0 = pts[:, local[:, 0]]
-        e1 = pts[:, local[:, 1]] - corner0
-        e2 = pts[:, local[:, 2]] - corner0
-        del pts, corner0
-        cross = np.cross(e1, e2)
-        del e1, e2
+        # one fancy read of the corner columns (a memmap reads just those pages), then
+        # planar (xyz, corner, frame) layout: contiguous gathers and component arithmetic
+        # (np.cross on a trailing axis of 3 is several times slower); the float32 operations
+        # and their order are np.cross's and vertex_normals', so the values are identical
+        pts = np.ascontiguousarray(
+            np.asarray(self.points[:, corners], dtype=np.float32).transpose(2, 1, 0))
+        c0 = pts[:, local[:, 0]]
+        e1 = pts[:, local[:, 1]] - c0
+        e2 = pts[:, local[:, 2]] - c0
+        del pts, c0
         nt = touching.size
-        flat = np.ascontiguousarray(cross.transpose(1, 0, 2)).reshape(nt, l * 3)
+        cross = np.empty((nt, 3, l), np.float32)
+        for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+            np.multiply(e1[i], e2[j], out=cross[:, k])
+            cross[:, k] -= e1[j] * e2[i]
+        del e1, e2
+        acc = np.asarray(sub @ cross.reshape(nt, 3 * l)).reshape(p1 - p0, 3, l)
         del cross
-        acc = np.asarray(sub @ flat).reshape(p1 - p0, l, 3).transpose(1, 0, 2)
-        length = np.linalg.norm(acc, axis=-1, keepdims=True)
-        res = np.where(length > 0, acc / np.where(length > 0, length, 1), np.float32(0))
-        res[..., 2] = np.where(length[..., 0] > 0, res[..., 2], 1.0)
-        out[...] = res
+        length = np.sqrt(acc[:, 0] * acc[:, 0] + acc[:, 1] * acc[:, 1] + acc[:, 2] * acc[:, 2])
+        ok = length > 0
+        res = np.where(ok[:, None], acc / np.where(ok, length, 1)[:, None], np.float32(0))
+        res[:, 2] = np.where(ok, res[:, 2], 1.0)
+        out[...] = res.transpose(2, 0, 1)
         return out
 
 
