@@ -177,6 +177,8 @@ class Animation:
     name : str
     metadata : dict
         Source path, prim path or mesh index, up axis, meters per unit, ...
+    velocities : ndarray of float32, shape (n_frames, n_points, 3), optional
+        Per-vertex velocities in units per second (USD ``velocities``, motion blur).
 
     All arrays are stored read-only. Construction validates shapes, dtypes, finite values,
     strictly increasing times and topology index ranges, raising :class:`AnimationError`
@@ -193,6 +195,7 @@ class Animation:
     clips: tuple[Clip, ...] = ()
     name: str = "animation"
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    velocities: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -257,13 +260,16 @@ class Animation:
         set_(self, "face_vertex_counts", counts)
         set_(self, "face_vertex_indices", indices)
 
-        if self.normals is not None:
-            nrm = _as_array(self.normals, np.float32, "normals")
-            if nrm.shape != pts.shape:
-                raise AnimationError(f"normals: expected shape {pts.shape}, got {nrm.shape}")
-            if not np.isfinite(nrm).all():
-                raise AnimationError("normals: non-finite value (NaN or Inf)")
-            set_(self, "normals", nrm)
+        for name in ("normals", "velocities"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = _as_array(value, np.float32, name)
+            if arr.shape != pts.shape:
+                raise AnimationError(f"{name}: expected shape {pts.shape}, got {arr.shape}")
+            if not np.isfinite(arr).all():
+                raise AnimationError(f"{name}: non-finite value (NaN or Inf)")
+            set_(self, name, arr)
 
         clips = tuple(self.clips)
         names: set[str] = set()
@@ -347,6 +353,7 @@ class Animation:
             points=self.points[idx],
             times=self.times[idx],
             normals=None if self.normals is None else self.normals[idx],
+            velocities=None if self.velocities is None else self.velocities[idx],
             clips=tuple(clips),
         )
 
@@ -366,6 +373,7 @@ class Animation:
             self,
             points=pts,
             normals=normals,
+            velocities=None,
             times=self.times if same_len else None,  # type: ignore[arg-type]
             clips=self.clips if same_len else (),
         )

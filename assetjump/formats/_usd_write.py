@@ -298,7 +298,8 @@ def write_animation(anim: Animation, path: Path, **opts: Any) -> None:
             for a in range(0, anim.n_frames, CHUNK):
                 b = min(a + CHUNK, anim.n_frames)
                 yield a, anim.points[a:b], (None if anim.normals is None
-                                            else anim.normals[a:b]), None
+                                            else anim.normals[a:b]), (
+                    None if anim.velocities is None else anim.velocities[a:b])
 
         _time_sampled_mesh(stage, root.GetPath().AppendChild("Mesh"), anim.topology, tc,
                            frames())

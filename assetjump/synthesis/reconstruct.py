@@ -201,9 +201,8 @@ def reconstruct(analysis: Analysis, sequence: Any, *, normals: bool = True,
         ``normal_mean + w @ normal_offsets`` renormalised (None when the analysis has no
         normal offsets).
     velocities : bool
-        Also compute velocities, float32 (n, N, 3) in units per second, attached as the
-        attribute ``velocities`` of the returned animation (``Animation`` has no field for
-        them yet).
+        Also compute velocities, float32 (n, N, 3) in units per second
+        (``Animation.velocities``).
 
     Returns
     -------
@@ -238,10 +237,9 @@ def reconstruct(analysis: Analysis, sequence: Any, *, normals: bool = True,
     points.setflags(write=False)  # Animation keeps read-only arrays without copying
     if nrm is not None:
         nrm.setflags(write=False)
-    anim = Animation(points, analysis.topology.face_vertex_counts,
-                     analysis.topology.face_vertex_indices, frame_rate=rate, normals=nrm,
-                     name=f"{analysis.name}.generated", metadata=meta)
     if vel is not None:
+        vel = np.ascontiguousarray(vel, dtype=np.float32)
         vel.setflags(write=False)
-        object.__setattr__(anim, "velocities", vel)
-    return anim
+    return Animation(points, analysis.topology.face_vertex_counts,
+                     analysis.topology.face_vertex_indices, frame_rate=rate, normals=nrm,
+                     name=f"{analysis.name}.generated", metadata=meta, velocities=vel)
