@@ -100,6 +100,7 @@ def read(path: Path, **options: Any) -> Animation:
             face_vertex_indices=_need(arrays, "face_vertex_indices", path),
             times=_need(arrays, "times", path),
             normals=arrays.get("normals"),
+            velocities=arrays.get("velocities"),
             frame_rate=meta["frame_rate"],
             clips=tuple(Clip.from_json(c) for c in meta.get("clips", [])),
             name=meta.get("name", path.stem),
@@ -160,6 +161,8 @@ def write(obj: Any, path: Path, **options: Any) -> None:
                   "face_vertex_indices": obj.face_vertex_indices, "times": obj.times}
         if obj.normals is not None:
             arrays["normals"] = obj.normals
+        if obj.velocities is not None:
+            arrays["velocities"] = obj.velocities
         meta = {"version": FORMAT_VERSION, "kind": "animation", "frame_rate": obj.frame_rate,
                 "clips": [c.to_json() for c in obj.clips], "name": obj.name,
                 "metadata": _jsonable(obj.metadata)}
