@@ -25,7 +25,11 @@ import numpy as np
 
 from ..animation import Topology
 
-__all__ = ["ComputedNormals", "write_npy"]
+__all__ = ["TALL_FRAMES", "ComputedNormals", "Factored", "is_tall", "write_npy"]
+
+#: Above this many frames, and with more frames than coordinates, the PCA factors the
+#: l x l Gram matrix through its 3N-wide factor instead of storing it (see Factored).
+TALL_FRAMES = 2048
 
 
 class ComputedNormals:
@@ -81,30 +85,91 @@ class ComputedNormals:
         tri = self._tris[touching]
         corners, inverse = np.unique(tri, return_inverse=True)
         local = inverse.reshape(tri.shape)
+        nt = touching.size
+        # frame blocks keep each (xyz, triangle, frame) temporary near 4 MB
+        step = max(1, (1 << 20) // (3 * nt))
+        for f0 in range(0, l, step):
+            out[f0 : f0 + step] = self._block(f0, min(f0 + step, l), corners, local, sub)
+        return out
+
+
+    def _block(self, f0: int, f1: int, corners: np.ndarray, local: np.ndarray,
+               sub: Any) -> np.ndarray:
+        nf, nt, nv = f1 - f0, local.shape[0], sub.shape[0]
         # one fancy read of the corner columns (a memmap reads just those pages), then
         # planar (xyz, corner, frame) layout: contiguous gathers and component arithmetic
         # (np.cross on a trailing axis of 3 is several times slower); the float32 operations
         # and their order are np.cross's and vertex_normals', so the values are identical
         pts = np.ascontiguousarray(
-            np.asarray(self.points[:, corners], dtype=np.float32).transpose(2, 1, 0))
+            np.asarray(self.points[f0:f1][:, corners], dtype=np.float32).transpose(2, 1, 0))
         c0 = pts[:, local[:, 0]]
         e1 = pts[:, local[:, 1]] - c0
         e2 = pts[:, local[:, 2]] - c0
         del pts, c0
-        nt = touching.size
-        cross = np.empty((nt, 3, l), np.float32)
+        cross = np.empty((nt, 3, nf), np.float32)
         for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
             np.multiply(e1[i], e2[j], out=cross[:, k])
             cross[:, k] -= e1[j] * e2[i]
         del e1, e2
-        acc = np.asarray(sub @ cross.reshape(nt, 3 * l)).reshape(p1 - p0, 3, l)
+        acc = np.asarray(sub @ cross.reshape(nt, 3 * nf)).reshape(nv, 3, nf)
         del cross
         length = np.sqrt(acc[:, 0] * acc[:, 0] + acc[:, 1] * acc[:, 1] + acc[:, 2] * acc[:, 2])
         ok = length > 0
         res = np.where(ok[:, None], acc / np.where(ok, length, 1)[:, None], np.float32(0))
         res[:, 2] = np.where(ok, res[:, 2], 1.0)
-        out[...] = res.transpose(2, 0, 1)
-        return out
+        return res.transpose(2, 0, 1)
+
+
+def is_tall(n_frames: int, n_coords: int) -> bool:
+    """Whether the PCA should keep the Gram matrix factored (long input, few vertices)."""
+    return n_frames > TALL_FRAMES and n_coords < n_frames
+
+
+class Factored:
+    """A Gram matrix ``G = f f^T`` kept as its factor ``f`` (l x 3N, float64, 3N < l).
+
+    For tens of thousands of frames of a small mesh the snapshot method's ``l x l`` Gram
+    matrix (3.2 GB at 20,000 frames) is far larger than the frames themselves; its
+    eigenpairs follow from the small ``3N x 3N`` covariance ``f^T f`` instead
+    (``G u = lam u`` with ``u = f F / sqrt(lam)`` for ``f^T f F = lam F``). Implements the
+    few operations the eigenframe stage applies to its Gram matrices.
+    """
+
+    def __init__(self, f: np.ndarray) -> None:
+        self.f = f
+        self.shape = (f.shape[0], f.shape[0])
+
+    def diagonal(self) -> np.ndarray:
+        return np.einsum("ij,ij->i", self.f, self.f)
+
+    def trace(self) -> float:
+        return float(np.einsum("ij,ij->", self.f, self.f))
+
+    def __matmul__(self, v: np.ndarray) -> np.ndarray:
+        return self.f @ (self.f.T @ v)
+
+    def centered(self) -> Factored:
+        """``H G H`` (``H`` the centring matrix): the factor with centred columns."""
+        return Factored(self.f - self.f.mean(axis=0))
+
+    def eigh(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Top ``k`` eigenpairs (unordered, unsigned) of ``G``; zero pairs beyond rank 3N."""
+        import scipy.linalg
+
+        n3 = self.f.shape[1]
+        kk = min(k, n3)
+        cov = self.f.T @ self.f
+        vals, vecs = scipy.linalg.eigh(cov, subset_by_index=[n3 - kk, n3 - 1])
+        vals = np.maximum(vals, 0.0)
+        root = np.sqrt(vals)
+        u = self.f @ vecs
+        ok = root > np.sqrt(np.finfo(np.float64).tiny)
+        u[:, ok] /= root[ok]
+        u[:, ~ok] = 0.0
+        if k > kk:
+            vals = np.concatenate([np.zeros(k - kk), vals])
+            u = np.hstack([np.zeros((u.shape[0], k - kk)), u])
+        return vals, u
 
 
 def write_npy(

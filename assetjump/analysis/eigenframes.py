@@ -29,7 +29,7 @@ import numpy as np
 
 from ..animation import Topology
 from ..errors import AnalysisError
-from ._chunked import ComputedNormals
+from ._chunked import ComputedNormals, Factored, is_tall
 from ._segments import Segments
 
 __all__ = ["PCAOptions", "PCAResult", "eigenframes"]
@@ -228,7 +228,9 @@ def _top_eigh(gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     k = min(k, n)
     if k <= 0:
         return np.zeros(0), np.zeros((n, 0))
-    if n <= 1200 or 4 * k >= n:
+    if isinstance(gram, Factored):
+        vals, vecs = gram.eigh(k)
+    elif n <= 1200 or 4 * k >= n:
         vals, vecs = scipy.linalg.eigh(gram, subset_by_index=[n - k, n - 1])
     else:
         from scipy.sparse.linalg import eigsh
@@ -287,6 +289,8 @@ def _diff_cols(m: np.ndarray, segments: Segments, ends: str) -> np.ndarray:
 
 def _center_gram(k: np.ndarray) -> np.ndarray:
     """``H K H`` for the centring matrix ``H = I - 11^T / l``, in place."""
+    if isinstance(k, Factored):
+        return k.centered()
     r = k.mean(axis=1, keepdims=True)
     c = k.mean(axis=0, keepdims=True)
     g = float(r.mean())
@@ -399,7 +403,10 @@ def eigenframes(
 
     # BLAS syrk accumulates into one triangle in place: half the flops of a product and
     # no l x l temporary per chunk
-    gram = np.zeros((l, l), order="F")
+    # long input, few vertices: keep the Gram matrix factored (its factor is smaller)
+    tall = is_tall(l, n3)
+    gram: Any = None if tall else np.zeros((l, l), order="F")
+    factor = np.empty((l, n3)) if tall else None
     frame_sq = np.zeros(l)
     centroid = np.zeros((l, 3))
     mean = np.empty(n3)
@@ -412,13 +419,20 @@ def eigenframes(
         mu = chunk.mean(axis=0)
         mean[a : a + b] = mu
         chunk -= mu
-        gram = dsyrk(1.0, chunk.T, beta=1.0, c=gram, trans=1, overwrite_c=1)
-    _mirror_upper(gram)
+        if factor is not None:
+            factor[:, a : a + b] = chunk
+        else:
+            gram = dsyrk(1.0, chunk.T, beta=1.0, c=gram, trans=1, overwrite_c=1)
+    if factor is not None:
+        gram = Factored(factor)
+        info["gram"] = "factored (more frames than coordinates)"
+    else:
+        _mirror_upper(gram)
     centroid /= n_points
     t0 = _lap(t0, "gram pass")
     frame_centroid_sq = n_points * np.einsum("ij,ij->i", centroid, centroid)
-    frame_centered_sq = np.diag(gram).copy()
-    total = float(np.trace(gram))
+    frame_centered_sq = np.array(gram.diagonal())
+    total = float(gram.trace())
     if not total > 0:
         raise AnalysisError("points: all frames are identical, there is no motion to analyse")
 
@@ -443,18 +457,19 @@ def eigenframes(
     dop = segments.difference_operator(opts.velocity_ends)
     # D G D^T by differences of rows, then of columns (G symmetric: its transpose is a
     # C-ordered view of the same numbers)
-    kd = _diff_cols(_diff_rows(gram.T, segments, opts.velocity_ends), segments,
-                    opts.velocity_ends)
+    kd = (Factored(_diff_rows(gram.f, segments, opts.velocity_ends)) if tall
+          else _diff_cols(_diff_rows(gram.T, segments, opts.velocity_ends), segments,
+                          opts.velocity_ends))
     ones = np.ones(l)
     k1 = kd @ ones
     vgram = _center_gram(kd)  # in place: kd is not used afterwards
     vmean_sq = float(ones @ k1) / l**2
     vc_dot_vmean = (k1 - k1.mean()) / l  # (H D G D^T 1) / l
-    velocity_centered_sq = np.diag(vgram).copy()
+    velocity_centered_sq = np.array(vgram.diagonal())
     velocity_sq = np.maximum(velocity_centered_sq + 2 * vc_dot_vmean + vmean_sq, 0.0)
     vel_centroid = dop @ centroid
     velocity_centroid_sq = n_points * np.einsum("ij,ij->i", vel_centroid, vel_centroid)
-    vtotal = float(np.trace(vgram))
+    vtotal = float(vgram.trace())
     t0 = _lap(t0, "velocity gram")
     if opts.n_velocity_components == 0 or not vtotal > 0:
         cv = 0
