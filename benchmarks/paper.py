@@ -89,6 +89,8 @@ SWEEP_PATH = "gltf/Fox/Fox.glb"
 BLENDS = ((0, "crossfade"), (3, "crossfade"), ("auto", "crossfade"), (3, "freeze"),
           ("auto", "freeze"))
 BLEND_SIGMA = 1.0
+#: sigma of the Survey clip's Figure 3 (inside the stable window of its sweep)
+FIG3_SIGMA = 0.3
 SWEEP_FRAMES = 3000
 SWEEP_SEED = 0
 SWEEP_BLEND = "auto"
@@ -389,6 +391,17 @@ def figures(anims: dict[str, Any], out_dir: Path) -> dict[str, str]:
                 fig3 = out_dir / f"paper-fig3-{key}.png"
                 _plot([str(npz), "-o", str(fig3), "--generate", "600", "--seed", "0"])
                 made[f"fig3_{key}"] = fig3.name
+        # the paper's Figure 3 shows play at its chosen sigma: ours at the Survey clip's
+        # stable sigma from the sweep
+        if (DATA / SWEEP_PATH).is_file():
+            survey = aj.read(DATA / SWEEP_PATH, clip="Survey")
+            an = aj.analyze(survey, n_components=10, n_velocity_components=5,
+                            sigma=FIG3_SIGMA, sigma_star=FIG3_SIGMA)
+            npz = Path(tmp) / "fox_survey.npz"
+            aj.write(an, npz)
+            fig3 = out_dir / "paper-fig3-fox_survey.png"
+            _plot([str(npz), "-o", str(fig3), "--generate", "600", "--seed", "0"])
+            made["fig3_fox_survey"] = fig3.name
     an = aj.analyze(walker(), n_components=10, n_velocity_components=5)
     seq = aj.generate(an, n_frames=240, seed=7)
     sheet = out_dir / "demo-sheet.png"
@@ -777,12 +790,25 @@ def render_markdown(res: dict[str, Any]) -> str:
     for k, title in (("fig2_fox_all", "Figure 2, Fox (all clips)"),
                      ("fig2_fox_walk", "Figure 2, Fox (Walk clip)"),
                      ("fig2_synthetic_skeleton", "Figure 2, synthetic SKELETON size"),
-                     ("fig3_fox_all", "Figure 3, Fox (all clips), 600 frames of random play")):
+                     ("fig3_fox_all", "Figure 3, Fox (all clips), 600 frames of random play"),
+                     ("fig3_fox_survey", f"Figure 3, Fox (Survey clip), sigma = {FIG3_SIGMA:g} "
+                      "(relative), 600 frames of random play")):
         if k in figsd:
             add(f"![{title}]({figsd[k]})")
             add("")
             add(f"*{title}.*")
             add("")
+    row = next((r for r in res.get("sweeps", {}).get("fox_survey", {}).get("sigma", [])
+                if r["sigma"] == FIG3_SIGMA), None)
+    if "fig3_fox_survey" in figsd and row:
+        add(f"The paper's Figure 3 shows varied play at its chosen sigma. On the Survey clip, "
+            f"even at sigma = {FIG3_SIGMA:g}, inside the stable window of the sweep below, "
+            "play mostly runs the clip from start to end and jumps back near its end "
+            f"({row['distinct_transitions']} distinct jumps in {row['jumps']} over "
+            f"{SWEEP_FRAMES} frames): apart from its loop point the clip has few poses that "
+            "look alike. The three-clip Fox (default sigma) jumps far more often, inside "
+            "Survey.")
+        add("")
     if not figsd:
         add("(not rendered in this run)")
         add("")
