@@ -764,17 +764,19 @@ def render_markdown(res: dict[str, Any]) -> str:
         add(f"- {t['label']}: `{t['compression']['formula']}`")
     add("")
     av, sk = PAPER_SIZES["avatar"], PAPER_SIZES["skeleton"]
-    add("Reading the paper's sizes: 9.2 MB is "
-        f"{9.2 * 2**20 / (av[1] * 12):.1f} AVATAR frames of float32 xyz "
-        f"(3N x 4 bytes, MiB) and 5.6 MB is {5.6 * 2**20 / (sk[1] * 12):.1f} SKELETON frames, "
-        "so both look like the size of the *stored* data (about 38-39 float32 vectors of "
-        "3N, e.g. eigenframes for positions, normals and velocities plus reserve), not of "
-        f"the input. But then the input would be 15 x 9.2 MB = "
-        f"{15 * 9.2 * 2**20 / (av[0] * av[1] * 12):.1f} x (l x 3N x 4 bytes) for the "
-        f"AVATAR and 13 x 5.6 MB = {13 * 5.6 * 2**20 / (sk[0] * sk[1] * 12):.1f} x for the "
-        "SKELETON: no single per-frame accounting (positions, +normals, float32 or "
-        "float64) fits both ratios, so the paper's figures cannot be recomputed; we print "
-        "our formula instead.")
+    add("Reading the paper's sizes (MB taken as MiB): 9.2 MB is "
+        f"{9.2 * 2**20 / (av[1] * 12):.1f} AVATAR frames of float32 xyz (3N x 4 bytes) and "
+        f"5.6 MB is {5.6 * 2**20 / (sk[1] * 12):.1f} SKELETON frames. If these are the "
+        "*stored* sizes, they hold about 38-39 vectors of 3N floats each (more than the "
+        "11 + 11 + 6 = 28 that c = 10 positions and normals plus c* = 5 velocities need), and "
+        f"the inputs would be 15 x 9.2 MB = {15 * 9.2 * 2**20 / (av[0] * av[1] * 12):.1f} x "
+        f"(l x 3N x 4 bytes) for the AVATAR but 13 x 5.6 MB = "
+        f"{13 * 5.6 * 2**20 / (sk[0] * sk[1] * 12):.1f} x for the SKELETON. If they are the "
+        "*input* sizes, 9.2 MB matches l x N x 4 bytes for the AVATAR "
+        f"({av[0] * av[1] * 4 / 2**20:.2f} MiB, one float per vertex and frame) but not for "
+        f"the SKELETON ({sk[0] * sk[1] * 4 / 2**20:.2f} MiB, not 5.6). No single accounting "
+        "(positions, with normals, float32 or float64, stored or input) fits both assets, so "
+        "the paper's figures cannot be recomputed; we print our formula instead.")
     add("")
 
     # --- figures
