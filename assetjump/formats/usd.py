@@ -29,7 +29,9 @@ print(s.SCHEMA_DIR)')" usdview walk.jump.usda
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from collections.abc import Sequence as _Seq
 from pathlib import Path
 from typing import Any
@@ -87,8 +89,9 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None,
     """
     from . import _usd_read
 
-    return _usd_read.read(Path(path), mesh=mesh, clip=clip, world_space=world_space, fps=fps,
-                          **opts)
+    with _usd_errors(path):
+        return _usd_read.read(Path(path), mesh=mesh, clip=clip, world_space=world_space,
+                              fps=fps, **opts)
 
 
 def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
@@ -98,7 +101,23 @@ def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
     """
     from . import _usd_read
 
-    return _usd_read.read_analysis(Path(path), **opts)
+    with _usd_errors(path):
+        return _usd_read.read_analysis(Path(path), **opts)
+
+
+@contextlib.contextmanager
+def _usd_errors(path: str | os.PathLike[str]) -> Iterator[None]:
+    """A USD error raised anywhere in a read (a corrupt crate value is only unpacked when
+    first read) becomes one ReadError."""
+    from pxr import Tf
+
+    from ..errors import ReadError
+    from ._usd_common import tf_message
+
+    try:
+        yield
+    except Tf.ErrorException as exc:
+        raise ReadError(f"USD error: {tf_message(exc)}", path) from None
 
 
 def write(obj: Any, path: str | os.PathLike[str], *, bake: str = "weights",
