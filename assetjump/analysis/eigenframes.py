@@ -66,7 +66,8 @@ class PCAOptions:
         Components whose eigenvalue is below ``rank_tolerance * lam_1`` are dropped (the
         data has lower rank than asked for).
     chunk_bytes : int
-        Size of the float64 column chunks streamed through the Gram product.
+        Size of the float64 column chunks streamed through every pass over the vertices
+        (about a core's cache: each chunk is read by several operations in a row).
     chunk_size : int or None
         Vertices per chunk instead (overrides ``chunk_bytes``). Every pass over the
         vertices (Gram matrix, eigenframes, velocity errors, computed normals, normal
@@ -84,7 +85,7 @@ class PCAOptions:
     velocity_ends: str = "one-sided"
     normals: str = "auto"
     rank_tolerance: float = 1e-10
-    chunk_bytes: int = 16 * 2**20
+    chunk_bytes: int = 512 * 2**10
     chunk_size: int | None = None
 
     def __post_init__(self) -> None:
@@ -215,8 +216,9 @@ def _per_vertex(sq: np.ndarray) -> np.ndarray:
 
 
 def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
-    # a multiple of 3 so every chunk holds whole points (for the per-frame centroids)
-    b = max(3, (chunk_bytes // (8 * max(n_rows, 1))) // 3 * 3)
+    # a multiple of 3 so every chunk holds whole points (for the per-frame centroids); at
+    # least 192 columns so the Gram product's inner dimension keeps BLAS efficient
+    b = max(192, (chunk_bytes // (8 * max(n_rows, 1))) // 3 * 3)
     return min(b, n_cols)
 
 
@@ -519,12 +521,18 @@ def eigenframes(
         ok = vn > 0
         omega = np.divide(1.0, vn, out=np.zeros_like(vn), where=ok)
         zero_vertices += (~ok).sum(axis=1)
-        v -= pr[-1]
-        t1 += np.einsum("ij,ij->i", _per_vertex(v * v), omega)
+        # with r = v - m (m the velocity mean) and u = omega v:
+        #   sum omega |r|^2 = #moving - 2 u.m + omega |m|^2,  sum omega r.F = u.F - omega m.F
+        v.reshape(l, -1, 3)[...] *= omega[:, :, None]
+        basis = np.vstack([pr[-1:], pr[c : c + cv]])
+        uf = v @ basis.T  # (l, 1 + cv): u.m, u.F_1 .. u.F_cv
+        m = pr[-1]
+        mf = _per_vertex(m[None, :] * basis)  # (1 + cv, n): m.m, m.F_k per vertex
+        om = omega @ mf.T
+        t1 += ok.sum(axis=1) - 2 * uf[:, 0] + om[:, 0]
         if cv:
             fk = pr[c : c + cv]
-            v.reshape(l, -1, 3)[...] *= omega[:, :, None]
-            t2 += v @ fk.T
+            t2 += uf[:, 1:] - om[:, 1:]
             prod = _per_vertex((fk[:, None, :] * fk[None, :, :]).reshape(cv * cv, -1))
             t3 += omega @ prod.T
     vertex_err = np.empty((l, cv + 1))
