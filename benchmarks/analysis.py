@@ -14,7 +14,9 @@ Cases (targets from the analysis issue):
 * the loop table for K = 40, L_max = 200 in under 50 ms;
 * peak traced memory under 2x the input arrays plus O(frames^2).
 
-Timings are the minimum of several repeats (the machine may be shared).
+Timings are the minimum of several repeats (the machine may be shared); the CPU-time
+ratio (``time.process_time``, all threads) is the steadier one under load. Run with
+``OPENBLAS_NUM_THREADS=1`` to compare single-threaded work.
 """
 
 from __future__ import annotations
@@ -28,12 +30,13 @@ from typing import Any
 import numpy as np
 
 
-def _best(fn: Callable[[], Any], repeats: int) -> float:
+def _best(fn: Callable[[], Any], repeats: int, clock: Callable[[], float] = time.perf_counter
+          ) -> float:
     best = np.inf
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, clock() - t)
     return best
 
 
@@ -97,6 +100,10 @@ def main() -> int:
         row(case, "full SVD PCA [s]", f"{t_svd:.3f}", "")
         row(case, "analyze / Gram", f"{t_an / t_gram:.2f}", "<= 2")
         row(case, "SVD / analyze", f"{t_svd / t_an:.1f}", ">= 10")
+        # CPU seconds (all threads) are steadier than wall time on a shared machine
+        c_an = _best(lambda a=anim: aj.analyze(a), reps, time.process_time)
+        c_gram = _best(lambda x=x: _gram(x), reps, time.process_time)
+        row(case, "analyze / Gram, CPU time", f"{c_an / c_gram:.2f}", "<= 2")
         _memory_rows(row, case, anim, _peak(lambda a=anim: aj.analyze(a)))
 
     big = wave(3000, 2000, normals=True)
