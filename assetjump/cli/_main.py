@@ -86,6 +86,34 @@ def emit(args: argparse.Namespace, report: dict[str, Any], text: str) -> None:
         sys.stdout.write(text.rstrip("\n") + "\n")
 
 
+def _limit_memory() -> None:
+    """Cap the address space at ``$ASSETJUMP_MEMORY_LIMIT`` (bytes, or with K/M/G/T).
+
+    usd-core allocates whatever a corrupt crate file claims; under a cap that becomes a
+    clean error (exit 1) instead of the process being OOM-killed. Off when unset.
+    """
+    import os
+
+    value = os.environ.get("ASSETJUMP_MEMORY_LIMIT", "").strip()
+    if not value:
+        return
+    scale = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}.get(value[-1:].upper())
+    try:
+        limit = int(float(value[:-1] if scale else value) * (scale or 1))
+    except ValueError:
+        raise UsageError(f"ASSETJUMP_MEMORY_LIMIT={value!r}: expected bytes or e.g. 8G"
+                         ) from None
+    try:
+        import resource
+
+        _, hard = resource.getrlimit(resource.RLIMIT_AS)
+        if hard != resource.RLIM_INFINITY:
+            limit = min(limit, hard)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    except (ImportError, ValueError, OSError) as exc:  # no resource module on Windows
+        log.warning("ASSETJUMP_MEMORY_LIMIT ignored: %s", exc)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 failure, 2 usage, 130 interrupted)."""
     parser = build_parser()
@@ -98,6 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     _setup_logging(args)
     try:
+        _limit_memory()
         return int(args._run(args))
     except UsageError as exc:
         sys.stderr.write(f"assetjump {args.command}: error: {exc}\n")
