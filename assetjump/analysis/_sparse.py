@@ -450,8 +450,9 @@ def jump_map(
         de_info = {"n_components": int(n), "largest_component": int(np.bincount(labels).max()),
                    "dropped_frames": [], "redirected_frames": [], "removed_transitions": 0}
     else:
-        rows_l, cols_l = list(kr), list(kc)
-        vals_l, costs_l = list(kd / sums[kr]), list(kcost)
+        # arrays, grown only by the few bridges (no per-transition Python objects)
+        ar, ac = kr.astype(np.int64), kc.astype(np.int64)
+        av, acost = kd / sums[kr], kcost.astype(np.float64)
         if de_options.dead_ends == "future-cost" and de_options.connect:
             g = jm
             for _ in range(l):
@@ -482,8 +483,6 @@ def jump_map(
                     raise AnalysisError("jump map: components cannot be bridged by any transition")
                 b = int(np.lexsort((bc, br, bv))[0])
                 u, v = int(br[b]), int(bc[b])
-                rows_l.append(u)
-                cols_l.append(v)
                 # on the row's scale, like deadends.bridge: score / sum of the row's scores
                 row = g.getrow(u)
                 ri = np.full(row.nnz + 1, u)
@@ -494,18 +493,17 @@ def jump_map(
                 ref = float(rs[:-1].sum())
                 wgt = float(rs[-1]) / ref if ref > 0 else 0.0
                 row_max = float(row.data.max()) if row.nnz else 1.0
-                vals_l.append(max(wgt, 1e-12 * row_max))
-                costs_l.append(float(bv[b]))
+                ar, ac = np.append(ar, u), np.append(ac, v)
+                av = np.append(av, max(wgt, 1e-12 * row_max))
+                acost = np.append(acost, float(bv[b]))
                 bridges.append([u, v, float(bv[b])])
-                g = _csr(np.asarray(rows_l), np.asarray(cols_l), np.asarray(vals_l), l)
+                g = _csr(ar, ac, av, l)
             jm = g
         n, labels = connected_components(jm, directed=True, connection="strong")
         best_c = _largest(labels, n)
         kept = labels == best_c
         if kept.sum() < 2:
             raise AnalysisError("jump map: no cycle of transitions exists")
-        ar, ac = np.asarray(rows_l, np.int64), np.asarray(cols_l, np.int64)
-        av, acost = np.asarray(vals_l, np.float64), np.asarray(costs_l, np.float64)
         bad = kept[ar] & ~kept[ac]
         removed = int(bad.sum())
         ar, ac, av, acost = ar[~bad], ac[~bad], av[~bad], acost[~bad]
