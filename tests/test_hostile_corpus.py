@@ -279,3 +279,25 @@ def test_huge_sidecar_reads_only_declared_bytes(tmp_path):
         tracemalloc.stop()
     assert anim.n_frames == 5
     assert peak < 16 << 20
+
+
+def test_memory_limit_env(corpus):
+    """ASSETJUMP_MEMORY_LIMIT caps the CLI's address space; a bad value is a usage error."""
+    import os
+    import subprocess
+
+    out, _ = corpus
+    ok = out / "valid_usd.usda"
+    for value, rc in (("8G", 0), ("8192m", 0), ("lots", 2)):
+        proc = subprocess.run([sys.executable, "-m", "assetjump", "inspect", str(ok)],
+                              capture_output=True, text=True, timeout=120,
+                              env={**os.environ, "ASSETJUMP_MEMORY_LIMIT": value})
+        assert proc.returncode == rc, proc.stderr
+        assert "Traceback" not in proc.stderr
+    code = ("import resource, sys; sys.argv = ['x', 'inspect', sys.argv[1]]\n"
+            "from assetjump.cli._main import _limit_memory\n"
+            "_limit_memory(); print(resource.getrlimit(resource.RLIMIT_AS)[0])\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(ok)], capture_output=True,
+                          text=True, timeout=120,
+                          env={**os.environ, "ASSETJUMP_MEMORY_LIMIT": "3G"})
+    assert int(proc.stdout.strip()) == 3 << 30, proc.stderr
