@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tracemalloc
 
 import numpy as np
@@ -241,6 +242,14 @@ def test_sparse_long_input_is_row_stochastic_without_dead_ends():
         assert (np.asarray(jm[frames, np.roll(frames, -1)]).ravel() > 0).all()
     seq = aj.generate(an, n_frames=500, seed=1)
     assert seq.source_frames.size == 500
+    # a fresh copy (as read back from a file) recomputes its costs pair by pair
+    cached = jumpmap.transition_costs(an)
+    fresh = dataclasses.replace(an)
+    assert fresh is not an
+    again = jumpmap.transition_costs(fresh)
+    np.testing.assert_array_equal(again.indices, cached.indices)
+    np.testing.assert_allclose(again.data, cached.data, rtol=1e-9, atol=1e-12)
+    assert again[np.arange(l - 1), succ].max() == 0.0  # natural successors cost 0
 
 
 def test_option_validation():

@@ -538,3 +538,44 @@ def jump_map(
             "exact_candidates": bool(opts.metric == "l1" and opts.filter_taps == 0
                                      and opts.q == 0 and opts.q_star == 0)}
     return jm, costs, sig, sig_s, fc_info, de_info, info
+
+
+def stored_costs(analysis: Any) -> Any:
+    """Transition costs of a long analysis at its jump map's entries, or None.
+
+    For an analysis the sparse path would produce (by its frame count and stored
+    ``sparse`` options) the costs are evaluated pair by pair from the stored weights and
+    the recorded sigma values, never through a dense ``l x l`` cost matrix.
+
+    Parameters
+    ----------
+    analysis : Analysis
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of float64, shape (l, l), or None
+        Same ``indptr``/``indices`` as ``analysis.jump_map``; None when the dense
+        recomputation applies (short input, or sigma values not recorded).
+    """
+    opts = analysis.options
+    raw = dict(opts.get("sparse", {}))
+    names = set(SparseOptions.__dataclass_fields__)
+    sp = SparseOptions(**{k: v for k, v in raw.items() if k in names})
+    jm_raw = dict(opts.get("jump_map", {}))
+    if (not use_sparse(analysis.n_frames, sp) or "sigma_value" not in jm_raw
+            or "sigma_star_value" not in jm_raw):
+        return None
+    jnames = set(JumpMapOptions.__dataclass_fields__)
+    jm_opts = JumpMapOptions(**{k: v for k, v in jm_raw.items() if k in jnames})
+    segments = Segments.from_clips(analysis.n_frames, analysis.clips)
+    pairs = _Pairs(np.asarray(analysis.weights, np.float64),
+                   np.asarray(analysis.velocity_weights, np.float64), segments, jm_opts)
+    pairs.sigma = float(jm_raw["sigma_value"])
+    pairs.sigma_s = float(jm_raw["sigma_star_value"])
+    jm = analysis.jump_map.tocsr()
+    rows = np.repeat(np.arange(jm.shape[0]), np.diff(jm.indptr))
+    x, xs = pairs.arguments(rows, jm.indices.astype(np.int64))
+    from scipy import sparse
+
+    return sparse.csr_matrix((pairs.cost(x, xs), jm.indices.copy(), jm.indptr.copy()),
+                             shape=jm.shape)

@@ -479,9 +479,14 @@ def transition_costs(analysis: Analysis):
     hit = _COSTS.get(analysis)
     if hit is not None:
         return hit.copy()
-    dj = dense(analysis.weights, analysis.velocity_weights, _segments_of(analysis),
-               _options_of(analysis))
-    out = sparse_costs(analysis.jump_map, dj.cost)
+    from . import _sparse
+
+    # a long (sparse-path) analysis: pair by pair, never an l x l matrix
+    out = _sparse.stored_costs(analysis)
+    if out is None:
+        dj = dense(analysis.weights, analysis.velocity_weights, _segments_of(analysis),
+                   _options_of(analysis))
+        out = sparse_costs(analysis.jump_map, dj.cost)
     _COSTS[analysis] = out
     return out.copy()
 
