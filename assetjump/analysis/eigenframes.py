@@ -222,7 +222,7 @@ def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
     return min(b, n_cols)
 
 
-def _top_eigh(gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+def _top_eigh(gram: Any, k: int) -> tuple[np.ndarray, np.ndarray]:
     """Top-``k`` eigenpairs of a symmetric PSD matrix, descending, deterministic signs."""
     import scipy.linalg
 
@@ -289,7 +289,7 @@ def _diff_cols(m: np.ndarray, segments: Segments, ends: str) -> np.ndarray:
     return out
 
 
-def _center_gram(k: np.ndarray) -> np.ndarray:
+def _center_gram(k: Any) -> Any:
     """``H K H`` for the centring matrix ``H = I - 11^T / l``, in place."""
     if isinstance(k, Factored):
         return k.centered()
