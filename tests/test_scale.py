@@ -260,3 +260,22 @@ def test_option_validation():
         aj.analyze(anim, chunk_size=0)
     with pytest.raises(AnalysisError, match="sparse_neighbors"):
         aj.analyze(anim, sparse_neighbors=0)
+
+
+def test_dask_gram_matches_numpy():
+    da = pytest.importorskip("dask.array")
+    from assetjump.analysis._chunked import dask_gram
+
+    anim = wave(30, 500, seed=11)
+    darr = da.from_array(np.asarray(anim.points), chunks=(30, 64, 3))
+    gram, mean, sq = dask_gram(darr, chunk_size=77)
+    x = anim.points.reshape(30, -1).astype(np.float64)
+    xc = x - x.mean(axis=0)
+    np.testing.assert_allclose(gram, xc @ xc.T, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(mean.ravel(), x.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(sq, (x * x).sum(axis=1), rtol=1e-12)
+    # the eigen-decomposition the analysis makes of it gives the same weights
+    an = aj.analyze(anim)
+    vals = np.linalg.eigvalsh(gram)[::-1][: an.n_components]
+    np.testing.assert_allclose(vals, (an.weights.astype(np.float64) ** 2).sum(axis=0),
+                               rtol=1e-4)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..animation import Topology
 
-__all__ = ["TALL_FRAMES", "ComputedNormals", "Factored", "is_tall", "write_npy"]
+__all__ = ["TALL_FRAMES", "ComputedNormals", "Factored", "dask_gram", "is_tall", "write_npy"]
 
 #: Above this many frames, and with more frames than coordinates, the PCA factors the
 #: l x l Gram matrix through its 3N-wide factor instead of storing it (see Factored).
@@ -210,3 +210,54 @@ def write_npy(
     mm.flush()
     del mm
     return np.load(Path(path), mmap_mode="r")
+
+
+def _block_gram(block: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x = np.asarray(block, dtype=np.float64)
+    mu = x.mean(axis=0)
+    sq = np.einsum("ij,ij->i", x, x)
+    x -= mu
+    return x @ x.T, mu, sq
+
+
+def _sum_pair(a: tuple[np.ndarray, np.ndarray, np.ndarray],
+              b: tuple[np.ndarray, np.ndarray, np.ndarray]
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return a[0] + b[0], np.concatenate([a[1], b[1]]), a[2] + b[2]
+
+
+def dask_gram(points: Any, chunk_size: int = 20_000) -> tuple[np.ndarray, np.ndarray,
+                                                               np.ndarray]:
+    """The centred Gram matrix of a (possibly distributed) Dask array, chunk by chunk.
+
+    Each task reduces one block of ``chunk_size`` vertices (all frames) to its ``l x l``
+    centred Gram contribution; the contributions are summed pairwise in a tree, so no
+    worker holds more than two ``l x l`` matrices and one block. With a
+    ``dask.distributed`` client active the blocks run on the cluster.
+
+    Parameters
+    ----------
+    points : dask.array.Array of float, shape (l, N, 3)
+    chunk_size : int
+        Vertices per task.
+
+    Returns
+    -------
+    gram : ndarray of float64, shape (l, l)
+        ``Xc Xc^T`` with ``Xc`` the frames (as 3N vectors) minus their mean frame.
+    mean : ndarray of float64, shape (N, 3)
+    frame_sq : ndarray of float64, shape (l,)
+        Squared norm of every (uncentred) frame.
+    """
+    import dask
+    import dask.array as da
+
+    arr = da.asarray(points)
+    l, n_points = int(arr.shape[0]), int(arr.shape[1])
+    flat = arr.reshape(l, 3 * n_points).rechunk((l, 3 * max(1, int(chunk_size))))
+    parts = [dask.delayed(_block_gram)(b) for b in flat.to_delayed().ravel()]
+    while len(parts) > 1:
+        parts = [dask.delayed(_sum_pair)(parts[i], parts[i + 1]) if i + 1 < len(parts)
+                 else parts[i] for i in range(0, len(parts), 2)]
+    gram, mean, sq = dask.compute(parts[0])[0]
+    return gram, mean.reshape(n_points, 3), sq
