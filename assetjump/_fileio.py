@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,12 +26,18 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise WriteError("output folder does not exist", target)
-    fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=folder
-    )
-    os.close(fd)
-    tmp = Path(tmp_name)
+    # Ctrl-C between mkstemp creating the file and the try below would leak it: hold
+    # SIGINT back until the name is known (measured: a SIGINT sent as the file appeared
+    # left it behind)
+    blocked = _block_sigint()
+    tmp: Path | None = None
     try:
+        fd, tmp_name = tempfile.mkstemp(
+            prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=folder
+        )
+        tmp = Path(tmp_name)
+        os.close(fd)
+        _restore_sigint(blocked)
         yield tmp
         if not tmp.exists() or tmp.stat().st_size == 0:
             raise WriteError("writer produced no data", target)
@@ -38,9 +45,25 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
+        _restore_sigint(blocked)
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
         raise
+
+
+def _block_sigint() -> bool:
+    """Block SIGINT for this thread; True when it was blocked here (restore it later)."""
+    sigmask = getattr(signal, "pthread_sigmask", None)  # not on Windows
+    if sigmask is None:
+        return False
+    return signal.SIGINT not in sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
+def _restore_sigint(blocked: bool) -> None:
+    """Unblock SIGINT if :func:`_block_sigint` blocked it (a pending one is raised now)."""
+    if blocked:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _umask() -> int:
