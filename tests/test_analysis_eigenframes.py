@@ -71,7 +71,7 @@ def test_deterministic_signs_and_chunking():
     seg = Segments.from_clips(40, ())
     a = eigenframes(anim.points, seg, options=PCAOptions(n_components=4, normals="none"))
     b = eigenframes(anim.points, seg, options=PCAOptions(n_components=4, normals="none",
-                                                         chunk_bytes=1000))
+                                                         chunk_size=7))
     np.testing.assert_allclose(a.eigenframes, b.eigenframes, atol=1e-9)
     np.testing.assert_allclose(a.weights, b.weights, atol=1e-9)
     # the largest-magnitude entry of each eigenvector (weights column) is positive

@@ -67,7 +67,8 @@ class PCAOptions:
         data has lower rank than asked for).
     chunk_bytes : int
         Size of the float64 column chunks streamed through every pass over the vertices
-        (about a core's cache: each chunk is read by several operations in a row).
+        (about a core's cache: each chunk is read by several operations in a row); a chunk
+        has at least 682 vertices whatever this says.
     chunk_size : int or None
         Vertices per chunk instead (overrides ``chunk_bytes``). Every pass over the
         vertices (Gram matrix, eigenframes, velocity errors, computed normals, normal
@@ -217,8 +218,9 @@ def _per_vertex(sq: np.ndarray) -> np.ndarray:
 
 def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
     # a multiple of 3 so every chunk holds whole points (for the per-frame centroids); at
-    # least 192 columns so the Gram product's inner dimension keeps BLAS efficient
-    b = max(192, (chunk_bytes // (8 * max(n_rows, 1))) // 3 * 3)
+    # least 2046 columns: the Gram product's inner dimension stays large enough for BLAS
+    # and the number of BLAS calls (each a thread hand-off) small
+    b = max(2046, (chunk_bytes // (8 * max(n_rows, 1))) // 3 * 3)
     return min(b, n_cols)
 
 
