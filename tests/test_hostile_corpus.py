@@ -27,6 +27,11 @@ import make_corpus  # noqa: E402
 
 MANIFEST = json.loads((CORPUS_DIR / "manifest.json").read_text())
 IDS = [c["name"] for c in MANIFEST]
+#: animation cases (inputs of inspect, process, analyze) and analysis-asset cases (generate)
+READ_IDS = [c["name"] for c in MANIFEST if c["api"] == "read"]
+ANALYSIS_IDS = [c["name"] for c in MANIFEST if c["api"] == "read_analysis"]
+#: every case but valid animations handed to read_analysis (validate rightly passes them)
+BROKEN_IDS = [c["name"] for c in MANIFEST if "wrong_kind" not in c["tags"]]
 
 #: every case may use this much traced memory plus a multiple of its file size ...
 BASE_BYTES = 48 << 20
@@ -116,13 +121,10 @@ def _one_line_error(err: str, path: Path) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("name", IDS)
+@pytest.mark.parametrize("name", READ_IDS)
 def test_cli_inspect_one_line(corpus, name, capsys):
     path, case = _case(corpus, name)
-    args = ["inspect", str(path)]
-    if case.api == "read_analysis":
-        pytest.skip("analysis-only case: inspect reads the animation, see validate")
-    assert main(args) == 1
+    assert main(["inspect", str(path)]) == 1
     out, err = capsys.readouterr()
     assert out == ""
     line = _one_line_error(err, path)
@@ -138,11 +140,9 @@ def no_khronos(monkeypatch):
     monkeypatch.setattr(gltf, "khronos_validate", lambda path: None)
 
 
-@pytest.mark.parametrize("name", IDS)
+@pytest.mark.parametrize("name", BROKEN_IDS)
 def test_cli_validate_fails(corpus, name, capsys, no_khronos):
-    path, case = _case(corpus, name)
-    if "wrong_kind" in case.tags:
-        pytest.skip("a valid animation: only read_analysis must refuse it")
+    path, _ = _case(corpus, name)
     assert main(["validate", str(path)]) == 1
     out, err = capsys.readouterr()
     assert "Traceback" not in out + err and "internal error" not in out + err
@@ -167,11 +167,9 @@ def test_khronos_validator_on_hostile_files(corpus, capsys):
         assert len(err.splitlines()) <= 1
 
 
-@pytest.mark.parametrize("name", IDS)
+@pytest.mark.parametrize("name", READ_IDS)
 def test_process_leaves_no_output(corpus, name, tmp_path, capsys):
-    path, case = _case(corpus, name)
-    if case.api != "read":
-        pytest.skip("an analysis asset with an intact mesh animation is a valid process input")
+    path, _ = _case(corpus, name)
     out_dir = tmp_path / "out"
     assert main(["process", str(path), "-o", str(out_dir)]) == 1
     _, err = capsys.readouterr()
@@ -180,11 +178,9 @@ def test_process_leaves_no_output(corpus, name, tmp_path, capsys):
 
 
 @pytest.mark.skipif("analyze" not in COMMANDS, reason="no 'analyze' subcommand yet")
-@pytest.mark.parametrize("name", IDS)
+@pytest.mark.parametrize("name", READ_IDS)
 def test_analyze_leaves_no_output(corpus, name, tmp_path, capsys):
-    path, case = _case(corpus, name)
-    if case.api != "read":
-        pytest.skip("analysis assets are inputs of generate, not analyze")
+    path, _ = _case(corpus, name)
     target = tmp_path / "x.jump.usda"
     assert main(["analyze", str(path), "-o", str(target)]) == 1
     _one_line_error(capsys.readouterr()[1], path)
@@ -192,11 +188,9 @@ def test_analyze_leaves_no_output(corpus, name, tmp_path, capsys):
 
 
 @pytest.mark.skipif("generate" not in COMMANDS, reason="no 'generate' subcommand yet")
-@pytest.mark.parametrize("name", IDS)
+@pytest.mark.parametrize("name", ANALYSIS_IDS)
 def test_generate_leaves_no_output(corpus, name, tmp_path, capsys):
-    path, case = _case(corpus, name)
-    if case.api != "read_analysis":
-        pytest.skip("animation cases are inputs of analyze")
+    path, _ = _case(corpus, name)
     target = tmp_path / "x.long.glb"
     assert main(["generate", str(path), "-o", str(target), "--frames", "20"]) == 1
     _one_line_error(capsys.readouterr()[1], path)
