@@ -544,9 +544,14 @@ def _regroup(block: dict[str, Any], tris: np.ndarray, counts: np.ndarray,
     rle = (block.get("topology") or {}).get("faceVertexCounts") if isinstance(
         block.get("topology"), dict) else None
     try:
-        fvc = np.repeat(*np.asarray(rle, dtype=np.int64).reshape(-1, 2).T)
-    except (TypeError, ValueError):
+        sizes, runs = np.asarray(rle, dtype=np.int64).reshape(-1, 2).T
+    except (TypeError, ValueError, OverflowError):
         return counts, indices
+    # every face is at least one triangle: bound the runs before expanding them (a tiny
+    # file claiming 10^8 faces allocated 1.6 GB here)
+    if runs.size == 0 or runs.min() < 0 or int(runs.sum()) > tris.shape[0]:
+        return counts, indices
+    fvc = np.repeat(sizes, runs)
     if fvc.size == 0 or fvc.min() < 3 or int((fvc - 2).sum()) != tris.shape[0]:
         return counts, indices
     first_tri = np.concatenate([[0], np.cumsum(fvc - 2)[:-1]])
