@@ -295,3 +295,27 @@ def test_memory_limit_env(corpus):
                           text=True, timeout=120,
                           env={**os.environ, "ASSETJUMP_MEMORY_LIMIT": "3G"})
     assert int(proc.stdout.strip()) == 3 << 30, proc.stderr
+
+
+@pytest.mark.parametrize("rle", [[[4, 10**8]], [[4, 10**12]], [[4, 10**30]], [[4, -9]],
+                                 [["a", 9]], "x"])
+def test_bogus_polygon_sizes_fall_back_to_triangles(tmp_path, rle):
+    """extras.assetjump polygon sizes that do not fit the triangles are ignored, cheaply."""
+    from assetjump.testing import synthetic
+
+    src = tmp_path / "w.glb"
+    aj.write(synthetic.wave(n_frames=4, n_points=16, seed=1), src)
+    doc, binary = make_corpus._split_glb(src.read_bytes())
+    block = doc["nodes"][0]["extras"]["assetjump"]
+    assert block["topology"]["faceVertexCounts"] == [[4, 9]]
+    block["topology"]["faceVertexCounts"] = rle
+    p = tmp_path / "bogus.glb"
+    p.write_bytes(make_corpus.glb_bytes(doc, binary))
+    tracemalloc.start()
+    try:
+        anim = aj.read(p)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert anim.n_faces == 18 and set(anim.face_vertex_counts.tolist()) == {3}
+    assert peak < 8 << 20
