@@ -33,8 +33,8 @@ import make_corpus as mc  # noqa: E402
 
 TOTAL = int(os.environ.get("ASSETJUMP_FUZZ_EXAMPLES", "2000"))
 #: share of the examples per target (sums to 1)
-SHARES = {"glb_bytes": 0.22, "gltf_json": 0.28, "skin_json": 0.12, "usda_text": 0.18,
-          "analysis_glb": 0.1, "npz_bytes": 0.1}
+SHARES = {"glb_bytes": 0.2, "gltf_json": 0.22, "skin_json": 0.12, "usda_text": 0.18,
+          "analysis_glb": 0.1, "written_glb": 0.08, "npz_bytes": 0.1}
 #: small decode limit so a mutated key time cannot ask for a gigabyte of frames
 GLTF_LIMIT = {"max_elements": 1 << 21}
 _counter = itertools.count()
@@ -248,6 +248,23 @@ def test_fuzz_analysis_glb(work, analysis_doc):
         d["nodes"][node]["extras"]["assetjump"] = {**block, **new} if isinstance(new, dict) \
             else new
         _read(_file(work, ".glb", mc.glb_bytes(d, binary)), aj.read_analysis)
+
+    run()
+
+
+def test_fuzz_written_glb(work):
+    """aj.read on mutated files assetjump wrote (extras: topology runs, clips, closing key)."""
+    from assetjump.testing import synthetic
+
+    p = work / "written.glb"
+    aj.write(synthetic.wave(n_frames=4, n_points=9, seed=2), p)
+    doc, binary = mc._split_glb(p.read_bytes())
+
+    @_settings("written_glb")
+    @given(new=json_mutations(doc))
+    def run(new: dict[str, Any]) -> None:
+        RUN["written_glb"] += 1
+        _read(_file(work, ".glb", mc.glb_bytes(new, binary)), **GLTF_LIMIT)
 
     run()
 
