@@ -294,7 +294,7 @@ def write_animation(anim: Animation, path: Path, **opts: Any) -> None:
         _set_aj(root, "metadata", _dumps({k: v for k, v in meta.items() if k != "source"}))
         _clip_attrs(root, anim.clips)
 
-        def frames() -> Iterator[tuple[int, np.ndarray, np.ndarray | None, None]]:
+        def frames() -> Iterator[tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]]:
             for a in range(0, anim.n_frames, CHUNK):
                 b = min(a + CHUNK, anim.n_frames)
                 yield a, anim.points[a:b], (None if anim.normals is None
