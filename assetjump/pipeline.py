@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ._json import jsonable
 from ._version import __version__
 from .errors import AssetJumpError
 
@@ -65,23 +66,11 @@ class Report:
 
     def to_json(self) -> dict[str, Any]:
         """The report as plain JSON types."""
-        return json.loads(json.dumps(asdict(self), default=_json_default))
+        return jsonable(asdict(self))
 
     def output(self, kind: str) -> list[Path]:
         """Paths of the outputs of one kind ("analysis", "sequence", "sheet", "figure")."""
         return [Path(o["path"]) for o in self.outputs if o["kind"] == kind]
-
-
-def _json_default(o: Any) -> Any:
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(type(o).__name__)
 
 
 def _merge(base: dict[str, Any], over: Mapping[str, Any], where: str) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import jsonable
 from .._version import __version__
 from ..animation import Animation, Topology, vertex_normals
 from ..errors import WriteError
@@ -26,23 +27,8 @@ CHUNK = 64  # frames per reconstruction chunk; its buffers stay in cache (4x fas
 
 # -- small helpers ----------------------------------------------------------------------
 
-def _jsonable(value: Any) -> Any:
-    def default(o: Any) -> Any:
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, Path):
-            return str(o)
-        if isinstance(o, (set, frozenset)):
-            return sorted(o)
-        return repr(o)
-
-    return json.loads(json.dumps(value, default=default))
-
-
 def _dumps(value: Any) -> str:
-    return json.dumps(_jsonable(value), sort_keys=True, separators=(",", ":"))
+    return json.dumps(jsonable(value), sort_keys=True, separators=(",", ":"))
 
 
 def _identifier(name: str, fallback: str) -> str:

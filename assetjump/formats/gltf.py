@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import jsonable
 from .._version import __version__
 from ..animation import Animation, Clip, Topology, vertex_normals
 from ..errors import AssetJumpError, ReadError, WriteError
@@ -732,17 +733,6 @@ def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
 # ======================================================================================
 
 def _jsonable(value: Any) -> Any:
-    def default(o: Any) -> Any:
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        if isinstance(o, (Path, set, frozenset)):
-            return str(o) if isinstance(o, Path) else sorted(o)
-        if hasattr(o, "to_json"):
-            return o.to_json()
-        return repr(o)
-
     def finite(o: Any) -> Any:
         # glTF JSON has no NaN/Infinity: non-finite metrics become null
         if isinstance(o, float):
@@ -753,7 +743,7 @@ def _jsonable(value: Any) -> Any:
             return [finite(v) for v in o]
         return o
 
-    return finite(json.loads(json.dumps(value, default=default)))
+    return finite(jsonable(value))
 
 
 def _remap(weights: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

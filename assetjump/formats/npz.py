@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import jsonable
 from ..animation import Animation, Clip, Topology
 from ..errors import ReadError, WriteError
 
@@ -165,7 +166,7 @@ def write(obj: Any, path: Path, **options: Any) -> None:
             arrays["velocities"] = obj.velocities
         meta = {"version": FORMAT_VERSION, "kind": "animation", "frame_rate": obj.frame_rate,
                 "clips": [c.to_json() for c in obj.clips], "name": obj.name,
-                "metadata": _jsonable(obj.metadata)}
+                "metadata": jsonable(obj.metadata)}
     elif isinstance(obj, Analysis):
         arrays = {k: getattr(obj, k) for k in _ANALYSIS_ARRAYS if getattr(obj, k) is not None}
         jm = obj.jump_map.tocsr()
@@ -177,8 +178,8 @@ def write(obj: Any, path: Path, **options: Any) -> None:
             face_vertex_indices=obj.topology.face_vertex_indices)
         meta = {"version": FORMAT_VERSION, "kind": "analysis", "frame_rate": obj.frame_rate,
                 "clips": [c.to_json() for c in obj.clips], "name": obj.name,
-                "errors": _jsonable(obj.errors), "options": _jsonable(obj.options),
-                "diagnostics": _jsonable(obj.diagnostics), "metadata": _jsonable(obj.metadata),
+                "errors": jsonable(obj.errors), "options": jsonable(obj.options),
+                "diagnostics": jsonable(obj.diagnostics), "metadata": jsonable(obj.metadata),
                 "compression_ratio": obj.compression_ratio, "loop_max_length": lt.max_length}
     else:
         raise WriteError(f"npz cannot store {type(obj).__name__}", path)
@@ -190,18 +191,3 @@ def write(obj: Any, path: Path, **options: Any) -> None:
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             with zf.open(info, "w", force_zip64=True) as fh:
                 np.lib.format.write_array(fh, np.asanyarray(arrays[key]), allow_pickle=False)
-
-
-def _jsonable(value: Any) -> Any:
-    """Round-trip through JSON so numpy scalars and tuples become plain values."""
-    return json.loads(json.dumps(value, default=_default))
-
-
-def _default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
