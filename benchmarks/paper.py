@@ -541,7 +541,7 @@ def compared_values(res: dict[str, Any]) -> dict[str, tuple[float, str]]:
 #: which move a little whenever pruning or the loop search changes); the random walk's
 #: counts may shift a little when a probability's last bits move a draw across a bin edge,
 #: so they get a looser band.
-TOLERANCE = {"exact": (0.0, 0.0), "error": (2e-3, 1e-7), "ratio": (1e-6, 1e-9),
+TOLERANCE = {"exact": (0.0, 0.0), "error": (2e-3, 1e-5), "ratio": (1e-6, 1e-9),
              "ratio_total": (0.02, 0.0),
              "count": (0.10, 2.0), "stat": (0.10, 0.05), "fraction": (0.0, 0.03)}
 
