@@ -50,8 +50,8 @@ def summary_text(path: str, summary: dict[str, Any]) -> str:
         f"{path}: {summary['frames']} frames x {summary['points']} points",
         f"  components  c={summary['components']} ({summary['explained_variance'] * 100:.3f}% "
         f"variance), c*={summary['velocity_components']}",
-        f"  errors      E={g('E'):.4g} E*={g('E_star'):.4g} "
-        f"(per frame {g('E_mean'):.3g} / {g('E_star_mean'):.3g}), KG={g('KG'):.4g}",
+        f"  errors      E={g('E'):.4g} (per frame {g('E_mean'):.3g}), KG={g('KG'):.4g}; "
+        f"E*={g('E_star'):.4g} per vertex (eq. 13), {g('E_star_ratio'):.4g} pooled",
         f"  compression 1:{summary['compression_ratio']:.1f}",
         f"  jump map    {summary['transitions']} transitions",
         f"  loops       {loop_text}",
@@ -62,7 +62,7 @@ def summary_text(path: str, summary: dict[str, Any]) -> str:
 def _dead_end_text(info: object) -> str:
     if not isinstance(info, dict):
         return str(info)
-    keys = ("method", "removed", "dropped_frames", "bridges")
+    keys = ("method", "removed_transitions", "dropped_frames", "bridges")
     parts = [f"{k}={info[k] if not isinstance(info[k], list) else len(info[k])}"
              for k in keys if k in info]
     return ", ".join(parts) or "-"
