@@ -44,6 +44,8 @@ def main() -> None:
     sheet = best(lambda: aj.contact_sheet(anim, out, count=16, size=256), args.repeat)
     single = best(lambda: aj.contact_sheet(anim, out, count=16, size=256, threads=1),
                   args.repeat)
+    two = best(lambda: aj.contact_sheet(anim, out, count=16, size=256, threads=2),
+               args.repeat)
     lo, hi = anim.bounds()
     cam = fit_camera(lo, hi)
     tris = anim.topology.triangles()
@@ -63,8 +65,9 @@ def main() -> None:
     cpu = best(lambda: aj.contact_sheet(anim, out, count=16, size=256, threads=1),
                args.repeat, time.process_time)
     rows = [
-        ("contact_sheet (default threads)", sheet, f"ratio to 2 s budget {sheet / BUDGET:.2f}"),
-        ("contact_sheet (1 thread)", single, f"thread speed-up {single / sheet:.2f}x"),
+        ("contact_sheet (default: idle CPUs)", sheet, f"ratio to 2 s budget {sheet / BUDGET:.2f}"),
+        ("contact_sheet (1 thread)", single, f"ratio to 2 s budget {single / BUDGET:.2f}"),
+        ("contact_sheet (2 threads)", two, f"speed-up over 1 thread {single / two:.2f}x"),
         ("contact_sheet (1 thread), CPU time", cpu, "unaffected by other processes' load"),
         ("  rasterizing the 16 frames", raster, f"{raster / sheet:.0%} of the sheet"),
         ("contact_sheet, normals computed", computed, f"ratio to budget {computed / BUDGET:.2f}"),

@@ -437,6 +437,20 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     return linear_to_srgb(img), alpha.astype(np.float32)
 
 
+def _idle_cpus() -> int:
+    """CPUs not busy with other work. Threads only pay off on idle cores: measured on
+    2 cores, 2 threads were 1.4x faster when idle and 0.7x as fast (GIL hand-offs) when
+    another process kept one core busy."""
+    import os
+
+    cpus = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # not on every platform
+        return cpus
+    return max(1, cpus - int(load + 0.5))
+
+
 def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, size: int,
                   normals: np.ndarray | None = None, style: Style | None = None,
                   edge_mask: np.ndarray | None = None, threads: int | None = None,
@@ -450,18 +464,18 @@ def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, siz
     size : int
         Square output size in pixels.
     threads : int, optional
-        Worker threads (numpy releases the GIL in its inner loops); default the CPU count.
+        Worker threads (numpy releases the GIL in its inner loops); default the CPUs not
+        busy with other work (CPU count minus the 1-minute load average, at least 1).
 
     Returns
     -------
     list of (rgb, alpha)
         As :func:`render`, one per frame, in order. Output does not depend on ``threads``.
     """
-    import os
     from concurrent.futures import ThreadPoolExecutor
 
     n = int(np.asarray(points).shape[0])
-    workers = max(1, min(n, threads or os.cpu_count() or 1))
+    workers = max(1, min(n, threads or _idle_cpus()))
 
     flipped = None
     if normals is not None and n:
