@@ -57,8 +57,13 @@ def read(path: str | os.PathLike[str], format: str | None = None, **options: Any
     """
     p = _check_readable(path)
     _, module = find_format(p, format, kind="animation", mode="read")
+    return _call_reader(module.read, p, options)
+
+
+def _call_reader(fn: Any, p: Path, options: dict[str, Any]) -> Any:
+    """Run a format reader; anything but an AssetJumpError becomes one ReadError."""
     try:
-        return module.read(p, **options)
+        return fn(p, **options)
     except AssetJumpError:
         raise
     except (OSError, MemoryError) as exc:
@@ -72,14 +77,7 @@ def read_analysis(path: str | os.PathLike[str], format: str | None = None,
     """Read an analysis back from an analysis asset written by :func:`write`."""
     p = _check_readable(path)
     _, module = find_format(p, format, kind="analysis", mode="read")
-    try:
-        an = module.read_analysis(p, **options)
-    except AssetJumpError:
-        raise
-    except (OSError, MemoryError) as exc:
-        raise ReadError(f"{type(exc).__name__}: {exc}", p) from exc
-    except _UNANTICIPATED as exc:
-        raise _unanticipated(exc, p) from exc
+    an = _call_reader(module.read_analysis, p, options)
     _check_analysis(an, p)
     return an
 
