@@ -223,7 +223,10 @@ def _error_curves(canvas: Canvas, analysis: Any, curve: Mapping[str, Any],
     c = np.asarray(curve.get("c", []), np.float64)
     e = np.asarray(curve.get("E", []), np.float64)
     cs = np.asarray(curve.get("c_star", []), np.float64)
-    es = np.asarray(curve.get("E_star", []), np.float64)
+    # the pooled E* (sum of squared errors / sum of squares) when the analysis has it: eq.
+    # 13's per-vertex ratio is dominated by nearly still vertices and can even grow with c*
+    pooled = "E_star_ratio" in curve
+    es = np.asarray(curve.get("E_star_ratio" if pooled else "E_star", []), np.float64)
     if c.shape != e.shape:
         raise RenderError("errors['curve']: 'c' and 'E' differ in length")
     if cs.shape != es.shape:
@@ -257,7 +260,8 @@ def _error_curves(canvas: Canvas, analysis: Any, curve: Mapping[str, Any],
     canvas.text((x0 + x1) / 2, y1 + 24, "components c", 11, INK, "center", "top")
     canvas.vtext(x0 - 52, (y0 + y1) / 2, "E(c)  positions", 11, E_COLOR)
     if cs.size:
-        canvas.vtext(x1 + 58, (y0 + y1) / 2, "E*(c)  velocities", 11, ESTAR_COLOR)
+        canvas.vtext(x1 + 58, (y0 + y1) / 2,
+                     "E*(c)  velocities" + (" (pooled)" if pooled else ""), 11, ESTAR_COLOR)
     # legend
     lx, ly = x1 - 190, y0 + 14
     canvas.rect(lx - 8, ly - 10, x1 - 6, ly + 38, (1.0, 1.0, 1.0), 0.9)
