@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
 from typing import TextIO
 
@@ -11,8 +12,10 @@ from typing import TextIO
 class Progress:
     """``progress(stage, done, total)`` callback drawing one updating line.
 
-    Silent when the stream is not a terminal (build logs stay clean) or with ``-q``; it
-    only starts drawing after ``delay`` seconds so quick commands print nothing.
+    Silent when the stream is not a terminal (build logs stay clean) or with ``-q``. It
+    only draws once work has run for ``delay`` seconds, so quick commands print nothing;
+    a ticker redraws the current stage with its elapsed time, so one long stage (an
+    analysis, a bake) still shows that it is alive.
     """
 
     def __init__(self, args: argparse.Namespace, stream: TextIO | None = None,
@@ -22,18 +25,42 @@ class Progress:
         self.start = time.monotonic()
         self.delay = delay
         self.drawn = False
+        self.state: tuple[str, int, int] = ("", 0, 1)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._ticker: threading.Thread | None = None
+        if self.enabled:
+            self._ticker = threading.Thread(target=self._tick, daemon=True)
+            self._ticker.start()
 
-    def __call__(self, stage: str, done: int, total: int) -> None:
-        if not self.enabled or time.monotonic() - self.start < self.delay:
+    def _tick(self) -> None:
+        while not self._stop.wait(0.5):
+            self._draw()
+
+    def _draw(self) -> None:
+        elapsed = time.monotonic() - self.start
+        if not self.enabled or elapsed < self.delay:
             return
+        stage, done, total = self.state
         width = 24
         fill = int(width * done / max(total, 1))
-        line = f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} {stage[:40]:<40}"
-        self.stream.write(line)
-        self.stream.flush()
-        self.drawn = True
+        line = (f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} "
+                f"{stage[:40]:<40} {elapsed:5.1f} s")
+        with self._lock:
+            if not self._stop.is_set():
+                self.stream.write(line)
+                self.stream.flush()
+                self.drawn = True
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        self.state = (stage, done, total)
+        self._draw()
 
     def close(self) -> None:
-        if self.drawn:
-            self.stream.write("\r" + " " * 80 + "\r")
-            self.stream.flush()
+        with self._lock:
+            self._stop.set()
+            if self.drawn:
+                self.stream.write("\r" + " " * 90 + "\r")
+                self.stream.flush()
+        if self._ticker is not None:
+            self._ticker.join(timeout=1.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+from pathlib import Path
 from typing import Any
 
 from .inspect import reader_options
@@ -74,13 +75,21 @@ def run(args: argparse.Namespace) -> int:
     from ..pipeline import summarize
     from ._main import emit
     from ._options import collected
+    from ._progress import Progress
 
     opts = reader_options(args)
     if args.fps:
         opts["fps"] = args.fps
-    anim = formats.read(args.file, **opts)
-    an = analyze(anim, **collected(args))
-    out = formats.write(an, args.output)
+    bar = Progress(args)
+    try:
+        bar("read", 0, 3)
+        anim = formats.read(args.file, **opts)
+        bar(f"analyze {anim.n_frames} x {anim.n_points}", 1, 3)
+        an = analyze(anim, **collected(args))
+        bar(f"write {Path(args.output).name}", 2, 3)
+        out = formats.write(an, args.output)
+    finally:
+        bar.close()
     summary = summarize(an)
     report = {"input": args.file, "output": str(out), "bytes": out.stat().st_size,
               "analysis": summary, "errors": dict(an.errors), "options": dict(an.options)}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 HELP = "generate a new sequence (random play, fixed-length loop or steered) from an analysis"
 
@@ -42,18 +43,27 @@ def run(args: argparse.Namespace) -> int:
     from .. import formats
     from ..synthesis import generate
     from ._main import UsageError, emit
+    from ._progress import Progress
 
+    out_name = os.path.basename(args.output)
     if args.frames is None and args.seconds is None and args.loop is None and not args.schedule:
         raise UsageError("give one of --frames, --seconds, --loop or --schedule")
-    an = formats.read_analysis(args.analysis)
-    start: int | str | None = args.start
-    if isinstance(start, str) and start.lstrip("-").isdigit():
-        start = int(start)
-    seq = generate(an, n_frames=args.frames, seconds=args.seconds, loop_length=args.loop,
-                   schedule=args.schedule, seed=args.seed, start=start, blend=args.blend,
-                   blend_mode=args.blend_mode, history=args.history, rng=args.rng,
-                   max_blend=args.max_blend)
-    out = formats.write(seq, args.output, bake=args.bake)
+    bar = Progress(args)
+    try:
+        bar("read analysis", 0, 3)
+        an = formats.read_analysis(args.analysis)
+        start: int | str | None = args.start
+        if isinstance(start, str) and start.lstrip("-").isdigit():
+            start = int(start)
+        bar("generate", 1, 3)
+        seq = generate(an, n_frames=args.frames, seconds=args.seconds, loop_length=args.loop,
+                       schedule=args.schedule, seed=args.seed, start=start, blend=args.blend,
+                       blend_mode=args.blend_mode, history=args.history, rng=args.rng,
+                       max_blend=args.max_blend)
+        bar(f"write {out_name}", 2, 3)
+        out = formats.write(seq, args.output, bake=args.bake)
+    finally:
+        bar.close()
     blends = int((seq.source_frames < 0).sum())
     report = {"analysis": args.analysis, "output": str(out), "bytes": out.stat().st_size,
               "frames": seq.n_frames, "seconds": seq.n_frames / seq.frame_rate,
