@@ -96,22 +96,6 @@ def find_three(three_dir: str | os.PathLike[str] | None = None) -> Path:
         "~/.assetjump/node_modules or set ASSETJUMP_THREE_DIR")
 
 
-def _gltf_json(path: Path) -> dict[str, Any]:
-    raw = path.read_bytes()
-    if raw[:4] == b"glTF":
-        n = int.from_bytes(raw[12:16], "little")
-        if raw[16:20] != b"JSON" or n > len(raw) - 20:
-            raise ReadError("malformed GLB (no JSON chunk)", path)
-        raw = raw[20:20 + n]
-    try:
-        doc = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise ReadError(f"not glTF JSON ({exc})", path) from None
-    if not isinstance(doc, dict):
-        raise ReadError("not glTF JSON (top level is not an object)", path)
-    return doc
-
-
 def analysis_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Name, frames, clips and components of the analysis block in a glTF/GLB.
 
@@ -127,7 +111,9 @@ def analysis_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
     if p.suffix.lower() not in (".glb", ".gltf"):
         raise ReadError("the viewer plays glTF analysis assets (.glb/.gltf); write one with "
                         "`assetjump analyze IN -o OUT.glb`", p)
-    doc = _gltf_json(p)
+    from ..formats._gltf_accessors import load_document
+
+    doc = load_document(p).json  # the reader's container parser: bounds, version, chunks
     files = _referenced_files(doc)
     for node in doc.get("nodes") or []:
         extras = node.get("extras") if isinstance(node, dict) else None
