@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+import assetjump as aj
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = (ROOT / ".." / "shared" / "data").resolve()
 
@@ -23,3 +25,14 @@ def shared_data() -> Path:
     if not DATA.is_dir():
         pytest.skip("../shared/data not available beside the checkout")
     return DATA
+
+
+@pytest.fixture(scope="session")
+def fox(tmp_path_factory):
+    """The Fox analysed once (c = 8, c* = 4) and written as an analysis GLB: (Analysis, path).
+
+    Shared by the web-player tests, which compare Python and JavaScript on the same file.
+    """
+    path = data_file("gltf", "Fox", "Fox.glb")
+    an = aj.analyze(aj.read(path), n_components=8, n_velocity_components=4)
+    return an, aj.write(an, tmp_path_factory.mktemp("fox") / "fox.jump.glb")

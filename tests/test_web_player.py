@@ -24,7 +24,6 @@ from assetjump.testing import synthetic
 
 ROOT = Path(__file__).parents[1]
 JS = Path(__file__).parent / "js"
-DATA = ROOT / ".." / "shared" / "data" / "gltf"
 NODE = shutil.which("node")
 pytestmark = pytest.mark.skipif(NODE is None, reason="needs node (Node.js 18+)")
 
@@ -79,13 +78,6 @@ def assert_same(seq, case: dict, n: int) -> None:
 
 # -- fixtures ---------------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def fox(tmp_path_factory):
-    path = DATA / "Fox" / "Fox.glb"
-    if not path.is_file():
-        pytest.skip("../shared/data/gltf/Fox/Fox.glb not present")
-    an = aj.analyze(aj.read(path), n_components=8, n_velocity_components=4)
-    return an, aj.write(an, tmp_path_factory.mktemp("fox") / "fox.jump.glb")
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,6 @@ from assetjump.testing import synthetic
 
 ROOT = Path(__file__).parents[1]
 JS = Path(__file__).parent / "js"
-DATA = ROOT / ".." / "shared" / "data" / "gltf"
 THREE = JS / "node_modules" / "three"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 NODE = shutil.which("node")
@@ -44,13 +43,6 @@ def small(tmp_path_factory):
     return an, aj.write(an, d / "small.jump.glb")
 
 
-@pytest.fixture(scope="module")
-def fox(tmp_path_factory):
-    path = DATA / "Fox" / "Fox.glb"
-    if not path.is_file():
-        pytest.skip("../shared/data/gltf/Fox/Fox.glb not present")
-    an = aj.analyze(aj.read(path), n_components=8, n_velocity_components=4)
-    return an, aj.write(an, tmp_path_factory.mktemp("fox") / "fox.jump.glb")
 
 
 class Served:
