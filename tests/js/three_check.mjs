@@ -1,16 +1,10 @@
 // Drive headless Chromium (Debian's /usr/bin/chromium via playwright-core) to a page, wait
 // for window.__result, save a screenshot and print the result as JSON.
 // Usage: node three_check.mjs URL SCREENSHOT.png
-import { chromium } from "playwright-core";
+import { launch } from "./browser.mjs";
 
 const [url, shot] = process.argv.slice(2);
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  headless: true,
-  args: ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--no-first-run"],
-});
+const browser = await launch();
 try {
   const page = await browser.newPage({ viewport: { width: 320, height: 240 } });
   const logs = [];

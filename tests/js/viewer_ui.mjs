@@ -1,16 +1,10 @@
 // Drive the viewer page's controls in headless Chromium with the real clock and print what
 // the player did as JSON (tests/test_web_view.py).
 // Usage: node viewer_ui.mjs URL LOOP_LENGTH
-import { chromium } from "playwright-core";
+import { launch } from "./browser.mjs";
 
 const [url, loopLength] = process.argv.slice(2);
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-  headless: true,
-  args: ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--no-first-run"],
-});
+const browser = await launch();
 const state = (page) => page.evaluate(() => ({ ...window.__player.state,
   options: JSON.parse(JSON.stringify(window.__player.options)) }));
 const out = { logs: [] };
