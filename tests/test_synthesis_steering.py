@@ -94,15 +94,9 @@ def test_parse_schedule_forms(an):
 
 
 def test_unreachable_target_is_an_error_naming_it():
-    from test_synthesis_walk import hand_analysis
+    from test_synthesis_walk import cycle_with_tail, hand_analysis
 
-    p = np.zeros((8, 8))
-    for f in range(5):
-        p[f, f + 1] = 1.0
-    p[5, 0] = 1.0
-    p[3, 6] = 0.5
-    p[6, 7] = 1.0
-    an = hand_analysis(p, clips=(Clip("loop", 0, 6), Clip("tail", 6, 8)))
+    an = hand_analysis(cycle_with_tail(), clips=(Clip("loop", 0, 6), Clip("tail", 6, 8)))
     with pytest.raises(SynthesisError, match="'tail' cannot be reached"):
         generate(an, schedule="loop:10,tail:10")
 

@@ -373,15 +373,19 @@ def test_seconds_start_and_errors(multi_an):
             generate(multi_an, **bad)
 
 
-def test_dead_end_frames_are_never_visited():
-    # frames 0..5 form a cycle; 6 and 7 are a dead-end tail reachable from 3
+def cycle_with_tail() -> np.ndarray:
+    """Jump map where frames 0..5 form a cycle and 6, 7 a dead-end tail entered from 3."""
     p = np.zeros((8, 8))
     for f in range(5):
         p[f, f + 1] = 1.0
     p[5, 0] = 1.0
     p[3, 6] = 0.5
     p[6, 7] = 1.0
-    an = hand_analysis(p)
+    return p
+
+
+def test_dead_end_frames_are_never_visited():
+    an = hand_analysis(cycle_with_tail())
     seq = generate(an, n_frames=2000, seed=1, blend=0, history=0)
     assert set(seq.source_frames.tolist()) <= set(range(6))
     with pytest.raises(SynthesisError, match="kept component"):
