@@ -152,10 +152,11 @@ def test_chunked_analysis_memory_stays_bounded(tmp_path):
     raw = anim.points.nbytes  # 28.8 MB
     del anim
     opts = {"n_components": 4, "n_velocity_components": 2}
+    threads = 2  # every sweep thread holds its own chunk temporaries
     aj.analyze(wave(20, 40, normals=False), chunk_size=7, **opts)  # imports are not data
     tracemalloc.start()
     try:
-        an = aj.analyze(disk, chunk_size=chunk, **opts)
+        an = aj.analyze(disk, chunk_size=chunk, threads=threads, **opts)
         chunked_peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.reset_peak()
         # the in-memory route: the frames themselves are resident before any analysis
@@ -167,10 +168,12 @@ def test_chunked_analysis_memory_stays_bounded(tmp_path):
         tracemalloc.stop()
     n3 = 3 * n
     c, cv = an.n_components, an.n_velocity_components
-    # O(l^2 + chunk): six l x l float64 matrices, ten float64 chunk equivalents (the
-    # computed normals' temporaries included) and the outputs, float64 plus float32 copies
-    # (mean, bases, projections, normal offsets: 2c + cv + 3 rows of 3N), 4 MB slack
-    bound = 8 * (6 * l * l + 10 * l * 3 * chunk + 2 * (2 * c + cv + 3) * n3) + (4 << 20)
+    # O(l^2 + threads x chunk): six l x l float64 matrices, ten float64 chunk equivalents
+    # per thread (the computed normals' temporaries included) and the outputs, float64 plus
+    # float32 copies (mean, bases, projections, normal offsets: 2c + cv + 3 rows of 3N),
+    # 4 MB slack
+    bound = (8 * (6 * l * l + 10 * threads * l * 3 * chunk + 2 * (2 * c + cv + 3) * n3)
+             + (4 << 20))
     assert bound < raw  # meaningful only if the frames themselves would not fit
     assert chunked_peak < bound, (chunked_peak, bound)
     assert memory_peak > bound, (memory_peak, bound)

@@ -31,6 +31,7 @@ from ..animation import Topology
 from ..errors import AnalysisError
 from ._chunked import ComputedNormals, Factored, is_tall
 from ._segments import Segments
+from ._sweep import Sweep, diff_rows
 
 __all__ = ["PCAOptions", "PCAResult", "eigenframes"]
 
@@ -74,8 +75,13 @@ class PCAOptions:
         vertices (Gram matrix, eigenframes, velocity errors, computed normals, normal
         offsets) works on one chunk of vertices for all frames, so peak memory is about
         ``8 l^2 + 8 * 3 * l * chunk_size`` bytes (times a small constant) whatever the
-        vertex count: with ``points`` a read-only ``np.memmap`` the animation is analysed
+        vertex count (the chunk term once per thread, see ``threads``): with ``points`` a
+        read-only ``np.memmap`` the animation is analysed
         out of core.
+    threads : int or None
+        Threads for the second pass over the vertices (eigenframes, normal offsets,
+        velocity errors); ``None``: as many as BLAS may use (``OPENBLAS_NUM_THREADS``, the batch
+        runner's share). The result does not depend on it.
     """
 
     n_components: int | str = 10
@@ -88,6 +94,7 @@ class PCAOptions:
     rank_tolerance: float = 1e-10
     chunk_bytes: int = 512 * 2**10
     chunk_size: int | None = None
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("n_components", "n_velocity_components"):
@@ -115,6 +122,10 @@ class PCAOptions:
         if cs is not None and (isinstance(cs, bool) or not isinstance(cs, (int, np.integer))
                                or cs < 1):
             raise AnalysisError(f"chunk_size: expected an integer >= 1, got {self.chunk_size!r}")
+        th = self.threads
+        if th is not None and (isinstance(th, bool) or not isinstance(th, (int, np.integer))
+                               or th < 1):
+            raise AnalysisError(f"threads: expected an integer >= 1, got {self.threads!r}")
         if self.normals not in ("auto", "input", "computed", "none"):
             raise AnalysisError(
                 f"normals: expected auto, input, computed or none, got {self.normals!r}"
@@ -211,11 +222,6 @@ def _lap(t0: float, what: str) -> float:
     return t
 
 
-def _per_vertex(sq: np.ndarray) -> np.ndarray:
-    """Sum consecutive xyz triples of the columns: (l, 3n) -> (l, n)."""
-    return sq[:, 0::3] + sq[:, 1::3] + sq[:, 2::3]
-
-
 def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
     # a multiple of 3 so every chunk holds whole points (for the per-frame centroids); at
     # least 2046 columns: the Gram product's inner dimension stays large enough for BLAS
@@ -261,20 +267,6 @@ def _mirror_upper(g: np.ndarray, block: int = 256) -> None:
         g[a:b, a:b] = np.triu(tile) + np.triu(tile, 1).T
         if b < n:
             g[b:, a:b] = g[a:b, b:].T
-
-
-def _diff_rows(m: np.ndarray, segments: Segments, ends: str) -> np.ndarray:
-    """``D @ m`` for the velocity operator of :meth:`Segments.difference_operator`."""
-    out = np.zeros((m.shape[0], m.shape[1]))
-    for a, b in segments.bounds.tolist():
-        if b - a < 2:
-            continue
-        np.subtract(m[a + 2 : b], m[a : b - 2], out=out[a + 1 : b - 1])
-        out[a + 1 : b - 1] *= 0.5
-        if ends == "one-sided":
-            out[a] = m[a + 1] - m[a]
-            out[b - 1] = m[b - 1] - m[b - 2]
-    return out
 
 
 def _diff_cols(m: np.ndarray, segments: Segments, ends: str) -> np.ndarray:
@@ -399,40 +391,72 @@ def eigenframes(
     x = pts.reshape(l, n3)
     b = (min(3 * int(opts.chunk_size), n3) if opts.chunk_size is not None
          else _chunk_cols(l, n3, opts.chunk_bytes))
+    # the sweep holds about six float64 chunk buffers per thread and needs no long BLAS
+    # inner dimension: its chunks stay near 2 MB each however many frames there are
+    b_sweep = (b if opts.chunk_size is not None
+               else min(b, max(3, (2**21 // (8 * l)) // 3 * 3)))
     info: dict[str, Any] = {}
 
     t0 = time.perf_counter()
-    # pass 1: centred Gram matrix and per-frame norms, float64 chunk by chunk
+    # pass 1: the Gram matrix of the frames relative to the first one, y_i = A_i - A_0,
+    # float64 chunk by chunk. The shift keeps the products small (no cancellation for a
+    # mesh far from the origin) without a reduction pass: centring G afterwards gives the
+    # same H G H as centring every column, and the mean falls out of the projection pass.
+    # Four rows ride along in the product: A_0 and the x, y, z indicators, so the same
+    # syrk yields y_i . A_0 and the per-frame coordinate sums (|A_i|^2 and the centroids).
     from scipy.linalg.blas import dsyrk
 
-    # BLAS syrk accumulates into one triangle in place: half the flops of a product and
-    # no l x l temporary per chunk
     # long input, few vertices: keep the Gram matrix factored (its factor is smaller)
     tall = is_tall(l, n3)
-    gram: Any = None if tall else np.zeros((l, l), order="F")
+    la = l + 4
+    gram: Any = None
+    aug: Any = None if tall else np.zeros((la, la), order="F")
     factor = np.empty((l, n3)) if tall else None
-    frame_sq = np.zeros(l)
-    centroid = np.zeros((l, 3))
-    mean = np.empty(n3)
-    # per-point xyz sums as a small product (a strided axis-1 reduction is much slower)
-    sel = np.tile(np.eye(3), (b // 3, 1))
+    ind = np.zeros((3, b))
+    for d in range(3):
+        ind[d, d::3] = 1.0
+    buf = np.empty((la, b))
     for a in range(0, n3, b):
-        chunk = x[:, a : a + b].astype(np.float64)
-        centroid += chunk @ sel[: chunk.shape[1]]
-        frame_sq += np.einsum("ij,ij->i", chunk, chunk)
-        mu = chunk.mean(axis=0)
-        mean[a : a + b] = mu
-        chunk -= mu
+        xs = x[:, a : a + b]
+        w = xs.shape[1]
         if factor is not None:
-            factor[:, a : a + b] = chunk
-        else:
-            gram = dsyrk(1.0, chunk.T, beta=1.0, c=gram, trans=1, overwrite_c=1)
+            np.subtract(xs, xs[0], out=factor[:, a : a + w], dtype=np.float64)
+            continue
+        blk = buf if w == b else np.empty((la, w))
+        # the subtraction casts to float64 on the fly: one pass instead of astype and sub
+        np.subtract(xs, xs[0], out=blk[:l], dtype=np.float64)
+        blk[l] = xs[0]
+        blk[l + 1 :] = ind[:, :w]
+        # BLAS syrk accumulates into one triangle in place: half the flops of a product
+        # and no temporary per chunk
+        aug = dsyrk(1.0, blk.T, beta=1.0, c=aug, trans=1, overwrite_c=1)
     if factor is not None:
+        x0 = np.asarray(x[0], np.float64)
+        shifted_sq = np.einsum("ij,ij->i", factor, factor)
+        y_dot_x0 = factor @ x0
+        x0_sq = float(x0 @ x0)
+        centroid = (factor.reshape(l, n_points, 3).sum(axis=1)
+                    + x0.reshape(n_points, 3).sum(axis=0)) / n_points
+        factor -= factor.mean(axis=0)
         gram = Factored(factor)
         info["gram"] = "factored (more frames than coordinates)"
     else:
-        _mirror_upper(gram)
-    centroid /= n_points
+        _mirror_upper(aug)
+        y_dot_x0 = aug[:l, l].copy()
+        x0_sq = float(aug[l, l])
+        centroid = (aug[:l, l + 1 :] + aug[l, l + 1 :]) / n_points
+        shifted_sq = np.array(aug.diagonal()[:l])
+        # compact the Gram block in place at the front of aug's buffer (columns move left
+        # one at a time, never onto data not yet moved): no second l x l copy
+        flat = aug.reshape(-1, order="F")
+        for j in range(l):
+            flat[j * l : (j + 1) * l] = aug[:l, j]
+        gram = flat[: l * l].reshape((l, l), order="F")
+        # the velocity Gram below needs no centred G (every row of D sums to zero), but
+        # centring first keeps both in one l x l buffer
+        gram = _center_gram(gram)
+    del buf
+    frame_sq = shifted_sq + 2 * y_dot_x0 + x0_sq
     t0 = _lap(t0, "gram pass")
     frame_centroid_sq = n_points * np.einsum("ij,ij->i", centroid, centroid)
     frame_centered_sq = np.array(gram.diagonal())
@@ -461,8 +485,8 @@ def eigenframes(
     dop = segments.difference_operator(opts.velocity_ends)
     # D G D^T by differences of rows, then of columns (G symmetric: its transpose is a
     # C-ordered view of the same numbers)
-    kd = (Factored(_diff_rows(gram.f, segments, opts.velocity_ends)) if tall
-          else _diff_cols(_diff_rows(gram.T, segments, opts.velocity_ends), segments,
+    kd = (Factored(diff_rows(gram.f, segments, opts.velocity_ends)) if tall
+          else _diff_cols(diff_rows(gram.T, segments, opts.velocity_ends), segments,
                           opts.velocity_ends))
     ones = np.ones(l)
     k1 = kd @ ones
@@ -495,96 +519,55 @@ def eigenframes(
     velocity_weights = uv * np.sqrt(lv)
     t0 = _lap(t0, "velocity eigenpairs")
 
-    # pass 2: map eigenvectors back to eigenframes (one product with the frames for all)
+    # pass 2: one sweep over the vertices, chunk by chunk on every core, maps the
+    # eigenvectors back to eigenframes, velocity eigenframes and normal offsets, and
+    # gathers the per-vertex sums of eq. 13 and of the normal fit
     rows = np.vstack([
         (u / np.sqrt(lam)).T,
         (dop.T @ (uv / np.sqrt(lv) if cv else uv)).T,
         (dop.T @ ones)[None] / l,
+        ones[None] / l,
     ])
-    proj = np.empty((rows.shape[0], n3))
-    # eq. 13 is a per-vertex relative error, so the velocities are reconstructed here,
-    # chunk by chunk, for every c* = 0..cv: vertex_err[i, k] = sum_n |v - v~|^2 / |v|^2
-    # With r = v - v_mean, F the velocity eigenframes and omega_in = 1/|v_in|^2:
-    #   sum_n omega_in |r_in - sum_k w_ik F_kn|^2
-    #     = t1_i - 2 sum_k w_ik t2_ik + sum_kk' w_ik w_ik' t3_ikk'
-    # t1 = sum_n omega |r|^2, t2 = (omega r) F^T, t3 = omega <F_k, F_k'> per vertex:
-    # a few passes over each chunk instead of one per component count.
-    t1 = np.zeros(l)
-    t2 = np.zeros((l, cv))
-    t3 = np.zeros((l, cv * cv))
-    zero_vertices = np.zeros(l, np.int64)
-    for a in range(0, n3, b):
-        chunk = x[:, a : a + b].astype(np.float64)
-        chunk -= mean[a : a + b]
-        pr = rows @ chunk
-        proj[:, a : a + b] = pr
-        v = _diff_rows(chunk, segments, opts.velocity_ends)
-        vn = _per_vertex(v * v)
-        ok = vn > 0
-        omega = np.divide(1.0, vn, out=np.zeros_like(vn), where=ok)
-        zero_vertices += (~ok).sum(axis=1)
-        # with r = v - m (m the velocity mean) and u = omega v:
-        #   sum omega |r|^2 = #moving - 2 u.m + omega |m|^2,  sum omega r.F = u.F - omega m.F
-        v.reshape(l, -1, 3)[...] *= omega[:, :, None]
-        basis = np.vstack([pr[-1:], pr[c : c + cv]])
-        uf = v @ basis.T  # (l, 1 + cv): u.m, u.F_1 .. u.F_cv
-        m = pr[-1]
-        mf = _per_vertex(m[None, :] * basis)  # (1 + cv, n): m.m, m.F_k per vertex
-        om = omega @ mf.T
-        t1 += ok.sum(axis=1) - 2 * uf[:, 0] + om[:, 0]
-        if cv:
-            fk = pr[c : c + cv]
-            t2 += uf[:, 1:] - om[:, 1:]
-            prod = _per_vertex((fk[:, None, :] * fk[None, :, :]).reshape(cv * cv, -1))
-            t3 += omega @ prod.T
+    topo = topology if topology is not None else Topology(np.zeros(0, np.int32),
+                                                          np.zeros(0, np.int32))
+    nrm, source = _normals_for(pts, normals, topo, opts.normals)
+    nf = (None if nrm is None else nrm if isinstance(nrm, ComputedNormals)
+          else np.asarray(nrm).reshape(l, n3))
+    sweep = Sweep(x, nf, rows, u, c, cv, segments, opts.velocity_ends).run(b_sweep,
+                                                                        opts.threads)
+    proj = sweep.proj
+    t0 = _lap(t0, "projection pass")
+    mean = x[0].astype(np.float64) + proj[-1]
+    efr = proj[:c].reshape(c, n_points, 3)
+    vefr = proj[c : c + cv].reshape(cv, n_points, 3)
+    vmean = proj[c + cv].reshape(n_points, 3)
+    t1, t2, t3 = sweep.t1, sweep.t2, sweep.t3
+    zero_vertices = sweep.zero
     vertex_err = np.empty((l, cv + 1))
     vertex_err[:, 0] = t1
     vw = velocity_weights
-    t3m = t3.reshape(l, cv, cv)
+    t3m = np.zeros((l, cv, cv))
+    iu = np.triu_indices(cv)
+    t3m[:, iu[0], iu[1]] = t3
+    t3m[:, iu[1], iu[0]] = t3
     for k in range(1, cv + 1):
         w = vw[:, :k]
         vertex_err[:, k] = (t1 - 2 * np.einsum("ik,ik->i", w, t2[:, :k])
                             + np.einsum("ik,ikm,im->i", w, t3m[:, :k, :k], w))
     np.maximum(vertex_err, 0.0, out=vertex_err)
-    t0 = _lap(t0, "projection pass")
-    efr = proj[:c].reshape(c, n_points, 3)
-    vefr = proj[c : c + cv].reshape(cv, n_points, 3)
-    vmean = proj[-1].reshape(n_points, 3)
 
     # normals: least-squares offsets per eigenframe, and the fit's per-frame residuals
-    topo = topology if topology is not None else Topology(np.zeros(0, np.int32),
-                                                          np.zeros(0, np.int32))
-    nrm, source = _normals_for(pts, normals, topo, opts.normals)
     normal_mean = normal_offsets = normal_sq = normal_res = normal_centroid_sq = None
-    if nrm is not None:
-        nf = nrm if isinstance(nrm, ComputedNormals) else np.asarray(nrm).reshape(l, n3)
-        nmean = np.empty(n3)
-        offs = np.empty((c, n3))
-        nsq = np.zeros(l)
-        ncsq = np.zeros(l)
-        ncent = np.zeros((l, 3))
-        m = np.zeros((c, c))
-        q = np.zeros((l, c))
-        for a in range(0, n3, b):
-            chunk = nf[:, a : a + b].astype(np.float64)
-            ncent += chunk @ sel[: chunk.shape[1]]
-            nsq += np.einsum("ij,ij->i", chunk, chunk)
-            mu = chunk.mean(axis=0)
-            nmean[a : a + b] = mu
-            chunk -= mu
-            ncsq += np.einsum("ij,ij->i", chunk, chunk)
-            p = u.T @ chunk
-            offs[:, a : a + b] = p
-            m += p @ p.T
-            q += chunk @ p.T
+    if nf is not None:
         # the fit is U P with P = U^T Nc; per frame |Nc_i - u_i^T P|^2 expands into
         # |Nc_i|^2 - 2 u_i^T (P Nc_i^T) + u_i^T (P P^T) u_i
-        fit_sq = np.einsum("ik,kj,ij->i", u, m, u)
-        normal_res = np.maximum(ncsq - 2 * np.einsum("ik,ik->i", u, q) + fit_sq, 0.0)
-        normal_offsets = (offs / np.sqrt(lam)[:, None]).reshape(c, n_points, 3)
-        normal_mean = nmean.reshape(n_points, 3)
-        normal_sq = nsq
-        ncent /= n_points
+        fit_sq = np.einsum("ik,kj,ij->i", u, sweep.pp, u)
+        normal_res = np.maximum(sweep.ncsq - 2 * np.einsum("ik,ik->i", u, sweep.q) + fit_sq,
+                                0.0)
+        normal_offsets = (sweep.offs / np.sqrt(lam)[:, None]).reshape(c, n_points, 3)
+        normal_mean = sweep.nmean.reshape(n_points, 3)
+        normal_sq = sweep.nsq
+        ncent = sweep.ncent / n_points
         normal_centroid_sq = n_points * np.einsum("ij,ij->i", ncent, ncent)
 
     t0 = _lap(t0, "normals")

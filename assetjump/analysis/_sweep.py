@@ -1,0 +1,243 @@
+"""The eigenframe stage's second pass over the vertices, chunk by chunk on every core.
+
+Once the eigenvectors of the Gram matrices are known, everything else the PCA reports is
+one product or one sum over the vertices: the eigenframes and velocity eigenframes (rows of
+frame coefficients times the frames), the mean, the normal offsets, and the per-vertex sums
+of eq. 13. :class:`Sweep` computes all of them in a single pass over column chunks, with
+the chunks spread over a thread pool: numpy's elementwise loops release the GIL, and BLAS
+is held to one thread meanwhile (its own threads slow these skinny products down). Every
+chunk's partial sums are kept and added in chunk order, so the result does not depend on
+the number of threads.
+
+Everything runs in float64 on the frames relative to the first one (small numbers, no
+cancellation), as in the Gram pass. Eq. 13 needs it: its weights ``1 / |v_in|^2`` reach
+1e15 on nearly still vertices, and the expansion below cancels terms of that size (in
+float32 the AnimatedMorphSphere's E* came out 870,000 instead of 56).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from ._segments import Segments
+
+__all__ = ["Sweep", "default_threads"]
+
+
+@cache
+def _controller() -> Any:
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def default_threads() -> int:
+    """Threads for the sweep: as many as BLAS is allowed (it reflects the environment's
+    ``OPENBLAS_NUM_THREADS`` and the batch runner's per-worker share), at least one."""
+    info = [lib.get("num_threads", 1) for lib in _controller().info()
+            if lib.get("user_api") == "blas"]
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(max(info, default=1), cpus or 1))
+
+
+def diff_rows(m: np.ndarray, segments: Segments, ends: str,
+              out: np.ndarray | None = None) -> np.ndarray:
+    """``D @ m`` for the velocity operator of :meth:`Segments.difference_operator`.
+
+    Into ``out`` when given, else a new array of the dtype of ``m`` (float64 for integers).
+    """
+    if out is None:
+        out = np.empty(m.shape, m.dtype if m.dtype.kind == "f" else np.float64)
+    for a, b in segments.bounds.tolist():
+        if b - a < 2:
+            out[a:b] = 0.0
+            continue
+        np.subtract(m[a + 2 : b], m[a : b - 2], out=out[a + 1 : b - 1])
+        out[a + 1 : b - 1] *= 0.5
+        if ends == "one-sided":
+            np.subtract(m[a + 1], m[a], out=out[a])
+            np.subtract(m[b - 1], m[b - 2], out=out[b - 1])
+        else:
+            out[a] = 0.0
+            out[b - 1] = 0.0
+    return out
+
+
+class Sweep:
+    """Projections and per-vertex sums of one pass over the frames.
+
+    Parameters
+    ----------
+    x : ndarray of float32, shape (l, 3N)
+        The frames (may be a read-only memmap).
+    normals : ndarray of float32 (l, 3N), ComputedNormals or None
+        What the normal offsets are fitted to.
+    rows : ndarray of float64, shape (c + c* + 2, l)
+        Frame coefficients of the eigenframes, the velocity eigenframes, the velocity
+        mean and the mean (``1 / l``), in that order; all but the last sum to zero.
+    u : ndarray of float64, shape (l, c)
+        Position eigenvectors (orthonormal, orthogonal to the ones vector).
+    n_pos, n_vel : int
+        ``c`` and ``c*``.
+    segments, ends
+        The velocity operator (see :func:`diff_rows`).
+
+    After :meth:`run`: ``proj`` (c + c* + 2, 3N) float64, the rows times the frames
+    relative to the first frame; ``t1`` (l,), ``t2`` (l, c*), ``t3`` (l, c*(c*+1)/2) and
+    ``zero`` (l,) int64 for eq. 13 (see ``eigenframes``); with normals, ``offs`` (c, 3N)
+    ``u^T Nc``, ``nmean`` (3N,), and per frame ``nsq`` ``|n_i|^2``, ``ncsq``
+    ``|n_i - mean|^2``, ``q`` (l, c) ``Nc P^T``, ``pp`` (c, c) ``P P^T``, ``ncent`` (l, 3)
+    coordinate sums.
+    """
+
+    def __init__(self, x: np.ndarray, normals: Any, rows: np.ndarray, u: np.ndarray,
+                 n_pos: int, n_vel: int, segments: Segments, ends: str) -> None:
+        self.x, self.normals, self.rows, self.u = x, normals, rows, u
+        self.c, self.cv = n_pos, n_vel
+        self.segments, self.ends = segments, ends
+        self._local = threading.local()
+        l, n3 = x.shape
+        self.proj = np.empty((rows.shape[0], n3))
+        self.iu = np.triu_indices(n_vel)
+        self.t1 = np.zeros(l)
+        self.t2 = np.zeros((l, n_vel))
+        self.t3 = np.zeros((l, self.iu[0].size))
+        self.zero = np.zeros(l, np.int64)
+        if normals is not None:
+            self.nrows = np.vstack([u.T, np.full((1, l), 1.0 / l)])
+            self.offs = np.empty((n_pos, n3))
+            self.nmean = np.empty(n3)
+            self.nsq = np.zeros(l)
+            self.ncsq = np.zeros(l)
+            self.q = np.zeros((l, n_pos))
+            self.pp = np.zeros((n_pos, n_pos))
+            self.ncent = np.zeros((l, 3))
+
+    def run(self, chunk: int, threads: int | None = None) -> Sweep:
+        """Sweep column chunks of ``chunk`` columns (a multiple of 3) on ``threads``."""
+        n3 = self.x.shape[1]
+        starts = range(0, n3, chunk)
+        t = default_threads() if threads is None else max(1, int(threads))
+        t = min(t, len(starts))
+        with _controller().limit(limits=1, user_api="blas"):
+            if t == 1:
+                for a in starts:
+                    self._add(self._chunk(a, chunk))
+            else:
+                with ThreadPoolExecutor(t, thread_name_prefix="assetjump-sweep") as pool:
+                    # map yields in chunk order: the sums do not depend on the thread count
+                    for p in pool.map(lambda a: self._chunk(a, chunk), starts):
+                        self._add(p)
+        return self
+
+    def _add(self, p: tuple[Any, ...]) -> None:
+        self.zero += p[0]
+        self.t1 += p[1]
+        self.t2 += p[2]
+        self.t3 += p[3]
+        if self.normals is not None:
+            self.nsq += p[4]
+            self.ncsq += p[5]
+            self.q += p[6]
+            self.pp += p[7]
+            self.ncent += p[8]
+
+    def _scratch(self, chunk: int) -> dict[str, np.ndarray]:
+        # per-thread buffers, reused by every chunk: fresh temporaries of this size come
+        # from mmap and cost a page fault per 4 kB, more than the arithmetic on them
+        s: dict[str, np.ndarray] | None = getattr(self._local, "s", None)
+        if s is None:
+            l = self.x.shape[0]
+            s = {"y": np.empty(l * chunk), "v": np.empty(l * chunk),
+                 "sq": np.empty(l * chunk), "vn": np.empty(l * chunk // 3),
+                 "om": np.empty(l * chunk // 3), "ok": np.empty(l * chunk // 3, bool),
+                 "pr": np.empty(self.rows.shape[0] * chunk)}
+            if self.normals is not None:
+                s["ny"] = np.empty(l * chunk)
+            self._local.s = s
+        return s
+
+    def _chunk(self, a: int, chunk: int) -> tuple[Any, ...]:
+        xs = self.x[:, a : a + chunk]
+        l, w = xs.shape
+        nv = w // 3
+        c, cv = self.c, self.cv
+        s = self._scratch(chunk)
+        # float64 frames relative to the first one: small numbers, no cancellation (the
+        # rows are orthogonal to the ones vector, so the shift changes nothing else)
+        y = s["y"][: l * w].reshape(l, w)
+        np.copyto(y, xs)
+        y -= y[0].copy()
+        pr = np.matmul(self.rows, y, out=s["pr"][: self.rows.shape[0] * w].reshape(-1, w))
+        self.proj[:, a : a + w] = pr
+
+        # eq. 13, per vertex: with r = v - m (m the velocity mean), F the velocity
+        # eigenframes and omega_in = 1 / |v_in|^2,
+        #   sum_n omega_in |r_in - sum_k w_ik F_kn|^2
+        #     = t1_i - 2 sum_k w_ik t2_ik + sum_kk' w_ik w_ik' t3_ikk'
+        # t1 = sum omega |r|^2 = #moving - 2 (omega v).m + omega |m|^2,
+        # t2 = (omega v).F - omega (m.F), t3 = omega (F_k.F_k') per vertex: a few products
+        # per chunk serve every c* = 0..cv at once
+        v = diff_rows(y, self.segments, self.ends, out=s["v"][: l * w].reshape(l, w))
+        ones3 = np.ones(3)
+        sq = np.square(v, out=s["sq"][: l * w].reshape(l, w))
+        vn = np.matmul(sq.reshape(-1, 3), ones3, out=s["vn"][: l * nv]).reshape(l, nv)
+        ok = np.greater(vn, np.finfo(np.float64).tiny, out=s["ok"][: l * nv].reshape(l, nv))
+        # below tiny 1/|v|^2 overflows: such a vertex counts as still
+        omega = s["om"][: l * nv].reshape(l, nv)
+        omega.fill(0.0)
+        np.divide(1.0, vn, out=omega, where=ok)
+        # omega_in |v_in|^2 is 1 for a moving vertex, 0 for a still one: the count of moving
+        # vertices, consistent with the omega used in t2 and t3
+        moving = np.einsum("ij,ij->i", omega, vn)
+        zero = nv - np.rint(moving).astype(np.int64)
+        # v *= omega per vertex, through sq as the vertex-repeated omega (a broadcast over
+        # a trailing axis of 3 is several times slower)
+        rep = sq.reshape(l, nv, 3)
+        for d in range(3):
+            rep[:, :, d] = omega
+        v *= sq
+        basis = np.vstack([pr[c + cv : c + cv + 1], pr[c : c + cv]])
+        uf = v @ basis.T
+        per_vertex = (basis[:1] * basis).reshape(-1, 3) @ ones3  # m.m, m.F_k
+        om = omega @ per_vertex.reshape(cv + 1, nv).T
+        t1 = moving - 2 * uf[:, 0] + om[:, 0]
+        t2 = uf[:, 1:] - om[:, 1:]
+        if cv:
+            fk = basis[1:]
+            prod = (fk[self.iu[0]] * fk[self.iu[1]]).reshape(-1, 3) @ ones3
+            t3 = omega @ prod.reshape(-1, nv).T
+        else:
+            t3 = np.zeros((l, 0))
+        if self.normals is None:
+            return zero, t1, t2, t3
+
+        ns = self.normals[:, a : a + w]
+        ny = s["ny"][: l * w].reshape(l, w)
+        np.copyto(ny, ns)
+        n0 = ny[0].copy()
+        ny -= n0
+        pn = self.nrows @ ny
+        p, my = pn[:c], pn[c]
+        self.offs[:, a : a + w] = p
+        self.nmean[a : a + w] = n0 + my
+        # one product gives ny_i . n0, ny_i . my, ny_i . P_k and the coordinate sums
+        cols = np.zeros((w, 5 + c))
+        cols[:, 0] = n0
+        cols[:, 1] = my
+        cols[:, 2 : 2 + c] = p.T
+        for d in range(3):
+            cols[d::3, 2 + c + d] = 1.0
+        aux = ny @ cols
+        nysq = np.einsum("ij,ij->i", ny, ny)
+        nsq = nysq + 2 * aux[:, 0] + n0 @ n0
+        ncsq = nysq - 2 * aux[:, 1] + my @ my
+        q = aux[:, 2 : 2 + c] - p @ my
+        ncent = aux[:, 2 + c :] + n0.reshape(-1, 3).sum(axis=0)
+        return zero, t1, t2, t3, nsq, ncsq, q, p @ p.T, ncent
