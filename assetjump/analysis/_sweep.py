@@ -17,33 +17,16 @@ float32 the AnimatedMorphSphere's E* came out 870,000 instead of 56).
 
 from __future__ import annotations
 
-import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from functools import cache
 from typing import Any
 
 import numpy as np
 
+from .._blas import blas_threads, single_threaded
 from ._segments import Segments
 
-__all__ = ["Sweep", "default_threads"]
-
-
-@cache
-def _controller() -> Any:
-    from threadpoolctl import ThreadpoolController
-
-    return ThreadpoolController()
-
-
-def default_threads() -> int:
-    """Threads for the sweep: as many as BLAS is allowed (it reflects the environment's
-    ``OPENBLAS_NUM_THREADS`` and the batch runner's per-worker share), at least one."""
-    info = [lib.get("num_threads", 1) for lib in _controller().info()
-            if lib.get("user_api") == "blas"]
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return max(1, min(max(info, default=1), cpus or 1))
+__all__ = ["Sweep", "diff_rows"]
 
 
 def diff_rows(m: np.ndarray, segments: Segments, ends: str,
@@ -123,9 +106,9 @@ class Sweep:
         """Sweep column chunks of ``chunk`` columns (a multiple of 3) on ``threads``."""
         n3 = self.x.shape[1]
         starts = range(0, n3, chunk)
-        t = default_threads() if threads is None else max(1, int(threads))
+        t = blas_threads() if threads is None else max(1, int(threads))
         t = min(t, len(starts))
-        with _controller().limit(limits=1, user_api="blas"):
+        with single_threaded():
             if t == 1:
                 for a in starts:
                     self._add(self._chunk(a, chunk))

@@ -442,52 +442,16 @@ def _sequence_frames(seq: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray | N
                                                   np.ndarray]]:
     """Chunks of (start, points, normals, velocities) reconstructed from the weights.
 
-    The yielded arrays are views of buffers reused for the next chunk (the consumer copies
-    them into Vt arrays first): writing into fresh memory every chunk costs more in page
-    faults than the matrix products themselves.
+    Views of buffers reused for the next chunk: the consumer copies them into Vt arrays.
     """
+    from ..synthesis.reconstruct import reconstruct_chunks
+
     an = seq.analysis
-    c, n = an.n_components, an.n_points
-    w = np.asarray(seq.weights, np.float64)
-    # velocities are linear in the weights: d/dt (F0 + W F) = (dW/dt) F
-    if w.shape[0] > 1:
-        if seq.is_loop:
-            dw = (np.roll(w, -1, axis=0) - np.roll(w, 1, axis=0)) / 2.0
-        else:
-            dw = np.gradient(w, axis=0)
-    else:
-        dw = np.zeros_like(w)
-    dw = (dw * float(seq.frame_rate)).astype(np.float32)
-    w32 = w.astype(np.float32)
-    basis = np.ascontiguousarray(an.eigenframes.reshape(c, n * 3), np.float32)
-    mean = an.mean.reshape(1, n * 3).astype(np.float32)
-    nbasis = nmean = None
-    if an.normal_offsets is not None and an.normal_mean is not None:
-        nbasis = np.ascontiguousarray(an.normal_offsets.reshape(c, n * 3), np.float32)
-        nmean = an.normal_mean.reshape(1, n * 3).astype(np.float32)
-    size = min(CHUNK, w.shape[0])
-    pbuf = np.empty((size, n * 3), np.float32)
-    vbuf = np.empty((size, n * 3), np.float32)
-    nbuf = np.empty((size, n * 3), np.float32) if nbasis is not None else None
-    for a in range(0, w.shape[0], CHUNK):
-        b = min(a + CHUNK, w.shape[0])
-        k = b - a
-        # einsum, not BLAS: with c ~ 10 the products are memory-bound, and a threaded
-        # sgemm on a busy machine was measured 5x slower than this single-threaded loop
-        pts = np.einsum("fc,cp->fp", w32[a:b], basis, out=pbuf[:k])
-        pts += mean
-        vel = np.einsum("fc,cp->fp", dw[a:b], basis, out=vbuf[:k])
-        if nbasis is not None and nbuf is not None and nmean is not None:
-            nrm = np.einsum("fc,cp->fp", w32[a:b], nbasis, out=nbuf[:k])
-            nrm += nmean
-            n3 = nrm.reshape(k, n, 3)
-            length = np.sqrt(np.einsum("fpk,fpk->fp", n3, n3))
-            length[length == 0] = 1
-            n3 /= length[..., None]
-            nrm_out: np.ndarray | None = n3
-        else:
-            nrm_out = vertex_normals(pts.reshape(k, n, 3), an.topology)
-        yield a, pts.reshape(k, n, 3), nrm_out, vel.reshape(k, n, 3)
+    for ch in reconstruct_chunks(an, seq, CHUNK, normals=True, velocities=True, reuse=True):
+        assert ch.velocities is not None
+        nrm = (ch.normals if ch.normals is not None
+               else vertex_normals(ch.points, an.topology))
+        yield ch.start, ch.points, nrm, ch.velocities
 
 
 def write_sequence(seq: Any, path: Path, *, bake: str = "weights", **opts: Any) -> None:

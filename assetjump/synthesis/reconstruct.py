@@ -102,31 +102,53 @@ def _velocity_weights(w: np.ndarray, lo: int, hi: int, rate: float, cyclic: bool
     return dw.astype(np.float32)
 
 
-def _normalise(nrm: np.ndarray) -> None:
-    """Unit vectors in place (zero vectors become +z), float32 (..., 3)."""
-    length = np.einsum("...i,...i->...", nrm, nrm)
+_ONES3 = np.ones(3, np.float32)
+
+
+def _normalise(nrm: np.ndarray, scratch: np.ndarray | None = None) -> None:
+    """Unit vectors in place (zero vectors become +z), float32 (..., 3), C-contiguous.
+
+    ``scratch``: a float32 buffer of at least ``nrm.size`` elements to work in.
+    """
+    flat = nrm.reshape(-1, 3)
+    sq = (np.empty_like(flat) if scratch is None
+          else scratch.reshape(-1)[: flat.size].reshape(-1, 3))
+    np.square(flat, out=sq)
+    # |n|^2 as a product with ones and the division as a product with the vertex-repeated
+    # reciprocal: reductions and broadcasts over a trailing axis of 3 are several times
+    # slower
+    length = sq @ _ONES3
     np.sqrt(length, out=length)
     zero = length == 0
     length[zero] = 1.0
-    nrm /= length[..., None]
+    np.divide(1.0, length, out=length)
+    for d in range(3):
+        sq[:, d] = length
+    flat *= sq
     if zero.any():
-        nrm[zero] = (0.0, 0.0, 1.0)
+        flat[zero] = (0.0, 0.0, 1.0)
 
 
 def _normals_into(analysis: Analysis, w: np.ndarray, out: np.ndarray,
-                  chunk: int = 256) -> np.ndarray:
+                  chunk: int = 256, nbasis: np.ndarray | None = None,
+                  scratch: np.ndarray | None = None) -> np.ndarray:
     """Renormalised ``normal_mean + w @ normal_offsets`` into ``out`` (n, N, 3) float32."""
     assert analysis.normal_offsets is not None and analysis.normal_mean is not None
-    nbasis = _basis(analysis.normal_offsets, analysis.normal_mean)
+    if nbasis is None:
+        nbasis = _basis(analysis.normal_offsets, analysis.normal_mean)
     # one product (many small BLAS calls are much slower), then normalise in chunks
     np.matmul(_augment(w), nbasis, out=out.reshape(out.shape[0], -1))
-    for lo in range(0, w.shape[0], chunk):
-        _normalise(out[lo:lo + chunk])
+    if scratch is None:
+        scratch = np.empty(min(chunk, w.shape[0]) * out[0].size, np.float32)
+    step = max(1, scratch.size // max(out[0].size, 1))
+    for lo in range(0, w.shape[0], step):
+        _normalise(out[lo:lo + step], scratch)
     return out
 
 
 def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
-                       normals: bool = True, velocities: bool = False) -> Iterator[Chunk]:
+                       normals: bool = True, velocities: bool = False,
+                       reuse: bool = False) -> Iterator[Chunk]:
     """Reconstruct a sequence ``chunk`` frames at a time.
 
     Parameters
@@ -140,6 +162,10 @@ def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
         Include normals (when the analysis has normal offsets).
     velocities : bool
         Include velocities.
+    reuse : bool
+        Yield views of buffers that the next chunk overwrites (copy what you keep). For
+        consumers that copy each chunk anyway (file writers): fresh memory every chunk costs
+        more in page faults than the products themselves.
 
     Yields
     ------
@@ -149,22 +175,38 @@ def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
     w, rate, cyclic = _weights_of(analysis, sequence)
     chunk = max(1, int(chunk))
     n_pts = analysis.n_points
+    n3 = n_pts * 3
     pbasis = _basis(analysis.eigenframes, analysis.mean)
     with_normals = bool(normals and analysis.normal_offsets is not None
                         and analysis.normal_mean is not None)
-    vbasis = analysis.eigenframes.reshape(analysis.n_components, n_pts * 3) if velocities \
+    nbasis = (_basis(analysis.normal_offsets, analysis.normal_mean)  # type: ignore[arg-type]
+              if with_normals else None)
+    vbasis = analysis.eigenframes.reshape(analysis.n_components, n3) if velocities \
         else None
+    size = min(chunk, w.shape[0])
+
+    def buffer(wanted: bool) -> np.ndarray | None:
+        return np.empty((size, n_pts, 3), np.float32) if reuse and wanted else None
+
+    pbuf, nbuf, vbuf = buffer(True), buffer(with_normals), buffer(vbasis is not None)
+    scratch = np.empty(min(size, 256) * n3, np.float32) if with_normals else None
     for lo in range(0, w.shape[0], chunk):
         hi = min(w.shape[0], lo + chunk)
-        wa = _augment(w[lo:hi])
-        pts = np.matmul(wa, pbasis).reshape(hi - lo, n_pts, 3)
+        k = hi - lo
+
+        def out(buf: np.ndarray | None, k: int = k) -> np.ndarray:
+            return np.empty((k, n_pts, 3), np.float32) if buf is None else buf[:k]
+
+        pts = out(pbuf)
+        np.matmul(_augment(w[lo:hi]), pbasis, out=pts.reshape(k, n3))
         nrm = None
-        if with_normals:
-            nrm = _normals_into(analysis, w[lo:hi], np.empty((hi - lo, n_pts, 3), np.float32))
+        if nbasis is not None:
+            nrm = _normals_into(analysis, w[lo:hi], out(nbuf), nbasis=nbasis, scratch=scratch)
         vel = None
         if vbasis is not None:
-            dw = _velocity_weights(w, lo, hi, rate, cyclic)
-            vel = np.matmul(dw, vbasis).reshape(hi - lo, n_pts, 3)
+            vel = out(vbuf)
+            np.matmul(_velocity_weights(w, lo, hi, rate, cyclic), vbasis,
+                      out=vel.reshape(k, n3))
         yield Chunk(lo, pts, nrm, vel)
 
 
