@@ -180,12 +180,9 @@ class Sweep:
         # vertices, consistent with the omega used in t2 and t3
         moving = np.einsum("ij,ij->i", omega, vn)
         zero = nv - np.rint(moving).astype(np.int64)
-        # v *= omega per vertex, through sq as the vertex-repeated omega (a broadcast over
-        # a trailing axis of 3 is several times slower)
-        rep = sq.reshape(l, nv, 3)
-        for d in range(3):
-            rep[:, :, d] = omega
-        v *= sq
+        # v *= omega per vertex, by the vertex-repeated omega (a broadcast over a trailing
+        # axis of 3 is slower)
+        v *= np.repeat(omega, 3, axis=1)
         basis = np.vstack([pr[c + cv : c + cv + 1], pr[c : c + cv]])
         uf = v @ basis.T
         per_vertex = (basis[:1] * basis).reshape(-1, 3) @ ones3  # m.m, m.F_k

@@ -420,11 +420,14 @@ def eigenframes(
         xs = x[:, a : a + b]
         w = xs.shape[1]
         if factor is not None:
-            np.subtract(xs, xs[0], out=factor[:, a : a + w], dtype=np.float64)
+            factor[:, a : a + w] = xs
+            factor[:, a : a + w] -= factor[0, a : a + w].copy()
             continue
         blk = buf if w == b else np.empty((la, w))
-        # the subtraction casts to float64 on the fly: one pass instead of astype and sub
-        np.subtract(xs, xs[0], out=blk[:l], dtype=np.float64)
+        # cast by assignment, then subtract in float64 (exact); a casting np.subtract is
+        # twice as slow
+        blk[:l] = xs
+        blk[:l] -= blk[0].copy()
         blk[l] = xs[0]
         blk[l + 1 :] = ind[:, :w]
         # BLAS syrk accumulates into one triangle in place: half the flops of a product
