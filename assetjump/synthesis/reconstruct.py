@@ -129,18 +129,27 @@ def _normalise(nrm: np.ndarray, scratch: np.ndarray | None = None) -> None:
         flat[zero] = (0.0, 0.0, 1.0)
 
 
+def _normal_step(n_points: int) -> int:
+    """Frames renormalised at a time: about 512 kB, so the several passes stay in cache
+    (on 64 MB at once they cost 3x more)."""
+    return max(1, (1 << 19) // (12 * max(n_points, 1)))
+
+
 def _normals_into(analysis: Analysis, w: np.ndarray, out: np.ndarray,
-                  chunk: int = 256, nbasis: np.ndarray | None = None,
+                  nbasis: np.ndarray | None = None,
                   scratch: np.ndarray | None = None) -> np.ndarray:
-    """Renormalised ``normal_mean + w @ normal_offsets`` into ``out`` (n, N, 3) float32."""
+    """Renormalised ``normal_mean + w @ normal_offsets`` into ``out`` (n, N, 3) float32.
+
+    ``scratch``: float32, at least ``_normal_step(N) * 3N`` elements.
+    """
     assert analysis.normal_offsets is not None and analysis.normal_mean is not None
     if nbasis is None:
         nbasis = _basis(analysis.normal_offsets, analysis.normal_mean)
-    # one product (many small BLAS calls are much slower), then normalise in chunks
+    # one product (many small BLAS calls are much slower), then normalise in small steps
     np.matmul(_augment(w), nbasis, out=out.reshape(out.shape[0], -1))
+    step = _normal_step(out.shape[1])
     if scratch is None:
-        scratch = np.empty(min(chunk, w.shape[0]) * out[0].size, np.float32)
-    step = max(1, scratch.size // max(out[0].size, 1))
+        scratch = np.empty(step * out[0].size, np.float32)
     for lo in range(0, w.shape[0], step):
         _normalise(out[lo:lo + step], scratch)
     return out
@@ -189,7 +198,7 @@ def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
         return np.empty((size, n_pts, 3), np.float32) if reuse and wanted else None
 
     pbuf, nbuf, vbuf = buffer(True), buffer(with_normals), buffer(vbasis is not None)
-    scratch = np.empty(min(size, 256) * n3, np.float32) if with_normals else None
+    scratch = np.empty(_normal_step(n_pts) * n3, np.float32) if with_normals else None
     for lo in range(0, w.shape[0], chunk):
         hi = min(w.shape[0], lo + chunk)
         k = hi - lo
