@@ -162,3 +162,20 @@ def test_input_is_not_modified_and_outputs_are_float32():
     for name in ("mean", "eigenframes", "weights", "velocity_mean", "velocity_eigenframes",
                  "velocity_weights", "normal_mean", "normal_offsets"):
         assert getattr(an, name).dtype == np.float32, name
+
+
+def test_result_does_not_depend_on_thread_count():
+    # chunk_size=50 gives the sweep many chunks, so two threads really interleave them
+    anim = wave(40, 600, seed=2)
+    one = aj.analyze(anim, threads=1, chunk_size=50)
+    two = aj.analyze(anim, threads=2, chunk_size=50)
+    for name in ("mean", "eigenframes", "weights", "velocity_eigenframes", "normal_offsets",
+                 "normal_mean"):
+        assert np.array_equal(getattr(one, name), getattr(two, name)), name
+    assert one.errors == two.errors
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_threads_option_is_checked(bad):
+    with pytest.raises(aj.AnalysisError, match="threads"):
+        PCAOptions(threads=bad)
