@@ -204,13 +204,14 @@ class Animation:
             raise AnimationError(f"points: expected shape (n_frames, n_points, 3), got {pts.shape}")
         if pts.shape[0] < 1 or pts.shape[1] < 1:
             raise AnimationError(f"points: need at least one frame and one point, got {pts.shape}")
-        # any NaN/Inf makes a frame's float32 sum non-finite; only then (or on an overflowing
-        # sum) pay for the exact elementwise test, which allocates a mask as large as the
-        # points. The sums are one BLAS matrix-vector product: memory-bound, 3x faster than
-        # ndarray.sum's pairwise reduction on a 300 x 20,000 import.
+        # any NaN/Inf makes a column's float32 sum over the frames non-finite; only then (or
+        # on an overflowing sum) pay for the exact elementwise test, which allocates a mask
+        # as large as the points. The sums are one BLAS vector-matrix product: memory-bound,
+        # 3x faster than ndarray.sum's pairwise reduction on a 300 x 20,000 import, and
+        # measured a little faster than the per-frame sums (flat @ ones)
         flat = pts.reshape(pts.shape[0], -1)
         with np.errstate(invalid="ignore", over="ignore"):  # inf - inf: no RuntimeWarning
-            total = flat @ np.ones(flat.shape[1], np.float32)
+            total = np.ones(flat.shape[0], np.float32) @ flat
         if not np.isfinite(total).all() and not np.isfinite(pts).all():
             bad = int(np.argwhere(~np.isfinite(pts))[0][0])
             raise AnimationError(f"points: non-finite value (NaN or Inf) in frame {bad}")

@@ -311,8 +311,11 @@ def _placement(prim: Any, tc: np.ndarray) -> dict[str, Any]:
     """
     from pxr import UsdGeom
 
+    cache = UsdGeom.XformCache(float(tc[0]))
+
     def at(t: float) -> np.ndarray:
-        return np.array(UsdGeom.XformCache(t).GetLocalToWorldTransform(prim), np.float64)
+        cache.SetTime(t)
+        return np.array(cache.GetLocalToWorldTransform(prim), np.float64)
 
     m0 = at(float(tc[0]))
     if np.array_equal(m0, np.eye(4)):
