@@ -16,6 +16,10 @@ over the vertices except the one projection that maps the eigenvectors back to e
 Normals get no PCA of their own: each eigenframe receives normal offsets fitted by least
 squares to the position weights, ``n_i ~ n_mean + sum_k w_ik O_k``; as the weights are
 centred and mutually orthogonal this is ``O_k = u_k^T N / sqrt(lam_k)``.
+
+So the vertices are read twice: the Gram pass here, then one sweep (:mod:`._sweep`) for
+the eigenframes, velocity eigenframes, mean, normal offsets and the per-vertex sums of the
+metrics.
 """
 
 from __future__ import annotations
@@ -67,21 +71,20 @@ class PCAOptions:
         Components whose eigenvalue is below ``rank_tolerance * lam_1`` are dropped (the
         data has lower rank than asked for).
     chunk_bytes : int
-        Size of the float64 column chunks streamed through every pass over the vertices
-        (about a core's cache: each chunk is read by several operations in a row); a chunk
-        has at least 682 vertices whatever this says.
+        Size of the float64 column chunks of the Gram pass; a chunk has at least 682
+        vertices whatever this says (the syrk needs a long inner dimension). The sweep's
+        chunks stay near 2 MB per buffer.
     chunk_size : int or None
         Vertices per chunk instead (overrides ``chunk_bytes``). Every pass over the
         vertices (Gram matrix, eigenframes, velocity errors, computed normals, normal
         offsets) works on one chunk of vertices for all frames, so peak memory is about
         ``8 l^2 + 8 * 3 * l * chunk_size`` bytes (times a small constant) whatever the
         vertex count (the chunk term once per thread, see ``threads``): with ``points`` a
-        read-only ``np.memmap`` the animation is analysed
-        out of core.
+        read-only ``np.memmap`` the animation is analysed out of core.
     threads : int or None
         Threads for the second pass over the vertices (eigenframes, normal offsets,
-        velocity errors); ``None``: as many as BLAS may use (``OPENBLAS_NUM_THREADS``, the batch
-        runner's share). The result does not depend on it.
+        velocity errors); ``None``: as many as BLAS may use (``OPENBLAS_NUM_THREADS``, the
+        batch runner's share). The result does not depend on it.
     """
 
     n_components: int | str = 10
