@@ -14,8 +14,9 @@ Cases (targets from the analysis issue):
 * the loop table for K = 40, L_max = 200 in under 50 ms;
 * peak traced memory under 2x the input arrays plus O(frames^2).
 
-Timings are the minimum of several repeats (the machine may be shared); the CPU-time
-ratio (``time.process_time``, all threads) is the steadier one under load. Run with
+Timings are the minimum of several repeats, analyze and its baseline interleaved (the
+machine may be shared); the CPU-time ratio (``time.process_time``, all threads) is the
+steadier one under load. Run with
 ``OPENBLAS_NUM_THREADS=1`` to compare single-threaded work.
 """
 
@@ -91,8 +92,11 @@ def main() -> int:
     for anim in (paper_avatar(), paper_skeleton()):
         x = anim.points.reshape(anim.n_frames, -1)
         aj.analyze(anim)  # warm up imports and caches
-        t_an = _best(lambda a=anim: aj.analyze(a), reps)
-        t_gram = _best(lambda x=x: _gram(x), reps)
+        # interleaved, so a change in machine load hits both sides alike
+        t_an, t_gram = np.inf, np.inf
+        for _ in range(reps):
+            t_gram = min(t_gram, _best(lambda x=x: _gram(x), 1))
+            t_an = min(t_an, _best(lambda a=anim: aj.analyze(a), 1))
         t_svd = _best(lambda x=x: _svd_pca(x), 1 if args.quick else 2)
         case = f"{anim.name} {anim.n_frames}x{anim.n_points}"
         row(case, "analyze [s]", f"{t_an:.3f}", "")
@@ -101,8 +105,10 @@ def main() -> int:
         row(case, "analyze / Gram", f"{t_an / t_gram:.2f}", "<= 2")
         row(case, "SVD / analyze", f"{t_svd / t_an:.1f}", ">= 10")
         # CPU seconds (all threads) are steadier than wall time on a shared machine
-        c_an = _best(lambda a=anim: aj.analyze(a), reps, time.process_time)
-        c_gram = _best(lambda x=x: _gram(x), reps, time.process_time)
+        c_an, c_gram = np.inf, np.inf
+        for _ in range(reps):
+            c_gram = min(c_gram, _best(lambda x=x: _gram(x), 1, time.process_time))
+            c_an = min(c_an, _best(lambda a=anim: aj.analyze(a), 1, time.process_time))
         row(case, "analyze / Gram, CPU time", f"{c_an / c_gram:.2f}", "<= 2")
         _memory_rows(row, case, anim, _peak(lambda a=anim: aj.analyze(a)))
 
