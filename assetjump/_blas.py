@@ -20,6 +20,9 @@ __all__ = ["blas_threads", "single_threaded"]
 
 @cache
 def _controller() -> Any:
+    # it sees the BLAS libraries loaded when it is created: import scipy's first, so both
+    # numpy's and scipy's OpenBLAS are held (the analysis calls scipy's dsyrk)
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import ThreadpoolController
 
     return ThreadpoolController()
