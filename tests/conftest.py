@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import tracemalloc
+from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -18,6 +22,18 @@ def data_file(*parts: str) -> Path:
     if not p.exists():
         pytest.skip(f"real asset {p} not available (needs ../shared/data beside the checkout)")
     return p
+
+
+@contextlib.contextmanager
+def traced_peak() -> Iterator[SimpleNamespace]:
+    """Trace Python allocations in the block; ``.peak`` (bytes) is set when it ends."""
+    box = SimpleNamespace(peak=0)
+    tracemalloc.start()
+    try:
+        yield box
+        box.peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
 
 
 @pytest.fixture

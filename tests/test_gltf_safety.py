@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import struct
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import traced_peak
 
 import assetjump as aj
 from assetjump.errors import ReadError
@@ -86,14 +86,9 @@ def test_huge_sparse_count_refused_before_allocation(tmp_path):
                                     "values": {"bufferView": 0}}}]
     p = _write(tmp_path, doc)
     (p.parent / "g.bin").write_bytes(BASE.tobytes())
-    tracemalloc.start()
-    try:
-        with pytest.raises(ReadError, match="more than the limit"):
-            aj.read(p)
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert peak < 50e6
+    with traced_peak() as traced, pytest.raises(ReadError, match="more than the limit"):
+        aj.read(p)
+    assert traced.peak < 50e6
 
 
 def test_huge_animation_span_refused(tmp_path):

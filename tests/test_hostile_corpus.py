@@ -11,11 +11,11 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-import tracemalloc
 from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import traced_peak
 
 import assetjump as aj
 from assetjump import errors
@@ -92,13 +92,9 @@ def test_api_refuses(corpus, name):
     folder_before = _listing(path.parent)
     digest = _sha(path)
     fn = aj.read if case.api == "read" else aj.read_analysis
-    tracemalloc.start()
-    try:
-        with pytest.raises(errors.AssetJumpError) as info:
-            fn(path)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    with traced_peak() as traced, pytest.raises(errors.AssetJumpError) as info:
+        fn(path)
+    peak = traced.peak
     exc = info.value
     assert type(exc).__name__ == case.error, f"{type(exc).__name__}: {exc}"
     assert case.match.lower() in str(exc).lower(), str(exc)
@@ -265,12 +261,9 @@ def test_huge_sidecar_reads_only_declared_bytes(tmp_path):
     doc["buffers"][0]["uri"] = "quad.bin"
     p = tmp_path / "quad.gltf"
     p.write_text(json.dumps(doc))
-    tracemalloc.start()
-    try:
+    with traced_peak() as traced:
         anim = aj.read(p)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    peak = traced.peak
     assert anim.n_frames == 5
     assert peak < 16 << 20
 
@@ -311,11 +304,8 @@ def test_bogus_polygon_sizes_fall_back_to_triangles(tmp_path, rle):
     block["topology"]["faceVertexCounts"] = rle
     p = tmp_path / "bogus.glb"
     p.write_bytes(make_corpus.glb_bytes(doc, binary))
-    tracemalloc.start()
-    try:
+    with traced_peak() as traced:
         anim = aj.read(p)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    peak = traced.peak
     assert anim.n_faces == 18 and set(anim.face_vertex_counts.tolist()) == {3}
     assert peak < 8 << 20

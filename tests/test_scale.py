@@ -7,6 +7,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from conftest import traced_peak
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse.csgraph import connected_components
@@ -220,12 +221,9 @@ def test_sparse_candidates_are_each_rows_cheapest():
 
 def test_sparse_long_input_is_row_stochastic_without_dead_ends():
     anim = wave(20_000, 30, seed=9, cycles=150, normals=False)
-    tracemalloc.start()
-    try:
+    with traced_peak() as traced:
         an = aj.analyze(anim, n_components=6, n_velocity_components=3)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    peak = traced.peak
     l = anim.n_frames
     assert an.diagnostics["jump_map"]["mode"] == "sparse"  # chosen automatically
     assert an.diagnostics["pca"]["gram"].startswith("factored")
