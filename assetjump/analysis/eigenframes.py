@@ -473,16 +473,21 @@ def eigenframes(
     from . import metrics
 
     frames = metrics.summed_frames(l)
-    k_pos = min(l - 1, opts.max_components if opts.n_components == "auto"
-                else int(opts.n_components))
-    vals, vecs = _top_eigh(gram, max(k_pos, 1))
 
-    def pos_curve(c_max: int) -> np.ndarray:
-        w2 = (vecs[:, :c_max] ** 2) * vals[:c_max]
-        res = np.maximum(frame_centered_sq[:, None] - np.cumsum(w2, axis=1), 0.0)
-        return metrics.relative_curve(res, frame_sq, frames)[1]
+    def wanted(requested: int | str) -> int:
+        # eigenpairs to compute: the request, or the most "auto" may pick
+        k = opts.max_components if requested == "auto" else int(requested)
+        return max(min(l - 1, k), 1)
 
-    c = _choose(opts.n_components, vals, total, pos_curve, opts, "position", info)
+    def mean_curve(vecs: np.ndarray, vals: np.ndarray, centered_sq: np.ndarray,
+                   sq: np.ndarray) -> Any:
+        # per-frame mean of eq. 12 for 1..c_max components, for "auto" with max_error
+        return lambda c_max: metrics.relative_curve(metrics.residual_curve(
+            centered_sq, vecs[:, :c_max] * np.sqrt(vals[:c_max])), sq, frames)[1]
+
+    vals, vecs = _top_eigh(gram, wanted(opts.n_components))
+    c = _choose(opts.n_components, vals, total,
+                mean_curve(vecs, vals, frame_centered_sq, frame_sq), opts, "position", info)
     t0 = _lap(t0, "position eigenpairs")
     lam, u = vals[:c], vecs[:, :c]
     weights = u * np.sqrt(lam)
@@ -511,16 +516,10 @@ def eigenframes(
         if not vtotal > 0:
             info["velocity_reduced"] = "all frame velocities are equal: no velocity components"
     else:
-        k_vel = min(l - 1, opts.max_components if opts.n_velocity_components == "auto"
-                    else int(opts.n_velocity_components))
-        vvals, vvecs = _top_eigh(vgram, max(k_vel, 1))
-
-        def vel_curve(c_max: int) -> np.ndarray:
-            w2 = (vvecs[:, :c_max] ** 2) * vvals[:c_max]
-            res = np.maximum(velocity_centered_sq[:, None] - np.cumsum(w2, axis=1), 0.0)
-            return metrics.relative_curve(res, velocity_sq, frames)[1]
-
-        cv = _choose(opts.n_velocity_components, vvals, vtotal, vel_curve, opts, "velocity", info)
+        vvals, vvecs = _top_eigh(vgram, wanted(opts.n_velocity_components))
+        cv = _choose(opts.n_velocity_components, vvals, vtotal,
+                     mean_curve(vvecs, vvals, velocity_centered_sq, velocity_sq), opts,
+                     "velocity", info)
     lv, uv = vvals[:cv], vvecs[:, :cv]
     velocity_weights = uv * np.sqrt(lv)
     t0 = _lap(t0, "velocity eigenpairs")

@@ -46,6 +46,7 @@ __all__ = [
     "error_table",
     "errors",
     "relative_curve",
+    "residual_curve",
     "summed_frames",
 ]
 
@@ -74,6 +75,24 @@ class MetricsOptions:
 def summed_frames(n_frames: int) -> np.ndarray:
     """Frame indices eq. 12-13 sum over: ``1..l-2``, int64."""
     return np.arange(1, n_frames - 1, dtype=np.int64)
+
+
+def residual_curve(centered_sq: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Squared PCA residual per frame for 1..k components.
+
+    Parameters
+    ----------
+    centered_sq : ndarray of float64, shape (l,)
+        ``|A_i - F0|^2`` (the Gram diagonal).
+    weights : ndarray of float64, shape (l, k)
+        Weights of orthonormal components (columns in the order they are kept).
+
+    Returns
+    -------
+    ndarray of float64, shape (l, k)
+        Column ``j``: ``|A_i - F0|^2 - sum_{m<=j} w_im^2``, clipped at 0 (rounding).
+    """
+    return np.maximum(centered_sq[:, None] - np.cumsum(weights**2, axis=1), 0.0)
 
 
 def relative_curve(
@@ -196,14 +215,12 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
     c = pca.weights.shape[1]
     cv = pca.velocity_weights.shape[1]
 
-    w2 = np.cumsum(pca.weights**2, axis=1)
-    res_curve = np.maximum(pca.frame_centered_sq[:, None] - w2, 0.0)
+    res_curve = residual_curve(pca.frame_centered_sq, pca.weights)
     e_sum, e_mean, n_e = relative_curve(res_curve, pca.frame_sq, frames)
     res = res_curve[:, -1]
 
     if cv:
-        v2 = np.cumsum(pca.velocity_weights**2, axis=1)
-        vres_curve = np.maximum(pca.velocity_centered_sq[:, None] - v2, 0.0)
+        vres_curve = residual_curve(pca.velocity_centered_sq, pca.velocity_weights)
     else:
         vres_curve = pca.velocity_centered_sq[:, None].copy()
     # ratio-of-sums form (like eq. 12) for velocities, kept as E_star_ratio
