@@ -81,7 +81,7 @@ class Sweep:
 
     def __init__(self, x: np.ndarray, normals: Any, rows: np.ndarray, u: np.ndarray,
                  n_pos: int, n_vel: int, segments: Segments, ends: str) -> None:
-        self.x, self.normals, self.rows, self.u = x, normals, rows, u
+        self.x, self.normals, self.rows = x, normals, rows
         self.c, self.cv = n_pos, n_vel
         self.segments, self.ends = segments, ends
         self._local = threading.local()

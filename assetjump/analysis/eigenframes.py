@@ -541,7 +541,7 @@ def eigenframes(
     sweep = Sweep(x, nf, rows, u, c, cv, segments, opts.velocity_ends).run(b_sweep,
                                                                         opts.threads)
     proj = sweep.proj
-    t0 = _lap(t0, "projection pass")
+    t0 = _lap(t0, "sweep")
     mean = x[0].astype(np.float64) + proj[-1]
     efr = proj[:c].reshape(c, n_points, 3)
     vefr = proj[c : c + cv].reshape(cv, n_points, 3)
@@ -575,7 +575,7 @@ def eigenframes(
         ncent = sweep.ncent / n_points
         normal_centroid_sq = n_points * np.einsum("ij,ij->i", ncent, ncent)
 
-    t0 = _lap(t0, "normals")
+    t0 = _lap(t0, "sweep sums")
     info.update(
         n_components_requested=opts.n_components if isinstance(opts.n_components, str)
         else int(opts.n_components),
