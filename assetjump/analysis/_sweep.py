@@ -9,10 +9,11 @@ is held to one thread meanwhile (its own threads slow these skinny products down
 chunk's partial sums are kept and added in chunk order, so the result does not depend on
 the number of threads.
 
-Everything runs in float64 on the frames relative to the first one (small numbers, no
-cancellation), as in the Gram pass. Eq. 13 needs it: its weights ``1 / |v_in|^2`` reach
-1e15 on nearly still vertices, and the expansion below cancels terms of that size (in
-float32 the AnimatedMorphSphere's E* came out 870,000 instead of 56).
+Everything runs in float64. Eq. 13 needs it: its weights ``1 / |v_in|^2`` reach 1e15 on
+nearly still vertices, and the expansion below cancels terms of that size (in float32 the
+AnimatedMorphSphere's E* came out 870,000 instead of 56). The chunks are small enough to
+stay in a core's L2 cache, and every step writes into a reused buffer: the sweep is a
+chain of elementwise passes, and each one costs what its memory traffic costs.
 """
 
 from __future__ import annotations
@@ -71,10 +72,10 @@ class Sweep:
     segments, ends
         The velocity operator (see :func:`diff_rows`).
 
-    After :meth:`run`: ``proj`` (c + c* + 2, 3N) float64, the rows times the frames
-    relative to the first frame; ``t1`` (l,), ``t2`` (l, c*), ``t3`` (l, c*(c*+1)/2) and
+    After :meth:`run`: ``proj`` (c + c* + 2, 3N) float64, the rows times the frames;
+    ``t1`` (l,), ``t2`` (l, c*), ``t3`` (l, c*(c*+1)/2) and
     ``zero`` (l,) int64 for eq. 13 (see ``eigenframes``); with normals, ``offs`` (c, 3N)
-    ``u^T Nc``, ``nmean`` (3N,), and per frame ``nsq`` ``|n_i|^2``, ``ncsq``
+    ``u^T N``, ``nmean`` (3N,), and per frame ``nsq`` ``|n_i|^2``, ``ncsq``
     ``|n_i - mean|^2``, ``q`` (l, c) ``Nc P^T``, ``pp`` (c, c) ``P P^T``, ``ncent`` (l, 3)
     coordinate sums.
     """
@@ -139,12 +140,32 @@ class Sweep:
             l = self.x.shape[0]
             s = {"y": np.empty(l * chunk), "v": np.empty(l * chunk),
                  "sq": np.empty(l * chunk), "vn": np.empty(l * chunk // 3),
-                 "om": np.empty(l * chunk // 3), "ok": np.empty(l * chunk // 3, bool),
-                 "pr": np.empty(self.rows.shape[0] * chunk)}
+                 "om": np.empty(l * chunk // 3), "ok": np.empty(l * chunk // 3, bool)}
             if self.normals is not None:
                 s["ny"] = np.empty(l * chunk)
+                cols = np.zeros((chunk, 4 + self.c))
+                for d in range(3):
+                    cols[d::3, 1 + self.c + d] = 1.0
+                s["cols"] = cols
             self._local.s = s
         return s
+
+    def _velocities(self, y: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Twice the velocities: ``2 D y`` (halving would be one more pass; eq. 13 is
+        invariant under a common scale of ``v`` and ``v~``)."""
+        for a, b in self.segments.bounds.tolist():
+            if b - a < 2:
+                out[a:b] = 0.0
+                continue
+            np.subtract(y[a + 2 : b], y[a : b - 2], out=out[a + 1 : b - 1])
+            if self.ends == "one-sided":
+                for i, j, k in ((a, a + 1, a), (b - 1, b - 1, b - 2)):
+                    np.subtract(y[j], y[k], out=out[i])
+                    out[i] *= 2.0
+            else:
+                out[a] = 0.0
+                out[b - 1] = 0.0
+        return out
 
     def _chunk(self, a: int, chunk: int) -> tuple[Any, ...]:
         xs = self.x[:, a : a + chunk]
@@ -152,12 +173,12 @@ class Sweep:
         nv = w // 3
         c, cv = self.c, self.cv
         s = self._scratch(chunk)
-        # float64 frames relative to the first one: small numbers, no cancellation (the
-        # rows are orthogonal to the ones vector, so the shift changes nothing else)
+        # float64 frames as they are: the rows (but the mean's) sum to zero, so a far
+        # origin cancels in the products; float64 keeps that cancellation harmless, and
+        # velocities are exact differences of the float32 input
         y = s["y"][: l * w].reshape(l, w)
         np.copyto(y, xs)
-        y -= y[0].copy()
-        pr = np.matmul(self.rows, y, out=s["pr"][: self.rows.shape[0] * w].reshape(-1, w))
+        pr = self.rows @ y
         self.proj[:, a : a + w] = pr
 
         # eq. 13, per vertex: with r = v - m (m the velocity mean), F the velocity
@@ -166,58 +187,51 @@ class Sweep:
         #     = t1_i - 2 sum_k w_ik t2_ik + sum_kk' w_ik w_ik' t3_ikk'
         # t1 = sum omega |r|^2 = #moving - 2 (omega v).m + omega |m|^2,
         # t2 = (omega v).F - omega (m.F), t3 = omega (F_k.F_k') per vertex: a few products
-        # per chunk serve every c* = 0..cv at once
-        v = diff_rows(y, self.segments, self.ends, out=s["v"][: l * w].reshape(l, w))
-        ones3 = np.ones(3)
-        sq = np.square(v, out=s["sq"][: l * w].reshape(l, w))
-        vn = np.matmul(sq.reshape(-1, 3), ones3, out=s["vn"][: l * nv]).reshape(l, nv)
-        ok = np.greater(vn, np.finfo(np.float64).tiny, out=s["ok"][: l * nv].reshape(l, nv))
-        # below tiny 1/|v|^2 overflows: such a vertex counts as still
-        omega = s["om"][: l * nv].reshape(l, nv)
-        omega.fill(0.0)
-        np.divide(1.0, vn, out=omega, where=ok)
+        # per chunk serve every c* = 0..cv at once. v, m and F are all doubled here.
+        v = self._velocities(y, s["v"][: l * w].reshape(l, w))
+        sq = np.multiply(v, v, out=s["sq"][: l * w].reshape(l, w))
+        # coordinate sums by strided adds (a product with ones(3) is slower)
+        vn = np.add(sq[:, 0::3], sq[:, 1::3], out=s["vn"][: l * nv].reshape(l, nv))
+        vn += sq[:, 2::3]
+        tiny = np.finfo(np.float64).tiny
+        # below tiny 1/|v|^2 overflows: such a vertex counts as still (omega 0)
+        ok = np.greater(vn, tiny, out=s["ok"][: l * nv].reshape(l, nv))
+        omega = np.maximum(vn, tiny, out=s["om"][: l * nv].reshape(l, nv))
+        np.divide(1.0, omega, out=omega)
+        np.copyto(omega, 0.0, where=~ok)
         # omega_in |v_in|^2 is 1 for a moving vertex, 0 for a still one: the count of moving
         # vertices, consistent with the omega used in t2 and t3
         moving = np.einsum("ij,ij->i", omega, vn)
         zero = nv - np.rint(moving).astype(np.int64)
-        # v *= omega per vertex, by the vertex-repeated omega (a broadcast over a trailing
-        # axis of 3 is slower)
-        v *= np.repeat(omega, 3, axis=1)
+        for d in range(3):  # v *= omega per vertex, no vertex-repeated copy of omega
+            np.multiply(v[:, d::3], omega, out=v[:, d::3])
         basis = np.vstack([pr[c + cv : c + cv + 1], pr[c : c + cv]])
+        basis *= 2.0
         uf = v @ basis.T
-        per_vertex = (basis[:1] * basis).reshape(-1, 3) @ ones3  # m.m, m.F_k
-        om = omega @ per_vertex.reshape(cv + 1, nv).T
+        ones3 = np.ones(3)
+        # per vertex m.m, m.F_k and F_k.F_k' (k <= k'), then one product with omega
+        pairs = np.vstack([basis[:1] * basis,
+                           basis[1:][self.iu[0]] * basis[1:][self.iu[1]]])
+        om = omega @ (pairs.reshape(-1, 3) @ ones3).reshape(-1, nv).T
         t1 = moving - 2 * uf[:, 0] + om[:, 0]
-        t2 = uf[:, 1:] - om[:, 1:]
-        if cv:
-            fk = basis[1:]
-            prod = (fk[self.iu[0]] * fk[self.iu[1]]).reshape(-1, 3) @ ones3
-            t3 = omega @ prod.reshape(-1, nv).T
-        else:
-            t3 = np.zeros((l, 0))
+        t2 = uf[:, 1:] - om[:, 1 : cv + 1]
+        t3 = om[:, cv + 1 :]
         if self.normals is None:
             return zero, t1, t2, t3
 
-        ns = self.normals[:, a : a + w]
+        # normals are bounded (unit length), so no shift is needed for float64 sums
         ny = s["ny"][: l * w].reshape(l, w)
-        np.copyto(ny, ns)
-        n0 = ny[0].copy()
-        ny -= n0
+        np.copyto(ny, self.normals[:, a : a + w])
         pn = self.nrows @ ny
-        p, my = pn[:c], pn[c]
+        p, nmean = pn[:c], pn[c]
         self.offs[:, a : a + w] = p
-        self.nmean[a : a + w] = n0 + my
-        # one product gives ny_i . n0, ny_i . my, ny_i . P_k and the coordinate sums
-        cols = np.zeros((w, 5 + c))
-        cols[:, 0] = n0
-        cols[:, 1] = my
-        cols[:, 2 : 2 + c] = p.T
-        for d in range(3):
-            cols[d::3, 2 + c + d] = 1.0
+        self.nmean[a : a + w] = nmean
+        # one product gives n_i . mean, n_i . P_k and the coordinate sums
+        cols = s["cols"][:w]
+        cols[:, 0] = nmean
+        cols[:, 1 : 1 + c] = p.T
         aux = ny @ cols
-        nysq = np.einsum("ij,ij->i", ny, ny)
-        nsq = nysq + 2 * aux[:, 0] + n0 @ n0
-        ncsq = nysq - 2 * aux[:, 1] + my @ my
-        q = aux[:, 2 : 2 + c] - p @ my
-        ncent = aux[:, 2 + c :] + n0.reshape(-1, 3).sum(axis=0)
-        return zero, t1, t2, t3, nsq, ncsq, q, p @ p.T, ncent
+        nsq = np.einsum("ij,ij->i", ny, ny)
+        ncsq = nsq - 2 * aux[:, 0] + nmean @ nmean
+        q = aux[:, 1 : 1 + c] - p @ nmean
+        return zero, t1, t2, t3, nsq, ncsq, q, p @ p.T, aux[:, 1 + c :]

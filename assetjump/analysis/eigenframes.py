@@ -394,8 +394,9 @@ def eigenframes(
     x = pts.reshape(l, n3)
     b = (min(3 * int(opts.chunk_size), n3) if opts.chunk_size is not None
          else _chunk_cols(l, n3, opts.chunk_bytes))
-    # the sweep holds about six float64 chunk buffers per thread and needs no long BLAS
+    # the sweep holds about five float64 chunk buffers per thread and needs no long BLAS
     # inner dimension: its chunks stay near 2 MB each however many frames there are
+    # (smaller ones suit one thread, but two threads then contend for the GIL)
     b_sweep = (b if opts.chunk_size is not None
                else min(b, max(3, (2**21 // (8 * l)) // 3 * 3)))
     info: dict[str, Any] = {}
@@ -542,7 +543,7 @@ def eigenframes(
                                                                         opts.threads)
     proj = sweep.proj
     t0 = _lap(t0, "sweep")
-    mean = x[0].astype(np.float64) + proj[-1]
+    mean = proj[-1].copy()
     efr = proj[:c].reshape(c, n_points, 3)
     vefr = proj[c : c + cv].reshape(cv, n_points, 3)
     vmean = proj[c + cv].reshape(n_points, 3)
