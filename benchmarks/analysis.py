@@ -14,6 +14,13 @@ Cases (targets from the analysis issue):
 * the loop table for K = 40, L_max = 200 in under 50 ms;
 * peak traced memory under 2x the input arrays plus O(frames^2).
 
+The "floor" rows time the steps that any numpy/scipy analysis must take beyond the Gram
+product, each alone and on the same thread pool as the sweep: reading points and normals as
+float64 (eq. 13 and the normal-fit sums need float64), the projection products at BLAS
+speed, and the first passes of eq. 13 (differences, squares, per-vertex sums, 1/|v|^2).
+``1 + floors / Gram`` is a lower bound of analyze / Gram for code in numpy, whose every
+step is a separate pass over memory.
+
 Timings are the minimum of several repeats, analyze and its baseline interleaved (the
 machine may be shared); the CPU-time ratio (``time.process_time``, all threads) is the
 steadier one under load. Run with
@@ -23,6 +30,7 @@ steadier one under load. Run with
 from __future__ import annotations
 
 import argparse
+import threading
 import time
 import tracemalloc
 from collections.abc import Callable
@@ -60,6 +68,57 @@ def _peak(fn: Callable[[], Any]) -> int:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak
+
+
+def _floors(anim: Any, c: int, cv: int, repeats: int) -> dict[str, float]:
+    """Seconds of the unavoidable steps beside the Gram product (see the module docstring)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from assetjump._blas import blas_threads, single_threaded
+
+    l = anim.n_frames
+    x = anim.points.reshape(l, -1)
+    nrm = anim.normals.reshape(l, -1)
+    n3 = x.shape[1]
+    b = max(3, (2**21 // (8 * l)) // 3 * 3)  # the sweep's chunk
+    rows = np.random.default_rng(0).standard_normal((c + cv + 2, l))
+    local = threading.local()
+
+    def bufs() -> dict[str, np.ndarray]:
+        if not hasattr(local, "b"):
+            local.b = {k: np.empty((l, b)) for k in ("y", "n", "v", "sq")}
+            local.b["vn"] = np.empty((l, b // 3))
+        return local.b
+
+    def read(a: int) -> None:
+        s = bufs()
+        w = min(b, n3 - a)
+        np.copyto(s["y"][:, :w], x[:, a : a + w])
+        np.copyto(s["n"][:, :w], nrm[:, a : a + w])
+
+    def project(a: int) -> None:
+        s = bufs()
+        rows @ s["y"]
+        rows[: c + 1] @ s["n"]
+
+    def velocity(a: int) -> None:
+        s = bufs()
+        y, v, sq, vn = s["y"], s["v"], s["sq"], s["vn"]
+        np.subtract(y[2:], y[:-2], out=v[1:-1])
+        np.multiply(v, v, out=sq)
+        np.add(sq[:, 0::3], sq[:, 1::3], out=vn)
+        vn += sq[:, 2::3]
+        with np.errstate(divide="ignore"):  # per thread: still vertices give inf here
+            np.divide(1.0, vn, out=vn)
+
+    out = {}
+    starts = range(0, n3, b)
+    with single_threaded(), ThreadPoolExecutor(blas_threads()) as pool:
+        for name, fn in (("read points and normals as float64", read),
+                         ("projection products", project),
+                         ("eq. 13: differences, squares, 1/|v|^2", velocity)):
+            out[name] = _best(lambda fn=fn: list(pool.map(fn, starts)), repeats)
+    return out
 
 
 def _memory_rows(row: Callable[..., None], case: str, anim: Any, peak: int) -> None:
@@ -110,6 +169,12 @@ def main() -> int:
             c_gram = min(c_gram, _best(lambda x=x: _gram(x), 1, time.process_time))
             c_an = min(c_an, _best(lambda a=anim: aj.analyze(a), 1, time.process_time))
         row(case, "analyze / Gram, CPU time", f"{c_an / c_gram:.2f}", "<= 2")
+        an = aj.analyze(anim)
+        floors = _floors(anim, an.n_components, an.n_velocity_components, reps)
+        for name, t in floors.items():
+            row(case, f"floor: {name} [s]", f"{t:.3f}", "")
+        row(case, "floor: 1 + floors / Gram", f"{1 + sum(floors.values()) / t_gram:.2f}",
+            "lower bound of analyze / Gram in numpy")
         _memory_rows(row, case, anim, _peak(lambda a=anim: aj.analyze(a)))
 
     big = wave(3000, 2000, normals=True)

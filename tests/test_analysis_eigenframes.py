@@ -56,6 +56,26 @@ def test_subspace_matches_numpy_svd():
     np.testing.assert_allclose(r.weights, xc @ f.T, atol=1e-9)
 
 
+def test_far_from_origin_matches_svd_on_small_components():
+    # a mesh thousands of units out whose motion has components 1e-3 of the largest: the
+    # origin must not cancel inside the products (it cost 7% of a small eigenframe once)
+    rng = np.random.default_rng(5)
+    l, n = 24, 200
+    basis = np.linalg.qr(rng.standard_normal((3 * n, 3)))[0].T
+    coef = rng.standard_normal((l, 3)) * np.array([1.0, 1e-2, 1e-3])
+    pts = (coef @ basis).reshape(l, n, 3) + np.array([3000.0, -2000.0, 1500.0])
+    pts = pts.astype(np.float32)
+    r = eigenframes(pts, Segments.from_clips(l, ()),
+                    options=PCAOptions(n_components=3, normals="none"))
+    x = pts.reshape(l, -1).astype(np.float64)
+    xc = x - x.mean(0)
+    _, _, vt = np.linalg.svd(xc, full_matrices=False)
+    f = r.eigenframes.reshape(3, -1)
+    signs = np.sign(np.sum(f * vt[:3], axis=1))
+    np.testing.assert_allclose(f * signs[:, None], vt[:3], atol=1e-6)
+    np.testing.assert_allclose(r.mean.ravel(), x.mean(0), rtol=1e-12)
+
+
 def test_full_rank_reconstruction_is_exact():
     anim = _random_anim(n_frames=9, n_points=30, seed=3)
     an = aj.analyze(anim, n_components=8, n_velocity_components=8)

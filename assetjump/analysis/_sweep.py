@@ -72,8 +72,8 @@ class Sweep:
     segments, ends
         The velocity operator (see :func:`diff_rows`).
 
-    After :meth:`run`: ``proj`` (c + c* + 2, 3N) float64, the rows times the frames;
-    ``t1`` (l,), ``t2`` (l, c*), ``t3`` (l, c*(c*+1)/2) and
+    After :meth:`run`: ``proj`` (c + c* + 2, 3N) float64, the rows times the frames
+    relative to the first frame; ``t1`` (l,), ``t2`` (l, c*), ``t3`` (l, c*(c*+1)/2) and
     ``zero`` (l,) int64 for eq. 13 (see ``eigenframes``); with normals, ``offs`` (c, 3N)
     ``u^T N``, ``nmean`` (3N,), and per frame ``nsq`` ``|n_i|^2``, ``ncsq``
     ``|n_i - mean|^2``, ``q`` (l, c) ``Nc P^T``, ``pp`` (c, c) ``P P^T``, ``ncent`` (l, 3)
@@ -173,11 +173,12 @@ class Sweep:
         nv = w // 3
         c, cv = self.c, self.cv
         s = self._scratch(chunk)
-        # float64 frames as they are: the rows (but the mean's) sum to zero, so a far
-        # origin cancels in the products; float64 keeps that cancellation harmless, and
-        # velocities are exact differences of the float32 input
+        # float64 frames relative to the first one (exact): the rows (but the mean's) sum
+        # to zero, yet a far origin cancelling inside the products cost 7% of a small
+        # eigenframe's norm on a mesh 3000 units out
         y = s["y"][: l * w].reshape(l, w)
         np.copyto(y, xs)
+        y -= y[0].copy()
         pr = self.rows @ y
         self.proj[:, a : a + w] = pr
 

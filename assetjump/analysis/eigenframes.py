@@ -543,7 +543,7 @@ def eigenframes(
                                                                         opts.threads)
     proj = sweep.proj
     t0 = _lap(t0, "sweep")
-    mean = proj[-1].copy()
+    mean = x[0].astype(np.float64) + proj[-1]
     efr = proj[:c].reshape(c, n_points, 3)
     vefr = proj[c : c + cv].reshape(cv, n_points, 3)
     vmean = proj[c + cv].reshape(n_points, 3)
