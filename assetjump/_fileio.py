@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -26,50 +25,35 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise WriteError("output folder does not exist", target)
-    # Ctrl-C between mkstemp creating the file and the try below would leak it: hold
-    # SIGINT back until the name is known (measured: a SIGINT sent as the file appeared
-    # left it behind)
-    blocked = _block_sigint()
+    # the name is chosen before the file exists, so a KeyboardInterrupt at any point after
+    # (between creating the file and learning its name, say) still finds what to remove:
+    # blocking SIGINT around mkstemp did not do it, since the kernel hands a process
+    # signal to any thread that does not block it (BLAS threads, say), and Python then
+    # raises in the main thread at its next instruction (measured: a leaked file, rarely)
     tmp: Path | None = None
     try:
-        fd, tmp_name = tempfile.mkstemp(
-            prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=folder
-        )
-        tmp = Path(tmp_name)
-        os.close(fd)
-        _restore_sigint(blocked)
+        for _ in range(16):
+            tmp = folder / f".{target.stem}.{secrets.token_hex(8)}.tmp{target.suffix}"
+            try:
+                # 0o666 less the umask: the permissions a plain open() would give
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL
+                             | getattr(os, "O_BINARY", 0), 0o666)
+            except FileExistsError:
+                tmp = None  # somebody else's: never removed below
+                continue
+            os.close(fd)
+            break
+        if tmp is None:
+            raise WriteError("cannot create a temporary file beside the output", target)
         yield tmp
         if not tmp.exists() or tmp.stat().st_size == 0:
             raise WriteError("writer produced no data", target)
-        # mkstemp creates 0600; give the file the permissions a plain open() would
-        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException:
-        _restore_sigint(blocked)
         if tmp is not None:
             with contextlib.suppress(OSError):
                 tmp.unlink()
         raise
-
-
-def _block_sigint() -> bool:
-    """Block SIGINT for this thread; True when it was blocked here (restore it later)."""
-    sigmask = getattr(signal, "pthread_sigmask", None)  # not on Windows
-    if sigmask is None:
-        return False
-    return signal.SIGINT not in sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-
-
-def _restore_sigint(blocked: bool) -> None:
-    """Unblock SIGINT if :func:`_block_sigint` blocked it (a pending one is raised now)."""
-    if blocked:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def check_not_input(output: str | os.PathLike[str], *inputs: str | os.PathLike[str] | None) -> None:

@@ -319,6 +319,24 @@ def _interrupt_during_write(argv: list[str], out: Path) -> tuple[int, str]:
     return proc.returncode, err
 
 
+def test_interrupt_as_the_temporary_file_appears_leaves_nothing(tmp_path, monkeypatch, anim):
+    # the race a SIGINT handled on another thread exposed: the file exists, the open has
+    # not returned yet, and Python raises KeyboardInterrupt in the main thread right there
+    from assetjump import _fileio
+
+    real_open = os.open
+
+    def open_then_interrupt(path, flags, mode=0o777):
+        os.close(real_open(path, flags, mode))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(_fileio.os, "open", open_then_interrupt)
+    out = tmp_path / "out.npz"
+    with pytest.raises(KeyboardInterrupt):
+        aj.write(anim, out)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_sigint_during_long_bake_exits_130_without_output(tmp_path):
     big = tmp_path / "big.npz"
     aj.write(synthetic.wave(n_frames=60, n_points=3000, seed=8), big)
