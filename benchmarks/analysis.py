@@ -14,12 +14,13 @@ Cases (targets from the analysis issue):
 * the loop table for K = 40, L_max = 200 in under 50 ms;
 * peak traced memory under 2x the input arrays plus O(frames^2).
 
-The "floor" rows time the steps that any numpy/scipy analysis must take beyond the Gram
-product, each alone and on the same thread pool as the sweep: reading points and normals as
-float64 (eq. 13 and the normal-fit sums need float64), the projection products at BLAS
-speed, and the first passes of eq. 13 (differences, squares, per-vertex sums, 1/|v|^2).
-``1 + floors / Gram`` is a lower bound of analyze / Gram for code in numpy, whose every
-step is a separate pass over memory.
+The "floor" rows time the steps a float64 analysis in numpy/scipy cannot skip beyond the
+Gram product, each alone and on the same thread pool as the sweep: reading points and
+normals as float64 (eq. 13 cancels terms of 1e15 and needs float64, the normal-fit sums
+keep their precision in it), the projection products at BLAS speed, and the first passes
+of eq. 13 (differences, squares, per-vertex sums, 1/|v|^2). The rest of eq. 13, the
+normal fit and the jump map stages come on top, so ``1 + floors / Gram`` bounds analyze /
+Gram from below for such code, whose every step is a separate pass over memory.
 
 Timings are the minimum of several repeats, analyze and its baseline interleaved (the
 machine may be shared); the CPU-time ratio (``time.process_time``, all threads) is the
