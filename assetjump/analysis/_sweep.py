@@ -11,9 +11,9 @@ the number of threads.
 
 Everything runs in float64. Eq. 13 needs it: its weights ``1 / |v_in|^2`` reach 1e15 on
 nearly still vertices, and the expansion below cancels terms of that size (in float32 the
-AnimatedMorphSphere's E* came out 870,000 instead of 56). The chunks are small enough to
-stay in a core's L2 cache, and every step writes into a reused buffer: the sweep is a
-chain of elementwise passes, and each one costs what its memory traffic costs.
+AnimatedMorphSphere's E* came out 870,000 instead of 56). Every step writes into a reused
+buffer, and none is spent on what a rescaling saves (the velocities stay doubled): the
+sweep is a chain of elementwise passes, each costing what its memory traffic costs.
 """
 
 from __future__ import annotations
