@@ -76,12 +76,13 @@ def _floors(anim: Any, c: int, cv: int, repeats: int) -> dict[str, float]:
     from concurrent.futures import ThreadPoolExecutor
 
     from assetjump._blas import blas_threads, single_threaded
+    from assetjump.analysis._sweep import chunk_columns
 
     l = anim.n_frames
     x = anim.points.reshape(l, -1)
     nrm = anim.normals.reshape(l, -1)
     n3 = x.shape[1]
-    b = max(3, (2**21 // (8 * l)) // 3 * 3)  # the sweep's chunk
+    b = chunk_columns(l)
     rows = np.random.default_rng(0).standard_normal((c + cv + 2, l))
     local = threading.local()
 
@@ -114,7 +115,9 @@ def _floors(anim: Any, c: int, cv: int, repeats: int) -> dict[str, float]:
 
     out = {}
     starts = range(0, n3, b)
-    with single_threaded(), ThreadPoolExecutor(blas_threads()) as pool:
+    # as Sweep.run: the thread count is read before BLAS is held to one thread
+    threads = blas_threads()
+    with single_threaded(), ThreadPoolExecutor(threads) as pool:
         for name, fn in (("read points and normals as float64", read),
                          ("projection products", project),
                          ("eq. 13: differences, squares, 1/|v|^2", velocity)):
@@ -151,7 +154,7 @@ def main() -> int:
 
     for anim in (paper_avatar(), paper_skeleton()):
         x = anim.points.reshape(anim.n_frames, -1)
-        aj.analyze(anim)  # warm up imports and caches
+        an = aj.analyze(anim)  # warm up imports and caches
         # interleaved, so a change in machine load hits both sides alike
         t_an, t_gram = np.inf, np.inf
         for _ in range(reps):
@@ -170,7 +173,6 @@ def main() -> int:
             c_gram = min(c_gram, _best(lambda x=x: _gram(x), 1, time.process_time))
             c_an = min(c_an, _best(lambda a=anim: aj.analyze(a), 1, time.process_time))
         row(case, "analyze / Gram, CPU time", f"{c_an / c_gram:.2f}", "<= 2")
-        an = aj.analyze(anim)
         floors = _floors(anim, an.n_components, an.n_velocity_components, reps)
         for name, t in floors.items():
             row(case, f"floor: {name} [s]", f"{t:.3f}", "")

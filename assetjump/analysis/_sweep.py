@@ -27,7 +27,14 @@ import numpy as np
 from .._blas import blas_threads, single_threaded
 from ._segments import Segments
 
-__all__ = ["Sweep", "diff_rows"]
+__all__ = ["Sweep", "chunk_columns", "diff_rows"]
+
+
+def chunk_columns(n_frames: int) -> int:
+    """Columns of a sweep chunk: near 2 MB per float64 buffer however many frames there are
+    (smaller ones suit one thread, but two threads then contend for the GIL); a multiple
+    of 3."""
+    return max(3, (2**21 // (8 * max(n_frames, 1))) // 3 * 3)
 
 
 def diff_rows(m: np.ndarray, segments: Segments, ends: str,

@@ -35,7 +35,7 @@ from ..animation import Topology
 from ..errors import AnalysisError
 from ._chunked import ComputedNormals, Factored, is_tall
 from ._segments import Segments
-from ._sweep import Sweep, diff_rows
+from ._sweep import Sweep, chunk_columns, diff_rows
 
 __all__ = ["PCAOptions", "PCAResult", "eigenframes"]
 
@@ -395,10 +395,8 @@ def eigenframes(
     b = (min(3 * int(opts.chunk_size), n3) if opts.chunk_size is not None
          else _chunk_cols(l, n3, opts.chunk_bytes))
     # the sweep holds about five float64 chunk buffers per thread and needs no long BLAS
-    # inner dimension: its chunks stay near 2 MB each however many frames there are
-    # (smaller ones suit one thread, but two threads then contend for the GIL)
-    b_sweep = (b if opts.chunk_size is not None
-               else min(b, max(3, (2**21 // (8 * l)) // 3 * 3)))
+    # inner dimension
+    b_sweep = b if opts.chunk_size is not None else min(b, chunk_columns(l))
     info: dict[str, Any] = {}
 
     t0 = time.perf_counter()
