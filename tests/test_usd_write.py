@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import zipfile
@@ -175,9 +176,28 @@ def test_usdz_is_one_self_contained_package(tmp_path: Path, analysis: aj.Analysi
     with zipfile.ZipFile(f) as z:
         names = z.namelist()
         # no clock in the package: the entry date is pinned (runs seconds apart match)
-        assert [i.date_time for i in z.infolist()] == [(1980, 1, 1, 0, 0, 0)]
+        assert [i.date_time for i in z.infolist()] == [(1980, 1, 1, 12, 0, 0)]
     assert names == ["walk_jump.usdc"]
     assert aj.read_analysis(f).n_components == analysis.n_components
+
+
+def test_usdz_bytes_do_not_depend_on_the_time_zone(tmp_path: Path) -> None:
+    # the zip date is local time: west of UTC a fixed epoch second wrapped to 2107
+    code = ("import sys, assetjump as aj\n"
+            "from assetjump.testing import wave\n"
+            "aj.write(wave(5, 20), sys.argv[1])\n")
+    digests = set()
+    for tz in ("UTC", "America/New_York", "Asia/Tokyo"):
+        folder = tmp_path / tz.replace("/", "_")  # the same name: it is in the package
+        folder.mkdir()
+        out = folder / "seq.usdz"
+        env = {**os.environ, "TZ": tz}
+        subprocess.run([sys.executable, "-c", code, str(out)], check=True, timeout=120,
+                       env=env)
+        with zipfile.ZipFile(out) as z:
+            assert [i.date_time for i in z.infolist()] == [(1980, 1, 1, 12, 0, 0)], tz
+        digests.add(hashlib.sha256(out.read_bytes()).hexdigest())
+    assert len(digests) == 1
 
 
 def test_readable_without_the_plugin(tmp_path: Path, analysis: aj.Analysis) -> None:
@@ -189,7 +209,7 @@ def test_readable_without_the_plugin(tmp_path: Path, analysis: aj.Analysis) -> N
         "s = Usd.Stage.Open(sys.argv[1])\n"
         "r = s.GetDefaultPrim()\n"
         "assert not r.HasAPI('AssetJumpAPI')\n"
-        "assert 'AssetJumpAPI' in r.GetPrimTypeInfo().GetAppliedAPISchemas() or True\n"
+        "assert 'AssetJumpAPI' in r.GetPrimTypeInfo().GetAppliedAPISchemas()\n"
         "print(len(r.GetAttribute('assetjump:weights').Get()),"
         " len(r.GetAttribute('assetjump:jumpMap:probabilities').Get()),"
         " UsdSkel.Root(r).GetPrim().GetTypeName())\n"

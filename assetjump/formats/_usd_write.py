@@ -8,6 +8,7 @@ import os
 import re
 import shutil
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -166,8 +167,11 @@ def _package(path: Path, layer_path: Path) -> None:
 
     if path.exists():
         path.unlink()
-    # the zip entry's date is the layer file's mtime: pin it so packages are reproducible
-    os.utime(layer_path, (315532800, 315532800))  # 1980-01-01, the earliest zip date
+    # the zip entry's date is the layer file's mtime in local time: pin it to local noon of
+    # 1980-01-01 (the earliest zip date), the same entry in every time zone (a fixed epoch
+    # second became 1979 west of UTC, which wraps to 2107)
+    pinned = time.mktime((1980, 1, 1, 12, 0, 0, 0, 1, -1))
+    os.utime(layer_path, (pinned, pinned))
     writer = Sdf.ZipFileWriter.CreateNew(str(path))
     writer.AddFile(str(layer_path), layer_path.name)
     if not writer.Save():
