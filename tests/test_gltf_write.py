@@ -348,3 +348,18 @@ def test_read_analysis_survives_pruned_or_renumbered_side_accessors(tmp_path, an
     assert back.n_velocity_components == 0
     np.testing.assert_array_equal(back.normal_mean, analysis.normal_mean)
     np.testing.assert_array_equal(back.weights, analysis.weights)
+
+
+def test_read_analysis_of_a_file_from_before_the_accessor_names(tmp_path, analysis):
+    # earlier writers left the side accessors unnamed: their stored indices still hold
+    path = aj.write(analysis, tmp_path / "a.gltf")
+    doc = json.loads(path.read_text())
+    for a in doc["accessors"]:
+        if str(a.get("name", "")).startswith("assetjump."):
+            del a["name"]
+    path.write_text(json.dumps(doc))
+    back = aj.read_analysis(path)
+    assert back.n_velocity_components == analysis.n_velocity_components > 0
+    np.testing.assert_array_equal(back.velocity_weights, analysis.velocity_weights)
+    np.testing.assert_array_equal(back.velocity_eigenframes, analysis.velocity_eigenframes)
+    np.testing.assert_array_equal(back.normal_mean, analysis.normal_mean)

@@ -625,16 +625,17 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         acc = b.get("accessors", {})
 
         # tools such as gltf-transform prune and renumber accessors referenced only from
-        # extras: find them by name, accept the stored index only if it still carries it
+        # extras: find them by name. Files from writers before the names (no accessor named
+        # "assetjump.*") keep their stored indices, which nothing has renumbered then.
         named = {a.get("name"): i for i, a in enumerate(doc.array("accessors"))
                  if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
 
         def data(key: str, shape: tuple[int, ...]) -> np.ndarray | None:
-            index = named.get(f"assetjump.{key}")
+            index = named.get(f"assetjump.{key}") if named else acc.get(key)
             if index is None:
                 return None
-            if acc.get(key) != index:
-                log.info("%s: accessor %s moved from %s to %s", p, key, acc.get(key), index)
+            if named and key in acc and acc[key] != index:
+                log.info("%s: accessor %s moved from %s to %s", p, key, acc[key], index)
             a = doc.accessor(index)
             if a.size != int(np.prod(shape)):
                 raise ReadError(f"extras.assetjump.accessors.{key}: expected {shape} values", p)
