@@ -119,18 +119,12 @@ def _png_pixels(path: Path) -> np.ndarray:
     return np.asarray(buf.get_pixels(oiio.UINT8))
 
 
-def test_readme_snippet_walks_the_jump_map(tmp_path, server):
+def test_userdata_carries_enough_for_a_hand_written_walk(tmp_path, server):
+    # an engine without player.js: a plain random walk over userData.assetjump.jumpMap
     anim = synthetic.multi_clip(n_points=200, frames=(30, 24, 20), seed=4)
-    try:
-        from assetjump.analysis import analyze
-    except ImportError:  # the format alone: a hand-made analysis
-        import test_gltf_write as tw
-
-        an = tw.make_analysis(anim)
-    else:
-        an = analyze(anim, n_components=5, n_velocity_components=2)
+    an = aj.analyze(anim, n_components=5, n_velocity_components=2)
     aj.write(an, tmp_path / "walk.jump.glb")
-    url = f"{server}/readme_walk.html?file=/asset/walk.jump.glb"
+    url = f"{server}/userdata_walk.html?file=/asset/walk.jump.glb"
     proc = subprocess.run([NODE, str(JS / "three_check.mjs"), url, str(tmp_path / "w.png")],
                           capture_output=True, text=True, timeout=180, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -311,6 +311,19 @@ def test_busy_port_is_a_clear_error(small):
             view.make_server(path, port)
 
 
+def _between(text: str, start: str, end: str) -> str:
+    a = text.index(start) + len(start)
+    return text[a : text.index(end, a)].strip("\n")
+
+
+def test_snippet_page_holds_the_readme_snippet_verbatim():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = next(b for b in readme.split("```js\n")[1:] if "createPlayer" in b)
+    page = (JS / "snippet_page.html").read_text(encoding="utf-8")
+    assert _between(page, "// --- README snippet ---", "// --- end of snippet ---") == \
+        block.split("```", 1)[0].strip("\n")
+
+
 @needs_browser
 def test_readme_snippet_plays(fox, tmp_path):
     import functools
