@@ -31,8 +31,9 @@ def traced_peak() -> Iterator[SimpleNamespace]:
     tracemalloc.start()
     try:
         yield box
-        box.peak = tracemalloc.get_traced_memory()[1]
     finally:
+        # also when the block raises: a peak left at 0 would pass any bound
+        box.peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
 
 

@@ -18,10 +18,7 @@ def _read(rel: str) -> aj.Animation:
     path = DATA / rel
     if not path.exists():
         pytest.skip(f"test asset {rel} not found under {DATA}")
-    try:
-        return aj.read(path)
-    except aj.UnknownFormatError as exc:  # a reader may not be installed in a trimmed build
-        pytest.skip(f"no reader for {rel}: {exc}")
+    return aj.read(path)
 
 
 def _check(an: aj.Analysis) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import traced_peak
+from conftest import DATA, traced_peak
 
 import assetjump as aj
 from assetjump import errors
@@ -68,6 +68,8 @@ def test_manifest_matches_generator(corpus):
     built = make_corpus.manifest(list(cases.values()))
     expected = [c for c in MANIFEST if c["name"] in cases]
     assert built == expected, "run: python tests/corpus/make_corpus.py --manifest"
+    if DATA.is_dir():  # with the real assets every case is built: none may go missing
+        assert sorted(cases) == sorted(c["name"] for c in MANIFEST)
     assert len(MANIFEST) >= 60
     assert {c["error"] for c in MANIFEST} <= set(errors.__all__)
 

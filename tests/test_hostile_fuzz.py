@@ -20,16 +20,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-import assetjump as aj  # noqa: E402
-from assetjump.errors import AssetJumpError  # noqa: E402
+import assetjump as aj
+from assetjump.errors import AssetJumpError
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "corpus"))
-import make_corpus as mc  # noqa: E402
+import make_corpus as mc
 
 TOTAL = int(os.environ.get("ASSETJUMP_FUZZ_EXAMPLES", "2000"))
 #: share of the examples per target (sums to 1)

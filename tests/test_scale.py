@@ -59,7 +59,6 @@ def test_memmap_points_are_not_copied(tmp_path):
     anim = wave(12, 50, seed=1)
     disk = _on_disk(anim, tmp_path)
     mm = np.load(tmp_path / "points.npy", mmap_mode="r")
-    assert np.shares_memory(disk.points, disk.points)  # sanity of the helper
     assert not disk.points.flags.writeable
     np.testing.assert_array_equal(np.asarray(mm), anim.points)
     # Animation kept the mapped buffer itself: its base chain ends in the mmap
@@ -264,7 +263,8 @@ def test_option_validation():
 
 
 def test_dask_gram_matches_numpy():
-    da = pytest.importorskip("dask.array")
+    import dask.array as da
+
     from assetjump.analysis._chunked import dask_gram
 
     anim = wave(30, 500, seed=11)
