@@ -13,7 +13,8 @@ export interface AssetJumpExtras {
   targets?: { first: number; count: number };
   loopTable?: { maxLength: number; lengths: number[]; costs: number[]; jumpOffsets: number[];
                 jumps: [number, number][] };
-  player?: { history?: number; window?: number; steerStep?: number };
+  player?: { history?: number; window?: number; steerStep?: number;
+             generateDefaults?: Record<string, string | number | boolean | null> };
   [key: string]: unknown;
 }
 
@@ -87,6 +88,8 @@ export interface Player {
   setLoop(n: number | null): PlayerState;
   /** Frames of one period in loop mode, else 0. */
   readonly loopLength: number;
+  /** Output frames held in memory (a short history and what is generated ahead). */
+  readonly buffered: number;
   speed: number;
   readonly state: PlayerState;
   readonly options: Record<string, unknown>;

@@ -1275,11 +1275,12 @@ export function createPlayer(mesh, options = {}) {
       cfg.seed = seed;
       return player.reset();
     },
-    /** A new schedule from time 0 (null: free play). */
+    /** A new schedule from time 0 (null: free play); it ends live steering. */
     setSchedule(schedule) {
       const next = { ...cfg, schedule: schedule ?? null, loopLength: null };
       if (next.schedule !== null) parseScheduleBase(base, next.schedule);
       Object.assign(cfg, next);
+      live = undefined;
       return player.reset();
     },
     /**
@@ -1353,6 +1354,10 @@ export function createPlayer(mesh, options = {}) {
     /** Output frames of one period in loop mode, else 0. */
     get loopLength() {
       return loopN;
+    },
+    /** Output frames held in memory (a short history and what is generated ahead). */
+    get buffered() {
+      return buf.length;
     },
     clips: base.clips.map((cl) => ({ ...cl })),
     frameRate: base.frameRate,

@@ -11,7 +11,7 @@
 import * as THREE from "three";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
-import { createPlayer, parseSchedule } from "./player.js";
+import { createPlayer } from "./player.js";
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -123,11 +123,9 @@ async function main() {
     player.setLoop(v ? Number(v) : null);
   }));
   $("schedule").addEventListener("change", guard(() => {
-    const text = $("schedule").value.trim() || null;
-    if (text) parseSchedule(extras, text); // refuse a bad schedule before stopping play
+    // setSchedule refuses a bad schedule before it changes anything, and ends steering
+    player.setSchedule($("schedule").value.trim() || null);
     $("steer").value = "";
-    player.steer(undefined);
-    player.setSchedule(text);
   }));
   const onBlend = guard(() => player.setBlend(parseBlend($("blend").value), $("mode").value));
   $("blend").addEventListener("change", onBlend);

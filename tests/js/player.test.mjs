@@ -134,12 +134,23 @@ test("setBlend changes later jumps only; freeze inserts frames", () => {
   assert.equal(player.options.blendMode, "freeze");
 });
 
+test("setSchedule ends live steering", () => {
+  const steered = createPlayer(fakeMesh(), { seed: 3, clock: () => 0 });
+  steered.steer(extras.clips[extras.clips.length - 1].name);
+  steered.setTime(5);
+  steered.setSchedule(null);
+  const fresh = createPlayer(fakeMesh(), { seed: 3, clock: () => 0 });
+  for (const t of [1, 5, 9]) assert.deepEqual({ ...steered.setTime(t) }, { ...fresh.setTime(t) });
+});
+
 test("endless play keeps memory bounded", () => {
   const mesh = fakeMesh();
   const player = createPlayer(mesh, { seed: 8, clock: () => 0 });
   for (let t = 0; t < 3000; t += 7.3) player.setTime(t);
   const st = player.setTime(3000);
   assert.equal(st.frame, 3000 * fps);
+  // 90,000 frames played; the buffer keeps 1024 behind and less than a window ahead
+  assert.ok(player.buffered < 8192 + 1024, `frames held: ${player.buffered}`);
   for (const v of mesh.morphTargetInfluences) assert.ok(v >= 0 && v <= 1);
 });
 
