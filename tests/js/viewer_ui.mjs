@@ -40,7 +40,9 @@ try {
   await page.fill("#loop", String(loopLength));
   await page.dispatchEvent("#loop", "change");
   out.loop = await page.evaluate(() => window.__player.loopLength);
-  await page.waitForTimeout(200);
+  // the stats line is rewritten on a later frame: wait for it, not for a fixed time
+  await page.waitForFunction((n) => document.querySelector("#stats").textContent
+    .includes(`loop         ${n} frames`), loopLength, { timeout: 10000 }).catch(() => {});
   out.loopStats = await page.textContent("#stats");
   await page.fill("#loop", "");
   await page.dispatchEvent("#loop", "change");
