@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 import assetjump as aj
 from assetjump.analysis.result import Analysis, LoopTable
 from assetjump.animation import Clip
+from assetjump.errors import ReadError
 from assetjump.formats import gltf
 from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 from assetjump.testing import synthetic
@@ -363,3 +364,17 @@ def test_read_analysis_of_a_file_from_before_the_accessor_names(tmp_path, analys
     np.testing.assert_array_equal(back.velocity_weights, analysis.velocity_weights)
     np.testing.assert_array_equal(back.velocity_eigenframes, analysis.velocity_eigenframes)
     np.testing.assert_array_equal(back.normal_mean, analysis.normal_mean)
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("jumps", [[1.5, 0]], "loopTable.jumps: expected integers"),
+    ("jumps", [[1, 2, 3]], r"loopTable.jumps: expected \[from, to\] pairs"),
+    ("lengths", [2**31], "loopTable.lengths: expected integers"),  # wraps in int32
+])
+def test_read_analysis_refuses_a_bad_loop_table(tmp_path, analysis, field, value, message):
+    path = aj.write(analysis, tmp_path / "a.gltf")
+    doc = json.loads(path.read_text())
+    doc["nodes"][0]["extras"]["assetjump"]["loopTable"][field] = value
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ReadError, match=message):
+        aj.read_analysis(path)

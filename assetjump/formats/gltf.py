@@ -676,9 +676,12 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         lengths = _list_array(lt["lengths"], np.int64, "loopTable.lengths", p)
         costs = _list_array(lt["costs"], np.float64, "loopTable.costs", p)
         offsets = _list_array(lt["jumpOffsets"], np.int64, "loopTable.jumpOffsets", p)
-        ljumps = np.asarray(lt["jumps"], np.int64)
-        if ljumps.size == 0:
-            ljumps = ljumps.reshape(0, 2)
+        raw = lt["jumps"]
+        if not isinstance(raw, list) or not all(isinstance(j, list) and len(j) == 2
+                                                for j in raw):
+            raise ReadError("extras.assetjump.loopTable.jumps: expected [from, to] pairs", p)
+        ljumps = _list_array([v for j in raw for v in j], np.int64, "loopTable.jumps",
+                             p).reshape(-1, 2)
         if (costs.size != lengths.size or offsets.size != lengths.size + 1
                 or ljumps.ndim != 2 or ljumps.shape[1] != 2 or offsets[0] != 0
                 or np.any(np.diff(offsets) < 0) or offsets[-1] != ljumps.shape[0]
@@ -723,8 +726,9 @@ def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         arr = np.asarray(value, dtype=np.float64)
     if np.dtype(dtype).kind in "iu":
+        # int32 on the way in (CSR and loop-table indices): [-2^31, 2^31)
         if not np.isfinite(arr).all() or np.any(arr != np.round(arr)) or (
-                arr.size and np.abs(arr).max() > 2**31):
+                arr.size and (arr.max() >= 2**31 or arr.min() < -(2**31))):
             raise ReadError(f"extras.assetjump.{what}: expected integers", path)
     return arr.astype(dtype)
 
