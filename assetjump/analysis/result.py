@@ -244,24 +244,19 @@ class Analysis:
         return self.clips or (Clip(self.name, 0, self.n_frames),)
 
     def save(self, path: Any) -> None:
-        """Write the lossless native form (an ``.npz`` archive, deterministic bytes)."""
-        from pathlib import Path
+        """Write the lossless native form (an ``.npz`` archive, deterministic bytes), as
+        ``aj.write(analysis, path, format="npz")``."""
+        from ..formats import write
 
-        from .._fileio import atomic_path
-        from ..formats import npz
-
-        with atomic_path(Path(path)) as tmp:
-            npz.write(self, tmp)
+        write(self, path, format="npz")
 
     @classmethod
     def load(cls, path: Any) -> Analysis:
-        """Read an analysis written by :meth:`save` (or ``aj.write(analysis, "x.npz")``)."""
-        from pathlib import Path
+        """Read an analysis written by :meth:`save`, as ``aj.read_analysis(path,
+        format="npz")`` (validated like every analysis read)."""
+        from ..formats import read_analysis
 
-        from ..formats import npz
-
-        result: Analysis = npz.read_analysis(Path(path))
-        return result
+        return read_analysis(path, format="npz")
 
     def reconstruct_points(self, weights: np.ndarray) -> np.ndarray:
         """Positions from position weights.
