@@ -329,19 +329,18 @@ def jump_map(
     x, xs = pairs.arguments(r, c)
     cost = pairs.cost(x, xs)
 
-    # eq. 3, 6, 8 on the candidates (row normalisers over the candidates)
-    def probs(i: np.ndarray, xx: np.ndarray, z_row: np.ndarray | None) -> tuple[Any, Any]:
+    # eq. 3, 6, 8 on the candidates: per row the smallest argument (for exp's range) and
+    # the normaliser over the candidates
+    def normalisers(i: np.ndarray, xx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         lo = np.full(l, np.inf)
         np.minimum.at(lo, i, xx)
         lo[~np.isfinite(lo)] = 0.0
-        e = np.exp(-(xx - lo[i]))
-        if z_row is None:
-            z_row = np.bincount(i, weights=e, minlength=l)
-            z_row[z_row <= 0] = 1.0
-        return e / z_row[i], (lo, z_row)
+        z_row = np.bincount(i, weights=np.exp(-(xx - lo[i])), minlength=l)
+        z_row[z_row <= 0] = 1.0
+        return lo, z_row
 
-    _, norm_p = probs(r, x, None)
-    _, norm_ps = probs(r, xs, None)
+    norm_p = normalisers(r, x)
+    norm_ps = normalisers(r, xs)
 
     def p_hat_of(pp: np.ndarray, pps: np.ndarray) -> np.ndarray:
         return (opts.q + (1 - opts.q) * pp) * (opts.q_star + (1 - opts.q_star) * pps)

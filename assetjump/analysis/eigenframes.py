@@ -3,9 +3,11 @@
 Eq. 1 of the paper: every frame ``A_i`` (a 3N vector) is approximated by the mean ``F0``
 plus ``c`` eigenframes ``F_k`` weighted by ``w_ik = <A_i - F0, F_k>``. With 3N much larger
 than the frame count ``l`` we never form the 3N x 3N covariance nor run a full SVD: the
-centred frames' ``l x l`` Gram matrix ``G = Xc Xc^T`` is accumulated in float64 over column
-chunks (so no float64 copy of the animation exists), its top eigenpairs ``G u_k = lam_k u_k``
-give ``w_ik = sqrt(lam_k) u_ik`` and ``F_k = Xc^T u_k / sqrt(lam_k)``.
+``l x l`` Gram matrix of the frames relative to the first one is accumulated in float64
+over column chunks (so no float64 copy of the animation exists) and centred afterwards,
+``G = Xc Xc^T``; its top eigenpairs ``G u_k = lam_k u_k`` give ``w_ik = sqrt(lam_k) u_ik``
+and ``F_k = Xc^T u_k / sqrt(lam_k)``. With more frames than coordinates the Gram matrix
+is kept factored instead (its factor, a float64 copy, is then the smaller array).
 
 Velocities (eq. 4) are a linear map of the frames, ``V = D A`` with the difference operator
 ``D`` (central differences, one-sided or zero at a segment's ends). Because every row of
@@ -200,8 +202,8 @@ class PCAResult:
     normal_sq: np.ndarray | None
     normal_residual_sq: np.ndarray | None
     normal_centroid_sq: np.ndarray | None
-    velocity_vertex_error: np.ndarray | None = None
-    velocity_zero_vertices: np.ndarray | None = None
+    velocity_vertex_error: np.ndarray
+    velocity_zero_vertices: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -270,20 +272,6 @@ def _mirror_upper(g: np.ndarray, block: int = 256) -> None:
         g[a:b, a:b] = np.triu(tile) + np.triu(tile, 1).T
         if b < n:
             g[b:, a:b] = g[a:b, b:].T
-
-
-def _diff_cols(m: np.ndarray, segments: Segments, ends: str) -> np.ndarray:
-    """``m @ D^T``."""
-    out = np.zeros((m.shape[0], m.shape[1]))
-    for a, b in segments.bounds.tolist():
-        if b - a < 2:
-            continue
-        np.subtract(m[:, a + 2 : b], m[:, a : b - 2], out=out[:, a + 1 : b - 1])
-        out[:, a + 1 : b - 1] *= 0.5
-        if ends == "one-sided":
-            out[:, a] = m[:, a + 1] - m[:, a]
-            out[:, b - 1] = m[:, b - 1] - m[:, b - 2]
-    return out
 
 
 def _center_gram(k: Any) -> Any:
@@ -414,10 +402,10 @@ def eigenframes(
     gram: Any = None
     aug: Any = None if tall else np.zeros((la, la), order="F")
     factor = np.empty((l, n3)) if tall else None
-    ind = np.zeros((3, b))
+    ind = np.zeros((3, 0 if tall else b))
     for d in range(3):
         ind[d, d::3] = 1.0
-    buf = np.empty((la, b))
+    buf = np.empty((la, 0 if tall else b))  # the factored path needs no chunk buffer
     for a in range(0, n3, b):
         xs = x[:, a : a + b]
         w = xs.shape[1]
@@ -493,14 +481,14 @@ def eigenframes(
 
     # velocities: V = D Xc, so their Gram matrix follows from G without touching vertices
     dop = segments.difference_operator(opts.velocity_ends)
-    # D G D^T by differences of rows, then of columns (G symmetric: its transpose is a
-    # C-ordered view of the same numbers)
-    kd = (Factored(diff_rows(gram.f, segments, opts.velocity_ends)) if tall
-          else _diff_cols(diff_rows(gram.T, segments, opts.velocity_ends), segments,
-                          opts.velocity_ends))
+    # D G D^T by differences of rows, then of the transpose's rows (G symmetric: its
+    # transpose is a C-ordered view of the same numbers)
+    ends = opts.velocity_ends
+    kd = (Factored(diff_rows(gram.f, segments, ends)) if tall
+          else diff_rows(diff_rows(gram.T, segments, ends).T, segments, ends).T)
     ones = np.ones(l)
     k1 = kd @ ones
-    vgram = _center_gram(kd)  # in place: kd is not used afterwards
+    vgram = _center_gram(kd)  # in place for a matrix (a factor is centred anew)
     vmean_sq = float(ones @ k1) / l**2
     vc_dot_vmean = (k1 - k1.mean()) / l  # (H D G D^T 1) / l
     velocity_centered_sq = np.array(vgram.diagonal())

@@ -228,15 +228,10 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
     vres = vres_curve[:, -1]
     # eq. 13: (1/N) sum_n |v_in - v~_in|^2 / |v_in|^2 per frame, summed over the frames
     n_pts = pca.mean.shape[0]
-    if pca.velocity_vertex_error is not None and pca.velocity_zero_vertices is not None:
-        per_vertex = pca.velocity_vertex_error / n_pts  # (l, cv + 1), column k: k components
-        es_all = per_vertex[frames].sum(axis=0)
-        n_es = int(frames.size)
-        zero_terms = int(pca.velocity_zero_vertices[frames].sum())
-    else:
-        per_vertex = np.full((l, cv + 1), np.nan)
-        es_all = np.full(cv + 1, np.nan)
-        n_es, zero_terms = 0, 0
+    per_vertex = pca.velocity_vertex_error / n_pts  # (l, cv + 1), column k: k components
+    es_all = per_vertex[frames].sum(axis=0)
+    n_es = int(frames.size)
+    zero_terms = int(pca.velocity_zero_vertices[frames].sum())
     es_sum = es_all[1:] if cv else es_all[:1]
     es_mean = es_sum / max(n_es, 1)
 
