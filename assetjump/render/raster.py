@@ -454,7 +454,7 @@ def _idle_cpus() -> int:
 def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, size: int,
                   normals: np.ndarray | None = None, style: Style | None = None,
                   edge_mask: np.ndarray | None = None, threads: int | None = None,
-                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+                  flipped: bool | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Render several frames (same camera and style), in parallel threads.
 
     Parameters
@@ -466,6 +466,10 @@ def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, siz
     threads : int, optional
         Worker threads (numpy releases the GIL in its inner loops); default the CPUs not
         busy with other work (CPU count minus the 1-minute load average, at least 1).
+    flipped : bool, optional
+        Whether the triangles wind against the normals (:func:`winding_flipped`); default
+        decided on the first frame. Callers rendering one sequence in batches decide it
+        once, so every batch shades alike.
 
     Returns
     -------
@@ -477,8 +481,7 @@ def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, siz
     n = int(np.asarray(points).shape[0])
     workers = max(1, min(n, threads or _idle_cpus()))
 
-    flipped = None
-    if normals is not None and n:
+    if flipped is None and normals is not None and n:
         flipped = winding_flipped(points[0], triangles, normals[0])
 
     def one(i: int) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,7 @@ from ..errors import RenderError
 from ._image import write_image
 from ._text import Label, draw_labels, text_width
 from .camera import Camera, fit_camera
-from .raster import Style, fan_edge_mask, render_frames
+from .raster import Style, fan_edge_mask, render_frames, winding_flipped
 
 log = logging.getLogger("assetjump.render")
 
@@ -282,11 +282,14 @@ def _render_batches(src: _Source, idx: np.ndarray, size: int, style: Style, cam:
     """``(position in idx, rgb)`` of every frame, a batch of frames at a time."""
     tris = src.topology.triangles()
     mask = fan_edge_mask(src.topology) if style.wireframe else None
+    flipped = None  # the winding is decided once, on the first frame, for every batch
     for start in range(0, idx.size, _BATCH):
         batch = idx[start:start + _BATCH]
         pts, nrm = src.geometry(batch)
+        if flipped is None and nrm is not None and batch.size:
+            flipped = winding_flipped(pts[0], tris, nrm[0])
         rendered = render_frames(pts, tris, cam, size, nrm, style, mask,
-                                 threads=sheet.get("threads"))
+                                 threads=sheet.get("threads"), flipped=flipped)
         for k, (rgb, _) in enumerate(rendered):
             yield start + k, rgb
 
