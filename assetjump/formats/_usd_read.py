@@ -521,15 +521,19 @@ def skel_mesh(path: Path, root: Any) -> tuple[Any, list[Any]]:
 
 def read_analysis(path: Path, **opts: Any) -> Any:
     """Read an Analysis from an asset written by :func:`assetjump.formats.usd.write`."""
+    if opts:
+        raise ReadError(f"unknown USD analysis reader option(s): {', '.join(sorted(opts))}",
+                        path)
+    return analysis_of_stage(path, open_stage(path))
+
+
+def analysis_of_stage(path: Path, stage: Any) -> Any:
+    """The Analysis stored in an open stage (``path`` names it in errors)."""
     from pxr import Tf, UsdGeom, UsdSkel
     from scipy import sparse
 
     from ..analysis.result import Analysis, LoopTable
 
-    if opts:
-        raise ReadError(f"unknown USD analysis reader option(s): {', '.join(sorted(opts))}",
-                        path)
-    stage = open_stage(path)
     try:
         root = asset_root(path, stage, "analysis")
         from ._usd_write import FORMAT_VERSION

@@ -167,14 +167,17 @@ def loop_table_findings(root: Any) -> list[tuple[str, str, str]]:
 
 def readable_findings(root: Any) -> list[tuple[str, str, str]]:
     """An analysis asset must load with :func:`assetjump.read_analysis` (version, arrays)."""
-    from . import read_analysis
+    from . import _check_analysis
+    from ._usd_read import analysis_of_stage
 
     if _get(root, "kind") != "analysis":
         return []
-    if any(fn(root) for name, (fn, _) in RULES.items() if fn is not readable_findings):
+    if any(fn(root) for fn, _ in RULES.values() if fn is not readable_findings):
         return []  # the specific rules already say what is wrong
+    path = Path(root.GetStage().GetRootLayer().realPath)
     try:
-        read_analysis(root.GetStage().GetRootLayer().realPath)
+        # the reader's own checks on the stage already open, not a second read of the file
+        _check_analysis(analysis_of_stage(path, root.GetStage()), path)
     except AssetJumpError as exc:
         return [("AnalysisUnreadable", exc.message, str(root.GetPath()))]
     return []
