@@ -128,6 +128,17 @@ def test_loops_must_be_playable(tmp_path: Path, written: list[Path]) -> None:
     assert codes == {"assetjump:LoopTablePlayable.LoopLength"}
 
 
+def test_unreadable_analysis_is_reported(tmp_path: Path, written: list[Path]) -> None:
+    # no specific rule covers a format version from the future: the readability rule does
+    def spoil(stage: object) -> None:
+        stage.GetDefaultPrim().GetAttribute("assetjump:formatVersion").Set(99)  # type: ignore[attr-defined]
+
+    bad = _edit(written[0], tmp_path / "bad.usda", spoil)
+    errors = [f for f in usd.validate(bad) if f["severity"] == "error"]
+    assert [f["code"] for f in errors] == ["assetjump:AnalysisReadable.AnalysisUnreadable"]
+    assert "formatVersion 99 not supported" in errors[0]["message"]
+
+
 def test_usd_core_rules_are_reported(tmp_path: Path) -> None:
     from pxr import Usd, UsdGeom
 
