@@ -112,17 +112,16 @@ def analysis_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ReadError("the viewer plays glTF analysis assets (.glb/.gltf); write one with "
                         "`assetjump analyze IN -o OUT.glb`", p)
     from ..formats._gltf_accessors import load_document
+    from ..formats.gltf import analysis_node
 
-    doc = load_document(p).json  # the reader's container parser: bounds, version, chunks
-    files = _referenced_files(doc)
-    for node in doc.get("nodes") or []:
-        extras = node.get("extras") if isinstance(node, dict) else None
-        block = extras.get("assetjump") if isinstance(extras, dict) else None
-        if isinstance(block, dict) and block.get("kind") == "analysis" and "mesh" in node:
-            return {"name": block.get("name", p.stem), "frames": block.get("nFrames"),
-                    "frameRate": block.get("frameRate"), "components": block.get("nComponents"),
-                    "clips": [c.get("name") for c in block.get("clips") or []],
-                    "files": files}
+    doc = load_document(p)  # the reader's container parser: bounds, version, chunks
+    found = analysis_node(doc)
+    if found is not None:
+        block = found[2]
+        return {"name": block.get("name", p.stem), "frames": block.get("nFrames"),
+                "frameRate": block.get("frameRate"), "components": block.get("nComponents"),
+                "clips": [c.get("name") for c in block.get("clips") or []],
+                "files": _referenced_files(doc.json)}
     raise ReadError("no node with an assetjump analysis in extras.assetjump (the viewer needs "
                     "an analysis asset from `assetjump analyze ... -o OUT.glb`)", p)
 

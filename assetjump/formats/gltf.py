@@ -530,6 +530,15 @@ def _extras_block(doc: Document, node: dict[str, Any]) -> dict[str, Any] | None:
     return block if isinstance(block, dict) else None
 
 
+def analysis_node(doc: Document) -> tuple[int, dict[str, Any], dict[str, Any]] | None:
+    """``(index, node, extras.assetjump)`` of the first mesh node holding an analysis."""
+    for i, node in enumerate(doc.array("nodes")):
+        block = _extras_block(doc, node) if isinstance(node, dict) else None
+        if block is not None and block.get("kind") == "analysis" and "mesh" in node:
+            return i, node, block
+    return None
+
+
 def _rle(counts: np.ndarray) -> list[list[int]]:
     if counts.size == 0:
         return []
@@ -582,12 +591,7 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
 
     p = Path(path)
     doc = load_document(p, max_elements=int(options.get("max_elements", DEFAULT_MAX_ELEMENTS)))
-    found = None
-    for i, node in enumerate(doc.array("nodes")):
-        block = _extras_block(doc, node) if isinstance(node, dict) else None
-        if block is not None and block.get("kind") == "analysis" and "mesh" in node:
-            found = (i, node, block)
-            break
+    found = analysis_node(doc)
     if found is None:
         raise ReadError("no node with an assetjump analysis in extras.assetjump", p)
     node_index, node, b = found
