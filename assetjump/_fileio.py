@@ -36,8 +36,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
             tmp = folder / f".{target.stem}.{secrets.token_hex(8)}.tmp{target.suffix}"
             try:
                 # 0o666 less the umask: the permissions a plain open() would give
-                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL
-                             | getattr(os, "O_BINARY", 0), 0o666)
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
             except FileExistsError:
                 tmp = None  # somebody else's: never removed below
                 continue
