@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -38,24 +39,24 @@ OPTIONS = {"analysis_formats": ["usdc"], "sequence_format": "glb",
 
 def _write_synthetic(path: Path, n_frames: int, n_points: int) -> aj.Animation:
     """A travelling-wave sheet with a few independent modes, written 20 frames at a time."""
+    from assetjump.analysis._chunked import write_npy
     from assetjump.testing import grid_topology
 
     rest, counts, indices = grid_topology(n_points)
-    mm = np.lib.format.open_memmap(path, mode="w+", dtype=np.float32,
-                                   shape=(n_frames, n_points, 3))
     x, y = rest[:, 0].astype(np.float64), rest[:, 1].astype(np.float64)
-    for f0 in range(0, n_frames, 20):
-        t = np.arange(f0, min(n_frames, f0 + 20), dtype=np.float64)[:, None]
-        blk = np.repeat(rest[None], t.shape[0], 0)
-        z = (0.10 * np.sin(2 * np.pi * 1.5 * x[None] - 0.2 * t)
-             + 0.04 * np.sin(2 * np.pi * 2.5 * y[None] + 0.07 * t) * np.cos(0.013 * t)
-             + 0.02 * np.cos(2 * np.pi * (x + y)[None] - 0.05 * t))
-        blk[..., 2] = z.astype(np.float32)
-        blk[..., 0] += (0.01 * np.sin(0.11 * t)).astype(np.float32)
-        mm[f0 : f0 + t.shape[0]] = blk
-    mm.flush()
-    del mm
-    pts = np.load(path, mmap_mode="r")
+
+    def blocks() -> Iterator[np.ndarray]:
+        for f0 in range(0, n_frames, 20):
+            t = np.arange(f0, min(n_frames, f0 + 20), dtype=np.float64)[:, None]
+            blk = np.repeat(rest[None], t.shape[0], 0)
+            z = (0.10 * np.sin(2 * np.pi * 1.5 * x[None] - 0.2 * t)
+                 + 0.04 * np.sin(2 * np.pi * 2.5 * y[None] + 0.07 * t) * np.cos(0.013 * t)
+                 + 0.02 * np.cos(2 * np.pi * (x + y)[None] - 0.05 * t))
+            blk[..., 2] = z.astype(np.float32)
+            blk[..., 0] += (0.01 * np.sin(0.11 * t)).astype(np.float32)
+            yield blk
+
+    pts = write_npy(blocks(), path, n_frames, n_points)
     return aj.Animation(pts, counts, indices, name="ooc")
 
 

@@ -564,9 +564,10 @@ def stored_costs(analysis: Any) -> Any:
     if (not use_sparse(analysis.n_frames, sp) or "sigma_value" not in jm_raw
             or "sigma_star_value" not in jm_raw):
         return None
-    jnames = set(JumpMapOptions.__dataclass_fields__)
-    jm_opts = JumpMapOptions(**{k: v for k, v in jm_raw.items() if k in jnames})
-    segments = Segments.from_clips(analysis.n_frames, analysis.clips)
+    from .jumpmap import _options_of, _segments_of
+
+    jm_opts = _options_of(analysis)
+    segments = _segments_of(analysis)
     pairs = _Pairs(np.asarray(analysis.weights, np.float64),
                    np.asarray(analysis.velocity_weights, np.float64), segments, jm_opts)
     pairs.sigma = float(jm_raw["sigma_value"])
