@@ -1167,6 +1167,9 @@ export function createPlayer(mesh, options = {}) {
     blendMode: options.blendMode ?? "crossfade", history: options.history, maxBlend: options.maxBlend ?? 10,
     start: options.start, loopLength: options.loopLength ?? null,
   };
+  if (cfg.loopLength !== null && cfg.schedule !== null) {
+    fail("loopLength and schedule cannot be combined"); // as simulatePath and aj.generate
+  }
   const clock = options.clock ?? defaultClock;
   const interpolate = options.interpolate ?? true;
   let speed = options.speed ?? 1;

@@ -162,6 +162,8 @@ test("bad input is refused with an AssetJumpPlayerError", () => {
   assert.throws(() => player.steer("no such clip"), { name: "AssetJumpPlayerError" });
   assert.throws(() => player.setBlend(-3), { name: "AssetJumpPlayerError" });
   assert.throws(() => player.setSeed(1.5), { name: "AssetJumpPlayerError" });
+  assert.throws(() => createPlayer(fakeMesh(), { loopLength: 40, schedule: "0-5" }),
+    /cannot be combined/);
   assert.throws(() => simulatePath({ ...extras, kind: "sequence" }, { nFrames: 3 }), /analysis/);
 });
 
