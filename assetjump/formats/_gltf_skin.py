@@ -7,7 +7,7 @@ joint matrices per vertex in frame chunks so memory stays bounded.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Container, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,10 +82,15 @@ def node_parents(doc: Document) -> np.ndarray:
     return parents
 
 
-def ancestors(parents: np.ndarray, node: int) -> list[int]:
-    """``node`` and its ancestors, the node first."""
+def ancestors(parents: np.ndarray, node: int, stop: Container[int] = ()) -> list[int]:
+    """``node`` and its ancestors, the node first, up to (without) the first in ``stop``.
+
+    Callers walking many chains pass what they have already seen as ``stop``: each node
+    is then visited once, O(n) even for deep rigs.
+    """
     out = []
-    while node != -1:
+    node = int(node)
+    while node != -1 and node not in stop:
         out.append(node)
         node = int(parents[node])
     return out
@@ -274,12 +279,7 @@ def global_transforms(doc: Document, parents: np.ndarray, nodes: Iterable[int],
     for i in nodes:
         # iterative warm-up from the root keeps recursion shallow for deep rigs; stop at
         # the first cached ancestor so many joints on one deep chain stay O(n)
-        chain = []
-        a = int(i)
-        while a != -1 and a not in cache:
-            chain.append(a)
-            a = int(parents[a])
-        for a in reversed(chain):
+        for a in reversed(ancestors(parents, i, stop=cache)):
             world(a)
     return cache
 

@@ -243,10 +243,7 @@ def _affecting(doc: Document, parents: np.ndarray, node: int) -> tuple[set[int],
             doc.item("nodes", j)
         moved: set[int] = set()
         for j in joints:  # stop at a node already seen: O(n) for long joint chains
-            a = int(j)
-            while a != -1 and a not in moved:
-                moved.add(a)
-                a = int(parents[a])
+            moved.update(sk.ancestors(parents, j, stop=moved))
         return moved, [int(j) for j in joints]
     return set(sk.ancestors(parents, node)), []
 
