@@ -276,14 +276,8 @@ def dense(
     DenseJumpMap
     """
     opts = options or JumpMapOptions()
-    d = binomial_filter(distances(weights, opts.metric), segments, opts.filter_taps)
-    ds = binomial_filter(distances(velocity_weights, opts.metric), segments, opts.filter_taps)
-    sigma = _resolve_sigma(opts.sigma, opts.sigma_mode, d)
-    sigma_s = _resolve_sigma(opts.sigma_star, opts.sigma_star_mode, ds)
-    x = _arguments(d, segments)
-    x /= sigma
-    xs = _arguments(ds, segments)
-    xs /= sigma_s
+    d, x, sigma = _scaled_arguments(weights, segments, opts, star=False)
+    ds, xs, sigma_s = _scaled_arguments(velocity_weights, segments, opts, star=True)
     valid = np.isfinite(x)
     if opts.q == 0 and opts.q_star == 0:
         cost = x + xs
@@ -301,6 +295,17 @@ def dense(
         p_hat = (opts.q + (1 - opts.q) * p) * (opts.q_star + (1 - opts.q_star) * p_s)
         p_hat[~valid] = 0.0
     return DenseJumpMap(d, ds, p, p_s, p_hat, cost, sigma, sigma_s)
+
+
+def _scaled_arguments(weights: np.ndarray, segments: Segments, opts: JumpMapOptions,
+                      star: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(D, D_{i+1,j} / sigma, sigma)`` of eq. 2-3 (``star``: eq. 5-6 for velocities)."""
+    d = binomial_filter(distances(weights, opts.metric), segments, opts.filter_taps)
+    sigma = (_resolve_sigma(opts.sigma_star, opts.sigma_star_mode, d) if star
+             else _resolve_sigma(opts.sigma, opts.sigma_mode, d))
+    x = _arguments(d, segments)
+    x /= sigma
+    return d, x, sigma
 
 
 def scores_and_costs(
@@ -329,16 +334,9 @@ def scores_and_costs(
     if opts.q != 0 or opts.q_star != 0:
         dj = dense(weights, velocity_weights, segments, opts)
         return dj.P_hat, dj.cost, dj.sigma, dj.sigma_star
-    d = binomial_filter(distances(weights, opts.metric), segments, opts.filter_taps)
-    sigma = _resolve_sigma(opts.sigma, opts.sigma_mode, d)
-    cost = _arguments(d, segments)
-    del d
-    cost /= sigma
-    ds = binomial_filter(distances(velocity_weights, opts.metric), segments, opts.filter_taps)
-    sigma_s = _resolve_sigma(opts.sigma_star, opts.sigma_star_mode, ds)
-    xs = _arguments(ds, segments)
-    del ds
-    xs /= sigma_s
+    # one l x l distance matrix at a time: each is dropped once its argument exists
+    _, cost, sigma = _scaled_arguments(weights, segments, opts, star=False)
+    _, xs, sigma_s = _scaled_arguments(velocity_weights, segments, opts, star=True)
     cost += xs
     np.subtract(cost, cost.min(axis=1, keepdims=True), out=xs)
     np.negative(xs, out=xs)
