@@ -62,15 +62,16 @@ def _stage_options(kwargs: dict[str, Any]) -> dict[str, Any]:
 class _Clock:
     """Stage durations for debug logs (never stored: results must stay byte-identical)."""
 
-    def __init__(self) -> None:
+    def __init__(self, logger: logging.Logger | None = None) -> None:
         import time
 
+        self._log = logger or log
         self._now = time.perf_counter
         self._t = self._now()
 
     def lap(self, what: str) -> None:
         t = self._now()
-        log.debug("%s: %.3f s", what, t - self._t)
+        self._log.debug("%s: %.3f s", what, t - self._t)
         self._t = t
 
 

@@ -27,7 +27,6 @@ metrics.
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -35,6 +34,7 @@ import numpy as np
 
 from ..animation import Topology
 from ..errors import AnalysisError
+from . import _Clock
 from ._chunked import ComputedNormals, Factored, is_tall
 from ._segments import Segments
 from ._sweep import Sweep, chunk_columns, diff_rows
@@ -221,12 +221,6 @@ class PCAResult:
         return lv / tv if tv > 0 else np.zeros_like(lv)
 
 
-def _lap(t0: float, what: str) -> float:
-    t = time.perf_counter()
-    log.debug("%s: %.3f s", what, t - t0)
-    return t
-
-
 def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
     # a multiple of 3 so every chunk holds whole points (for the per-frame centroids); at
     # least 2046 columns: the Gram product's inner dimension stays large enough for BLAS
@@ -387,7 +381,7 @@ def eigenframes(
     b_sweep = b if opts.chunk_size is not None else min(b, chunk_columns(l))
     info: dict[str, Any] = {}
 
-    t0 = time.perf_counter()
+    clock = _Clock(log)
     # pass 1: the Gram matrix of the frames relative to the first one, y_i = A_i - A_0,
     # float64 chunk by chunk. The shift keeps the products small (no cancellation for a
     # mesh far from the origin) without a reduction pass: centring G afterwards gives the
@@ -450,7 +444,7 @@ def eigenframes(
         gram = _center_gram(gram)
     del buf
     frame_sq = shifted_sq + 2 * y_dot_x0 + x0_sq
-    t0 = _lap(t0, "gram pass")
+    clock.lap("gram pass")
     frame_centroid_sq = n_points * np.einsum("ij,ij->i", centroid, centroid)
     frame_centered_sq = np.array(gram.diagonal())
     total = float(gram.trace())
@@ -475,7 +469,7 @@ def eigenframes(
     vals, vecs = _top_eigh(gram, wanted(opts.n_components))
     c = _choose(opts.n_components, vals, total,
                 mean_curve(vecs, vals, frame_centered_sq, frame_sq), opts, "position", info)
-    t0 = _lap(t0, "position eigenpairs")
+    clock.lap("position eigenpairs")
     lam, u = vals[:c], vecs[:, :c]
     weights = u * np.sqrt(lam)
 
@@ -496,7 +490,7 @@ def eigenframes(
     vel_centroid = dop @ centroid
     velocity_centroid_sq = n_points * np.einsum("ij,ij->i", vel_centroid, vel_centroid)
     vtotal = float(vgram.trace())
-    t0 = _lap(t0, "velocity gram")
+    clock.lap("velocity gram")
     if opts.n_velocity_components == 0 or not vtotal > 0:
         cv = 0
         vvals, vvecs = np.zeros(0), np.zeros((l, 0))
@@ -509,7 +503,7 @@ def eigenframes(
                      "velocity", info)
     lv, uv = vvals[:cv], vvecs[:, :cv]
     velocity_weights = uv * np.sqrt(lv)
-    t0 = _lap(t0, "velocity eigenpairs")
+    clock.lap("velocity eigenpairs")
 
     # pass 2: one sweep over the vertices, chunk by chunk on every core, maps the
     # eigenvectors back to eigenframes, velocity eigenframes and normal offsets, and
@@ -528,7 +522,7 @@ def eigenframes(
     sweep = Sweep(x, nf, rows, u, c, cv, segments, opts.velocity_ends).run(b_sweep,
                                                                         opts.threads)
     proj = sweep.proj
-    t0 = _lap(t0, "sweep")
+    clock.lap("sweep")
     mean = x[0].astype(np.float64) + proj[-1]
     efr = proj[:c].reshape(c, n_points, 3)
     vefr = proj[c : c + cv].reshape(cv, n_points, 3)
@@ -562,7 +556,7 @@ def eigenframes(
         ncent = sweep.ncent / n_points
         normal_centroid_sq = n_points * np.einsum("ij,ij->i", ncent, ncent)
 
-    t0 = _lap(t0, "sweep sums")
+    clock.lap("sweep sums")
     info.update(
         n_components_requested=opts.n_components if isinstance(opts.n_components, str)
         else int(opts.n_components),
