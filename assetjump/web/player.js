@@ -13,6 +13,9 @@
 //
 //   import { simulatePath } from "./player.js";           // Node or browser, no three.js
 //   const { sourceFrames } = simulatePath(extras, { seed: 7, nFrames: 1000 });
+//
+// Both also play the fixed seamless loops of assetjump.generate(loop_length=n) from the
+// loop table (option loopLength, player.setLoop(n)).
 
 const MASK64 = (1n << 64n) - 1n;
 const MULT = 6364136223846793005n;
@@ -944,15 +947,18 @@ function makeWalker(base, options, sink) {
 }
 
 /**
- * The path of random play, exactly as assetjump.generate(analysis, n_frames=nFrames, seed,
- * schedule, blend, blend_mode, history, max_blend, start) makes it.
+ * The path of random play or of a fixed loop, exactly as assetjump.generate(analysis,
+ * n_frames=nFrames, seed, schedule, blend, blend_mode, history, max_blend, start,
+ * loop_length=loopLength) makes it.
  *
  * @param {object} extras  the analysis block (node.extras.assetjump / mesh.userData.assetjump)
  * @param {object} options {seed, nFrames, schedule, blend, blendMode, history, maxBlend,
- *                          start, weights: true to also return the blended weights}
+ *                          start, loopLength (a seamless loop of exactly that many frames;
+ *                          not with a schedule), weights: true to also return the blended
+ *                          weights}
  * @returns {{sourceFrames: Int32Array, newFrames: Int32Array, oldFrames: Int32Array,
  *            alpha: Float64Array, transitions: object[], weights?: Float32Array,
- *            nComponents: number, frameRate: number, options: object}}
+ *            nComponents: number, frameRate: number, options: object, isLoop: boolean}}
  *   sourceFrames[o] is the input frame output o shows, -1 inside a blend (as
  *   Sequence.source_frames); weights is row-major (nFrames, nComponents).
  */
@@ -1137,7 +1143,7 @@ function defaultClock() {
 }
 
 /**
- * Drive `mesh.morphTargetInfluences` with endless random play.
+ * Drive `mesh.morphTargetInfluences` with endless random play, or with a fixed loop.
  *
  * @param {object} mesh  a three.js Mesh loaded by GLTFLoader from an assetjump analysis
  *   (anything with `userData.assetjump` and `morphTargetInfluences` works)
@@ -1146,9 +1152,11 @@ function defaultClock() {
  *   blend (3 | "auto"), blendMode ("crossfade" | "freeze"), history, maxBlend, start,
  *   clock (() => seconds; default performance.now() / 1000), speed (1),
  *   interpolate (true: blend linearly between output frames, as glTF LINEAR keys do),
- *   extras (the analysis block, if not in mesh.userData.assetjump)
+ *   loopLength (play the seamless loop of exactly that many frames cyclically; not with a
+ *   schedule), extras (the analysis block, if not in mesh.userData.assetjump)
  * @returns the player: update(), setTime(t), steer(target), setSeed(s), setSchedule(s),
- *   setBlend(blend, mode), reset(), and read-only state (time, frame, sourceFrame, ...)
+ *   setBlend(blend, mode), setLoop(n), reset(), and read-only state (time, frame,
+ *   sourceFrame, ...), loopLength and buffered
  */
 export function createPlayer(mesh, options = {}) {
   const extras = options.extras ?? mesh?.userData?.assetjump;
