@@ -2,23 +2,17 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import data_file
 from scipy.sparse.csgraph import connected_components
 
 import assetjump as aj
 from assetjump.analysis import jumpmap
 
-DATA = Path(__file__).parents[1] / ".." / "shared" / "data"
-
 
 def _read(rel: str) -> aj.Animation:
-    path = DATA / rel
-    if not path.exists():
-        pytest.skip(f"test asset {rel} not found under {DATA}")
-    return aj.read(path)
+    return aj.read(data_file(*rel.split("/")))
 
 
 def _check(an: aj.Analysis) -> None:

@@ -2,31 +2,25 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import assetjump as aj
 from assetjump.formats import gltf
 
-DATA = Path(__file__).parents[1] / ".." / "shared" / "data" / "gltf"
 pytest.importorskip("assetjump.analysis.jumpmap", reason="analysis engine not present")
 pytest.importorskip("assetjump.synthesis.walk", reason="synthesis engine not present")
 VALIDATOR = gltf._tools_dir() is not None and gltf.shutil.which("node") is not None
 
 
-@pytest.fixture(scope="module")
-def fox_analysis():
-    path = DATA / "Fox" / "Fox.glb"
-    if not path.is_file():
-        pytest.skip("../shared/data/gltf/Fox/Fox.glb not present")
-    return aj.analyze(aj.read(path), n_components=8, n_velocity_components=4)
+@pytest.fixture
+def fox_analysis(fox):
+    return fox[0]  # conftest's Fox, analysed once per session (c = 8, c* = 4)
 
 
-@pytest.fixture(scope="module")
-def fox_file(fox_analysis, tmp_path_factory):
-    return aj.write(fox_analysis, tmp_path_factory.mktemp("fox") / "fox.jump.glb")
+@pytest.fixture
+def fox_file(fox):
+    return fox[1]
 
 
 def test_fox_analysis_round_trip_gives_same_walk(fox_analysis, fox_file):
