@@ -33,7 +33,7 @@ from .errors import (
 if TYPE_CHECKING:
     from .analysis import analyze
     from .analysis.result import Analysis, Loop, LoopTable
-    from .animation import Animation, Clip, Topology
+    from .animation import Animation, Clip, Part, Topology
     from .formats import read, read_analysis, write
     from .pipeline import Report, process
     from .render import contact_sheet
@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 _LAZY = {
     "Animation": "assetjump.animation",
     "Clip": "assetjump.animation",
+    "Part": "assetjump.animation",
     "Topology": "assetjump.animation",
     "Analysis": "assetjump.analysis.result",
     "Loop": "assetjump.analysis.result",

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import AnimationError
 
-__all__ = ["Animation", "Clip", "Topology", "vertex_normals"]
+__all__ = ["Animation", "Clip", "Part", "Topology", "vertex_normals"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,104 @@ class Clip:
     def from_json(cls, data: Mapping[str, Any]) -> Clip:
         """Inverse of :meth:`to_json`."""
         return cls(str(data["name"]), int(data["start"]), int(data["stop"]))
+
+
+@dataclass(frozen=True)
+class Part:
+    """One source mesh (a glTF primitive, a USD ``Mesh`` prim) inside an :class:`Animation`.
+
+    A character is read as one point set; its parts say which points and faces came from
+    where, so writers can put the analysis back into the asset's own meshes.
+
+    Parameters
+    ----------
+    name : str
+        The source's name (glTF node or mesh name, USD prim name).
+    source : dict
+        Plain-JSON address of the source: glTF ``{"node": i, "mesh": m, "primitive": p}``
+        (indices into the source document), USD ``{"prim": "/Root/Body"}``.
+    point_start, point_stop : int
+        Point range ``[point_start, point_stop)`` of the part in ``Animation.points``
+        (axis 1). Primitives that share their vertex accessors share one range.
+    face_start, face_stop : int
+        Face range of the part in ``face_vertex_counts``.
+    material : int, str or None
+        Material reference: a glTF material index, a USD material prim path, or None.
+    """
+
+    name: str
+    source: Mapping[str, Any]
+    point_start: int
+    point_stop: int
+    face_start: int
+    face_stop: int
+    material: int | str | None = None
+
+    @property
+    def n_points(self) -> int:
+        return self.point_stop - self.point_start
+
+    @property
+    def n_faces(self) -> int:
+        return self.face_stop - self.face_start
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain-JSON form (``name, source, points: [start, stop], faces: [start, stop],
+        material``)."""
+        return {"name": self.name, "source": dict(self.source),
+                "points": [int(self.point_start), int(self.point_stop)],
+                "faces": [int(self.face_start), int(self.face_stop)],
+                "material": self.material}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Part:
+        """Inverse of :meth:`to_json`; raises :class:`AnimationError` on malformed data."""
+        try:
+            (p0, p1), (f0, f1) = data["points"], data["faces"]
+            source = data.get("source") or {}
+            material = data.get("material")
+            if not isinstance(source, Mapping) or not (
+                    material is None or isinstance(material, (int, str))) or isinstance(
+                    material, bool):
+                raise TypeError("source must be an object, material an index, path or null")
+            ints = [int(v) for v in (p0, p1, f0, f1)
+                    if not isinstance(v, bool) and float(v) == int(v)]
+            if len(ints) != 4:
+                raise TypeError("ranges must be integers")
+            return cls(str(data["name"]), dict(source), ints[0], ints[1], ints[2], ints[3],
+                       material)
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise AnimationError(f"parts: malformed part record {data!r:.200} ({exc})") from None
+
+
+def whole_part(name: str, n_points: int, n_faces: int) -> tuple[Part, ...]:
+    """One :class:`Part` covering everything (for animations without a part table)."""
+    return (Part(name, {}, 0, n_points, 0, n_faces),)
+
+
+def check_parts(parts: Sequence[Part], n_points: int, n_faces: int) -> tuple[Part, ...]:
+    """Validate part records against the point and face counts they index.
+
+    Returns the parts as a tuple; raises :class:`AnimationError` naming the part whose
+    ranges leave ``[0, n_points)`` / ``[0, n_faces)`` or run backwards, or a duplicate name.
+    """
+    out = tuple(parts)
+    names: set[str] = set()
+    for part in out:
+        if not isinstance(part, Part):
+            raise AnimationError(f"parts: expected Part, got {type(part).__name__}")
+        if not (0 <= part.point_start <= part.point_stop <= n_points):
+            raise AnimationError(
+                f"parts: {part.name!r} point range [{part.point_start}, {part.point_stop}) "
+                f"outside [0, {n_points}]")
+        if not (0 <= part.face_start <= part.face_stop <= n_faces):
+            raise AnimationError(
+                f"parts: {part.name!r} face range [{part.face_start}, {part.face_stop}) "
+                f"outside [0, {n_faces}]")
+        if part.name in names:
+            raise AnimationError(f"parts: duplicate part name {part.name!r}")
+        names.add(part.name)
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,6 +277,9 @@ class Animation:
         Source path, prim path or mesh index, up axis, meters per unit, ...
     velocities : ndarray of float32, shape (n_frames, n_points, 3), optional
         Per-vertex velocities in units per second (USD ``velocities``, motion blur).
+    parts : tuple of Part
+        Which points and faces came from which source mesh; empty when the animation was
+        not read from a file (:meth:`part_ranges` then gives one part spanning everything).
 
     All arrays are stored read-only. Construction validates shapes, dtypes, finite values,
     strictly increasing times and topology index ranges, raising :class:`AnimationError`
@@ -196,6 +297,7 @@ class Animation:
     name: str = "animation"
     metadata: Mapping[str, Any] = field(default_factory=dict)
     velocities: np.ndarray | None = None
+    parts: tuple[Part, ...] = ()
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -293,6 +395,7 @@ class Animation:
             names.add(clip.name)
             prev_stop = clip.stop
         set_(self, "clips", clips)
+        set_(self, "parts", check_parts(self.parts, n_points, counts.shape[0]))
         set_(self, "name", str(self.name))
         set_(self, "metadata", dict(self.metadata))
 
@@ -328,6 +431,10 @@ class Animation:
     def clip_ranges(self) -> tuple[Clip, ...]:
         """The clips, or one clip spanning every frame when there are none."""
         return self.clips or (Clip(self.name, 0, self.n_frames),)
+
+    def part_ranges(self) -> tuple[Part, ...]:
+        """The parts, or one part spanning every point and face when there are none."""
+        return self.parts or whole_part(self.name, self.n_points, self.n_faces)
 
     # -- derived animations ------------------------------------------------------------
     def subset(self, frames: Sequence[int] | np.ndarray | slice) -> Animation:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import assetjump as aj
-from assetjump.formats._gltf_build import ARRAY_BUFFER, Builder
+from assetjump.formats.gltf.build import ARRAY_BUFFER, Builder
 from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 
 N_POINTS, N_TARGETS, N_KEYS = 20_000, 100, 300

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
 import assetjump as aj
 from assetjump.formats import gltf
+from assetjump.formats.gltf import validation
 
 pytest.importorskip("assetjump.analysis.jumpmap", reason="analysis engine not present")
 pytest.importorskip("assetjump.synthesis.walk", reason="synthesis engine not present")
-VALIDATOR = gltf._tools_dir() is not None and gltf.shutil.which("node") is not None
+VALIDATOR = validation._tools_dir() is not None and shutil.which("node") is not None
 
 
 @pytest.fixture

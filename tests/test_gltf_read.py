@@ -419,7 +419,7 @@ _CT = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<
        count=st.integers(1, 9), pad=st.integers(0, 3), normalized=st.booleans(),
        sparse_n=st.integers(0, 3), seed=st.integers(0, 2**16))
 def test_accessor_decoding_matches_spec(ctype, ncomp, count, pad, normalized, sparse_n, seed):
-    from assetjump.formats._gltf_accessors import Document
+    from assetjump.formats.gltf.accessors import Document
 
     dt = np.dtype(_CT[ctype])
     rng = np.random.default_rng(seed)
@@ -518,7 +518,7 @@ def test_morph_and_skin_together(tmp_path, interp):
 
 
 def test_matrix_accessors_with_column_padding():
-    from assetjump.formats._gltf_accessors import Document
+    from assetjump.formats.gltf.accessors import Document
 
     # MAT2 of normalized uint8: each 2-byte column padded to 4 bytes (glTF 2.0 3.6.2.4)
     m2 = bytes([255, 0, 0, 0, 51, 102, 0, 0])  # columns (1, 0) and (0.2, 0.4)

@@ -144,7 +144,7 @@ def test_userdata_carries_enough_for_a_hand_written_walk(tmp_path, server):
 
 
 def gltf_remap(an):
-    from assetjump.formats import gltf
+    from assetjump.formats.gltf import extras
 
-    offset, scale = gltf._remap(an.weights)
+    offset, scale = extras._remap(an.weights)
     return offset, scale

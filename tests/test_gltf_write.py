@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import json
+import shutil
 import struct
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from assetjump.analysis.result import Analysis, LoopTable
 from assetjump.animation import Clip
 from assetjump.errors import ReadError
 from assetjump.formats import gltf
+from assetjump.formats.gltf import extras, validation
 from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 from assetjump.testing import synthetic
 
@@ -311,14 +313,14 @@ def test_constant_component_and_single_frame_clip(tmp_path):
                 min_size=1, max_size=12))
 def test_remap_maps_into_unit_interval_and_preserves_geometry(rows):
     w = np.asarray(rows, np.float32)
-    offset, scale = gltf._remap(w)
-    u = gltf._influences(w, offset, scale)
+    offset, scale = extras._remap(w)
+    u = extras._influences(w, offset, scale)
     assert u.min() >= 0 and u.max() <= 1
     # w = offset + scale * u, to float32 precision of the range
     np.testing.assert_allclose(offset + scale * u, w, atol=1e-6 * (np.abs(w).max() + 1) * 8)
 
 
-VALIDATOR = gltf._tools_dir() is not None and gltf.shutil.which("node") is not None
+VALIDATOR = validation._tools_dir() is not None and shutil.which("node") is not None
 
 
 @pytest.mark.skipif(not VALIDATOR, reason="node or tests/js/node_modules/gltf-validator missing "

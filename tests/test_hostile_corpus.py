@@ -135,7 +135,7 @@ def no_khronos(monkeypatch):
     """The Khronos validator is a node subprocess per file; its own test runs a few."""
     from assetjump.formats import gltf
 
-    monkeypatch.setattr(gltf, "khronos_validate", lambda path: None)
+    monkeypatch.setattr(gltf.validation, "khronos_validate", lambda path: None)
 
 
 @pytest.mark.parametrize("name", BROKEN_IDS)

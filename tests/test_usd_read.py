@@ -383,7 +383,7 @@ def test_unreadable_and_unknown_options(tmp_path: Path) -> None:
 def test_usd_warnings_go_to_logging(capfd: pytest.CaptureFixture[str]) -> None:
     from pxr import Sdf
 
-    from assetjump.formats._usd_common import diagnostics
+    from assetjump.formats.usd.common import diagnostics
 
     records: list[logging.LogRecord] = []
 

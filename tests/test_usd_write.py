@@ -25,7 +25,8 @@ import assetjump as aj  # noqa: E402
 import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
 from assetjump.animation import vertex_normals  # noqa: E402
 from assetjump.errors import ReadError, WriteError  # noqa: E402
-from assetjump.formats import _usd_schema, _usd_write  # noqa: E402
+from assetjump.formats.usd import schema as _usd_schema  # noqa: E402
+from assetjump.formats.usd import writing as _usd_write  # noqa: E402
 
 SUFFIXES = ("usda", "usdc", "usdz")
 

@@ -237,6 +237,7 @@ def analyze(
         diagnostics=diagnostics,
         metadata=dict(animation.metadata),
         name=animation.name,
+        parts=animation.parts,
     )
     clock.lap("diagnostics")
     jumpmap._remember_costs(an, costs)

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from ..animation import Clip, Topology
-from ..errors import AnalysisError
+from ..animation import Clip, Part, Topology, check_parts, whole_part
+from ..errors import AnalysisError, AnimationError
 
 __all__ = ["Analysis", "Loop", "LoopTable", "cycle_frames"]
 
@@ -179,6 +179,9 @@ class Analysis:
         JSON-able report: dead ends removed, dropped frames, clip reachability, ...
     metadata : dict
         From the source animation (source path, up axis, meters per unit, ...).
+    parts : tuple of Part
+        The source animation's part table (:attr:`assetjump.Animation.parts`): which
+        points and faces of ``mean`` / ``eigenframes`` belong to which source mesh.
     """
 
     mean: np.ndarray
@@ -203,10 +206,15 @@ class Analysis:
     diagnostics: Mapping[str, Any] = field(default_factory=dict)
     metadata: Mapping[str, Any] = field(default_factory=dict)
     name: str = "analysis"
+    parts: tuple[Part, ...] = ()
 
     def __post_init__(self) -> None:
         l, c = self.weights.shape
         n = self.mean.shape[0]
+        try:
+            object.__setattr__(self, "parts", check_parts(self.parts, n, self.topology.n_faces))
+        except AnimationError as exc:
+            raise AnalysisError(str(exc)) from None
         if self.eigenframes.shape != (c, n, 3):
             raise AnalysisError(
                 f"eigenframes: expected shape {(c, n, 3)}, got {self.eigenframes.shape}"
@@ -242,6 +250,10 @@ class Analysis:
     def clip_ranges(self) -> tuple[Clip, ...]:
         """The clips, or one clip spanning every frame when there are none."""
         return self.clips or (Clip(self.name, 0, self.n_frames),)
+
+    def part_ranges(self) -> tuple[Part, ...]:
+        """The parts, or one part spanning every point and face when there are none."""
+        return self.parts or whole_part(self.name, self.n_points, self.topology.n_faces)
 
     def save(self, path: Any) -> None:
         """Write the lossless native form (an ``.npz`` archive, deterministic bytes), as

@@ -111,8 +111,8 @@ def analysis_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
     if p.suffix.lower() not in (".glb", ".gltf"):
         raise ReadError("the viewer plays glTF analysis assets (.glb/.gltf); write one with "
                         "`assetjump analyze IN -o OUT.glb`", p)
-    from ..formats._gltf_accessors import load_document
     from ..formats.gltf import analysis_node
+    from ..formats.gltf.accessors import load_document
 
     doc = load_document(p)  # the reader's container parser: bounds, version, chunks
     found = analysis_node(doc)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..analysis.result import Analysis
+from ..animation import Part
 from ..errors import SynthesisError
 
 __all__ = ["TRANSITION_DTYPE", "Sequence"]
@@ -73,6 +74,11 @@ class Sequence:
     def times(self) -> np.ndarray:
         """Output sample times in seconds, float64 shape (n_out,)."""
         return np.arange(self.n_frames, dtype=np.float64) / self.frame_rate
+
+    @property
+    def parts(self) -> tuple[Part, ...]:
+        """The analysis's part table (which points belong to which source mesh)."""
+        return self.analysis.parts
 
     def __len__(self) -> int:
         return self.n_frames

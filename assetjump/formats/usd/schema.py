@@ -1,7 +1,7 @@
 """The ``AssetJumpAPI`` codeless schema: attribute table, plugin registration, generation.
 
 ``schemas/usd/schema.usda`` is the source; ``generatedSchema.usda`` is produced from it by
-:func:`generate` (``python -m assetjump.formats._usd_schema`` rewrites it), the way
+:func:`generate` (``python -m assetjump.formats.usd.schema`` rewrites it), the way
 ``usdGenSchema`` does for codeless schemas (usd-core ships no usdGenSchema). The writer
 authors exactly the attributes of :data:`ATTRIBUTES` with exactly these value types, and a
 test checks the table against both files, so UsdValidation's type checks stay clean.
@@ -22,7 +22,7 @@ log = logging.getLogger("assetjump.formats.usd")
 
 SCHEMA_NAME = "AssetJumpAPI"
 PLUGIN_NAME = "assetJump"
-SCHEMA_DIR = Path(__file__).resolve().parents[1] / "schemas" / "usd"
+SCHEMA_DIR = Path(__file__).resolve().parents[2] / "schemas" / "usd"
 NAMESPACE = "assetjump"
 
 #: (attribute name without namespace, Sdf value type name, doc). Every attribute is uniform.

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from ..animation import Animation, Clip, Topology
-from ..errors import AnimationError, AssetJumpError, ReadError
-from ._usd_common import diagnostics, open_stage, stage_meta, tf_message
+from ...animation import Animation, Clip, Topology
+from ...errors import AnimationError, AssetJumpError, ReadError
+from .common import diagnostics, open_stage, stage_meta, tf_message
 
 MIN_FRAMES = 3
 _NS = "assetjump:"
@@ -532,11 +532,11 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
     from pxr import Tf, UsdGeom, UsdSkel
     from scipy import sparse
 
-    from ..analysis.result import Analysis, LoopTable
+    from ...analysis.result import Analysis, LoopTable
 
     try:
         root = asset_root(path, stage, "analysis")
-        from ._usd_write import FORMAT_VERSION
+        from .writing import FORMAT_VERSION
 
         version = _get(root, "formatVersion")
         if version is not None and not 1 <= int(version) <= FORMAT_VERSION:

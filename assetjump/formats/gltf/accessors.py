@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ReadError
+from ...errors import ReadError
 
 __all__ = [
     "COMPONENT_DTYPES",

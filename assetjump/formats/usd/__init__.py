@@ -23,7 +23,7 @@ The ``AssetJumpAPI`` plugin is registered when this module is imported, before a
 is opened (USD silently ignores schema plugins registered later); files do not need it.
 Other USD tools load it from the environment, e.g. for usdview::
 
-    PXR_PLUGINPATH_NAME="$(python3 -c 'import assetjump.formats._usd_schema as s; \
+    PXR_PLUGINPATH_NAME="$(python3 -c 'import assetjump.formats.usd.schema as s; \
 print(s.SCHEMA_DIR)')" usdview walk.jump.usda
 """
 
@@ -36,7 +36,7 @@ from collections.abc import Sequence as _Seq
 from pathlib import Path
 from typing import Any
 
-from ..errors import WriteError
+from ...errors import WriteError
 
 SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 WRITES = ("animation", "analysis", "sequence")
@@ -46,7 +46,7 @@ __all__ = ["SUFFIXES", "read", "read_analysis", "validate", "write"]
 
 
 def _register() -> None:
-    from . import _usd_schema
+    from . import schema as _usd_schema
 
     _usd_schema.register()
 
@@ -87,7 +87,7 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None,
         Unreadable file, no / ambiguous animated mesh, fewer than 3 frames, topology that
         changes over time, missing samples, NaN points.
     """
-    from . import _usd_read
+    from . import reading as _usd_read
 
     with _usd_errors(path):
         return _usd_read.read(Path(path), mesh=mesh, clip=clip, world_space=world_space,
@@ -99,7 +99,7 @@ def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
 
     Eigenframes, weights, jump map and loop table come back bit-exact (float32 data).
     """
-    from . import _usd_read
+    from . import reading as _usd_read
 
     with _usd_errors(path):
         return _usd_read.read_analysis(Path(path), **opts)
@@ -111,8 +111,8 @@ def _usd_errors(path: str | os.PathLike[str]) -> Iterator[None]:
     first read) becomes one ReadError."""
     from pxr import Tf
 
-    from ..errors import ReadError
-    from ._usd_common import tf_message
+    from ...errors import ReadError
+    from .common import tf_message
 
     try:
         yield
@@ -135,10 +135,10 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str = "weights",
 
     Output is deterministic: the same object and options give byte-identical files.
     """
-    from ..analysis.result import Analysis
-    from ..animation import Animation
-    from ..synthesis.sequence import Sequence
-    from . import _usd_write
+    from ...analysis.result import Analysis
+    from ...animation import Animation
+    from ...synthesis.sequence import Sequence
+    from . import writing as _usd_write
 
     p = Path(path)
     if isinstance(obj, Sequence):
@@ -166,6 +166,6 @@ def validate(path: str | os.PathLike[str]) -> list[dict[str, str]]:
     list of dict
         ``{"severity": "error" | "warning", "code": str, "message": str}``, errors first.
     """
-    from . import _usd_validate
+    from . import validation as _usd_validate
 
     return _usd_validate.validate(Path(path))

@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from .._json import jsonable
-from .._version import __version__
-from ..animation import Animation, Topology, vertex_normals
-from ..errors import WriteError
-from ._usd_common import diagnostics, log, tf_message, time_codes_for
-from ._usd_schema import NAMESPACE, SCHEMA_NAME, TYPES
+from ..._json import jsonable
+from ..._version import __version__
+from ...animation import Animation, Topology, vertex_normals
+from ...errors import WriteError
+from .common import diagnostics, log, tf_message, time_codes_for
+from .schema import NAMESPACE, SCHEMA_NAME, TYPES
 
 FORMAT_VERSION = 1
 CHUNK = 64  # frames per reconstruction chunk; its buffers stay in cache (4x faster than 512)
@@ -123,7 +123,7 @@ def _output_layer(path: Path) -> Iterator[tuple[Any, Path]]:
     """
     from pxr import Sdf, Tf, Usd
 
-    from . import _usd_schema
+    from . import schema as _usd_schema
 
     _usd_schema.register()
     suffix = path.suffix.lower()
@@ -448,7 +448,7 @@ def _sequence_frames(seq: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray | N
 
     Views of buffers reused for the next chunk: the consumer copies them into Vt arrays.
     """
-    from ..synthesis.reconstruct import reconstruct_chunks
+    from ...synthesis.reconstruct import reconstruct_chunks
 
     an = seq.analysis
     for ch in reconstruct_chunks(an, seq, CHUNK, normals=True, velocities=True, reuse=True):

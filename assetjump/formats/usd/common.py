@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ReadError
+from ...errors import ReadError
 
 log = logging.getLogger("assetjump.formats.usd")
 
@@ -62,7 +62,7 @@ def open_stage(path: Path) -> Any:
     """
     from pxr import Tf, Usd
 
-    from . import _usd_schema
+    from . import schema as _usd_schema
 
     _usd_schema.register()
     try:

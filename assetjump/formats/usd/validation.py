@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import AssetJumpError
-from ._usd_common import diagnostics, log, open_stage, tf_message
+from ...errors import AssetJumpError
+from .common import diagnostics, log, open_stage, tf_message
 
 _NS = "assetjump:"
 ROW_SUM_TOLERANCE = 1e-6
@@ -141,7 +141,7 @@ def eigenframe_findings(root: Any) -> list[tuple[str, str, str]]:
 
 def loop_table_findings(root: Any) -> list[tuple[str, str, str]]:
     """Every stored loop must be a playable cycle of exactly its length."""
-    from ..analysis.result import cycle_frames
+    from ...analysis.result import cycle_frames
 
     if _get(root, "kind") != "analysis":
         return []
@@ -167,8 +167,8 @@ def loop_table_findings(root: Any) -> list[tuple[str, str, str]]:
 
 def readable_findings(root: Any) -> list[tuple[str, str, str]]:
     """An analysis asset must load with :func:`assetjump.read_analysis` (version, arrays)."""
-    from . import _check_analysis
-    from ._usd_read import analysis_of_stage
+    from .. import _check_analysis
+    from .reading import analysis_of_stage
 
     if _get(root, "kind") != "analysis":
         return []

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ReadError
-from ._gltf_accessors import Document
+from ...errors import ReadError
+from .accessors import Document
 
 __all__ = [
     "Channel",

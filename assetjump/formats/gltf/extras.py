@@ -1,0 +1,353 @@
+"""The ``extras.assetjump`` block: analysis and sequence metadata, and ``read_analysis``."""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..._json import jsonable
+from ..._version import __version__
+from ...animation import Clip, Topology
+from ...errors import AssetJumpError, ReadError
+from .accessors import DEFAULT_MAX_ELEMENTS, Document, load_document
+from .build import f32_list
+from .reading import _extras_block, _geometry, _regroup
+
+#: Version of the ``node.extras.assetjump`` block.
+FORMAT_VERSION = 1
+GENERATOR = f"assetjump {__version__}"
+SCHEMA_NAME = "assetjump-extras.schema.json"
+
+log = logging.getLogger("assetjump.formats.gltf")
+
+
+def analysis_node(doc: Document) -> tuple[int, dict[str, Any], dict[str, Any]] | None:
+    """``(index, node, extras.assetjump)`` of the first mesh node holding an analysis."""
+    for i, node in enumerate(doc.array("nodes")):
+        block = _extras_block(doc, node) if isinstance(node, dict) else None
+        if block is not None and block.get("kind") == "analysis" and "mesh" in node:
+            return i, node, block
+    return None
+
+
+def _rle(counts: np.ndarray) -> list[list[int]]:
+    if counts.size == 0:
+        return []
+    change = np.flatnonzero(np.diff(counts)) + 1
+    starts = np.concatenate([[0], change])
+    lengths = np.diff(np.concatenate([starts, [counts.size]]))
+    return [[int(counts[s]), int(n)] for s, n in zip(starts, lengths)]
+
+
+def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
+    """Read an :class:`~assetjump.Analysis` back from a file written by :func:`write`.
+
+    Eigenframes and the mean are recovered from the remapped morph targets
+    (``F_k = target_k / scale_k``, ``mean = base - sum_k offset_k F_k``), so they match the
+    written analysis to float32 rounding; everything else is exact.
+    """
+    from scipy import sparse
+
+    from ...analysis.result import Analysis, LoopTable
+
+    p = Path(path)
+    doc = load_document(p, max_elements=int(options.get("max_elements", DEFAULT_MAX_ELEMENTS)))
+    found = analysis_node(doc)
+    if found is None:
+        raise ReadError("no node with an assetjump analysis in extras.assetjump", p)
+    node_index, node, b = found
+    try:
+        version = int(b.get("formatVersion", 0))
+        if version > FORMAT_VERSION or version < 1:
+            raise ReadError(f"extras.assetjump formatVersion {version} not supported "
+                            f"(this reader knows 1..{FORMAT_VERSION})", p)
+        geo = _geometry(doc, int(node["mesh"]), skinned=False)
+        c = int(b["nComponents"])
+        l = int(b["nFrames"])
+        first = int(b.get("targets", {}).get("first", 0))
+        n_pts = geo.positions.shape[0]
+        if geo.target_positions.shape[0] < first + c:
+            raise ReadError(f"mesh has {geo.target_positions.shape[0]} morph targets, the "
+                            f"analysis needs {first + c}", p)
+        offset = np.asarray(b["weightRemap"]["offset"], np.float64)
+        scale = np.asarray(b["weightRemap"]["scale"], np.float64)
+        if offset.shape != (c,) or scale.shape != (c,) or np.any(scale == 0):
+            raise ReadError("extras.assetjump.weightRemap: need c offsets and non-zero scales",
+                            p)
+        tp = geo.target_positions[first:first + c].astype(np.float64)
+        eig = tp / scale[:, None, None]
+        mean = geo.positions.astype(np.float64) - np.einsum("k,kvi->vi", offset, eig)
+        with np.errstate(over="ignore", invalid="ignore"):
+            weights = np.asarray(b["weights"], np.float64).reshape(l, c).astype(np.float32)
+        times = np.asarray(b["times"], np.float64)
+        rate = float(b["frameRate"])
+        if not np.isfinite(weights).all():
+            raise ReadError("extras.assetjump.weights: non-finite or out-of-range values", p)
+        if times.shape != (l,) or not np.isfinite(times).all() or np.any(np.diff(times) <= 0):
+            raise ReadError(f"extras.assetjump.times: expected {l} increasing finite values", p)
+        if not (np.isfinite(rate) and rate > 0):
+            raise ReadError(f"extras.assetjump.frameRate: must be > 0, got {rate!r}", p)
+        acc = b.get("accessors", {})
+
+        # tools such as gltf-transform prune and renumber accessors referenced only from
+        # extras: find them by name. Files from writers before the names (no accessor named
+        # "assetjump.*") keep their stored indices, which nothing has renumbered then.
+        named = {a.get("name"): i for i, a in enumerate(doc.array("accessors"))
+                 if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
+
+        def data(key: str, shape: tuple[int, ...]) -> np.ndarray | None:
+            index = named.get(f"assetjump.{key}") if named else acc.get(key)
+            if index is None:
+                return None
+            if named and key in acc and acc[key] != index:
+                log.info("%s: accessor %s moved from %s to %s", p, key, acc[key], index)
+            a = doc.accessor(index)
+            if a.size != int(np.prod(shape)):
+                raise ReadError(f"extras.assetjump.accessors.{key}: expected {shape} values", p)
+            return a.reshape(shape)
+
+        cv = int(b.get("nVelocityComponents", 0))
+        vmean = data("velocityMean", (n_pts, 3))
+        veig = data("velocityEigenframes", (cv, n_pts, 3))
+        vw = data("velocityWeights", (l, cv))
+        if vmean is None or veig is None or vw is None:
+            cv = 0
+            vmean = np.zeros((n_pts, 3), np.float32)
+            veig = np.zeros((0, n_pts, 3), np.float32)
+            vw = np.zeros((l, 0), np.float32)
+        normal_mean = data("normalMean", (n_pts, 3))
+        normal_offsets = None
+        if normal_mean is not None and geo.target_normals is not None:
+            normal_offsets = (geo.target_normals[first:first + c].astype(np.float64)
+                              / scale[:, None, None]).astype(np.float32)
+        jm = b["jumpMap"]
+        data_ = _list_array(jm["data"], np.float64, "jumpMap.data", p)
+        cols = _list_array(jm["indices"], np.int64, "jumpMap.indices", p)
+        indptr = _list_array(jm["indptr"], np.int64, "jumpMap.indptr", p)
+        what = "extras.assetjump.jumpMap"
+        if indptr.size != l + 1:
+            raise ReadError(f"{what}: the jump map's index pointer has {indptr.size} entries, "
+                            f"expected {l + 1}", p)
+        if (indptr[0] != 0 or np.any(np.diff(indptr) < 0) or indptr[-1] != data_.size
+                or cols.size != data_.size):
+            raise ReadError(f"{what}: the jump map is not a valid {l} x {l} CSR matrix", p)
+        if cols.size and (cols.min() < 0 or cols.max() >= l):
+            raise ReadError(f"{what}: jump map column index outside [0, {l})", p)
+        if not np.isfinite(data_).all() or np.any(data_ < 0):
+            raise ReadError(f"{what}: jump map probabilities must be finite and >= 0", p)
+        jump = sparse.csr_matrix((data_, cols.astype(np.int32), indptr.astype(np.int32)),
+                                 shape=(l, l))
+        lt = b["loopTable"]
+        lengths = _list_array(lt["lengths"], np.int64, "loopTable.lengths", p)
+        costs = _list_array(lt["costs"], np.float64, "loopTable.costs", p)
+        offsets = _list_array(lt["jumpOffsets"], np.int64, "loopTable.jumpOffsets", p)
+        raw = lt["jumps"]
+        if not isinstance(raw, list) or not all(isinstance(j, list) and len(j) == 2
+                                                for j in raw):
+            raise ReadError("extras.assetjump.loopTable.jumps: expected [from, to] pairs", p)
+        ljumps = _list_array([v for j in raw for v in j], np.int64, "loopTable.jumps",
+                             p).reshape(-1, 2)
+        if (costs.size != lengths.size or offsets.size != lengths.size + 1
+                or ljumps.ndim != 2 or ljumps.shape[1] != 2 or offsets[0] != 0
+                or np.any(np.diff(offsets) < 0) or offsets[-1] != ljumps.shape[0]
+                or (ljumps.size and (ljumps.min() < 0 or ljumps.max() >= l))):
+            raise ReadError("extras.assetjump.loopTable: the loop table's lengths, costs, "
+                            "jumpOffsets and jumps do not fit together (or a jump leaves the "
+                            "frames)", p)
+        loops = LoopTable(lengths.astype(np.int32), costs, offsets.astype(np.int32),
+                          ljumps.astype(np.int32), int(lt["maxLength"]))
+        tris = geo.triangles
+        counts, indices = _regroup(b, tris, np.full(tris.shape[0], 3, np.int32),
+                                   tris.reshape(-1))
+        return Analysis(
+            mean=mean.astype(np.float32), eigenframes=eig.astype(np.float32), weights=weights,
+            eigenvalues=np.asarray(b.get("eigenvalues", np.zeros(c)), np.float64),
+            explained_variance=np.asarray(b.get("explainedVariance", np.zeros(c)), np.float64),
+            velocity_mean=vmean, velocity_eigenframes=veig, velocity_weights=vw,
+            normal_mean=normal_mean, normal_offsets=normal_offsets, jump_map=jump,
+            loop_table=loops, errors=b.get("errors", {}),
+            compression_ratio=float(b.get("compressionRatio", 0.0)),
+            clips=tuple(Clip.from_json(x) for x in b.get("clips", [])),
+            topology=Topology(counts, indices),
+            times=times, frame_rate=rate,
+            options=b.get("options", {}), diagnostics=b.get("diagnostics", {}),
+            metadata={**b.get("metadata", {}), "source": str(p), "node": node_index},
+            name=str(b.get("name", p.stem)),
+        )
+    except AssetJumpError as exc:
+        if isinstance(exc, ReadError):
+            raise
+        raise ReadError(exc.message, p) from None
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
+        raise ReadError(f"extras.assetjump: malformed analysis block ({type(exc).__name__}: "
+                        f"{exc})", p) from None
+
+
+def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
+    """A 1-D array from a JSON list of numbers, or a ReadError naming the field."""
+    if not isinstance(value, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise ReadError(f"extras.assetjump.{what}: expected an array of numbers", path)
+    with np.errstate(over="ignore", invalid="ignore"):
+        arr = np.asarray(value, dtype=np.float64)
+    if np.dtype(dtype).kind in "iu":
+        # int32 on the way in (CSR and loop-table indices): [-2^31, 2^31)
+        if not np.isfinite(arr).all() or np.any(arr != np.round(arr)) or (
+                arr.size and (arr.max() >= 2**31 or arr.min() < -(2**31))):
+            raise ReadError(f"extras.assetjump.{what}: expected integers", path)
+    return arr.astype(dtype)
+
+
+def _jsonable(value: Any) -> Any:
+    def finite(o: Any) -> Any:
+        # glTF JSON has no NaN/Infinity: non-finite metrics become null
+        if isinstance(o, float):
+            return o if np.isfinite(o) else None
+        if isinstance(o, dict):
+            return {k: finite(v) for k, v in o.items()}
+        if isinstance(o, list):
+            return [finite(v) for v in o]
+        return o
+
+    return finite(jsonable(value))
+
+
+def _remap(weights: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-component ``(offset, scale)`` mapping the weights' range onto [0, 1]."""
+    allw = np.concatenate([np.asarray(w, np.float64) for w in (weights, *extra)], axis=0)
+    lo = allw.min(axis=0) if allw.shape[0] else np.zeros(allw.shape[1])
+    hi = allw.max(axis=0) if allw.shape[0] else np.ones(allw.shape[1])
+    scale = hi - lo
+    scale[scale <= 0] = 1.0  # constant component: any scale works, keep the target as is
+    # the float32 values stored in JSON are the ones the reader divides by
+    return lo.astype(np.float32).astype(np.float64), scale.astype(np.float32).astype(np.float64)
+
+
+def _influences(weights: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    u = (np.asarray(weights, np.float64) - offset) / scale
+    return np.clip(u, 0.0, 1.0).astype(np.float32)
+
+
+def _csr_json(jm: Any, costs: list[float] | None = None) -> dict[str, Any]:
+    m = jm.tocsr()
+    m.sort_indices()
+    out = {"format": "csr", "shape": [int(m.shape[0]), int(m.shape[1])],
+           "indptr": m.indptr.astype(np.int64).tolist(),
+           "indices": m.indices.astype(np.int64).tolist(),
+           "data": m.data.astype(np.float64).tolist()}
+    if costs is not None:
+        out["costs"] = costs
+    return out
+
+
+def _loops_json(lt: Any) -> dict[str, Any]:
+    return {"maxLength": int(lt.max_length), "lengths": np.asarray(lt.lengths).tolist(),
+            "costs": np.asarray(lt.costs, np.float64).tolist(),
+            "jumpOffsets": np.asarray(lt.jump_offsets).tolist(),
+            "jumps": np.asarray(lt.jumps).reshape(-1, 2).tolist()}
+
+
+def _player_block(an: Any) -> dict[str, Any]:
+    """What a browser needs besides the jump map to replay ``assetjump.generate``.
+
+    The defaults of :func:`assetjump.generate` (blend, blend mode, max blend, rng), the
+    history length it resolves from the analysis, the portable PCG32 stream and the walk's
+    survival window. The exact procedure is the docstring of
+    :mod:`assetjump.synthesis.walk`.
+    """
+    import inspect
+
+    out: dict[str, Any] = {"spec": "assetjump.synthesis.walk"}
+    try:
+        from ...synthesis import generate
+        from ...synthesis import steering as _steering
+        from ...synthesis import walk as _walk
+        from ...synthesis._rng import STREAM
+    except ImportError as exc:  # synthesis engine absent: the block stays minimal
+        log.debug("no synthesis engine for the player block: %s", exc)
+        return out
+    defaults = {}
+    for name, par in inspect.signature(generate).parameters.items():
+        if par.default is not inspect.Parameter.empty and (
+                par.default is None or isinstance(par.default, (bool, int, float, str))):
+            defaults[name] = par.default
+    opts = dict(an.options or {})
+    out.update({
+        "generateDefaults": defaults,
+        "history": int(opts.get("history", 3)),
+        "window": int(getattr(_walk, "WINDOW", 32)),
+        # steering's per-move time cost (steering.STEP): the web player's cost-to-go needs it
+        "steerStep": float(getattr(_steering, "STEP", 0.0)),
+        "rng": {"algorithm": "pcg32", "reference": "pcg_basic.c pcg32_srandom_r",
+                "initstate": "seed mod 2**64", "initseq": int(STREAM),
+                "uniform": "(out + 0.5) / 2**32"},
+    })
+    return _jsonable(out)
+
+
+def _jump_costs(an: Any) -> list[float] | None:
+    """Transition costs aligned with the CSR entries of the jump map (None if unknown)."""
+    try:
+        from ...synthesis.walk import transition_cost_matrix
+
+        costs = transition_cost_matrix(an).tocsr()
+    except Exception as exc:  # costs are a convenience for players, never fatal
+        log.debug("no transition costs for %s: %s", an.name, exc)
+        return None
+    costs.sort_indices()
+    jm = an.jump_map.tocsr()
+    jm.sort_indices()
+    if not (np.array_equal(costs.indptr, jm.indptr) and np.array_equal(costs.indices,
+                                                                        jm.indices)):
+        return None
+    data = np.asarray(costs.data, np.float64)
+    return data.tolist() if np.isfinite(data).all() else None
+
+
+def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
+                    accessors: dict[str, int]) -> dict[str, Any]:
+    return {
+        "formatVersion": FORMAT_VERSION, "kind": "analysis", "generator": GENERATOR,
+        "name": an.name, "frameRate": float(an.frame_rate), "nFrames": an.n_frames,
+        "nPoints": an.n_points, "nComponents": an.n_components,
+        "nVelocityComponents": an.n_velocity_components,
+        "targets": {"first": 0, "count": an.n_components},
+        "weightRemap": {"offset": f32_list(offset), "scale": f32_list(scale)},
+        "weights": np.asarray(an.weights, np.float32).astype(str).astype(float).tolist()
+        if an.weights.size else [[] for _ in range(an.n_frames)],
+        "times": np.asarray(an.times, np.float64).tolist(),
+        "clips": [c.to_json() for c in an.clips],
+        "jumpMap": _csr_json(an.jump_map, _jump_costs(an)),
+        "loopTable": _loops_json(an.loop_table),
+        "eigenvalues": np.asarray(an.eigenvalues, np.float64).tolist(),
+        "explainedVariance": np.asarray(an.explained_variance, np.float64).tolist(),
+        "errors": _jsonable(an.errors), "compressionRatio": float(an.compression_ratio),
+        "options": _jsonable(an.options), "diagnostics": _jsonable(an.diagnostics),
+        "metadata": _jsonable(an.metadata), "player": _player_block(an),
+        "topology": {"faceVertexCounts": _rle(an.topology.face_vertex_counts)},
+        "accessors": accessors,
+    }
+
+
+def _sequence_block(seq: Any, bake: str, offset: np.ndarray | None,
+                    scale: np.ndarray | None) -> dict[str, Any]:
+    tr = seq.transitions
+    block: dict[str, Any] = {
+        "formatVersion": FORMAT_VERSION, "kind": "sequence", "generator": GENERATOR,
+        "bake": bake, "frameRate": float(seq.frame_rate), "nFrames": seq.n_frames,
+        "nComponents": seq.analysis.n_components, "isLoop": bool(seq.is_loop),
+        "closingKey": bool(seq.is_loop and seq.n_frames > 1),
+        "seed": None if seq.seed is None else int(seq.seed),
+        "sourceFrames": np.asarray(seq.source_frames, np.int64).tolist(),
+        "transitions": {k: np.asarray(tr[k]).tolist() for k in tr.dtype.names or ()},
+        "options": _jsonable(seq.options),
+        "analysis": {"name": seq.analysis.name, "nFrames": seq.analysis.n_frames,
+                     "clips": [c.to_json() for c in seq.analysis.clips]},
+    }
+    if offset is not None and scale is not None:
+        block["weightRemap"] = {"offset": f32_list(offset), "scale": f32_list(scale)}
+    return block
