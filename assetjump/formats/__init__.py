@@ -34,6 +34,32 @@ _UNANTICIPATED = (KeyError, IndexError, TypeError, ValueError, AttributeError, O
                   RecursionError, struct.error, zipfile.BadZipFile, EOFError, UnicodeError)
 
 
+def _check_options(fn: Any, options: dict[str, Any], path: Path, error: type[AssetJumpError],
+                   what: str) -> None:
+    """Refuse keyword options the format function does not declare.
+
+    A misspelt option (``compresion="meshopt"``) used to be ignored silently; the function's
+    own signature is the list of what it accepts. A third-party plugin whose function takes
+    ``**options`` is passed everything (it checks for itself).
+    """
+    import inspect
+
+    if not options:
+        return
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):  # a builtin or C function: nothing to check against
+        return
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return
+    known = {p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        accepted = ", ".join(sorted(known - {"path", "obj"})) or "none"
+        raise error(f"unknown {what} option(s) {', '.join(map(repr, unknown))} "
+                    f"(accepted: {accepted})", path)
+
+
 def _unanticipated(exc: BaseException, path: Path) -> ReadError:
     text = str(exc).splitlines()[0] if str(exc) else ""
     return ReadError(f"malformed input the reader did not anticipate ({type(exc).__name__}: "
@@ -62,6 +88,7 @@ def read(path: str | os.PathLike[str], format: str | None = None, **options: Any
 
 def _call_reader(fn: Any, p: Path, options: dict[str, Any]) -> Any:
     """Run a format reader; anything but an AssetJumpError becomes one ReadError."""
+    _check_options(fn, options, p, ReadError, f"{getattr(fn, '__name__', 'read')}")
     try:
         return fn(p, **options)
     except AssetJumpError:
@@ -167,6 +194,7 @@ def write(obj: object, path: str | os.PathLike[str], format: str | None = None,
     _, module = find_format(target, format, kind=kind, mode="write")
     meta = getattr(obj, "metadata", None) or getattr(getattr(obj, "analysis", None), "metadata", {})
     check_not_input(target, meta.get("source") if isinstance(meta, dict) else None)
+    _check_options(module.write, options, target, WriteError, "write")
     try:
         with atomic_path(target) as tmp:
             module.write(obj, tmp, **options)
