@@ -80,6 +80,7 @@ def _morph_reference(path: Path, anim_index: int, key: int) -> np.ndarray:
     out = raw.acc(anim.samplers[ch.sampler].output).ravel()
     n_t = len(mesh.primitives[0].targets)
     w = out.reshape(-1, n_t)[key]
+    key_time = float(raw.acc(anim.samplers[ch.sampler].input).ravel()[key])
     parts = []
     for prim in mesh.primitives:
         base = raw.acc(prim.attributes.POSITION)
@@ -88,7 +89,7 @@ def _morph_reference(path: Path, anim_index: int, key: int) -> np.ndarray:
         parts.append(base)
     pts = np.concatenate(parts)
     world = _trs(g.nodes[node_i])
-    return pts @ world[:3, :3].T + world[:3, 3]
+    return pts @ world[:3, :3].T + world[:3, 3], key_time
 
 
 @needs_data
@@ -97,7 +98,8 @@ def _morph_reference(path: Path, anim_index: int, key: int) -> np.ndarray:
     [
         ("AnimatedMorphCube/AnimatedMorphCube.gltf", 127, 24, ["Square"]),
         ("AnimatedMorphSphere/AnimatedMorphSphere.gltf", 217, 1876, ["Globe"]),
-        ("SimpleMorph/SimpleMorph.gltf", 5, 3, ["animation_0"]),
+        # 5 keys 1 s apart: interpolated at 30 fps as a player shows it, not 5 frames at 1 fps
+        ("SimpleMorph/SimpleMorph.gltf", 121, 3, ["animation_0"]),
         ("MorphStressTest/MorphStressTest.gltf", 281 + 59 + 191, 1528,
          ["Individuals", "TheWave", "Pulse"]),
         ("Fox/Fox.glb", None, 1728, ["Survey", "Walk", "Run"]),
@@ -132,9 +134,11 @@ def test_every_sample_file_reads(rel, n_frames, n_points, clips):
 def test_morph_frames_match_raw_evaluation(rel, anim_index, keys):
     anim = aj.read(DATA / rel)
     clip = anim.clip_ranges()[anim_index]
-    for k in keys:  # uniform keys: frame k of the clip is key k
-        ref = _morph_reference(DATA / rel, anim_index, k)
-        np.testing.assert_allclose(anim.points[clip.start + k], ref, atol=2e-5)
+    t0 = anim.metadata["clip_times"][anim_index]["start"]
+    for k in keys:  # the frame on key k's time (the keys lie on the frame grid)
+        ref, key_time = _morph_reference(DATA / rel, anim_index, k)
+        frame = clip.start + round((key_time - t0) * anim.frame_rate)
+        np.testing.assert_allclose(anim.points[frame], ref, atol=2e-5)
 
 
 def _skin_reference(path: Path, anim_index: int, key: int) -> np.ndarray:
@@ -296,7 +300,7 @@ def test_sparse_accessor_without_buffer_view(tmp_path):
     doc["animations"] = [{"samplers": [{"input": 2, "output": 3, "interpolation": "STEP"}],
                           "channels": [{"sampler": 0, "target": {"node": 0,
                                                                  "path": "weights"}}]}]
-    anim = aj.read(_gltf(tmp_path, doc, blob + times.tobytes() + weights.tobytes()))
+    anim = aj.read(_gltf(tmp_path, doc, blob + times.tobytes() + weights.tobytes()), fps=1)
     assert anim.n_frames == 2
     np.testing.assert_allclose(anim.points[1, 2], [0, 1, 2.5])
     np.testing.assert_allclose(anim.points[0], base)

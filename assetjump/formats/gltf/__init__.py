@@ -7,15 +7,18 @@ transforms), :mod:`.accessors` (the document and its typed accessors), :mod:`.ex
 assetjump's rules).
 
 Reading
-    The selected mesh node's primitives are merged into one topology (vertex order:
-    primitives in order, each primitive's vertices in accessor order; primitives sharing
-    their vertex accessors share vertices). Morph weights come from ``weights`` channels,
-    node transforms from TRS channels (LINEAR with quaternion slerp, STEP, CUBICSPLINE);
-    skinned meshes are baked by linear blend skinning. Every glTF animation that moves the
-    mesh becomes one :class:`~assetjump.Clip`. Frames are the keyframe times when all
-    selected keys lie on one uniform grid, else samples at ``fps`` (default 30).
-    Positions are in world space (the node's world transform, or the skeleton for skinned
-    meshes, as a viewer shows them); ``space="local"`` keeps mesh space for unskinned meshes.
+    The whole animated asset: every mesh node of the default scene whose world-space
+    geometry some animation changes (morph weights; skins; TRS of the node, an ancestor, a
+    joint or a joint's ancestor, so rigid parts count) is read into one animation. Point
+    order: those nodes depth first in scene order, each node's primitives in order
+    (primitives sharing their vertex accessors share vertices), one ``Part`` per (node,
+    mesh, primitive). Every glTF animation that moves a part is one
+    :class:`~assetjump.Clip`, all sampled at one frame rate: the key grid when every clip
+    shares one of >= 10 keys/s, else 30 fps (``fps=`` overrides), interpolated between keys
+    as a player does (LINEAR with slerp, STEP, CUBICSPLINE). Skins and node transforms are
+    matrix products per block of frames (float32, float64 when that would not be within
+    1e-6 of the bounding box). Positions are in world space; ``space="local"`` keeps mesh
+    space for unskinned parts; ``mesh=`` reads a single mesh node.
 
 Writing (one self-contained file; GLB or .gltf with an embedded base64 buffer, by suffix)
     - Analysis: base = mean with each component's weights remapped to [0, 1] (DCC importers

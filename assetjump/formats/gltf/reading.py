@@ -10,8 +10,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import sparse
 
-from ...animation import Animation, Clip
+from ...animation import Animation, Clip, Part
 from ...errors import ReadError
 from . import skin as sk
 from .accessors import DEFAULT_MAX_ELEMENTS, Document, load_document
@@ -30,6 +31,9 @@ class _Geometry:
     weights: np.ndarray | None  # (V, K) float32
     position_block: np.ndarray  # (T + 1, V, 3): targets, then the base
     normal_block: np.ndarray | None  # (T + 1, V, 3) when there are normal targets
+    # per primitive with triangles: (index, first vertex, vertex count, first triangle,
+    # triangle count, material)
+    primitives: list[tuple[int, int, int, int, int, int | None]]
 
 
 def _triangles_of(doc: Document, prim: dict[str, Any], n_verts: int, where: str
@@ -59,7 +63,15 @@ def _triangles_of(doc: Document, prim: dict[str, Any], n_verts: int, where: str
     return np.stack([idx[i + 1], idx[i + 2], np.full_like(i, idx[0])], axis=1)  # fan
 
 
-def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
+def _geometry(doc: Document, mesh_index: int, n_joints: int = 0, *, skinned: bool = False
+              ) -> _Geometry:
+    """Merged vertices and triangles of a mesh; skin attributes read when ``n_joints``.
+
+    ``skinned`` is accepted for callers of the one-mesh reader (``skinned=False`` is the
+    default; skin attributes need the joint count to be checked).
+    """
+    del skinned
+    skinned = n_joints > 0
     mesh = doc.item("meshes", mesh_index)
     prims = mesh.get("primitives")
     if not isinstance(prims, list) or not prims:
@@ -67,6 +79,8 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
     parts: list[dict[str, Any]] = []
     seen: dict[tuple[Any, ...], int] = {}
     tris_all: list[np.ndarray] = []
+    records: list[tuple[int, int, int, int, int, int | None]] = []
+    n_tris = 0
     n_targets: int | None = None
     total = 0
     for pi, prim in enumerate(prims):
@@ -108,6 +122,11 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
         tris = _triangles_of(doc, prim, count, where)
         if tris is not None:
             tris_all.append(tris + offset)
+            material = prim.get("material")
+            records.append((pi, offset, count, n_tris, tris.shape[0],
+                            material if isinstance(material, int)
+                            and not isinstance(material, bool) else None))
+            n_tris += tris.shape[0]
     if not tris_all:
         raise ReadError(f"meshes[{mesh_index}] has no triangle primitives", doc.path)
     t_count = n_targets or 0
@@ -150,11 +169,47 @@ def _geometry(doc: Document, mesh_index: int, skinned: bool) -> _Geometry:
                     if j.shape != (n, 4) or w.shape != (n, 4) or j.dtype.kind not in "u":
                         raise ReadError(f"{p['where']}: {jk}/{wk} must be VEC4 of {n}",
                                         doc.path)
+                    _check_skin_attributes(doc, j, w, n_joints, p["where"], attrs, s)
                     joints[sl, 4 * s: 4 * s + 4] = j
                     weights[sl, 4 * s: 4 * s + 4] = w
         off += n
     tris = np.concatenate(tris_all).astype(np.int32)
-    return _Geometry(pos, nrm, tpos, tnrm, tris, joints, weights, pos_block, nrm_block)
+    if joints is not None and weights is not None:
+        joints[joints >= n_joints] = 0  # weightless slots may hold anything: point them at 0
+        weights = _normalised_weights(weights)
+    return _Geometry(pos, nrm, tpos, tnrm, tris, joints, weights, pos_block, nrm_block,
+                     records)
+
+
+def _check_skin_attributes(doc: Document, joints: np.ndarray, weights: np.ndarray,
+                           n_joints: int, where: str, attrs: dict[str, Any], s: int) -> None:
+    """Refuse NaN, infinite or negative weights and weighted joints outside the skin."""
+    wk, jk = f"WEIGHTS_{s}", f"JOINTS_{s}"
+    bad = ~np.isfinite(weights) | (weights < 0)
+    if bad.any():
+        v, c = (int(x) for x in np.argwhere(bad)[0])
+        raise ReadError(f"{where}.attributes.{wk} (accessor {attrs[wk]}): weight "
+                        f"{float(weights[v, c])!r} at vertex {v} (weights must be finite and "
+                        ">= 0)", doc.path)
+    out = (joints >= n_joints) & (weights > 0)
+    if out.any():
+        v, c = (int(x) for x in np.argwhere(out)[0])
+        raise ReadError(f"{where}.attributes.{jk} (accessor {attrs[jk]}): joint "
+                        f"{int(joints[v, c])} at vertex {v} is beyond the skin's {n_joints} "
+                        "joints", doc.path)
+
+
+def _normalised_weights(weights: np.ndarray) -> np.ndarray:
+    """Weights divided by their sum per vertex, as three.js's ``normalizeSkinWeights``.
+
+    A vertex whose weights are all zero is bound to its first joint slot (three.js does
+    the same), so no vertex collapses to the origin.
+    """
+    total = weights.sum(axis=1, dtype=np.float64)
+    zero = total <= 0
+    out = (weights / np.where(zero, 1.0, total)[:, None]).astype(np.float32)
+    out[zero, 0] = 1.0
+    return out
 
 
 def _vec3(doc: Document, index: Any, n: int, what: str) -> np.ndarray:
@@ -201,32 +256,68 @@ def _affecting(doc: Document, parents: np.ndarray, node: int) -> tuple[set[int],
     return set(sk.ancestors(parents, node)), []
 
 
-def _select_node(doc: Document, parents: np.ndarray, mesh: Any, anim_nodes: list[set[Any]]
-                 ) -> int:
+_TRS = ("translation", "rotation", "scale")
+MIN_KEY_RATE = 10.0
+"""Key grids sparser than this (RiggedFigure: 2 keys 1.25 s apart) are sampled at 30 fps."""
+DEFAULT_RATE = 30.0
+
+
+def _moved_by(doc: Document, parents: np.ndarray, node: int, anim_nodes: list[set[Any]],
+              n_targets: int) -> list[bool]:
+    """Per animation: does it move ``node``'s world-space geometry?
+
+    It does when a channel drives the node's morph weights (the mesh has targets), or the
+    TRS of the node or an ancestor (unskinned), or of a skin joint or a joint's ancestor.
+    """
+    moved, _ = _affecting(doc, parents, node)
+    return [any((n == node and p == "weights" and n_targets > 0) or (p in _TRS and n in moved)
+                for n, p in s) for s in anim_nodes]
+
+
+def _scene_mesh_nodes(doc: Document, parents: np.ndarray) -> list[int]:
+    """Mesh nodes of the default scene, depth first (roots in scene order, then children).
+
+    Without scenes, every root node in index order stands in for the scene.
+    """
+    nodes = doc.array("nodes")
+    scenes = doc.array("scenes")
+    if scenes:
+        index = doc.json.get("scene", 0)
+        roots = doc.item("scenes", index).get("nodes", [])
+        if not isinstance(roots, list) or not all(
+                isinstance(r, int) and not isinstance(r, bool) and 0 <= r < len(nodes)
+                for r in roots):
+            raise ReadError(f"scenes[{index}].nodes: expected node indices", doc.path)
+    else:
+        roots = [i for i in range(len(nodes)) if parents[i] == -1]
+    out: list[int] = []
+    seen: set[int] = set()
+    stack = list(reversed(roots))
+    while stack:
+        i = int(stack.pop())
+        if i in seen:
+            continue
+        seen.add(i)
+        nd = nodes[i] if isinstance(nodes[i], dict) else {}
+        if "mesh" in nd:
+            out.append(i)
+        stack.extend(reversed(nd.get("children", [])))
+    return out
+
+
+def _describe(doc: Document, i: int, animated: bool) -> str:
+    n = doc.item("nodes", i)
+    m = doc.item("meshes", n["mesh"])
+    tags = ["skinned"] if "skin" in n else []
+    tags += ["animated"] if animated else []
+    return (f"node {i} {n.get('name', '')!r} (mesh {n['mesh']} {m.get('name', '')!r}"
+            f"{', ' + ', '.join(tags) if tags else ''})")
+
+
+def _select_node(doc: Document, mesh: Any, animated: dict[int, bool]) -> int:
+    """The one mesh node ``mesh=`` names: node name, mesh name, or mesh index."""
     nodes = doc.array("nodes")
     cands = [i for i, n in enumerate(nodes) if isinstance(n, dict) and "mesh" in n]
-    if not cands:
-        raise ReadError("no node with a mesh", doc.path)
-
-    def animated(i: int) -> bool:
-        moved, _ = _affecting(doc, parents, i)
-        return any((i, "weights") in s or any((m, p) in s for m in moved
-                                              for p in ("translation", "rotation", "scale"))
-                   for s in anim_nodes)
-
-    def describe(i: int) -> str:
-        n = nodes[i]
-        m = doc.item("meshes", n["mesh"])
-        tags = ["skinned"] if "skin" in n else []
-        tags += ["animated"] if animated(i) else []
-        return (f"node {i} {n.get('name', '')!r} (mesh {n['mesh']} {m.get('name', '')!r}"
-                f"{', ' + ', '.join(tags) if tags else ''})")
-
-    if mesh is None:
-        for i in cands:
-            if animated(i):
-                return i
-        return cands[0]
     for i in cands:  # names first, so a node literally named "2" still wins
         n = nodes[i]
         m = doc.item("meshes", n["mesh"])
@@ -237,8 +328,8 @@ def _select_node(doc: Document, parents: np.ndarray, mesh: Any, anim_nodes: list
     for i in cands:
         if isinstance(index, int) and not isinstance(index, bool) and nodes[i]["mesh"] == index:
             return i
-    raise ReadError(f"no mesh {mesh!r}; candidates: {'; '.join(describe(i) for i in cands)}",
-                    doc.path)
+    listed = "; ".join(_describe(doc, i, animated.get(i, False)) for i in cands)
+    raise ReadError(f"no mesh {mesh!r}; candidates: {listed or '(none)'}", doc.path)
 
 
 def _select_clips(doc: Document, clip: Any, names: list[str], affecting: list[bool]
@@ -275,36 +366,203 @@ def _uniform_rate(keys: np.ndarray) -> float | None:
     return float(round(rate)) if abs(rate - round(rate)) < 1e-4 * rate else rate
 
 
+def _common_rate(spans: list[np.ndarray], log_path: Path) -> float:
+    """The frame rate every clip is sampled at when ``fps`` is not given.
+
+    The key grid, when every clip's keys lie on one uniform grid at least
+    :data:`MIN_KEY_RATE` per second (then each frame is a key); otherwise 30 fps, with
+    sparse or irregular keys interpolated between, as a player does.
+    """
+    rates = [_uniform_rate(k) for k in spans]
+    known = {r for r in rates if r is not None}
+    uniform = len(known) == 1 and all(r is not None or k.size < 2 for r, k in zip(rates, spans))
+    if uniform and (rate := known.pop()) >= MIN_KEY_RATE:
+        return rate
+    if spans and any(k.size > 1 for k in spans):
+        log.info("%s: key times are not on one grid of >= %g keys/s; sampling at %g fps",
+                 log_path, MIN_KEY_RATE, DEFAULT_RATE)
+    return DEFAULT_RATE
+
+
+@dataclass
+class _Source:
+    """One mesh node read into the joint animation (one Part per primitive)."""
+
+    node: int
+    mesh: int
+    name: str
+    geo: _Geometry
+    joints: list[int]  # the skin's joint nodes; [] unskinned
+    ibm: np.ndarray | None  # (J, 4, 4) float64
+    used: np.ndarray  # skin joint slots with weight somewhere, (Ju,)
+    weights: Any  # scipy CSR (V, Ju) (a column of ones for rigid parts)
+    default_w: np.ndarray  # (T,)
+    point_start: int = 0
+    blend: sk.LinearBlend | None = None
+
+    @property
+    def n_points(self) -> int:
+        return int(self.geo.positions.shape[0])
+
+    @property
+    def n_targets(self) -> int:
+        return int(self.geo.target_positions.shape[0])
+
+
+def _part_error(doc: Document, node: int, exc: ReadError) -> ReadError:
+    nd = doc.json["nodes"][node]
+    name = nd.get("name") if isinstance(nd, dict) else None
+    return ReadError(f"part {name or f'node {node}'!r} (node {node}): {exc.message}", doc.path)
+
+
+def _source(doc: Document, node_index: int) -> _Source:
+    node = doc.item("nodes", node_index)
+    mesh_index = _int_field(doc, node, "mesh", f"nodes[{node_index}]")
+    mesh = doc.item("meshes", mesh_index)
+    name = node.get("name") or mesh.get("name") or f"node_{node_index}"
+    joints: list[int] = []
+    ibm = None
+    if "skin" in node:
+        skin_index = _int_field(doc, node, "skin", f"nodes[{node_index}]")
+        skin = doc.item("skins", skin_index)
+        joints = [int(j) for j in skin.get("joints", [])]
+        ibm = _inverse_bind(doc, skin, skin_index, len(joints))
+    geo = _geometry(doc, mesh_index, len(joints))
+    n_verts = geo.positions.shape[0]
+    if joints and geo.joints is not None and geo.weights is not None:
+        w = sk.weight_matrix(geo.joints, geo.weights, len(joints))
+        used = np.flatnonzero(np.diff(w.tocsc().indptr))  # skin slots some vertex uses
+        weights = w[:, used].tocsr()
+    else:
+        if joints:  # a skin but no JOINTS_0/WEIGHTS_0: the mesh follows the skin root
+            log.warning("%s: nodes[%d] has a skin but no JOINTS_0/WEIGHTS_0; read as a rigid "
+                        "mesh", doc.path, node_index)
+            joints, ibm = [], None
+        used = np.zeros(1, np.int64)
+        weights = sparse.csr_matrix(np.ones((n_verts, 1)))
+    default_w = _default_weights(doc, node, mesh_index, geo.target_positions.shape[0])
+    return _Source(node_index, mesh_index, str(name), geo, joints, ibm, used, weights,
+                   default_w)
+
+
+def _int_field(doc: Document, obj: dict[str, Any], key: str, where: str) -> int:
+    value = obj.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ReadError(f"{where}.{key}: expected an index, got {value!r}", doc.path)
+    return value
+
+
+def _inverse_bind(doc: Document, skin: dict[str, Any], skin_index: int, n_joints: int
+                  ) -> np.ndarray:
+    """The skin's inverse bind matrices, float64 ``(J, 4, 4)``; identity when absent (spec)."""
+    where = f"skins[{skin_index}]"
+    if n_joints == 0:
+        raise ReadError(f"{where} has no joints", doc.path)
+    if "inverseBindMatrices" not in skin:
+        return np.broadcast_to(np.eye(4), (n_joints, 4, 4))
+    index = skin["inverseBindMatrices"]
+    acc, count, _, dtype = doc.accessor_info(index)
+    what = f"{where}.inverseBindMatrices (accessor {index})"
+    if acc.get("type") != "MAT4" or dtype != np.float32:
+        raise ReadError(f"{what}: expected float MAT4, got {acc.get('type')!r} of {dtype}",
+                        doc.path)
+    if count != n_joints:
+        raise ReadError(f"{what}: {count} matrices for {n_joints} joints", doc.path)
+    ibm = doc.accessor(index).astype(np.float64).reshape(n_joints, 4, 4)
+    finite = np.asarray(np.isfinite(ibm).all(axis=(1, 2)))
+    # a zero (or NaN) inverse bind matrix collapses or poisons every vertex it moves
+    det = np.linalg.det(np.where(finite[:, None, None], ibm, 0.0)[:, :3, :3])
+    scale = np.abs(ibm[:, :3, :3]).max(axis=(1, 2), initial=0.0, where=finite[:, None, None])
+    bad = np.flatnonzero(~finite | (np.abs(det) <= 1e-12 * np.maximum(scale, 1e-100) ** 3))
+    if bad.size:
+        raise ReadError(f"{what}: matrix {int(bad[0])} is singular or not finite", doc.path)
+    return ibm
+
+
+def _topology_changes(doc: Document, anim_index: int, sources: list[_Source]) -> None:
+    """Refuse animations that would change a part's topology (visibility, mesh swaps)."""
+    anim = doc.item("animations", anim_index)
+    by_node = {s.node: s for s in sources}
+    by_mesh = {s.mesh: s for s in sources}
+    for ch in anim.get("channels", []) if isinstance(anim.get("channels"), list) else []:
+        tgt = ch.get("target") if isinstance(ch, dict) else None
+        ext = tgt.get("extensions") if isinstance(tgt, dict) else None
+        pointer = ext.get("KHR_animation_pointer", {}).get("pointer") if isinstance(
+            ext, dict) and isinstance(ext.get("KHR_animation_pointer"), dict) else None
+        if not isinstance(pointer, str):
+            continue
+        bits = pointer.strip("/").split("/")
+        src = None
+        if len(bits) >= 3 and bits[0] == "nodes" and bits[1].isdigit() and (
+                "KHR_node_visibility" in bits or bits[2] in ("mesh", "skin")):
+            src = by_node.get(int(bits[1]))
+        elif len(bits) >= 3 and bits[0] == "meshes" and bits[1].isdigit() and bits[2] != "weights":
+            src = by_mesh.get(int(bits[1]))
+        if src is not None:
+            raise ReadError(f"part {src.name!r} (node {src.node}): animations[{anim_index}] "
+                            f"animates {pointer}, which would change the part's topology",
+                            doc.path)
+
+
 def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
          clip: str | int | SequenceABC[str | int] | None = None, fps: float | None = None,
          space: str = "world", max_elements: int = DEFAULT_MAX_ELEMENTS,
-         **options: Any) -> Animation:
-    """Read a morph and/or skinned glTF animation.
+         reference: bool = False) -> Animation:
+    """Read every animated mesh of a glTF asset (or one, with ``mesh=``) as one animation.
+
+    Parts: every mesh node of the default scene whose world-space geometry changes under
+    some animation (a channel on its morph weights, on the TRS of the node or an ancestor,
+    or on a joint of its skin or a joint's ancestor) is read; nodes that never move are
+    not. Point order: the parts' nodes in depth-first scene order (scene roots in order,
+    children in order), each node's primitives in order (primitives sharing their vertex
+    accessors share one point range); faces likewise, each node's indices offset by its
+    first point. One :class:`~assetjump.Part` per (node, mesh, primitive). An asset where
+    nothing moves reads its first mesh node as one static frame.
+
+    Clips: every glTF animation that moves a part, each from its first to its last key,
+    all sampled at one frame rate: the key grid when all clips share one of at least
+    :data:`MIN_KEY_RATE` keys per second, else 30 fps (``fps=`` overrides); between keys
+    the channels are interpolated as a player does (LINEAR with shortest-path slerp, STEP,
+    CUBICSPLINE), before the first key / after the last they hold. Channels of a clip
+    that leave a part alone keep the rest pose for it.
+
+    Skins: linear blend skinning as in :class:`~.skin.LinearBlend` (float32 products; the
+    float64 path when the result would not be within 1e-6 of the bounding box). Vertex
+    weights are divided by their sum, as three.js's ``normalizeSkinWeights`` does (a vertex
+    with all-zero weights follows its first joint slot); negative or non-finite weights,
+    weighted joint indices beyond the skin and singular or malformed inverse bind
+    matrices are refused naming the accessor. A skin without ``inverseBindMatrices`` uses
+    identities (the spec's default).
 
     Parameters
     ----------
     path : path-like
     mesh : int or str, optional
-        Mesh index, or node/mesh name; default the first animated mesh node.
+        Read only this mesh node: node name, mesh name or mesh index.
     clip : str, int or list of them, optional
-        glTF animation names (or indices) to read; default every animation moving the mesh.
+        glTF animation names (or indices) to read; default every animation moving a part.
     fps : float, optional
-        Sample rate; default the keyframe grid when uniform, else 30.
+        Sample rate for every clip (see above for the default).
     space : {"world", "local"}
-        World space (as viewers show it) or mesh space (unskinned meshes only).
+        World space (as viewers show it) or mesh space (node transforms of unskinned
+        parts ignored).
     max_elements : int
         Refuse files whose decoded arrays would exceed this many values.
+    reference : bool
+        Evaluate skins and node transforms with the slow float64 per-vertex path
+        (:func:`~.skin.blend_reference`), for tests.
 
     Returns
     -------
     Animation
-        ``points`` float32 (n_frames, n_points, 3); ``normals`` when every primitive has
-        them; one clip per glTF animation; metadata ``source``, ``mesh``, ``node``,
-        ``up_axis`` "Y", ``meters_per_unit`` 1.0, ``skinned``, ``clip_times``.
+        ``points`` float32 (n_frames, n_points, 3); ``normals`` when every part has them;
+        one clip per glTF animation; ``parts``; metadata ``source``, ``nodes``, ``meshes``
+        (and ``node``, ``mesh``, ``node_name``, ``mesh_name`` for a one-node read),
+        ``up_axis`` "Y", ``meters_per_unit`` 1.0, ``skinned``, ``space``, ``clip_times``
+        (per clip: name, animation index, start and stop time in seconds),
+        ``morph_targets``.
     """
     p = Path(path)
-    if options:
-        log.debug("gltf.read: ignoring options %s", sorted(options))
     if space not in ("world", "local"):
         raise ReadError(f"space must be 'world' or 'local', got {space!r}", p)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
@@ -313,91 +571,278 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
     parents = sk.node_parents(doc)
     names = _clip_names(doc)
     anim_nodes = [_channel_nodes(doc, i) for i in range(len(names))]
-    node_index = _select_node(doc, parents, mesh, anim_nodes)
-    node = doc.item("nodes", node_index)
-    doc.item("meshes", node["mesh"])  # range- and type-checks the index
-    mesh_index = int(node["mesh"])
-    moved, joints = _affecting(doc, parents, node_index)
-    skinned = bool(joints)
-    relevant = moved | {node_index}
-    affecting = [any(n in relevant for n, _ in s) for s in anim_nodes]
-    clip_ids = _select_clips(doc, clip, names, affecting)
-    geo = _geometry(doc, mesh_index, skinned)
-    n_targets = geo.target_positions.shape[0]
-    default_w = _default_weights(doc, node, mesh_index, n_targets)
+    nodes = doc.array("nodes")
+    if not any(isinstance(n, dict) and "mesh" in n for n in nodes):
+        raise ReadError("no node with a mesh", p)
 
+    def targets_of(i: int) -> int:
+        prims = doc.item("meshes", nodes[i]["mesh"]).get("primitives")
+        first = prims[0] if isinstance(prims, list) and prims else {}
+        t = first.get("targets", []) if isinstance(first, dict) else []
+        return len(t) if isinstance(t, list) else 0
+
+    moves: dict[int, list[bool]] = {}
+
+    def moved(i: int) -> list[bool]:
+        if i not in moves:
+            moves[i] = _moved_by(doc, parents, i, anim_nodes, targets_of(i))
+        return moves[i]
+
+    if mesh is not None:
+        cands = [i for i, n in enumerate(nodes) if isinstance(n, dict) and "mesh" in n]
+        chosen = [_select_node(doc, mesh, {i: any(moved(i)) for i in cands})]
+        clip_ids = _select_clips(doc, clip, names, moved(chosen[0]))
+    else:
+        scene_nodes = _scene_mesh_nodes(doc, parents)
+        wanted = _select_clips(doc, clip, names, [True] * len(names)) if clip is not None \
+            else list(range(len(names)))
+        chosen = [i for i in scene_nodes if any(moved(i)[a] for a in wanted)]
+        if not chosen:  # nothing moves: the first mesh node, one static frame
+            chosen = (scene_nodes or [i for i, n in enumerate(nodes)
+                                      if isinstance(n, dict) and "mesh" in n])[:1]
+        clip_ids = [a for a in wanted if any(moved(i)[a] for i in chosen)]
+
+    sources = []
+    for i in chosen:
+        try:
+            sources.append(_source(doc, i))
+        except ReadError as exc:
+            raise _part_error(doc, i, exc) from None
+    n_points = 0
+    for s in sources:
+        s.point_start = n_points
+        n_points += s.n_points
+
+    relevant: set[int] = set()
+    for s in sources:
+        relevant |= _affecting(doc, parents, s.node)[0] | {s.node}
+    for anim_index in clip_ids:
+        _topology_changes(doc, anim_index, sources)
     channels = [sk.animation_channels(doc, i, relevant) for i in clip_ids]
-    spans = []
-    for chs in channels:
-        keys = np.unique(np.concatenate([c.times for c in chs])) if chs else np.zeros(1)
-        spans.append(keys)
-    rate = fps
-    if rate is None:
-        rates = [_uniform_rate(k) for k in spans]
-        known = {r for r in rates if r is not None}
-        uniform = len(known) == 1 and all(r is not None or k.size < 2
-                                          for r, k in zip(rates, spans))
-        rate = known.pop() if uniform else 30.0
-        if not uniform and clip_ids:
-            log.info("%s: key times are not on one uniform grid; sampling at 30 fps", p)
+    spans = [np.unique(np.concatenate([c.times for c in chs])) if chs else np.zeros(1)
+             for chs in channels]
+    rate = float(fps) if fps is not None else _common_rate(spans, p)
     frame_times = []
     for keys in spans:
         # float32 key times sit a hair off the grid: a frame within 1e-3 of a key counts
         n = int(np.floor((keys[-1] - keys[0]) * rate + 1e-3)) + 1
-        doc.check_elements(n * geo.positions.shape[0] * 3, "sampled frames")
+        doc.check_elements(n * n_points * 3, "sampled frames")
         frame_times.append(keys[0] + np.arange(n) / rate)
-    total_frames = sum(t.size for t in frame_times)
-    doc.check_elements(total_frames * geo.positions.shape[0] * 3 * 2, "sampled frames")
-
-    pts_parts, nrm_parts, clips, clip_times = [], [], [], []
-    start = 0
     plan: list[tuple[int | None, list[sk.Channel], np.ndarray]] = list(
-        zip(clip_ids, channels, frame_times)) or [(None, [], np.zeros(1))]  # static mesh
-    for ci, chs, t in plan:
-        # overflowing or NaN transforms/weights propagate as Inf/NaN, which Animation's
-        # finiteness check then reports as one ReadError naming the frame
+        zip(clip_ids, channels, frame_times)) or [(None, [], np.zeros(1))]  # static asset
+    n_frames = sum(t.size for _, _, t in plan)
+    doc.check_elements(n_frames * n_points * 3 * 2, "sampled frames")
+    with_normals = all(s.geo.normals is not None for s in sources)
+
+    for dtype in ((np.float64,) if reference else (np.float32, np.float64)):
+        points = np.empty((n_frames, n_points, 3), np.float32)
+        normals = np.empty_like(points) if with_normals else None
+        # overflowing or NaN transforms propagate as Inf/NaN, which Animation's finiteness
+        # check then reports as one ReadError naming the frame
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            pts, nrm = _evaluate(doc, parents, node_index, geo, joints, chs, t, default_w,
-                                 space, n_targets)
-        pts_parts.append(pts)
-        nrm_parts.append(nrm)
+            lo, hi, big = _evaluate_all(doc, parents, sources, plan, space, points, normals,
+                                        dtype, reference)
+        # float32 products err by a few ulps of the largest coordinate: exact enough when
+        # that stays within 1e-6 of the bounding box, else redo in float64
+        if dtype == np.float64 or 4 * np.finfo(np.float32).eps * big <= 1e-6 * float(
+                np.linalg.norm(hi - lo)) or not np.isfinite(big):
+            break
+        log.info("%s: coordinates far from the origin for their extent; skinning in float64", p)
+
+    clips, clip_times = [], []
+    start = 0
+    for ci, _, t in plan:
         if ci is not None:
             clips.append(Clip(names[ci], start, start + t.size))
             clip_times.append({"name": names[ci], "animation": ci,
                                "start": float(t[0]), "stop": float(t[-1])})
         start += t.size
-    points = pts_parts[0] if len(pts_parts) == 1 else np.concatenate(pts_parts)
-    normals = None
-    if all(n is not None for n in nrm_parts):
-        normals = nrm_parts[0] if len(nrm_parts) == 1 else np.concatenate(
-            [n for n in nrm_parts if n is not None])
-    times = np.arange(points.shape[0], dtype=np.float64) / rate
-    tris = geo.triangles
-    counts = np.full(tris.shape[0], 3, np.int32)
-    indices = tris.reshape(-1)
-    block = _extras_block(doc, node)
-    if block is not None:
-        counts, indices = _regroup(block, tris, counts, indices)
-        if block.get("closingKey") and points.shape[0] > 1 and len(clips) <= 1:
+    times = np.arange(n_frames, dtype=np.float64) / rate
+    counts, indices, parts = _topology(doc, sources)
+    if len(sources) == 1:
+        block = _extras_block(doc, doc.item("nodes", sources[0].node))
+        if block is not None and block.get("closingKey") and n_frames > 1 and len(clips) <= 1:
             points, times = points[:-1], times[:-1]
             normals = None if normals is None else normals[:-1]
             clips = [Clip(c.name, c.start, min(c.stop, points.shape[0])) for c in clips]
     for a in (points, normals):
         if a is not None:
             a.setflags(write=False)
-    mesh_name = doc.item("meshes", mesh_index).get("name")
-    name = node.get("name") or mesh_name or p.stem
-    meta = {"source": str(p), "format": "gltf", "mesh": mesh_index, "node": node_index,
-            "mesh_name": mesh_name, "node_name": node.get("name"), "up_axis": "Y",
-            "meters_per_unit": 1.0, "skinned": skinned, "space": "world" if skinned else space,
-            "clip_times": clip_times, "morph_targets": n_targets}
+    meta: dict[str, Any] = {
+        "source": str(p), "format": "gltf", "nodes": [s.node for s in sources],
+        "meshes": [s.mesh for s in sources], "up_axis": "Y", "meters_per_unit": 1.0,
+        "skinned": any(s.joints for s in sources),
+        "space": space, "clip_times": clip_times,
+        "morph_targets": sum(s.n_targets for s in sources)}
+    if len(sources) == 1:
+        s = sources[0]
+        nd = doc.item("nodes", s.node)
+        meta.update(mesh=s.mesh, node=s.node, mesh_name=doc.item("meshes", s.mesh).get("name"),
+                    node_name=nd.get("name"))
+        if s.joints:
+            meta["space"] = "world"
+        name = nd.get("name") or meta["mesh_name"] or p.stem
+    else:
+        name = p.stem
     from ...errors import AnimationError
 
     try:
         return Animation(points, counts, indices, times=times, frame_rate=rate,
-                         normals=normals, clips=tuple(clips), name=str(name), metadata=meta)
+                         normals=normals, clips=tuple(clips), name=str(name), metadata=meta,
+                         parts=parts)
     except AnimationError as exc:
         raise ReadError(exc.message, p) from None
+
+
+def _topology(doc: Document, sources: list[_Source]
+              ) -> tuple[np.ndarray, np.ndarray, tuple[Part, ...]]:
+    """Faces of all parts (each source's offset by its first point) and the Part table."""
+    counts_all, indices_all, parts = [], [], []
+    names: set[str] = set()
+    face0 = 0
+    for s in sources:
+        tris = s.geo.triangles
+        counts = np.full(tris.shape[0], 3, np.int32)
+        indices = tris.reshape(-1)
+        recs = s.geo.primitives
+        block = _extras_block(doc, doc.item("nodes", s.node))
+        if block is not None and len(recs) == 1:  # an assetjump file: its polygons back
+            counts, indices = _regroup(block, tris, counts, indices)
+            recs = [(recs[0][0], recs[0][1], recs[0][2], 0, counts.shape[0], recs[0][5])]
+        for pi, v0, nv, f0, nf, material in recs:
+            name = s.name if len(recs) == 1 else f"{s.name}/{pi}"
+            if name in names:
+                name = f"{name}#{s.node}"
+            names.add(name)
+            parts.append(Part(name, {"node": s.node, "mesh": s.mesh, "primitive": pi},
+                              s.point_start + v0, s.point_start + v0 + nv,
+                              face0 + f0, face0 + f0 + nf, material))
+        counts_all.append(counts)
+        indices_all.append(indices.astype(np.int64) + s.point_start)
+        face0 += counts.shape[0]
+    return (np.concatenate(counts_all), np.concatenate(indices_all).astype(np.int32),
+            tuple(parts))
+
+
+BLOCK_ELEMENTS = 1 << 22
+"""Frames are evaluated in blocks of about this many scalars per part (bounds temporaries)."""
+
+
+def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
+                  plan: list[tuple[int | None, list[sk.Channel], np.ndarray]], space: str,
+                  points: np.ndarray, normals: np.ndarray | None, dtype: type,
+                  reference: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """Fill ``points``/``normals`` (n_frames, n_points, 3) clip by clip, block by block.
+
+    Returns the bounding box ``(lo, hi)`` and the largest absolute coordinate.
+    """
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    step = max(1, BLOCK_ELEMENTS // (max(s.n_points for s in sources) * 12))
+    need: set[int] = set()
+    for s in sources:
+        if s.joints:
+            need.update(s.joints[k] for k in s.used)
+        elif space == "world":
+            need.add(s.node)
+    start = 0
+    for ci, chs, t in plan:
+        wch = {c.node: c for c in chs if c.path == "weights"}
+        for a in range(0, t.size, step):
+            tb = t[a:a + step]
+            world = sk.global_transforms(doc, parents, sorted(need), chs, tb) if need else {}
+            f0, f1 = start + a, start + a + tb.size
+            for s in sources:
+                sl = slice(s.point_start, s.point_start + s.n_points)
+                out_p = points[f0:f1, sl]
+                out_n = None if normals is None else normals[f0:f1, sl]
+                try:
+                    local_p, local_n = _morph(s, wch.get(s.node), tb, ci,
+                                              np.float64 if reference else np.float32)
+                except ReadError as exc:
+                    raise ReadError(f"part {s.name!r} (node {s.node}): {exc.message}",
+                                    doc.path) from None
+                mats = _joint_matrices(s, world, space)
+                blo, bhi = _deform(s, mats, local_p, local_n, out_p, out_n, dtype, reference)
+                lo, hi = np.minimum(lo, blo), np.maximum(hi, bhi)
+        start += t.size
+    return lo, hi, float(np.max(np.abs(np.concatenate([lo, hi]))))
+
+
+def _morph(s: _Source, channel: sk.Channel | None, t: np.ndarray, clip: int | None,
+           dtype: type) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Morphed mesh-space positions and normals ``(F, V, 3)``; None without targets."""
+    n_t = s.n_targets
+    if not n_t:
+        return None, None
+    w = np.broadcast_to(s.default_w, (t.size, n_t))
+    if channel is not None:
+        w = sk.sample(channel, t)
+        if w.shape[1] != n_t:
+            raise ReadError(f"the weights channel of animations[{clip}] drives {w.shape[1]} "
+                            f"targets, the mesh has {n_t}")
+    w1: np.ndarray = np.empty((t.size, n_t + 1), dtype)
+    w1[:, :n_t] = w
+    w1[:, n_t] = 1.0  # the base rides along as one more target
+    geo = s.geo
+    pts = (w1 @ geo.position_block.reshape(n_t + 1, -1).astype(dtype, copy=False)).reshape(
+        t.size, -1, 3)
+    nrm = None
+    if geo.normal_block is not None:
+        nrm = (w1 @ geo.normal_block.reshape(n_t + 1, -1).astype(dtype, copy=False)).reshape(
+            t.size, -1, 3)
+    return pts, nrm
+
+
+_EYE = np.eye(4)
+
+
+def _joint_matrices(s: _Source, world: dict[int, np.ndarray], space: str) -> np.ndarray | None:
+    """``(F, J, 4, 4)`` float64 matrices deforming the source; None for the identity."""
+    if s.joints:
+        assert s.ibm is not None
+        mats = np.stack([world[s.joints[k]] for k in s.used], axis=1)
+        return np.asarray(mats @ s.ibm[s.used])
+    if space != "world":
+        return None
+    m = world[s.node]
+    if np.abs(m - _EYE).max() <= 1e-12:
+        return None
+    return m[:, None]
+
+
+def _deform(s: _Source, mats: np.ndarray | None, local_p: np.ndarray | None,
+            local_n: np.ndarray | None, out_p: np.ndarray, out_n: np.ndarray | None,
+            dtype: type, reference: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Write the source's frames into ``out_p``/``out_n``; returns their bounding box."""
+    geo = s.geo
+    f = out_p.shape[0]
+    if mats is None:
+        src = geo.positions if local_p is None else local_p
+        out_p[...] = src
+        if out_n is not None:
+            out_n[...] = geo.normals if local_n is None else local_n
+            sk._normalise(out_n)
+        flat = np.asarray(src).reshape(-1, 3)
+        return flat.min(axis=0), flat.max(axis=0)
+    if reference:
+        rest_p = geo.positions[None] if local_p is None else local_p
+        rest_n = (None if geo.normals is None else geo.normals[None]) if local_n is None \
+            else local_n
+        pts, nrm = sk.blend_reference(rest_p, rest_n if out_n is not None else None,
+                                      s.weights.toarray(), mats)
+        out_p[...] = pts
+        if out_n is not None and nrm is not None:
+            out_n[...] = nrm
+        flat = pts.reshape(-1, 3)
+        return flat.min(axis=0), flat.max(axis=0)
+    if s.blend is None or s.blend.dtype != np.dtype(dtype):
+        s.blend = sk.LinearBlend(s.weights, geo.positions, geo.normals, dtype=dtype,
+                                 block_elements=BLOCK_ELEMENTS)
+    normals = None
+    if local_p is not None and geo.normals is not None:
+        normals = local_n if local_n is not None else np.broadcast_to(
+            geo.normals, (f, *geo.normals.shape))
+    return s.blend.apply(mats, out_p, out_n, points=local_p, normals=normals)
 
 
 def _default_weights(doc: Document, node: dict[str, Any], mesh_index: int, n: int
@@ -412,66 +857,6 @@ def _default_weights(doc: Document, node: dict[str, Any], mesh_index: int, n: in
     if arr is None or arr.shape != (n,) or not np.isfinite(arr).all():
         raise ReadError(f"meshes[{mesh_index}].weights: expected {n} numbers", doc.path)
     return arr
-
-
-def _evaluate(doc: Document, parents: np.ndarray, node_index: int, geo: _Geometry,
-              joints: list[int], chs: list[sk.Channel], t: np.ndarray, default_w: np.ndarray,
-              space: str, n_targets: int) -> tuple[np.ndarray, np.ndarray | None]:
-    n_verts = geo.positions.shape[0]
-    wch = [c for c in chs if c.path == "weights" and c.node == node_index]
-    if n_targets:
-        w = np.broadcast_to(default_w, (t.size, n_targets)).astype(np.float32)
-        if wch:
-            sampled = sk.sample(wch[-1], t)
-            if sampled.shape[1] != n_targets:
-                raise ReadError(f"weights channel drives {sampled.shape[1]} targets, the mesh "
-                                f"has {n_targets}", doc.path)
-            w = sampled.astype(np.float32)
-        w1 = np.empty((t.size, n_targets + 1), np.float32)
-        w1[:, :n_targets] = w
-        w1[:, n_targets] = 1.0  # the base rides along as one more target
-        pts = (w1 @ geo.position_block.reshape(n_targets + 1, n_verts * 3)).reshape(
-            t.size, n_verts, 3)
-        nrm = None
-        if geo.normals is not None:
-            if geo.normal_block is not None:
-                nrm = (w1 @ geo.normal_block.reshape(n_targets + 1, -1)).reshape(
-                    t.size, n_verts, 3)
-            else:
-                nrm = np.broadcast_to(geo.normals, (t.size, n_verts, 3)).copy()
-    else:
-        pts = np.broadcast_to(geo.positions, (t.size, n_verts, 3)).copy()
-        nrm = None if geo.normals is None else np.broadcast_to(
-            geo.normals, (t.size, n_verts, 3)).copy()
-    if joints and geo.joints is not None and geo.weights is not None:
-        if geo.joints.size and int(geo.joints.max()) >= len(joints):
-            raise ReadError(f"JOINTS_0 index {int(geo.joints.max())} >= {len(joints)} joints",
-                            doc.path)
-        world = sk.global_transforms(doc, parents, joints, chs, t)
-        skin = doc.item("skins", doc.item("nodes", node_index)["skin"])
-        if "inverseBindMatrices" in skin:
-            ibm = doc.accessor(skin["inverseBindMatrices"]).astype(np.float64)
-            if ibm.shape != (len(joints), 4, 4):
-                raise ReadError("skin inverseBindMatrices: expected one MAT4 per joint",
-                                doc.path)
-            finite = np.asarray(np.isfinite(ibm).all(axis=(1, 2)))
-            # a zero (or NaN) inverse bind matrix collapses or poisons every vertex it moves
-            det = np.linalg.det(np.where(finite[:, None, None], ibm, 0.0)[:, :3, :3])
-            bad = np.flatnonzero(~finite | (np.abs(det) <= 1e-24))
-            if bad.size:
-                raise ReadError(f"skin inverseBindMatrices[{int(bad[0])}] is singular or not "
-                                "finite", doc.path)
-        else:
-            ibm = np.broadcast_to(np.eye(4), (len(joints), 4, 4))
-        mats = np.stack([world[j] @ ibm[k] for k, j in enumerate(joints)], axis=1)
-        return sk.skin(pts, nrm, geo.joints, geo.weights, mats)
-    if space == "world":
-        node_world = sk.global_transforms(doc, parents, [node_index], chs, t)[node_index]
-        if not np.allclose(node_world, np.eye(4), rtol=0, atol=1e-12):
-            return sk.transform(pts, nrm, node_world)
-    if nrm is not None:
-        sk._normalise(nrm)
-    return pts, nrm
 
 
 def _extras_block(doc: Document, node: dict[str, Any]) -> dict[str, Any] | None:

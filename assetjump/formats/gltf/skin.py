@@ -1,28 +1,36 @@
 """glTF scene evaluation: node hierarchy, animation sampling, linear blend skinning.
 
-Everything works on whole time arrays at once: a channel is sampled at every frame time
-in one vectorised call, node transforms are (n_frames, 4, 4) stacks, and skinning blends
-joint matrices per vertex in frame chunks so memory stays bounded.
+Everything works on whole time arrays at once: channels sharing key times are sampled in
+one vectorised call, all nodes' transforms are composed together as (n_nodes, n_frames, 4, 4)
+stacks one hierarchy level at a time, and skinning (rigid parts are one-joint skins) is a
+sparse x dense matrix product per block of frames (:class:`LinearBlend`), so memory stays
+bounded by the block size. :func:`blend_reference` is the float64 per-vertex path the
+tests hold the fast one against.
 """
 
 from __future__ import annotations
 
 from collections.abc import Container, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from scipy import sparse
 
 from ...errors import ReadError
 from .accessors import Document
 
 __all__ = [
     "Channel",
+    "LinearBlend",
     "animation_channels",
+    "blend_reference",
     "cofactor",
     "global_transforms",
     "node_parents",
     "sample",
-    "skin",
+    "sample_many",
+    "weight_matrix",
 ]
 
 _PATH_WIDTH = {"translation": 3, "rotation": 4, "scale": 3}
@@ -181,6 +189,9 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None)
             raise ReadError(f"{what}.samplers[{si}].input: key times must be finite and "
                             "strictly increasing", doc.path)
         values = doc.accessor(smp.get("output")).astype(np.float64)
+        if not np.isfinite(values).all():  # NaN keys would put NaN into every point
+            raise ReadError(f"{what}.samplers[{si}].output (accessor {smp.get('output')}): "
+                            "non-finite value", doc.path)
         k = times.size
         per_key = 3 if interp == "CUBICSPLINE" else 1
         if path == "weights":
@@ -199,6 +210,7 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None)
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Shortest-path slerp of quaternion stacks ``(..., 4)`` at ``u`` (broadcast to ``(...,)``)."""
     d = np.sum(q0 * q1, axis=-1, keepdims=True)
     q1 = np.where(d < 0, -q1, q1)  # shortest path, as three.js and the spec's sample code
     d = np.abs(d)
@@ -213,75 +225,132 @@ def _slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), 1e-300)
 
 
+def _sample_values(times: np.ndarray, values: np.ndarray, interpolation: str, rotation: bool,
+                   t: np.ndarray) -> np.ndarray:
+    """Sample keys ``values (k, m)`` (``(k, 3, m)`` for CUBICSPLINE) at times ``t``.
+
+    ``rotation`` marks ``m = 4 n`` quaternion columns: slerped (LINEAR) or normalised
+    (CUBICSPLINE) per quaternion, as three.js's interpolants do. Returns float64 ``(len(t), m)``.
+    """
+    k = times.size
+    cubic = interpolation == "CUBICSPLINE"
+    vals = values[:, 1] if cubic else values
+    m = vals.shape[1]
+    if k == 1:
+        return np.broadcast_to(vals[0], (t.size, m)).copy()
+    if interpolation == "STEP":
+        i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, k - 1)
+        return vals[i]
+    i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, k - 2)
+    t0, t1 = times[i], times[i + 1]
+    dt = (t1 - t0)[:, None]
+    u = np.clip((t - t0)[:, None] / dt, 0.0, 1.0)  # before the first / after the last key: hold
+    if cubic:
+        p0, p1 = vals[i], vals[i + 1]
+        m0 = values[i, 2] * dt  # out-tangent of key i, scaled to the interval
+        m1 = values[i + 1, 0] * dt  # in-tangent of key i + 1
+        u2, u3 = u * u, u * u * u
+        out = ((2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * m0
+               + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * m1)
+        if rotation:
+            q = out.reshape(t.size, -1, 4)
+            q /= np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), 1e-300)
+        return np.asarray(out)
+    if rotation:
+        q0 = vals[i].reshape(t.size, -1, 4)
+        q1 = vals[i + 1].reshape(t.size, -1, 4)
+        return _slerp(q0, q1, np.broadcast_to(u, q0.shape[:2])).reshape(t.size, m)
+    return np.asarray(vals[i] * (1 - u) + vals[i + 1] * u)
+
+
 def sample(ch: Channel, t: np.ndarray) -> np.ndarray:
     """Values of a channel at times ``t``: float64 ``(len(t), m)``.
 
     Times before the first key hold the first value, after the last key the last value.
+    LINEAR rotations slerp along the shortest path; CUBICSPLINE is the spec's Hermite
+    spline (tangents scaled by the key interval), rotations normalised afterwards.
     """
-    k = ch.times.size
-    cubic = ch.interpolation == "CUBICSPLINE"
-    vals = ch.values[:, 1] if cubic else ch.values
-    if k == 1:
-        return np.broadcast_to(vals[0], (t.size, vals.shape[1])).copy()
-    if ch.interpolation == "STEP":
-        i = np.clip(np.searchsorted(ch.times, t, side="right") - 1, 0, k - 1)
-        return vals[i].copy()
-    i = np.clip(np.searchsorted(ch.times, t, side="right") - 1, 0, k - 2)
-    t0, t1 = ch.times[i], ch.times[i + 1]
-    dt = t1 - t0
-    u = np.clip((t - t0) / dt, 0.0, 1.0)
-    if cubic:
-        p0, p1 = vals[i], vals[i + 1]
-        m0 = ch.values[i, 2] * dt[:, None]  # out-tangent of key i
-        m1 = ch.values[i + 1, 0] * dt[:, None]  # in-tangent of key i + 1
-        u2, u3 = u * u, u * u * u
-        out = ((2 * u3 - 3 * u2 + 1)[:, None] * p0 + (u3 - 2 * u2 + u)[:, None] * m0
-               + (-2 * u3 + 3 * u2)[:, None] * p1 + (u3 - u2)[:, None] * m1)
-        if ch.path == "rotation":
-            out /= np.maximum(np.linalg.norm(out, axis=-1, keepdims=True), 1e-300)
-        return np.asarray(out)
-    if ch.path == "rotation":
-        return _slerp(vals[i], vals[i + 1], u)
-    return np.asarray(vals[i] * (1 - u)[:, None] + vals[i + 1] * u[:, None])
+    return _sample_values(ch.times, ch.values, ch.interpolation, ch.path == "rotation", t)
+
+
+def sample_many(channels: list[Channel], t: np.ndarray) -> list[np.ndarray]:
+    """:func:`sample` of every channel, channels sharing key times sampled in one call.
+
+    An exported character has a hundred channels per clip on a handful of distinct key
+    arrays; one vectorised call per (key times, interpolation, rotation) group instead of
+    one per channel keeps sampling off the profile.
+    """
+    groups: dict[tuple[bytes, str, bool], list[int]] = {}
+    for i, ch in enumerate(channels):
+        groups.setdefault((ch.times.tobytes(), ch.interpolation, ch.path == "rotation"),
+                          []).append(i)
+    out: list[np.ndarray] = [np.empty(0)] * len(channels)
+    for (_, interp, rotation), members in groups.items():
+        chs = [channels[i] for i in members]
+        widths = [c.values.shape[-1] for c in chs]
+        values = chs[0].values if len(chs) == 1 else np.concatenate(
+            [c.values for c in chs], axis=-1)
+        res = _sample_values(chs[0].times, values, interp, rotation, t)
+        for i, a, b in zip(members, np.cumsum([0, *widths[:-1]]), np.cumsum(widths)):
+            out[i] = res[:, a:b]
+    return out
+
+
+def depth_order(parents: np.ndarray, nodes: Iterable[int]) -> tuple[list[int], np.ndarray]:
+    """``nodes`` and all their ancestors sorted by depth (parents first), and the depths."""
+    seen: set[int] = set()
+    chains = []
+    for i in nodes:
+        chain = ancestors(parents, i, stop=seen)
+        seen.update(chain)
+        chains.append(chain)
+    depth: dict[int, int] = {}
+    for chain in chains:  # each chain ends below an already measured node, or at a root
+        for n in reversed(chain):
+            p = int(parents[n])
+            depth[n] = 0 if p == -1 else depth[p] + 1
+    order = sorted(depth, key=lambda n: (depth[n], n))
+    return order, np.array([depth[n] for n in order], np.int64)
 
 
 def global_transforms(doc: Document, parents: np.ndarray, nodes: Iterable[int],
                       channels: list[Channel], t: np.ndarray) -> dict[int, np.ndarray]:
     """World matrices of ``nodes`` (and their ancestors) at times ``t``.
 
+    All nodes are evaluated together: their local TRS stacks are filled with the rest
+    values and the sampled channels, composed in one vectorised ``T R S``, and multiplied
+    down the hierarchy one depth level at a time (one batched product per level).
+
     Returns
     -------
     dict int -> ndarray of float64, shape (len(t), 4, 4)
     """
-    by_node: dict[int, dict[str, Channel]] = {}
-    for ch in channels:
-        if ch.path != "weights":
-            by_node.setdefault(ch.node, {})[ch.path] = ch
-    cache: dict[int, np.ndarray] = {}
-
-    def world(i: int) -> np.ndarray:
-        if i in cache:
-            return cache[i]
-        m, tr, rot, sc = rest_matrix(doc, i)
-        anim = by_node.get(i, {})
-        if m is not None and not anim:
-            local = np.broadcast_to(m, (t.size, 4, 4))
-        else:
-            tt = sample(anim["translation"], t) if "translation" in anim else tr[None]
-            rr = sample(anim["rotation"], t) if "rotation" in anim else rot[None]
-            ss = sample(anim["scale"], t) if "scale" in anim else sc[None]
-            local = np.broadcast_to(trs_matrix(tt, rr, ss), (t.size, 4, 4))
-        p = int(parents[i])
-        out = local if p == -1 else world(p) @ local
-        cache[i] = out
-        return out
-
-    for i in nodes:
-        # iterative warm-up from the root keeps recursion shallow for deep rigs; stop at
-        # the first cached ancestor so many joints on one deep chain stay O(n)
-        for a in reversed(ancestors(parents, i, stop=cache)):
-            world(a)
-    return cache
+    order, depth = depth_order(parents, nodes)
+    pos = {n: k for k, n in enumerate(order)}
+    n_nodes, n_t = len(order), t.size
+    trs = {"translation": np.empty((n_nodes, n_t, 3)), "rotation": np.empty((n_nodes, n_t, 4)),
+           "scale": np.empty((n_nodes, n_t, 3))}
+    fixed: dict[int, np.ndarray] = {}
+    for n in order:
+        m, tr, rot, sc = rest_matrix(doc, n)
+        k = pos[n]
+        trs["translation"][k], trs["rotation"][k], trs["scale"][k] = tr, rot, sc
+        if m is not None:
+            fixed[k] = m
+    moving = [c for c in channels if c.path != "weights" and c.node in pos]
+    for ch, value in zip(moving, sample_many(moving, t)):
+        k = pos[ch.node]
+        trs[ch.path][k] = value
+        fixed.pop(k, None)  # an animated node uses TRS, as engines do
+    world = trs_matrix(trs["translation"], trs["rotation"], trs["scale"])
+    for k, m in fixed.items():
+        world[k] = m
+    # rows become world matrices level by level: a level's parents are all finished
+    par = np.array([pos.get(int(parents[n]), -1) for n in order], np.int64)
+    bounds = np.flatnonzero(np.diff(depth)) + 1
+    for level in np.split(np.arange(n_nodes), bounds)[1:]:
+        world[level] = np.matmul(world[par[level]], world[level])
+    return {n: world[pos[n]] for n in order}
 
 
 def cofactor(m: np.ndarray) -> np.ndarray:
@@ -290,62 +359,212 @@ def cofactor(m: np.ndarray) -> np.ndarray:
     return np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=-1)
 
 
-def transform(points: np.ndarray, normals: np.ndarray | None, mats: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Apply one matrix per frame: ``points (F, V, 3)``, ``mats (F, 4, 4)``."""
-    lin = mats[:, :3, :3].astype(np.float32)
-    pts = np.matmul(points, lin.transpose(0, 2, 1))
-    pts += mats[:, None, :3, 3].astype(np.float32)
-    nrm = None
-    if normals is not None:
-        nrm = np.matmul(normals, cofactor(mats[:, :3, :3]).astype(np.float32).transpose(0, 2, 1))
-        _normalise(nrm)
-    return pts, nrm
-
-
 def _normalise(v: np.ndarray) -> None:
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    length = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
     np.divide(v, length, out=v, where=length > 0)
 
 
-def skin(points: np.ndarray, normals: np.ndarray | None, joints: np.ndarray,
-         weights: np.ndarray, joint_mats: np.ndarray, *, chunk_elements: int = 1 << 23
-         ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Linear blend skinning.
+def weight_matrix(joints: np.ndarray, weights: np.ndarray, n_joints: int) -> sparse.csr_matrix:
+    """Sparse per-vertex joint weights: float64 ``(V, n_joints)`` CSR from ``(V, K)`` slots.
+
+    Zero weights are dropped, a joint named twice in one vertex's slots gets the sum.
+    """
+    n_verts, k = joints.shape
+    keep = weights.ravel() != 0
+    rows = np.repeat(np.arange(n_verts), k)[keep]
+    w = sparse.csr_matrix((weights.ravel()[keep].astype(np.float64),
+                           (rows, joints.ravel()[keep])), shape=(n_verts, n_joints))
+    w.sum_duplicates()
+    return w
+
+
+DENSE_JOINTS = 8
+"""Up to this many joints per vertex set the product is dense BLAS, beyond it sparse."""
+
+
+class LinearBlend:
+    """Linear blend skinning of one vertex set as matrix products per block of frames.
+
+    For rest positions ``p`` (homogeneous ``p~ = [p, 1]``) and joint matrices ``M_j``, a
+    vertex lands at ``sum_j w_vj M_j p~_v``. With the fixed matrix
+    ``X[v, 4 j + c] = w_vj p~_v[c]`` and the joint matrices of a block of F frames laid out
+    as ``R[3 f + i, 4 j + c] = M_fj[i, c]``, the product ``R @ X.T`` is every frame of the
+    block at once, already in frame-major ``(F, 3, V)`` order: one BLAS product per block,
+    no per-vertex blended matrix stored. Past :data:`DENSE_JOINTS` joints (where the dense
+    ``X`` is mostly zeros) ``X`` is sparse and the product ``X @ R.T`` is transposed after.
+    Normals use the same product with each joint's cofactor ``det(M) M^-T``: exact under
+    non-uniform scale for rigid parts and one-joint vertices, and for several joints the
+    direction three.js's shaders give (``sum_j w_vj M_j n``) whenever the joints share one
+    uniform scale. Morphed vertex sets (positions change per frame) blend the matrices
+    first (``W @ M``, one product per block) and apply them per vertex.
+
+    A rigid part is the one-joint case (``weights`` a column of ones, ``M`` the node's
+    world matrix).
 
     Parameters
     ----------
-    points : ndarray of float32, shape (F, V, 3) or (1, V, 3)
-        Morphed mesh-space positions (one frame broadcasts to all).
-    normals : ndarray of float32, same shape as ``points``, optional
-    joints : ndarray of int, shape (V, K)
-        Indices into the skin's joint list.
-    weights : ndarray of float32, shape (V, K)
-    joint_mats : ndarray of float64, shape (F, J, 4, 4)
-        ``world(joint) @ inverseBind(joint)`` per frame.
+    weights : scipy.sparse matrix of float, shape (V, J)
+        Rows sum to 1 (see :func:`weight_matrix`).
+    points : ndarray of float, shape (V, 3)
+        Rest (mesh-space) positions, used when :meth:`apply` gets no per-frame positions.
+    normals : ndarray of float, shape (V, 3), optional
+    dtype : numpy dtype
+        float32 (fast) or float64.
+    block_elements : int
+        Bound on the scalars of one block's temporaries: frames are processed in blocks of
+        about ``block_elements / (V * 12)``.
+    """
+
+    def __init__(self, weights: sparse.spmatrix, points: np.ndarray,
+                 normals: np.ndarray | None, *, dtype: type = np.float32,
+                 block_elements: int = 1 << 22) -> None:
+        self.dtype = np.dtype(dtype)
+        self.n_verts, self.n_joints = weights.shape
+        self.block_elements = int(block_elements)
+        self.dense = self.n_joints <= DENSE_JOINTS
+        w = sparse.csr_matrix(weights, dtype=np.float64)
+        self.weights = w.astype(self.dtype)
+        ph = np.concatenate([np.asarray(points, np.float64),
+                             np.ones((self.n_verts, 1))], axis=1)
+        self.x_points = self._expand(w, ph)
+        self.x_normals = None if normals is None else self._expand(
+            w, np.asarray(normals, np.float64))
+
+    def _expand(self, w: sparse.csr_matrix, v: np.ndarray) -> Any:
+        """``X`` for vertex data ``v (V, width)``: ``X[v, width j + c] = w_vj v[v, c]``.
+
+        Stored transposed and dense ``(width J, V)`` for the BLAS product, else as CSR.
+        """
+        width = v.shape[1]
+        coo = w.tocoo()
+        rows = np.repeat(coo.row, width)
+        cols = (coo.col[:, None] * width + np.arange(width)).ravel()
+        data = (coo.data[:, None] * v[coo.row]).ravel()
+        if self.dense:
+            xt = np.zeros((self.n_joints * width, self.n_verts), self.dtype)
+            np.add.at(xt, (cols, rows), data)  # each (row, col) once: add.at == assignment
+            return xt
+        return sparse.csr_matrix((data.astype(self.dtype), (rows, cols)),
+                                 shape=(self.n_verts, self.n_joints * width))
+
+    def frames_per_block(self) -> int:
+        return max(1, self.block_elements // max(1, self.n_verts * 12))
+
+    def apply(self, mats: np.ndarray, out_points: np.ndarray, out_normals: np.ndarray | None,
+              points: np.ndarray | None = None, normals: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Skin every frame of ``mats`` into ``out_points`` (and ``out_normals``).
+
+        Parameters
+        ----------
+        mats : ndarray of float64, shape (F, J, 4, 4)
+            Joint matrices ``world(joint) @ inverseBind(joint)`` per frame.
+        out_points, out_normals : ndarray of float32, shape (F, V, 3)
+            Destinations (views into the caller's arrays are fine); normals come out
+            unit length.
+        points, normals : ndarray of float32, shape (F, V, 3), optional
+            Per-frame (morphed) mesh-space positions and normals; default the rest ones.
+
+        Returns
+        -------
+        lo, hi : ndarray of float64, shape (3,)
+            Bounding box of the points written.
+        """
+        n_frames = mats.shape[0]
+        step = self.frames_per_block()
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for a in range(0, n_frames, step):
+            b = min(n_frames, a + step)
+            m = mats[a:b]
+            on = None if out_normals is None else out_normals[a:b]
+            if points is None:
+                blo, bhi = self._static_block(m, out_points[a:b], on)
+            else:
+                blo, bhi = self._morphed_block(
+                    m, points[a:b], None if normals is None else normals[a:b],
+                    out_points[a:b], on)
+            lo, hi = np.minimum(lo, blo), np.maximum(hi, bhi)
+        return lo, hi
+
+    def _product(self, x: Any, m: np.ndarray, width: int) -> np.ndarray:
+        """``(F, 3, V)``: rows ``3 f + i`` of ``R @ X.T`` for matrices ``m (F, J, 3, width)``."""
+        f, j = m.shape[:2]
+        r = np.ascontiguousarray(m.transpose(0, 2, 1, 3).reshape(3 * f, j * width),
+                                 dtype=self.dtype)
+        if self.dense:
+            return (r @ x).reshape(f, 3, self.n_verts)
+        return np.ascontiguousarray(np.asarray(x @ r.T).T).reshape(f, 3, self.n_verts)
+
+    def _static_block(self, m: np.ndarray, out_p: np.ndarray, out_n: np.ndarray | None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        res = self._product(self.x_points, m[:, :, :3, :], 4)
+        _scatter(res, out_p)
+        bounds = (res.min(axis=2).min(axis=0), res.max(axis=2).max(axis=0))
+        if out_n is not None and self.x_normals is not None:
+            nrm = self._product(self.x_normals, cofactor(m[:, :, :3, :3]), 3)
+            length = np.sqrt(np.einsum("fiv,fiv->fv", nrm, nrm))[:, None]
+            np.divide(nrm, length, out=nrm, where=length > 0)
+            _scatter(nrm, out_n)
+        return bounds
+
+    def _morphed_block(self, m: np.ndarray, p: np.ndarray, n: np.ndarray | None,
+                       out_p: np.ndarray, out_n: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        f, j = m.shape[:2]
+        lin = np.ascontiguousarray(m[:, :, :3, :].transpose(1, 0, 2, 3).reshape(j, f * 12),
+                                   dtype=self.dtype)
+        blend = np.asarray(self.weights @ lin).reshape(self.n_verts, f, 3, 4)
+        pv = p.transpose(1, 0, 2).astype(self.dtype, copy=False)  # (V, F, 3)
+        res = np.einsum("vfic,vfc->vfi", blend[..., :3], pv) + blend[..., 3]
+        out_p[...] = res.transpose(1, 0, 2)
+        if out_n is not None and n is not None:
+            cof = cofactor(m[:, :, :3, :3])
+            cl = np.ascontiguousarray(cof.transpose(1, 0, 2, 3).reshape(j, f * 9),
+                                      dtype=self.dtype)
+            cb = np.asarray(self.weights @ cl).reshape(self.n_verts, f, 3, 3)
+            nv = n.transpose(1, 0, 2).astype(self.dtype, copy=False)
+            nrm = np.einsum("vfic,vfc->vfi", cb, nv)
+            _normalise(nrm)
+            out_n[...] = nrm.transpose(1, 0, 2)
+        flat = res.reshape(-1, 3)
+        return flat.min(axis=0), flat.max(axis=0)
+
+
+def _scatter(res: np.ndarray, out: np.ndarray) -> None:
+    """``out[f, v, i] = res[f, i, v]``: one long strided copy per coordinate (fast), where a
+    single transposed assignment iterates 3-element inner loops (6x slower)."""
+    for i in range(3):
+        out[:, :, i] = res[:, i]
+
+
+def blend_reference(points: np.ndarray, normals: np.ndarray | None, weights: np.ndarray,
+                    mats: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Float64 reference of :class:`LinearBlend`: per frame, per vertex, no products.
+
+    Parameters
+    ----------
+    points : ndarray, shape (F, V, 3) or (1, V, 3)
+    normals : ndarray, same shape, optional
+    weights : ndarray, shape (V, J)
+        Dense weights.
+    mats : ndarray of float64, shape (F, J, 4, 4)
 
     Returns
     -------
-    points, normals : ndarray of float32, shape (F, V, 3)
-        Normals use the cofactor of the blended matrix, normalised.
+    points, normals : ndarray of float64, shape (F, V, 3)
     """
-    n_frames = joint_mats.shape[0]
-    n_verts = joints.shape[0]
-    out = np.empty((n_frames, n_verts, 3), np.float32)
-    nout = None if normals is None else np.empty((n_frames, n_verts, 3), np.float32)
-    mats = joint_mats[:, :, :3, :].astype(np.float32)  # (F, J, 3, 4)
-    step = max(1, chunk_elements // max(1, n_verts * 12 * joints.shape[1]))
-    w = weights.astype(np.float32)
-    for a in range(0, n_frames, step):
-        b = min(n_frames, a + step)
-        blend = np.einsum("vk,fvkij->fvij", w, mats[a:b][:, joints], optimize=True)
-        p = points[a:b] if points.shape[0] > 1 else points[:1]
-        pts = np.einsum("fvij,fvj->fvi", blend[..., :3], np.broadcast_to(p, (b - a, n_verts, 3)))
-        out[a:b] = pts + blend[..., 3]
+    w = np.asarray(weights, np.float64)
+    n_frames, n_verts = mats.shape[0], w.shape[0]
+    out = np.empty((n_frames, n_verts, 3))
+    nout = None if normals is None else np.empty((n_frames, n_verts, 3))
+    for f in range(n_frames):
+        p = np.asarray(points[min(f, points.shape[0] - 1)], np.float64)
+        blended = np.einsum("vj,jab->vab", w, mats[f])
+        out[f] = np.einsum("vab,vb->va", blended[:, :3, :3], p) + blended[:, :3, 3]
         if normals is not None and nout is not None:
-            n = normals[a:b] if normals.shape[0] > 1 else normals[:1]
-            nn = np.einsum("fvij,fvj->fvi", cofactor(blend[..., :3]),
-                           np.broadcast_to(n, (b - a, n_verts, 3)))
-            _normalise(nn)
-            nout[a:b] = nn
+            nn = np.asarray(normals[min(f, normals.shape[0] - 1)], np.float64)
+            cof = np.einsum("vj,jab->vab", w, cofactor(mats[f, :, :3, :3]))
+            r = np.einsum("vab,vb->va", cof, nn)
+            length = np.linalg.norm(r, axis=-1, keepdims=True)
+            nout[f] = np.divide(r, length, out=np.zeros_like(r), where=length > 0)
     return out, nout
