@@ -8,6 +8,13 @@ Import: a 20,000-vertex, 100-target morph GLB with a 300-key LINEAR weights anim
 
 Export: a 10,000-frame weights sequence (2,000 vertices, 12 eigenframes) written as GLB
 with ``aj.write``; budget 0.5 s. The baseline is writing the bare float32 weights bytes.
+
+Skinned import (the shared Punk.glb, all 4 skinned meshes x 805 frames, and Fox.glb):
+``aj.read`` end to end (file, sampling, joint transforms, skinning with normals) against a
+bare numpy GEMM skinning of the same decoded data, timed in the same run: per block of
+frames one dense ``weights (V, J) @ joint matrices (J, 12 F)`` product, then the blended
+matrices applied to the rest positions and normals (the joint matrices are given to it, not
+timed). Budget: ratio <= 1.5; goal >= 15 M vertex-frames/s; all of Punk read in < 1 s.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import struct
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +35,9 @@ from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 
 N_POINTS, N_TARGETS, N_KEYS = 20_000, 100, 300
 EXPORT_FRAMES, EXPORT_BUDGET, IMPORT_BUDGET = 10_000, 0.5, 1.5
+SKIN_BUDGET, SKIN_GOAL, PUNK_BUDGET = 1.5, 15e6, 1.0
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "gltf"
+SKINNED = {"Punk": DATA / "Punk" / "Punk.glb", "Fox": DATA / "Fox" / "Fox.glb"}
 
 
 def best(fns, repeat: int) -> list[float]:
@@ -111,6 +122,90 @@ def make_sequence() -> Sequence:
                     frame_rate=30.0)
 
 
+def skin_inputs(path: Path) -> tuple[list[dict[str, Any]], int, int]:
+    """Decoded rest data and per-frame joint matrices of every skinned part the reader
+    reads, for the bare baseline (untimed): ``(parts, n_frames, n_points)``."""
+    from assetjump.formats.gltf import reading
+    from assetjump.formats.gltf import skin as sk
+    from assetjump.formats.gltf.accessors import load_document
+
+    anim = aj.read(path)
+    doc = load_document(path)
+    parents = sk.node_parents(doc)
+    parts = []
+    start = 0
+    for node in anim.metadata["nodes"]:
+        src = reading._source(doc, node)
+        assert src.joints, f"{path.name}: node {node} is not skinned"
+        mats = []
+        for info in anim.metadata["clip_times"]:
+            chs = sk.animation_channels(doc, info["animation"])
+            clip = next(c for c in anim.clips if c.name == info["name"])
+            t = info["start"] + np.arange(len(clip)) / anim.frame_rate
+            world = sk.global_transforms(doc, parents, src.joints, chs, t)
+            joints = [src.joints[k] for k in src.used]
+            mats.append(np.stack([world[j] for j in joints], axis=1) @ src.ibm[src.used])
+        parts.append({"start": start, "weights": src.weights.toarray().astype(np.float32),
+                      "points": src.geo.positions, "normals": src.geo.normals,
+                      "mats": np.concatenate(mats)[:, :, :3, :].astype(np.float32)})
+        start += src.n_points
+    return parts, anim.n_frames, anim.n_points
+
+
+def baseline_skin(parts: list[dict[str, Any]], n_frames: int, n_points: int
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Bare numpy linear blend skinning: blend by one GEMM per block, apply per vertex."""
+    out = np.empty((n_frames, n_points, 3), np.float32)
+    nout = np.empty_like(out) if all(p["normals"] is not None for p in parts) else None
+    for part in parts:
+        w, p, n, m = part["weights"], part["points"], part["normals"], part["mats"]
+        v, j = w.shape
+        sl = slice(part["start"], part["start"] + v)
+        step = max(1, (1 << 22) // (v * 12))
+        for a in range(0, n_frames, step):
+            b = min(n_frames, a + step)
+            blend = (w @ m[a:b].transpose(1, 0, 2, 3).reshape(j, -1)).reshape(v, b - a, 3, 4)
+            pts = np.einsum("vfic,vc->fvi", blend[..., :3], p)
+            pts += blend[..., 3].transpose(1, 0, 2)
+            out[a:b, sl] = pts
+            if nout is not None:
+                nn = np.einsum("vfic,vc->fvi", blend[..., :3], n)
+                nn /= np.linalg.norm(nn, axis=-1, keepdims=True)
+                nout[a:b, sl] = nn
+    return out, nout
+
+
+def skinned_rows(repeat: int) -> None:
+    for name, path in SKINNED.items():
+        if not path.is_file():
+            print(f"skinned import {name}: {path} not found, row skipped")
+            continue
+        skinned_row(name, path, repeat)
+
+
+def skinned_row(name: str, path: Path, repeat: int) -> None:
+    parts, n_frames, n_points = skin_inputs(path)
+    ours = aj.read(path)
+    base_p, _ = baseline_skin(parts, n_frames, n_points)
+    scale = float(np.linalg.norm(base_p.max(axis=(0, 1)) - base_p.min(axis=(0, 1))))
+    np.testing.assert_allclose(ours.points, base_p, rtol=0, atol=1e-5 * scale)
+    t_base, t_read = best([lambda: baseline_skin(parts, n_frames, n_points),
+                           lambda: aj.read(path)], repeat)
+    ratio = t_read / t_base
+    rate = n_frames * n_points / t_read
+    print(f"skinned import {name}: {len(parts)} skinned meshes, {n_points} vertices x "
+          f"{n_frames} frames, normals {'yes' if ours.normals is not None else 'no'}:")
+    print(f"  baseline (bare GEMM skinning)      {t_base * 1e3:8.1f} ms   "
+          f"{n_frames * n_points / t_base / 1e6:6.1f} M vertex-frames/s")
+    print(f"  aj.read (whole file)               {t_read * 1e3:8.1f} ms   "
+          f"{rate / 1e6:6.1f} M vertex-frames/s   ratio {ratio:.2f} (budget "
+          f"{SKIN_BUDGET}x: {'ok' if ratio <= SKIN_BUDGET else 'OVER'}; goal "
+          f"{SKIN_GOAL / 1e6:.0f} M/s: {'ok' if rate >= SKIN_GOAL else 'UNDER'}"
+          + (f"; all parts < {PUNK_BUDGET:.0f} s: "
+             f"{'ok' if t_read < PUNK_BUDGET else 'OVER'}" if name == "Punk" else "")
+          + ")")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=9)
@@ -139,6 +234,7 @@ def main() -> None:
     print(f"  aj.write                           {t_write * 1e3:8.1f} ms   ratio "
           f"{t_write / t_raw:.1f}; budget {EXPORT_BUDGET} s: "
           f"{'ok' if t_write <= EXPORT_BUDGET else 'OVER'} ({t_write / EXPORT_BUDGET:.2f} of it)")
+    skinned_rows(args.repeat)
 
 
 if __name__ == "__main__":

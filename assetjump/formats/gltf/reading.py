@@ -734,33 +734,44 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
                   reference: bool) -> tuple[np.ndarray, np.ndarray, float]:
     """Fill ``points``/``normals`` (n_frames, n_points, 3) clip by clip, block by block.
 
-    Returns the bounding box ``(lo, hi)`` and the largest absolute coordinate.
+    Parts that a clip leaves in place with an identity world transform (a morph-only mesh
+    at the origin, ``space="local"``) take the morph product straight into the output, a
+    whole clip per product; the others are deformed block by block.
+
+    Returns the bounding box ``(lo, hi)`` of the deformed points and their largest
+    absolute coordinate.
     """
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     step = max(1, BLOCK_ELEMENTS // (max(s.n_points for s in sources) * 12))
-    need: set[int] = set()
-    for s in sources:
-        if s.joints:
-            need.update(s.joints[k] for k in s.used)
-        elif space == "world":
-            need.add(s.node)
+    rest_world = sk.global_transforms(doc, parents, [s.node for s in sources], [],
+                                      np.zeros(1))
+    work = np.float64 if reference else np.float32
     start = 0
     for ci, chs, t in plan:
         wch = {c.node: c for c in chs if c.path == "weights"}
-        for a in range(0, t.size, step):
+        moving = {c.node for c in chs if c.path in _TRS}
+        direct, deformed = [], []
+        for s in sources:
+            still = not s.joints and (space != "world" or (
+                not moving.intersection(sk.ancestors(parents, s.node))
+                and np.abs(rest_world[s.node][0] - _EYE).max() <= 1e-12))
+            (direct if still else deformed).append(s)
+        for s in direct:
+            sl = slice(s.point_start, s.point_start + s.n_points)
+            _morph_into(doc, s, wch.get(s.node), t, ci, points[start:start + t.size, sl],
+                        None if normals is None else normals[start:start + t.size, sl], work)
+        need: set[int] = set()
+        for s in deformed:
+            need.update([s.joints[k] for k in s.used] if s.joints else [s.node])
+        for a in range(0, t.size if deformed else 0, step):
             tb = t[a:a + step]
-            world = sk.global_transforms(doc, parents, sorted(need), chs, tb) if need else {}
+            world = sk.global_transforms(doc, parents, sorted(need), chs, tb)
             f0, f1 = start + a, start + a + tb.size
-            for s in sources:
+            for s in deformed:
                 sl = slice(s.point_start, s.point_start + s.n_points)
                 out_p = points[f0:f1, sl]
                 out_n = None if normals is None else normals[f0:f1, sl]
-                try:
-                    local_p, local_n = _morph(s, wch.get(s.node), tb, ci,
-                                              np.float64 if reference else np.float32)
-                except ReadError as exc:
-                    raise ReadError(f"part {s.name!r} (node {s.node}): {exc.message}",
-                                    doc.path) from None
+                local_p, local_n = _morph(doc, s, wch.get(s.node), tb, ci, work)
                 mats = _joint_matrices(s, world, space)
                 blo, bhi = _deform(s, mats, local_p, local_n, out_p, out_n, dtype, reference)
                 lo, hi = np.minimum(lo, blo), np.maximum(hi, bhi)
@@ -768,28 +779,70 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
     return lo, hi, float(np.max(np.abs(np.concatenate([lo, hi]))))
 
 
-def _morph(s: _Source, channel: sk.Channel | None, t: np.ndarray, clip: int | None,
-           dtype: type) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Morphed mesh-space positions and normals ``(F, V, 3)``; None without targets."""
+def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.ndarray,
+                clip: int | None, out_p: np.ndarray, out_n: np.ndarray | None,
+                dtype: type) -> None:
+    """Morphed positions/normals of a part that stays in place, written into the output.
+
+    One product per clip straight into ``out_p`` when the part is all the points (as the
+    one-mesh reader did); else per block through a temporary.
+    """
+    geo = s.geo
+    if not s.n_targets:
+        out_p[...] = geo.positions
+        if out_n is not None and geo.normals is not None:
+            out_n[...] = geo.normals
+            sk._normalise(out_n)
+        return
+    whole = out_p.flags.c_contiguous and dtype == np.float32
+    step = t.size if whole else max(1, BLOCK_ELEMENTS // (s.n_points * 3))
+    for a in range(0, t.size, step):
+        b = min(t.size, a + step)
+        w1 = _morph_weights(doc, s, channel, t[a:b], clip, dtype)
+        flat = geo.position_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
+        if whole:
+            np.matmul(w1, flat, out=out_p[a:b].reshape(b - a, -1))
+        else:
+            out_p[a:b] = (w1 @ flat).reshape(b - a, -1, 3)
+        if out_n is not None:
+            if geo.normal_block is None:
+                out_n[a:b] = geo.normals
+            else:
+                nflat = geo.normal_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
+                out_n[a:b] = (w1 @ nflat).reshape(b - a, -1, 3)
+            sk._normalise(out_n[a:b])
+
+
+def _morph_weights(doc: Document, s: _Source, channel: sk.Channel | None, t: np.ndarray,
+                   clip: int | None, dtype: type) -> np.ndarray:
+    """``(F, T + 1)`` morph weights per frame, then a 1 for the base."""
     n_t = s.n_targets
-    if not n_t:
-        return None, None
     w = np.broadcast_to(s.default_w, (t.size, n_t))
     if channel is not None:
         w = sk.sample(channel, t)
         if w.shape[1] != n_t:
-            raise ReadError(f"the weights channel of animations[{clip}] drives {w.shape[1]} "
-                            f"targets, the mesh has {n_t}")
+            raise ReadError(f"part {s.name!r} (node {s.node}): the weights channel of "
+                            f"animations[{clip}] drives {w.shape[1]} targets, the mesh has "
+                            f"{n_t}", doc.path)
     w1: np.ndarray = np.empty((t.size, n_t + 1), dtype)
     w1[:, :n_t] = w
     w1[:, n_t] = 1.0  # the base rides along as one more target
+    return w1
+
+
+def _morph(doc: Document, s: _Source, channel: sk.Channel | None, t: np.ndarray,
+           clip: int | None, dtype: type) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Morphed mesh-space positions and normals ``(F, V, 3)``; None without targets."""
+    if not s.n_targets:
+        return None, None
+    w1 = _morph_weights(doc, s, channel, t, clip, dtype)
     geo = s.geo
-    pts = (w1 @ geo.position_block.reshape(n_t + 1, -1).astype(dtype, copy=False)).reshape(
-        t.size, -1, 3)
+    pts = (w1 @ geo.position_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
+           ).reshape(t.size, -1, 3)
     nrm = None
     if geo.normal_block is not None:
-        nrm = (w1 @ geo.normal_block.reshape(n_t + 1, -1).astype(dtype, copy=False)).reshape(
-            t.size, -1, 3)
+        nrm = (w1 @ geo.normal_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
+               ).reshape(t.size, -1, 3)
     return pts, nrm
 
 
@@ -822,8 +875,8 @@ def _deform(s: _Source, mats: np.ndarray | None, local_p: np.ndarray | None,
         if out_n is not None:
             out_n[...] = geo.normals if local_n is None else local_n
             sk._normalise(out_n)
-        flat = np.asarray(src).reshape(-1, 3)
-        return flat.min(axis=0), flat.max(axis=0)
+        # no product, no float32 rounding to bound: these points do not enter the check
+        return np.full(3, np.inf), np.full(3, -np.inf)
     if reference:
         rest_p = geo.positions[None] if local_p is None else local_p
         rest_n = (None if geo.normals is None else geo.normals[None]) if local_n is None \
@@ -833,8 +886,7 @@ def _deform(s: _Source, mats: np.ndarray | None, local_p: np.ndarray | None,
         out_p[...] = pts
         if out_n is not None and nrm is not None:
             out_n[...] = nrm
-        flat = pts.reshape(-1, 3)
-        return flat.min(axis=0), flat.max(axis=0)
+        return sk.bounds3(pts)
     if s.blend is None or s.blend.dtype != np.dtype(dtype):
         s.blend = sk.LinearBlend(s.weights, geo.positions, geo.normals, dtype=dtype,
                                  block_elements=BLOCK_ELEMENTS)

@@ -526,8 +526,18 @@ class LinearBlend:
             nrm = np.einsum("vfic,vfc->vfi", cb, nv)
             _normalise(nrm)
             out_n[...] = nrm.transpose(1, 0, 2)
-        flat = res.reshape(-1, 3)
-        return flat.min(axis=0), flat.max(axis=0)
+        return bounds3(res)
+
+
+def bounds3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-coordinate ``(min, max)`` of a C-contiguous ``(..., 3)`` array.
+
+    Three strided 1-D reductions: ``reshape(-1, 3).min(axis=0)`` runs 3-element inner
+    loops and took 20x longer on a (805, 6000, 3) block.
+    """
+    flat = np.ascontiguousarray(a).reshape(-1)
+    return (np.array([flat[i::3].min() for i in range(3)], np.float64),
+            np.array([flat[i::3].max() for i in range(3)], np.float64))
 
 
 def _scatter(res: np.ndarray, out: np.ndarray) -> None:
