@@ -227,3 +227,24 @@ def test_nan_animation_output_is_refused_naming_the_accessor(tmp_path):
     with pytest.raises(ReadError, match=r"animations\[0\]\.samplers\[0\]\.output \(accessor 5\)"
                                         r": non-finite"):
         aj.read(path)
+
+
+def test_memory_is_bounded_by_the_block_size(monkeypatch):
+    # smaller blocks: same frames, and the temporaries beyond the output shrink with them
+    from conftest import data_file, traced_peak
+
+    from assetjump.formats.gltf import reading
+
+    path = data_file("gltf", "Punk", "Punk.glb")
+    with traced_peak() as big:
+        full = aj.read(path, clip=["Idle", "Walk"])
+    out = full.points.nbytes + full.normals.nbytes
+    monkeypatch.setattr(reading, "BLOCK_ELEMENTS", 1 << 16)
+    with traced_peak() as small:
+        blocked = aj.read(path, clip=["Idle", "Walk"])
+    lo, hi = full.bounds()
+    np.testing.assert_allclose(blocked.points, full.points, rtol=0,
+                               atol=1e-6 * float(np.linalg.norm(hi - lo)))
+    np.testing.assert_allclose(blocked.normals, full.normals, rtol=0, atol=1e-5)
+    assert small.peak - out < big.peak - out
+    assert small.peak - out < 24e6, (small.peak, out)

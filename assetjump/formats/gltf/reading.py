@@ -618,7 +618,8 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
         relevant |= _affecting(doc, parents, s.node)[0] | {s.node}
     for anim_index in clip_ids:
         _topology_changes(doc, anim_index, sources)
-    channels = [sk.animation_channels(doc, i, relevant) for i in clip_ids]
+    times_cache: dict[Any, np.ndarray] = {}
+    channels = [sk.animation_channels(doc, i, relevant, times_cache) for i in clip_ids]
     spans = [np.unique(np.concatenate([c.times for c in chs])) if chs else np.zeros(1)
              for chs in channels]
     rate = float(fps) if fps is not None else _common_rate(spans, p)
@@ -743,8 +744,9 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
     """
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     step = max(1, BLOCK_ELEMENTS // (max(s.n_points for s in sources) * 12))
+    rest_cache: dict[int, Any] = {}
     rest_world = sk.global_transforms(doc, parents, [s.node for s in sources], [],
-                                      np.zeros(1))
+                                      np.zeros(1), rest_cache)
     work = np.float64 if reference else np.float32
     start = 0
     for ci, chs, t in plan:
@@ -765,7 +767,7 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
             need.update([s.joints[k] for k in s.used] if s.joints else [s.node])
         for a in range(0, t.size if deformed else 0, step):
             tb = t[a:a + step]
-            world = sk.global_transforms(doc, parents, sorted(need), chs, tb)
+            world = sk.global_transforms(doc, parents, sorted(need), chs, tb, rest_cache)
             f0, f1 = start + a, start + a + tb.size
             for s in deformed:
                 sl = slice(s.point_start, s.point_start + s.n_points)

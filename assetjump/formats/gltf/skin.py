@@ -156,8 +156,13 @@ def trs_matrix(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
     return m
 
 
-def animation_channels(doc: Document, index: int, nodes: set[int] | None = None) -> list[Channel]:
-    """Decode the channels of ``animations[index]`` (optionally only those on ``nodes``)."""
+def animation_channels(doc: Document, index: int, nodes: set[int] | None = None,
+                       times_cache: dict[Any, np.ndarray] | None = None) -> list[Channel]:
+    """Decode the channels of ``animations[index]`` (optionally only those on ``nodes``).
+
+    ``times_cache`` (a dict the caller keeps across animations) decodes each key-time
+    accessor once: exporters share one input accessor among a clip's hundred channels.
+    """
     anim = doc.item("animations", index)
     what = f"animations[{index}]"
     samplers = anim.get("samplers", [])
@@ -184,10 +189,16 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None)
         interp = smp.get("interpolation", "LINEAR")
         if not isinstance(interp, str) or interp not in _INTERPOLATIONS:
             raise ReadError(f"{what}.samplers[{si}].interpolation {interp!r} unknown", doc.path)
-        times = doc.accessor(smp.get("input")).astype(np.float64).ravel()
-        if not np.isfinite(times).all() or (times.size > 1 and not (np.diff(times) > 0).all()):
-            raise ReadError(f"{what}.samplers[{si}].input: key times must be finite and "
-                            "strictly increasing", doc.path)
+        key = smp.get("input")
+        times = None if times_cache is None or not isinstance(key, int) else times_cache.get(key)
+        if times is None:
+            times = doc.accessor(key).astype(np.float64).ravel()
+            if not np.isfinite(times).all() or (
+                    times.size > 1 and not (np.diff(times) > 0).all()):
+                raise ReadError(f"{what}.samplers[{si}].input: key times must be finite and "
+                                "strictly increasing", doc.path)
+            if times_cache is not None and isinstance(key, int):
+                times_cache[key] = times
         values = doc.accessor(smp.get("output")).astype(np.float64)
         if not np.isfinite(values).all():  # NaN keys would put NaN into every point
             raise ReadError(f"{what}.samplers[{si}].output (accessor {smp.get('output')}): "
@@ -314,8 +325,12 @@ def depth_order(parents: np.ndarray, nodes: Iterable[int]) -> tuple[list[int], n
 
 
 def global_transforms(doc: Document, parents: np.ndarray, nodes: Iterable[int],
-                      channels: list[Channel], t: np.ndarray) -> dict[int, np.ndarray]:
+                      channels: list[Channel], t: np.ndarray,
+                      rest_cache: dict[int, Any] | None = None) -> dict[int, np.ndarray]:
     """World matrices of ``nodes`` (and their ancestors) at times ``t``.
+
+    ``rest_cache`` (a dict the caller keeps across calls) holds each node's validated rest
+    transform, so block after block does not re-read the JSON.
 
     All nodes are evaluated together: their local TRS stacks are filled with the rest
     values and the sampled channels, composed in one vectorised ``T R S``, and multiplied
@@ -332,7 +347,13 @@ def global_transforms(doc: Document, parents: np.ndarray, nodes: Iterable[int],
            "scale": np.empty((n_nodes, n_t, 3))}
     fixed: dict[int, np.ndarray] = {}
     for n in order:
-        m, tr, rot, sc = rest_matrix(doc, n)
+        if rest_cache is None or n not in rest_cache:
+            rest = rest_matrix(doc, n)
+            if rest_cache is not None:
+                rest_cache[n] = rest
+        else:
+            rest = rest_cache[n]
+        m, tr, rot, sc = rest
         k = pos[n]
         trs["translation"][k], trs["rotation"][k], trs["scale"][k] = tr, rot, sc
         if m is not None:
