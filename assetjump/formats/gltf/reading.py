@@ -752,7 +752,8 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
     for ci, chs, t in plan:
         wch = {c.node: c for c in chs if c.path == "weights"}
         moving = {c.node for c in chs if c.path in _TRS}
-        direct, deformed = [], []
+        direct: list[_Source] = []
+        deformed: list[_Source] = []
         for s in sources:
             still = not s.joints and (space != "world" or (
                 not moving.intersection(sk.ancestors(parents, s.node))
@@ -801,7 +802,7 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
     for a in range(0, t.size, step):
         b = min(t.size, a + step)
         w1 = _morph_weights(doc, s, channel, t[a:b], clip, dtype)
-        flat = geo.position_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
+        flat: np.ndarray = geo.position_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
         if whole:
             np.matmul(w1, flat, out=out_p[a:b].reshape(b - a, -1))
         else:
@@ -810,7 +811,8 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
             if geo.normal_block is None:
                 out_n[a:b] = geo.normals
             else:
-                nflat = geo.normal_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
+                nflat: np.ndarray = geo.normal_block.reshape(s.n_targets + 1, -1).astype(
+                    dtype, copy=False)
                 out_n[a:b] = (w1 @ nflat).reshape(b - a, -1, 3)
             sk._normalise(out_n[a:b])
 
