@@ -510,11 +510,14 @@ class LinearBlend:
     def _product(self, x: Any, m: np.ndarray, width: int) -> np.ndarray:
         """``(F, 3, V)``: rows ``3 f + i`` of ``R @ X.T`` for matrices ``m (F, J, 3, width)``."""
         f, j = m.shape[:2]
-        r = np.ascontiguousarray(m.transpose(0, 2, 1, 3).reshape(3 * f, j * width),
-                                 dtype=self.dtype)
         if self.dense:
+            r = np.ascontiguousarray(m.transpose(0, 2, 1, 3).reshape(3 * f, j * width),
+                                     dtype=self.dtype)
             return (r @ x).reshape(f, 3, self.n_verts)
-        return np.ascontiguousarray(np.asarray(x @ r.T).T).reshape(f, 3, self.n_verts)
+        # the sparse kernel wants the dense operand C-contiguous as (width J, 3 F)
+        rt = np.ascontiguousarray(m.transpose(1, 3, 0, 2).reshape(j * width, 3 * f),
+                                  dtype=self.dtype)
+        return np.ascontiguousarray(np.asarray(x @ rt).T).reshape(f, 3, self.n_verts)
 
     def _static_block(self, m: np.ndarray, out_p: np.ndarray, out_n: np.ndarray | None
                       ) -> tuple[np.ndarray, np.ndarray]:
