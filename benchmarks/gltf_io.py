@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 import assetjump as aj
+from assetjump._blas import single_threaded
 from assetjump.formats.gltf.build import ARRAY_BUFFER, Builder
 from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 
@@ -154,7 +155,15 @@ def skin_inputs(path: Path) -> tuple[list[dict[str, Any]], int, int]:
 
 def baseline_skin(parts: list[dict[str, Any]], n_frames: int, n_points: int
                   ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Bare numpy linear blend skinning: blend by one GEMM per block, apply per vertex."""
+    """Bare numpy linear blend skinning: blend by one GEMM per block, apply per vertex
+    (BLAS on one thread, as the reader runs its products: faster for both on a shared
+    machine)."""
+    with single_threaded():
+        return _baseline_skin(parts, n_frames, n_points)
+
+
+def _baseline_skin(parts: list[dict[str, Any]], n_frames: int, n_points: int
+                   ) -> tuple[np.ndarray, np.ndarray | None]:
     out = np.empty((n_frames, n_points, 3), np.float32)
     nout = np.empty_like(out) if all(p["normals"] is not None for p in parts) else None
     for part in parts:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
+from ..._blas import single_threaded
 from ...animation import Animation, Clip, Part
 from ...errors import ReadError
 from . import skin as sk
@@ -640,7 +641,9 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
         normals = np.empty_like(points) if with_normals else None
         # overflowing or NaN transforms propagate as Inf/NaN, which Animation's finiteness
         # check then reports as one ReadError naming the frame
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        # hundreds of small products per file: OpenBLAS threads lose more to the hand-off
+        # than they gain (Punk took 7 s instead of 1.8 s on a loaded 2-core machine)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"), single_threaded():
             lo, hi, big = _evaluate_all(doc, parents, sources, plan, space, points, normals,
                                         dtype, reference)
         # float32 products err by a few ulps of the largest coordinate: exact enough when
