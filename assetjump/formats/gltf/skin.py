@@ -381,7 +381,7 @@ def cofactor(m: np.ndarray) -> np.ndarray:
 
 
 def _normalise(v: np.ndarray) -> None:
-    length = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
+    length = np.linalg.norm(v, axis=-1, keepdims=True)
     np.divide(v, length, out=v, where=length > 0)
 
 
@@ -535,6 +535,8 @@ class LinearBlend:
                        out_p: np.ndarray, out_n: np.ndarray | None
                        ) -> tuple[np.ndarray, np.ndarray]:
         f, j = m.shape[:2]
+        if j == 1:  # a rigid morphed part: one matrix per frame, a batched product
+            return self._rigid_morphed_block(m[:, 0], p, n, out_p, out_n)
         lin = np.ascontiguousarray(m[:, :, :3, :].transpose(1, 0, 2, 3).reshape(j, f * 12),
                                    dtype=self.dtype)
         blend = np.asarray(self.weights @ lin).reshape(self.n_verts, f, 3, 4)
@@ -550,6 +552,22 @@ class LinearBlend:
             nrm = np.einsum("vfic,vfc->vfi", cb, nv)
             _normalise(nrm)
             out_n[...] = nrm.transpose(1, 0, 2)
+        return bounds3(res)
+
+    def _rigid_morphed_block(self, m: np.ndarray, p: np.ndarray, n: np.ndarray | None,
+                             out_p: np.ndarray, out_n: np.ndarray | None
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        # (F, V, 3) @ (F, 3, 3) then the translation: the one-mesh reader's arithmetic, so
+        # a morphed mesh under a node transform reads bit for bit as before
+        lin = m[:, :3, :3].astype(self.dtype)
+        res = np.matmul(p.astype(self.dtype, copy=False), lin.transpose(0, 2, 1))
+        res += m[:, None, :3, 3].astype(self.dtype)
+        out_p[...] = res
+        if out_n is not None and n is not None:
+            nrm = np.matmul(n.astype(self.dtype, copy=False),
+                            cofactor(m[:, :3, :3]).astype(self.dtype).transpose(0, 2, 1))
+            _normalise(nrm)
+            out_n[...] = nrm
         return bounds3(res)
 
 
