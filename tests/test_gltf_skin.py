@@ -55,7 +55,9 @@ def test_linear_blend_equals_the_float64_reference(n_verts, n_joints, n_frames, 
     pts_in = (rest + rng.normal(0, 0.1, (n_frames, n_verts, 3))).astype(np.float32) \
         if morphed else None
     nrm_in = np.broadcast_to(nrm, (n_frames, n_verts, 3)) if morphed else None
-    for dtype, tol in ((np.float32, 2e-5), (np.float64, 1e-9)):
+    # outputs are float32 arrays: the float64 path is exact to their rounding (a few ulps;
+    # a rigid part's weights, 1 up to float32 rounding, are taken as exactly 1)
+    for dtype, tol in ((np.float32, 2e-5), (np.float64, 3e-7)):
         blend = sk.LinearBlend(w, rest, nrm, dtype=dtype, block_elements=block)
         out_p = np.empty((n_frames, n_verts, 3), np.float32)
         out_n = np.empty_like(out_p)
@@ -63,8 +65,8 @@ def test_linear_blend_equals_the_float64_reference(n_verts, n_joints, n_frames, 
         ref_p, ref_n = sk.blend_reference(rest[None] if pts_in is None else pts_in, nrm[None],
                                           w.toarray(), mats)
         scale = 1 + np.abs(ref_p).max()
-        np.testing.assert_allclose(out_p, ref_p, atol=tol * scale)
-        np.testing.assert_allclose(out_n, ref_n, atol=max(tol, 1e-6) * 10)
+        np.testing.assert_allclose(out_p, ref_p, rtol=0, atol=tol * scale)
+        np.testing.assert_allclose(out_n, ref_n, rtol=0, atol=max(tol, 1e-6) * 10)
         np.testing.assert_allclose(lo, ref_p.reshape(-1, 3).min(axis=0), atol=tol * scale)
         np.testing.assert_allclose(hi, ref_p.reshape(-1, 3).max(axis=0), atol=tol * scale)
 
