@@ -149,16 +149,28 @@ def analyze(
     if _sparse.use_sparse(l, stage["sparse"]):
         # long inputs: candidate transitions only, nothing l x l is ever stored
         jm, costs, sigma, sigma_star, fc_info, de_info, sparse_info = _sparse.jump_map(
-            weights, vweights, segments, jm_opts, stage["dead_ends"], stage["sparse"])
+            weights, vweights, segments, jm_opts, stage["dead_ends"], stage["sparse"],
+            frame_rate=float(animation.frame_rate))
         clock.lap("jump map (sparse candidates)")
     else:
         p_hat, cost, sigma, sigma_star = jumpmap.scores_and_costs(weights, vweights, segments,
                                                                   jm_opts)
+        ii = np.arange(l)
+        near = deadends.near_transitions(ii[:, None], ii[None, :], segments,
+                                         stage["dead_ends"], float(animation.frame_rate))
+        near &= ((p_hat > 0) & ~near).any(axis=1)[:, None]  # a row keeps some transition
+        # the future cost runs without skips and short cycles (so it sees dead ends) ...
+        cost[near] = np.inf
         clock.lap("jump map (dense)")
         scores, fc_info = deadends.anticipate(p_hat, cost, stage["dead_ends"])
         del p_hat
         clock.lap("future cost")
+        # ... but pruning compares them as neighbours (else the first frame past a removed
+        # skip would become a row's local maximum), and drops them afterwards
         pruned = jumpmap.prune(scores, segments, jm_opts)
+        scores[near] = 0.0
+        pruned = deadends.drop_transitions(pruned, near, scores)
+        del near
         clock.lap("prune")
         jm, de_info = deadends.restrict(pruned, scores, cost, stage["dead_ends"])
         clock.lap("dead ends")

@@ -275,6 +275,7 @@ def jump_map(
     jm_options: JumpMapOptions,
     de_options: DeadEndOptions,
     options: SparseOptions,
+    frame_rate: float = 30.0,
 ) -> tuple[Any, Any, float, float, dict[str, Any], dict[str, Any], dict[str, Any]]:
     """The pruned, dead-end-free jump map of a long animation from sparse candidates.
 
@@ -287,6 +288,8 @@ def jump_map(
         The same options as the dense stages (see the module docstring for where the
         sparse path approximates).
     options : SparseOptions
+    frame_rate : float
+        For the dead-end options' minimum cycle length in seconds.
 
     Returns
     -------
@@ -301,7 +304,7 @@ def jump_map(
     """
     from scipy.sparse.csgraph import connected_components
 
-    from .deadends import _largest, _reaches
+    from .deadends import _largest, _reaches, near_transitions
 
     l = weights.shape[0]
     w = np.ascontiguousarray(weights, dtype=np.float64)
@@ -326,6 +329,9 @@ def jump_map(
     r = np.concatenate([r, frames[has]])
     c = np.concatenate([c, succ[has]])
     r, c = _unique_pairs(r, c, l)
+    far = ~near_transitions(r, c, segments, de_options, frame_rate)
+    far |= ~(np.bincount(r, weights=far, minlength=l) > 0)[r]  # a row keeps some transition
+    r, c = r[far], c[far]
     x, xs = pairs.arguments(r, c)
     cost = pairs.cost(x, xs)
 

@@ -60,6 +60,18 @@ class DeadEndOptions:
     tol : float
         Relative convergence tolerance of the sweeps.
     max_sweeps : int
+    min_jump_gap : int
+        Addition to the paper (issue 19, *skips*): a transition ``i -> j`` inside ``i``'s clip
+        that lands less than this many frames after the natural successor
+        (``i + 1 < j < i + 1 + min_jump_gap``) is removed; it shows as a skip of one to three
+        frames, not as a jump. 0 or 1 keeps them.
+    min_cycle_seconds : float
+        Addition to the paper (issue 19, *traps*): a backward transition ``i -> j`` inside
+        ``i``'s clip must close a cycle ``j .. i`` of at least this long (capped at half the
+        clip, and at least ``min_jump_gap`` frames). Without it the last frame of a
+        non-looping clip that ends in a held pose jumps one frame back and random play
+        ping-pongs there for seconds (Punk "Death": 267 s of a 268 s probe; MorphStressTest
+        "Pulse" 2.0 s). 0 keeps them.
     connect : bool
         With ``"future-cost"``: before restricting, bridge the pruned map's strongly
         connected components with their cheapest transitions (the component that is not
@@ -74,6 +86,8 @@ class DeadEndOptions:
     tol: float = 1e-10
     max_sweeps: int = 10000
     connect: bool = True
+    min_jump_gap: int = 4
+    min_cycle_seconds: float = 0.5
 
     def __post_init__(self) -> None:
         if self.dead_ends not in METHODS:
@@ -84,11 +98,81 @@ class DeadEndOptions:
             raise AnalysisError(f"p: expected a number > 0, got {self.p!r}")
         if not (isinstance(self.alpha, (int, float)) and 0 <= self.alpha < 1):
             raise AnalysisError(f"alpha: expected a number in [0, 1), got {self.alpha!r}")
+        if isinstance(self.min_jump_gap, bool) or not isinstance(self.min_jump_gap, int) \
+                or self.min_jump_gap < 0:
+            raise AnalysisError(f"min_jump_gap: expected an int >= 0, got {self.min_jump_gap!r}")
+        if not (isinstance(self.min_cycle_seconds, (int, float)) and self.min_cycle_seconds >= 0):
+            raise AnalysisError(f"min_cycle_seconds: expected a number >= 0, got "
+                                f"{self.min_cycle_seconds!r}")
         if not self.tol > 0 or self.max_sweeps < 1:
             raise AnalysisError("tol must be > 0 and max_sweeps >= 1")
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def near_transitions(i: np.ndarray, j: np.ndarray, segments: Any, options: DeadEndOptions,
+                     frame_rate: float) -> np.ndarray:
+    """Which transitions ``i -> j`` are skips or short cycles (see ``min_jump_gap``).
+
+    Parameters
+    ----------
+    i, j : ndarray of int, same shape
+        Source and target frames (broadcast, e.g. ``(l, 1)`` and ``(1, l)`` for a matrix).
+    segments : Segments
+    options : DeadEndOptions
+    frame_rate : float
+
+    Returns
+    -------
+    ndarray of bool, the broadcast shape
+        True for a transition to remove: same segment, not the natural successor, and
+        ``i + 1 < j < i + 1 + gap`` or ``i - cycle + 1 < j <= i`` with ``cycle`` the
+        segment's minimum cycle length in frames.
+    """
+    gap = int(options.min_jump_gap)
+    label = segments.label
+    seg_len = np.diff(segments.bounds, axis=1)[:, 0]
+    cyc = np.minimum(round(float(options.min_cycle_seconds) * float(frame_rate)),
+                     np.maximum(gap, seg_len // 2))
+    li = label[i]
+    delta = np.asarray(j) - np.asarray(i) - 1
+    near = (delta > 0) & (delta < gap)
+    near |= (delta < 0) & (-delta < cyc[li])
+    return near & (li == label[j])
+
+
+def drop_transitions(jump_map: Any, drop: np.ndarray, scores: np.ndarray) -> Any:
+    """``jump_map`` without the entries where ``drop`` is True, rows renormalised.
+
+    Parameters
+    ----------
+    jump_map : scipy.sparse.csr_matrix of float64, shape (l, l)
+    drop : ndarray of bool, shape (l, l)
+    scores : ndarray of float64, shape (l, l)
+        A row left empty gets its best-scored entry (give ``drop`` entries score 0).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of float64, shape (l, l)
+        Rows sum to 1.
+    """
+    from scipy import sparse
+
+    m = jump_map.tocoo()
+    keep = ~drop[m.row, m.col]
+    r, c, v = m.row[keep], m.col[keep], m.data[keep]
+    l = jump_map.shape[0]
+    empty = np.flatnonzero(np.bincount(r, minlength=l) == 0)
+    if empty.size:
+        best = np.argmax(scores[empty], axis=1)
+        r = np.concatenate([r, empty])
+        c = np.concatenate([c, best])
+        v = np.concatenate([v, np.ones(empty.size)])
+    sums = np.bincount(r, weights=v, minlength=l)
+    out = sparse.csr_matrix((v / sums[r], (r, c)), shape=(l, l))
+    out.sort_indices()
+    return out
 
 
 def _policy_value(cp: np.ndarray, policy: np.ndarray, alpha: float) -> np.ndarray:

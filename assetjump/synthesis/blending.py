@@ -25,6 +25,27 @@ the new stream can play the blend without jumping. Distances are computed in flo
 ``sqrt(sum_k (w[x, k] - w[j, k])**2)`` with the sum taken in component order, and ``s`` as
 the sequential float64 sum of the natural-step distances in frame order divided by their
 count, so other implementations get identical integers.
+
+Additions to the paper's skeleton (issue 19, measured by :mod:`assetjump.synthesis.quality`)
+---------------------------------------------------------------------------------------------
+*Old stream past its end* (crossfade): where the old stream has no natural successor left
+(``t > n = navail(e)``) it no longer holds its last frame; it goes on with the new stream's
+motion, offset: ``old(t) = w_(e+n) + w_(j+t-1) - w_a`` with the *anchor*
+``a = j + n - 1`` (``n >= 1``), else ``a = j - 1`` when ``j - 1 -> j`` is a natural step,
+else ``a = j``. Holding made every jump out of a clip's last frame (a looping clip's
+wrap-around included) blend a still pose with a moving one: 4-9 % of the output of the
+shared Punk/Matt clips ghosted (two poses further apart than the largest natural step).
+Weights are ``(1 - alpha) ((w_old + w_new) - w_a) + alpha w_new`` in float64 in that order.
+
+*Far jumps get the blend their distance needs* (crossfade, constant ``blend > 0``): with
+``top`` the largest natural-step distance and the jump's discontinuity
+``d = ||w_(e+1) - w_j||`` (``n >= 1``) or ``||w_e - w_a||`` (``n = 0``), a jump with
+``d > top`` blends over ``b = min(max(blend, ceil(4 d / top) - 1), max(far_cap, max_blend,
+blend))`` frames (``far_cap`` = the frame rate rounded half up: at most a second), then the
+crossfade cap. A blend of ``b`` spreads ``d`` over ``b + 1`` steps, so each step grows by at
+most ``top / 4`` beyond the natural one (pops <= 1.25); the 3-frame blend is that rule for
+``d = top``. Without it the forced jump out of a one-shot clip's end popped at 1.5-2x the
+largest natural step (Punk "Run" 1.54, RiggedSimple.usdz 1.97).
 """
 
 from __future__ import annotations
@@ -33,7 +54,7 @@ import numpy as np
 
 __all__ = [
     "BLEND_MODES", "alpha", "assemble", "blend_lengths", "blend_weights", "distances",
-    "mean_step",
+    "landing_anchor", "mean_step", "old_weights",
 ]
 
 BLEND_MODES = ("crossfade", "freeze")
@@ -70,11 +91,22 @@ def mean_step(w64: np.ndarray, natural: np.ndarray) -> float:
     return float(np.cumsum(d)[-1] / src.size)
 
 
+def landing_anchor(dst: np.ndarray, natural: np.ndarray) -> np.ndarray:
+    """``j - 1`` where ``j - 1 -> j`` is a natural step, else ``j`` (int64, shape of dst)."""
+    dst = np.asarray(dst, np.int64)
+    prev = np.maximum(dst - 1, 0)
+    return np.where((dst >= 1) & natural[prev], prev, dst)
+
+
 def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndarray,
-                  dst: np.ndarray, blend: int | str, mode: str, max_blend: int) -> np.ndarray:
+                  dst: np.ndarray, blend: int | str, mode: str, max_blend: int, *,
+                  top: float = 0.0, far_cap: int = 0,
+                  natural: np.ndarray | None = None) -> np.ndarray:
     """Blend length of each jump ``src[i] -> dst[i]``, int64 shape (n,).
 
-    See the module docstring for the rule; ``blend`` is an int >= 0 or ``"auto"``.
+    See the module docstring for the rule; ``blend`` is an int >= 0 or ``"auto"``. With
+    ``top > 0`` and ``natural`` (bool, shape (l,)) far crossfade jumps get longer blends
+    (random play; loops keep the constant).
     """
     src = np.asarray(src, np.int64)
     dst = np.asarray(dst, np.int64)
@@ -88,6 +120,15 @@ def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndar
         b = np.clip(b, 1, max_blend).astype(np.int64)
     else:
         b = np.full(src.shape, int(blend), np.int64)
+        if mode == "crossfade" and top > 0 and int(blend) > 0 and natural is not None \
+                and src.size:
+            n = navail[src]
+            d = distances(w64, np.where(n >= 1, src + 1, src),
+                          np.where(n >= 1, dst, landing_anchor(dst, natural)))
+            need = np.ceil(4.0 * d / top) - 1
+            cap = max(int(far_cap), int(max_blend), int(blend))
+            longer = np.minimum(np.maximum(need, int(blend)), cap).astype(np.int64)
+            b = np.where(d > top, longer, b)
     if mode == "crossfade":
         b = np.minimum(b, navail[dst])
     return b
@@ -99,8 +140,9 @@ def alpha(t: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def assemble(o_first: int, o_end: int, anchor_frame: int,
-             jumps: np.ndarray, freeze: bool,
-             navail: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             jumps: np.ndarray, freeze: bool, navail: np.ndarray,
+             natural: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per-output-frame blend description of a stretch of generated output.
 
     Parameters
@@ -115,6 +157,9 @@ def assemble(o_first: int, o_end: int, anchor_frame: int,
         Freeze mode (blend frames inserted) instead of crossfade.
     navail : ndarray of int64, shape (l,)
         Natural successors available from each frame (for the crossfade's old stream).
+    natural : ndarray of bool, shape (l,), optional
+        Crossfade only: continue an old stream past its end (module docstring); without
+        it the old stream holds its last frame (loops).
 
     Returns
     -------
@@ -124,6 +169,8 @@ def assemble(o_first: int, o_end: int, anchor_frame: int,
         The old stream's frame inside a blend, else -1.
     alpha : ndarray of float64, shape (n,)
         Weight of ``new`` inside a blend (``(1 - alpha) w_old + alpha w_new``), else 1.
+    anchor : ndarray of int64, shape (n,)
+        Where the old stream ran out: the anchor ``a`` of its offset continuation, else -1.
     """
     n = o_end - o_first
     arr = np.asarray(jumps, np.float64).reshape(-1, np.asarray(jumps).shape[-1] or 5)
@@ -136,6 +183,7 @@ def assemble(o_first: int, o_end: int, anchor_frame: int,
     new = np.repeat(seg_frame - seg_out, lens) + pos
     new = new[:n] if new.shape[0] >= n else np.concatenate([new, np.full(n - new.shape[0], -1)])
     old = np.full(n, -1, np.int64)
+    anc = np.full(n, -1, np.int64)
     alp = np.ones(n, np.float64)
     if b.size and int(b.sum()):
         t = np.arange(int(b.sum()), dtype=np.int64) - np.repeat(np.cumsum(b) - b, b) + 1
@@ -149,12 +197,33 @@ def assemble(o_first: int, o_end: int, anchor_frame: int,
             old[bp] = be
             new[bp] = np.repeat(j, b)[keep]
         else:
-            old[bp] = be + np.minimum(t, navail[be])
-    return new, old, alp
+            ne = navail[be]
+            old[bp] = be + np.minimum(t, ne)
+            if natural is not None:
+                bj = np.repeat(j, b)[keep]
+                a = np.where(ne >= 1, bj + ne - 1, landing_anchor(bj, natural))
+                anc[bp] = np.where(t > ne, a, -1)
+    return new, old, alp, anc
+
+
+def old_weights(w64: np.ndarray, new: np.ndarray, old: np.ndarray,
+                anchor: np.ndarray | None) -> np.ndarray:
+    """The old stream's weights of blend frames, float64 shape (n, c).
+
+    ``(w_old + w_new) - w_anchor`` where ``anchor >= 0`` (an old stream past its end),
+    else ``w_old``; ``new``, ``old``, ``anchor`` int shape (n,) with ``old >= 0``.
+    """
+    out = np.take(w64, old, axis=0)
+    if anchor is not None:
+        past = np.flatnonzero(anchor >= 0)
+        if past.size:
+            out[past] += np.take(w64, new[past], axis=0)
+            out[past] -= np.take(w64, anchor[past], axis=0)
+    return out
 
 
 def blend_weights(w64: np.ndarray, new: np.ndarray, old: np.ndarray,
-                  alp: np.ndarray) -> np.ndarray:
+                  alp: np.ndarray, anchor: np.ndarray | None = None) -> np.ndarray:
     """Output weights from :func:`assemble`'s description, float32 shape (n, c).
 
     Blended rows are computed in float64 and rounded once to float32.
@@ -164,7 +233,8 @@ def blend_weights(w64: np.ndarray, new: np.ndarray, old: np.ndarray,
     inside = np.flatnonzero(old >= 0)
     if inside.size:
         a = alp[inside, None]
-        mix = (1.0 - a) * np.take(w64, old[inside], axis=0)
+        mix = (1.0 - a) * old_weights(w64, new[inside], old[inside],
+                                      None if anchor is None else anchor[inside])
         mix += a * np.take(w64, new[inside], axis=0)
         out[inside] = mix
     return out

@@ -149,7 +149,7 @@ def loop_sequence(analysis: Analysis, loop_length: int, *, blend: int | str = 3,
     total = pos
     if total != n or (not freeze and frames.shape[0] != n):
         raise SynthesisError(f"loop_length={n}: loop table entry {i} has {total} frames")
-    new, old, alp = blending.assemble(0, total, int(d[-1]), np.array(recs, np.float64), freeze,
+    new, old, alp, _ = blending.assemble(0, total, int(d[-1]), np.array(recs, np.float64), freeze,
                                       _clip_avail(analysis))
     from .walk import base_for
 

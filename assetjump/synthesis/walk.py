@@ -133,6 +133,10 @@ class WalkBase:
     w64 : ndarray of float64, shape (l, c)
     step : float
         Mean natural-step distance ``s``.
+    top : float
+        Largest natural-step distance (far jumps' blends, :mod:`.blending`).
+    far_cap : int
+        Longest blend of a far jump: the frame rate rounded half up.
     """
 
     analysis: Analysis
@@ -147,6 +151,8 @@ class WalkBase:
     w64: np.ndarray
     step: float
     clip_of: np.ndarray
+    top: float = 0.0
+    far_cap: int = 0
     tables: dict[Any, Any] = field(default_factory=dict)
 
     def row(self, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -230,8 +236,11 @@ def _build_base(analysis: Analysis) -> WalkBase:
             navail[f] = navail[f + 1] + 1
     w64 = analysis.weights.astype(np.float64)
     step = blending.mean_step(w64, natural)
+    src = np.flatnonzero(natural)
+    top = float(blending.distances(w64, src + 1, src).max()) if src.size else 0.0
+    far_cap = int(np.floor(float(analysis.frame_rate) + 0.5))
     return WalkBase(analysis, l, keep, indptr, indices, probs, costs, natural, navail, w64,
-                    step, clip_of)
+                    step, clip_of, top, far_cap)
 
 
 # -- per-row tables -----------------------------------------------------------------------
@@ -295,7 +304,8 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
     src = np.concatenate(j_src) if j_src else np.zeros(0, np.int64)
     dst = np.concatenate(j_dst) if j_dst else np.zeros(0, np.int64)
     bl = blending.blend_lengths(base.w64, base.navail, base.step, src, dst, blend, mode,
-                                max_blend)
+                                max_blend, top=base.top, far_cap=base.far_cap,
+                                natural=base.natural)
     co = _entry_costs(base, src, dst)
     blend_rows: list[Any] = [None] * l
     cost_rows: list[Any] = [None] * l
@@ -547,11 +557,12 @@ def _transitions(jumps: np.ndarray) -> np.ndarray:
 
 
 def _describe(base: WalkBase, blk: Block, freeze: bool) -> tuple[np.ndarray, ...]:
-    new, old, alp = blending.assemble(blk.o_first, blk.o_end, blk.anchor, blk.jumps, freeze,
-                                      base.navail)
+    """(new, old, alpha, anchor) of a block's outputs (:func:`.blending.assemble`)."""
+    desc = blending.assemble(blk.o_first, blk.o_end, blk.anchor, blk.jumps, freeze,
+                             base.navail, None if freeze else base.natural)
     if not blk.include_anchor:
-        new, old, alp = new[1:], old[1:], alp[1:]
-    return new, old, alp
+        desc = tuple(a[1:] for a in desc)
+    return desc
 
 
 def _n_frames(analysis: Analysis, n_frames: Any, seconds: Any) -> int | None:
@@ -655,10 +666,10 @@ def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float 
     got = 0
     for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
                            stream, block=min(65536, n)):
-        new, old, alp = _describe(base, blk, plan.freeze)
+        new, old, alp, anc = _describe(base, blk, plan.freeze)
         take = min(new.shape[0], n - got)
-        new, old, alp = new[:take], old[:take], alp[:take]
-        wparts.append(blending.blend_weights(base.w64, new, old, alp))
+        new, old, alp, anc = new[:take], old[:take], alp[:take], anc[:take]
+        wparts.append(blending.blend_weights(base.w64, new, old, alp, anc))
         sparts.append(np.where(old >= 0, -1, new).astype(np.int32))
         if keep_path:
             pparts.append(new.astype(np.int32))
@@ -708,8 +719,8 @@ def _endless(base: WalkBase, plan: _Plan, stream: UniformStream, block: int) -> 
     index = 0
     for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
                            stream, block=block):
-        new, old, alp = _describe(base, blk, plan.freeze)
-        weights = blending.blend_weights(base.w64, new, old, alp)
+        new, old, alp, anc = _describe(base, blk, plan.freeze)
+        weights = blending.blend_weights(base.w64, new, old, alp, anc)
         source = np.where(old >= 0, -1, new).tolist()
         for i in range(len(source)):
             yield Frame(index, int(source[i]), weights[i])

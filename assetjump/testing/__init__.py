@@ -1,5 +1,20 @@
 """Deterministic synthetic animations shared by tests and benchmarks."""
 
-from .synthetic import grid_topology, multi_clip, non_cyclic, paper_avatar, paper_skeleton, wave
+from .synthetic import (
+    ending_in_pose,
+    grid_topology,
+    long_performance,
+    multi_clip,
+    non_cyclic,
+    one_shot,
+    paper_avatar,
+    paper_skeleton,
+    quality_cases,
+    wave,
+    weak_clips,
+)
 
-__all__ = ["grid_topology", "multi_clip", "non_cyclic", "paper_avatar", "paper_skeleton", "wave"]
+__all__ = [
+    "ending_in_pose", "grid_topology", "long_performance", "multi_clip", "non_cyclic", "one_shot",
+    "paper_avatar", "paper_skeleton", "quality_cases", "wave", "weak_clips",
+]
