@@ -412,3 +412,39 @@ def test_random_graphs_equal_generate(tmp_path):
                 assert_same(ref, case, n)
                 played += 1
     assert played >= 100 and refused >= 5, (played, refused)
+
+
+# -- the motion-quality rules (issue 19) --------------------------------------------------
+
+QUALITY_CASES = {
+    "one_shot": [{"seed": 0}, {"seed": 4, "schedule": "collapse:40,idle:60,collapse:80,idle"}],
+    "ending_in_pose": [{"seed": 1}, {"seed": 2, "blend": 5}],
+    "weak_clips": [{"seed": 3},
+                   {"seed": 5, "schedule": "clip00:30,clip07:120,clip13:120,clip03:100,clip09"}],
+}
+
+
+def test_quality_rules_equal_generate(tmp_path):
+    """Far-jump blends, old streams continued past their end and landing-aware steering:
+    the same path, weights and transitions in JavaScript; the cases exercise every rule."""
+    files, expected = [], []
+    far = past = 0
+    for name, cases in QUALITY_CASES.items():
+        an = aj.analyze(getattr(synthetic, name)(), n_components=6, n_velocity_components=3)
+        path = aj.write(an, tmp_path / f"{name}.jump.glb")
+        seqs = [aj.generate(an, n_frames=3000, **c) for c in cases]
+        files.append({"file": str(path),
+                      "cases": [js_options({"n_frames": 3000, **c}) for c in cases]})
+        expected.append(seqs)
+        from assetjump.synthesis.walk import base_for
+
+        navail = base_for(an).navail
+        for s in seqs:
+            tr = s.transitions
+            far += int((tr["blend"] > s.options["blend"]).sum())
+            past += int((navail[tr["from"]] < tr["blend"]).sum())
+    assert far > 0 and past > 0, (far, past)  # the new rules are on these paths
+    out = run_node(tmp_path, {"files": files})
+    for seqs, got in zip(expected, out["files"]):
+        for seq, case in zip(seqs, got):
+            assert_same(seq, case, seq.n_frames)

@@ -10,10 +10,22 @@ A schedule is a list of segments ``(target, frames)``: "walk for 200 frames, the
   hop of a lowest-cost path to ``G``: the entry ``j`` minimising
   ``(max(cost(f, j), 0) + STEP) + togo(j)`` (first in index order on ties), where ``togo``
   is the cost-to-go to ``G`` from Dijkstra over the kept component with edge weights
-  ``max(cost, 0) + STEP``. Its row has that single entry. ``STEP = 0.25`` (in cost units)
+  ``max(cost, 0) + STEP``. Its row has that single entry. ``STEP = 0.5`` (in cost units)
   charges every move for the time it takes: without it, zero-cost natural play makes the
   "cheapest" path wander through whole clips to a slightly cheaper jump (measured on the
-  Fox asset: up to 95 frames to reach "Walk" with ``STEP = 0``, at most 30 with 0.25).
+  Fox asset: up to 95 frames to reach "Walk" with ``STEP = 0``, at most 30 with 0.25). 0.25
+  left the 90th percentile of time-to-target on the 24-clip Punk 1.16 s above the shortest
+  path plus the blend (0.43 s with 0.5; issue 19 asks for at most 1 s).
+
+  Addition (issue 19): the graph follows the walk, not the jump map. A crossfade jump
+  ``f -> j`` with blend ``b`` emits ``j .. j + b`` and continues at ``j + b``, so its edge
+  lands at ``L = j + b`` (freeze: ``L = j``), or at the first goal frame ``max(j, lo)`` when
+  the blend already shows the target ``[lo, hi)``, and costs ``max(cost, 0) + STEP * (L - j
+  + 1)`` (one STEP per emitted frame; a natural step is the jump-free case ``L = j = f + 1``).
+  A hop is the entry minimising ``(max(cost, 0) + STEP * (L - j + 1)) + togo(L)``. Planning
+  to ``j`` while the walk went on from ``j + b`` made hops chase each other in cycles: 78 of
+  the 380 clip pairs of the shared Matt character (and 22 of Punk's 552) never reached their
+  target in 10 s although the shortest path was under a second.
 
 Costs are :func:`assetjump.synthesis.walk.transition_cost_matrix`. Paths stay inside the
 kept component, so the walk never meets a dead end; a target with no frame in the kept
@@ -36,9 +48,10 @@ from ..errors import SynthesisError
 
 log = logging.getLogger("assetjump.synthesis")
 
-__all__ = ["STEP", "Segment", "cost_to_go", "parse_schedule", "reached", "schedule_tables"]
+__all__ = ["STEP", "Segment", "cost_to_go", "landings", "parse_schedule", "reached",
+           "schedule_tables"]
 
-STEP = 0.25
+STEP = 0.5
 
 _RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
 
@@ -130,8 +143,41 @@ def parse_schedule(analysis: Analysis, schedule: Any) -> list[Segment]:
     return segs
 
 
-def cost_to_go(base: Any, goal: np.ndarray) -> np.ndarray:
+def landings(base: Any, goal_range: tuple[int, int], blend: Any, mode: str,
+             max_blend: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where each kept entry of the jump map leaves the walk, and its edge weight.
+
+    Returns
+    -------
+    landing : ndarray of int64, shape (nnz,)
+        ``L`` of every entry of ``base`` (CSR order), see the module docstring.
+    weight : ndarray of float64, shape (nnz,)
+        ``max(cost, 0) + STEP * (L - j + 1)``.
+    """
+    from . import blending
+
+    rows = np.repeat(np.arange(base.l), np.diff(base.indptr))
+    j = base.indices
+    nat = (j == rows + 1) & base.natural[rows]
+    b = np.zeros(j.shape[0], np.int64)
+    jump = np.flatnonzero(~nat)
+    if mode != "freeze":
+        b[jump] = blending.blend_lengths(base.w64, base.navail, base.step, rows[jump], j[jump],
+                                         blend, mode, max_blend, top=base.top,
+                                         far_cap=base.far_cap, natural=base.natural)
+    lo, hi = goal_range
+    first = np.maximum(j, lo)
+    land = np.where((first <= j + b) & (first < hi), first, j + b)
+    weight = np.maximum(base.costs, 0.0) + STEP * (land - j + 1)
+    return land, weight
+
+
+def cost_to_go(base: Any, goal: np.ndarray, landing: np.ndarray | None = None,
+               weight: np.ndarray | None = None) -> np.ndarray:
     """Lowest path cost from every frame to the set ``goal`` (inf when unreachable).
+
+    ``landing``/``weight`` (from :func:`landings`) give each entry's edge; default: the jump
+    map's own edges with ``max(cost, 0) + STEP``.
 
     Returns
     -------
@@ -141,8 +187,17 @@ def cost_to_go(base: Any, goal: np.ndarray) -> np.ndarray:
     from scipy.sparse import csgraph
 
     l = base.l
-    w = np.maximum(base.costs, 0.0) + STEP
-    g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
+    if landing is None or weight is None:
+        w = np.maximum(base.costs, 0.0) + STEP
+        g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
+    else:
+        rows = np.repeat(np.arange(l), np.diff(base.indptr))
+        # parallel edges keep their lightest weight (a CSR built from pairs would sum them)
+        order = np.lexsort((weight, landing, rows))
+        r, c, w = rows[order], landing[order], weight[order]
+        first = np.ones(r.shape[0], bool)
+        first[1:] = (r[1:] != r[:-1]) | (c[1:] != c[:-1])
+        g = sparse.csr_matrix((w[first], (r[first], c[first])), shape=(l, l))
     d = csgraph.dijkstra(g.T.tocsr(), directed=True, indices=np.asarray(goal, np.int64),
                          min_only=True)
     return np.asarray(d, np.float64)
@@ -164,17 +219,19 @@ def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode
     if goal.size == 0:
         raise SynthesisError(f"schedule: target {name!r} cannot be reached (none of its frames "
                              f"is in the kept component of the jump map)")
-    togo = cost_to_go(base, goal)
+    land, weight = landings(base, (min(target), max(target) + 1), blend, mode, max_blend)
+    togo = cost_to_go(base, goal, land, weight)
     tg_rows: list[Any] = [None] * l
     pr_rows: list[Any] = [None] * l
     for f in base.kept_frames().tolist():
-        tg, pr, co = base.row(f)
+        tg, pr, _ = base.row(f)
         if in_g[f]:
             stay = in_g[tg]
             if stay.any():
                 tg_rows[f], pr_rows[f] = tg[stay], pr[stay]
                 continue
-        score = (np.maximum(co, 0.0) + STEP) + togo[tg]
+        a, b = int(base.indptr[f]), int(base.indptr[f + 1])
+        score = weight[a:b] + togo[land[a:b]]
         h = int(np.argmin(score))
         if not np.isfinite(score[h]):
             raise SynthesisError(f"schedule: target {name!r} cannot be reached from frame {f}")

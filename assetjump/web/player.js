@@ -23,7 +23,7 @@ const TWO32 = 4294967296;
 /** Fixed PCG32 stream (initseq) of the portable mode. */
 export const PCG32_STREAM = 54;
 /** Steering's per-move cost (assetjump.synthesis.steering.STEP) when a block lacks it. */
-export const DEFAULT_STEER_STEP = 0.25;
+export const DEFAULT_STEER_STEP = 0.5;
 export const BLEND_MODES = Object.freeze(["crossfade", "freeze"]);
 
 export class AssetJumpPlayerError extends Error {
@@ -334,6 +334,9 @@ export function prepare(extras) {
     count += 1;
   }
   const step = count ? sum / count : 0;
+  // largest natural-step distance and the far-jump blend cap (blending.py, issue 19)
+  let top = 0;
+  for (let f = 0; f < l; f++) if (natural[f]) top = Math.max(top, dist(w64, c, f + 1, f));
 
   const player = extras.player || {};
   const opts = extras.options || {};
@@ -345,8 +348,9 @@ export function prepare(extras) {
     extras, l, c, w32, w64, keep, indptr, indices: Int32Array.from(idx),
     probs: Float64Array.from(probs), costs: Float64Array.from(costs), natural, navail, step,
     clipOf, clips, history, window, steerStep, frameRate: Number(extras.frameRate) || 30,
-    tables: new Map(), reverse: null,
+    tables: new Map(), top, farCap: 0,
   };
+  base.farCap = Math.floor(base.frameRate + 0.5);
   baseCache.set(extras, base);
   return base;
 }
@@ -371,7 +375,13 @@ function dist(w64, c, a, b) {
 
 // -- per-row tables (walk.py build_table) --------------------------------------------------
 
-function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail) {
+/** j - 1 when j - 1 -> j is a natural step, else j (blending.landing_anchor). */
+function landingAnchor(base, j) {
+  return j >= 1 && base.natural[j - 1] ? j - 1 : j;
+}
+
+/** blending.blend_lengths; `far`: random play's longer blends for far crossfade jumps. */
+function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail, far = false) {
   let b;
   if (blend === "auto") {
     const x = mode === "freeze" ? src : src + Math.min(1, navail[src]);
@@ -381,6 +391,16 @@ function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail
     b = Math.min(Math.max(b, 1), maxBlend);
   } else {
     b = blend;
+    if (far && mode === "crossfade" && base.top > 0 && blend > 0) {
+      const n = navail[src];
+      const d = n >= 1 ? dist(base.w64, base.c, src + 1, dst)
+        : dist(base.w64, base.c, src, landingAnchor(base, dst));
+      if (d > base.top) {
+        const need = Math.ceil(4 * d / base.top) - 1;
+        const cap = Math.max(base.farCap, maxBlend, blend);
+        b = Math.min(Math.max(need, blend), cap);
+      }
+    }
   }
   if (mode === "crossfade") b = Math.min(b, navail[dst]);
   return b;
@@ -442,7 +462,7 @@ function buildTable(base, rowOf, blend, mode, maxBlend) {
   const jcost = new Float64Array(n);
   for (let f = 0; f < l; f++) {
     for (let i = jptr[f]; i < jptr[f + 1]; i++) {
-      jblend[i] = blendLength(base, f, jtg[i], blend, mode, maxBlend);
+      jblend[i] = blendLength(base, f, jtg[i], blend, mode, maxBlend, base.navail, true);
       jcost[i] = entryCost(base, f, jtg[i]);
     }
   }
@@ -469,28 +489,50 @@ function freeTable(base, blend, mode, maxBlend) {
 
 // -- steering (steering.py) -----------------------------------------------------------------
 
-/** Lowest path cost from every frame to the goal set (Dijkstra, edge max(cost,0)+STEP). */
-function costToGo(base, goal) {
-  const { l } = base;
-  if (!base.reverse) {
-    // incoming edges of each frame: j <- f with weight max(cost(f, j), 0) + STEP
-    const counts = new Int32Array(l + 1);
-    for (let i = 0; i < base.indices.length; i++) counts[base.indices[i] + 1] += 1;
-    for (let j = 0; j < l; j++) counts[j + 1] += counts[j];
-    const src = new Int32Array(base.indices.length);
-    const wt = new Float64Array(base.indices.length);
-    const at = counts.slice(0, l);
-    for (let f = 0; f < l; f++) {
-      for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
-        const j = base.indices[i];
-        src[at[j]] = f;
-        wt[at[j]] = Math.max(base.costs[i], 0) + base.steerStep;
-        at[j] += 1;
+/**
+ * Where each kept entry leaves the walk and its edge weight (steering.py landings): a
+ * crossfade jump f -> j with blend b continues at L = j + b, or at the first goal frame
+ * max(j, lo) when the blend already shows [lo, hi); weight max(cost, 0) + STEP * (L - j + 1).
+ */
+function landings(base, lo, hi, blend, mode, maxBlend) {
+  const nnz = base.indices.length;
+  const land = new Int32Array(nnz);
+  const weight = new Float64Array(nnz);
+  for (let f = 0; f < base.l; f++) {
+    for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
+      const j = base.indices[i];
+      let b = 0;
+      if (mode !== "freeze" && !(j === f + 1 && base.natural[f])) {
+        b = blendLength(base, f, j, blend, mode, maxBlend, base.navail, true);
       }
+      const first = Math.max(j, lo);
+      const L = first <= j + b && first < hi ? first : j + b;
+      land[i] = L;
+      weight[i] = Math.max(base.costs[i], 0) + base.steerStep * (L - j + 1);
     }
-    base.reverse = { ptr: counts, src, wt };
   }
-  const { ptr, src, wt } = base.reverse;
+  return { land, weight };
+}
+
+/** Lowest path cost from every frame to the goal set (Dijkstra over the landing edges). */
+function costToGo(base, goal, land, weight) {
+  const { l } = base;
+  // incoming edges of each landing frame L <- f
+  const nnz = land.length;
+  const ptr = new Int32Array(l + 1);
+  for (let i = 0; i < nnz; i++) ptr[land[i] + 1] += 1;
+  for (let j = 0; j < l; j++) ptr[j + 1] += ptr[j];
+  const src = new Int32Array(nnz);
+  const wt = new Float64Array(nnz);
+  const at = ptr.slice(0, l);
+  for (let f = 0; f < l; f++) {
+    for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
+      const L = land[i];
+      src[at[L]] = f;
+      wt[at[L]] = weight[i];
+      at[L] += 1;
+    }
+  }
   const d = new Float64Array(l).fill(Infinity);
   const done = new Uint8Array(l);
   const heap = []; // [dist, node]
@@ -554,7 +596,8 @@ function targetTable(base, name, target, blend, mode, maxBlend) {
     fail(`schedule: target ${JSON.stringify(name)} cannot be reached (none of its frames is in ` +
          "the kept component of the jump map)");
   }
-  const togo = costToGo(base, goal);
+  const { land, weight } = landings(base, lo, hi, blend, mode, maxBlend);
+  const togo = costToGo(base, goal, land, weight);
   const rows = new Array(base.l).fill(null);
   for (let f = 0; f < base.l; f++) {
     if (!base.keep[f]) continue;
@@ -578,7 +621,7 @@ function targetTable(base, name, target, blend, mode, maxBlend) {
     let h = -1;
     let bestScore = Infinity;
     for (let i = a; i < b; i++) {
-      const score = (Math.max(base.costs[i], 0) + base.steerStep) + togo[base.indices[i]];
+      const score = weight[i] + togo[land[i]];
       if (h < 0 || score < bestScore) {
         h = i;
         bestScore = score;
@@ -857,10 +900,13 @@ class Walker {
     this.sink.jump(this.out, f, j, bl, tab.jcost[idx]);
     const { sink } = this;
     const navail = this.base.navail;
+    const ne = navail[f];
+    // past its end the old stream goes on with the new one's motion (blending.py)
+    const anchor = ne >= 1 ? j + ne - 1 : landingAnchor(this.base, j);
     for (let t = 1; t <= bl; t++) {
       const alpha = t / (bl + 1);
       if (this.freeze) sink.push(j, f, alpha);
-      else sink.push(j + t - 1, f + Math.min(t, navail[f]), alpha);
+      else sink.push(j + t - 1, f + Math.min(t, ne), alpha, t > ne ? anchor : -1);
     }
     sink.push(this.freeze ? j : j + bl, -1, 1);
     this.out += bl + 1;
@@ -869,11 +915,15 @@ class Walker {
   }
 }
 
-/** Growable per-output-frame description: path frame, old-stream frame (-1), alpha. */
+/**
+ * Growable per-output-frame description: path frame, old-stream frame (-1), alpha, anchor of
+ * an old stream past its end (-1).
+ */
 class FrameBuffer {
   constructor(capacity = 1024) {
     this.newF = new Int32Array(capacity);
     this.oldF = new Int32Array(capacity);
+    this.ancF = new Int32Array(capacity);
     this.alpha = new Float64Array(capacity);
     this.offset = 0; // output index of element 0
     this.length = 0;
@@ -881,10 +931,11 @@ class FrameBuffer {
     this.keepJumps = true;
   }
 
-  push(nf, of, a) {
+  push(nf, of, a, an = -1) {
     if (this.length === this.newF.length) this.grow(this.length * 2);
     this.newF[this.length] = nf;
     this.oldF[this.length] = of;
+    this.ancF[this.length] = an;
     this.alpha[this.length] = a;
     this.length += 1;
   }
@@ -894,7 +945,7 @@ class FrameBuffer {
   }
 
   grow(n) {
-    for (const key of ["newF", "oldF"]) {
+    for (const key of ["newF", "oldF", "ancF"]) {
       const a = new Int32Array(n);
       a.set(this[key].subarray(0, this.length));
       this[key] = a;
@@ -910,6 +961,7 @@ class FrameBuffer {
     if (n <= 0) return;
     this.newF.copyWithin(0, n, this.length);
     this.oldF.copyWithin(0, n, this.length);
+    this.ancF.copyWithin(0, n, this.length);
     this.alpha.copyWithin(0, n, this.length);
     this.length -= n;
     this.offset = o;
@@ -930,7 +982,15 @@ function frameWeights(base, buf, o, out) {
     for (let k = 0; k < c; k++) out[k] = w32[nf * c + k];
   } else {
     const a = buf.alpha[i];
-    for (let k = 0; k < c; k++) out[k] = Math.fround((1 - a) * w64[of * c + k] + a * w64[nf * c + k]);
+    const an = buf.ancF[i];
+    if (an < 0) {
+      for (let k = 0; k < c; k++) out[k] = Math.fround((1 - a) * w64[of * c + k] + a * w64[nf * c + k]);
+    } else {
+      for (let k = 0; k < c; k++) {
+        const old = (w64[of * c + k] + w64[nf * c + k]) - w64[an * c + k];
+        out[k] = Math.fround((1 - a) * old + a * w64[nf * c + k]);
+      }
+    }
   }
   return out;
 }
