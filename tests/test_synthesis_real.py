@@ -39,5 +39,11 @@ def test_fox_random_play_loops_and_geometry(fox):
     assert loop.n_frames == length and loop.is_loop
     w = loop.weights.astype(np.float64)
     wrap = np.linalg.norm(w[0] - w[-1])
-    inner = np.linalg.norm(np.diff(w, axis=0), axis=1)
-    assert wrap <= inner.max() + 1e-6
+    # closing the loop pops no more than the quality target allows (issue 19: 1.25 x the
+    # input's largest natural step); since short in-clip cycles are no transitions, this
+    # length is one 92-frame cycle through Survey whose wrap (43.7) exceeds the loop's own
+    # largest step (34.2), but not the clips' (214)
+    fw = fox.weights.astype(np.float64)
+    top = max(np.linalg.norm(np.diff(fw[c.start:c.stop], axis=0), axis=1).max()
+              for c in fox.clips)
+    assert wrap <= 1.25 * top

@@ -127,6 +127,7 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
     for f in nat_src:
         s += dist(f + 1, f)
     s /= max(1, len(nat_src))
+    top = max((dist(f + 1, f) for f in nat_src), default=0.0)
 
     def blen(e, j):
         if blend == "auto":
@@ -138,12 +139,20 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
                 b = max_blend if d > 0 else 1
         else:
             b = blend
+            if mode == "crossfade" and top > 0 and blend > 0:  # far jumps (issue 19)
+                d = dist(e + 1, j) if navail[e] >= 1 else dist(e, anchor_of(j))
+                if d > top:
+                    cap = max(int(np.floor(an.frame_rate + 0.5)), max_blend, blend)
+                    b = min(max(int(np.ceil(4 * d / top)) - 1, blend), cap)
         return min(b, navail[j]) if mode == "crossfade" else b
+
+    def anchor_of(j):
+        return j - 1 if j >= 1 and nat_ok.get(j - 1, False) else j
 
     rng = _Pcg(seed)
     f = min(rows) if start is None else start
     path = [f]
-    out = [(f, -1, 1.0)]
+    out = [(f, -1, 1.0, -1)]
     taken = []
     while len(out) < n:
         v = rng.u()
@@ -157,7 +166,7 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
         for _ in range(k):
             f += 1
             path.append(f)
-            out.append((f, -1, 1.0))
+            out.append((f, -1, 1.0, -1))
         if k == W:
             continue
         hist = set(path[-m:]) if m else set()
@@ -172,7 +181,7 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
         elif a[f] > 0:
             f += 1
             path.append(f)
-            out.append((f, -1, 1.0))
+            out.append((f, -1, 1.0, -1))
             continue
         else:
             qs = [q for _, q in jumps[f]]
@@ -180,22 +189,26 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
         b = blen(f, j)
         taken.append((len(out), f, j, b))
         if mode == "crossfade":
+            n_e = navail[f]
+            anc = j + n_e - 1 if n_e >= 1 else anchor_of(j)
             for t in range(1, b + 1):
-                out.append((j + t - 1, f + min(t, navail[f]), t / (b + 1)))
+                out.append((j + t - 1, f + min(t, n_e), t / (b + 1), anc if t > n_e else -1))
                 path.append(j + t - 1)
-            out.append((j + b, -1, 1.0))
+            out.append((j + b, -1, 1.0, -1))
             path.append(j + b)
             f = j + b
         else:
             for t in range(1, b + 1):
-                out.append((j, f, t / (b + 1)))
-            out.append((j, -1, 1.0))
+                out.append((j, f, t / (b + 1), -1))
+            out.append((j, -1, 1.0, -1))
             path.append(j)
             f = j
     out = out[:n]
-    src = np.array([nw if od < 0 else -1 for nw, od, _ in out])
-    wts = np.array([w64[nw] if od < 0 else (1 - al) * w64[od] + al * w64[nw]
-                    for nw, od, al in out]).astype(np.float32)
+    src = np.array([nw if od < 0 else -1 for nw, od, _, _ in out])
+    # an old stream past its end goes on with the new one's motion: w_old + w_new - w_anchor
+    wts = np.array([w64[nw] if od < 0 else
+                    (1 - al) * (w64[od] if an_ < 0 else (w64[od] + w64[nw]) - w64[an_])
+                    + al * w64[nw] for nw, od, al, an_ in out]).astype(np.float32)
     return src, wts, [t for t in taken if t[0] < n]
 
 
@@ -435,12 +448,13 @@ def _golden_analysis():
 
 
 def test_golden_paths_of_the_portable_walk():
-    # the contract with other implementations (web player): these must never change
+    # the contract with other implementations (web player): these change only with the
+    # walk's specification (issue 19: far jumps blend longer, from output 16 on here)
     an = _golden_analysis()
     s0 = generate(an, n_frames=40, seed=0, blend=2, history=3)
     assert s0.source_frames.tolist() == [
-        0, 1, 2, 3, -1, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, -1, -1, 2, 3, 4, 5, -1, -1,
-        2, 3, 6, -1, -1, 9, -1, -1, 2, 3, 6, -1, -1, 9, 10, 11]
+        0, 1, 2, 3, -1, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, -1, -1, -1, -1, 4, 11, -1, 11,
+        6, -1, -1, 11, 6, -1, -1, 9, -1, -1, -1, -1, 4, 5, 6, -1]
     assert [(int(t["from"]), int(t["to"]), int(t["start"]), int(t["blend"]))
             for t in s0.transitions[:4]] == [(3, 10, 4, 1), (11, 6, 6, 0), (6, 7, 7, 2),
                                               (11, 6, 12, 0)]

@@ -155,10 +155,8 @@ def analyze(
     else:
         p_hat, cost, sigma, sigma_star = jumpmap.scores_and_costs(weights, vweights, segments,
                                                                   jm_opts)
-        ii = np.arange(l)
-        near = deadends.near_transitions(ii[:, None], ii[None, :], segments,
-                                         stage["dead_ends"], float(animation.frame_rate))
-        near &= ((p_hat > 0) & ~near).any(axis=1)[:, None]  # a row keeps some transition
+        near = deadends.near_matrix(p_hat > 0, segments, stage["dead_ends"],
+                                    float(animation.frame_rate))
         # the future cost runs without skips and short cycles (so it sees dead ends) ...
         cost[near] = np.inf
         clock.lap("jump map (dense)")

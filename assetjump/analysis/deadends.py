@@ -36,7 +36,10 @@ __all__ = [
     "DeadEndOptions",
     "anticipate",
     "clip_reachability",
+    "drop_transitions",
     "future_cost",
+    "near_matrix",
+    "near_transitions",
     "restrict",
 ]
 
@@ -140,6 +143,19 @@ def near_transitions(i: np.ndarray, j: np.ndarray, segments: Any, options: DeadE
     near = (delta > 0) & (delta < gap)
     near |= (delta < 0) & (-delta < cyc[li])
     return near & (li == label[j])
+
+
+def near_matrix(valid: np.ndarray, segments: Any, options: DeadEndOptions,
+                frame_rate: float) -> np.ndarray:
+    """Dense form of :func:`near_transitions` for an ``(l, l)`` map, bool ``(l, l)``.
+
+    A row keeps its entries when removing them would leave none of ``valid`` (bool
+    ``(l, l)``, where transitions exist).
+    """
+    ii = np.arange(valid.shape[0])
+    near = near_transitions(ii[:, None], ii[None, :], segments, options, frame_rate)
+    near &= (valid & ~near).any(axis=1)[:, None]
+    return near
 
 
 def drop_transitions(jump_map: Any, drop: np.ndarray, scores: np.ndarray) -> Any:

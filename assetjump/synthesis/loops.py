@@ -44,7 +44,9 @@ def _blends(analysis: Analysis, jumps: np.ndarray, blend: int | str, mode: str,
     base = base_for(analysis)
     avail = _clip_avail(analysis)
     s, d = jumps[:, 0].astype(np.int64), jumps[:, 1].astype(np.int64)
-    b = blending.blend_lengths(base.w64, avail, base.step, s, d, blend, mode, max_blend)
+    # far jumps blend as long as their distance needs (crossfade keeps the loop's length)
+    b = blending.blend_lengths(base.w64, avail, base.step, s, d, blend, mode, max_blend,
+                               top=base.top, far_cap=base.far_cap, natural=avail > 0)
     if mode == "crossfade":
         # jump i lands in the segment d_i .. s_(i+1)
         seg_len = np.roll(s, -1) - d + 1
@@ -149,12 +151,14 @@ def loop_sequence(analysis: Analysis, loop_length: int, *, blend: int | str = 3,
     total = pos
     if total != n or (not freeze and frames.shape[0] != n):
         raise SynthesisError(f"loop_length={n}: loop table entry {i} has {total} frames")
-    new, old, alp, _ = blending.assemble(0, total, int(d[-1]), np.array(recs, np.float64), freeze,
-                                      _clip_avail(analysis))
+    avail = _clip_avail(analysis)
+    # crossfade: an old stream past its clip's end goes on with the new one's motion
+    new, old, alp, anc = blending.assemble(0, total, int(d[-1]), np.array(recs, np.float64),
+                                           freeze, avail, None if freeze else avail > 0)
     from .walk import base_for
 
     w64 = base_for(analysis).w64
-    weights = blending.blend_weights(w64, new, old, alp)
+    weights = blending.blend_weights(w64, new, old, alp, anc)
     source = np.where(old >= 0, -1, new).astype(np.int32)
     trans = np.zeros(k, dtype=TRANSITION_DTYPE)
     for t, (p, fs, fd, fb, fc) in enumerate(recs):

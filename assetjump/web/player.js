@@ -376,12 +376,13 @@ function dist(w64, c, a, b) {
 // -- per-row tables (walk.py build_table) --------------------------------------------------
 
 /** j - 1 when j - 1 -> j is a natural step, else j (blending.landing_anchor). */
-function landingAnchor(base, j) {
-  return j >= 1 && base.natural[j - 1] ? j - 1 : j;
+function landingAnchor(natural, j) {
+  return j >= 1 && natural[j - 1] ? j - 1 : j;
 }
 
 /** blending.blend_lengths; `far`: random play's longer blends for far crossfade jumps. */
-function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail, far = false) {
+function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail, far = false,
+  natural = base.natural) {
   let b;
   if (blend === "auto") {
     const x = mode === "freeze" ? src : src + Math.min(1, navail[src]);
@@ -394,7 +395,7 @@ function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail
     if (far && mode === "crossfade" && base.top > 0 && blend > 0) {
       const n = navail[src];
       const d = n >= 1 ? dist(base.w64, base.c, src + 1, dst)
-        : dist(base.w64, base.c, src, landingAnchor(base, dst));
+        : dist(base.w64, base.c, src, landingAnchor(natural, dst));
       if (d > base.top) {
         const need = Math.ceil(4 * d / base.top) - 1;
         const cap = Math.max(base.farCap, maxBlend, blend);
@@ -902,7 +903,7 @@ class Walker {
     const navail = this.base.navail;
     const ne = navail[f];
     // past its end the old stream goes on with the new one's motion (blending.py)
-    const anchor = ne >= 1 ? j + ne - 1 : landingAnchor(this.base, j);
+    const anchor = ne >= 1 ? j + ne - 1 : landingAnchor(this.base.natural, j);
     for (let t = 1; t <= bl; t++) {
       const alpha = t / (bl + 1);
       if (this.freeze) sink.push(j, f, alpha);
@@ -1095,7 +1096,8 @@ function loopBlends(base, jumps, blend, mode, maxBlend) {
   const avail = clipAvail(base);
   const k = jumps.length;
   return jumps.map(([s, d], i) => {
-    let b = blendLength(base, s, d, blend, mode, maxBlend, avail);
+    // far jumps blend as long as their distance needs (crossfade keeps the loop's length)
+    let b = blendLength(base, s, d, blend, mode, maxBlend, avail, true, avail.map((x) => (x > 0 ? 1 : 0)));
     if (mode === "crossfade") b = Math.min(b, jumps[(i + 1) % k][0] - d);
     return Math.max(b, 0);
   });
@@ -1153,6 +1155,7 @@ function buildLoop(base, n, o, start, sink) {
   const freeze = o.blendMode === "freeze";
   const newF = [];
   const oldF = [];
+  const ancF = [];
   const alpha = [];
   const recs = [];
   for (let seg = 0; seg < k; seg++) {
@@ -1161,14 +1164,19 @@ function buildLoop(base, n, o, start, sink) {
     const b = bl[jj];
     const stop = jumps[seg][0];
     recs.push({ start: newF.length, from: e, to: j, blend: b, cost: rawCost(base, e, j) });
+    // crossfade: an old stream past its clip's end goes on with the new one's motion
+    const ne = avail[e];
+    const anchor = ne >= 1 ? j + ne - 1 : j >= 1 && avail[j - 1] >= 1 ? j - 1 : j;
     for (let t = 1; t <= b; t++) {
       newF.push(freeze ? j : j + t - 1);
-      oldF.push(freeze ? e : e + Math.min(t, avail[e]));
+      oldF.push(freeze ? e : e + Math.min(t, ne));
+      ancF.push(!freeze && t > ne ? anchor : -1);
       alpha.push(t / (b + 1));
     }
     for (let f = freeze ? j : j + b; f <= stop; f++) {
       newF.push(f);
       oldF.push(-1);
+      ancF.push(-1);
       alpha.push(1);
     }
   }
@@ -1188,7 +1196,7 @@ function buildLoop(base, n, o, start, sink) {
   }
   for (let i = 0; i < n; i++) {
     const at = (i + shift) % n;
-    sink.push(newF[at], oldF[at], alpha[at]);
+    sink.push(newF[at], oldF[at], alpha[at], ancF[at]);
   }
   for (const r of recs) r.start = (r.start - shift + n) % n;
   recs.sort((x, y) => x.start - y.start);
