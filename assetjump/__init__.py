@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from .formats import read, read_analysis, write
     from .pipeline import Report, process
     from .render import contact_sheet
-    from .synthesis import generate, generate_endless, reconstruct
+    from .synthesis import generate, generate_endless, quality_report, reconstruct
     from .synthesis.sequence import Sequence
 
 # public name -> module that defines it (imported on first attribute access)
@@ -56,6 +56,7 @@ _LAZY = {
     "generate": "assetjump.synthesis",
     "generate_endless": "assetjump.synthesis",
     "reconstruct": "assetjump.synthesis",
+    "quality_report": "assetjump.synthesis",
     "contact_sheet": "assetjump.render",
     "process": "assetjump.pipeline",
     "Report": "assetjump.pipeline",

@@ -303,8 +303,12 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
     return report
 
 
-def summarize(an: Any) -> dict[str, Any]:
-    """Short JSON summary of an analysis (what ``assetjump analyze`` prints)."""
+def summarize(an: Any, quality: bool = True) -> dict[str, Any]:
+    """Short JSON summary of an analysis (what ``assetjump analyze`` prints).
+
+    With ``quality`` it holds the motion-quality report of default random play and
+    steering (:func:`assetjump.synthesis.quality.quality_report`) under ``"quality"``.
+    """
     table = an.loop_table
     lengths = table.lengths.tolist()
     errors = {k: v for k, v in dict(an.errors).items() if k != "curve"}
@@ -322,4 +326,5 @@ def summarize(an: Any) -> dict[str, Any]:
                          "missing": table.missing_lengths().tolist()},
         "clips": [c.to_json() for c in an.clips],
         "diagnostics": dict(an.diagnostics),
+        **({"quality": an.quality_report()} if quality else {}),
     }

@@ -417,10 +417,14 @@ def test_random_graphs_equal_generate(tmp_path):
 # -- the motion-quality rules (issue 19) --------------------------------------------------
 
 QUALITY_CASES = {
-    "one_shot": [{"seed": 0}, {"seed": 4, "schedule": "collapse:40,idle:60,collapse:80,idle"}],
-    "ending_in_pose": [{"seed": 1}, {"seed": 2, "blend": 5}],
-    "weak_clips": [{"seed": 3},
-                   {"seed": 5, "schedule": "clip00:30,clip07:120,clip13:120,clip03:100,clip09"}],
+    "one_shot": (synthetic.one_shot, [
+        {"seed": 0}, {"seed": 4, "schedule": "collapse:40,idle:60,collapse:80,idle"}]),
+    "ending_in_pose": (synthetic.ending_in_pose, [{"seed": 1}, {"seed": 2, "blend": 5}]),
+    "weak_clips": (synthetic.weak_clips, [
+        {"seed": 3}, {"seed": 5, "schedule": "clip00:30,clip07:120,clip13:120,clip03:100,clip09"}]),
+    # three clips: some frames reach a target only through a detour edge (steering.DETOUR)
+    "weak3": (lambda: synthetic.weak_clips(n_clips=3, n_frames=90), [
+        {"seed": 6, "schedule": "clip00:40,clip02:40,clip01:40,clip02:40,clip00"}]),
 }
 
 
@@ -429,8 +433,8 @@ def test_quality_rules_equal_generate(tmp_path):
     the same path, weights and transitions in JavaScript; the cases exercise every rule."""
     files, expected = [], []
     far = past = 0
-    for name, cases in QUALITY_CASES.items():
-        an = aj.analyze(getattr(synthetic, name)(), n_components=6, n_velocity_components=3)
+    for name, (make, cases) in QUALITY_CASES.items():
+        an = aj.analyze(make())
         path = aj.write(an, tmp_path / f"{name}.jump.glb")
         seqs = [aj.generate(an, n_frames=3000, **c) for c in cases]
         files.append({"file": str(path),
@@ -443,6 +447,13 @@ def test_quality_rules_equal_generate(tmp_path):
             tr = s.transitions
             far += int((tr["blend"] > s.options["blend"]).sum())
             past += int((navail[tr["from"]] < tr["blend"]).sum())
+        if name == "weak3":
+            from assetjump.synthesis import steering
+
+            base = base_for(an)
+            land, wt = steering.landings(base, (60, 90), 3, "crossfade", 10)
+            togo = steering.cost_to_go(base, np.arange(60, 90), land, wt)
+            assert (togo >= steering.DETOUR).any()  # clip02 needs a detour from some frames
     assert far > 0 and past > 0, (far, past)  # the new rules are on these paths
     out = run_node(tmp_path, {"files": files})
     for seqs, got in zip(expected, out["files"]):

@@ -258,6 +258,17 @@ class Analysis:
 
         return read_analysis(path, format="npz")
 
+    def quality_report(self, **options: Any) -> dict[str, Any]:
+        """The motion-quality report of random play and steering on this analysis.
+
+        Same as :func:`assetjump.synthesis.quality.quality_report` (``seed``, ``probe``,
+        walk options); JSON-able: pops, stutter, coverage, ghosting, steering per clip pair,
+        each target with its limit, and ``failures`` naming every target not met.
+        """
+        from ..synthesis.quality import quality_report
+
+        return quality_report(self, **options)
+
     def reconstruct_points(self, weights: np.ndarray) -> np.ndarray:
         """Positions from position weights.
 

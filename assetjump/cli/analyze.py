@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--mesh", help="mesh prim path / glTF mesh or node (default: first animated)")
     src.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
     src.add_argument("--fps", type=float, help="sampling rate for non-uniform keyframes")
+    parser.add_argument("--no-quality", dest="quality", action="store_false",
+                        help="skip the motion-quality probe (random play of 10x the input "
+                             "and one steering probe per clip pair)")
     src.add_argument("--components", dest="opt_n_components", type=_value,
                      default=argparse.SUPPRESS, metavar="N|auto",
                      help="position components c (default: 10)")
@@ -47,7 +50,7 @@ def summary_text(path: str, summary: dict[str, Any]) -> str:
     dead = d.get("dead_ends", d)
     loop_text = (f"{loops['count']} lengths in {loops['min']}..{loops['max']}"
                  if loops["count"] else "none")
-    return "\n".join([
+    lines = [
         f"{path}: {summary['frames']} frames x {summary['points']} points",
         f"  components  c={summary['components']} ({summary['explained_variance'] * 100:.3f}% "
         f"variance), c*={summary['velocity_components']}",
@@ -57,7 +60,12 @@ def summary_text(path: str, summary: dict[str, Any]) -> str:
         f"  jump map    {summary['transitions']} transitions",
         f"  loops       {loop_text}",
         f"  dead ends   {_dead_end_text(dead)}",
-    ])
+    ]
+    if "quality" in summary:
+        from ..synthesis.quality import quality_text
+
+        lines.append(quality_text(summary["quality"]))
+    return "\n".join(lines)
 
 
 def _dead_end_text(info: object) -> str:
@@ -90,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         out = formats.write(an, args.output)
     finally:
         bar.close()
-    summary = summarize(an)
+    summary = summarize(an, quality=args.quality)
     report = {"input": args.file, "output": str(out), "bytes": out.stat().st_size,
               "analysis": summary, "errors": dict(an.errors), "options": dict(an.options)}
     emit(args, report, summary_text(str(out), summary))

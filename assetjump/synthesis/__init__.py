@@ -6,6 +6,7 @@
 
 from ._rng import PCG32
 from .loops import achievable_lengths, loop_sequence
+from .quality import quality_report, quality_text
 from .reconstruct import (
     Chunk,
     decode_source_frames,
@@ -30,6 +31,8 @@ __all__ = [
     "generate_endless",
     "loop_sequence",
     "parse_schedule",
+    "quality_report",
+    "quality_text",
     "reconstruct",
     "reconstruct_chunks",
 ]

@@ -184,7 +184,8 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
     return {
         "frames": int(n),
         "seed": int(seed),
-        "pops": biggest / top if top > 0 else (0.0 if biggest == 0 else float("inf")),
+        # a still input (top 0) that moves on output is the worst pop there is: None
+        "pops": biggest / top if top > 0 else (0.0 if biggest == 0 else None),
         "largest_step": biggest,
         "largest_step_at": at + 1,
         "stutter_s": length / fps,
@@ -322,7 +323,7 @@ def quality_report(analysis: Analysis, *, seed: int = 0, probe: float = 10.0,
     stutter_limit = max(TARGETS["stutter_s"], still)
     targets: dict[str, dict[str, Any]] = {
         "pops": {"value": rnd["pops"], "limit": TARGETS["pops"],
-                 "ok": rnd["pops"] <= TARGETS["pops"]},
+                 "ok": rnd["pops"] is not None and rnd["pops"] <= TARGETS["pops"]},
         "stutter_s": {"value": rnd["stutter_s"], "limit": stutter_limit,
                       "ok": rnd["stutter_s"] <= stutter_limit + 1e-9},
         "ghosting": {"value": rnd["ghosting"], "limit": TARGETS["ghosting"],
@@ -371,7 +372,7 @@ def quality_text(report: dict[str, Any], indent: str = "  ") -> str:
 
     lines = [
         f"{indent}quality     random play {r['frames']} frames (seed {r['seed']}): "
-        f"pops {r['pops']:.3g}{mark('pops')}, stutter {r['stutter_s']:.3g} s"
+        f"pops {_fmt(r['pops'])}{mark('pops')}, stutter {r['stutter_s']:.3g} s"
         f"{mark('stutter_s')}, coverage {r['coverage'] * 100:.1f}%{mark('coverage')}, "
         f"ghosting {r['ghosting'] * 100:.2f}%{mark('ghosting')}",
     ]

@@ -25,7 +25,11 @@ A schedule is a list of segments ``(target, frames)``: "walk for 200 frames, the
   A hop is the entry minimising ``(max(cost, 0) + STEP * (L - j + 1)) + togo(L)``. Planning
   to ``j`` while the walk went on from ``j + b`` made hops chase each other in cycles: 78 of
   the 380 clip pairs of the shared Matt character (and 22 of Punk's 552) never reached their
-  target in 10 s although the shortest path was under a second.
+  target in 10 s although the shortest path was under a second. Where a frame reaches ``G``
+  only through a jump's own target (the blend skips the frame the route needs), the jump
+  also counts as stopping at ``j`` with ``DETOUR`` added, so a reachable target stays
+  reachable: the score of an entry is ``min(weight + togo(L), (max(cost, 0) + STEP + DETOUR)
+  + togo(j))`` (the second term only where ``L != j``), over a graph holding both edges.
 
 Costs are :func:`assetjump.synthesis.walk.transition_cost_matrix`. Paths stay inside the
 kept component, so the walk never meets a dead end; a target with no frame in the kept
@@ -48,10 +52,12 @@ from ..errors import SynthesisError
 
 log = logging.getLogger("assetjump.synthesis")
 
-__all__ = ["STEP", "Segment", "cost_to_go", "landings", "parse_schedule", "reached",
+__all__ = ["DETOUR", "STEP", "Segment", "cost_to_go", "landings", "parse_schedule", "reached",
            "schedule_tables"]
 
 STEP = 0.5
+#: extra cost of planning a jump as if the walk stopped at its target (see the docstring)
+DETOUR = 1.0e6
 
 _RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
 
@@ -172,12 +178,19 @@ def landings(base: Any, goal_range: tuple[int, int], blend: Any, mode: str,
     return land, weight
 
 
+def _detour(base: Any, landing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Entries whose landing is not their target, and their stop-at-target weight."""
+    ex = np.flatnonzero(landing != base.indices)
+    return ex, (np.maximum(base.costs[ex], 0.0) + STEP) + DETOUR
+
+
 def cost_to_go(base: Any, goal: np.ndarray, landing: np.ndarray | None = None,
                weight: np.ndarray | None = None) -> np.ndarray:
     """Lowest path cost from every frame to the set ``goal`` (inf when unreachable).
 
-    ``landing``/``weight`` (from :func:`landings`) give each entry's edge; default: the jump
-    map's own edges with ``max(cost, 0) + STEP``.
+    ``landing``/``weight`` (from :func:`landings`) give each entry's edge, plus the detour
+    edges of the module docstring; default: the jump map's own edges with
+    ``max(cost, 0) + STEP``.
 
     Returns
     -------
@@ -192,9 +205,13 @@ def cost_to_go(base: Any, goal: np.ndarray, landing: np.ndarray | None = None,
         g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
     else:
         rows = np.repeat(np.arange(l), np.diff(base.indptr))
+        ex, plain = _detour(base, landing)
+        r = np.concatenate([rows, rows[ex]])
+        c = np.concatenate([landing, base.indices[ex]])
+        w = np.concatenate([weight, plain])
         # parallel edges keep their lightest weight (a CSR built from pairs would sum them)
-        order = np.lexsort((weight, landing, rows))
-        r, c, w = rows[order], landing[order], weight[order]
+        order = np.lexsort((w, c, r))
+        r, c, w = r[order], c[order], w[order]
         first = np.ones(r.shape[0], bool)
         first[1:] = (r[1:] != r[:-1]) | (c[1:] != c[:-1])
         g = sparse.csr_matrix((w[first], (r[first], c[first])), shape=(l, l))
@@ -221,6 +238,9 @@ def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode
                              f"is in the kept component of the jump map)")
     land, weight = landings(base, (min(target), max(target) + 1), blend, mode, max_blend)
     togo = cost_to_go(base, goal, land, weight)
+    ex, plain = _detour(base, land)
+    entry_score = weight + togo[land]
+    entry_score[ex] = np.minimum(entry_score[ex], plain + togo[base.indices[ex]])
     tg_rows: list[Any] = [None] * l
     pr_rows: list[Any] = [None] * l
     for f in base.kept_frames().tolist():
@@ -231,7 +251,7 @@ def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode
                 tg_rows[f], pr_rows[f] = tg[stay], pr[stay]
                 continue
         a, b = int(base.indptr[f]), int(base.indptr[f + 1])
-        score = weight[a:b] + togo[land[a:b]]
+        score = entry_score[a:b]
         h = int(np.argmin(score))
         if not np.isfinite(score[h]):
             raise SynthesisError(f"schedule: target {name!r} cannot be reached from frame {f}")

@@ -24,6 +24,8 @@ const TWO32 = 4294967296;
 export const PCG32_STREAM = 54;
 /** Steering's per-move cost (assetjump.synthesis.steering.STEP) when a block lacks it. */
 export const DEFAULT_STEER_STEP = 0.5;
+/** steering.py DETOUR: planning a jump as if the walk stopped at its target. */
+const DETOUR = 1.0e6;
 export const BLEND_MODES = Object.freeze(["crossfade", "freeze"]);
 
 export class AssetJumpPlayerError extends Error {
@@ -518,13 +520,16 @@ function landings(base, lo, hi, blend, mode, maxBlend) {
 /** Lowest path cost from every frame to the goal set (Dijkstra over the landing edges). */
 function costToGo(base, goal, land, weight) {
   const { l } = base;
-  // incoming edges of each landing frame L <- f
+  // incoming edges of each frame: landings L <- f, and detours j <- f where L != j
   const nnz = land.length;
   const ptr = new Int32Array(l + 1);
-  for (let i = 0; i < nnz; i++) ptr[land[i] + 1] += 1;
+  for (let i = 0; i < nnz; i++) {
+    ptr[land[i] + 1] += 1;
+    if (land[i] !== base.indices[i]) ptr[base.indices[i] + 1] += 1;
+  }
   for (let j = 0; j < l; j++) ptr[j + 1] += ptr[j];
-  const src = new Int32Array(nnz);
-  const wt = new Float64Array(nnz);
+  const src = new Int32Array(ptr[l]);
+  const wt = new Float64Array(ptr[l]);
   const at = ptr.slice(0, l);
   for (let f = 0; f < l; f++) {
     for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
@@ -532,6 +537,12 @@ function costToGo(base, goal, land, weight) {
       src[at[L]] = f;
       wt[at[L]] = weight[i];
       at[L] += 1;
+      const j = base.indices[i];
+      if (L !== j) {
+        src[at[j]] = f;
+        wt[at[j]] = (Math.max(base.costs[i], 0) + base.steerStep) + DETOUR;
+        at[j] += 1;
+      }
     }
   }
   const d = new Float64Array(l).fill(Infinity);
@@ -622,7 +633,11 @@ function targetTable(base, name, target, blend, mode, maxBlend) {
     let h = -1;
     let bestScore = Infinity;
     for (let i = a; i < b; i++) {
-      const score = weight[i] + togo[land[i]];
+      let score = weight[i] + togo[land[i]];
+      const j = base.indices[i];
+      if (land[i] !== j) {
+        score = Math.min(score, ((Math.max(base.costs[i], 0) + base.steerStep) + DETOUR) + togo[j]);
+      }
       if (h < 0 || score < bestScore) {
         h = i;
         bestScore = score;
