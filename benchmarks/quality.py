@@ -10,8 +10,8 @@ pair). Printed per input: frames, clips, the report's lines (targets marked ok /
 target not met named) and the time of the quality probe. The last line counts inputs that
 meet every target. Real assets come from ``../shared/data`` (one mesh per asset, as
 ``aj.read`` reads today); a file that does not read or analyse is listed with the reason.
-Ends with the probe time of the 14-clip synthetic character (``testing.weak_clips``,
-600 frames, 182 steering pairs) against its 2 s budget.
+The probe's time budget (600 frames, 14 clips, 2 s) is measured in
+``benchmarks/synthesis.py``.
 """
 
 from __future__ import annotations
@@ -117,16 +117,6 @@ def main(argv: list[str] | None = None) -> int:
     ok = sum(r["report"]["ok"] for r in done)
     print(f"\n{ok}/{len(done)} inputs meet every target; "
           f"{len(results) - len(done)} not measured")
-    an = aj.analyze(quality_cases()["weak_clips"]())
-    quality_report(an)  # warm the cached walk tables, as a player would have them
-    times = []
-    for _ in range(3):
-        t = time.perf_counter()
-        rep = quality_report(an)
-        times.append(time.perf_counter() - t)
-    print(f"probe of {an.n_frames} frames, {len(an.clip_ranges())} clips "
-          f"({rep['steering']['pairs']} steering pairs): best {min(times):.3f} s, "
-          f"{min(times) / 2.0:.2f} of the 2 s budget")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1, default=float))
     return 0

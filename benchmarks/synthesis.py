@@ -12,7 +12,11 @@ Run by hand: ``python3 benchmarks/synthesis.py [--frames 1000000] [--recon-frame
    draws); uniforms come from the vectorised PCG32 in blocks; paths, blends and the
    transition table are assembled with vectorised numpy per block. See
    ``assetjump/synthesis/walk.py``.
-2. Reconstruction: 10,000 frames of a 20,948-vertex basis with 10 components (the paper's
+2. Quality probe (issue 19, budget 2 s): ``quality_report`` of the 600-frame, 14-clip
+   ``testing.weak_clips`` analysis (random play of 6,000 frames plus all 182 steering
+   pairs), cold (a fresh copy of the analysis each time, so walk and steering tables are
+   built inside the timing) and warm (tables cached), best of ``--repeat``.
+3. Reconstruction: 10,000 frames of a 20,948-vertex basis with 10 components (the paper's
    AVATAR size) as one float32 product into a preallocated output, against ``np.copyto``
    of an array the size of the output in the same run (the memory-bandwidth bound: a
    copy reads and writes every byte once; the product only writes). Ratio = copy time /
@@ -33,9 +37,11 @@ import assetjump as aj
 from assetjump.synthesis import generate, reconstruct, reconstruct_chunks
 from assetjump.synthesis.reconstruct import points_into
 from assetjump.synthesis.walk import base_for
-from assetjump.testing import multi_clip, wave
+from assetjump.synthesis.quality import quality_report
+from assetjump.testing import multi_clip, wave, weak_clips
 
 BUDGET = 1.0
+QUALITY_BUDGET = 2.0
 
 
 def best(fn, repeat: int) -> tuple[float, object]:
@@ -97,6 +103,19 @@ def bench_path(n: int, repeat: int) -> None:
         print(f"  {label}  {t:6.3f} s  ratio to {BUDGET:g} s budget {t / BUDGET:5.2f}  "
               f"speed-up vs per-frame loop {t_naive / t:5.1f}x  ({jumps:,} jumps, "
               f"{n / t / 1e6:.2f} M frames/s)")
+
+
+def bench_quality(repeat: int) -> None:
+    import dataclasses
+
+    an = aj.analyze(weak_clips())
+    t_cold, rep = best(lambda: quality_report(dataclasses.replace(an)), repeat)
+    quality_report(an)
+    t_warm, _ = best(lambda: quality_report(an), repeat)
+    s = rep["steering"]  # type: ignore[index]
+    print(f"quality probe, {an.n_frames} frames x {len(an.clip_ranges())} clips "
+          f"({s['pairs']} steering pairs), best of {repeat}: cold {t_cold:.3f} s (ratio to "
+          f"{QUALITY_BUDGET:g} s budget {t_cold / QUALITY_BUDGET:.2f}), warm {t_warm:.3f} s")
 
 
 def basis_analysis(n_points: int, c: int, l: int = 115):
@@ -167,6 +186,7 @@ def main() -> None:
     parser.add_argument("--full", action="store_true", help="also time reconstruct() itself")
     args = parser.parse_args()
     bench_path(args.frames, args.repeat)
+    bench_quality(args.repeat)
     bench_reconstruct(args.recon_frames, args.points, args.components, args.repeat, args.full)
 
 

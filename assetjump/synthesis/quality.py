@@ -142,6 +142,8 @@ def _probe(analysis: Analysis, n: int, seed: int, schedule: Any = None,
                  blend_mode=options.get("blend_mode", "crossfade"),
                  history=options.get("history"), max_blend=options.get("max_blend", 10))
     stream, _ = make_stream(options.get("rng", "portable"), seed)
+    # short probes need few uniforms (values do not depend on the block size)
+    stream.block_size = min(stream.block_size, max(1024, n))
     base = base_for(analysis)
     parts: list[tuple[np.ndarray, ...]] = []
     got = 0

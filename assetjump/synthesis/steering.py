@@ -243,19 +243,21 @@ def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode
     entry_score[ex] = np.minimum(entry_score[ex], plain + togo[base.indices[ex]])
     tg_rows: list[Any] = [None] * l
     pr_rows: list[Any] = [None] * l
+    rows = np.repeat(np.arange(l), np.diff(base.indptr))
+    # per row the lowest score, first in index order on ties (one sort for all rows)
+    order = np.lexsort((np.arange(rows.shape[0]), entry_score, rows))
+    stays = in_g[rows] & in_g[base.indices]
+    n_stay = np.bincount(rows[stays], minlength=l)
     for f in base.kept_frames().tolist():
-        tg, pr, _ = base.row(f)
-        if in_g[f]:
-            stay = in_g[tg]
-            if stay.any():
-                tg_rows[f], pr_rows[f] = tg[stay], pr[stay]
-                continue
         a, b = int(base.indptr[f]), int(base.indptr[f + 1])
-        score = entry_score[a:b]
-        h = int(np.argmin(score))
-        if not np.isfinite(score[h]):
+        if in_g[f] and n_stay[f]:
+            st = stays[a:b]
+            tg_rows[f], pr_rows[f] = base.indices[a:b][st], base.probs[a:b][st]
+            continue
+        h = int(order[a]) if b > a else -1
+        if h < 0 or not np.isfinite(entry_score[h]):
             raise SynthesisError(f"schedule: target {name!r} cannot be reached from frame {f}")
-        tg_rows[f], pr_rows[f] = tg[h:h + 1], np.ones(1)
+        tg_rows[f], pr_rows[f] = base.indices[h:h + 1], np.ones(1)
     got = build_table(base, tg_rows, pr_rows, blend, mode, max_blend)
     base.tables[key] = got
     return got

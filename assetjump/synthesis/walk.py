@@ -273,36 +273,40 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
     q: list[Any] = [None] * l
     has_nat = [False] * l
     sets: list[Any] = [None] * l
-    j_src, j_dst = [], []
-    for f in range(l):
-        tg, pr = row_targets[f], row_probs[f]
-        if tg is None or pr is None:
-            continue
-        tg = np.asarray(tg, np.int64)
-        pr = np.asarray(pr, np.float64)
-        nat = (tg == f + 1) & bool(base.natural[f])
-        a = float(pr[nat].sum()) if nat.any() else 0.0
-        jt = tg[~nat]
-        jq = pr[~nat].tolist()
+    # every row at once: numpy per table, Python only for the per-row lists
+    rows_f = [f for f in range(l) if row_targets[f] is not None and row_probs[f] is not None]
+    tg_all = np.concatenate([np.asarray(row_targets[f], np.int64) for f in rows_f]
+                            or [np.zeros(0, np.int64)])
+    pr_all = np.concatenate([np.asarray(row_probs[f], np.float64) for f in rows_f]
+                            or [np.zeros(0)])
+    r_all = np.repeat(np.asarray(rows_f, np.int64),
+                      [len(row_targets[f]) for f in rows_f])  # type: ignore[arg-type]
+    nat = (tg_all == r_all + 1) & base.natural[r_all]
+    a_row = np.zeros(l, np.float64)
+    np.add.at(a_row, r_all[nat], pr_all[nat])
+    src, dst = r_all[~nat], tg_all[~nat]
+    jt_list, jq_list = dst.tolist(), pr_all[~nat].tolist()
+    ends = np.cumsum(np.bincount(src, minlength=l)).tolist()
+    a_list = a_row.tolist()
+    for f in rows_f:
+        lo, hi = (ends[f - 1] if f else 0), ends[f]
+        jq = jq_list[lo:hi]
         c = list(accumulate(jq))
         t = c[-1] if c else 0.0
-        targets[f] = jt.tolist()
+        a = a_list[f]
+        targets[f] = jt_list[lo:hi]
         sets[f] = frozenset(targets[f])
         cum[f] = c
         total[f] = t
         q[f] = jq
         has_nat[f] = a > 0
         p[f] = a / (a + t) if a > 0 else 0.0
-        j_src.append(np.full(jt.shape[0], f, np.int64))
-        j_dst.append(jt)
     s = np.ones(l, np.float64)
     cols = np.empty((l, WINDOW), np.float64)
     for k in range(WINDOW):
         s = s * p[k:k + l]
         cols[:, k] = s
     neg = (-cols).tolist()
-    src = np.concatenate(j_src) if j_src else np.zeros(0, np.int64)
-    dst = np.concatenate(j_dst) if j_dst else np.zeros(0, np.int64)
     bl = blending.blend_lengths(base.w64, base.navail, base.step, src, dst, blend, mode,
                                 max_blend, top=base.top, far_cap=base.far_cap,
                                 natural=base.natural)
@@ -323,12 +327,14 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
 
 def _entry_costs(base: WalkBase, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Base costs of arbitrary kept edges ``src -> dst`` (inf when not an entry)."""
-    out = np.full(src.shape[0], np.inf)
-    for i, (f, j) in enumerate(zip(src.tolist(), dst.tolist())):
-        tg, _, co = base.row(f)
-        k = int(np.searchsorted(tg, j))
-        if k < tg.shape[0] and int(tg[k]) == j:
-            out[i] = co[k]
+    rows = np.repeat(np.arange(base.l, dtype=np.int64), np.diff(base.indptr))
+    keys = rows * base.l + base.indices  # sorted: CSR rows in order, sorted indices
+    want = np.asarray(src, np.int64) * base.l + np.asarray(dst, np.int64)
+    at = np.minimum(np.searchsorted(keys, want), max(keys.shape[0] - 1, 0))
+    out = np.full(want.shape[0], np.inf)
+    if keys.size:
+        hit = keys[at] == want
+        out[hit] = base.costs[at[hit]]
     return out
 
 
@@ -561,7 +567,7 @@ def _describe(base: WalkBase, blk: Block, freeze: bool) -> tuple[np.ndarray, ...
     desc = blending.assemble(blk.o_first, blk.o_end, blk.anchor, blk.jumps, freeze,
                              base.navail, None if freeze else base.natural)
     if not blk.include_anchor:
-        desc = tuple(a[1:] for a in desc)
+        return tuple(a[1:] for a in desc)
     return desc
 
 
