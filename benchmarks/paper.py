@@ -208,6 +208,8 @@ def table_row(asset: dict[str, Any], anim) -> dict[str, Any]:
         })
     an = aj.analyze(anim, n_components=10, n_velocity_components=5)
     comp = an.errors["compression"]
+    quality = an.quality_report()  # issue 19: what a viewer of the defaults sees
+    qr, qs = quality["random"], quality["steering"]
     span = np.ptp(anim.points.reshape(-1, 3), axis=0)
     centre = anim.points.reshape(-1, 3).mean(axis=0)
     return {
@@ -225,6 +227,14 @@ def table_row(asset: dict[str, Any], anim) -> dict[str, Any]:
         "bbox_size": [float(x) for x in span],
         "centroid_distance": float(np.linalg.norm(centre)),
         "rows": rows,
+        "quality": {
+            "probe_frames": qr["frames"], "pops": qr["pops"], "stutter_s": qr["stutter_s"],
+            "coverage": qr["coverage"], "ghosting": qr["ghosting"],
+            "steering": None if qs is None else {
+                "pairs": qs["pairs"], "reached": qs["reached"], "p90_s": qs["p90_s"],
+                "p90_excess_s": qs["p90_excess_s"]},
+            "ok": quality["ok"], "failures": quality["failures"],
+        },
         "dead_end_bridges": [[int(a), int(b)] for a, b, *_ in
                              an.diagnostics.get("dead_ends", {}).get("bridges", [])],
         "compression": {
@@ -715,6 +725,27 @@ def render_markdown(res: dict[str, Any]) -> str:
             + " / ".join(_g(r["E"], 3) for r in rows4) + " | "
             + " / ".join(_g(r["E_star"], 3) for r in rows4) + " | "
             + " / ".join(_g(r["E_star_pooled"], 3) for r in rows4) + " |")
+    add("")
+    add("Motion quality of each asset under the default options (the analysis at c = 10, "
+        "c* = 5; `Analysis.quality_report()`: random play of 10x the input, seed 0; "
+        "steering: every ordered clip pair, 10 s window; targets pops <= 1.25, stutter "
+        "<= 0.5 s, coverage >= 95% for one clip, ghosting <= 0.5%, every pair reached with "
+        "the 90th percentile at most 1 s over the shortest path plus the blend):")
+    add("")
+    add("| animation | probe frames | pops | stutter | coverage | ghosting | steering | "
+        "targets not met |")
+    add("|---|---|---|---|---|---|---|---|")
+    for t in res["table1"].values():
+        q = t.get("quality")
+        if not q:
+            continue
+        st = q["steering"]
+        steer = ("–" if st is None else f"{st['reached']}/{st['pairs']}, p90 "
+                 f"{_g(st['p90_s'], 3)} s (+{_g(st['p90_excess_s'], 2)} s)")
+        add(f"| {t['label']} | {q['probe_frames']} | {_g(q['pops'], 3)} | "
+            f"{_g(q['stutter_s'], 3)} s | {q['coverage'] * 100:.1f}% | "
+            f"{q['ghosting'] * 100:.2f}% | {steer} | "
+            + ("none" if q["ok"] else "; ".join(q["failures"])) + " |")
     add("")
     add("Ours in full:")
     add("")

@@ -35,9 +35,9 @@ import numpy as np
 
 import assetjump as aj
 from assetjump.synthesis import generate, reconstruct, reconstruct_chunks
+from assetjump.synthesis.quality import quality_report
 from assetjump.synthesis.reconstruct import points_into
 from assetjump.synthesis.walk import base_for
-from assetjump.synthesis.quality import quality_report
 from assetjump.testing import multi_clip, wave, weak_clips
 
 BUDGET = 1.0

@@ -102,14 +102,6 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
         rows[f] = ents
     nat_ok = {f: any(j == f + 1 for j, _ in e) and f + 1 < l and clip_of[f] == clip_of[f + 1]
               for f, e in rows.items()}
-    a, jumps, pn = {}, {}, np.zeros(l + W + 1)
-    for f, ents in rows.items():
-        a[f] = sum(p for j, p in ents if j == f + 1 and nat_ok[f])
-        jumps[f] = [(j, p) for j, p in ents if not (j == f + 1 and nat_ok[f])]
-        t = 0.0
-        for _, p in jumps[f]:
-            t += p
-        pn[f] = a[f] / (a[f] + t) if a[f] > 0 else 0.0
     navail = np.zeros(l, int)
     for f in range(l - 2, -1, -1):
         if nat_ok.get(f, False):
@@ -129,6 +121,26 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
     s /= max(1, len(nat_src))
     top = max((dist(f + 1, f) for f in nat_src), default=0.0)
 
+    def anchor_of(j):
+        return j - 1 if j >= 1 and nat_ok.get(j - 1, False) else j
+
+    # random play takes a far jump only when its row has nothing else (issue 19)
+    for f, ents in rows.items():
+        def smooth(j, f=f):
+            if j == f + 1 and nat_ok[f]:
+                return True
+            return (dist(f + 1, j) if navail[f] >= 1 else dist(f, anchor_of(j))) <= top
+        if any(smooth(j) for j, _ in ents):
+            rows[f] = [(j, p) for j, p in ents if smooth(j)]
+    a, jumps, pn = {}, {}, np.zeros(l + W + 1)
+    for f, ents in rows.items():
+        a[f] = sum(p for j, p in ents if j == f + 1 and nat_ok[f])
+        jumps[f] = [(j, p) for j, p in ents if not (j == f + 1 and nat_ok[f])]
+        t = 0.0
+        for _, p in jumps[f]:
+            t += p
+        pn[f] = a[f] / (a[f] + t) if a[f] > 0 else 0.0
+
     def blen(e, j):
         if blend == "auto":
             x = e if mode == "freeze" else e + min(1, navail[e])
@@ -145,9 +157,6 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
                     cap = max(int(np.floor(an.frame_rate + 0.5)), max_blend, blend)
                     b = min(max(int(np.ceil(4 * d / top)) - 1, blend), cap)
         return min(b, navail[j]) if mode == "crossfade" else b
-
-    def anchor_of(j):
-        return j - 1 if j >= 1 and nat_ok.get(j - 1, False) else j
 
     rng = _Pcg(seed)
     f = min(rows) if start is None else start
@@ -247,10 +256,16 @@ def test_history_fallbacks_on_a_tiny_map():
 
 @pytest.mark.parametrize("rng", ["portable", "numpy"])
 def test_transition_frequencies_match_jump_map(wave_an, rng):
-    # no history, no blends: every step is a free draw from its row (chi-square per row)
+    # no history, no blends: every step is a free draw from its row (chi-square per row) of
+    # the jump map without the far jumps random play leaves out (walk.smooth_entries)
+    from assetjump.synthesis.walk import base_for, smooth_entries
+
     seq = generate(wave_an, n_frames=300_000, seed=123, history=0, blend=0, rng=rng)
     s = seq.source_frames.astype(np.int64)
-    jm = sparse.csr_matrix(wave_an.jump_map)
+    base = base_for(wave_an)
+    jm = sparse.csr_matrix((base.probs * smooth_entries(base), base.indices, base.indptr),
+                           shape=(base.l, base.l))
+    jm.eliminate_zeros()
     counts = sparse.csr_matrix((np.ones(s.size - 1), (s[:-1], s[1:])), shape=jm.shape)
     chi, dof, rows = 0.0, 0, 0
     for f in range(jm.shape[0]):
@@ -449,19 +464,20 @@ def _golden_analysis():
 
 def test_golden_paths_of_the_portable_walk():
     # the contract with other implementations (web player): these change only with the
-    # walk's specification (issue 19: far jumps blend longer, from output 16 on here)
+    # walk's specification (issue 19: random play takes a jump farther than the largest
+    # natural step only when its row has nothing else, so here it circles 6 .. 11)
     an = _golden_analysis()
     s0 = generate(an, n_frames=40, seed=0, blend=2, history=3)
     assert s0.source_frames.tolist() == [
-        0, 1, 2, 3, -1, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, -1, -1, -1, -1, 4, 11, -1, 11,
-        6, -1, -1, 11, 6, -1, -1, 9, -1, -1, -1, -1, 4, 5, 6, -1]
+        0, 1, 2, 3, 4, 5, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, 10, 11,
+        6, -1, -1, 9, 10, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9]
     assert [(int(t["from"]), int(t["to"]), int(t["start"]), int(t["blend"]))
-            for t in s0.transitions[:4]] == [(3, 10, 4, 1), (11, 6, 6, 0), (6, 7, 7, 2),
-                                              (11, 6, 12, 0)]
+            for t in s0.transitions[:4]] == [(6, 7, 7, 2), (11, 6, 12, 0), (6, 7, 13, 2),
+                                              (11, 6, 18, 0)]
     s5 = generate(an, n_frames=40, seed=5, blend="auto", blend_mode="freeze", history=2)
     assert s5.source_frames.tolist() == [
-        0, 1, -1, -1, 8, -1, 7, -1, -1, -1, 2, -1, -1, 1, 2, 3, 4, 5, -1, -1, -1, 0, -1, -1,
-        -1, 3, 4, 5, 6, -1, -1, -1, 9, 10, -1, -1, -1, 5, -1, 4]
+        0, 1, 2, 3, 4, 5, 6, -1, 7, 8, 9, 10, 11, -1, -1, -1, 6, -1, 7, 8, 9, 10, 11, -1,
+        -1, -1, 6, -1, 7, 8, 9, 10, 11, -1, -1, -1, 6, -1, 7, 8]
     for seed, kw in ((0, {"blend": 2, "history": 3}),
                      (5, {"blend": "auto", "blend_mode": "freeze", "history": 2})):
         src, _, _ = reference_walk(an, 40, seed, kw["history"], kw["blend"],

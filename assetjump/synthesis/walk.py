@@ -52,6 +52,14 @@ c. A jump ``e -> j`` with blend ``b`` is recorded at output index ``o`` (the num
 Schedules (:mod:`assetjump.synthesis.steering`) swap the per-row tables per segment; the
 procedure is the same. Segment switches happen only at free positions.
 
+Additions to the paper's skeleton (issue 19; each documented where it lives, with the
+failure it prevents, and measured by :mod:`assetjump.synthesis.quality`): the jump map has
+no in-clip skips of 1-3 frames and no in-clip cycles shorter than 0.5 s
+(:mod:`assetjump.analysis.deadends`, ``min_jump_gap`` / ``min_cycle_seconds``); far
+crossfade jumps blend as long as their distance needs and an old stream past its clip's end
+goes on with the new stream's motion (:mod:`assetjump.synthesis.blending`); steering plans
+where the walk lands after a blend (:mod:`assetjump.synthesis.steering`).
+
 Why it is fast
 --------------
 A per-frame Python loop cannot make a million frames in a second. Here Python work happens
@@ -345,12 +353,34 @@ def free_table(base: WalkBase, blend: int | str, mode: str, max_blend: int) -> T
     if got is None:
         tg: list[np.ndarray | None] = [None] * base.l
         pr: list[np.ndarray | None] = [None] * base.l
+        smooth = smooth_entries(base)
         for f in base.kept_frames().tolist():
-            t, p, _ = base.row(f)
-            tg[f], pr[f] = t, p
+            a, b = int(base.indptr[f]), int(base.indptr[f + 1])
+            ok = smooth[a:b]
+            tg[f], pr[f] = base.indices[a:b][ok], base.probs[a:b][ok]
         got = build_table(base, tg, pr, blend, mode, max_blend)
         base.tables[key] = got
     return got
+
+
+def smooth_entries(base: WalkBase) -> np.ndarray:
+    """Entries random play may take, bool shape (nnz,) in CSR order.
+
+    A jump whose discontinuity ``d`` (:mod:`.blending`: ``||w_(f+1) - w_j||``, or
+    ``||w_f - w_a||`` at a clip's end) exceeds the largest natural step ``top`` is taken only
+    when its row has nothing else (no natural successor, no jump with ``d <= top``).
+    Addition (issue 19): such jumps show two unlike poses at once for their whole blend
+    (ghosting) and were taken by choice, not by need.
+    """
+    rows = np.repeat(np.arange(base.l, dtype=np.int64), np.diff(base.indptr))
+    j = base.indices
+    n = base.navail[rows]
+    d = blending.distances(base.w64, np.where(n >= 1, rows + 1, rows),
+                           np.where(n >= 1, j, blending.landing_anchor(j, base.natural)))
+    near = d <= base.top
+    near |= (j == rows + 1) & base.natural[rows]
+    has = np.bincount(rows[near], minlength=base.l) > 0
+    return near | ~has[rows]
 
 
 # -- the engine ---------------------------------------------------------------------------

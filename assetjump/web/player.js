@@ -475,15 +475,46 @@ function buildTable(base, rowOf, blend, mode, maxBlend) {
   };
 }
 
+/**
+ * Entries random play may take (walk.py smooth_entries): a jump whose discontinuity exceeds
+ * the largest natural step only when its row has nothing else.
+ */
+function smoothEntries(base) {
+  const { l, c, w64, navail, natural } = base;
+  const ok = new Uint8Array(base.indices.length);
+  for (let f = 0; f < l; f++) {
+    const a = base.indptr[f];
+    const b = base.indptr[f + 1];
+    let any = false;
+    for (let i = a; i < b; i++) {
+      const j = base.indices[i];
+      const d = navail[f] >= 1 ? dist(w64, c, f + 1, j) : dist(w64, c, f, landingAnchor(natural, j));
+      if (d <= base.top || (j === f + 1 && natural[f])) {
+        ok[i] = 1;
+        any = true;
+      }
+    }
+    if (!any) for (let i = a; i < b; i++) ok[i] = 1;
+  }
+  return ok;
+}
+
 function freeTable(base, blend, mode, maxBlend) {
   const key = `free|${blend}|${mode}|${maxBlend}`;
   let got = base.tables.get(key);
   if (!got) {
+    const smooth = smoothEntries(base);
     got = buildTable(base, (f) => {
       if (!base.keep[f]) return null;
-      const a = base.indptr[f];
-      const b = base.indptr[f + 1];
-      return [base.indices.subarray(a, b), base.probs.subarray(a, b)];
+      const tg = [];
+      const pr = [];
+      for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
+        if (smooth[i]) {
+          tg.push(base.indices[i]);
+          pr.push(base.probs[i]);
+        }
+      }
+      return [tg, pr];
     }, blend, mode, maxBlend);
     base.tables.set(key, got);
   }
