@@ -210,11 +210,18 @@ def test_sparse_candidates_are_each_rows_cheapest():
     _, cost, _, _ = jumpmap.scores_and_costs(an.weights, an.velocity_weights, seg,
                                              jumpmap.JumpMapOptions())
     jm = an.jump_map
+    from assetjump.analysis import deadends
+
+    # the k cheapest, less the skips and short in-clip cycles (deadends.near_transitions)
+    near = deadends.near_matrix(np.isfinite(cost), seg, deadends.DeadEndOptions(),
+                                anim.frame_rate)
     for i in range(anim.n_frames):
         row = jm.indices[jm.indptr[i] : jm.indptr[i + 1]]
         assert i not in row
-        brute = np.sort(cost[i][np.isfinite(cost[i])])[:k]
-        got = np.sort(cost[i, row])[:k]
+        fin = np.flatnonzero(np.isfinite(cost[i]))
+        cheapest = fin[np.argsort(cost[i, fin], kind="stable")[:k]]
+        brute = np.sort(cost[i, cheapest[~near[i, cheapest]]])
+        got = np.sort(cost[i, row])[:brute.size]
         np.testing.assert_allclose(got, brute, rtol=1e-9, atol=1e-12)
 
 

@@ -329,9 +329,6 @@ def jump_map(
     r = np.concatenate([r, frames[has]])
     c = np.concatenate([c, succ[has]])
     r, c = _unique_pairs(r, c, l)
-    far = ~near_transitions(r, c, segments, de_options, frame_rate)
-    far |= ~(np.bincount(r, weights=far, minlength=l) > 0)[r]  # a row keeps some transition
-    r, c = r[far], c[far]
     x, xs = pairs.arguments(r, c)
     cost = pairs.cost(x, xs)
 
@@ -347,6 +344,10 @@ def jump_map(
 
     norm_p = normalisers(r, x)
     norm_ps = normalisers(r, xs)
+    # skips and short in-clip cycles (deadends.near_transitions), as in the dense path: out
+    # of the future cost, scored for pruning (row maxima, neighbours), dropped after it
+    far = ~near_transitions(r, c, segments, de_options, frame_rate)
+    far |= ~(np.bincount(r, weights=far, minlength=l) > 0)[r]  # a row keeps some transition
 
     def p_hat_of(pp: np.ndarray, pps: np.ndarray) -> np.ndarray:
         return (opts.q + (1 - opts.q) * pp) * (opts.q_star + (1 - opts.q_star) * pps)
@@ -355,7 +356,8 @@ def jump_map(
     fc_info: dict[str, Any] = {}
     m_col = np.ones(l)
     if de_options.dead_ends == "future-cost":
-        cp = _csr(r, c, cost if de_options.p == 1 else np.power(cost, de_options.p), l)
+        cp = _csr(r[far], c[far], (cost if de_options.p == 1
+                                   else np.power(cost, de_options.p))[far], l)
         # _csr sorts by (row, col) like r, c (np.unique order): data aligned with r, c
         m, it, ok = _future_cost(cp, float(de_options.alpha), float(de_options.tol))
         if not ok:
@@ -418,6 +420,11 @@ def jump_map(
         best = _row_argmin(-s, order_ptr)
         keep[best[empty]] = True
     keep &= s > 0
+    keep &= far
+    lost = np.bincount(r, weights=keep.astype(np.float64), minlength=l) == 0
+    if lost.any():
+        best = _row_argmin(np.where(far & (s > 0), -s, np.inf), order_ptr)
+        keep[best[lost]] = True
     kr, kc, kd, kcost = r[keep], c[keep], s[keep], cost[keep]
     sums = np.bincount(kr, weights=kd, minlength=l)
     if np.any(sums <= 0):
