@@ -269,11 +269,14 @@ def test_mesh_inside_an_instance_is_found(tmp_path: Path) -> None:
     np.testing.assert_array_equal(a.points, w.points)
 
 
-def test_every_other_time_code_gives_the_right_frame_rate(tmp_path: Path) -> None:
+def test_every_time_code_of_the_range_is_a_frame_as_usdview_plays_it(tmp_path: Path) -> None:
+    # samples on every other code: usdview plays every code and USD interpolates between
     w = _wave()
     a = aj.read(_author(tmp_path / "s.usda", w.points, tcps=24, start=0, step=2))
-    assert a.frame_rate == 12.0
-    np.testing.assert_allclose(a.times, np.arange(12) * 2 / 24.0)
+    assert a.frame_rate == 24.0 and a.n_frames == 23
+    np.testing.assert_allclose(a.times, np.arange(23) / 24.0)
+    np.testing.assert_array_equal(a.points[::2], w.points)
+    np.testing.assert_allclose(a.points[1::2], 0.5 * (w.points[:-1] + w.points[1:]), atol=1e-6)
 
 
 def test_face_varying_normals_are_averaged_per_point(tmp_path: Path) -> None:
@@ -299,10 +302,20 @@ def test_mesh_selection_and_ambiguity(tmp_path: Path) -> None:
     static = UsdGeom.Mesh.Define(stage, "/World/Static")
     static.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(w.points[0]))
     stage.GetRootLayer().Save()
-    with pytest.raises(ReadError, match=r"2 animated meshes.*/World/Sheet, /World/Other"):
-        aj.read(f)
+    # both animated meshes are parts of one animation over the stage's range; the static
+    # one is not read
+    both = aj.read(f)
+    assert [p.source["prim"] for p in both.parts] == ["/World/Sheet", "/World/Other"]
+    assert both.n_frames == 12 and both.n_points == 2 * w.n_points
+    np.testing.assert_array_equal(both.points[:, :w.n_points], w.points)
+    np.testing.assert_array_equal(both.points[:5, w.n_points:], w.points[:5] * 2)
+    # after its last sample at code 14 the mesh holds its value (USD's rule)
+    np.testing.assert_array_equal(both.points[11, w.n_points:], w.points[4] * 2)
+    np.testing.assert_array_equal(both.face_vertex_indices[w.face_vertex_indices.size:],
+                                  w.face_vertex_indices + w.n_points)
     a = aj.read(f, mesh="/World/Other")
-    assert a.n_frames == 5 and a.metadata["prim_path"] == "/World/Other"
+    assert a.n_frames == 12 and a.metadata["prim_path"] == "/World/Other"
+    assert len(a.parts) == 1 and a.parts[0].source == {"prim": "/World/Other"}
     with pytest.raises(ReadError, match=r"no prim /World/Nope.*/World/Sheet"):
         aj.read(f, mesh="/World/Nope")
     with pytest.raises(ReadError, match=r"/World/Static is not animated"):
@@ -344,12 +357,16 @@ def test_changing_face_counts_is_an_error(tmp_path: Path) -> None:
         aj.read(f)
 
 
-def test_missing_samples_are_an_error(tmp_path: Path) -> None:
+def test_missing_samples_are_interpolated_like_usdview(tmp_path: Path) -> None:
     w = _wave()
     tcs = np.r_[np.arange(6.0), np.arange(9.0, 15.0)]
     f = _author(tmp_path / "gap.usdc", w.points, time_codes=tcs)
-    with pytest.raises(ReadError, match=r"missing samples: gap from time code 5 to 9"):
-        aj.read(f)
+    a = aj.read(f)
+    assert a.n_frames == 15
+    np.testing.assert_array_equal(a.points[tcs.astype(int)], w.points)
+    # code 7 is halfway between the samples at 5 and 9 (frames 5 and 6 of the wave)
+    np.testing.assert_allclose(a.points[7], w.points[5] + 0.5 * (w.points[6] - w.points[5]),
+                               atol=1e-6)
 
 
 def test_nan_points_are_an_error(tmp_path: Path) -> None:
@@ -376,7 +393,7 @@ def test_unreadable_and_unknown_options(tmp_path: Path) -> None:
         aj.read(bad)
     w = _wave()
     f = _author(tmp_path / "ok.usdc", w.points)
-    with pytest.raises(ReadError, match="unknown USD reader option"):
+    with pytest.raises(ReadError, match="colour"):
         aj.read(f, colour="red")
 
 

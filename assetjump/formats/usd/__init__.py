@@ -54,47 +54,64 @@ def _register() -> None:
 _register()
 
 
-def read(path: str | os.PathLike[str], *, mesh: str | None = None,
+def read(path: str | os.PathLike[str], *, mesh: str | None = None, root: str | None = None,
          clip: str | _Seq[str] | None = None, world_space: bool = False,
-         fps: float | None = None, **opts: Any) -> Any:
-    """Read one animated mesh as an :class:`~assetjump.Animation`.
+         fps: float | None = None) -> Any:
+    """Read the whole animated asset (or one mesh) as one :class:`~assetjump.Animation`.
+
+    Every animated ``Mesh`` under the default prim (or under ``root``) is a *part*: meshes
+    with time-sampled ``points``, meshes UsdSkel deforms (joints and/or blend shapes,
+    baked with ``UsdSkel.BakeSkinning`` into the stage's session layer, so the file is
+    never modified), and meshes moved by an animated transform of their own or of an
+    ancestor. Meshes that never move are not read. The parts are read jointly: points
+    concatenated in prim traversal order, face indices offset per part, one
+    :class:`~assetjump.Part` each in ``Animation.parts`` (source ``{"prim": path}``,
+    material = the bound material's path). Frames are every time code of the stage's
+    range in steps of one code, as usdview plays it (keys in between are interpolated by
+    USD), not only the authored samples.
 
     Parameters
     ----------
     path : path-like
         ``.usd``, ``.usda``, ``.usdc`` or ``.usdz``.
     mesh : str, optional
-        Prim path of the mesh. By default the one animated mesh of the stage; when several
-        qualify a :class:`~assetjump.ReadError` lists them.
+        Prim path of one mesh to read alone (it must be animated).
+    root : str, optional
+        Prim path whose subtree is read instead of the default prim's (without a default
+        prim: the whole stage).
     clip : str or sequence of str, optional
         Clip name(s) (stored by assetjump as ``assetjump:clips:*``) to keep.
     world_space : bool
-        Apply the mesh's (animated) local-to-world transform to points and normals.
+        Apply the meshes' local-to-world transforms to points and normals. Always on when
+        a part's transform is animated or parts sit under different transforms.
     fps : float, optional
         Override the stage's ``timeCodesPerSecond``.
 
     Returns
     -------
     Animation
-        ``points`` float32 (n_frames, n_points, 3); ``times`` in seconds from
-        ``startTimeCode``; ``metadata`` with ``source``, ``prim_path``, ``up_axis``,
+        ``points`` float32 (n_frames, n_points, 3) with ``n_points`` the sum over the
+        parts; ``times`` in seconds from ``startTimeCode``; ``parts``; ``metadata`` with
+        ``source``, ``prim_path`` (the mesh, or the root read), ``up_axis``,
         ``meters_per_unit``, ``time_codes_per_second``, ``start_time_code``,
-        ``time_codes`` (first, last), ``skinned``, ``world_space``, ``normals``.
+        ``time_codes`` (first, last), ``skinned``, ``world_space``, ``normals``, and
+        ``local_to_world`` (16 floats) when local-space parts share a non-identity
+        placement.
 
     Raises
     ------
     ReadError
-        Unreadable file, no / ambiguous animated mesh, fewer than 3 frames, topology that
-        changes over time, missing samples, NaN points.
+        Unreadable file, no animated mesh, unknown ``mesh``/``root``, fewer than 3 frames,
+        a part whose topology changes over time, NaN points.
     """
     from . import reading as _usd_read
 
     with _usd_errors(path):
-        return _usd_read.read(Path(path), mesh=mesh, clip=clip, world_space=world_space,
-                              fps=fps, **opts)
+        return _usd_read.read(Path(path), mesh=mesh, root=root, clip=clip,
+                              world_space=world_space, fps=fps)
 
 
-def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
+def read_analysis(path: str | os.PathLike[str]) -> Any:
     """Read the :class:`~assetjump.Analysis` stored in an asset written by :func:`write`.
 
     Eigenframes, weights, jump map and loop table come back bit-exact (float32 data).
@@ -102,7 +119,7 @@ def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
     from . import reading as _usd_read
 
     with _usd_errors(path):
-        return _usd_read.read_analysis(Path(path), **opts)
+        return _usd_read.read_analysis(Path(path))
 
 
 @contextlib.contextmanager

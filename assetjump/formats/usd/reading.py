@@ -17,7 +17,7 @@ MIN_FRAMES = 3
 _NS = "assetjump:"
 
 
-# -- finding the animated mesh --------------------------------------------------------------
+# -- finding the animated meshes ------------------------------------------------------------
 
 def _skinned_meshes(stage: Any) -> dict[str, Any]:
     """Mesh path -> its SkelRoot prim, for meshes UsdSkel deforms over time."""
@@ -44,33 +44,64 @@ def _skinned_meshes(stage: Any) -> dict[str, Any]:
                 moves = (joints_move and target.HasJointInfluences()) or (
                     shapes_move and target.HasBlendShapes())
                 if moves:
-                    found.setdefault(str(tprim.GetPath()), prim)
+                    # the innermost SkelRoot: nested roots bake their own subtree
+                    found[str(tprim.GetPath())] = prim
     return found
 
 
-def _candidates(stage: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
-    """Animated mesh paths in traversal order, their SkelRoots, and sample counts."""
+def _xform_varies(prim: Any) -> bool:
+    """True when the local-to-world transform of ``prim`` may change over time."""
+    from pxr import UsdGeom
+
+    p = prim
+    while p and not p.IsPseudoRoot():
+        if p.IsA(UsdGeom.Xformable) and UsdGeom.Xformable(p).TransformMightBeTimeVarying():
+            return True
+        p = p.GetParent()
+    return False
+
+
+def _scope(path: Path, stage: Any, root: str | None) -> Any:
+    """The prim whose subtree is read: ``root=``, else the default prim, else everything."""
+    from pxr import Sdf
+
+    if root is None:
+        return stage.GetDefaultPrim() or stage.GetPseudoRoot()
+    if not Sdf.Path.IsValidPathString(str(root)) or not str(root).startswith("/"):
+        raise ReadError(f"root={root!r} is not an absolute prim path", path)
+    prim = stage.GetPrimAtPath(str(root))
+    if not prim:
+        tops = ", ".join(str(p.GetPath()) for p in stage.GetPseudoRoot().GetChildren())
+        raise ReadError(f"no prim {root} (root prims: {tops or 'none'})", path)
+    return prim
+
+
+def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
+    """Animated mesh paths under ``scope`` in traversal order, their SkelRoots, and the
+    points sample count of every mesh."""
     from pxr import Usd, UsdGeom
 
     skinned = _skinned_meshes(stage)
     animated: list[str] = []
     counts: dict[str, int] = {}
     # instance proxies too: a mesh inside an instanced prototype is still readable by path
-    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
+    for prim in Usd.PrimRange(scope, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
         if not prim.IsA(UsdGeom.Mesh):
             continue
         p = str(prim.GetPath())
         n = UsdGeom.Mesh(prim).GetPointsAttr().GetNumTimeSamples()
         counts[p] = n
-        if p in skinned or n > 1:
+        if p in skinned or n > 1 or _xform_varies(prim):
             animated.append(p)
     return animated, skinned, counts
 
 
-def _select(path: Path, stage: Any, mesh: str | None) -> tuple[Any, Any | None]:
+def _select(path: Path, stage: Any, scope: Any, mesh: str | None
+            ) -> list[tuple[Any, Any | None]]:
+    """The parts to read: (mesh prim, its SkelRoot or None), in traversal order."""
     from pxr import Sdf, UsdGeom
 
-    animated, skinned, counts = _candidates(stage)
+    animated, skinned, counts = _candidates(stage, scope)
     listing = ", ".join(animated) or "none"
     if mesh is not None:
         if not Sdf.Path.IsValidPathString(str(mesh)) or not str(mesh).startswith("/"):
@@ -82,51 +113,68 @@ def _select(path: Path, stage: Any, mesh: str | None) -> tuple[Any, Any | None]:
         if not prim.IsA(UsdGeom.Mesh):
             raise ReadError(f"prim {mesh} is a {prim.GetTypeName() or 'typeless prim'}, not a "
                             f"Mesh (animated meshes: {listing})", path)
-        if str(prim.GetPath()) not in animated:
-            n = counts.get(str(prim.GetPath()), 0)
-            raise ReadError(f"mesh {mesh} is not animated ({n} time sample(s) of points, no "
-                            f"skinning); an analysis needs at least {MIN_FRAMES} frames "
-                            f"(animated meshes: {listing})", path)
         p = str(prim.GetPath())
-        return prim, skinned.get(p)
+        n = UsdGeom.Mesh(prim).GetPointsAttr().GetNumTimeSamples()
+        if not (p in skinned or n > 1 or _xform_varies(prim)):
+            raise ReadError(f"mesh {mesh} is not animated ({n} time sample(s) of points, no "
+                            f"skinning, no animated transform); an analysis needs at least "
+                            f"{MIN_FRAMES} frames (animated meshes: {listing})", path)
+        return [(prim, skinned.get(p))]
     if not animated:
         single = [p for p, n in counts.items() if n == 1]
         if single:
             raise ReadError(f"mesh {single[0]} has a single frame; an analysis needs at least "
                             f"{MIN_FRAMES} frames", path)
         if counts:
-            raise ReadError(f"no animated mesh (meshes without time samples: "
-                            f"{', '.join(counts)})", path)
-        raise ReadError("no Mesh prim in the stage", path)
-    if len(animated) > 1:
-        raise ReadError(f"{len(animated)} animated meshes qualify: {listing}; choose one with "
-                        f"mesh=PRIM_PATH (--mesh on the command line)", path)
-    return stage.GetPrimAtPath(animated[0]), skinned.get(animated[0])
+            raise ReadError(f"no animated mesh under {scope.GetPath()} (meshes without time "
+                            f"samples or animated transforms: {', '.join(counts)})", path)
+        raise ReadError(f"no Mesh prim under {scope.GetPath()}", path)
+    return [(stage.GetPrimAtPath(p), skinned.get(p)) for p in animated]
 
 
 # -- baking and sampling ----------------------------------------------------------------
 
-def _skel_time_codes(stage: Any, root: Any, mesh_path: str) -> np.ndarray:
-    """Time codes of the joint and blend-shape animation that deforms ``mesh_path``."""
-    from pxr import Usd, UsdSkel
+def _authored_times(stage: Any, prim: Any, skel_root: Any | None) -> set[float]:
+    """Every authored time code that moves ``prim``: points, skel animation, transforms."""
+    from pxr import Usd, UsdGeom, UsdSkel
 
-    cache = UsdSkel.Cache()
-    sroot = UsdSkel.Root(root)
-    cache.Populate(sroot, Usd.PrimDefaultPredicate)
-    times: set[float] = set()
-    for binding in cache.ComputeSkelBindings(sroot, Usd.PrimDefaultPredicate):
-        if not any(str(t.GetPrim().GetPath()) == mesh_path for t in binding.GetSkinningTargets()):
-            continue
-        q = cache.GetSkelQuery(binding.GetSkeleton())
-        anim = q.GetAnimQuery() if q else None
-        if anim:
-            times.update(anim.GetJointTransformTimeSamples())
-            times.update(anim.GetBlendShapeWeightTimeSamples())
-    tc = np.array(sorted(times), dtype=np.float64)
-    if stage.HasAuthoredTimeCodeRange() and tc.size:
-        inside = (tc >= stage.GetStartTimeCode()) & (tc <= stage.GetEndTimeCode())
-        tc = tc[inside] if inside.sum() >= MIN_FRAMES else tc
-    return tc
+    times = set(UsdGeom.Mesh(prim).GetPointsAttr().GetTimeSamples())
+    p = prim
+    while p and not p.IsPseudoRoot():
+        if p.IsA(UsdGeom.Xformable):
+            times.update(UsdGeom.Xformable(p).GetTimeSamples())
+        p = p.GetParent()
+    if skel_root is not None:
+        cache = UsdSkel.Cache()
+        sroot = UsdSkel.Root(skel_root)
+        cache.Populate(sroot, Usd.PrimDefaultPredicate)
+        mesh_path = prim.GetPath()
+        for binding in cache.ComputeSkelBindings(sroot, Usd.PrimDefaultPredicate):
+            if not any(t.GetPrim().GetPath() == mesh_path for t in binding.GetSkinningTargets()):
+                continue
+            q = cache.GetSkelQuery(binding.GetSkeleton())
+            anim = q.GetAnimQuery() if q else None
+            if anim:
+                times.update(anim.GetJointTransformTimeSamples())
+                times.update(anim.GetBlendShapeWeightTimeSamples())
+    return times
+
+
+def _time_codes(path: Path, stage: Any, parts: list[tuple[Any, Any | None]]) -> np.ndarray:
+    """Every time code usdview plays: the stage's range (or the authored samples' span)
+    in steps of one code, not only the authored samples (keys get interpolated)."""
+    if stage.HasAuthoredTimeCodeRange():
+        a, b = float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode())
+    else:
+        times: set[float] = set()
+        for prim, skel_root in parts:
+            times |= _authored_times(stage, prim, skel_root)
+        if not times:
+            return np.zeros(0, np.float64)
+        a, b = min(times), max(times)
+    if not (np.isfinite(a) and np.isfinite(b)) or b < a:
+        raise ReadError(f"time code range {a:g}..{b:g} is empty", path)
+    return a + np.arange(int(np.floor(b - a + 1e-9)) + 1, dtype=np.float64)
 
 
 def _normals_for_baking(mesh: Any) -> None:
@@ -191,27 +239,6 @@ def _topology(path: Path, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
     if counts is None or indices is None:
         raise ReadError(f"mesh {mesh.GetPath()} has no faceVertexCounts/faceVertexIndices", path)
     return (np.array(counts, dtype=np.int32), np.array(indices, dtype=np.int32))
-
-
-def _check_spacing(path: Path, prim_path: str, tc: np.ndarray) -> float:
-    """Median spacing of the time codes; a gap means samples are missing."""
-    d = np.diff(tc)
-    step = float(np.median(d))
-    if step <= 0:
-        raise ReadError(f"points of {prim_path} have non-increasing time codes", path)
-    big = np.flatnonzero(d > 1.5 * step)
-    if big.size:
-        i = int(big[0])
-        raise ReadError(
-            f"points of {prim_path} are missing samples: gap from time code {tc[i]:g} to "
-            f"{tc[i + 1]:g} (regular spacing {step:g})", path)
-    small = np.flatnonzero(d < step / 1.5)
-    if small.size:
-        i = int(small[0])
-        raise ReadError(
-            f"points of {prim_path} are irregularly sampled: time codes {tc[i]:g} and "
-            f"{tc[i + 1]:g} (regular spacing {step:g})", path)
-    return step
 
 
 def _sample_points(path: Path, attr: Any, tc: np.ndarray, prim_path: str) -> np.ndarray:
@@ -282,50 +309,46 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
     return out, str(interp)
 
 
-def _world(stage: Any, prim: Any, tc: np.ndarray, points: np.ndarray,
-           normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+def _matrices(prim: Any, tc: np.ndarray) -> np.ndarray:
+    """Local-to-world matrices of ``prim`` at every time code, float64 (n_frames, 4, 4)."""
     from pxr import UsdGeom
 
-    pts = np.empty_like(points)
-    nrm = None if normals is None else np.empty_like(normals)
+    cache = UsdGeom.XformCache(float(tc[0]))
+    out = np.empty((tc.size, 4, 4), np.float64)
     for i, t in enumerate(tc):
-        m = np.array(UsdGeom.XformCache(t).GetLocalToWorldTransform(prim), dtype=np.float64)
-        # Gf matrices act on row vectors: p' = [p, 1] @ M
-        pts[i] = (points[i].astype(np.float64) @ m[:3, :3] + m[3, :3]).astype(np.float32)
-        if normals is not None and nrm is not None:
-            nm = np.linalg.inv(m[:3, :3]).T
-            v = normals[i].astype(np.float64) @ nm
-            length = np.linalg.norm(v, axis=1, keepdims=True)
-            nrm[i] = (v / np.where(length > 0, length, 1)).astype(np.float32)
-    return pts, nrm
+        cache.SetTime(float(t))
+        out[i] = np.array(cache.GetLocalToWorldTransform(prim), np.float64)
+    return out
+
+
+def _world(mats: np.ndarray, points: np.ndarray, normals: np.ndarray | None
+           ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Points (and normals, by the inverse transpose) through per-frame matrices.
+
+    ``mats`` float64 (n_frames, 4, 4) act on row vectors like Gf: ``p' = [p, 1] @ M``.
+    """
+    pts = (np.einsum("fpi,fij->fpj", points.astype(np.float64), mats[:, :3, :3])
+           + mats[:, None, 3, :3]).astype(np.float32)
+    if normals is None:
+        return pts, None
+    nm = np.transpose(np.linalg.inv(mats[:, :3, :3]), (0, 2, 1))
+    v = np.einsum("fpi,fij->fpj", normals.astype(np.float64), nm)
+    length = np.linalg.norm(v, axis=2, keepdims=True)
+    return pts, (v / np.where(length > 0, length, 1)).astype(np.float32)
 
 
 _PLACEMENT_KEYS = ("local_to_world", "local_to_world_varies")
 
 
-def _placement(prim: Any, tc: np.ndarray) -> dict[str, Any]:
-    """The mesh's local-to-world matrix at the first frame (when not the identity).
+def _placement(m0: np.ndarray) -> dict[str, Any]:
+    """The parts' shared, constant local-to-world matrix (when not the identity).
 
     Local-space points lose the asset's orientation (RiggedSimple's Z_UP group); writers
     author this matrix on the root prim so a written asset is placed like its source.
     """
-    from pxr import UsdGeom
-
-    cache = UsdGeom.XformCache(float(tc[0]))
-
-    def at(t: float) -> np.ndarray:
-        cache.SetTime(t)
-        return np.array(cache.GetLocalToWorldTransform(prim), np.float64)
-
-    m0 = at(float(tc[0]))
     if np.array_equal(m0, np.eye(4)):
-        out: dict[str, Any] = {}
-    else:
-        out = {"local_to_world": [float(v) for v in m0.ravel()]}
-    varies = any(not np.allclose(at(float(t)), m0) for t in (tc[tc.size // 2], tc[-1]))
-    if varies:
-        out["local_to_world_varies"] = True
-    return out
+        return {}
+    return {"local_to_world": [float(v) for v in m0.ravel()]}
 
 
 def _root_of(prim: Any) -> Any:
@@ -360,91 +383,159 @@ def _select_clips(path: Path, anim: Animation, clip: str | Sequence[str] | None)
     return anim.subset(frames)
 
 
-def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | None = None,
-         world_space: bool = False, fps: float | None = None, **opts: Any) -> Animation:
-    """Read one animated mesh of a USD stage as an :class:`Animation`.
+class _PartData:
+    """One mesh prim sampled at the animation's time codes (local space)."""
+
+    def __init__(self, path: Path, prim: Any, skel_root: Any | None, tc: np.ndarray) -> None:
+        from pxr import UsdGeom
+
+        geom = UsdGeom.Mesh(prim)
+        self.prim = prim
+        self.prim_path = str(prim.GetPath())
+        self.skinned = skel_root is not None
+        attr = geom.GetPointsAttr()
+        if self.skinned:
+            baked = np.array(attr.GetTimeSamples(), dtype=np.float64)
+            near = np.abs(baked[np.clip(np.searchsorted(baked, tc), 0, baked.size - 1)] - tc
+                          ) if baked.size else np.array([np.inf])
+            if near.max() > 1e-6 * max(1.0, float(np.abs(tc).max())):
+                raise ReadError(f"UsdSkel did not bake {self.prim_path} on the animation's "
+                                f"time codes", path)
+        self.counts, self.indices = _topology(path, geom)
+        self.points_vary = self.skinned or attr.GetNumTimeSamples() > 1
+        with diagnostics(str(path)):
+            self.points = _sample_points(path, attr, tc, self.prim_path)
+            n = self.points.shape[1]
+            if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
+                raise ReadError(f"mesh {self.prim_path}: faceVertexIndices outside the {n} "
+                                f"points", path)
+            self.normals, self.normals_kind = _sample_normals(geom, tc, n, self.indices,
+                                                              self.points_vary)
+            if self.normals is not None and not np.isfinite(self.normals).all():
+                self.normals, self.normals_kind = None, "non-finite (ignored)"
+        self.varies = _xform_varies(prim)
+        self.mats = _matrices(prim, tc if self.varies else tc[:1])
+
+
+def _part_names(prims: list[Any]) -> list[str]:
+    """Prim names, or prim paths where two parts share a name (part names are unique)."""
+    names = [p.GetName() for p in prims]
+    return [n if names.count(n) == 1 else str(p.GetPath()) for n, p in zip(names, prims)]
+
+
+def _bound_material(prim: Any) -> str | None:
+    from pxr import UsdShade
+
+    with diagnostics():
+        material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    return str(material.GetPath()) if material else None
+
+
+def read(path: Path, *, mesh: str | None = None, root: str | None = None,
+         clip: str | Sequence[str] | None = None, world_space: bool = False,
+         fps: float | None = None) -> Animation:
+    """Read every animated mesh under the default prim (or ``root``) as one Animation.
 
     See :func:`assetjump.formats.usd.read` for the parameters.
     """
     from pxr import Tf, UsdGeom
 
-    if opts:
-        raise ReadError(f"unknown USD reader option(s): {', '.join(sorted(opts))}", path)
+    from ...animation import Part
+
     stage = open_stage(path)
+    where = mesh or root or "the meshes"
     try:
-        prim, skel_root = _select(path, stage, mesh)
-        geom = UsdGeom.Mesh(prim)
-        prim_path = str(prim.GetPath())
-        attr = geom.GetPointsAttr()
-        if skel_root is not None:
-            tc = _skel_time_codes(stage, skel_root, prim_path)
-        else:
-            tc = np.array(attr.GetTimeSamples(), dtype=np.float64)
-            if stage.HasAuthoredTimeCodeRange() and tc.size:
-                inside = (tc >= stage.GetStartTimeCode()) & (tc <= stage.GetEndTimeCode())
-                tc = tc[inside] if inside.sum() >= MIN_FRAMES else tc
+        scope = _scope(path, stage, root)
+        chosen = _select(path, stage, scope, mesh)
+        tc = _time_codes(path, stage, chosen)
         if tc.size < MIN_FRAMES:
-            raise ReadError(f"mesh {prim_path} has {tc.size} frame(s); an analysis needs at "
-                            f"least {MIN_FRAMES} frames", path)
-        step = _check_spacing(path, prim_path, tc)
-        if skel_root is not None:
-            _normals_for_baking(geom)
+            what = chosen[0][0].GetPath() if len(chosen) == 1 else scope.GetPath()
+            raise ReadError(f"{'mesh ' if len(chosen) == 1 else ''}{what} has {tc.size} "
+                            f"frame(s); an analysis needs at least {MIN_FRAMES} frames", path)
+        roots: dict[str, Any] = {}
+        for prim, skel_root in chosen:
+            if skel_root is not None:
+                _normals_for_baking(UsdGeom.Mesh(prim))
+                roots.setdefault(str(skel_root.GetPath()), skel_root)
+        for skel_root in roots.values():
             _bake(path, stage, skel_root, tc)
-            baked = np.array(attr.GetTimeSamples(), dtype=np.float64)
-            near = np.abs(baked[np.clip(np.searchsorted(baked, tc), 0, baked.size - 1)] - tc)
-            if not baked.size or near.max() > 1e-6 * max(1.0, float(np.abs(tc).max())):
-                raise ReadError(f"UsdSkel did not bake {prim_path} on the animation's time "
-                                f"codes", path)
-        counts, indices = _topology(path, geom)
+        data = [_PartData(path, prim, skel_root, tc) for prim, skel_root in chosen]
+        m0 = data[0].mats[0]
+        # one local space only when every part sits still under the same transform
+        world = bool(world_space) or any(d.varies for d in data) or any(
+            not np.allclose(d.mats[0], m0, rtol=0, atol=1e-9) for d in data[1:])
         with diagnostics(str(path)):
-            points = _sample_points(path, attr, tc, prim_path)
-            normals, normals_kind = _sample_normals(geom, tc, points.shape[1], indices, True)
-            if normals is not None and not np.isfinite(normals).all():
-                normals, normals_kind = None, "non-finite (ignored)"
-            if world_space:
-                points, normals = _world(stage, prim, tc, points, normals)
-                placement: dict[str, Any] = {}
-            else:
-                placement = _placement(prim, tc)
+            if world:
+                for d in data:
+                    mats = d.mats if d.varies else np.broadcast_to(d.mats[:1], (tc.size, 4, 4))
+                    d.points, d.normals = _world(mats, d.points, d.normals)
     except Tf.ErrorException as exc:
-        raise ReadError(f"USD error while reading {mesh or 'the mesh'}: {tf_message(exc)}",
-                        path) from None
+        raise ReadError(f"USD error while reading {where}: {tf_message(exc)}", path) from None
+    placement = {} if world else _placement(m0)
     meta = stage_meta(stage)
     tcps = float(fps) if fps else meta["time_codes_per_second"]
-    start = meta["start_time_code"] if stage.HasAuthoredTimeCodeRange() else float(tc[0])
-    times = (tc - start) / tcps
-    root = _root_of(prim)
-    extra = _json(root, "metadata") or {}
+    times = (tc - tc[0]) / tcps if not stage.HasAuthoredTimeCodeRange() else (
+        tc - meta["start_time_code"]) / tcps
+    first = data[0].prim
+    aj_root = _root_of(first)
+    extra = _json(aj_root, "metadata") or {}
+    normals: np.ndarray | None
+    if all(d.normals is not None for d in data):
+        normals = (data[0].normals if len(data) == 1
+                   else np.concatenate([d.normals for d in data], axis=1))  # type: ignore[misc]
+    else:
+        normals = None
+    kinds = list(dict.fromkeys(d.normals_kind for d in data))
+    if normals is None and len(kinds) > 1:
+        kinds = [k for k in kinds if k != "none" and "ignored" not in k] + [
+            "partial (ignored)"]
+    points = (data[0].points if len(data) == 1
+              else np.concatenate([d.points for d in data], axis=1))
+    offsets = np.cumsum([0] + [d.points.shape[1] for d in data])
+    face_offsets = np.cumsum([0] + [d.counts.size for d in data])
+    counts = np.concatenate([d.counts for d in data])
+    indices = np.concatenate([d.indices + np.int32(o) for d, o in zip(data, offsets)])
+    names = _part_names([d.prim for d in data])
+    parts = tuple(Part(nm, {"prim": d.prim_path}, int(offsets[i]), int(offsets[i + 1]),
+                       int(face_offsets[i]), int(face_offsets[i + 1]), _bound_material(d.prim))
+                  for i, (nm, d) in enumerate(zip(names, data)))
+    single = len(data) == 1
     metadata = {
         **{k: v for k, v in extra.items() if k not in ("source", *_PLACEMENT_KEYS)},
         **placement,
         "source": str(path),
         "format": "usd",
-        "prim_path": prim_path,
+        "prim_path": data[0].prim_path if single else str(scope.GetPath()),
         "up_axis": meta["up_axis"],
         "meters_per_unit": meta["meters_per_unit"],
         "time_codes_per_second": tcps,
-        "start_time_code": start,
+        "start_time_code": float(tc[0]) if not stage.HasAuthoredTimeCodeRange()
+        else meta["start_time_code"],
         "time_codes": [float(tc[0]), float(tc[-1])],
-        "skinned": skel_root is not None,
-        "world_space": bool(world_space),
-        "normals": normals_kind,
+        "skinned": any(d.skinned for d in data),
+        "world_space": world,
+        "normals": kinds[0] if len(kinds) == 1 else ", ".join(kinds),
     }
+    if mesh is None and root is not None:
+        metadata["root"] = str(scope.GetPath())
     # read-only arrays are taken over by Animation without another copy
     points.setflags(write=False)
     if normals is not None:
         normals.setflags(write=False)
+    name = _get(aj_root, "name") or (first.GetName() if single or scope.IsPseudoRoot()
+                                     else scope.GetName())
     try:
-        anim = Animation(points, counts, indices, times=times, frame_rate=tcps / step,
-                         normals=normals, clips=_clips_of(root, tc.size),
-                         name=_get(root, "name") or prim.GetName(), metadata=metadata)
+        anim = Animation(points, counts, indices, times=times, frame_rate=tcps,
+                         normals=normals, clips=_clips_of(aj_root, tc.size),
+                         name=name, metadata=metadata, parts=parts)
     except AnimationError as exc:
-        # Animation checks finiteness anyway; only on failure find the time code
-        bad = np.flatnonzero(~np.isfinite(points).all(axis=(1, 2)))
-        if bad.size:
-            raise ReadError(f"{prim_path}.points has NaN or Inf values at time code "
-                            f"{tc[int(bad[0])]:g}", path) from None
-        raise ReadError(f"{prim_path}: {exc.message}", path) from None
+        # Animation checks finiteness anyway; only on failure find the part and time code
+        for d in data:
+            bad = np.flatnonzero(~np.isfinite(d.points).all(axis=(1, 2)))
+            if bad.size:
+                raise ReadError(f"{d.prim_path}.points has NaN or Inf values at time code "
+                                f"{tc[int(bad[0])]:g}", path) from None
+        raise ReadError(f"{where}: {exc.message}", path) from None
     return _select_clips(path, anim, clip)
 
 
@@ -519,11 +610,8 @@ def skel_mesh(path: Path, root: Any) -> tuple[Any, list[Any]]:
     raise ReadError(f"no Mesh under {root.GetPath()}", path)
 
 
-def read_analysis(path: Path, **opts: Any) -> Any:
+def read_analysis(path: Path) -> Any:
     """Read an Analysis from an asset written by :func:`assetjump.formats.usd.write`."""
-    if opts:
-        raise ReadError(f"unknown USD analysis reader option(s): {', '.join(sorted(opts))}",
-                        path)
     return analysis_of_stage(path, open_stage(path))
 
 
