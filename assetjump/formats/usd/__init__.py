@@ -138,19 +138,38 @@ def _usd_errors(path: str | os.PathLike[str]) -> Iterator[None]:
 
 
 def write(obj: Any, path: str | os.PathLike[str], *, bake: str = "weights",
-          **opts: Any) -> None:
+          flatten: bool = False) -> None:
     """Write an Animation, Analysis or Sequence to exactly one file at ``path``.
+
+    An Analysis or Sequence read from a USD asset (``metadata["source"]`` and a ``{"prim":
+    ...}`` part table) is written *over its source*: the output's root layer sublayers the
+    source by a path relative to the output's folder and overrides only the part meshes
+    (the mean as points, their slices of the eigenframes as blend shapes, a rigid binding
+    to one assetjump skeleton and SkelAnimation, ``!resetXformStack!`` when the points are
+    in world space), so materials, bindings, primvars, other prims and stage metadata are
+    the source's. Otherwise a standalone ``SkelRoot`` asset is built.
 
     Parameters
     ----------
     obj : Animation, Analysis or Sequence
     path : path-like
-        The suffix picks usda (text), usdc/usd (crate) or usdz (package of one usdc).
+        The suffix picks usda (text), usdc/usd (crate) or usdz. A ``.usdz`` over a source
+        is flattened and packaged with every asset it names (textures), self-contained.
     bake : {"weights", "points"}
         Sequences only: a SkelAnimation of generated weights over the analysis' blend
-        shapes (compact), or a plain mesh with time-sampled points, normals, velocities.
+        shapes (compact), or time-sampled points, normals, velocities.
+    flatten : bool
+        Over a source: write one layer holding the composed result (no sublayer; asset
+        paths relative to the output's folder) for pipelines that want no reference.
 
-    Output is deterministic: the same object and options give byte-identical files.
+    Output is deterministic: the same object and options give byte-identical files. The
+    source is never modified.
+
+    Raises
+    ------
+    WriteError
+        Unknown object, bad ``bake``, a source asset path (texture) that cannot be
+        resolved or read; nothing is written then.
     """
     from ...analysis.result import Analysis
     from ...animation import Animation
@@ -159,14 +178,16 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str = "weights",
 
     p = Path(path)
     if isinstance(obj, Sequence):
-        _usd_write.write_sequence(obj, p, bake=bake, **opts)
+        _usd_write.write_sequence(obj, p, bake=bake, flatten=flatten)
         return
     if bake != "weights":
         raise WriteError("bake= applies to sequences only", p)
     if isinstance(obj, Analysis):
-        _usd_write.write_analysis(obj, p, **opts)
+        _usd_write.write_analysis(obj, p, flatten=flatten)
     elif isinstance(obj, Animation):
-        _usd_write.write_animation(obj, p, **opts)
+        if flatten:
+            raise WriteError("flatten= applies to analyses and sequences only", p)
+        _usd_write.write_animation(obj, p)
     else:
         raise WriteError(f"USD cannot store {type(obj).__name__}", p)
 

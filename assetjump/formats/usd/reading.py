@@ -386,13 +386,13 @@ def _select_clips(path: Path, anim: Animation, clip: str | Sequence[str] | None)
 class _PartData:
     """One mesh prim sampled at the animation's time codes (local space)."""
 
-    def __init__(self, path: Path, prim: Any, skel_root: Any | None, tc: np.ndarray) -> None:
+    def __init__(self, path: Path, prim: Any, skinned: bool, tc: np.ndarray) -> None:
         from pxr import UsdGeom
 
         geom = UsdGeom.Mesh(prim)
         self.prim = prim
         self.prim_path = str(prim.GetPath())
-        self.skinned = skel_root is not None
+        self.skinned = skinned
         attr = geom.GetPointsAttr()
         if self.skinned:
             baked = np.array(attr.GetTimeSamples(), dtype=np.float64)
@@ -438,7 +438,7 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
 
     See :func:`assetjump.formats.usd.read` for the parameters.
     """
-    from pxr import Tf, UsdGeom
+    from pxr import Tf, UsdGeom, UsdSkel
 
     from ...animation import Part
 
@@ -452,14 +452,20 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
             what = chosen[0][0].GetPath() if len(chosen) == 1 else scope.GetPath()
             raise ReadError(f"{'mesh ' if len(chosen) == 1 else ''}{what} has {tc.size} "
                             f"frame(s); an analysis needs at least {MIN_FRAMES} frames", path)
-        roots: dict[str, Any] = {}
+        roots: list[Any] = []
         for prim, skel_root in chosen:
             if skel_root is not None:
                 _normals_for_baking(UsdGeom.Mesh(prim))
-                roots.setdefault(str(skel_root.GetPath()), skel_root)
-        for skel_root in roots.values():
-            _bake(path, stage, skel_root, tc)
-        data = [_PartData(path, prim, skel_root, tc) for prim, skel_root in chosen]
+                if skel_root.GetPath() not in roots:
+                    roots.append(skel_root.GetPath())
+        # outer roots first; a bake edits the stage, so prims are fetched again by path
+        # (handles expire) and a root an outer bake already consumed is skipped
+        for root_path in sorted(roots, key=lambda r: r.pathElementCount):
+            skel_root = stage.GetPrimAtPath(root_path)
+            if skel_root and skel_root.IsA(UsdSkel.Root):
+                _bake(path, stage, skel_root, tc)
+        paths = [(prim.GetPath(), skel_root is not None) for prim, skel_root in chosen]
+        data = [_PartData(path, stage.GetPrimAtPath(p), skinned, tc) for p, skinned in paths]
         m0 = data[0].mats[0]
         # one local space only when every part sits still under the same transform
         world = bool(world_space) or any(d.varies for d in data) or any(
@@ -610,6 +616,36 @@ def skel_mesh(path: Path, root: Any) -> tuple[Any, list[Any]]:
     raise ReadError(f"no Mesh under {root.GetPath()}", path)
 
 
+def _part_meshes(path: Path, root: Any) -> list[tuple[Any, list[Any]]]:
+    """(mesh prim, blend shape prims) holding the eigenframes, in point order."""
+    names = _get(root, "partMeshes")
+    if names is None:  # assets written before parts: the one mesh under the root
+        return [skel_mesh(path, root)]
+    stage = root.GetStage()
+    out = []
+    for name in names:
+        prim = stage.GetPrimAtPath(str(name)) if str(name).startswith("/") else None
+        if not prim:
+            raise ReadError(f"assetjump:partMeshes names {name}, which is not in the stage",
+                            path)
+        out.append(skel_mesh(path, prim))
+    return out
+
+
+def _parts_of(path: Path, root: Any) -> tuple[Any, ...]:
+    from ...animation import Part
+
+    data = _json(root, "parts")
+    if data is None:
+        return ()
+    if not isinstance(data, list):
+        raise ReadError("assetjump:parts is not a list of part records", path)
+    try:
+        return tuple(Part.from_json(d) for d in data)
+    except AnimationError as exc:
+        raise ReadError(f"assetjump:parts: {exc.message}", path) from None
+
+
 def read_analysis(path: Path) -> Any:
     """Read an Analysis from an asset written by :func:`assetjump.formats.usd.write`."""
     return analysis_of_stage(path, open_stage(path))
@@ -636,25 +672,38 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
         l = times.size
         mean = _need(path, root, "mean", np.float32)
         n = mean.shape[0]
-        mesh_prim, shapes = skel_mesh(path, root)
-        if len(shapes) != c:
-            raise ReadError(f"{mesh_prim.GetPath()} has {len(shapes)} blend shapes but "
-                            f"assetjump:nComponents is {c}", path)
-        scales = _need(path, root, "weightScales", np.float32, (c,))
+        meshes = _part_meshes(path, root)
+        parts = _parts_of(path, root)
         eig = np.empty((c, n, 3), np.float32)
         nrm_off: np.ndarray | None = np.empty((c, n, 3), np.float32)
-        for k, sp in enumerate(shapes):
-            bs = UsdSkel.BlendShape(sp)
-            off = np.asarray(bs.GetOffsetsAttr().Get(), dtype=np.float32)
-            if off.shape != (n, 3) or bs.GetPointIndicesAttr().HasAuthoredValue():
-                raise ReadError(f"{sp.GetPath()}.offsets must hold {n} dense offsets", path)
-            # the scales are powers of two, so this division is exact
-            eig[k] = off / scales[k]
-            no = bs.GetNormalOffsetsAttr().Get()
-            if nrm_off is not None and no is not None and len(no) == n:
-                nrm_off[k] = np.asarray(no, dtype=np.float32) / scales[k]
-            else:
-                nrm_off = None
+        scales = _need(path, root, "weightScales", np.float32, (c,))
+        ranges = ([(p.point_start, p.point_stop) for p in parts]
+                  if parts and len(parts) == len(meshes) else [(0, n)] * (len(meshes) == 1))
+        if len(ranges) != len(meshes) or (ranges and ranges[-1][1] != n):
+            raise ReadError(f"{len(meshes)} assetjump:partMeshes do not match the parts "
+                            f"({len(parts)}) covering {n} points", path)
+        counts_list, indices_list = [], []
+        for (a, b), (mesh_prim, shapes) in zip(ranges, meshes):
+            if len(shapes) != c:
+                raise ReadError(f"{mesh_prim.GetPath()} has {len(shapes)} blend shapes but "
+                                f"assetjump:nComponents is {c}", path)
+            for k, sp in enumerate(shapes):
+                bs = UsdSkel.BlendShape(sp)
+                off = np.asarray(bs.GetOffsetsAttr().Get(), dtype=np.float32)
+                if off.shape != (b - a, 3) or bs.GetPointIndicesAttr().HasAuthoredValue():
+                    raise ReadError(f"{sp.GetPath()}.offsets must hold {b - a} dense "
+                                    f"offsets", path)
+                # the scales are powers of two, so this division is exact
+                eig[k, a:b] = off / scales[k]
+                no = bs.GetNormalOffsetsAttr().Get()
+                if nrm_off is not None and no is not None and len(no) == b - a:
+                    nrm_off[k, a:b] = np.asarray(no, dtype=np.float32) / scales[k]
+                else:
+                    nrm_off = None
+            geom = UsdGeom.Mesh(mesh_prim)
+            counts_list.append(np.array(geom.GetFaceVertexCountsAttr().Get(), np.int32))
+            indices_list.append(np.array(geom.GetFaceVertexIndicesAttr().Get(), np.int32)
+                                + np.int32(a))
         normal_mean = None
         if _get(root, "normalMean") is not None:
             normal_mean = _need(path, root, "normalMean", np.float32, (n, 3))
@@ -671,9 +720,8 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
         loops = LoopTable(lengths, _need(path, root, "loops:costs", np.float64, lengths.shape),
                           _need(path, root, "loops:jumpOffsets", np.int32, (lengths.size + 1,)),
                           jumps, int(_need(path, root, "loops:maxLength")))
-        mesh = UsdGeom.Mesh(mesh_prim)
-        counts = np.array(mesh.GetFaceVertexCountsAttr().Get(), dtype=np.int32)
-        indices = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int32)
+        counts = np.concatenate(counts_list)
+        indices = np.concatenate(indices_list)
         meta = {**(_json(root, "metadata") or {}), "source": str(path)}
         an = Analysis(
             mean=mean.reshape(n, 3),
@@ -699,6 +747,7 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
             diagnostics=_json(root, "diagnostics") or {},
             metadata=meta,
             name=str(_get(root, "name") or root.GetName()),
+            parts=parts,
         )
     except Tf.ErrorException as exc:
         raise ReadError(f"USD error while reading the analysis: {tf_message(exc)}",

@@ -73,6 +73,10 @@ ATTRIBUTES: tuple[tuple[str, str, str], ...] = (
     ("sequence:frameRate", "double", "Frames per second of the generated sequence."),
     ("sequence:bake", "token", "How the sequence was baked: 'weights' or 'points'."),
     ("sequence:options", "string", "JSON: options of the generator."),
+    ("parts", "string",
+     "JSON: the parts (name, source prim, point and face ranges, material) in point order."),
+    ("partMeshes", "string[]",
+     "Meshes whose blend shapes hold the eigenframes, one per part, in point order."),
 )
 
 TYPES: dict[str, str] = {f"{NAMESPACE}:{n}": t for n, t, _ in ATTRIBUTES}

@@ -73,7 +73,8 @@ def eigenframe_findings(root: Any) -> list[tuple[str, str, str]]:
     out: list[tuple[str, str, str]] = []
     kind = _get(root, "kind")
     where = str(root.GetPath())
-    if kind not in ("analysis", "sequence") or not root.IsA(UsdSkel.Root):
+    if kind not in ("analysis", "sequence") or not root.IsA(UsdSkel.Root) or (
+            kind == "sequence" and _get(root, "sequence:bake") == "points"):
         return out
     c = _get(root, "nComponents")
     if c is None:
@@ -101,20 +102,34 @@ def eigenframe_findings(root: Any) -> list[tuple[str, str, str]]:
         if vw is not None and len(vw) != int(cv) * len(times):
             out.append(("VelocityWeightsShape", f"assetjump:velocityWeights has {len(vw)} "
                         f"values, expected {len(times)} x {int(cv)}", where))
-    mesh = next((p for p in root.GetChildren() if p.IsA(UsdGeom.Mesh)), None)
-    if mesh is not None:
+    mesh_names = _get(root, "partMeshes")
+    if mesh_names is not None:
+        meshes = [root.GetStage().GetPrimAtPath(str(m)) if str(m).startswith("/") else None
+                  for m in mesh_names]
+        missing = [str(m) for m, p in zip(mesh_names, meshes) if not p]
+        if missing:
+            out.append(("PartMeshMissing", f"assetjump:partMeshes names {missing[0]}, which "
+                        f"is not in the stage", where))
+        meshes = [p for p in meshes if p]
+    else:
+        meshes = [p for p in root.GetChildren() if p.IsA(UsdGeom.Mesh)][:1]
+    total = 0
+    for mesh in meshes:
         binding = UsdSkel.BindingAPI(mesh)
-        counts["skel:blendShapes"] = len(binding.GetBlendShapesAttr().Get() or [])
-        counts["skel:blendShapeTargets"] = len(binding.GetBlendShapeTargetsRel().GetTargets())
+        counts[f"{mesh.GetPath()}.skel:blendShapes"] = len(
+            binding.GetBlendShapesAttr().Get() or [])
+        counts[f"{mesh.GetPath()}.skel:blendShapeTargets"] = len(
+            binding.GetBlendShapeTargetsRel().GetTargets())
         n = len(UsdGeom.Mesh(mesh).GetPointsAttr().Get() or [])
+        total += n
         for t in binding.GetBlendShapeTargetsRel().GetTargets():
             bs = UsdSkel.BlendShape(root.GetStage().GetPrimAtPath(t))
             off = bs.GetOffsetsAttr().Get() if bs else None
             if off is None or len(off) != n:
                 out.append(("BlendShapeOffsets", f"{t} does not hold {n} offsets", where))
-        if mean is not None and len(mean) != n:
-            out.append(("MeanShape", f"assetjump:mean has {len(mean)} points, the mesh {n}",
-                        where))
+    if meshes and mean is not None and len(mean) != total:
+        out.append(("MeanShape", f"assetjump:mean has {len(mean)} points, the mesh(es) "
+                    f"{total}", where))
     anim_prim = next((p for p in root.GetChildren() if p.IsA(UsdSkel.Animation)), None)
     if anim_prim is not None:
         anim = UsdSkel.Animation(anim_prim)

@@ -19,6 +19,7 @@ from ..._json import jsonable
 from ..._version import __version__
 from ...animation import Animation, Topology, vertex_normals
 from ...errors import WriteError
+from . import layering as _layering
 from .common import diagnostics, log, tf_message, time_codes_for
 from .schema import NAMESPACE, SCHEMA_NAME, TYPES
 
@@ -163,6 +164,11 @@ def _package_stem(path: Path) -> str:
 
 
 def _package(path: Path, layer_path: Path) -> None:
+    _package_files(path, [(layer_path, layer_path.name)])
+
+
+def _package_files(path: Path, files: list[tuple[Path, str]]) -> None:
+    """A usdz of ``(file, name in the package)``, the root layer first, deterministic."""
     from pxr import Sdf
 
     if path.exists():
@@ -171,9 +177,10 @@ def _package(path: Path, layer_path: Path) -> None:
     # 1980-01-01 (the earliest zip date), the same entry in every time zone (a fixed epoch
     # second became 1979 west of UTC, which wraps to 2107)
     pinned = time.mktime((1980, 1, 1, 12, 0, 0, 0, 1, -1))
-    os.utime(layer_path, (pinned, pinned))
     writer = Sdf.ZipFileWriter.CreateNew(str(path))
-    writer.AddFile(str(layer_path), layer_path.name)
+    for file, name in files:
+        os.utime(file, (pinned, pinned))
+        writer.AddFile(str(file), name)
     if not writer.Save():
         raise WriteError("could not write the usdz package", path)
 
@@ -233,42 +240,58 @@ def _clip_attrs(prim: Any, clips: Any) -> None:
 
 # -- time-sampled meshes (Animation, or a Sequence baked to points) ----------------------
 
+_Frames = Iterator[tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]]
+
+
 def _time_sampled_mesh(stage: Any, mesh_path: Any, topology: Topology, tc: np.ndarray,
-                       frames: Iterator[tuple[int, np.ndarray, np.ndarray | None,
-                                              np.ndarray | None]]) -> None:
-    """Author points/normals/velocities/extent samples from ``frames`` chunks."""
-    from pxr import Sdf, UsdGeom, Vt
+                       frames: _Frames) -> None:
+    """A new mesh with points/normals/velocities/extent samples from ``frames`` chunks."""
+    from pxr import UsdGeom
 
     mesh = UsdGeom.Mesh.Define(stage, mesh_path)
     _topology_attrs(mesh, topology)
-    pts_attr = mesh.CreatePointsAttr()
-    nrm_attr = vel_attr = None
-    ext_attr = mesh.CreateExtentAttr()
+    _sample_meshes([(mesh, 0, None)], tc, frames)
+
+
+def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
+                   frames: _Frames) -> None:
+    """Author points/normals/velocities/extent samples on meshes, each taking the point
+    range ``[a, b)`` of every frame (``b`` None: to the end)."""
+    from pxr import Sdf, UsdGeom, Vt
+
+    attrs = [(m, m.CreatePointsAttr(), m.CreateExtentAttr()) for m, _, _ in targets]
+    nrm_attrs: list[Any] = [None] * len(targets)
+    vel_attrs: list[Any] = [None] * len(targets)
     from_numpy = Vt.Vec3fArray.FromNumpy
     compute_extent = UsdGeom.PointBased.ComputeExtent
     for start, pts, nrm, vel in frames:
-        if nrm is not None and nrm_attr is None:
-            nrm_attr = mesh.CreateNormalsAttr()
-            mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-        if vel is not None and vel_attr is None:
-            vel_attr = mesh.CreateVelocitiesAttr()
+        for i, (mesh, _, _) in enumerate(targets):
+            if nrm is not None and nrm_attrs[i] is None:
+                nrm_attrs[i] = mesh.CreateNormalsAttr()
+                mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+            if vel is not None and vel_attrs[i] is None:
+                vel_attrs[i] = mesh.CreateVelocitiesAttr()
         with Sdf.ChangeBlock():
-            for j in range(pts.shape[0]):
-                t = float(tc[start + j])
-                vp = from_numpy(pts[j])
-                pts_attr.Set(vp, t)
-                # C++ per frame: a numpy min/max over (frames, N, 3) is a slow strided pass
-                ext_attr.Set(compute_extent(vp), t)
-                if nrm is not None and nrm_attr is not None:
-                    nrm_attr.Set(from_numpy(nrm[j]), t)
-                if vel is not None and vel_attr is not None:
-                    vel_attr.Set(from_numpy(vel[j]), t)
+            for i, (_, a, b) in enumerate(targets):
+                _, pts_attr, ext_attr = attrs[i]
+                nrm_attr, vel_attr = nrm_attrs[i], vel_attrs[i]
+                whole = a == 0 and b is None
+                p = pts if whole else pts[:, a:b]
+                nn = nrm if (whole or nrm is None) else nrm[:, a:b]
+                vv = vel if (whole or vel is None) else vel[:, a:b]
+                for j in range(p.shape[0]):
+                    t = float(tc[start + j])
+                    vp = from_numpy(p[j])
+                    pts_attr.Set(vp, t)
+                    # C++ per frame: a numpy min/max over (frames, N, 3) is a strided pass
+                    ext_attr.Set(compute_extent(vp), t)
+                    if nn is not None:
+                        nrm_attr.Set(from_numpy(nn[j]), t)
+                    if vv is not None:
+                        vel_attr.Set(from_numpy(vv[j]), t)
 
 
-def write_animation(anim: Animation, path: Path, **opts: Any) -> None:
-    if opts:
-        raise WriteError(f"unknown USD writer option(s) for an animation: "
-                         f"{', '.join(sorted(opts))}", path)
+def write_animation(anim: Animation, path: Path) -> None:
     meta = dict(anim.metadata)
     tc = time_codes_for(anim.times, anim.frame_rate)
     with _output_layer(path) as (stage, _):
@@ -332,6 +355,7 @@ def _analysis_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -> No
     _set_aj(root, "errors", _dumps(an.errors))
     _set_aj(root, "diagnostics", _dumps(an.diagnostics))
     _set_aj(root, "metadata", _dumps({k: v for k, v in an.metadata.items() if k != "source"}))
+    _set_aj(root, "parts", _dumps([p.to_json() for p in an.parts]))
 
 
 def _conservative_bounds(rest: np.ndarray, offsets: np.ndarray,
@@ -343,80 +367,120 @@ def _conservative_bounds(rest: np.ndarray, offsets: np.ndarray,
     return lo.min(axis=0), hi.max(axis=0)
 
 
+class _Shapes:
+    """The blend-shape form of an analysis: rest points (the mean plus the folded weight
+    offsets ``lo``), offsets (eigenframes times the power-of-two scales, exact), and the
+    same for normals; all (…, N, 3), sliced per part mesh."""
+
+    def __init__(self, an: Any, lo: np.ndarray, scale: np.ndarray,
+                 unit_weights: np.ndarray) -> None:
+        eig = an.eigenframes.astype(np.float32)
+        self.names = [f"eigenframe{k + 1:03d}" for k in range(an.n_components)]
+        self.offsets = eig * scale[:, None, None]  # exact: power-of-two scales
+        self.rest64 = an.mean.astype(np.float64) + np.tensordot(
+            lo.astype(np.float64), eig.astype(np.float64), axes=1)
+        self.rest = self.rest64.astype(np.float32)
+        self.nrest = self.noffsets = None
+        if an.normal_mean is not None and an.normal_offsets is not None:
+            self.nrest = (an.normal_mean.astype(np.float64) + np.tensordot(
+                lo.astype(np.float64), an.normal_offsets.astype(np.float64), axes=1)
+            ).astype(np.float32)
+            self.noffsets = (an.normal_offsets * scale[:, None, None]).astype(np.float32)
+        self.wmax = (unit_weights.max(axis=0) if unit_weights.size
+                     else np.zeros(an.n_components, np.float32))
+
+    def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "") -> None:
+        """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``."""
+        from pxr import UsdGeom, UsdSkel, Vt
+
+        from_numpy = Vt.Vec3fArray.FromNumpy
+        mesh.CreatePointsAttr().Set(from_numpy(np.ascontiguousarray(self.rest[a:b])))
+        if self.nrest is not None:
+            mesh.CreateNormalsAttr().Set(from_numpy(np.ascontiguousarray(self.nrest[a:b])))
+            mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+        blo, bhi = _conservative_bounds(self.rest64[a:b], self.offsets[:, a:b], self.wmax)
+        mesh.CreateExtentAttr().Set(_extent(blo, bhi))
+        binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+        binding.CreateBlendShapesAttr().Set(Vt.TokenArray(self.names))
+        targets = []
+        for k, name in enumerate(self.names):
+            bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(prefix + name))
+            bs.CreateOffsetsAttr().Set(from_numpy(np.ascontiguousarray(self.offsets[k, a:b])))
+            if self.noffsets is not None:
+                bs.CreateNormalOffsetsAttr().Set(from_numpy(
+                    np.ascontiguousarray(self.noffsets[k, a:b])))
+            targets.append(bs.GetPath())
+        binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+
+
 def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
                 unit_weights: np.ndarray, tc: np.ndarray) -> None:
     """Skeleton (one identity joint), Mesh with blend shapes, SkelAnimation of weights."""
     from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
 
-    c = an.n_components
-    names = [f"eigenframe{k + 1:03d}" for k in range(c)]
+    shapes = _Shapes(an, lo, scale, unit_weights)
     root_path = root.GetPath()
     skel = UsdSkel.Skeleton.Define(stage, root_path.AppendChild("Skeleton"))
     skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
     skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
     skel.CreateRestTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
     anim = UsdSkel.Animation.Define(stage, root_path.AppendChild("Animation"))
-    anim.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
+    anim.CreateBlendShapesAttr().Set(Vt.TokenArray(shapes.names))
     w_attr = anim.CreateBlendShapeWeightsAttr()
     with Sdf.ChangeBlock():
         for i in range(unit_weights.shape[0]):
             w_attr.Set(Vt.FloatArray.FromNumpy(unit_weights[i]), float(tc[i]))
     UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
         [anim.GetPath()])
-
-    eig = an.eigenframes.astype(np.float32)
-    offsets = eig * scale[:, None, None]  # exact: power-of-two scales
-    rest64 = an.mean.astype(np.float64) + np.tensordot(lo.astype(np.float64),
-                                                       eig.astype(np.float64), axes=1)
-    rest = rest64.astype(np.float32)
     mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild("Mesh"))
     _topology_attrs(mesh, an.topology)
-    mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(rest))
-    has_normals = an.normal_mean is not None and an.normal_offsets is not None
-    if has_normals:
-        nrest = an.normal_mean.astype(np.float64) + np.tensordot(
-            lo.astype(np.float64), an.normal_offsets.astype(np.float64), axes=1)
-        mesh.CreateNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(nrest.astype(np.float32)))
-        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-    wmax = unit_weights.max(axis=0) if unit_weights.size else np.zeros(c, np.float32)
-    blo, bhi = _conservative_bounds(rest64, offsets, wmax)
-    mesh.CreateExtentAttr().Set(_extent(blo, bhi))
     binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
     binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
     # a blend-shape-only mesh may draw wrongly in usdview: bind it rigidly to the joint
     binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
     binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
     binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
-    binding.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
-    targets = []
-    for k, name in enumerate(names):
-        bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(name))
-        bs.CreateOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(offsets[k]))
-        if has_normals:
-            bs.CreateNormalOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(
-                (an.normal_offsets[k] * scale[k]).astype(np.float32)))
-        targets.append(bs.GetPath())
-    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+    shapes.author(stage, mesh, 0, an.n_points)
 
 
-def write_analysis(an: Any, path: Path, **opts: Any) -> None:
-    if opts:
-        raise WriteError(f"unknown USD writer option(s) for an analysis: "
-                         f"{', '.join(sorted(opts))}", path)
+def write_analysis(an: Any, path: Path, *, flatten: bool = False) -> None:
     if an.n_frames < 1:
         raise WriteError("analysis has no frames", path)
     lo, scale = _remap(an.weights)
     tc = time_codes_for(an.times, an.frame_rate)
     meta = dict(an.metadata)
+    unit = _unit_weights(an.weights, lo, scale)
+    layer_data = {"kind": "analysis", "source": meta.get("source"),
+                  "options": _dumps(an.options)}
+    src = _layering.find_source(meta, an.parts, an.n_points, path)
+    if src is not None:
+        shapes = _Shapes(an, lo, scale, unit)
+
+        def author(w: _layering.Written) -> None:
+            _set_aj(w.root, "kind", "analysis")
+            _analysis_attrs(w.root, an, lo, scale)
+            _author_parts(w, an.parts, shapes)
+
+        _layering.layer_over(path, src, tc, an.frame_rate, layer_data, shapes.names, unit,
+                             shapes.nrest is not None, True, author, flatten=flatten)
+        return
     with _output_layer(path) as (stage, _):
         root = _stage_setup(stage, _identifier(an.name, "analysis"), "SkelRoot", tc,
-                            an.frame_rate, meta, {"kind": "analysis",
-                                                  "source": meta.get("source"),
-                                                  "options": _dumps(an.options)})
+                            an.frame_rate, meta, layer_data)
         root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
         _set_aj(root, "kind", "analysis")
         _analysis_attrs(root, an, lo, scale)
-        _skel_asset(stage, root, an, lo, scale, _unit_weights(an.weights, lo, scale), tc)
+        _set_aj(root, "partMeshes", [str(root.GetPath().AppendChild("Mesh"))])
+        _skel_asset(stage, root, an, lo, scale, unit, tc)
+
+
+def _author_parts(w: Any, parts: Any, shapes: _Shapes) -> None:
+    """Each part's slice of the blend shapes on its own source mesh."""
+    from .layering import PREFIX
+
+    _set_aj(w.root, "partMeshes", [str(m.GetPath()) for m in w.meshes])
+    for part, mesh in zip(parts, w.meshes):
+        shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX)
 
 
 # -- sequences --------------------------------------------------------------------------
@@ -458,10 +522,8 @@ def _sequence_frames(seq: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray | N
         yield ch.start, ch.points, nrm, ch.velocities
 
 
-def write_sequence(seq: Any, path: Path, *, bake: str = "weights", **opts: Any) -> None:
-    if opts:
-        raise WriteError(f"unknown USD writer option(s) for a sequence: "
-                         f"{', '.join(sorted(opts))}", path)
+def write_sequence(seq: Any, path: Path, *, bake: str = "weights",
+                   flatten: bool = False) -> None:
     if bake not in ("weights", "points"):
         raise WriteError(f"bake must be 'weights' or 'points', got {bake!r}", path)
     if seq.n_frames < 1:
@@ -474,10 +536,42 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights", **opts: Any) 
                   "seed": None if seq.seed is None else int(seq.seed),
                   "analysis_options": _dumps(an.options)}
     name = _identifier(an.name, "sequence")
+    # the same remap as the analysis asset whenever the weights stay in its range
+    lo, scale = _remap(np.concatenate([an.weights, seq.weights]))
+    src = _layering.find_source(meta, an.parts, an.n_points, path)
+    if src is not None:
+        if bake == "weights":
+            unit = _unit_weights(seq.weights, lo, scale)
+            shapes = _Shapes(an, lo, scale, unit)
+
+            def author(w: _layering.Written) -> None:
+                _sequence_attrs(w.root, seq, bake)
+                _set_aj(w.root, "nComponents", an.n_components)
+                _set_aj(w.root, "mean", an.mean)
+                _set_aj(w.root, "weightOffsets", lo)
+                _set_aj(w.root, "weightScales", scale)
+                _set_aj(w.root, "parts", _dumps([p.to_json() for p in an.parts]))
+                _author_parts(w, an.parts, shapes)
+
+            _layering.layer_over(path, src, tc, seq.frame_rate, layer_data, shapes.names,
+                                 unit, shapes.nrest is not None, True, author,
+                                 flatten=flatten)
+        else:
+            def author_points(w: _layering.Written) -> None:
+                _sequence_attrs(w.root, seq, bake)
+                _set_aj(w.root, "parts", _dumps([p.to_json() for p in an.parts]))
+                _set_aj(w.root, "partMeshes", [str(m.GetPath()) for m in w.meshes])
+                _sample_meshes([(m, p.point_start, p.point_stop)
+                                for p, m in zip(an.parts, w.meshes)], tc,
+                               _sequence_frames(seq))
+
+            _layering.layer_over(path, src, tc, seq.frame_rate, layer_data, [], None, True,
+                                 False, author_points, flatten=flatten)
+        log.debug("wrote %d-frame sequence (%s) over %s to %s", seq.n_frames, bake,
+                  src.path, path)
+        return
     with _output_layer(path) as (stage, _):
         if bake == "weights":
-            # the same remap as the analysis asset whenever the weights stay in its range
-            lo, scale = _remap(np.concatenate([an.weights, seq.weights]))
             root = _stage_setup(stage, name, "SkelRoot", tc, seq.frame_rate, meta, layer_data)
             root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
             _sequence_attrs(root, seq, bake)

@@ -1,0 +1,380 @@
+"""Writing over the source asset: a layer that sublayers the source and overrides its parts.
+
+An analysis or sequence read from a USD asset keeps the asset: the written root layer
+sublayers the source by a path relative to the output's folder and authors only overrides
+
+- on every part mesh (``Part.source["prim"]``): the mean as ``points`` (plus the folded
+  weight offsets), the part's slices of the eigenframes as ``UsdSkelBlendShape`` children,
+  a rigid binding to assetjump's one-joint skeleton (replacing the source's skinning, so
+  nothing moves twice), and ``!resetXformStack!`` when the analysis is in world space
+  (the source's animated transforms are baked into the points);
+- one ``Skeleton`` and one ``SkelAnimation`` of the remapped weights under the asset's root
+  prim, which carries the ``AssetJumpAPI`` attributes;
+- the stage metadata of the source (up axis, units, default prim, layer data) and the
+  animation's time-code range.
+
+Materials, bindings, UV and colour primvars and every other prim come from the source
+unchanged. ``flatten=True`` writes one layer without the reference (asset paths rewritten
+relative to the output's folder); ``.usdz`` is always flattened and packages the layer
+with every asset it names (textures), so the file is self-contained.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..._version import __version__
+from ...animation import Part
+from ...errors import AssetJumpError, WriteError
+from .common import diagnostics, log, open_stage, tf_message
+
+#: prefix of every prim assetjump adds to the source's namespace
+PREFIX = "assetjump_"
+_SKELROOT_HOSTS = ("", "Xform", "Scope")
+_TIMING_KEYS = ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode",
+                "subLayers", "subLayerOffsets", "customLayerData")
+
+
+@dataclass
+class Source:
+    """A USD source asset whose part meshes an output can override."""
+
+    path: Path
+    stage: Any
+    root: Any            # Sdf.Path of the prim holding the assetjump attributes
+    meshes: list[Any]    # Sdf.Path of each part mesh, in part order
+    retype: list[Any]    # top-level prims that must become SkelRoots
+    world: bool
+    placement: np.ndarray | None  # (4, 4) float64 for local-space analyses
+
+
+def find_source(meta: dict[str, Any], parts: tuple[Part, ...], n_points: int,
+                out: Path) -> Source | None:
+    """The USD source to write over, or None when the object has none (then the writer
+    builds a standalone asset)."""
+    from pxr import UsdGeom, UsdSkel
+
+    from . import SUFFIXES
+
+    src = meta.get("source")
+    if not isinstance(src, str) or Path(src).suffix.lower() not in SUFFIXES or not parts:
+        return None
+    if not all(isinstance(p.source.get("prim"), str) for p in parts):
+        return None
+    path = Path(src)
+    if not path.is_file():
+        log.info("%s: source %s is gone; writing a standalone asset", out, src)
+        return None
+    try:
+        stage = open_stage(path)
+    except AssetJumpError as exc:
+        log.info("%s: source %s unreadable (%s); writing a standalone asset", out, src,
+                 exc.message)
+        return None
+    meshes = []
+    for part in parts:
+        prim = stage.GetPrimAtPath(str(part.source["prim"]))
+        if not prim or not prim.IsA(UsdGeom.Mesh) or prim.IsInstanceProxy() or len(
+                UsdGeom.Mesh(prim).GetPointsAttr().Get() or []) != part.n_points:
+            log.info("%s: part %s does not match %s in the source; writing a standalone "
+                     "asset", out, part.name, part.source["prim"])
+            return None
+        meshes.append(prim.GetPath())
+    default = stage.GetDefaultPrim()
+    root = default.GetPath() if default else meshes[0].GetPrefixes()[0]
+    if meshes[0].GetPrefixes()[0] == meshes[0]:
+        return None  # a top-level mesh has no parent to hold the skeleton
+    # every part and assetjump's skeleton must sit under a SkelRoot: the asset's root
+    # becomes one unless it is inside one, and so does the top prim of any part that is not
+    retype = []
+    for m in [root, *meshes]:
+        prim = stage.GetPrimAtPath(m)
+        p = prim if m == root else prim.GetParent()
+        while p and not p.IsPseudoRoot() and not p.IsA(UsdSkel.Root):
+            p = p.GetParent()
+        if p and not p.IsPseudoRoot():
+            continue
+        top = stage.GetPrimAtPath(m.GetPrefixes()[0])
+        if top.GetTypeName() not in _SKELROOT_HOSTS:
+            log.info("%s: %s (%s) cannot become a SkelRoot; writing a standalone asset",
+                     out, top.GetPath(), top.GetTypeName())
+            return None
+        if top.GetPath() not in retype:
+            retype.append(top.GetPath())
+    world = bool(meta.get("world_space"))
+    placement = None
+    m = meta.get("local_to_world")
+    if not world and isinstance(m, (list, tuple)) and len(m) == 16:
+        placement = np.asarray(m, np.float64).reshape(4, 4)
+    return Source(path, stage, root, meshes, retype, world, placement)
+
+
+# -- the override layer -----------------------------------------------------------------
+
+def _copy_stage_metadata(src_layer: Any, layer: Any, stage: Any, src: Source) -> None:
+    from pxr import UsdGeom
+
+    for key in src_layer.pseudoRoot.ListInfoKeys():
+        if key not in _TIMING_KEYS:
+            layer.pseudoRoot.SetInfo(key, src_layer.pseudoRoot.GetInfo(key))
+    # the composed values, authored explicitly (a source without them fails validation)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(src.stage))
+    UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(src.stage))
+    layer.defaultPrim = src.root.name
+
+
+def _skeleton(stage: Any, src: Source, names: list[str], unit_weights: np.ndarray | None,
+              tc: np.ndarray) -> Any:
+    """assetjump's one-joint skeleton (and the SkelAnimation of the weights)."""
+    from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
+
+    skel = UsdSkel.Skeleton.Define(stage, src.root.AppendChild(PREFIX + "skeleton"))
+    skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
+    skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
+    skel.CreateRestTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
+    # skinned points land in skeleton space: the skeleton sits where the points are
+    # expressed (the world, or the parts' shared placement), whatever its parents do
+    xf = UsdGeom.Xformable(skel)
+    xf.SetResetXformStack(True)
+    if src.placement is not None:
+        xf.AddTransformOp().Set(Gf.Matrix4d(*map(float, src.placement.ravel())))
+    if unit_weights is not None:
+        anim = UsdSkel.Animation.Define(stage, src.root.AppendChild(PREFIX + "animation"))
+        anim.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
+        w_attr = anim.CreateBlendShapeWeightsAttr()
+        from_numpy = Vt.FloatArray.FromNumpy
+        with Sdf.ChangeBlock():
+            for i in range(unit_weights.shape[0]):
+                w_attr.Set(from_numpy(unit_weights[i]), float(tc[i]))
+        UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+            [anim.GetPath()])
+    return skel
+
+
+def _block(prim: Any, name: str) -> None:
+    attr = prim.GetAttribute(name)
+    if attr and attr.HasAuthoredValue():
+        attr.Block()
+
+
+def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
+                   has_normals: bool) -> Any:
+    """The part mesh as an override: its own transform and skinning neutralised."""
+    from pxr import Gf, UsdGeom, UsdSkel, Vt
+
+    prim = stage.OverridePrim(mesh_path)
+    mesh = UsdGeom.Mesh(prim)
+    if src.world:
+        # the points carry the (animated) transforms of the mesh and its ancestors
+        UsdGeom.Xformable(prim).SetXformOpOrder([], True)
+    for name in ("velocities", "accelerations", "primvars:normals:indices"):
+        _block(prim, name)
+    if has_normals:
+        _block(prim, "primvars:normals")
+    else:
+        _block(prim, "primvars:normals")
+        _block(prim, "normals")
+    if skel is not None:
+        binding = UsdSkel.BindingAPI.Apply(prim)
+        binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+        binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+        binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+        binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+        _block(prim, "skel:joints")
+        _block(prim, "skel:skinningMethod")
+        _block(prim, "skel:blendShapes")
+        binding.GetBlendShapeTargetsRel().SetTargets([])
+    return mesh
+
+
+def _layer_data(src: Source, data: dict[str, Any]) -> dict[str, Any]:
+    base = dict(src.stage.GetRootLayer().customLayerData or {})
+    base["assetjump"] = {"version": __version__,
+                         **{k: v for k, v in data.items() if v is not None}}
+    return base
+
+
+def _rel(target: Path, start: Path) -> str:
+    return Path(os.path.relpath(target, start)).as_posix()
+
+
+@dataclass
+class Written:
+    """What :func:`layer_over` hands to the caller's ``author`` function."""
+
+    stage: Any
+    root: Any
+    skeleton: Any | None
+    meshes: list[Any]
+
+
+def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
+               layer_data: dict[str, Any], names: list[str],
+               unit_weights: np.ndarray | None, has_normals: bool, skinned: bool,
+               author: Callable[[Written], None], *, flatten: bool) -> None:
+    """Write the override layer (or its flattened form, or a usdz package) at ``path``.
+
+    ``author`` fills in the part meshes (points, blend shapes) and the ``assetjump:``
+    attributes of ``root``; everything else is done here.
+    """
+    from pxr import Sdf, Tf, Usd
+
+    from . import schema as _usd_schema
+    from .schema import SCHEMA_NAME
+
+    _usd_schema.register()
+    check_assets(path, src)
+    package = path.suffix.lower() == ".usdz"
+    out_dir = path.resolve().parent
+    try:
+        with diagnostics(str(path)):
+            layer = Sdf.Layer.CreateAnonymous("assetjump.usda")
+            layer.subLayerPaths.append(str(src.path.resolve()))
+            stage = Usd.Stage.Open(layer)
+            _copy_stage_metadata(src.stage.GetRootLayer(), layer, stage, src)
+            stage.SetTimeCodesPerSecond(float(fps))
+            stage.SetFramesPerSecond(float(fps))
+            stage.SetStartTimeCode(float(tc[0]))
+            stage.SetEndTimeCode(float(tc[-1]))
+            layer.customLayerData = _layer_data(src, layer_data)
+            # blend shapes need every part bound; a points bake still has to replace the
+            # source's skinning of the parts under a SkelRoot
+            bind = [skinned or _under_skel_root(src.stage, m) for m in src.meshes]
+            for top in src.retype if any(bind) else []:
+                stage.GetPrimAtPath(top).SetTypeName("SkelRoot")
+            root = stage.OverridePrim(src.root)
+            root.AddAppliedSchema(SCHEMA_NAME)
+            skel = _skeleton(stage, src, names, unit_weights if skinned else None,
+                             tc) if any(bind) else None
+            meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
+                      for m, b in zip(src.meshes, bind)]
+            author(Written(stage, root, skel, meshes))
+            if package or flatten:
+                _write_flat(path, stage, out_dir, package)
+            else:
+                layer.subLayerPaths[0] = _rel(src.path.resolve(), out_dir)
+                if not layer.Export(str(path)):
+                    raise WriteError("USD could not write the layer", path)
+    except Tf.ErrorException as exc:
+        raise WriteError(f"USD error while writing: {tf_message(exc)}", path) from None
+
+
+def _under_skel_root(stage: Any, mesh_path: Any) -> bool:
+    from pxr import UsdSkel
+
+    p = stage.GetPrimAtPath(mesh_path).GetParent()
+    while p and not p.IsPseudoRoot():
+        if p.IsA(UsdSkel.Root):
+            return True
+        p = p.GetParent()
+    return False
+
+
+# -- assets (textures) --------------------------------------------------------------------
+
+def _asset_attrs(stage: Any) -> Iterator[tuple[Any, Any]]:
+    """(attribute, Sdf.AssetPath) of every asset value in the composed stage."""
+    from pxr import Sdf, Usd
+
+    asset, asset_array = Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray
+    for prim in stage.Traverse(Usd.PrimAllPrimsPredicate):
+        for attr in prim.GetAttributes():
+            tn = attr.GetTypeName()
+            if tn not in (asset, asset_array) or not attr.HasAuthoredValue():
+                continue
+            times = attr.GetTimeSamples() or [Usd.TimeCode.Default()]
+            for t in times:
+                value = attr.Get(t)
+                for v in ([value] if tn == asset else list(value or [])):
+                    if v is not None and v.path:
+                        yield attr, v
+
+
+def check_assets(path: Path, src: Source) -> None:
+    """Every texture or other asset the source names must resolve (nothing is written
+    otherwise): one line naming the attribute and the path."""
+    for attr, value in _asset_attrs(src.stage):
+        if not value.resolvedPath:
+            raise WriteError(f"{attr.GetPath()}: asset @{value.path}@ of the source "
+                             f"{src.path} cannot be resolved", path)
+
+
+def _read_asset(resolved: str) -> bytes:
+    """Bytes of a resolved asset path (a file, or ``package.usdz[inner/file]``)."""
+    from pxr import Sdf
+
+    if resolved.endswith("]") and "[" in resolved:
+        pkg, inner = resolved[:-1].split("[", 1)
+        zf = Sdf.ZipFile.Open(pkg)
+        if zf is None or inner not in zf.GetFileNames():
+            raise OSError(f"no {inner} in {pkg}")
+        return bytes(zf.GetFile(inner))
+    return Path(resolved).read_bytes()
+
+
+def _write_flat(path: Path, stage: Any, out_dir: Path, package: bool) -> None:
+    from pxr import UsdUtils
+
+    flat = stage.Flatten(False)  # no "generated by" comment naming a temp layer
+    tmpdir = Path(tempfile.mkdtemp(prefix="assetjump-usd-")) if package else None
+    try:
+        files: dict[str, str] = {}  # resolved -> path inside the package
+        errors: list[str] = []
+
+        def modify(asset: str) -> str:
+            if not asset:
+                return asset
+            resolved = asset  # Flatten anchors every asset path to what it resolves to
+            if package:
+                assert tmpdir is not None
+                if resolved not in files:
+                    name = resolved.rstrip("]").replace("[", "/").replace("\\", "/")
+                    base = Path(name).name
+                    inner = f"textures/{base}"
+                    k = 1
+                    while inner in files.values():
+                        inner = f"textures/{Path(base).stem}_{k}{Path(base).suffix}"
+                        k += 1
+                    try:
+                        data = _read_asset(resolved)
+                    except OSError as exc:
+                        errors.append(f"asset @{asset}@ cannot be read ({exc})")
+                        return asset
+                    target = tmpdir / inner
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    target.write_bytes(data)
+                    files[resolved] = inner
+                return files[resolved]
+            if resolved.endswith("]") and "[" in resolved:
+                pkg, inner = resolved[:-1].split("[", 1)
+                return f"{_rel(Path(pkg), out_dir)}[{inner}]"
+            if os.path.isabs(resolved):
+                return _rel(Path(resolved), out_dir)
+            return asset
+
+        UsdUtils.ModifyAssetPaths(flat, modify)
+        if errors:
+            raise WriteError(errors[0], path)
+        if not package:
+            if not flat.Export(str(path)):
+                raise WriteError("USD could not write the layer", path)
+            return
+        assert tmpdir is not None
+        from .writing import _package_files, _package_stem
+
+        layer_path = tmpdir / f"{_package_stem(path)}.usdc"
+        if not flat.Export(str(layer_path)):
+            raise WriteError("USD could not write the layer", path)
+        _package_files(path, [(layer_path, layer_path.name)] + [
+            (tmpdir / inner, inner) for inner in sorted(files.values())])
+    finally:
+        if tmpdir is not None:
+            shutil.rmtree(tmpdir, ignore_errors=True)
