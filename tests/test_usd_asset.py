@@ -204,3 +204,198 @@ def test_root_must_exist(tmp_path: Path) -> None:
         aj.read(need(LBS), root="/Nope")
     with pytest.raises(ReadError, match=r"no Mesh prim under /Root/Sphere"):
         aj.read(LBS, root="/Root/Sphere")
+
+
+# -- writing over the source -------------------------------------------------------------
+
+_ANALYSES: dict[Path, tuple[aj.Animation, object]] = {}
+
+
+def _analysis(path: Path) -> tuple[aj.Animation, object]:
+    if path not in _ANALYSES:
+        anim = aj.read(need(path))
+        _ANALYSES[path] = (anim, aj.analyze(anim, n_components=6, n_velocity_components=3))
+    return _ANALYSES[path]
+
+
+def _played(out: Path, parts: tuple[aj.Part, ...], n: int) -> np.ndarray:
+    """World-space points of the parts as USD plays ``out``: UsdSkel's bake into a session
+    layer, then every mesh's UsdGeom world transform."""
+    from pxr import Gf, Usd, UsdGeom, UsdSkel
+
+    stage = Usd.Stage.Open(str(out))
+    session = stage.GetSessionLayer()
+    session.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
+    stage.SetEditTarget(session)
+    roots = sorted((p.GetPath() for p in stage.Traverse() if p.IsA(UsdSkel.Root)),
+                   key=lambda r: r.pathElementCount)
+    for r in roots:
+        prim = stage.GetPrimAtPath(r)
+        if prim.IsA(UsdSkel.Root):  # an outer bake consumes the inner roots
+            assert UsdSkel.BakeSkinning(UsdSkel.Root(prim), Gf.Interval(0, n - 1))
+    out_parts = []
+    for part in parts:
+        prim = stage.GetPrimAtPath(part.source["prim"])
+        attr = UsdGeom.Mesh(prim).GetPointsAttr()
+        pts = np.array([np.asarray(attr.Get(float(t))) for t in range(n)], np.float64)
+        out_parts.append(_apply(prim, np.arange(float(n)), pts))
+    return np.concatenate(out_parts, axis=1)
+
+
+def _placed(an: object, pts: np.ndarray) -> np.ndarray:
+    m = np.asarray(an.metadata.get("local_to_world", np.eye(4).ravel()), np.float64)  # type: ignore[attr-defined]
+    m = m.reshape(4, 4)
+    return pts.astype(np.float64) @ m[:3, :3] + m[3, :3]
+
+
+def _errors(path: Path) -> set[str]:
+    return {f["code"] + " " + f["message"] for f in assetjump.formats.usd.validate(path)
+            if f["severity"] == "error"}
+
+
+@pytest.mark.parametrize("asset", [LBS, INTERP, FIGURE], ids=["lbs", "interpolation", "figure"])
+@pytest.mark.parametrize("suffix,opts", [(".usda", {}), (".usdc", {"flatten": True}),
+                                         (".usdz", {})], ids=["layer", "flat", "usdz"])
+def test_analysis_over_the_source_plays_the_reconstruction(tmp_path: Path, asset: Path,
+                                                           suffix: str, opts: dict) -> None:
+    anim, an = _analysis(asset)
+    out = tmp_path / f"an{suffix}"
+    aj.write(an, out, **opts)
+    back = aj.read_analysis(out)
+    assert back.parts == an.parts  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(back.eigenframes, an.eigenframes)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(back.topology.face_vertex_indices,
+                                  an.topology.face_vertex_indices)  # type: ignore[attr-defined]
+    rec = aj.reconstruct(an, an.weights).points  # type: ignore[attr-defined]
+    played = _played(out, an.parts, an.n_frames)  # type: ignore[attr-defined]
+    np.testing.assert_allclose(played, _placed(an, rec), atol=1e-5)
+    # ...which is the source up to the PCA error: nothing moves twice
+    np.testing.assert_allclose(played, _placed(an, anim.points), atol=0.5)
+    # UsdValidation: nothing the source did not have already (stage metadata is fixed)
+    assert _errors(out) <= {e.replace(str(asset), str(out)) for e in _errors(asset)}
+    if asset == FIGURE:
+        assert _errors(out) == set()
+
+
+def test_the_layer_keeps_the_source_and_names_it_relatively(tmp_path: Path) -> None:
+    import hashlib
+
+    from pxr import Sdf, Usd, UsdGeom, UsdShade
+
+    _, an = _analysis(INTERP)
+    before = hashlib.md5(INTERP.read_bytes()).hexdigest()
+    out = tmp_path / "deep" / "an.usda"
+    out.parent.mkdir()
+    aj.write(an, out)
+    assert hashlib.md5(INTERP.read_bytes()).hexdigest() == before
+    layer = Sdf.Layer.FindOrOpen(str(out))
+    (sub,) = layer.subLayerPaths
+    assert not Path(sub).is_absolute() and (out.parent / sub).resolve() == INTERP.resolve()
+    src, dst = Usd.Stage.Open(str(INTERP)), Usd.Stage.Open(str(out))
+    assert dst.GetDefaultPrim().GetPath() == src.GetDefaultPrim().GetPath()
+    assert UsdGeom.GetStageUpAxis(dst) == UsdGeom.GetStageUpAxis(src)
+    mats = [p for p in src.Traverse() if p.IsA(UsdShade.Material)]
+    assert len(mats) == 10 and all(dst.GetPrimAtPath(p.GetPath()).IsA(UsdShade.Material)
+                                   for p in mats)
+    for part in an.parts:  # type: ignore[attr-defined]
+        prim = dst.GetPrimAtPath(part.source["prim"])
+        bound, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+        assert str(bound.GetPath()) == part.material
+        for pv in UsdGeom.PrimvarsAPI(src.GetPrimAtPath(part.source["prim"])).GetPrimvars():
+            if pv.GetPrimvarName() != "normals":
+                got = UsdGeom.PrimvarsAPI(prim).GetPrimvar(pv.GetPrimvarName())
+                assert np.array_equal(np.asarray(got.Get()), np.asarray(pv.Get()))
+    # the static plane is not a part and is exactly the source's
+    plane = "/InterpolationTest/Geom/Plane"
+    assert np.array_equal(np.asarray(UsdGeom.Mesh(dst.GetPrimAtPath(plane)).GetPointsAttr()
+                                     .Get()), np.asarray(UsdGeom.Mesh(src.GetPrimAtPath(plane))
+                                                         .GetPointsAttr().Get()))
+    # only overrides in our layer: no prim of the source is redefined
+    assert layer.GetPrimAtPath(plane) is None
+
+
+def test_usdz_is_self_contained_and_deterministic(tmp_path: Path) -> None:
+    import shutil
+
+    from pxr import Usd, UsdShade
+
+    _, an = _analysis(INTERP)
+    a, b = tmp_path / "1" / "a.usdz", tmp_path / "2" / "a.usdz"
+    a.parent.mkdir()
+    b.parent.mkdir()
+    aj.write(an, a)
+    aj.write(an, b)
+    assert a.read_bytes() == b.read_bytes()
+    moved = tmp_path / "elsewhere" / "x.usdz"
+    moved.parent.mkdir()
+    shutil.copy(a, moved)
+    stage = Usd.Stage.Open(str(moved))
+    assert not stage.GetRootLayer().subLayerPaths
+    tex = UsdShade.Shader(stage.GetPrimAtPath(
+        "/InterpolationTest/Materials/Material_009/diffuseColor_texture"))
+    value = tex.GetInput("file").Get()
+    assert value.resolvedPath.startswith(str(moved)) and value.resolvedPath.endswith(".jpg]")
+
+
+@pytest.mark.parametrize("asset", [LBS, INTERP, FIGURE], ids=["lbs", "interpolation", "figure"])
+@pytest.mark.parametrize("bake", ["weights", "points"])
+def test_sequences_over_the_source_play_the_generated_frames(tmp_path: Path, asset: Path,
+                                                             bake: str) -> None:
+    _, an = _analysis(asset)
+    seq = aj.generate(an, n_frames=40, seed=3)
+    out = tmp_path / f"seq.{bake}.usda"
+    aj.write(seq, out, bake=bake)
+    played = _played(out, an.parts, seq.n_frames)  # type: ignore[attr-defined]
+    rec = aj.reconstruct(an, seq).points
+    np.testing.assert_allclose(played, _placed(an, rec), atol=1e-5)
+    assert _errors(out) <= {e.replace(str(asset), str(out)) for e in _errors(asset)}
+
+
+def test_an_unresolvable_texture_is_one_error_and_nothing_is_written(tmp_path: Path) -> None:
+    text = need(LBS).read_text()
+    src = tmp_path / "lbs_tex.usda"
+    src.write_text(text.replace('def SkelRoot "Root"', '''def Material "Mat"
+{
+    def Shader "Tex"
+    {
+        uniform token info:id = "UsdUVTexture"
+        asset inputs:file = @textures/missing.png@
+    }
+}
+
+def SkelRoot "Root"''', 1))
+    anim = aj.read(src)
+    an = aj.analyze(anim, n_components=3, n_velocity_components=2)
+    out = tmp_path / "out" / "an.usdz"
+    out.parent.mkdir()
+    with pytest.raises(aj.WriteError,
+                       match=r"/Mat/Tex\.inputs:file: asset @textures/missing\.png@ .* cannot "
+                             r"be resolved"):
+        aj.write(an, out)
+    assert list(out.parent.iterdir()) == []
+
+
+def test_a_part_whose_topology_changes_is_named(tmp_path: Path) -> None:
+    from pxr import Usd, UsdGeom, Vt
+
+    from assetjump.testing.synthetic import grid_topology, wave
+
+    w = wave(8, 36, seed=2)
+    f = tmp_path / "two.usda"
+    stage = Usd.Stage.CreateNew(str(f))
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(7)
+    UsdGeom.Xform.Define(stage, "/W")
+    stage.SetDefaultPrim(stage.GetPrimAtPath("/W"))
+    _, counts, idx = grid_topology(36)
+    for name in ("A", "B"):
+        m = UsdGeom.Mesh.Define(stage, f"/W/{name}")
+        m.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+        m.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(idx))
+        for i in range(8):
+            pts = w.points[i] if (name == "A" or i != 5) else w.points[i][:30]
+            m.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(pts)), float(i))
+    stage.GetRootLayer().Save()
+    with pytest.raises(ReadError, match=r"two\.usda: /W/B\.points has 30 points at time code "
+                                        r"5 .*topology changes"):
+        aj.read(f)
