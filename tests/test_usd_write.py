@@ -251,8 +251,9 @@ def test_refuses_unknown_objects_and_options(tmp_path: Path, analysis: aj.Analys
         usd.write(object(), tmp_path / "x.usda")
     with pytest.raises(WriteError, match="bake= applies to sequences"):
         usd.write(analysis, tmp_path / "x.usda", bake="points")
-    with pytest.raises(WriteError, match="unknown USD writer option"):
-        usd.write(analysis, tmp_path / "x.usda", compress=True)
+    # every option is a keyword of the signature (the facade refuses others by name)
+    with pytest.raises(TypeError, match="compress"):
+        usd.write(analysis, tmp_path / "x.usda", compress=True)  # type: ignore[call-arg]
     with pytest.raises(ReadError, match="no assetjump analysis"):
         aj.read_analysis(need(RIGGED_USDZ))
 

@@ -58,3 +58,10 @@ def add_dataclass_options(parser: argparse.ArgumentParser, cls: type, title: str
 def collected(args: argparse.Namespace, dest_prefix: str = "opt_") -> dict[str, Any]:
     """The options the user actually gave, by field name."""
     return {k[len(dest_prefix):]: v for k, v in vars(args).items() if k.startswith(dest_prefix)}
+
+
+def add_root_option(parser: Any) -> None:
+    """``--root PRIM_PATH``: the USD prim whose subtree is read (default: the default prim)."""
+    parser.add_argument("--root", metavar="PRIM_PATH",
+                        help="USD: read the animated meshes under this prim (default: the "
+                             "default prim)")

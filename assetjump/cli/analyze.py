@@ -14,13 +14,14 @@ HELP = "analyse an animation (PCA, jump map, loop table) and write the analysis 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from ..analysis import STAGE_OPTIONS
-    from ._options import _value, add_dataclass_options
+    from ._options import _value, add_dataclass_options, add_root_option
 
     parser.add_argument("file", help="animation file (USD, glTF, npz)")
     parser.add_argument("-o", "--output", required=True, metavar="ANALYSIS",
                         help="analysis asset: .usda .usdc .usdz .gltf .glb or .npz")
     src = parser.add_argument_group("input")
     src.add_argument("--mesh", help="mesh prim path / glTF mesh or node (default: first animated)")
+    add_root_option(src)
     src.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
     src.add_argument("--fps", type=float, help="sampling rate for non-uniform keyframes")
     src.add_argument("--components", dest="opt_n_components", type=_value,

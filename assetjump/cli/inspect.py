@@ -9,8 +9,11 @@ HELP = "summarise the animation in FILE (any readable format)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ._options import add_root_option
+
     parser.add_argument("file", help="animation file (USD, glTF, npz, or a plugin format)")
     parser.add_argument("--mesh", help="mesh prim path / mesh or node name or index")
+    add_root_option(parser)
     parser.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
     parser.add_argument("--format", help="format name, overriding the suffix")
 
@@ -20,6 +23,8 @@ def reader_options(args: argparse.Namespace) -> dict[str, Any]:
     opts: dict[str, Any] = {}
     if getattr(args, "mesh", None):
         opts["mesh"] = args.mesh
+    if getattr(args, "root", None):
+        opts["root"] = args.root
     if getattr(args, "clip", None):
         opts["clip"] = args.clip
     return opts

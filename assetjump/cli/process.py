@@ -15,10 +15,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE",
                         help="TOML or JSON options (keys of assetjump.pipeline.DEFAULT_OPTIONS)")
     parser.add_argument("--seed", type=int, help="random seed (overrides the config)")
+    parser.add_argument("--mesh", help="read only this mesh (prim path / glTF mesh or node)")
+    from ._options import add_root_option
+
+    add_root_option(parser)
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
-    return {"seed": args.seed} if args.seed is not None else {}
+    out: dict[str, Any] = {"seed": args.seed} if args.seed is not None else {}
+    read = {k: getattr(args, k) for k in ("mesh", "root") if getattr(args, k, None)}
+    if read:
+        out["read"] = read
+    return out
 
 
 def format_report(report: Any) -> str:

@@ -14,6 +14,8 @@ HELP = "render a labelled contact sheet of FILE (animation, analysis asset or se
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ._options import add_root_option
+
     parser.add_argument("file", help="animation, analysis or sequence asset")
     parser.add_argument("-o", "--output", required=True,
                         help="output image (.png, .jpg, .exr, .tif)")
@@ -27,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--elevation", type=float, default=20.0,
                         help="camera elevation, degrees")
     parser.add_argument("--mesh", help="mesh prim path / mesh or node name or index")
+    add_root_option(parser)
     parser.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
     parser.add_argument("--format", help="format name, overriding the suffix")
 

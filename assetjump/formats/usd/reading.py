@@ -413,8 +413,13 @@ class _PartData:
                                                               self.points_vary)
             if self.normals is not None and not np.isfinite(self.normals).all():
                 self.normals, self.normals_kind = None, "non-finite (ignored)"
-        self.varies = _xform_varies(prim)
-        self.mats = _matrices(prim, tc if self.varies else tc[:1])
+        # "might vary" includes constant samples (UsdSkel bakes a rigid binding into xform
+        # ops of the same value at every code): only real motion makes world space
+        self.mats = _matrices(prim, tc if _xform_varies(prim) else tc[:1])
+        self.varies = bool(self.mats.shape[0] > 1 and not np.allclose(
+            self.mats, self.mats[:1], rtol=0, atol=1e-9))
+        if not self.varies:
+            self.mats = self.mats[:1]
 
 
 def _part_names(prims: list[Any]) -> list[str]:
