@@ -19,6 +19,12 @@ hits both alike.
    with per-frame extents), against bare ``Vt.Vec3fArray.FromNumpy`` + ``attr.Set`` of
    precomputed points, normals and velocities inside an ``Sdf.ChangeBlock``, plus Save.
    Target: ratio <= 1.5.
+4. whole asset, import: ``aj.read`` of an asset whose 10 time-sampled meshes of 2,000
+   points are read jointly (10 parts), against the same 300 frames x 20,000 points as one
+   mesh (one part) in the same layout. Target: ratio <= 1.2 (no more per point).
+5. whole asset, export over the source: the analysis of each and a 2,000-frame sequence
+   (``bake="points"`` and ``"weights"``) written as layers over their sources, 10 parts
+   against 1 part. Target: ratio <= 1.2.
 """
 
 from __future__ import annotations
@@ -76,6 +82,34 @@ def make_time_sampled(path: Path, n_frames: int, n_points: int) -> None:
             p = x.copy()
             p[:, 2] = 0.1 * np.sin(6.0 * x[:, 0] + 0.2 * i)
             attr.Set(Vt.Vec3fArray.FromNumpy(p), float(i))
+    stage.GetRootLayer().Save()
+
+
+def make_parts(path: Path, n_frames: int, n_points: int, n_parts: int) -> None:
+    """``n_parts`` time-sampled meshes under one Xform (the default prim), bare pxr."""
+    from pxr import Sdf, Usd, UsdGeom, Vt
+
+    from assetjump.testing.synthetic import grid_topology
+
+    rest, counts, idx = grid_topology(n_points // n_parts)
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(30)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(n_frames - 1)
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/Asset").GetPrim())
+    for k in range(n_parts):
+        mesh = UsdGeom.Mesh.Define(stage, f"/Asset/Part{k:02d}")
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(idx))
+        attr = mesh.CreatePointsAttr()
+        x = rest.astype(np.float32) + np.float32(2 * k)
+        with Sdf.ChangeBlock():
+            for i in range(n_frames):
+                p = x.copy()
+                p[:, 2] = 0.1 * np.sin(6.0 * x[:, 0] + 0.2 * i + k)
+                attr.Set(Vt.Vec3fArray.FromNumpy(p), float(i))
     stage.GetRootLayer().Save()
 
 
@@ -155,6 +189,31 @@ def main() -> None:
         print(f"export  {seq.n_frames} frames x {an.n_points} points, points bake "
               f"(points+normals+velocities): assetjump {ours:.3f} s, bare FromNumpy+Set "
               f"{base:.3f} s, ratio {ours / base:.2f} (target <= 1.5)")
+
+        multi, single = d / "parts10.usdc", d / "parts1.usdc"
+        make_parts(multi, frames, points, 10)
+        make_parts(single, frames, points, 1)
+        tm, ts = interleaved(lambda: aj.read(multi), lambda: aj.read(single), args.repeat)
+        am, a1 = aj.read(multi), aj.read(single)
+        assert len(am.parts) == 10 and len(a1.parts) == 1 and am.n_points == a1.n_points
+        print(f"whole asset import  {frames} frames x {am.n_points} points: 10 parts "
+              f"{tm:.3f} s, 1 part {ts:.3f} s, ratio {tm / ts:.2f} (target <= 1.2)")
+        an_m = aj.analyze(am.subset(np.arange(0, frames, 3)), n_components=10,
+                          n_velocity_components=5)
+        an_1 = aj.analyze(a1.subset(np.arange(0, frames, 3)), n_components=10,
+                          n_velocity_components=5)
+        n_seq = 400 if args.quick else 2000
+        sq_m, sq_1 = (aj.generate(x, n_frames=n_seq, seed=7) for x in (an_m, an_1))
+        for what, (om, o1) in {
+                "analysis": (an_m, an_1),
+                "sequence, points bake": (sq_m, sq_1),
+                "sequence, weights bake": (sq_m, sq_1)}.items():
+            bake = {"bake": "points"} if "points" in what else {}
+            tm, ts = interleaved(lambda: aj.write(om, d / "m.usdc", **bake),
+                                 lambda: aj.write(o1, d / "s.usdc", **bake), args.repeat)
+            print(f"whole asset export over the source, {what} ({om.n_frames} frames x "
+                  f"{am.n_points} points): 10 parts {tm:.3f} s, 1 part {ts:.3f} s, ratio "
+                  f"{tm / ts:.2f} (target <= 1.2)")
         del usd
 
 

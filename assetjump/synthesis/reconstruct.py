@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._blas import single_threaded
 from ..analysis.result import Analysis
 from ..animation import Animation
 from ..errors import SynthesisError
@@ -66,6 +67,9 @@ def _augment(w: np.ndarray) -> np.ndarray:
     return out
 
 
+_PRODUCT_ROWS = 1024  # frames per product of points_into
+
+
 def points_into(analysis: Analysis, weights: np.ndarray, out: np.ndarray) -> np.ndarray:
     """The batched product ``[w, 1] @ [F; F_0]`` written into ``out``.
 
@@ -82,7 +86,14 @@ def points_into(analysis: Analysis, weights: np.ndarray, out: np.ndarray) -> np.
     """
     n = weights.shape[0]
     flat = out.reshape(n, analysis.n_points * 3)
-    np.matmul(_augment(weights), _basis(analysis.eigenframes, analysis.mean), out=flat)
+    aug, basis = _augment(weights), _basis(analysis.eigenframes, analysis.mean)
+    # the inner dimension is c + 1: the product only streams its output, and BLAS threads
+    # lose more to hand-offs than they gain (measured on the shared 2-core machine: one
+    # call 0.27-0.34 of a copy of the output, one thread 0.4-0.5, one thread in blocks of
+    # 1024 frames 0.6-0.8, benchmarks/synthesis.py)
+    with single_threaded():
+        for lo in range(0, n, _PRODUCT_ROWS):
+            np.matmul(aug[lo:lo + _PRODUCT_ROWS], basis, out=flat[lo:lo + _PRODUCT_ROWS])
     return out
 
 
@@ -207,15 +218,18 @@ def reconstruct_chunks(analysis: Analysis, sequence: Any, chunk: int = 1024, *,
             return np.empty((k, n_pts, 3), np.float32) if buf is None else buf[:k]
 
         pts = out(pbuf)
-        np.matmul(_augment(w[lo:hi]), pbasis, out=pts.reshape(k, n3))
-        nrm = None
-        if nbasis is not None:
-            nrm = _normals_into(analysis, w[lo:hi], out(nbuf), nbasis=nbasis, scratch=scratch)
-        vel = None
-        if vbasis is not None:
-            vel = out(vbuf)
-            np.matmul(_velocity_weights(w, lo, hi, rate, cyclic), vbasis,
-                      out=vel.reshape(k, n3))
+        nrm = vel = None
+        # small skinny products in a loop: one BLAS thread (measured 40x faster than
+        # OpenBLAS's threads on the loaded 2-core machine); not held across the yield
+        with single_threaded():
+            np.matmul(_augment(w[lo:hi]), pbasis, out=pts.reshape(k, n3))
+            if nbasis is not None:
+                nrm = _normals_into(analysis, w[lo:hi], out(nbuf), nbasis=nbasis,
+                                    scratch=scratch)
+            if vbasis is not None:
+                vel = out(vbuf)
+                np.matmul(_velocity_weights(w, lo, hi, rate, cyclic), vbasis,
+                          out=vel.reshape(k, n3))
         yield Chunk(lo, pts, nrm, vel)
 
 

@@ -104,13 +104,13 @@ def eigenframe_findings(root: Any) -> list[tuple[str, str, str]]:
                         f"values, expected {len(times)} x {int(cv)}", where))
     mesh_names = _get(root, "partMeshes")
     if mesh_names is not None:
-        meshes = [root.GetStage().GetPrimAtPath(str(m)) if str(m).startswith("/") else None
-                  for m in mesh_names]
-        missing = [str(m) for m, p in zip(mesh_names, meshes) if not p]
+        found = [root.GetStage().GetPrimAtPath(str(m)) if str(m).startswith("/") else None
+                 for m in mesh_names]
+        missing = [str(m) for m, p in zip(mesh_names, found) if not p]
         if missing:
             out.append(("PartMeshMissing", f"assetjump:partMeshes names {missing[0]}, which "
                         f"is not in the stage", where))
-        meshes = [p for p in meshes if p]
+        meshes: list[Any] = [p for p in found if p]
     else:
         meshes = [p for p in root.GetChildren() if p.IsA(UsdGeom.Mesh)][:1]
     total = 0
