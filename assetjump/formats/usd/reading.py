@@ -49,16 +49,31 @@ def _skinned_meshes(stage: Any) -> dict[str, Any]:
     return found
 
 
-def _xform_varies(prim: Any) -> bool:
-    """True when the local-to-world transform of ``prim`` may change over time."""
+def _xform_varies(prim: Any, seen: dict[Any, bool] | None = None) -> bool:
+    """True when the local-to-world transform of ``prim`` may change over time.
+
+    ``seen``: answers by ancestor path, shared across the meshes of one read (siblings
+    would otherwise walk the same ancestors again).
+    """
     from pxr import UsdGeom
 
     p = prim
+    walked = []
+    varies = False
     while p and not p.IsPseudoRoot():
+        key = p.GetPath()
+        if seen is not None and key in seen:
+            varies = seen[key]
+            break
+        walked.append(key)
         if p.IsA(UsdGeom.Xformable) and UsdGeom.Xformable(p).TransformMightBeTimeVarying():
-            return True
+            varies = True
+            break
         p = p.GetParent()
-    return False
+    if seen is not None:
+        for key in walked:
+            seen[key] = varies
+    return varies
 
 
 def _scope(path: Path, stage: Any, root: str | None) -> Any:
@@ -84,6 +99,7 @@ def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict
     skinned = _skinned_meshes(stage)
     animated: list[str] = []
     counts: dict[str, int] = {}
+    seen: dict[Any, bool] = {}
     # instance proxies too: a mesh inside an instanced prototype is still readable by path
     for prim in Usd.PrimRange(scope, Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
         if not prim.IsA(UsdGeom.Mesh):
@@ -91,7 +107,7 @@ def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict
         p = str(prim.GetPath())
         n = UsdGeom.Mesh(prim).GetPointsAttr().GetNumTimeSamples()
         counts[p] = n
-        if p in skinned or n > 1 or _xform_varies(prim):
+        if p in skinned or n > 1 or _xform_varies(prim, seen):
             animated.append(p)
     return animated, skinned, counts
 
@@ -259,15 +275,15 @@ def _sample_points(path: Path, attr: Any, tc: np.ndarray, prim_path: str,
         out = np.empty((tc.size, n, 3), np.float32)
     # resolves the value's source once (measured 25-45% less per-sample overhead, which
     # is what a many-part asset of small meshes pays most)
-    query = Usd.AttributeQuery(attr)
-    for i, t in enumerate(tc):
-        v = query.Get(float(t))
+    get = Usd.AttributeQuery(attr).Get
+    for i, t in enumerate(tc.tolist()):
+        v = get(t)
         if v is None or len(v) != n:
             got = "no value" if v is None else f"{len(v)} points"
             raise ReadError(
                 f"{prim_path}.points has {got} at time code {t:g} but {n} at {tc[0]:g} "
                 f"(topology changes over time)", path)
-        out[i] = np.asarray(v)
+        out[i] = v
     return out
 
 
@@ -400,7 +416,7 @@ class _PartData:
     """One mesh prim sampled at the animation's time codes (local space)."""
 
     def __init__(self, path: Path, prim: Any, skinned: bool, tc: np.ndarray,
-                 out: np.ndarray) -> None:
+                 out: np.ndarray, seen: dict[Any, bool]) -> None:
         from pxr import UsdGeom
 
         geom = UsdGeom.Mesh(prim)
@@ -429,7 +445,7 @@ class _PartData:
                 self.normals, self.normals_kind = None, "non-finite (ignored)"
         # "might vary" includes constant samples (UsdSkel bakes a rigid binding into xform
         # ops of the same value at every code): only real motion makes world space
-        self.mats = _matrices(prim, tc if _xform_varies(prim) else tc[:1])
+        self.mats = _matrices(prim, tc if _xform_varies(prim, seen) else tc[:1])
         self.varies = bool(self.mats.shape[0] > 1 and not np.allclose(
             self.mats, self.mats[:1], rtol=0, atol=1e-9))
         if not self.varies:
@@ -489,7 +505,8 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
                  for p, _ in prims]
         offsets = np.cumsum([0] + sizes)
         points = np.empty((tc.size, int(offsets[-1]), 3), np.float32)
-        data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]])
+        seen: dict[Any, bool] = {}  # after the bakes: they may author xform ops
+        data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]], seen)
                 for i, (p, skinned) in enumerate(prims)]
         m0 = data[0].mats[0]
         # one local space only when every part sits still under the same transform
