@@ -20,10 +20,11 @@ hits both alike.
    precomputed points, normals and velocities inside an ``Sdf.ChangeBlock``, plus Save.
    Target: ratio <= 1.5.
 4. whole asset, import: ``aj.read`` of an asset whose 10 time-sampled meshes of 2,000
-   points are read jointly (10 parts), per point against reading one of its meshes alone
-   (``mesh=``, the single-mesh path). Target: ratio <= 1.2. Also printed: against the same
-   300 frames x 20,000 points as one mesh, which also counts USD's per-sample cost of
-   having ten meshes (about 10-20 us per ``Get``).
+   points are read jointly (10 parts), against the same 300 frames x 20,000 points as one
+   mesh (one part) in the same layout; and both against bare ``attr.Get`` loops over the
+   same meshes, which shows USD's own cost of ten meshes (a ``Get`` per mesh and sample).
+   Target: assetjump's cost over the bare loop no higher for 10 parts than for 1, ratio
+   <= 1.2.
 5. whole asset, export over the source: the analysis of each and a 2,000-frame sequence
    (``bake="points"`` and ``"weights"``) written as layers over their sources, 10 parts
    against 1 part. Target: ratio <= 1.2.
@@ -115,6 +116,23 @@ def make_parts(path: Path, n_frames: int, n_points: int, n_parts: int) -> None:
     stage.GetRootLayer().Save()
 
 
+def bare_read_all(path: Path) -> np.ndarray:
+    """Every mesh's points at every time code, concatenated: the bare multi-mesh loop."""
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(path))
+    attrs = [UsdGeom.Mesh(p).GetPointsAttr() for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+    sizes = [len(a.Get(a.GetTimeSamples()[0])) for a in attrs]
+    times = attrs[0].GetTimeSamples()
+    out = np.empty((len(times), sum(sizes), 3), np.float32)
+    start = 0
+    for a, n in zip(attrs, sizes):
+        for i, t in enumerate(times):
+            out[i, start:start + n] = np.asarray(a.Get(t))
+        start += n
+    return out
+
+
 def bare_read(path: Path) -> np.ndarray:
     from pxr import Usd, UsdGeom
 
@@ -199,14 +217,14 @@ def main() -> None:
         am, a1 = aj.read(multi), aj.read(single)
         assert len(am.parts) == 10 and len(a1.parts) == 1 and am.n_points == a1.n_points
         print(f"whole asset import  {frames} frames x {am.n_points} points: 10 parts "
-              f"{tm:.3f} s, 1 part {ts:.3f} s, ratio {tm / ts:.2f} (stricter than the "
-              f"target: same points in one mesh)")
-        one = "/Asset/Part03"
-        tw, t1 = interleaved(lambda: aj.read(multi), lambda: aj.read(multi, mesh=one),
-                             args.repeat)
-        per = (tw / am.n_points) / (t1 / aj.read(multi, mesh=one).n_points)
-        print(f"whole asset import  per point: all 10 parts {tw:.3f} s, one part (mesh=) "
-              f"{t1:.3f} s, ratio per point {per:.2f} (target <= 1.2)")
+              f"{tm:.3f} s, 1 part {ts:.3f} s, ratio {tm / ts:.2f}")
+        tbm, tbs = interleaved(lambda: bare_read_all(multi), lambda: bare_read_all(single),
+                               args.repeat)
+        assert np.array_equal(bare_read_all(multi), am.points)
+        print(f"whole asset import  the same with bare attr.Get loops: 10 meshes {tbm:.3f} s, "
+              f"1 mesh {tbs:.3f} s, ratio {tbm / tbs:.2f} (USD's own cost of ten meshes); "
+              f"assetjump over bare: 10 parts {tm / tbm:.2f}, 1 part {ts / tbs:.2f}, "
+              f"ratio {(tm / tbm) / (ts / tbs):.2f} (target <= 1.2)")
         an_m = aj.analyze(am.subset(np.arange(0, frames, 3)), n_components=10,
                           n_velocity_components=5)
         an_1 = aj.analyze(a1.subset(np.arange(0, frames, 3)), n_components=10,
@@ -218,8 +236,9 @@ def main() -> None:
                 "sequence, points bake": (sq_m, sq_1),
                 "sequence, weights bake": (sq_m, sq_1)}.items():
             bake = {"bake": "points"} if "points" in what else {}
-            tm, ts = interleaved(lambda: aj.write(om, d / "m.usdc", **bake),
-                                 lambda: aj.write(o1, d / "s.usdc", **bake), args.repeat)
+            tm, ts = interleaved(lambda om=om, bake=bake: aj.write(om, d / "m.usdc", **bake),
+                                 lambda o1=o1, bake=bake: aj.write(o1, d / "s.usdc", **bake),
+                                 args.repeat)
             print(f"whole asset export over the source, {what} ({om.n_frames} frames x "
                   f"{am.n_points} points): 10 parts {tm:.3f} s, 1 part {ts:.3f} s, ratio "
                   f"{tm / ts:.2f} (target <= 1.2)")

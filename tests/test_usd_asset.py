@@ -399,3 +399,22 @@ def test_a_part_whose_topology_changes_is_named(tmp_path: Path) -> None:
     with pytest.raises(ReadError, match=r"two\.usda: /W/B\.points has 30 points at time code "
                                         r"5 .*topology changes"):
         aj.read(f)
+
+
+def test_a_sequence_from_a_read_back_analysis_layers_over_the_analysis(tmp_path: Path) -> None:
+    # the build step: analyse once, later read the analysis asset and generate from it
+    _, an = _analysis(LBS)
+    first = tmp_path / "lbs.jump.usda"
+    aj.write(an, first)
+    back = aj.read_analysis(first)
+    assert back.metadata["source"] == str(first)
+    seq = aj.generate(back, n_frames=30, seed=5)
+    out = tmp_path / "lbs.walk.usda"
+    aj.write(seq, out)
+    from pxr import Sdf
+
+    assert list(Sdf.Layer.FindOrOpen(str(out)).subLayerPaths) == ["lbs.jump.usda"]
+    played = _played(out, back.parts, seq.n_frames)
+    np.testing.assert_allclose(played, _placed(back, aj.reconstruct(back, seq).points),
+                               atol=1e-5)
+    assert _errors(out) == set()
