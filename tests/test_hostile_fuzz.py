@@ -156,7 +156,8 @@ USDA = mc.usda_mesh(mc._frames(4))
 def test_bases_are_valid(work):
     assert aj.read(_file(work, ".glb", MORPH_GLB)).n_frames == 5
     assert aj.read(_file(work, ".glb", mc.glb_bytes(SKIN_DOC, SKIN_BIN))).n_frames == 5
-    assert aj.read(_file(work, ".usda", USDA.encode())).n_frames == 4
+    # samples at codes 0..3 in a 0..4 stage: every code of the range is a frame (held last)
+    assert aj.read(_file(work, ".usda", USDA.encode())).n_frames == 5
 
 
 @_settings("glb_bytes")

@@ -176,21 +176,47 @@ def _authored_times(stage: Any, prim: Any, skel_root: Any | None) -> set[float]:
     return times
 
 
+#: most values (frames x points x 3) a read may allocate: 8 GiB of float32
+MAX_VALUES = 1 << 31
+
+
 def _time_codes(path: Path, stage: Any, parts: list[tuple[Any, Any | None]]) -> np.ndarray:
     """Every time code usdview plays: the stage's range (or the authored samples' span)
     in steps of one code, not only the authored samples (keys get interpolated)."""
+    times: set[float] = set()
+
+    def authored() -> set[float]:
+        if not times:
+            for prim, skel_root in parts:
+                times.update(_authored_times(stage, prim, skel_root))
+        return times
+
     if stage.HasAuthoredTimeCodeRange():
         a, b = float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode())
     else:
-        times: set[float] = set()
-        for prim, skel_root in parts:
-            times |= _authored_times(stage, prim, skel_root)
-        if not times:
+        if not authored():
             return np.zeros(0, np.float64)
         a, b = min(times), max(times)
     if not (np.isfinite(a) and np.isfinite(b)) or b < a:
         raise ReadError(f"time code range {a:g}..{b:g} is empty", path)
-    return a + np.arange(int(np.floor(b - a + 1e-9)) + 1, dtype=np.float64)
+    n_frames = int(np.floor(b - a + 1e-9)) + 1
+    n_points = sum(len(_points_at(prim, a)) for prim, _ in parts)
+    if n_frames * max(n_points, 1) * 3 > MAX_VALUES:
+        ts = np.array(sorted(authored()), np.float64)
+        hint = ""
+        if ts.size > 1:
+            i = int(np.argmax(np.diff(ts)))
+            hint = (f"; missing samples? the authored samples jump from time code "
+                    f"{ts[i]:g} to {ts[i + 1]:g}")
+        raise ReadError(f"time code range {a:g}..{b:g} is {n_frames} frames x {n_points} "
+                        f"points, above the limit of {MAX_VALUES} values{hint}", path)
+    return a + np.arange(n_frames, dtype=np.float64)
+
+
+def _points_at(prim: Any, t: float) -> Any:
+    from pxr import UsdGeom
+
+    return UsdGeom.Mesh(prim).GetPointsAttr().Get(t) or []
 
 
 def _normals_for_baking(mesh: Any) -> None:
@@ -437,8 +463,8 @@ class _PartData:
             self.points = _sample_points(path, attr, tc, self.prim_path, out)
             n = self.points.shape[1]
             if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
-                raise ReadError(f"mesh {self.prim_path}: faceVertexIndices outside the {n} "
-                                f"points", path)
+                raise ReadError(f"mesh {self.prim_path}: face_vertex_indices "
+                                f"(faceVertexIndices) outside its {n} points", path)
             self.normals, self.normals_kind = _sample_normals(geom, tc, n, self.indices,
                                                               self.points_vary)
             if self.normals is not None and not np.isfinite(self.normals).all():
