@@ -273,7 +273,9 @@ def test_analysis_over_the_source_plays_the_reconstruction(tmp_path: Path, asset
     np.testing.assert_allclose(played, _placed(an, anim.points), atol=0.5)
     # UsdValidation: nothing the source did not have already (stage metadata is fixed)
     assert _errors(out) <= {e.replace(str(asset), str(out)) for e in _errors(asset)}
-    if asset == FIGURE:
+    if asset != INTERP or suffix == ".usdz" or opts:
+        # InterpolationTest's own token-typed shader input stays an error over the
+        # sublayer; flattened outputs declare it as its shader defines it
         assert _errors(out) == set()
 
 

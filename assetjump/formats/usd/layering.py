@@ -159,6 +159,42 @@ def _skeleton(stage: Any, src: Source, names: list[str], unit_weights: np.ndarra
     return skel
 
 
+def _conform_shader_inputs(stage: Any, src: Source) -> None:
+    """Shader inputs the source authored as ``token`` where the shader's Sdr definition
+    says ``string`` (or the reverse), re-declared with the defined type for flattened
+    outputs: the value is the same text, and UsdValidation's ShaderSdrCompliance no longer
+    fails the output for a legacy habit of converters (usdzconvert's ``token
+    inputs:varname``)."""
+    from pxr import Sdf, Sdr, UsdShade
+
+    registry = Sdr.Registry()
+    pair = {Sdf.ValueTypeNames.Token, Sdf.ValueTypeNames.String}
+    for prim in src.stage.Traverse():
+        if not prim.IsA(UsdShade.Shader):
+            continue
+        shader = UsdShade.Shader(prim)
+        ident = shader.GetIdAttr().Get()
+        node = registry.GetShaderNodeByIdentifier(ident) if ident else None
+        if not node:
+            continue
+        for inp in shader.GetInputs():
+            definition = node.GetShaderInput(inp.GetBaseName())
+            if definition is None:
+                continue
+            want = definition.GetTypeAsSdfType().GetSdfType()
+            have = inp.GetTypeName()
+            if want == have or {want, have} != pair or inp.GetAttr().GetNumTimeSamples():
+                continue
+            value = inp.Get()
+            if value is None:
+                continue
+            # Sdf level: Usd's CreateAttribute keeps the composed (source) type
+            spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), prim.GetPath())
+            attr = Sdf.AttributeSpec(spec, inp.GetAttr().GetName(), want,
+                                     inp.GetAttr().GetVariability())
+            attr.default = str(value)
+
+
 def _block(prim: Any, name: str) -> None:
     attr = prim.GetAttribute(name)
     if attr and attr.HasAuthoredValue():
@@ -258,6 +294,9 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                       for m, b in zip(src.meshes, bind)]
             author(Written(stage, root, skel, meshes))
             if package or flatten:
+                # one spec per property after flattening, so a re-declared type is clean
+                # (over a sublayer it would clash with the source's spec instead)
+                _conform_shader_inputs(stage, src)
                 _write_flat(path, stage, out_dir, package)
             else:
                 layer.subLayerPaths[0] = _rel(src.path.resolve(), out_dir)
