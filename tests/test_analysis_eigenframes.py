@@ -199,3 +199,79 @@ def test_result_does_not_depend_on_thread_count():
 def test_threads_option_is_checked(bad):
     with pytest.raises(aj.AnalysisError, match="threads"):
         PCAOptions(threads=bad)
+
+
+# -- the top-c eigensolver (block Krylov) against numpy's dense decompositions -----------
+
+def _factor(l, m, spectrum, seed):
+    rng = np.random.default_rng(seed)
+    u, _ = np.linalg.qr(rng.standard_normal((l, spectrum.size)))
+    v, _ = np.linalg.qr(rng.standard_normal((m, spectrum.size)))
+    f = (u * np.sqrt(spectrum)) @ v.T
+    return f - f.mean(axis=0)
+
+
+@pytest.mark.parametrize("spectrum", [
+    0.7 ** np.arange(60),                    # fast decay (a smooth deformation)
+    1.0 / (1.0 + np.arange(150)),            # slow decay: needs many Krylov blocks
+    np.r_[np.linspace(1, 0.5, 8), np.full(100, 1e-3)],  # a few strong modes over noise
+    np.r_[1.0, 1.0, 0.5, np.zeros(5)],       # rank 3 with a double eigenvalue
+])
+@pytest.mark.parametrize("k", [1, 5, 10])
+def test_top_eigh_of_factored_gram_matches_numpy_svd(spectrum, k):
+    from assetjump.analysis._chunked import Factored
+    from assetjump.analysis._eigs import sign_convention, top_eigh
+
+    f = _factor(900, 300, spectrum, seed=k)
+    vals, vecs = top_eigh(Factored(f), k)
+    u, s, _ = np.linalg.svd(f, full_matrices=False)
+    ref = s[:k] ** 2
+    np.testing.assert_allclose(vals, ref, atol=1e-12 * ref[0])
+    np.testing.assert_allclose(vecs.T @ vecs, np.eye(k), atol=1e-12)
+    # weights agree where the eigenvalue is simple (a double one has no unique basis)
+    simple = np.ones(k, bool)
+    gaps = np.abs(np.subtract.outer(s[:k + 1] ** 2, s[:k + 1] ** 2)) + np.eye(k + 1)
+    simple &= gaps[:k].min(axis=1) > 1e-6 * ref[0]
+    w = vecs * np.sqrt(vals)
+    w_ref = sign_convention(u[:, :k]) * s[:k]
+    big = ref > 1e-12 * ref[0]
+    cols = simple & big
+    np.testing.assert_allclose(w[:, cols], w_ref[:, cols], atol=1e-8 * s[0])
+    # a rank-deficient tail: zero eigenvalues, not noise
+    assert np.all(vals[~big] < 1e-10 * ref[0])
+
+
+def test_top_eigh_is_deterministic_and_matches_dense_gram(monkeypatch):
+    from assetjump.analysis import _eigs
+
+    f = _factor(600, 200, 1.0 / (1.0 + np.arange(200)) ** 1.5, seed=3)
+    g = f @ f.T
+    ref_vals, ref_vecs = _eigs.top_eigh(g, 6)  # dense eigh below DENSE_MAX
+    monkeypatch.setattr(_eigs, "DENSE_MAX", 10)
+    vals, vecs = _eigs.top_eigh(g, 6)  # now the block Krylov path
+    again = _eigs.top_eigh(g, 6)
+    np.testing.assert_array_equal(vecs, again[1])
+    np.testing.assert_allclose(vals, ref_vals, rtol=1e-12)
+    np.testing.assert_allclose(vecs, ref_vecs, atol=1e-9)
+
+
+def test_velocity_gram_shares_the_position_factor():
+    # H D f f^T D^T H applied and diagonalised without a second factor equals the explicit
+    # velocity Gram matrix
+    from assetjump.analysis._chunked import Factored
+    from assetjump.analysis._eigs import top_eigh
+
+    f = _factor(500, 120, 0.8 ** np.arange(40), seed=1)
+    seg = Segments.from_clips(500, (Clip("a", 0, 200), Clip("b", 200, 500)))
+    dop = seg.difference_operator("one-sided")
+    op = Factored(f).with_left(dop).centered()
+    v = dop @ f
+    v -= v.mean(axis=0)
+    dense = v @ v.T
+    np.testing.assert_allclose(op.diagonal(), np.diagonal(dense), rtol=1e-12)
+    x = np.random.default_rng(0).standard_normal((500, 3))
+    np.testing.assert_allclose(op @ x, dense @ x, atol=1e-10 * np.abs(dense).max())
+    vals, vecs = top_eigh(op, 4)
+    ref, ref_vecs = np.linalg.eigh(dense)
+    np.testing.assert_allclose(vals, ref[::-1][:4], rtol=1e-10)
+    np.testing.assert_allclose(np.abs(vecs.T @ ref_vecs[:, ::-1][:, :4]), np.eye(4), atol=1e-8)

@@ -126,50 +126,85 @@ def is_tall(n_frames: int, n_coords: int) -> bool:
 
 
 class Factored:
-    """A Gram matrix ``G = f f^T`` kept as its factor ``f`` (l x 3N, float64, 3N < l).
+    """A Gram matrix ``G = H L f f^T L^T H`` kept as its factor ``f`` (l x 3N, float64).
 
     For tens of thousands of frames of a small mesh the snapshot method's ``l x l`` Gram
-    matrix (3.2 GB at 20,000 frames) is far larger than the frames themselves; its
-    eigenpairs follow from the small ``3N x 3N`` covariance ``f^T f`` instead
-    (``G u = lam u`` with ``u = f F / sqrt(lam)`` for ``f^T f F = lam F``). Implements the
-    few operations the eigenframe stage applies to its Gram matrices.
+    matrix (7.2 GB at 30,000 frames) is far larger than the frames themselves; products
+    with it stream the factor twice instead (``G V = f (f^T V)`` for a block ``V``), which is
+    all :func:`._eigs.top_eigh` needs. ``L`` is an optional sparse ``l x l`` operator on the
+    frame axis (the velocity operator ``D``: the velocity Gram matrix shares the positions'
+    factor, no second ``l x 3N`` array) and ``H`` the centring matrix when ``center``.
+    Implements the few operations the eigenframe stage applies to its Gram matrices.
+
+    Parameters
+    ----------
+    f : ndarray of float64, shape (l, 3N)
+        Not copied (the caller owns it and must not change it meanwhile).
+    left : scipy.sparse matrix of float64, shape (l, l), optional
+    center : bool
+    rows : int, optional
+        Rows per block when a pass needs ``L f`` itself (its diagonal); default near
+        2 MB of float64 per block.
     """
 
-    def __init__(self, f: np.ndarray) -> None:
+    def __init__(self, f: np.ndarray, left: Any = None, center: bool = False,
+                 rows: int | None = None) -> None:
         self.f = f
+        self.left = left
+        self.center = center
+        self.rows = (max(1, int(rows)) if rows is not None
+                     else max(1, 2**21 // (8 * max(1, f.shape[1]))))
         self.shape = (f.shape[0], f.shape[0])
+        self._diag: np.ndarray | None = None
+
+    def _h(self, v: np.ndarray) -> np.ndarray:
+        return v - v.mean(axis=0) if self.center else v
 
     def diagonal(self) -> np.ndarray:
-        return np.einsum("ij,ij->i", self.f, self.f)
+        """``diag(G)``, float64 (l,): squared row norms of ``H L f``, row block by row block
+        (each block of ``L f`` formed and centred exactly, then dropped)."""
+        if self._diag is None:
+            f = self.f
+            l = f.shape[0]
+            if self.left is None and not self.center:
+                self._diag = np.einsum("ij,ij->i", f, f)
+                return self._diag
+            left = None if self.left is None else self.left.tocsr()
+            mean = None
+            if self.center:
+                w = np.full(l, 1.0 / l)
+                mean = (w if left is None else np.asarray(left.T @ w)) @ f
+            acc = np.empty(l)
+            for r in range(0, l, self.rows):
+                blk = f[r : r + self.rows] if left is None else np.asarray(
+                    left[r : r + self.rows] @ f)
+                if mean is not None:
+                    blk = blk - mean
+                acc[r : r + blk.shape[0]] = np.einsum("ij,ij->i", blk, blk)
+            self._diag = acc
+        return self._diag
 
     def trace(self) -> float:
-        return float(np.einsum("ij,ij->", self.f, self.f))
+        return float(self.diagonal().sum())
 
     def __matmul__(self, v: np.ndarray) -> np.ndarray:
-        return self.f @ (self.f.T @ v)
+        x = self._h(np.asarray(v, dtype=np.float64))
+        if self.left is not None:
+            x = np.asarray(self.left.T @ x)
+        y = self.f @ (self.f.T @ x)
+        if self.left is not None:
+            y = np.asarray(self.left @ y)
+        return self._h(y)
 
     def centered(self) -> Factored:
-        """``H G H`` (``H`` the centring matrix): the factor with centred columns."""
-        return Factored(self.f - self.f.mean(axis=0))
+        """``H G H`` (``H`` the centring matrix), sharing the factor."""
+        return Factored(self.f, self.left, True, self.rows)
 
-    def eigh(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Top ``k`` eigenpairs (unordered, unsigned) of ``G``; zero pairs beyond rank 3N."""
-        import scipy.linalg
-
-        n3 = self.f.shape[1]
-        kk = min(k, n3)
-        cov = self.f.T @ self.f
-        vals, vecs = scipy.linalg.eigh(cov, subset_by_index=[n3 - kk, n3 - 1])
-        vals = np.maximum(vals, 0.0)
-        root = np.sqrt(vals)
-        u = self.f @ vecs
-        ok = root > np.sqrt(np.finfo(np.float64).tiny)
-        u[:, ok] /= root[ok]
-        u[:, ~ok] = 0.0
-        if k > kk:
-            vals = np.concatenate([np.zeros(k - kk), vals])
-            u = np.hstack([np.zeros((u.shape[0], k - kk)), u])
-        return vals, u
+    def with_left(self, left: Any) -> Factored:
+        """``L G L^T`` for ``G`` of an uncentred, plain factor (no copy)."""
+        if self.left is not None or self.center:
+            raise ValueError("with_left: needs a plain factor")
+        return Factored(self.f, left, False, self.rows)
 
 
 def write_npy(

@@ -7,13 +7,18 @@ than the frame count ``l`` we never form the 3N x 3N covariance nor run a full S
 over column chunks (so no float64 copy of the animation exists) and centred afterwards,
 ``G = Xc Xc^T``; its top eigenpairs ``G u_k = lam_k u_k`` give ``w_ik = sqrt(lam_k) u_ik``
 and ``F_k = Xc^T u_k / sqrt(lam_k)``. With more frames than coordinates the Gram matrix
-is kept factored instead (its factor, a float64 copy, is then the smaller array).
+is kept factored instead (its factor, a float64 copy, is then the smaller array). Only
+the top ``c`` eigenpairs are computed, by a block Krylov method (:mod:`._eigs`) whose
+cost grows with ``c`` (a few products of the Gram matrix, or of its factor, with blocks of
+``c + 5`` vectors), not with ``l^3``.
 
 Velocities (eq. 4) are a linear map of the frames, ``V = D A`` with the difference operator
 ``D`` (central differences, one-sided or zero at a segment's ends). Because every row of
 ``D`` sums to zero, ``V`` is also ``D Xc`` and the centred velocity Gram matrix is
 ``H D G D^T H`` (``H`` the centring matrix): the velocity PCA (eq. 5) costs no second pass
-over the vertices except the one projection that maps the eigenvectors back to eigenframes.
+over the vertices except the one projection that maps the eigenvectors back to
+eigenframes (a factored ``G`` stays factored: the velocity Gram matrix is the operator
+``H D f f^T D^T H`` on the positions' own factor, no second ``l x 3N`` array).
 
 Normals get no PCA of their own: each eigenframe receives normal offsets fitted by least
 squares to the position weights, ``n_i ~ n_mean + sum_k w_ik O_k``; as the weights are
@@ -36,6 +41,7 @@ from ..animation import Topology
 from ..errors import AnalysisError
 from . import _Clock
 from ._chunked import ComputedNormals, Factored, is_tall
+from ._eigs import top_eigh
 from ._segments import Segments
 from ._sweep import Sweep, chunk_columns, diff_rows
 
@@ -227,34 +233,6 @@ def _chunk_cols(n_rows: int, n_cols: int, chunk_bytes: int) -> int:
     # and the number of BLAS calls (each a thread hand-off) small
     b = max(2046, (chunk_bytes // (8 * max(n_rows, 1))) // 3 * 3)
     return min(b, n_cols)
-
-
-def _top_eigh(gram: Any, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Top-``k`` eigenpairs of a symmetric PSD matrix, descending, deterministic signs."""
-    import scipy.linalg
-
-    n = gram.shape[0]
-    k = min(k, n)
-    if k <= 0:
-        return np.zeros(0), np.zeros((n, 0))
-    if isinstance(gram, Factored):
-        vals, vecs = gram.eigh(k)
-    elif n <= 1200 or 4 * k >= n:
-        vals, vecs = scipy.linalg.eigh(gram, subset_by_index=[n - k, n - 1])
-    else:
-        from scipy.sparse.linalg import eigsh
-
-        # a fixed pseudo-random start keeps ARPACK deterministic; a vector of ones would
-        # lie in the null space of a centred Gram matrix
-        v0 = np.random.default_rng(0).standard_normal(n)
-        vals, vecs = eigsh(gram, k=k, which="LA", v0=v0, tol=0.0)
-    order = np.argsort(vals)[::-1]
-    vals, vecs = vals[order], vecs[:, order]
-    # sign convention: the entry of largest magnitude of every eigenvector is positive
-    pick = np.argmax(np.abs(vecs), axis=0)
-    signs = np.sign(vecs[pick, np.arange(vecs.shape[1])])
-    signs[signs == 0] = 1.0
-    return vals, vecs * signs
 
 
 def _mirror_upper(g: np.ndarray, block: int = 256) -> None:
@@ -466,7 +444,7 @@ def eigenframes(
         return lambda c_max: metrics.relative_curve(metrics.residual_curve(
             centered_sq, vecs[:, :c_max] * np.sqrt(vals[:c_max])), sq, frames)[1]
 
-    vals, vecs = _top_eigh(gram, wanted(opts.n_components))
+    vals, vecs = top_eigh(gram, wanted(opts.n_components))
     c = _choose(opts.n_components, vals, total,
                 mean_curve(vecs, vals, frame_centered_sq, frame_sq), opts, "position", info)
     clock.lap("position eigenpairs")
@@ -478,11 +456,11 @@ def eigenframes(
     # D G D^T by differences of rows, then of the transpose's rows (G symmetric: its
     # transpose is a C-ordered view of the same numbers)
     ends = opts.velocity_ends
-    kd = (Factored(diff_rows(gram.f, segments, ends)) if tall
+    kd = (gram.with_left(dop) if tall
           else diff_rows(diff_rows(gram.T, segments, ends).T, segments, ends).T)
     ones = np.ones(l)
     k1 = kd @ ones
-    vgram = _center_gram(kd)  # in place for a matrix (a factor is centred anew)
+    vgram = _center_gram(kd)  # in place for a matrix (a factor shares its array)
     vmean_sq = float(ones @ k1) / l**2
     vc_dot_vmean = (k1 - k1.mean()) / l  # (H D G D^T 1) / l
     velocity_centered_sq = np.array(vgram.diagonal())
@@ -497,7 +475,7 @@ def eigenframes(
         if not vtotal > 0:
             info["velocity_reduced"] = "all frame velocities are equal: no velocity components"
     else:
-        vvals, vvecs = _top_eigh(vgram, wanted(opts.n_velocity_components))
+        vvals, vvecs = top_eigh(vgram, wanted(opts.n_velocity_components))
         cv = _choose(opts.n_velocity_components, vvals, vtotal,
                      mean_curve(vvecs, vvals, velocity_centered_sq, velocity_sq), opts,
                      "velocity", info)
