@@ -205,11 +205,15 @@ def test_transition_costs_share_sparsity_and_successor_is_free():
     assert np.all(c.data >= 0)
     for i in range(an.n_frames - 1):
         assert c[i, i + 1] == pytest.approx(0.0, abs=1e-12)
-    # recomputed from stored data (fresh object, no cache) gives the same numbers
+    # stored on the analysis by analyze; recomputed from the stored weights and options
+    # (as for a file without them) it gives the same numbers
     import dataclasses
 
-    fresh = dataclasses.replace(an)
+    fresh = dataclasses.replace(an, transition_costs=None)
+    assert fresh.transition_costs is not an.transition_costs
     np.testing.assert_allclose(jumpmap.transition_costs(fresh).data, c.data)
+    np.testing.assert_allclose(jumpmap.recompute_costs(an).data, c.data)
+    assert not hasattr(jumpmap, "_COSTS")  # no module-level cache keyed on analyses
     m = jumpmap.matrices(an)
     for k in ("D", "D_star", "P", "P_star", "P_hat"):
         assert m[k].shape == (50, 50) and m[k].dtype == np.float64
@@ -260,3 +264,25 @@ def test_analyze_jump_map_equals_the_dense_pipeline(q):
     np.testing.assert_array_equal(ref.indptr, an.jump_map.indptr)
     np.testing.assert_array_equal(ref.indices, an.jump_map.indices)
     np.testing.assert_allclose(ref.data, an.jump_map.data, rtol=1e-9)
+
+
+def test_transition_costs_are_checked_against_the_jump_map():
+    import dataclasses
+
+    from scipy import sparse
+
+    an = aj.analyze(wave(40, 100))
+    c = an.transition_costs
+    bad = c.copy()
+    bad.data[3] = np.nan
+    with pytest.raises(aj.AnalysisError, match="transition_costs: expected finite"):
+        dataclasses.replace(an, transition_costs=bad)
+    neg = c.copy()
+    neg.data[0] = -1.0
+    with pytest.raises(aj.AnalysisError, match="transition_costs"):
+        dataclasses.replace(an, transition_costs=neg)
+    other = sparse.csr_matrix(np.ones(an.jump_map.shape))
+    with pytest.raises(aj.AnalysisError, match="sparsity differs"):
+        dataclasses.replace(an, transition_costs=other)
+    with pytest.raises(aj.AnalysisError, match="expected a sparse matrix"):
+        dataclasses.replace(an, transition_costs=c.toarray())

@@ -242,9 +242,9 @@ def test_sparse_long_input_is_row_stochastic_without_dead_ends():
         assert (np.asarray(jm[frames, np.roll(frames, -1)]).ravel() > 0).all()
     seq = aj.generate(an, n_frames=500, seed=1)
     assert seq.source_frames.size == 500
-    # a fresh copy (as read back from a file) recomputes its costs pair by pair
+    # without stored costs (a file of an older version) they are recomputed pair by pair
     cached = jumpmap.transition_costs(an)
-    fresh = dataclasses.replace(an)
+    fresh = dataclasses.replace(an, transition_costs=None)
     assert fresh is not an
     again = jumpmap.transition_costs(fresh)
     np.testing.assert_array_equal(again.indices, cached.indices)

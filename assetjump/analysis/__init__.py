@@ -238,9 +238,9 @@ def analyze(
         metadata=dict(animation.metadata),
         name=animation.name,
         parts=animation.parts,
+        transition_costs=costs,
     )
     clock.lap("diagnostics")
-    jumpmap._remember_costs(an, costs)
     log.info("analysed %s: %d frames x %d points, c=%d, c*=%d, %d transitions, %d loops",
              animation.name, l, n_pts, an.n_components, an.n_velocity_components, jm.nnz,
              len(table))

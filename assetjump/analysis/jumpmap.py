@@ -38,7 +38,6 @@ largest (ties kept); the natural successor is always kept; rows are renormalised
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -54,10 +53,12 @@ __all__ = [
     "DenseJumpMap",
     "JumpMapOptions",
     "binomial_filter",
+    "check_costs",
     "dense",
     "distances",
     "matrices",
     "prune",
+    "recompute_costs",
     "transition_costs",
 ]
 
@@ -444,9 +445,6 @@ def matrices(analysis: Analysis) -> dict[str, np.ndarray]:
             "P_hat": dj.P_hat, "C": dj.cost}
 
 
-_COSTS: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
-
-
 def sparse_costs(jump_map: Any, cost: np.ndarray):
     """Costs of the kept transitions: ``cost`` sampled at ``jump_map``'s sparsity (CSR)."""
     from scipy import sparse
@@ -457,13 +455,43 @@ def sparse_costs(jump_map: Any, cost: np.ndarray):
     return sparse.csr_matrix((data, jm.indices.copy(), jm.indptr.copy()), shape=jm.shape)
 
 
-def transition_costs(analysis: Analysis):
-    """Cost of every kept transition, with exactly the jump map's sparsity.
+def check_costs(jump_map: Any, costs: Any):
+    """``costs`` as CSR float64 with exactly ``jump_map``'s sparsity, or AnalysisError.
 
-    The cost is ``C_ij`` of the module docstring (``D_{i+1,j}/sigma + D*_{i+1,j}/sigma*``
-    with the default ``q = q* = 0``), dimensionless and >= 0; the natural successor
-    ``i -> i+1`` costs 0. Recomputed from the stored weights and options (cached per
-    analysis object).
+    Parameters
+    ----------
+    jump_map : scipy.sparse matrix, shape (l, l)
+    costs : scipy.sparse matrix, shape (l, l)
+        Finite, non-negative, one value per ``jump_map`` entry.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of float64, shape (l, l)
+    """
+    from scipy import sparse
+
+    if not sparse.issparse(costs):
+        raise AnalysisError(f"transition_costs: expected a sparse matrix, got "
+                            f"{type(costs).__name__}")
+    c = costs.tocsr()
+    jm = jump_map.tocsr()
+    if (c.shape != jm.shape or c.nnz != jm.nnz or not np.array_equal(c.indptr, jm.indptr)
+            or not np.array_equal(c.indices, jm.indices)):
+        raise AnalysisError("transition_costs: sparsity differs from the jump map's "
+                            f"({c.nnz} entries for {jm.nnz} transitions)")
+    if c.dtype != np.float64:
+        c = c.astype(np.float64)
+    if c.nnz and not (np.all(np.isfinite(c.data)) and float(c.data.min()) >= 0):
+        raise AnalysisError("transition_costs: expected finite values >= 0")
+    return c
+
+
+def recompute_costs(analysis: Analysis):
+    """Transition costs recomputed from the stored weights and options.
+
+    For analyses that do not carry :attr:`~.result.Analysis.transition_costs` (hand-made
+    ones, files of an older format version): the sparse path's pair-by-pair evaluation for
+    a long analysis, else the dense cost matrix sampled at the jump map's entries.
 
     Parameters
     ----------
@@ -474,9 +502,6 @@ def transition_costs(analysis: Analysis):
     scipy.sparse.csr_matrix of float64, shape (l, l)
         Same ``indptr``/``indices`` as ``analysis.jump_map``.
     """
-    hit = _COSTS.get(analysis)
-    if hit is not None:
-        return hit.copy()
     from . import _sparse
 
     # a long (sparse-path) analysis: pair by pair, never an l x l matrix
@@ -485,9 +510,23 @@ def transition_costs(analysis: Analysis):
         dj = dense(analysis.weights, analysis.velocity_weights, _segments_of(analysis),
                    _options_of(analysis))
         out = sparse_costs(analysis.jump_map, dj.cost)
-    _COSTS[analysis] = out
-    return out.copy()
+    return out
 
 
-def _remember_costs(analysis: Analysis, costs: Any) -> None:
-    _COSTS[analysis] = costs
+def transition_costs(analysis: Analysis):
+    """Cost of every kept transition, with exactly the jump map's sparsity.
+
+    The cost is ``C_ij`` of the module docstring (``D_{i+1,j}/sigma + D*_{i+1,j}/sigma*``
+    with the default ``q = q* = 0``), dimensionless and >= 0; the natural successor
+    ``i -> i+1`` costs 0. A copy of :attr:`~.result.Analysis.transition_costs`.
+
+    Parameters
+    ----------
+    analysis : Analysis
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of float64, shape (l, l)
+        Same ``indptr``/``indices`` as ``analysis.jump_map``.
+    """
+    return analysis.transition_costs.copy()

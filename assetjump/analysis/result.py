@@ -182,6 +182,12 @@ class Analysis:
     parts : tuple of Part
         The source animation's part table (:attr:`assetjump.Animation.parts`): which
         points and faces of ``mean`` / ``eigenframes`` belong to which source mesh.
+    transition_costs : scipy.sparse.csr_matrix of float64, shape (l, l)
+        Cost ``C_ij >= 0`` of every kept transition (:mod:`assetjump.analysis.jumpmap`),
+        with exactly ``jump_map``'s ``indptr``/``indices``; what synthesis walks by, computed
+        by :func:`~assetjump.analysis.analyze` and stored by every format. When omitted
+        (a hand-made analysis, a file of an older format version) it is recomputed once at
+        construction from the stored weights and options.
     """
 
     mean: np.ndarray
@@ -207,6 +213,7 @@ class Analysis:
     metadata: Mapping[str, Any] = field(default_factory=dict)
     name: str = "analysis"
     parts: tuple[Part, ...] = ()
+    transition_costs: Any = None  # scipy.sparse.csr_matrix, like jump_map
 
     def __post_init__(self) -> None:
         l, c = self.weights.shape
@@ -230,6 +237,11 @@ class Analysis:
             raise AnalysisError(
                 f"normal_offsets: expected shape {(c, n, 3)}, got {self.normal_offsets.shape}"
             )
+        from . import jumpmap
+
+        costs = (jumpmap.recompute_costs(self) if self.transition_costs is None
+                 else self.transition_costs)
+        object.__setattr__(self, "transition_costs", jumpmap.check_costs(self.jump_map, costs))
 
     @property
     def n_frames(self) -> int:
@@ -256,19 +268,19 @@ class Analysis:
         return self.parts or whole_part(self.name, self.n_points, self.topology.n_faces)
 
     def save(self, path: Any) -> None:
-        """Write the lossless native form (an ``.npz`` archive, deterministic bytes), as
-        ``aj.write(analysis, path, format="npz")``."""
-        from ..formats import write
+        """Write the lossless native form (an ``.npz`` archive, deterministic bytes): the
+        facade's ``aj.write(analysis, path, format="npz")`` (analysis knows no files)."""
+        import assetjump
 
-        write(self, path, format="npz")
+        assetjump.write(self, path, format="npz")
 
     @classmethod
     def load(cls, path: Any) -> Analysis:
-        """Read an analysis written by :meth:`save`, as ``aj.read_analysis(path,
+        """Read an analysis written by :meth:`save`: the facade's ``aj.read_analysis(path,
         format="npz")`` (validated like every analysis read)."""
-        from ..formats import read_analysis
+        import assetjump
 
-        return read_analysis(path, format="npz")
+        return assetjump.read_analysis(path, format="npz")
 
     def reconstruct_points(self, weights: np.ndarray) -> np.ndarray:
         """Positions from position weights.

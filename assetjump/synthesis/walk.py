@@ -91,27 +91,10 @@ __all__ = ["WINDOW", "Frame", "WalkBase", "base_for", "transition_cost_matrix"]
 
 WINDOW = 64
 
-def _neg_log_p(analysis: Analysis) -> Any:
-    """FALLBACK (private): ``-log P`` costs with the jump map's sparsity.
-
-    Used only while :func:`assetjump.analysis.jumpmap.transition_costs` is unavailable.
-    """
-    jm = analysis.jump_map.tocsr(copy=True)
-    jm.data = -np.log(np.clip(jm.data.astype(np.float64), 1e-300, None))
-    return jm
-
-
 def transition_cost_matrix(analysis: Analysis) -> Any:
-    """Cost of every jump-map entry, CSR float64 with the jump map's sparsity.
-
-    ``assetjump.analysis.jumpmap.transition_costs`` when the analysis engine provides it,
-    else ``-log P``.
-    """
-    try:
-        from ..analysis.jumpmap import transition_costs
-    except ImportError:
-        return _neg_log_p(analysis)
-    return transition_costs(analysis)
+    """Cost of every jump-map entry, CSR float64 with the jump map's sparsity: the
+    analysis' stored :attr:`~assetjump.Analysis.transition_costs`."""
+    return analysis.transition_costs
 
 
 @dataclass(eq=False)
