@@ -136,6 +136,13 @@ class LoopTable:
         return np.setdiff1d(all_, self.lengths).astype(np.int32)
 
 
+def _facade() -> Any:
+    """The ``assetjump`` package, which owns the file formats (this module knows none)."""
+    import importlib
+
+    return importlib.import_module(__name__.split(".")[0])
+
+
 @dataclass(frozen=True, eq=False)
 class Analysis:
     """Everything the paper's analysis produces, plus the options used.
@@ -270,17 +277,13 @@ class Analysis:
     def save(self, path: Any) -> None:
         """Write the lossless native form (an ``.npz`` archive, deterministic bytes): the
         facade's ``aj.write(analysis, path, format="npz")`` (analysis knows no files)."""
-        import assetjump
-
-        assetjump.write(self, path, format="npz")
+        _facade().write(self, path, format="npz")
 
     @classmethod
     def load(cls, path: Any) -> Analysis:
         """Read an analysis written by :meth:`save`: the facade's ``aj.read_analysis(path,
         format="npz")`` (validated like every analysis read)."""
-        import assetjump
-
-        return assetjump.read_analysis(path, format="npz")
+        return _facade().read_analysis(path, format="npz")
 
     def reconstruct_points(self, weights: np.ndarray) -> np.ndarray:
         """Positions from position weights.
