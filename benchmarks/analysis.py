@@ -12,7 +12,11 @@ Cases (targets from the analysis issue):
   least 10x faster than a scikit-learn style full-SVD PCA (centre + thin SVD, numpy);
 * a 3,000-frame x 2,000-vertex clip analysed in under 5 s;
 * the loop table for K = 40, L_max = 200 in under 50 ms;
-* peak traced memory under 2x the input arrays plus O(frames^2).
+* peak traced memory under 2x the input arrays plus O(frames^2);
+* long clips (``--long``, each in a child process for its peak RSS): 12,000 x 2,000 in
+  <= 10 s within 2.5 GB, 30,000 x 2,000 in <= 30 s within 6 GB (points only, normals
+  computed), beside the floor of the tall path's Gram pass: the float64 factor of the
+  frames relative to the first one, whose products the eigensolver streams.
 
 The "floor" rows time the steps a float64 analysis in numpy/scipy cannot skip beyond the
 Gram product, each alone and on the same thread pool as the sweep: reading points and
@@ -136,9 +140,99 @@ def _memory_rows(row: Callable[..., None], case: str, anim: Any, peak: int) -> N
     row(case, "peak - 2 x input, in l^2 doubles", f"{k:.1f}", "O(l^2): a constant")
 
 
+def _peak_rss_reset() -> None:
+    # Linux: "5" resets the high-water mark VmHWM, so the peak is the analysis' alone
+    with open("/proc/self/clear_refs", "w") as fh:
+        fh.write("5")
+
+
+def _peak_rss() -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+def _long_child(l: int, n: int) -> dict[str, Any]:
+    """One long-clip analysis in this (child) process: stage times, peak RSS, the floor."""
+    import json
+    import logging
+
+    import assetjump as aj
+    from assetjump.testing import wave
+
+    anim = wave(l, n, normals=False)
+    x = anim.points.reshape(l, -1)
+    aj.analyze(wave(300, 50, normals=False))  # imports are not the analysis
+
+    stages: dict[str, float] = {}
+
+    class _Grab(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            msg = record.getMessage()
+            if msg.endswith(" s") and ": " in msg:
+                name, t = msg.rsplit(": ", 1)
+                stages[name] = float(t[:-2])
+
+    for name in ("assetjump.analysis", "assetjump.analysis.eigenframes"):
+        lg = logging.getLogger(name)
+        lg.setLevel(logging.DEBUG)
+        lg.addHandler(_Grab())
+    t_floor = np.inf
+    for _ in range(2):
+        t0 = time.perf_counter()
+        f = np.empty(x.shape)
+        f[:] = x
+        f -= f[0].copy()
+        t_floor = min(t_floor, time.perf_counter() - t0)
+        del f
+    _peak_rss_reset()
+    base = _peak_rss()
+    t0, c0 = time.perf_counter(), time.process_time()
+    an = aj.analyze(anim)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    out = {"wall": wall, "cpu": cpu, "floor": t_floor, "rss": _peak_rss(), "rss_before": base,
+           "input": anim.points.nbytes, "c": an.n_components, "cv": an.n_velocity_components,
+           "stages": stages}
+    print(json.dumps(out))
+    return out
+
+
+def _long_rows(row: Callable[..., None], cases: list[tuple[int, int, float, float]]) -> None:
+    import json
+    import subprocess
+    import sys
+
+    for l, n, t_max, gb_max in cases:
+        case = f"clip {l}x{n}"
+        run = subprocess.run([sys.executable, __file__, "--long-child", str(l), str(n)],
+                             capture_output=True, text=True, check=True)
+        r = json.loads(run.stdout.strip().splitlines()[-1])
+        row(case, "analyze [s]", f"{r['wall']:.2f}", f"<= {t_max:g}")
+        row(case, "analyze CPU time [s]", f"{r['cpu']:.2f}", "")
+        row(case, "floor: float64 factor (Gram pass) [s]", f"{r['floor']:.2f}", "")
+        row(case, "analyze / floor", f"{r['wall'] / r['floor']:.1f}", "")
+        for name in ("gram pass", "position eigenpairs", "velocity gram",
+                     "velocity eigenpairs", "sweep", "jump map (sparse candidates)",
+                     "loop table"):
+            if name in r["stages"]:
+                row(case, f"stage: {name} [s]", f"{r['stages'][name]:.2f}", "")
+        row(case, "peak RSS [GB]", f"{r['rss'] / 1e9:.2f}",
+            f"<= {gb_max:g} (input {r['input'] / 1e9:.2f} GB resident before)")
+        row(case, "components c, c*", f"{r['c']}, {r['cv']}", "")
+
+
 def main() -> int:
+    import sys
+
+    if len(sys.argv) == 4 and sys.argv[1] == "--long-child":
+        _long_child(int(sys.argv[2]), int(sys.argv[3]))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one repeat per timing")
+    ap.add_argument("--long", action="store_true",
+                    help="only the long clips (12,000 and 30,000 frames x 2,000 points)")
     args = ap.parse_args()
     reps = 1 if args.quick else 3
 
@@ -151,6 +245,11 @@ def main() -> int:
 
     def row(case: str, what: str, value: str, target: str) -> None:
         rows.append((case, what, value, target))
+
+    if args.long:
+        _long_rows(row, [(12_000, 2_000, 10, 2.5), (30_000, 2_000, 30, 6)])
+        _print(rows)
+        return 0
 
     for anim in (paper_avatar(), paper_skeleton()):
         x = anim.points.reshape(anim.n_frames, -1)
@@ -212,6 +311,11 @@ def main() -> int:
     row("loop table random", "K=40, L_max=200 DP+schedule [ms]", f"{1000 * t_dp:.1f}", "< 50")
     row("loop table random", "lengths found", f"{dp_and_schedule()} / 199", "")
 
+    _print(rows)
+    return 0
+
+
+def _print(rows: list[tuple[str, str, str, str]]) -> None:
     w = [max(len(r[i]) for r in rows) for i in range(4)]
     head = ("case", "measure", "value", "target")
     w = [max(a, len(b)) for a, b in zip(w, head)]
@@ -219,7 +323,6 @@ def main() -> int:
     print("  ".join("-" * n for n in w))
     for r in rows:
         print("  ".join(v.ljust(n) for v, n in zip(r, w)))
-    return 0
 
 
 if __name__ == "__main__":

@@ -188,7 +188,10 @@ def test_analysis_file_layout(tmp_path, analysis):
     offset = np.array(block["weightRemap"]["offset"])
     scale = np.array(block["weightRemap"]["scale"])
     np.testing.assert_allclose(offset, analysis.weights.min(0), rtol=1e-6)
-    np.testing.assert_allclose(offset + scale, analysis.weights.max(0), rtol=1e-5, atol=1e-6)
+    # the formats' one exact remap: the smallest power of two covering the range
+    rng = analysis.weights.max(0).astype(np.float64) - offset
+    assert np.all(np.log2(scale) == np.round(np.log2(scale)))
+    assert np.all(scale >= rng) and np.all(scale < 2 * rng)
 
 
 def test_extras_match_schema(tmp_path, analysis):

@@ -223,29 +223,17 @@ class Analysis:
     transition_costs: Any = None  # scipy.sparse.csr_matrix, like jump_map
 
     def __post_init__(self) -> None:
-        l, c = self.weights.shape
-        n = self.mean.shape[0]
+        from . import jumpmap
+        from .schema import check_analysis
+
         try:
-            object.__setattr__(self, "parts", check_parts(self.parts, n, self.topology.n_faces))
+            object.__setattr__(self, "parts", check_parts(self.parts, self.mean.shape[0],
+                                                          self.topology.n_faces))
         except AnimationError as exc:
             raise AnalysisError(str(exc)) from None
-        if self.eigenframes.shape != (c, n, 3):
-            raise AnalysisError(
-                f"eigenframes: expected shape {(c, n, 3)}, got {self.eigenframes.shape}"
-            )
-        if self.jump_map.shape != (l, l):
-            raise AnalysisError(f"jump_map: expected shape {(l, l)}, got {self.jump_map.shape}")
-        if self.times.shape != (l,):
-            raise AnalysisError(f"times: expected shape ({l},), got {self.times.shape}")
-        cv = self.velocity_weights.shape[1]
-        if self.velocity_weights.shape[0] != l or self.velocity_eigenframes.shape != (cv, n, 3):
-            raise AnalysisError("velocity basis: shapes do not match weights / mean")
-        if self.normal_offsets is not None and self.normal_offsets.shape != (c, n, 3):
-            raise AnalysisError(
-                f"normal_offsets: expected shape {(c, n, 3)}, got {self.normal_offsets.shape}"
-            )
-        from . import jumpmap
-
+        # every stored field against the others, before anything (the cost recomputation
+        # below, synthesis) indexes with them
+        check_analysis(self)
         costs = (jumpmap.recompute_costs(self) if self.transition_costs is None
                  else self.transition_costs)
         object.__setattr__(self, "transition_costs", jumpmap.check_costs(self.jump_map, costs))

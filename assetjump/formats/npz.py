@@ -15,11 +15,13 @@ from typing import Any
 import numpy as np
 
 from .._json import jsonable
-from ..animation import Animation, Clip, Topology
+from ..animation import Animation, Clip, Part, Topology
 from ..errors import ReadError, WriteError
 
 SUFFIXES = (".npz",)
-FORMAT_VERSION = 1
+#: 2: analyses store their transition costs (``transition_costs``, aligned with the jump
+#: map's entries) and part table; version 1 archives read with the costs recomputed.
+FORMAT_VERSION = 2
 
 _ANALYSIS_ARRAYS = (
     "mean", "eigenframes", "weights", "eigenvalues", "explained_variance", "velocity_mean",
@@ -106,6 +108,7 @@ def read(path: Path, **options: Any) -> Animation:
             clips=tuple(Clip.from_json(c) for c in meta.get("clips", [])),
             name=meta.get("name", path.stem),
             metadata={**meta.get("metadata", {}), "source": str(path)},
+            parts=tuple(Part.from_json(x) for x in meta.get("parts", [])),
         )
     except AnimationError as exc:
         raise ReadError(str(exc), path) from None
@@ -133,8 +136,17 @@ def read_analysis(path: Path, **options: Any) -> Any:
             _need(arrays, "loop_offsets", path), _need(arrays, "loop_jumps", path),
             int(meta["loop_max_length"]))
         fields: dict[str, Any] = {k: arrays.get(k) for k in _ANALYSIS_ARRAYS}
+        costs = None
+        if int(meta.get("version", 1)) >= 2:
+            cd = _need(arrays, "transition_costs", path)
+            if cd.shape != jm.data.shape:
+                raise ReadError(f"transition_costs: {cd.size} values for {jm.nnz} jump-map "
+                                "entries", path)
+            costs = sparse.csr_matrix((cd, jm.indices, jm.indptr), shape=(l, l))
         return Analysis(
             **fields, jump_map=jm, loop_table=loops, errors=meta["errors"],
+            transition_costs=costs,
+            parts=tuple(Part.from_json(x) for x in meta.get("parts", [])),
             compression_ratio=float(meta["compression_ratio"]),
             clips=tuple(Clip.from_json(c) for c in meta["clips"]),
             topology=Topology(_need(arrays, "face_vertex_counts", path),
@@ -166,13 +178,14 @@ def write(obj: Any, path: Path, **options: Any) -> None:
             arrays["velocities"] = obj.velocities
         meta = {"version": FORMAT_VERSION, "kind": "animation", "frame_rate": obj.frame_rate,
                 "clips": [c.to_json() for c in obj.clips], "name": obj.name,
-                "metadata": jsonable(obj.metadata)}
+                "metadata": jsonable(obj.metadata), "parts": [p.to_json() for p in obj.parts]}
     elif isinstance(obj, Analysis):
         arrays = {k: getattr(obj, k) for k in _ANALYSIS_ARRAYS if getattr(obj, k) is not None}
         jm = obj.jump_map.tocsr()
         lt = obj.loop_table
         arrays.update(
             jump_data=jm.data, jump_indices=jm.indices, jump_indptr=jm.indptr,
+            transition_costs=obj.transition_costs.data,
             loop_lengths=lt.lengths, loop_costs=lt.costs, loop_offsets=lt.jump_offsets,
             loop_jumps=lt.jumps, face_vertex_counts=obj.topology.face_vertex_counts,
             face_vertex_indices=obj.topology.face_vertex_indices)
@@ -180,7 +193,8 @@ def write(obj: Any, path: Path, **options: Any) -> None:
                 "clips": [c.to_json() for c in obj.clips], "name": obj.name,
                 "errors": jsonable(obj.errors), "options": jsonable(obj.options),
                 "diagnostics": jsonable(obj.diagnostics), "metadata": jsonable(obj.metadata),
-                "compression_ratio": obj.compression_ratio, "loop_max_length": lt.max_length}
+                "compression_ratio": obj.compression_ratio, "loop_max_length": lt.max_length,
+                "parts": [p.to_json() for p in obj.parts]}
     else:
         raise WriteError(f"npz cannot store {type(obj).__name__}", path)
     arrays["meta"] = _meta(meta)

@@ -17,8 +17,26 @@ from .accessors import DEFAULT_MAX_ELEMENTS, Document, load_document
 from .build import f32_list
 from .reading import _extras_block, _geometry, _regroup
 
-#: Version of the ``node.extras.assetjump`` block.
-FORMAT_VERSION = 1
+#: Version of the ``node.extras.assetjump`` block. 2: ``jumpMap.costs`` is always written
+#: and read back, ``parts`` holds the part table, the weight remap's scales are powers of
+#: two; version-1 blocks read with the costs recomputed.
+FORMAT_VERSION = 2
+
+#: The walk parameters a web player needs to replay ``assetjump.generate`` (the procedure
+#: is the docstring of :mod:`assetjump.synthesis.walk`): written as data, so a changed
+#: Python default cannot change the file format unnoticed (a test holds them against
+#: synthesis).
+PLAYER = {
+    "spec": "assetjump.synthesis.walk",
+    "generateDefaults": {"n_frames": None, "seconds": None, "loop_length": None, "seed": 0,
+                         "start": None, "schedule": None, "blend": 3,
+                         "blend_mode": "crossfade", "history": None, "rng": "portable",
+                         "max_blend": 10},
+    "window": 64,
+    "steerStep": 0.25,
+    "rng": {"algorithm": "pcg32", "reference": "pcg_basic.c pcg32_srandom_r",
+            "initstate": "seed mod 2**64", "initseq": 54, "uniform": "(out + 0.5) / 2**32"},
+}
 GENERATOR = f"assetjump {__version__}"
 SCHEMA_NAME = "assetjump-extras.schema.json"
 
@@ -141,6 +159,13 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
             raise ReadError(f"{what}: jump map probabilities must be finite and >= 0", p)
         jump = sparse.csr_matrix((data_, cols.astype(np.int32), indptr.astype(np.int32)),
                                  shape=(l, l))
+        tcosts = None
+        if version >= 2 or "costs" in jm:
+            cvals = _list_array(jm.get("costs"), np.float64, "jumpMap.costs", p)
+            if cvals.size != data_.size:
+                raise ReadError(f"{what}.costs: {cvals.size} values for {data_.size} "
+                                "transitions", p)
+            tcosts = sparse.csr_matrix((cvals, jump.indices, jump.indptr), shape=(l, l))
         lt = b["loopTable"]
         lengths = _list_array(lt["lengths"], np.int64, "loopTable.lengths", p)
         costs = _list_array(lt["costs"], np.float64, "loopTable.costs", p)
@@ -177,6 +202,8 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
             options=b.get("options", {}), diagnostics=b.get("diagnostics", {}),
             metadata={**b.get("metadata", {}), "source": str(p), "node": node_index},
             name=str(b.get("name", p.stem)),
+            parts=_parts(b.get("parts", [])),
+            transition_costs=tcosts,
         )
     except AssetJumpError as exc:
         if isinstance(exc, ReadError):
@@ -185,6 +212,15 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         raise ReadError(f"extras.assetjump: malformed analysis block ({type(exc).__name__}: "
                         f"{exc})", p) from None
+
+
+def _parts(raw: Any) -> tuple[Any, ...]:
+    from ...animation import Part
+
+    if not isinstance(raw, list):
+        raise AssetJumpError("extras.assetjump.parts: expected an array of part records")
+    return tuple(Part.from_json(x) if isinstance(x, dict) else Part.from_json({})
+                 for x in raw)
 
 
 def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
@@ -217,19 +253,18 @@ def _jsonable(value: Any) -> Any:
 
 
 def _remap(weights: np.ndarray, *extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-component ``(offset, scale)`` mapping the weights' range onto [0, 1]."""
-    allw = np.concatenate([np.asarray(w, np.float64) for w in (weights, *extra)], axis=0)
-    lo = allw.min(axis=0) if allw.shape[0] else np.zeros(allw.shape[1])
-    hi = allw.max(axis=0) if allw.shape[0] else np.ones(allw.shape[1])
-    scale = hi - lo
-    scale[scale <= 0] = 1.0  # constant component: any scale works, keep the target as is
-    # the float32 values stored in JSON are the ones the reader divides by
-    return lo.astype(np.float32).astype(np.float64), scale.astype(np.float32).astype(np.float64)
+    """Per-component ``(offset, scale)`` mapping the weights' range onto [0, 1]: the
+    formats' one exact power-of-two remap (the reader's ``target / scale`` is exact)."""
+    from ...analysis.schema import power_of_two_scales
+
+    lo, scale = power_of_two_scales(weights, *extra)
+    return lo.astype(np.float64), scale.astype(np.float64)
 
 
 def _influences(weights: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    u = (np.asarray(weights, np.float64) - offset) / scale
-    return np.clip(u, 0.0, 1.0).astype(np.float32)
+    from ...analysis.schema import unit_weights
+
+    return unit_weights(weights, offset, scale)
 
 
 def _csr_json(jm: Any, costs: list[float] | None = None) -> dict[str, Any]:
@@ -252,60 +287,9 @@ def _loops_json(lt: Any) -> dict[str, Any]:
 
 
 def _player_block(an: Any) -> dict[str, Any]:
-    """What a browser needs besides the jump map to replay ``assetjump.generate``.
-
-    The defaults of :func:`assetjump.generate` (blend, blend mode, max blend, rng), the
-    history length it resolves from the analysis, the portable PCG32 stream and the walk's
-    survival window. The exact procedure is the docstring of
-    :mod:`assetjump.synthesis.walk`.
-    """
-    import inspect
-
-    out: dict[str, Any] = {"spec": "assetjump.synthesis.walk"}
-    try:
-        from ...synthesis import generate
-        from ...synthesis import steering as _steering
-        from ...synthesis import walk as _walk
-        from ...synthesis._rng import STREAM
-    except ImportError as exc:  # synthesis engine absent: the block stays minimal
-        log.debug("no synthesis engine for the player block: %s", exc)
-        return out
-    defaults = {}
-    for name, par in inspect.signature(generate).parameters.items():
-        if par.default is not inspect.Parameter.empty and (
-                par.default is None or isinstance(par.default, (bool, int, float, str))):
-            defaults[name] = par.default
-    opts = dict(an.options or {})
-    out.update({
-        "generateDefaults": defaults,
-        "history": int(opts.get("history", 3)),
-        "window": int(getattr(_walk, "WINDOW", 32)),
-        # steering's per-move time cost (steering.STEP): the web player's cost-to-go needs it
-        "steerStep": float(getattr(_steering, "STEP", 0.0)),
-        "rng": {"algorithm": "pcg32", "reference": "pcg_basic.c pcg32_srandom_r",
-                "initstate": "seed mod 2**64", "initseq": int(STREAM),
-                "uniform": "(out + 0.5) / 2**32"},
-    })
-    return _jsonable(out)
-
-
-def _jump_costs(an: Any) -> list[float] | None:
-    """Transition costs aligned with the CSR entries of the jump map (None if unknown)."""
-    try:
-        from ...synthesis.walk import transition_cost_matrix
-
-        costs = transition_cost_matrix(an).tocsr()
-    except Exception as exc:  # costs are a convenience for players, never fatal
-        log.debug("no transition costs for %s: %s", an.name, exc)
-        return None
-    costs.sort_indices()
-    jm = an.jump_map.tocsr()
-    jm.sort_indices()
-    if not (np.array_equal(costs.indptr, jm.indptr) and np.array_equal(costs.indices,
-                                                                        jm.indices)):
-        return None
-    data = np.asarray(costs.data, np.float64)
-    return data.tolist() if np.isfinite(data).all() else None
+    """:data:`PLAYER` plus the history length the analysis records."""
+    history = (an.options or {}).get("history", 3)
+    return {**PLAYER, "history": int(history) if isinstance(history, int) else 3}
 
 
 def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
@@ -321,7 +305,9 @@ def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
         if an.weights.size else [[] for _ in range(an.n_frames)],
         "times": np.asarray(an.times, np.float64).tolist(),
         "clips": [c.to_json() for c in an.clips],
-        "jumpMap": _csr_json(an.jump_map, _jump_costs(an)),
+        "jumpMap": _csr_json(an.jump_map, np.asarray(an.transition_costs.data,
+                                                     np.float64).tolist()),
+        "parts": [p.to_json() for p in an.parts],
         "loopTable": _loops_json(an.loop_table),
         "eigenvalues": np.asarray(an.eigenvalues, np.float64).tolist(),
         "explainedVariance": np.asarray(an.explained_variance, np.float64).tolist(),

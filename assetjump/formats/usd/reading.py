@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ...animation import Animation, Clip, Topology
+from ...animation import Animation, Clip, Part, Topology
 from ...errors import AnimationError, AssetJumpError, ReadError
 from .common import diagnostics, open_stage, stage_meta, tf_message
 
@@ -573,9 +573,20 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
         else:
             nrm_off = None
         indptr = _need(path, root, "jumpMap:rowPointers", np.int32, (l + 1,))
-        jm = sparse.csr_matrix(
-            (_need(path, root, "jumpMap:probabilities", np.float64),
-             _need(path, root, "jumpMap:columnIndices", np.int32), indptr), shape=(l, l))
+        probs = _need(path, root, "jumpMap:probabilities", np.float64)
+        cols = _need(path, root, "jumpMap:columnIndices", np.int32)
+        if probs.shape != cols.shape or probs.ndim != 1:
+            raise ReadError(f"{root.GetPath()}: {_NS}jumpMap:probabilities and columnIndices "
+                            f"differ in length ({probs.size} vs {cols.size})", path)
+        jm = sparse.csr_matrix((probs, cols, indptr), shape=(l, l))
+        costs = None
+        if version is not None and int(version) >= 2:
+            cvals = _need(path, root, "jumpMap:costs", np.float64, probs.shape)
+            costs = sparse.csr_matrix((cvals, cols, indptr), shape=(l, l))
+        parts_raw = _json(root, "parts") or []
+        if not isinstance(parts_raw, list) or not all(isinstance(x, dict) for x in parts_raw):
+            raise ReadError(f"{root.GetPath()}.{_NS}parts: expected a JSON array of part "
+                            "records", path)
         lengths = _need(path, root, "loops:lengths", np.int32)
         jumps_raw = _get(root, "loops:jumps")
         jumps = (np.array(jumps_raw, dtype=np.int32).reshape(-1, 2) if jumps_raw is not None
@@ -611,6 +622,8 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
             diagnostics=_json(root, "diagnostics") or {},
             metadata=meta,
             name=str(_get(root, "name") or root.GetName()),
+            parts=tuple(Part.from_json(x) for x in parts_raw),
+            transition_costs=costs,
         )
     except Tf.ErrorException as exc:
         raise ReadError(f"USD error while reading the analysis: {tf_message(exc)}",

@@ -22,7 +22,9 @@ from ...errors import WriteError
 from .common import diagnostics, log, tf_message, time_codes_for
 from .schema import NAMESPACE, SCHEMA_NAME, TYPES
 
-FORMAT_VERSION = 1
+#: 2: analyses store ``jumpMap:costs`` and ``parts``; version-1 assets read with the costs
+#: recomputed.
+FORMAT_VERSION = 2
 CHUNK = 64  # frames per reconstruction chunk; its buffers stay in cache (4x faster than 512)
 
 
@@ -91,28 +93,17 @@ def _set_aj(prim: Any, name: str, value: Any) -> None:
 
 
 def _remap(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per component offset ``lo`` and power-of-two scale ``s >= max - min``.
+    """Per component offset ``lo`` and power-of-two scale ``s >= max - min`` (the formats'
+    one remap, :func:`assetjump.analysis.schema.power_of_two_scales`)."""
+    from ...analysis.schema import power_of_two_scales
 
-    Blend shape weights ``(w - lo) / s`` lie in [0, 1] (DCC importers clamp to that range);
-    a power of two keeps ``eigenframe * s`` and its inverse exact in float32.
-    """
-    w = np.asarray(weights, np.float64)
-    if w.shape[0] == 0:
-        c = w.shape[1]
-        return np.zeros(c, np.float32), np.ones(c, np.float32)
-    lo = w.min(axis=0).astype(np.float32)
-    rng = w.max(axis=0) - lo.astype(np.float64)
-    with np.errstate(divide="ignore"):
-        exp = np.where(rng > 0, np.ceil(np.log2(np.where(rng > 0, rng, 1.0))), 0.0)
-    scale = np.exp2(exp)
-    scale = np.where(scale < rng, scale * 2, scale)  # log2 rounding must never shrink it
-    scale = np.where((w - lo.astype(np.float64)).max(axis=0) > scale, scale * 2, scale)
-    return lo, scale.astype(np.float32)
+    return power_of_two_scales(weights)
 
 
 def _unit_weights(weights: np.ndarray, lo: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    w = ((np.asarray(weights, np.float64) - lo.astype(np.float64)) / scale.astype(np.float64))
-    return np.clip(w, 0.0, 1.0).astype(np.float32)
+    from ...analysis.schema import unit_weights
+
+    return unit_weights(weights, lo, scale)
 
 
 @contextlib.contextmanager
@@ -321,6 +312,7 @@ def _analysis_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -> No
     _set_aj(root, "jumpMap:rowPointers", jm.indptr)
     _set_aj(root, "jumpMap:columnIndices", jm.indices)
     _set_aj(root, "jumpMap:probabilities", jm.data)
+    _set_aj(root, "jumpMap:costs", an.transition_costs.data)
     _set_aj(root, "loops:lengths", lt.lengths)
     _set_aj(root, "loops:costs", lt.costs)
     _set_aj(root, "loops:jumpOffsets", lt.jump_offsets)
@@ -332,6 +324,7 @@ def _analysis_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -> No
     _set_aj(root, "errors", _dumps(an.errors))
     _set_aj(root, "diagnostics", _dumps(an.diagnostics))
     _set_aj(root, "metadata", _dumps({k: v for k, v in an.metadata.items() if k != "source"}))
+    _set_aj(root, "parts", _dumps([p.to_json() for p in an.parts]))
 
 
 def _conservative_bounds(rest: np.ndarray, offsets: np.ndarray,
