@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import AnalysisError
 
-__all__ = ["FIELDS", "FORMAT_VERSION", "Field", "check_analysis", "power_of_two_scales",
+__all__ = ["FIELDS", "FORMAT_VERSION", "Field", "check_analysis", "csr", "power_of_two_scales",
            "unit_weights"]
 
 #: Version of the stored analysis layout shared by the formats. 2: transition costs and
@@ -154,6 +154,51 @@ def _monotonic(field: str, offsets: np.ndarray, n: int, end: int) -> None:
 def _index_range(field: str, idx: np.ndarray, n: int) -> None:
     if idx.size and (int(idx.min()) < 0 or int(idx.max()) >= n):
         raise _fail(field, f"index outside [0, {n})")
+
+
+def csr(indptr: Any, indices: Any, data: Any, n: int, what: str = "jump_map") -> Any:
+    """An ``n x n`` CSR matrix from stored arrays, checked first (the formats' one CSR check).
+
+    Parameters
+    ----------
+    indptr : array of int, shape (n + 1,)
+        From 0, non-decreasing, ending at ``nnz``.
+    indices : array of int, shape (nnz,)
+        In ``[0, n)``.
+    data : array of float, shape (nnz,)
+        Finite, >= 0.
+    n : int
+    what : str
+        Field name for the messages.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of float64, shape (n, n)
+        int32 index arrays.
+
+    Raises
+    ------
+    AnalysisError
+        Naming ``what.indptr``, ``what.indices`` or ``what.data``.
+    """
+    from scipy import sparse
+
+    ptr = np.asarray(indptr)
+    idx = np.asarray(indices)
+    val = np.asarray(data)
+    for name, a in (("indptr", ptr), ("indices", idx)):
+        if a.ndim != 1 or (a.size and a.dtype.kind not in "iu"):
+            raise _fail(f"{what}.{name}", f"expected a 1-D integer array, got {a.dtype} "
+                                          f"{a.shape}")
+    if val.ndim != 1 or val.shape != idx.shape:
+        raise _fail(f"{what}.data", f"expected {idx.size} values, got shape {val.shape}")
+    _monotonic(f"{what}.indptr", ptr, n + 1, idx.size)
+    _index_range(f"{what}.indices", idx, n)
+    val = val.astype(np.float64)
+    _finite(f"{what}.data", val)
+    if val.size and float(val.min()) < 0:
+        raise _fail(f"{what}.data", "values must be >= 0")
+    return sparse.csr_matrix((val, idx.astype(np.int32), ptr.astype(np.int32)), shape=(n, n))
 
 
 def check_analysis(an: Any) -> None:

@@ -118,9 +118,8 @@ def read(path: Path, **options: Any) -> Animation:
 
 def read_analysis(path: Path, **options: Any) -> Any:
     """Read an Analysis written by :func:`write`."""
-    from scipy import sparse
-
     from ..analysis.result import Analysis, LoopTable
+    from ..analysis.schema import csr
     from ..errors import AssetJumpError
 
     arrays, meta = _load(path)
@@ -128,9 +127,8 @@ def read_analysis(path: Path, **options: Any) -> Any:
         raise ReadError(f"archive holds {meta.get('kind')!r}, not an analysis", path)
     try:
         l = int(_need(arrays, "weights", path).shape[0])
-        jm = sparse.csr_matrix(
-            (_need(arrays, "jump_data", path), _need(arrays, "jump_indices", path),
-             _need(arrays, "jump_indptr", path)), shape=(l, l))
+        jm = csr(_need(arrays, "jump_indptr", path), _need(arrays, "jump_indices", path),
+                 _need(arrays, "jump_data", path), l)
         loops = LoopTable(
             _need(arrays, "loop_lengths", path), _need(arrays, "loop_costs", path),
             _need(arrays, "loop_offsets", path), _need(arrays, "loop_jumps", path),
@@ -138,11 +136,8 @@ def read_analysis(path: Path, **options: Any) -> Any:
         fields: dict[str, Any] = {k: arrays.get(k) for k in _ANALYSIS_ARRAYS}
         costs = None
         if int(meta.get("version", 1)) >= 2:
-            cd = _need(arrays, "transition_costs", path)
-            if cd.shape != jm.data.shape:
-                raise ReadError(f"transition_costs: {cd.size} values for {jm.nnz} jump-map "
-                                "entries", path)
-            costs = sparse.csr_matrix((cd, jm.indices, jm.indptr), shape=(l, l))
+            costs = csr(jm.indptr, jm.indices, _need(arrays, "transition_costs", path), l,
+                        "transition_costs")
         return Analysis(
             **fields, jump_map=jm, loop_table=loops, errors=meta["errors"],
             transition_costs=costs,

@@ -723,14 +723,15 @@ def _analysis_cases(out: Path) -> list[Case]:
 
     glb("gltf_analysis_rows_not_stochastic", scale_rows, "sum to 1")
     glb("gltf_analysis_jump_negative", lambda b: b["jumpMap"]["data"].__setitem__(0, -0.5),
-        "jump map")
+        "jump_map.data")
     glb("gltf_analysis_jump_nan", lambda b: b["jumpMap"]["data"].__setitem__(0, float("nan")),
-        "jump map")
-    glb("gltf_analysis_jump_wrong_size", lambda b: b["jumpMap"]["indptr"].pop(), "index pointer")
+        "jump_map.data")
+    glb("gltf_analysis_jump_wrong_size", lambda b: b["jumpMap"]["indptr"].pop(),
+        "jump_map.indptr")
     glb("gltf_analysis_jump_column_out_of_range",
-        lambda b: b["jumpMap"]["indices"].__setitem__(0, 500), "jump map")
+        lambda b: b["jumpMap"]["indices"].__setitem__(0, 500), "jump_map.indices")
     glb("gltf_analysis_jump_indptr_decreasing",
-        lambda b: b["jumpMap"]["indptr"].__setitem__(3, 0), "csr")
+        lambda b: b["jumpMap"]["indptr"].__setitem__(3, 0), "jump_map.indptr")
     glb("gltf_analysis_future_version", lambda b: b.__setitem__("formatVersion", 99),
         "formatversion 99")
     glb("gltf_analysis_version_string", lambda b: b.__setitem__("formatVersion", "two"),
@@ -766,7 +767,7 @@ def _analysis_cases(out: Path) -> list[Case]:
     usd("usd_analysis_jump_wrong_size", "jumpMap:rowPointers",
         str(list(range(0, 2 * l, 2))), "rowpointers")
     usd("usd_analysis_jump_column_out_of_range", "jumpMap:columnIndices",
-        str([99] * (2 * l)), "jump map")
+        str([99] * (2 * l)), "jump_map.indices")
     usd("usd_analysis_future_version", "formatVersion", "99", "version")
     usd("usd_analysis_missing_mean", "mean", None, "mean")
     usd("usd_analysis_weights_short", "weights", "[0.5, 0.25]", "weights")
@@ -800,7 +801,7 @@ def _analysis_cases(out: Path) -> list[Case]:
     npz("npz_analysis_rows_not_stochastic",
         lambda a, m: a.__setitem__("jump_data", a["jump_data"] * 3), "sum to 1")
     npz("npz_analysis_jump_wrong_size",
-        lambda a, m: a.__setitem__("jump_indptr", a["jump_indptr"][:-2]), "index pointer")
+        lambda a, m: a.__setitem__("jump_indptr", a["jump_indptr"][:-2]), "jump_map.indptr")
     npz("npz_analysis_missing_eigenframes", lambda a, m: a.pop("eigenframes"), "eigenframes")
     npz("npz_analysis_future_version", lambda a, m: m.__setitem__("version", 99), "version")
     npz("npz_analysis_eigenframes_nan",

@@ -68,9 +68,9 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
     (``F_k = target_k / scale_k``, ``mean = base - sum_k offset_k F_k``), so they match the
     written analysis to float32 rounding; everything else is exact.
     """
-    from scipy import sparse
 
     from ...analysis.result import Analysis, LoopTable
+    from ...analysis.schema import csr
 
     p = Path(path)
     doc = load_document(p, max_elements=int(options.get("max_elements", DEFAULT_MAX_ELEMENTS)))
@@ -146,26 +146,11 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         data_ = _list_array(jm["data"], np.float64, "jumpMap.data", p)
         cols = _list_array(jm["indices"], np.int64, "jumpMap.indices", p)
         indptr = _list_array(jm["indptr"], np.int64, "jumpMap.indptr", p)
-        what = "extras.assetjump.jumpMap"
-        if indptr.size != l + 1:
-            raise ReadError(f"{what}: the jump map's index pointer has {indptr.size} entries, "
-                            f"expected {l + 1}", p)
-        if (indptr[0] != 0 or np.any(np.diff(indptr) < 0) or indptr[-1] != data_.size
-                or cols.size != data_.size):
-            raise ReadError(f"{what}: the jump map is not a valid {l} x {l} CSR matrix", p)
-        if cols.size and (cols.min() < 0 or cols.max() >= l):
-            raise ReadError(f"{what}: jump map column index outside [0, {l})", p)
-        if not np.isfinite(data_).all() or np.any(data_ < 0):
-            raise ReadError(f"{what}: jump map probabilities must be finite and >= 0", p)
-        jump = sparse.csr_matrix((data_, cols.astype(np.int32), indptr.astype(np.int32)),
-                                 shape=(l, l))
+        jump = csr(indptr, cols, data_, l)
         tcosts = None
         if version >= 2 or "costs" in jm:
-            cvals = _list_array(jm.get("costs"), np.float64, "jumpMap.costs", p)
-            if cvals.size != data_.size:
-                raise ReadError(f"{what}.costs: {cvals.size} values for {data_.size} "
-                                "transitions", p)
-            tcosts = sparse.csr_matrix((cvals, jump.indices, jump.indptr), shape=(l, l))
+            tcosts = csr(indptr, cols, _list_array(jm.get("costs"), np.float64,
+                                                   "jumpMap.costs", p), l, "transition_costs")
         lt = b["loopTable"]
         lengths = _list_array(lt["lengths"], np.int64, "loopTable.lengths", p)
         costs = _list_array(lt["costs"], np.float64, "loopTable.costs", p)

@@ -530,9 +530,9 @@ def read_analysis(path: Path, **opts: Any) -> Any:
 def analysis_of_stage(path: Path, stage: Any) -> Any:
     """The Analysis stored in an open stage (``path`` names it in errors)."""
     from pxr import Tf, UsdGeom, UsdSkel
-    from scipy import sparse
 
     from ...analysis.result import Analysis, LoopTable
+    from ...analysis.schema import csr
 
     try:
         root = asset_root(path, stage, "analysis")
@@ -575,14 +575,11 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
         indptr = _need(path, root, "jumpMap:rowPointers", np.int32, (l + 1,))
         probs = _need(path, root, "jumpMap:probabilities", np.float64)
         cols = _need(path, root, "jumpMap:columnIndices", np.int32)
-        if probs.shape != cols.shape or probs.ndim != 1:
-            raise ReadError(f"{root.GetPath()}: {_NS}jumpMap:probabilities and columnIndices "
-                            f"differ in length ({probs.size} vs {cols.size})", path)
-        jm = sparse.csr_matrix((probs, cols, indptr), shape=(l, l))
+        jm = csr(indptr, cols, probs, l)
         costs = None
         if version is not None and int(version) >= 2:
-            cvals = _need(path, root, "jumpMap:costs", np.float64, probs.shape)
-            costs = sparse.csr_matrix((cvals, cols, indptr), shape=(l, l))
+            costs = csr(indptr, cols, _need(path, root, "jumpMap:costs", np.float64), l,
+                        "transition_costs")
         parts_raw = _json(root, "parts") or []
         if not isinstance(parts_raw, list) or not all(isinstance(x, dict) for x in parts_raw):
             raise ReadError(f"{root.GetPath()}.{_NS}parts: expected a JSON array of part "
