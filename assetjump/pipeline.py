@@ -33,7 +33,7 @@ ProgressFn = Callable[[str, int, int], None]
 #: Every option ``process`` understands, with its default. A config file (TOML or JSON)
 #: overrides any subset; unknown keys are an error so a typo never passes silently.
 DEFAULT_OPTIONS: dict[str, Any] = {
-    "read": {},  # reader options: mesh, clip, fps, world_space
+    "read": {},  # reader options: mesh, clip, fps, space
     "analysis": {"n_components": 10, "n_velocity_components": 5},
     "analysis_formats": ["usda", "glb"],
     "sequences": [

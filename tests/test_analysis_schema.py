@@ -212,3 +212,15 @@ def test_check_analysis_names_the_field():
         dataclasses.replace(an, clips=(aj.Clip("x", 0, an.n_frames + 1),))
     with pytest.raises(aj.AnalysisError, match=r"^frame_rate: "):
         dataclasses.replace(an, frame_rate=float("nan"))
+
+
+@pytest.mark.parametrize("fmt", ["glb", "usdc"])
+def test_world_space_option_is_refused_with_the_new_name(tmp_path, fmt):
+    from assetjump.testing import wave
+
+    path = tmp_path / f"w.{fmt}"
+    aj.write(wave(6, 20), path)
+    with pytest.raises(aj.ReadError, match="world_space= is space="):
+        aj.read(path, world_space=True)
+    assert aj.read(path, space="local").n_frames == 6
+    assert aj.read(path, space="world").n_frames == 6

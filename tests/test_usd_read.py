@@ -130,7 +130,7 @@ def test_source_is_never_modified(tmp_path: Path) -> None:
     src = need(RIGGED_USDZ)
     before = _md5(src)
     aj.read(src)
-    aj.read(src, world_space=True)
+    aj.read(src, space="world")
     assert _md5(src) == before
 
 
@@ -181,14 +181,14 @@ def test_skinning_matches_independent_lbs(rigged: aj.Animation) -> None:
 def test_world_space_applies_the_authored_transforms(rigged: aj.Animation) -> None:
     from pxr import Usd
 
-    world = aj.read(RIGGED_USDZ, world_space=True)
+    world = aj.read(RIGGED_USDZ, space="world")
     stage = Usd.Stage.Open(str(RIGGED_USDZ))
     m = np.eye(4)
     for p in ("/RiggedSimple/Geom/Z_UP/Armature", "/RiggedSimple/Geom/Z_UP"):
         m = m @ np.array(stage.GetPrimAtPath(p).GetAttribute("xformOp:transform").Get())
     expect = rigged.points.astype(np.float64) @ m[:3, :3] + m[3, :3]
     np.testing.assert_allclose(world.points, expect, atol=1e-5)
-    assert world.metadata["world_space"] is True
+    assert world.metadata["space"] == "world"
     # the Z_UP group makes the cylinder stand on +Y in the Y-up stage
     lo, hi = world.bounds()
     assert hi[1] - lo[1] > 8.0 and hi[2] - lo[2] < 2.1
@@ -209,7 +209,7 @@ def test_rigged_simple_usd_and_gltf_agree_up_to_units_and_axes(rigged: aj.Animat
     from scipy.spatial import cKDTree
 
     g = aj.read(need(RIGGED_GLB))
-    u = aj.read(RIGGED_USDZ, world_space=True)
+    u = aj.read(RIGGED_USDZ, space="world")
     scale = u.metadata["meters_per_unit"] / g.metadata.get("meters_per_unit", 1.0)
     assert g.metadata.get("up_axis", "Y") == u.metadata["up_axis"] == "Y"
     a, b = u.points[0] * scale, g.points[0]

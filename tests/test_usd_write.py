@@ -463,7 +463,7 @@ def test_local_space_assets_keep_their_placement(tmp_path: Path, analysis: aj.An
     for obj, name in ((src, "anim.usdc"), (analysis, "rig.jump.usdc")):
         f = aj.write(obj, tmp_path / name)
         np.testing.assert_allclose(aj.read(f).metadata["local_to_world"], m, atol=1e-15)
-    world_src = aj.read(RIGGED_USDZ, world_space=True)
-    world_back = aj.read(tmp_path / "anim.usdc", world_space=True)
+    world_src = aj.read(RIGGED_USDZ, space="world")
+    world_back = aj.read(tmp_path / "anim.usdc", space="world")
     np.testing.assert_allclose(world_back.points, world_src.points, atol=1e-6)
     assert "local_to_world" not in world_back.metadata

@@ -291,7 +291,8 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
     fps : float, optional
         Sample rate; default the keyframe grid when uniform, else 30.
     space : {"world", "local"}
-        World space (as viewers show it) or mesh space (unskinned meshes only).
+        World space (as viewers show it, default) or mesh space (unskinned meshes only);
+        the same option name as USD's reader (``world_space=`` is refused).
     max_elements : int
         Refuse files whose decoded arrays would exceed this many values.
 
@@ -303,6 +304,9 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
         ``up_axis`` "Y", ``meters_per_unit`` 1.0, ``skinned``, ``clip_times``.
     """
     p = Path(path)
+    if "world_space" in options:
+        raise ReadError("the option world_space= is space= (space='world' or space='local'), "
+                        "the same name as for USD", p)
     if options:
         log.debug("gltf.read: ignoring options %s", sorted(options))
     if space not in ("world", "local"):

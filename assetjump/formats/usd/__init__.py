@@ -55,7 +55,7 @@ _register()
 
 
 def read(path: str | os.PathLike[str], *, mesh: str | None = None,
-         clip: str | _Seq[str] | None = None, world_space: bool = False,
+         clip: str | _Seq[str] | None = None, space: str = "local",
          fps: float | None = None, **opts: Any) -> Any:
     """Read one animated mesh as an :class:`~assetjump.Animation`.
 
@@ -68,8 +68,12 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None,
         qualify a :class:`~assetjump.ReadError` lists them.
     clip : str or sequence of str, optional
         Clip name(s) (stored by assetjump as ``assetjump:clips:*``) to keep.
-    world_space : bool
-        Apply the mesh's (animated) local-to-world transform to points and normals.
+    space : {"local", "world"}
+        The one option name for this in every format (glTF's ``space`` too):
+        ``"world"`` applies the mesh's (animated) local-to-world transform to points and
+        normals; ``"local"`` (default) keeps mesh space and records the placement so a
+        writer can restore it. The former ``world_space=`` is refused with a message
+        naming ``space``.
     fps : float, optional
         Override the stage's ``timeCodesPerSecond``.
 
@@ -79,7 +83,7 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None,
         ``points`` float32 (n_frames, n_points, 3); ``times`` in seconds from
         ``startTimeCode``; ``metadata`` with ``source``, ``prim_path``, ``up_axis``,
         ``meters_per_unit``, ``time_codes_per_second``, ``start_time_code``,
-        ``time_codes`` (first, last), ``skinned``, ``world_space``, ``normals``.
+        ``time_codes`` (first, last), ``skinned``, ``space``, ``normals``.
 
     Raises
     ------
@@ -87,11 +91,17 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None,
         Unreadable file, no / ambiguous animated mesh, fewer than 3 frames, topology that
         changes over time, missing samples, NaN points.
     """
+    from ...errors import ReadError
     from . import reading as _usd_read
 
+    if "world_space" in opts:
+        raise ReadError("the option world_space= is space= (space='world' or "
+                        "space='local'), the same name as for glTF", path)
+    if space not in ("local", "world"):
+        raise ReadError(f"space: expected 'local' or 'world', got {space!r}", path)
     with _usd_errors(path):
-        return _usd_read.read(Path(path), mesh=mesh, clip=clip, world_space=world_space,
-                              fps=fps, **opts)
+        return _usd_read.read(Path(path), mesh=mesh, clip=clip,
+                              world_space=space == "world", fps=fps, **opts)
 
 
 def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:

@@ -427,7 +427,7 @@ def read(path: Path, *, mesh: str | None = None, clip: str | Sequence[str] | Non
         "start_time_code": start,
         "time_codes": [float(tc[0]), float(tc[-1])],
         "skinned": skel_root is not None,
-        "world_space": bool(world_space),
+        "space": "world" if world_space else "local",
         "normals": normals_kind,
     }
     # read-only arrays are taken over by Animation without another copy
