@@ -11,8 +11,6 @@ import assetjump as aj
 from assetjump.formats import gltf
 from assetjump.formats.gltf import validation
 
-pytest.importorskip("assetjump.analysis.jumpmap", reason="analysis engine not present")
-pytest.importorskip("assetjump.synthesis.walk", reason="synthesis engine not present")
 VALIDATOR = validation._tools_dir() is not None and shutil.which("node") is not None
 
 

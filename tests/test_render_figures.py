@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_render_raster import compare_golden, load
 
 import assetjump as aj
 from assetjump.analysis.result import Analysis, LoopTable
@@ -24,10 +25,6 @@ from assetjump.render.figures import (
 )
 from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 from assetjump.testing.synthetic import multi_clip, wave
-
-oiio = pytest.importorskip("OpenImageIO")
-
-from test_render_raster import compare_golden, load  # noqa: E402
 
 
 # -- fixtures --------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import OpenImageIO as oiio  # a hard runtime dependency: its absence fails
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -18,8 +19,6 @@ from assetjump.render._image import read_provenance
 from assetjump.render.camera import Camera, fit_camera
 from assetjump.render.raster import Style, fan_edge_mask, render, srgb_to_linear
 from assetjump.testing.synthetic import grid_topology, wave
-
-oiio = pytest.importorskip("OpenImageIO")
 
 GOLDEN = Path(__file__).parent / "golden"
 DATA = Path(__file__).parents[1] / ".." / "shared" / "data"

@@ -8,14 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_usd_support import RIGGED_GLB, RIGGED_USDZ, need
 
-pxr = pytest.importorskip("pxr")
-
-from test_usd_support import RIGGED_GLB, RIGGED_USDZ, need  # noqa: E402
-
-import assetjump as aj  # noqa: E402
-import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
-from assetjump.errors import ReadError  # noqa: E402
+import assetjump as aj
+import assetjump.formats.usd
+from assetjump.errors import ReadError
 
 
 def _md5(p: Path) -> str:

@@ -10,16 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis
 
-pxr = pytest.importorskip("pxr")
-
-from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis  # noqa: E402
-
-import assetjump as aj  # noqa: E402
-import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
-from assetjump.cli._main import main  # noqa: E402
-from assetjump.formats import usd  # noqa: E402
-from assetjump.formats._registry import FormatSpec  # noqa: E402
+import assetjump as aj
+import assetjump.formats.usd
+from assetjump.cli._main import main
+from assetjump.formats import usd
+from assetjump.formats._registry import FormatSpec
 
 
 @pytest.fixture(scope="module")

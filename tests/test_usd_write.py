@@ -16,17 +16,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis
 
-pxr = pytest.importorskip("pxr")
-
-from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis  # noqa: E402
-
-import assetjump as aj  # noqa: E402
-import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
-from assetjump.animation import vertex_normals  # noqa: E402
-from assetjump.errors import ReadError, WriteError  # noqa: E402
-from assetjump.formats.usd import schema as _usd_schema  # noqa: E402
-from assetjump.formats.usd import writing as _usd_write  # noqa: E402
+import assetjump as aj
+import assetjump.formats.usd
+from assetjump.animation import vertex_normals
+from assetjump.errors import ReadError, WriteError
+from assetjump.formats.usd import schema as _usd_schema
+from assetjump.formats.usd import writing as _usd_write
 
 SUFFIXES = ("usda", "usdc", "usdz")
 
