@@ -147,13 +147,13 @@ def test_blendshapes_in_betweens_match_the_ground_truth_mesh() -> None:
     # no default prim: the whole stage; the two meshes sit under different transforms,
     # so both are read in world space, where the ground truth is 12 units along +x
     assert [p.source["prim"] for p in whole.parts] == ["/GroundTruth/Mesh", "/TestPlane/Mesh"]
-    assert whole.metadata["world_space"] is True and whole.n_frames == 3
+    assert whole.metadata["space"] == "world" and whole.n_frames == 3
     truth = _part(whole, "/GroundTruth/Mesh").astype(np.float64)
     plane = _part(whole, "/TestPlane/Mesh").astype(np.float64)
     np.testing.assert_allclose(truth - [12.0, 0.0, 0.0], plane, atol=1e-4)
     assert whole.parts[1].material == "/Materials/lambert1"
     only = aj.read(SHAPES, root="/TestPlane")
-    assert len(only.parts) == 1 and only.metadata["world_space"] is False
+    assert len(only.parts) == 1 and only.metadata["space"] == "local"
     np.testing.assert_allclose(only.points, _baked_points(SHAPES, "/TestPlane/Mesh",
                                                           _time_codes(only)), atol=1e-5)
 
@@ -171,7 +171,7 @@ def test_interpolation_test_reads_every_xform_animated_mesh_in_world_space() -> 
     assert [p.source["prim"] for p in a.parts] == moving  # the static Plane is not read
     n, f = _mesh_facts(INTERP, moving)
     assert a.n_points == n and a.n_faces == f
-    assert a.n_frames == 42 and a.metadata["world_space"] is True
+    assert a.n_frames == 42 and a.metadata["space"] == "world"
     tc = _time_codes(a)
     for part in a.parts:
         prim = stage.GetPrimAtPath(part.source["prim"])

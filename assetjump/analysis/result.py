@@ -136,6 +136,13 @@ class LoopTable:
         return np.setdiff1d(all_, self.lengths).astype(np.int32)
 
 
+def _facade() -> Any:
+    """The ``assetjump`` package, which owns the file formats (this module knows none)."""
+    import importlib
+
+    return importlib.import_module(__name__.split(".")[0])
+
+
 @dataclass(frozen=True, eq=False)
 class Analysis:
     """Everything the paper's analysis produces, plus the options used.
@@ -182,6 +189,12 @@ class Analysis:
     parts : tuple of Part
         The source animation's part table (:attr:`assetjump.Animation.parts`): which
         points and faces of ``mean`` / ``eigenframes`` belong to which source mesh.
+    transition_costs : scipy.sparse.csr_matrix of float64, shape (l, l)
+        Cost ``C_ij >= 0`` of every kept transition (:mod:`assetjump.analysis.jumpmap`),
+        with exactly ``jump_map``'s ``indptr``/``indices``; what synthesis walks by, computed
+        by :func:`~assetjump.analysis.analyze` and stored by every format. When omitted
+        (a hand-made analysis, a file of an older format version) it is recomputed once at
+        construction from the stored weights and options.
     """
 
     mean: np.ndarray
@@ -207,29 +220,23 @@ class Analysis:
     metadata: Mapping[str, Any] = field(default_factory=dict)
     name: str = "analysis"
     parts: tuple[Part, ...] = ()
+    transition_costs: Any = None  # scipy.sparse.csr_matrix, like jump_map
 
     def __post_init__(self) -> None:
-        l, c = self.weights.shape
-        n = self.mean.shape[0]
+        from . import jumpmap
+        from .schema import check_analysis
+
         try:
-            object.__setattr__(self, "parts", check_parts(self.parts, n, self.topology.n_faces))
+            object.__setattr__(self, "parts", check_parts(self.parts, self.mean.shape[0],
+                                                          self.topology.n_faces))
         except AnimationError as exc:
             raise AnalysisError(str(exc)) from None
-        if self.eigenframes.shape != (c, n, 3):
-            raise AnalysisError(
-                f"eigenframes: expected shape {(c, n, 3)}, got {self.eigenframes.shape}"
-            )
-        if self.jump_map.shape != (l, l):
-            raise AnalysisError(f"jump_map: expected shape {(l, l)}, got {self.jump_map.shape}")
-        if self.times.shape != (l,):
-            raise AnalysisError(f"times: expected shape ({l},), got {self.times.shape}")
-        cv = self.velocity_weights.shape[1]
-        if self.velocity_weights.shape[0] != l or self.velocity_eigenframes.shape != (cv, n, 3):
-            raise AnalysisError("velocity basis: shapes do not match weights / mean")
-        if self.normal_offsets is not None and self.normal_offsets.shape != (c, n, 3):
-            raise AnalysisError(
-                f"normal_offsets: expected shape {(c, n, 3)}, got {self.normal_offsets.shape}"
-            )
+        # every stored field against the others, before anything (the cost recomputation
+        # below, synthesis) indexes with them
+        check_analysis(self)
+        costs = (jumpmap.recompute_costs(self) if self.transition_costs is None
+                 else self.transition_costs)
+        object.__setattr__(self, "transition_costs", jumpmap.check_costs(self.jump_map, costs))
 
     @property
     def n_frames(self) -> int:
@@ -256,19 +263,15 @@ class Analysis:
         return self.parts or whole_part(self.name, self.n_points, self.topology.n_faces)
 
     def save(self, path: Any) -> None:
-        """Write the lossless native form (an ``.npz`` archive, deterministic bytes), as
-        ``aj.write(analysis, path, format="npz")``."""
-        from ..formats import write
-
-        write(self, path, format="npz")
+        """Write the lossless native form (an ``.npz`` archive, deterministic bytes): the
+        facade's ``aj.write(analysis, path, format="npz")`` (analysis knows no files)."""
+        _facade().write(self, path, format="npz")
 
     @classmethod
     def load(cls, path: Any) -> Analysis:
-        """Read an analysis written by :meth:`save`, as ``aj.read_analysis(path,
+        """Read an analysis written by :meth:`save`: the facade's ``aj.read_analysis(path,
         format="npz")`` (validated like every analysis read)."""
-        from ..formats import read_analysis
-
-        return read_analysis(path, format="npz")
+        return _facade().read_analysis(path, format="npz")
 
     def reconstruct_points(self, weights: np.ndarray) -> np.ndarray:
         """Positions from position weights.

@@ -55,8 +55,8 @@ _register()
 
 
 def read(path: str | os.PathLike[str], *, mesh: str | None = None, root: str | None = None,
-         clip: str | _Seq[str] | None = None, world_space: bool = False,
-         fps: float | None = None) -> Any:
+         clip: str | _Seq[str] | None = None, space: str = "local",
+         fps: float | None = None, world_space: Any = None) -> Any:
     """Read the whole animated asset (or one mesh) as one :class:`~assetjump.Animation`.
 
     Every animated ``Mesh`` under the default prim (or under ``root``) is a *part*: meshes
@@ -81,9 +81,13 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None, root: str | N
         prim: the whole stage).
     clip : str or sequence of str, optional
         Clip name(s) (stored by assetjump as ``assetjump:clips:*``) to keep.
-    world_space : bool
-        Apply the meshes' local-to-world transforms to points and normals. Always on when
-        a part's transform is animated or parts sit under different transforms.
+    space : {"local", "world"}
+        The one option name for this in every format (glTF's ``space`` too):
+        ``"world"`` applies the meshes' (animated) local-to-world transforms to points and
+        normals; ``"local"`` (default) keeps mesh space and records the placement so a
+        writer can restore it. World space is used anyway when a part's transform is
+        animated or parts sit under different transforms. The former ``world_space=`` is
+        refused with a message naming ``space``.
     fps : float, optional
         Override the stage's ``timeCodesPerSecond``.
 
@@ -94,7 +98,7 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None, root: str | N
         parts; ``times`` in seconds from ``startTimeCode``; ``parts``; ``metadata`` with
         ``source``, ``prim_path`` (the mesh, or the root read), ``up_axis``,
         ``meters_per_unit``, ``time_codes_per_second``, ``start_time_code``,
-        ``time_codes`` (first, last), ``skinned``, ``world_space``, ``normals``, and
+        ``time_codes`` (first, last), ``skinned``, ``space``, ``normals``, and
         ``local_to_world`` (16 floats) when local-space parts share a non-identity
         placement.
 
@@ -104,11 +108,17 @@ def read(path: str | os.PathLike[str], *, mesh: str | None = None, root: str | N
         Unreadable file, no animated mesh, unknown ``mesh``/``root``, fewer than 3 frames,
         a part whose topology changes over time, NaN points.
     """
+    from ...errors import ReadError
     from . import reading as _usd_read
 
+    if world_space is not None:
+        raise ReadError("the option world_space= is space= (space='world' or "
+                        "space='local'), the same name as for glTF", path)
+    if space not in ("local", "world"):
+        raise ReadError(f"space: expected 'local' or 'world', got {space!r}", path)
     with _usd_errors(path):
         return _usd_read.read(Path(path), mesh=mesh, root=root, clip=clip,
-                              world_space=world_space, fps=fps)
+                              world_space=space == "world", fps=fps)
 
 
 def read_analysis(path: str | os.PathLike[str]) -> Any:

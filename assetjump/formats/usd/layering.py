@@ -109,7 +109,7 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], n_points: int,
             return None
         if top.GetPath() not in retype:
             retype.append(top.GetPath())
-    world = bool(meta.get("world_space"))
+    world = meta.get("space") == "world" or bool(meta.get("world_space"))  # 2nd: older files
     placement = None
     m = meta.get("local_to_world")
     if not world and isinstance(m, (list, tuple)) and len(m) == 16:

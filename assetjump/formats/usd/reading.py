@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ...animation import Animation, Clip, Topology
+from ...animation import Animation, Clip, Part, Topology
 from ...errors import AnimationError, AssetJumpError, ReadError
 from .common import diagnostics, open_stage, stage_meta, tf_message
 
@@ -501,8 +501,6 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
     """
     from pxr import Tf, UsdGeom, UsdSkel
 
-    from ...animation import Part
-
     stage = open_stage(path)
     where = mesh or root or "the meshes"
     try:
@@ -584,7 +582,7 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         else meta["start_time_code"],
         "time_codes": [float(tc[0]), float(tc[-1])],
         "skinned": any(d.skinned for d in data),
-        "world_space": world,
+        "space": "world" if world else "local",
         "normals": kinds[0] if len(kinds) == 1 else ", ".join(kinds),
     }
     if mesh is None and root is not None:
@@ -698,8 +696,6 @@ def _part_meshes(path: Path, root: Any) -> list[tuple[Any, list[Any]]]:
 
 
 def _parts_of(path: Path, root: Any) -> tuple[Any, ...]:
-    from ...animation import Part
-
     data = _json(root, "parts")
     if data is None:
         return ()
@@ -719,9 +715,9 @@ def read_analysis(path: Path) -> Any:
 def analysis_of_stage(path: Path, stage: Any) -> Any:
     """The Analysis stored in an open stage (``path`` names it in errors)."""
     from pxr import Tf, UsdGeom, UsdSkel
-    from scipy import sparse
 
     from ...analysis.result import Analysis, LoopTable
+    from ...analysis.schema import csr
 
     try:
         root = asset_root(path, stage, "analysis")
@@ -775,9 +771,13 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
         else:
             nrm_off = None
         indptr = _need(path, root, "jumpMap:rowPointers", np.int32, (l + 1,))
-        jm = sparse.csr_matrix(
-            (_need(path, root, "jumpMap:probabilities", np.float64),
-             _need(path, root, "jumpMap:columnIndices", np.int32), indptr), shape=(l, l))
+        probs = _need(path, root, "jumpMap:probabilities", np.float64)
+        cols = _need(path, root, "jumpMap:columnIndices", np.int32)
+        jm = csr(indptr, cols, probs, l)
+        costs = None
+        if version is not None and int(version) >= 2:
+            costs = csr(indptr, cols, _need(path, root, "jumpMap:costs", np.float64), l,
+                        "transition_costs")
         lengths = _need(path, root, "loops:lengths", np.int32)
         jumps_raw = _get(root, "loops:jumps")
         jumps = (np.array(jumps_raw, dtype=np.int32).reshape(-1, 2) if jumps_raw is not None
@@ -813,6 +813,7 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
             metadata=meta,
             name=str(_get(root, "name") or root.GetName()),
             parts=parts,
+            transition_costs=costs,
         )
     except Tf.ErrorException as exc:
         raise ReadError(f"USD error while reading the analysis: {tf_message(exc)}",
