@@ -16,11 +16,18 @@ Deterministic: a fixed seed for the start block and the signs of :func:`sign_con
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
 
 __all__ = ["sign_convention", "top_eigh"]
+
+log = logging.getLogger("assetjump.analysis.eigenframes")
+
+#: Products with the operator after which the best Ritz pairs are taken as they are (a
+#: residual floor above ``tol`` from rounding in the operator must not loop forever).
+MAX_PRODUCTS = 300
 
 #: Residual bound of a converged Ritz pair, relative to the largest eigenvalue. An
 #: eigenvector's error is the residual over the gap to the next eigenvalue: at 1e-11 the
@@ -124,6 +131,8 @@ def _block_krylov(op: Any, n: int, k: int, tol: float, block: int | None,
     w = np.empty((n, cap))
     t = np.zeros((cap, cap))
     d = 0
+    products = 0
+    worst = np.inf
     nxt = rng.standard_normal((n, b))
     while True:
         # the next block, orthogonal to the whole current basis (before any restart: the
@@ -145,6 +154,7 @@ def _block_krylov(op: Any, n: int, k: int, tol: float, block: int | None,
             d = keep
         q[:, d : d + m] = qb
         w[:, d : d + m] = op @ qb
+        products += 1
         t[: d + m, d : d + m] = q[:, : d + m].T @ w[:, d : d + m]
         t[d : d + m, :d] = t[:d, d : d + m].T
         d += m
@@ -156,9 +166,16 @@ def _block_krylov(op: Any, n: int, k: int, tol: float, block: int | None,
             sk = s[:, :k]
             res = w[:, :d] @ sk - (q[:, :d] @ sk) * theta[:k]
             scale = max(float(theta[0]), np.finfo(np.float64).tiny)
-            if float(np.linalg.norm(res, axis=0).max()) <= tol * scale:
+            worst = float(np.linalg.norm(res, axis=0).max()) / scale
+            if worst <= tol:
                 break
+        if products >= MAX_PRODUCTS:
+            log.info("eigenpairs: stopped after %d products at relative residual %.1e "
+                     "(tolerance %.1e)", products, worst, tol)
+            break
         nxt = w[:, d - m : d]
+    log.debug("eigenpairs: k=%d, block %d, %d products, basis %d, relative residual %.1e",
+              k, b, products, d, worst)
     theta, s = np.linalg.eigh((t[:d, :d] + t[:d, :d].T) / 2)
     theta, s = theta[::-1][:k], s[:, ::-1][:, :k]
     vecs = q[:, :d] @ s
