@@ -275,6 +275,7 @@ def jump_map(
     jm_options: JumpMapOptions,
     de_options: DeadEndOptions,
     options: SparseOptions,
+    frame_rate: float = 30.0,
 ) -> tuple[Any, Any, float, float, dict[str, Any], dict[str, Any], dict[str, Any]]:
     """The pruned, dead-end-free jump map of a long animation from sparse candidates.
 
@@ -287,6 +288,8 @@ def jump_map(
         The same options as the dense stages (see the module docstring for where the
         sparse path approximates).
     options : SparseOptions
+    frame_rate : float
+        For the dead-end options' minimum cycle length in seconds.
 
     Returns
     -------
@@ -301,7 +304,7 @@ def jump_map(
     """
     from scipy.sparse.csgraph import connected_components
 
-    from .deadends import _largest, _reaches
+    from .deadends import _largest, _reaches, near_transitions
 
     l = weights.shape[0]
     w = np.ascontiguousarray(weights, dtype=np.float64)
@@ -341,6 +344,10 @@ def jump_map(
 
     norm_p = normalisers(r, x)
     norm_ps = normalisers(r, xs)
+    # skips and short in-clip cycles (deadends.near_transitions), as in the dense path: out
+    # of the future cost, scored for pruning (row maxima, neighbours), dropped after it
+    far = ~near_transitions(r, c, segments, de_options, frame_rate)
+    far |= ~(np.bincount(r, weights=far, minlength=l) > 0)[r]  # a row keeps some transition
 
     def p_hat_of(pp: np.ndarray, pps: np.ndarray) -> np.ndarray:
         return (opts.q + (1 - opts.q) * pp) * (opts.q_star + (1 - opts.q_star) * pps)
@@ -349,7 +356,8 @@ def jump_map(
     fc_info: dict[str, Any] = {}
     m_col = np.ones(l)
     if de_options.dead_ends == "future-cost":
-        cp = _csr(r, c, cost if de_options.p == 1 else np.power(cost, de_options.p), l)
+        cp = _csr(r[far], c[far], (cost if de_options.p == 1
+                                   else np.power(cost, de_options.p))[far], l)
         # _csr sorts by (row, col) like r, c (np.unique order): data aligned with r, c
         m, it, ok = _future_cost(cp, float(de_options.alpha), float(de_options.tol))
         if not ok:
@@ -412,6 +420,11 @@ def jump_map(
         best = _row_argmin(-s, order_ptr)
         keep[best[empty]] = True
     keep &= s > 0
+    keep &= far
+    lost = np.bincount(r, weights=keep.astype(np.float64), minlength=l) == 0
+    if lost.any():
+        best = _row_argmin(np.where(far & (s > 0), -s, np.inf), order_ptr)
+        keep[best[lost]] = True
     kr, kc, kd, kcost = r[keep], c[keep], s[keep], cost[keep]
     sums = np.bincount(kr, weights=kd, minlength=l)
     if np.any(sums <= 0):
