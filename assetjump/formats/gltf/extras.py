@@ -33,7 +33,7 @@ PLAYER = {
                          "blend_mode": "crossfade", "history": None, "rng": "portable",
                          "max_blend": 10},
     "window": 64,
-    "steerStep": 0.25,
+    "steerStep": 0.5,
     "rng": {"algorithm": "pcg32", "reference": "pcg_basic.c pcg32_srandom_r",
             "initstate": "seed mod 2**64", "initseq": 54, "uniform": "(out + 0.5) / 2**32"},
 }
