@@ -210,11 +210,18 @@ def test_sparse_candidates_are_each_rows_cheapest():
     _, cost, _, _ = jumpmap.scores_and_costs(an.weights, an.velocity_weights, seg,
                                              jumpmap.JumpMapOptions())
     jm = an.jump_map
+    from assetjump.analysis import deadends
+
+    # the k cheapest, less the skips and short in-clip cycles (deadends.near_transitions)
+    near = deadends.near_matrix(np.isfinite(cost), seg, deadends.DeadEndOptions(),
+                                anim.frame_rate)
     for i in range(anim.n_frames):
         row = jm.indices[jm.indptr[i] : jm.indptr[i + 1]]
         assert i not in row
-        brute = np.sort(cost[i][np.isfinite(cost[i])])[:k]
-        got = np.sort(cost[i, row])[:k]
+        fin = np.flatnonzero(np.isfinite(cost[i]))
+        cheapest = fin[np.argsort(cost[i, fin], kind="stable")[:k]]
+        brute = np.sort(cost[i, cheapest[~near[i, cheapest]]])
+        got = np.sort(cost[i, row])[:brute.size]
         np.testing.assert_allclose(got, brute, rtol=1e-9, atol=1e-12)
 
 
@@ -242,9 +249,9 @@ def test_sparse_long_input_is_row_stochastic_without_dead_ends():
         assert (np.asarray(jm[frames, np.roll(frames, -1)]).ravel() > 0).all()
     seq = aj.generate(an, n_frames=500, seed=1)
     assert seq.source_frames.size == 500
-    # a fresh copy (as read back from a file) recomputes its costs pair by pair
+    # without stored costs (a file of an older version) they are recomputed pair by pair
     cached = jumpmap.transition_costs(an)
-    fresh = dataclasses.replace(an)
+    fresh = dataclasses.replace(an, transition_costs=None)
     assert fresh is not an
     again = jumpmap.transition_costs(fresh)
     np.testing.assert_array_equal(again.indices, cached.indices)

@@ -16,17 +16,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis
 
-pxr = pytest.importorskip("pxr")
-
-from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis  # noqa: E402
-
-import assetjump as aj  # noqa: E402
-import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
-from assetjump.animation import vertex_normals  # noqa: E402
-from assetjump.errors import ReadError, WriteError  # noqa: E402
-from assetjump.formats.usd import schema as _usd_schema  # noqa: E402
-from assetjump.formats.usd import writing as _usd_write  # noqa: E402
+import assetjump as aj
+import assetjump.formats.usd
+from assetjump.animation import vertex_normals
+from assetjump.errors import ReadError, WriteError
+from assetjump.formats.usd import schema as _usd_schema
+from assetjump.formats.usd import writing as _usd_write
 
 SUFFIXES = ("usda", "usdc", "usdz")
 
@@ -251,8 +248,9 @@ def test_refuses_unknown_objects_and_options(tmp_path: Path, analysis: aj.Analys
         usd.write(object(), tmp_path / "x.usda")
     with pytest.raises(WriteError, match="bake= applies to sequences"):
         usd.write(analysis, tmp_path / "x.usda", bake="points")
-    with pytest.raises(WriteError, match="unknown USD writer option"):
-        usd.write(analysis, tmp_path / "x.usda", compress=True)
+    # every option is a keyword of the signature (the facade refuses others by name)
+    with pytest.raises(TypeError, match="compress"):
+        usd.write(analysis, tmp_path / "x.usda", compress=True)  # type: ignore[call-arg]
     with pytest.raises(ReadError, match="no assetjump analysis"):
         aj.read_analysis(need(RIGGED_USDZ))
 
@@ -463,7 +461,7 @@ def test_local_space_assets_keep_their_placement(tmp_path: Path, analysis: aj.An
     for obj, name in ((src, "anim.usdc"), (analysis, "rig.jump.usdc")):
         f = aj.write(obj, tmp_path / name)
         np.testing.assert_allclose(aj.read(f).metadata["local_to_world"], m, atol=1e-15)
-    world_src = aj.read(RIGGED_USDZ, world_space=True)
-    world_back = aj.read(tmp_path / "anim.usdc", world_space=True)
+    world_src = aj.read(RIGGED_USDZ, space="world")
+    world_back = aj.read(tmp_path / "anim.usdc", space="world")
     np.testing.assert_allclose(world_back.points, world_src.points, atol=1e-6)
     assert "local_to_world" not in world_back.metadata

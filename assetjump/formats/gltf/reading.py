@@ -508,7 +508,7 @@ def _topology_changes(doc: Document, anim_index: int, sources: list[_Source]) ->
 def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
          clip: str | int | SequenceABC[str | int] | None = None, fps: float | None = None,
          space: str = "world", max_elements: int = DEFAULT_MAX_ELEMENTS,
-         reference: bool = False) -> Animation:
+         reference: bool = False, world_space: Any = None) -> Animation:
     """Read every animated mesh of a glTF asset (or one, with ``mesh=``) as one animation.
 
     Parts: every mesh node of the default scene whose world-space geometry changes under
@@ -545,8 +545,10 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
     fps : float, optional
         Sample rate for every clip (see above for the default).
     space : {"world", "local"}
-        World space (as viewers show it) or mesh space (node transforms of unskinned
-        parts ignored).
+        World space (as viewers show it, default) or mesh space (node transforms of
+        unskinned parts ignored); the same option name as USD's reader.
+    world_space : None
+        Refused: the option is ``space=`` (declared only to say so).
     max_elements : int
         Refuse files whose decoded arrays would exceed this many values.
     reference : bool
@@ -564,6 +566,9 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
         ``morph_targets``.
     """
     p = Path(path)
+    if world_space is not None:
+        raise ReadError("the option world_space= is space= (space='world' or space='local'), "
+                        "the same name as for USD", p)
     if space not in ("world", "local"):
         raise ReadError(f"space must be 'world' or 'local', got {space!r}", p)
     if fps is not None and not (np.isfinite(fps) and fps > 0):

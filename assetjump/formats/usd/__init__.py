@@ -54,47 +54,74 @@ def _register() -> None:
 _register()
 
 
-def read(path: str | os.PathLike[str], *, mesh: str | None = None,
-         clip: str | _Seq[str] | None = None, world_space: bool = False,
-         fps: float | None = None, **opts: Any) -> Any:
-    """Read one animated mesh as an :class:`~assetjump.Animation`.
+def read(path: str | os.PathLike[str], *, mesh: str | None = None, root: str | None = None,
+         clip: str | _Seq[str] | None = None, space: str = "local",
+         fps: float | None = None, world_space: Any = None) -> Any:
+    """Read the whole animated asset (or one mesh) as one :class:`~assetjump.Animation`.
+
+    Every animated ``Mesh`` under the default prim (or under ``root``) is a *part*: meshes
+    with time-sampled ``points``, meshes UsdSkel deforms (joints and/or blend shapes,
+    baked with ``UsdSkel.BakeSkinning`` into the stage's session layer, so the file is
+    never modified), and meshes moved by an animated transform of their own or of an
+    ancestor. Meshes that never move are not read. The parts are read jointly: points
+    concatenated in prim traversal order, face indices offset per part, one
+    :class:`~assetjump.Part` each in ``Animation.parts`` (source ``{"prim": path}``,
+    material = the bound material's path). Frames are every time code of the stage's
+    range in steps of one code, as usdview plays it (keys in between are interpolated by
+    USD), not only the authored samples.
 
     Parameters
     ----------
     path : path-like
         ``.usd``, ``.usda``, ``.usdc`` or ``.usdz``.
     mesh : str, optional
-        Prim path of the mesh. By default the one animated mesh of the stage; when several
-        qualify a :class:`~assetjump.ReadError` lists them.
+        Prim path of one mesh to read alone (it must be animated).
+    root : str, optional
+        Prim path whose subtree is read instead of the default prim's (without a default
+        prim: the whole stage).
     clip : str or sequence of str, optional
         Clip name(s) (stored by assetjump as ``assetjump:clips:*``) to keep.
-    world_space : bool
-        Apply the mesh's (animated) local-to-world transform to points and normals.
+    space : {"local", "world"}
+        The one option name for this in every format (glTF's ``space`` too):
+        ``"world"`` applies the meshes' (animated) local-to-world transforms to points and
+        normals; ``"local"`` (default) keeps mesh space and records the placement so a
+        writer can restore it. World space is used anyway when a part's transform is
+        animated or parts sit under different transforms. The former ``world_space=`` is
+        refused with a message naming ``space``.
     fps : float, optional
         Override the stage's ``timeCodesPerSecond``.
 
     Returns
     -------
     Animation
-        ``points`` float32 (n_frames, n_points, 3); ``times`` in seconds from
-        ``startTimeCode``; ``metadata`` with ``source``, ``prim_path``, ``up_axis``,
+        ``points`` float32 (n_frames, n_points, 3) with ``n_points`` the sum over the
+        parts; ``times`` in seconds from ``startTimeCode``; ``parts``; ``metadata`` with
+        ``source``, ``prim_path`` (the mesh, or the root read), ``up_axis``,
         ``meters_per_unit``, ``time_codes_per_second``, ``start_time_code``,
-        ``time_codes`` (first, last), ``skinned``, ``world_space``, ``normals``.
+        ``time_codes`` (first, last), ``skinned``, ``space``, ``normals``, and
+        ``local_to_world`` (16 floats) when local-space parts share a non-identity
+        placement.
 
     Raises
     ------
     ReadError
-        Unreadable file, no / ambiguous animated mesh, fewer than 3 frames, topology that
-        changes over time, missing samples, NaN points.
+        Unreadable file, no animated mesh, unknown ``mesh``/``root``, fewer than 3 frames,
+        a part whose topology changes over time, NaN points.
     """
+    from ...errors import ReadError
     from . import reading as _usd_read
 
+    if world_space is not None:
+        raise ReadError("the option world_space= is space= (space='world' or "
+                        "space='local'), the same name as for glTF", path)
+    if space not in ("local", "world"):
+        raise ReadError(f"space: expected 'local' or 'world', got {space!r}", path)
     with _usd_errors(path):
-        return _usd_read.read(Path(path), mesh=mesh, clip=clip, world_space=world_space,
-                              fps=fps, **opts)
+        return _usd_read.read(Path(path), mesh=mesh, root=root, clip=clip,
+                              world_space=space == "world", fps=fps)
 
 
-def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
+def read_analysis(path: str | os.PathLike[str]) -> Any:
     """Read the :class:`~assetjump.Analysis` stored in an asset written by :func:`write`.
 
     Eigenframes, weights, jump map and loop table come back bit-exact (float32 data).
@@ -102,7 +129,7 @@ def read_analysis(path: str | os.PathLike[str], **opts: Any) -> Any:
     from . import reading as _usd_read
 
     with _usd_errors(path):
-        return _usd_read.read_analysis(Path(path), **opts)
+        return _usd_read.read_analysis(Path(path))
 
 
 @contextlib.contextmanager
@@ -121,19 +148,38 @@ def _usd_errors(path: str | os.PathLike[str]) -> Iterator[None]:
 
 
 def write(obj: Any, path: str | os.PathLike[str], *, bake: str = "weights",
-          **opts: Any) -> None:
+          flatten: bool = False) -> None:
     """Write an Animation, Analysis or Sequence to exactly one file at ``path``.
+
+    An Analysis or Sequence read from a USD asset (``metadata["source"]`` and a ``{"prim":
+    ...}`` part table) is written *over its source*: the output's root layer sublayers the
+    source by a path relative to the output's folder and overrides only the part meshes
+    (the mean as points, their slices of the eigenframes as blend shapes, a rigid binding
+    to one assetjump skeleton and SkelAnimation, ``!resetXformStack!`` when the points are
+    in world space), so materials, bindings, primvars, other prims and stage metadata are
+    the source's. Otherwise a standalone ``SkelRoot`` asset is built.
 
     Parameters
     ----------
     obj : Animation, Analysis or Sequence
     path : path-like
-        The suffix picks usda (text), usdc/usd (crate) or usdz (package of one usdc).
+        The suffix picks usda (text), usdc/usd (crate) or usdz. A ``.usdz`` over a source
+        is flattened and packaged with every asset it names (textures), self-contained.
     bake : {"weights", "points"}
         Sequences only: a SkelAnimation of generated weights over the analysis' blend
-        shapes (compact), or a plain mesh with time-sampled points, normals, velocities.
+        shapes (compact), or time-sampled points, normals, velocities.
+    flatten : bool
+        Over a source: write one layer holding the composed result (no sublayer; asset
+        paths relative to the output's folder) for pipelines that want no reference.
 
-    Output is deterministic: the same object and options give byte-identical files.
+    Output is deterministic: the same object and options give byte-identical files. The
+    source is never modified.
+
+    Raises
+    ------
+    WriteError
+        Unknown object, bad ``bake``, a source asset path (texture) that cannot be
+        resolved or read; nothing is written then.
     """
     from ...analysis.result import Analysis
     from ...animation import Animation
@@ -142,14 +188,16 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str = "weights",
 
     p = Path(path)
     if isinstance(obj, Sequence):
-        _usd_write.write_sequence(obj, p, bake=bake, **opts)
+        _usd_write.write_sequence(obj, p, bake=bake, flatten=flatten)
         return
     if bake != "weights":
         raise WriteError("bake= applies to sequences only", p)
     if isinstance(obj, Analysis):
-        _usd_write.write_analysis(obj, p, **opts)
+        _usd_write.write_analysis(obj, p, flatten=flatten)
     elif isinstance(obj, Animation):
-        _usd_write.write_animation(obj, p, **opts)
+        if flatten:
+            raise WriteError("flatten= applies to analyses and sequences only", p)
+        _usd_write.write_animation(obj, p)
     else:
         raise WriteError(f"USD cannot store {type(obj).__name__}", p)
 
