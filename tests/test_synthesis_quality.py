@@ -104,7 +104,9 @@ def test_steering_miss_is_named_with_its_reason():
 def test_punk_death_trap_real():
     """The shared Punk "Death" clip ends in two identical frames: 267 s of ping-pong."""
     path = data_file("gltf", "Punk", "Punk.glb")
-    anim = aj.read(path, clip="Death")
+    # the body mesh, as the one-mesh reader read this file when the case was found (the
+    # whole-asset read of all 4 meshes is another analysis)
+    anim = aj.read(path, clip="Death", mesh="Punk_Body")
     paper = quality_report(aj.analyze(anim, **PAPER))
     assert paper["random"]["stutter_s"] > 5
     now = quality_report(aj.analyze(anim))
@@ -114,7 +116,10 @@ def test_punk_death_trap_real():
 def test_matt_every_clip_pair_reached_real():
     """78 of Matt's 380 clip pairs were never reached when steering planned to the jump's
     target instead of where the blend lets the walk continue."""
-    an = aj.analyze(aj.read(data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb")))
+    # the knife prop, as the one-mesh reader read this file when the case was found (the
+    # whole character is another analysis)
+    an = aj.analyze(aj.read(data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb"),
+                            mesh="Knife"))
     s = quality_report(an)["steering"]
     assert s["pairs"] == 380 and s["reached"] == 380, s["missed"][:3]
     assert s["p90_excess_s"] <= TARGETS["steer_excess_s"]
