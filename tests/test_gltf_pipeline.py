@@ -46,7 +46,8 @@ def test_fox_extras_carry_the_walk(fox_analysis, fox_file):
 
     raw = fox_file.read_bytes()
     n = struct.unpack_from("<I", raw, 12)[0]
-    block = json.loads(raw[20:20 + n])["nodes"][0]["extras"]["assetjump"]
+    block = next(nd["extras"]["assetjump"] for nd in json.loads(raw[20:20 + n])["nodes"]
+             if "assetjump" in nd.get("extras", {}))
     jm = fox_analysis.jump_map.tocsr()
     assert block["jumpMap"]["indptr"] == jm.indptr.tolist()
     assert len(block["jumpMap"]["costs"]) == jm.nnz

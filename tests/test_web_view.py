@@ -216,7 +216,8 @@ def reference_influences(an, block, times, **kw):
 def block_of(path: Path) -> dict:
     raw = path.read_bytes()
     n = int.from_bytes(raw[12:16], "little")
-    return json.loads(raw[20:20 + n])["nodes"][0]["extras"]["assetjump"]
+    return next(nd["extras"]["assetjump"] for nd in json.loads(raw[20:20 + n])["nodes"]
+            if "assetjump" in nd.get("extras", {}))
 
 
 def run_page(url: str, shot: Path) -> dict:

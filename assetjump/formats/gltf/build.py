@@ -139,3 +139,54 @@ class Builder:
             if blob:
                 fh.write(struct.pack("<II", len(blob), 0x004E4942))
                 fh.write(blob)
+
+
+class Carrier:
+    """Copies accessors and buffer views of a source document into a :class:`Builder`.
+
+    Each source view or accessor is copied once (byte for byte, so quantized, sparse or
+    strided data stay as they were); later requests return the first copy's index.
+
+    Parameters
+    ----------
+    builder : Builder
+        The document being written.
+    source : Document
+        The parsed source glTF (see :mod:`.accessors`).
+    """
+
+    def __init__(self, builder: Builder, source: Any) -> None:
+        self.b = builder
+        self.src = source
+        self._views: dict[int, int] = {}
+        self._accessors: dict[int, int] = {}
+
+    def view(self, index: int) -> int:
+        """New index of the source bufferView ``index`` (copied on first use)."""
+        if index in self._views:
+            return self._views[index]
+        data, off, length, stride = self.src._view(index, f"bufferViews[{index}]")
+        bv = self.src.item("bufferViews", index)
+        new = self.b.view(bytes(data[off:off + length]), bv.get("target"), stride)
+        for key in ("name", "extras"):
+            if key in bv:
+                self.b.doc["bufferViews"][new][key] = bv[key]
+        self._views[index] = new
+        return new
+
+    def accessor(self, index: int) -> int:
+        """New index of the source accessor ``index`` (copied on first use)."""
+        if index in self._accessors:
+            return self._accessors[index]
+        acc = json.loads(json.dumps(self.src.item("accessors", index)))
+        if "bufferView" in acc:
+            acc["bufferView"] = self.view(acc["bufferView"])
+        sparse = acc.get("sparse")
+        if isinstance(sparse, dict):
+            for key in ("indices", "values"):
+                if isinstance(sparse.get(key), dict) and "bufferView" in sparse[key]:
+                    sparse[key]["bufferView"] = self.view(sparse[key]["bufferView"])
+        self.b.doc["accessors"].append(acc)
+        new = len(self.b.doc["accessors"]) - 1
+        self._accessors[index] = new
+        return new
