@@ -363,3 +363,40 @@ def test_readme_snippet_plays(fox, tmp_path):
     assert st["clip"] == "Run", st  # steered within two seconds
     assert result["now"] != result["first"]
     assert all(0 <= v <= 1 for v in result["now"])
+
+
+@needs_browser
+@pytest.mark.parametrize("key,suffix,n_meshes", [("truck", ".glb", 2),
+                                                 ("morphstress", ".gltf", 2)])
+def test_viewer_plays_every_part_with_its_texture(key, suffix, n_meshes, tmp_path):
+    # a whole asset: every part mesh (two wheel nodes; two primitives of one mesh) gets the
+    # same influences, in the asset's textured materials (PNGs served from beside a .gltf)
+    from conftest import data_file
+    from test_gltf_asset import ASSETS, joint_read
+
+    rel, names = ASSETS[key]
+    src = data_file(*rel)
+    anim = aj.read(src) if names is None else joint_read(src, names)
+    an = aj.analyze(anim, n_components=6, n_velocity_components=2)
+    path = aj.write(an, tmp_path / f"{key}.jump{suffix}")
+    times = (0.25, 0.6, 1.1)
+    expected, _ = reference_influences(an, block_of_any(path), times, seed=2)
+    with Served(path) as srv:
+        assert srv.summary["parts"] == n_meshes
+        url = (f"{srv.url}?clock=fixed&duration=1.2&tick=10&size=320x240&panel=0&seed=2"
+               f"&samples={','.join(map(str, times))}")
+        result = run_page(url, tmp_path / "shot.png")
+    assert result["meshes"] == n_meshes and result["textured"] == n_meshes
+    for s, want in zip(result["samples"], expected):
+        assert len(s["parts"]) == n_meshes
+        for got in s["parts"]:
+            np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
+
+
+def block_of_any(path: Path) -> dict:
+    from assetjump.formats.gltf import analysis_node
+    from assetjump.formats.gltf.accessors import load_document
+
+    found = analysis_node(load_document(path))
+    assert found is not None
+    return found[2]

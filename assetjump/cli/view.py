@@ -1,5 +1,8 @@
 """``assetjump view FILE.glb``: play an analysis asset endlessly in the local browser.
 
+Every part mesh of the asset plays with the same weights, in the asset's own materials and
+textures (images of a ``.gltf`` are served from beside it).
+
 Serves, on 127.0.0.1 only, the viewer page (``assetjump/web``), the asset and three.js from
 an installed npm package (never a CDN: it works offline). three.js is looked up in
 ``--three-dir``, ``$ASSETJUMP_THREE_DIR``, ``tests/js/node_modules`` of a source checkout,
@@ -121,6 +124,8 @@ def analysis_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
         return {"name": block.get("name", p.stem), "frames": block.get("nFrames"),
                 "frameRate": block.get("frameRate"), "components": block.get("nComponents"),
                 "clips": [c.get("name") for c in block.get("clips") or []],
+                # part meshes of a whole asset, all played by the same weights
+                "parts": len(block.get("partMeshes") or []) or 1,
                 "files": _referenced_files(doc.json)}
     raise ReadError("no node with an assetjump analysis in extras.assetjump (the viewer needs "
                     "an analysis asset from `assetjump analyze ... -o OUT.glb`)", p)
@@ -248,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
 
     httpd, url, summary = make_server(args.file, args.port, args.three_dir, args.seed)
     clips = ", ".join(summary["clips"]) or "-"
-    emit(args, summary, f"{summary['name']}: {summary['frames']} frames, clips {clips}\n"
+    emit(args, summary, f"{summary['name']}: {summary['frames']} frames, "
+                        f"{summary['parts']} part(s), clips {clips}\n"
                         f"viewer: {url}   (Ctrl-C stops)")
     if not args.no_browser:
         import webbrowser

@@ -90,6 +90,8 @@ export interface Player {
   readonly loopLength: number;
   /** Output frames held in memory (a short history and what is generated ahead). */
   readonly buffered: number;
+  /** The meshes driven (every part of the asset), each with the same influences. */
+  readonly meshes: MeshLike[];
   speed: number;
   readonly state: PlayerState;
   readonly options: Record<string, unknown>;
@@ -101,16 +103,21 @@ export interface Player {
 export interface MeshLike {
   userData?: { assetjump?: AssetJumpExtras };
   morphTargetInfluences?: number[];
+  morphTargetDictionary?: Record<string, number>;
+  /** three.js Object3D.traverse: a scene or group is searched for the part meshes. */
+  traverse?: (fn: (o: MeshLike) => void) => void;
 }
 
+/** `target`: gltf.scene (every part mesh is driven) or one Mesh (only it is driven). */
 export function createPlayer(
-  mesh: MeshLike,
+  target: MeshLike,
   options?: WalkOptions & {
     clock?: () => number;
     speed?: number;
     interpolate?: boolean;
     loopLength?: number | null;
     extras?: AssetJumpExtras;
+    meshes?: MeshLike[];
   },
 ): Player;
 

@@ -1142,29 +1142,63 @@ function defaultClock() {
   return (globalThis.performance ? globalThis.performance.now() : Date.now()) / 1000;
 }
 
+/** The object holding the analysis block: `target` itself or the first one below it. */
+function analysisHolder(target) {
+  if (target?.userData?.assetjump) return target;
+  let found = null;
+  target?.traverse?.((o) => {
+    if (!found && o.userData?.assetjump?.kind === "analysis") found = o;
+  });
+  return found;
+}
+
 /**
- * Drive `mesh.morphTargetInfluences` with endless random play, or with a fixed loop.
+ * The meshes a player drives: `target` itself when it is a mesh (one part), else every
+ * mesh below it whose morph targets are the eigenframes (all parts of a whole asset; the
+ * writer names them eigenframe_1..c, three.js keeps them in morphTargetDictionary).
+ */
+function partMeshes(target, first, c) {
+  if (target?.morphTargetInfluences) return [target];
+  const out = [];
+  const name = `eigenframe_${first + 1}`;
+  target?.traverse?.((o) => {
+    if (o.morphTargetInfluences && (c === 0 || !o.morphTargetDictionary || name in o.morphTargetDictionary)) {
+      out.push(o);
+    }
+  });
+  return out;
+}
+
+/**
+ * Drive the morph influences of an analysis asset with endless random play, or with a
+ * fixed loop.
  *
- * @param {object} mesh  a three.js Mesh loaded by GLTFLoader from an assetjump analysis
- *   (anything with `userData.assetjump` and `morphTargetInfluences` works)
+ * @param {object} target  what GLTFLoader loaded from an assetjump analysis: the scene
+ *   (`gltf.scene`; every part mesh is driven with the same weights) or one Mesh (only it
+ *   is driven). Anything with `userData.assetjump` and `morphTargetInfluences` works.
  * @param {object} options
  *   seed (0), schedule (null: free play; "walk:200,run:100" or [[target, frames], ...]),
  *   blend (3 | "auto"), blendMode ("crossfade" | "freeze"), history, maxBlend, start,
  *   clock (() => seconds; default performance.now() / 1000), speed (1),
  *   interpolate (true: blend linearly between output frames, as glTF LINEAR keys do),
  *   loopLength (play the seamless loop of exactly that many frames cyclically; not with a
- *   schedule), extras (the analysis block, if not in mesh.userData.assetjump)
+ *   schedule), extras (the analysis block, if not in userData.assetjump), meshes (the
+ *   meshes to drive instead of those found from `target`)
  * @returns the player: update(), setTime(t), steer(target), setSeed(s), setSchedule(s),
  *   setBlend(blend, mode), setLoop(n), reset(), and read-only state (time, frame,
- *   sourceFrame, ...), loopLength and buffered
+ *   sourceFrame, ...), loopLength, buffered and meshes
  */
-export function createPlayer(mesh, options = {}) {
-  const extras = options.extras ?? mesh?.userData?.assetjump;
+export function createPlayer(target, options = {}) {
+  const extras = options.extras ?? analysisHolder(target)?.userData?.assetjump;
   const base = prepare(extras);
-  const influences = mesh?.morphTargetInfluences;
   const first = extras.targets?.first ?? 0;
-  if (!influences || influences.length < first + base.c) {
-    fail(`mesh has ${influences ? influences.length : 0} morph targets, the analysis needs ${first + base.c}`);
+  const meshes = options.meshes ?? partMeshes(target, first, base.c);
+  if (!meshes.length) fail(`mesh has 0 morph targets, the analysis needs ${first + base.c}`);
+  const parts = meshes.map((m) => m.morphTargetInfluences);
+  for (const influences of parts) {
+    if (!influences || influences.length < first + base.c) {
+      fail(`mesh has ${influences ? influences.length : 0} morph targets, the analysis needs ${first + base.c}`);
+    }
   }
   const remap = extras.weightRemap || {};
   const offset = Float64Array.from(remap.offset ?? new Array(base.c).fill(0));
@@ -1249,7 +1283,8 @@ export function createPlayer(mesh, options = {}) {
     }
     for (let k = 0; k < base.c; k++) {
       const u = (wa[k] - offset[k]) / scale[k];
-      influences[first + k] = u < 0 ? 0 : u > 1 ? 1 : u;
+      const v = u < 0 ? 0 : u > 1 ? 1 : u;
+      for (const influences of parts) influences[first + k] = v;
     }
     const at = o - buf.offset;
     state.time = time;
@@ -1370,6 +1405,8 @@ export function createPlayer(mesh, options = {}) {
     get buffered() {
       return buf.length;
     },
+    /** The meshes driven (every part of the asset), each with the same influences. */
+    meshes: meshes.slice(),
     clips: base.clips.map((cl) => ({ ...cl })),
     frameRate: base.frameRate,
     nComponents: base.c,

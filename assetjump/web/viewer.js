@@ -1,4 +1,5 @@
-// The assetjump viewer page: loads the analysis asset, drives it with player.js, and
+// The assetjump viewer page: loads the analysis asset (all its parts, with the asset's
+// materials and textures), drives it with player.js, and
 // offers seed, steering, schedule, blend and speed controls with a frames-per-second
 // readout.
 //
@@ -42,15 +43,21 @@ async function main() {
   $("view").appendChild(renderer.domElement);
 
   const gltf = await new GLTFLoader().loadAsync(file);
-  let mesh = null;
+  let holder = null;
   gltf.scene.traverse((o) => {
-    if (!mesh && o.isMesh && o.userData.assetjump && o.userData.assetjump.kind === "analysis") mesh = o;
+    if (!holder && o.userData.assetjump && o.userData.assetjump.kind === "analysis") holder = o;
   });
-  if (!mesh) throw new Error(`${file}: no mesh with an assetjump analysis (userData.assetjump)`);
-  const extras = mesh.userData.assetjump;
-  // the glTF default material is fully metallic (dark without an environment map)
-  mesh.material = new THREE.MeshStandardMaterial({
+  if (!holder) throw new Error(`${file}: no node with an assetjump analysis (userData.assetjump)`);
+  const extras = holder.userData.assetjump;
+  // the asset's own materials and textures stay; only meshes without a material get one,
+  // since the glTF default material is fully metallic (dark without an environment map)
+  const plain = new THREE.MeshStandardMaterial({
     color: 0xd9894a, roughness: 0.75, metalness: 0.0, side: THREE.DoubleSide,
+  });
+  gltf.scene.traverse((o) => {
+    if (!o.isMesh) return;
+    o.frustumCulled = false; // morphed parts leave their rest bounds
+    if (!gltf.parser.associations.has(o.material)) o.material = plain;
   });
 
   const scene = new THREE.Scene();
@@ -83,7 +90,8 @@ async function main() {
     loopLength: params.get("loop") ? Number(params.get("loop")) : null,
   };
   if (fixedClock) options.clock = () => simTime;
-  const player = createPlayer(mesh, options);
+  const player = createPlayer(gltf.scene, options); // every part mesh, one set of weights
+  const mesh = player.meshes[0];
   window.__player = player;
   if (params.get("steer")) player.steer(params.get("steer"));
 
@@ -206,6 +214,7 @@ async function main() {
     const st = frame();
     if (samples.includes(simTime)) {
       got.push({ t: simTime, influences: Array.from(mesh.morphTargetInfluences),
+                 parts: player.meshes.map((m) => Array.from(m.morphTargetInfluences)),
                  frame: st.frame, sourceFrame: st.sourceFrame, pathFrame: st.pathFrame });
     }
     if (i % 50 === 0) await new Promise((r) => setTimeout(r, 0));
@@ -215,6 +224,7 @@ async function main() {
   window.__result = {
     ok: true, samples: got, steps: times.length, jumps: player.state.jumps,
     morphTargets: mesh.morphTargetInfluences.length, options: { ...player.options, clock: undefined },
+    meshes: player.meshes.length, textured: player.meshes.filter((m) => m.material.map).length,
     stats: $("stats").textContent,
   };
 }

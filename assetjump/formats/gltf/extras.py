@@ -15,7 +15,7 @@ from ...animation import Clip, Topology
 from ...errors import AssetJumpError, ReadError
 from .accessors import DEFAULT_MAX_ELEMENTS, Document, load_document
 from .build import f32_list
-from .reading import _extras_block, _geometry, _regroup
+from .reading import _extras_block, _Geometry, _geometry, _regroup
 
 #: Version of the ``node.extras.assetjump`` block.
 FORMAT_VERSION = 1
@@ -65,7 +65,7 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         if version > FORMAT_VERSION or version < 1:
             raise ReadError(f"extras.assetjump formatVersion {version} not supported "
                             f"(this reader knows 1..{FORMAT_VERSION})", p)
-        geo = _geometry(doc, int(node["mesh"]), skinned=False)
+        geo = _analysis_geometry(doc, node, b)
         c = int(b["nComponents"])
         l = int(b["nFrames"])
         first = int(b.get("targets", {}).get("first", 0))
@@ -122,8 +122,15 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
         normal_mean = data("normalMean", (n_pts, 3))
         normal_offsets = None
         if normal_mean is not None and geo.target_normals is not None:
-            normal_offsets = (geo.target_normals[first:first + c].astype(np.float64)
-                              / scale[:, None, None]).astype(np.float32)
+            normal_offsets = geo.target_normals[first:first + c].astype(np.float64) / scale[
+                :, None, None]
+            inv = data("normalScale", (n_pts,))  # per-vertex delta scale of the writer
+            if inv is not None:
+                if not (np.isfinite(inv).all() and np.all(inv > 0)):
+                    raise ReadError("extras.assetjump.accessors.normalScale: expected "
+                                    "positive finite values", p)
+                normal_offsets = normal_offsets / inv.astype(np.float64)[None, :, None]
+            normal_offsets = normal_offsets.astype(np.float32)
         jm = b["jumpMap"]
         data_ = _list_array(jm["data"], np.float64, "jumpMap.data", p)
         cols = _list_array(jm["indices"], np.int64, "jumpMap.indices", p)
@@ -185,6 +192,43 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         raise ReadError(f"extras.assetjump: malformed analysis block ({type(exc).__name__}: "
                         f"{exc})", p) from None
+
+
+def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any]
+                       ) -> _Geometry:
+    """The analysis mesh: the node's mesh, or every part mesh of a whole asset joined.
+
+    A whole asset's writer lists each part's mesh in ``partMeshes`` (parts in point order,
+    the primitives of one mesh consecutive); the meshes' vertices and faces are joined in
+    that order.
+    """
+    listed = block.get("partMeshes")
+    meshes: list[int] = []
+    for entry in listed if isinstance(listed, list) else []:
+        m = entry.get("mesh") if isinstance(entry, dict) else None
+        if isinstance(m, bool) or not isinstance(m, int):
+            raise ReadError("extras.assetjump.partMeshes: expected {node, mesh, primitive} "
+                            "objects", doc.path)
+        if m not in meshes:
+            meshes.append(m)
+    if len(meshes) <= 1:
+        return _geometry(doc, int(meshes[0] if meshes else node["mesh"]), skinned=False)
+    geos = [_geometry(doc, m, skinned=False) for m in meshes]
+    if len({g.target_positions.shape[0] for g in geos}) != 1:
+        raise ReadError("extras.assetjump.partMeshes: the part meshes have different morph "
+                        "target counts", doc.path)
+    offsets = np.cumsum([0] + [g.positions.shape[0] for g in geos[:-1]])
+    normals = [g.normals for g in geos]
+    tnrm = [g.target_normals for g in geos]
+
+    def join(arrays: list[Any], axis: int) -> Any:
+        return None if any(a is None for a in arrays) else np.concatenate(arrays, axis=axis)
+
+    pos = np.concatenate([g.positions for g in geos])
+    tpos = np.concatenate([g.target_positions for g in geos], axis=1)
+    return _Geometry(pos, join(normals, 0), tpos, join(tnrm, 1),
+                     np.concatenate([g.triangles + o for g, o in zip(geos, offsets)]),
+                     None, None, np.concatenate([tpos, pos[None]]), None)
 
 
 def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:

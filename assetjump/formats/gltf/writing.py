@@ -161,14 +161,25 @@ def _analysis_arrays(an: Any, offset: np.ndarray, scale: np.ndarray
     tpos = eig * scale[:, None, None]
     if an.normal_mean is not None and an.normal_offsets is not None:
         no = an.normal_offsets.astype(np.float64)
-        base_n = _unit(an.normal_mean.astype(np.float64) + np.einsum("k,kvi->vi", offset, no))
-        tnrm = (no * scale[:, None, None]).astype(np.float32)
+        a = an.normal_mean.astype(np.float64) + np.einsum("k,kvi->vi", offset, no)
+        # the base NORMAL must be unit length, and engines normalise base + sum u_k d_k:
+        # scaling each vertex's deltas by the base's 1 / |a| keeps that sum parallel to the
+        # analysed normal for every weight (unscaled, Matt's normals were 43 degrees off)
+        inv = _normal_scale(a)
+        base_n = _unit(a)
+        tnrm = (no * scale[:, None, None] * inv[None, :, None]).astype(np.float32)
     else:
         topo = an.topology
         base_n = vertex_normals(base.astype(np.float32), topo)
         base_n = _unit(base_n)
         tnrm = None
     return base.astype(np.float32), base_n, tpos.astype(np.float32), tnrm
+
+
+def _normal_scale(a: np.ndarray) -> np.ndarray:
+    """Per-vertex ``1 / |a|`` of the (V, 3) base normals (1 where they vanish), float32."""
+    n = np.linalg.norm(a, axis=-1)
+    return np.where(n > 1e-12, 1.0 / np.where(n > 1e-12, n, 1.0), 1.0).astype(np.float32)
 
 
 def _eigen_morph(an: Any, offset: np.ndarray, scale: np.ndarray, initial: np.ndarray
@@ -207,6 +218,10 @@ def _write_analysis(an: Any, path: Path, binary: bool) -> None:
         if an.normal_mean is not None:
             acc["normalMean"] = b.accessor(an.normal_mean.astype(np.float32),
                                            name="assetjump.normalMean")
+        if an.normal_mean is not None and an.normal_offsets is not None:
+            a = an.normal_mean.astype(np.float64) + np.einsum(
+                "k,kvi->vi", offset, an.normal_offsets.astype(np.float64))
+            acc["normalScale"] = b.accessor(_normal_scale(a), name="assetjump.normalScale")
         return acc
 
     sources = _clip_animations(an.metadata)
