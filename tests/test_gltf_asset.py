@@ -3,11 +3,11 @@ source document changed only where the animation lives.
 
 Real assets from ../shared/data: Fox (skinned, textured), MorphStressTest (.gltf with
 three PNGs beside it, two primitives, two UV sets), CesiumMilkTruck (two rigid wheel nodes
-sharing one mesh, JPEG in the GLB) and Matt (skinned body plus two props on a joint).
-Multi-part animations are built here from one read per part (a hand-made part table) until
-the reader returns whole assets itself. Checks: material, texture, image, sampler and
-UV-set counts equal the source's; the Khronos validator reports no errors and no warnings
-beyond the source image's own; ``read_analysis`` reads the asset back; and a headless
+sharing one mesh, JPEG in the GLB), Matt (skinned body plus two props on a joint).
+Also Punk (.gltf with data URIs; four skinned meshes, 13 primitives, 9 materials) and
+InterpolationTest (nine rigid node-TRS parts, a texture). Checks: material, texture, image,
+sampler and UV-set counts equal the source's; the Khronos validator reports no errors and no
+warnings beyond the source image's own; ``read_analysis`` reads the asset back; and a headless
 Chromium three.js render of the analysis at frame 0 matches the source at frame 0
 (silhouette and mean colour), so the texture really is applied.
 """
@@ -30,7 +30,7 @@ import pytest
 from conftest import data_file
 
 import assetjump as aj
-from assetjump.animation import Animation, Part
+from assetjump.animation import Animation
 from assetjump.errors import WriteError
 from assetjump.formats import gltf
 
@@ -58,48 +58,20 @@ def primitive_sets(doc: dict, prefix: str) -> list[int]:
     return sorted(out)
 
 
-def joint_read(path: Path, names: list[str]) -> Animation:
-    """One animation of several mesh nodes read one by one (a hand-made part table)."""
-    from assetjump.formats.gltf.accessors import load_document
-
-    anims = [aj.read(path, mesh=n, fps=30) for n in names]
-    doc = load_document(path)
-    parts, pts, nrm, counts, idx = [], [], [], [], []
-    p0 = f0 = 0
-    for a in anims:
-        node = a.metadata["node"]
-        prims = doc.json["meshes"][a.metadata["mesh"]]["primitives"]
-        assert len(prims) == 1, "hand-made tables here are one primitive per node"
-        parts.append(Part(a.name, {"node": node, "mesh": a.metadata["mesh"], "primitive": 0},
-                          p0, p0 + a.n_points, f0, f0 + a.n_faces, prims[0].get("material")))
-        pts.append(a.points)
-        nrm.append(a.normals_or_computed())
-        counts.append(a.face_vertex_counts)
-        idx.append(a.face_vertex_indices + p0)
-        p0 += a.n_points
-        f0 += a.n_faces
-    first = anims[0]
-    assert all(a.n_frames == first.n_frames for a in anims)
-    return Animation(np.concatenate(pts, 1), np.concatenate(counts), np.concatenate(idx),
-                     frame_rate=first.frame_rate, normals=np.concatenate(nrm, 1),
-                     clips=first.clips, name=first.name, metadata=dict(first.metadata),
-                     parts=tuple(parts))
-
-
 ASSETS = {
-    "fox": (("gltf", "Fox", "Fox.glb"), None),
-    "morphstress": (("gltf", "MorphStressTest", "MorphStressTest.gltf"), None),
-    "truck": (("gltf", "CesiumMilkTruck", "CesiumMilkTruck.glb"), ["Wheels", "Wheels.001"]),
-    "matt": (("gltf", "Matt", "Characters_Matt_SingleWeapon.glb"),
-             ["Matt", "Knife", "WoodenBat_Saw"]),
+    "fox": ("gltf", "Fox", "Fox.glb"),
+    "morphstress": ("gltf", "MorphStressTest", "MorphStressTest.gltf"),
+    "truck": ("gltf", "CesiumMilkTruck", "CesiumMilkTruck.glb"),
+    "matt": ("gltf", "Matt", "Characters_Matt_SingleWeapon.glb"),
+    "punk": ("gltf", "Punk", "Punk.gltf"),
+    "interpolation": ("gltf", "InterpolationTest", "InterpolationTest.glb"),
 }
 
 
 @functools.cache
 def analysed(key: str) -> tuple[Path, Animation, aj.Analysis]:
-    rel, names = ASSETS[key]
-    src = data_file(*rel)
-    anim = aj.read(src) if names is None else joint_read(src, names)
+    src = data_file(*ASSETS[key])
+    anim = aj.read(src)
     # enough components that frame 0 reconstructs to within a pixel for the render check
     return src, anim, aj.analyze(anim, n_components=24, n_velocity_components=2)
 

@@ -218,6 +218,7 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
         raise ReadError("extras.assetjump.partMeshes: the part meshes have different morph "
                         "target counts", doc.path)
     offsets = np.cumsum([0] + [g.positions.shape[0] for g in geos[:-1]])
+    tri_offsets = np.cumsum([0] + [g.triangles.shape[0] for g in geos[:-1]])
     normals = [g.normals for g in geos]
     tnrm = [g.target_normals for g in geos]
 
@@ -226,9 +227,12 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
 
     pos = np.concatenate([g.positions for g in geos])
     tpos = np.concatenate([g.target_positions for g in geos], axis=1)
+    prims = [(i, v0 + int(o), n, t0 + int(to), nt, mat)
+             for g, o, to in zip(geos, offsets, tri_offsets)
+             for i, v0, n, t0, nt, mat in g.primitives]
     return _Geometry(pos, join(normals, 0), tpos, join(tnrm, 1),
                      np.concatenate([g.triangles + o for g, o in zip(geos, offsets)]),
-                     None, None, np.concatenate([tpos, pos[None]]), None)
+                     None, None, np.concatenate([tpos, pos[None]]), None, prims)
 
 
 def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
