@@ -8,6 +8,10 @@ Import: a 20,000-vertex, 100-target morph GLB with a 300-key LINEAR weights anim
 
 Export: a 10,000-frame weights sequence (2,000 vertices, 12 eigenframes) written as GLB
 with ``aj.write``; budget 0.5 s. The baseline is writing the bare float32 weights bytes.
+
+Whole assets: an analysis of 24,000 points written into its source asset, as 12 parts (12
+textured mesh nodes of 2,000 points; 24 of 1,000 also shown) and as one mesh of the same
+points; the time per point of the 12-part write must stay within 1.2x of the single mesh's.
 """
 
 from __future__ import annotations
@@ -27,17 +31,18 @@ from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 
 N_POINTS, N_TARGETS, N_KEYS = 20_000, 100, 300
 EXPORT_FRAMES, EXPORT_BUDGET, IMPORT_BUDGET = 10_000, 0.5, 1.5
+ASSET_POINTS, ASSET_PARTS, ASSET_BUDGET = 24_000, 12, 1.2
 
 
-def best(fns, repeat: int) -> list[float]:
-    """Best-of-``repeat`` wall time of each function, runs interleaved so that load from
-    other processes hits baseline and candidate alike."""
+def best(fns, repeat: int, clock=time.perf_counter) -> list[float]:
+    """Best-of-``repeat`` wall time (or ``clock``) of each function, runs interleaved so
+    that load from other processes hits baseline and candidate alike."""
     times: list[list[float]] = [[] for _ in fns]
     for _ in range(repeat):
         for i, fn in enumerate(fns):
-            t = time.perf_counter()
+            t = clock()
             fn()
-            times[i].append(time.perf_counter() - t)
+            times[i].append(clock() - t)
     return [min(t) for t in times]
 
 
@@ -140,6 +145,110 @@ def main() -> None:
           f"{t_write / t_raw:.1f}; budget {EXPORT_BUDGET} s: "
           f"{'ok' if t_write <= EXPORT_BUDGET else 'OVER'} ({t_write / EXPORT_BUDGET:.2f} of it)")
 
+    whole_asset(folder, args.repeat)
+
+
+def asset_grids() -> tuple[np.ndarray, np.ndarray]:
+    """24 grids side by side: points (n, 3) and triangles (t, 3), grid-major (the parts of
+    every run are whole grids)."""
+    from assetjump.animation import Topology
+    from assetjump.testing.synthetic import grid_topology
+
+    per = ASSET_POINTS // 24
+    rest, counts, idx = grid_topology(per)
+    tri = Topology(counts, idx).triangles()
+    pts = np.concatenate([rest + np.float32([k, 0, 0]) for k in range(24)])
+    tris = np.concatenate([tri + k * per for k in range(24)])
+    return pts.astype(np.float32), tris.astype(np.int32)
+
+
+def make_source(path: Path, n_parts: int) -> list:
+    """The grids as a source asset of ``n_parts`` textured mesh nodes (1: one mesh holding
+    them all), each with normals, UVs and a material; returns its Part table."""
+    from assetjump.animation import Part
+
+    pts, tris = asset_grids()
+    doc: dict = {"asset": {"version": "2.0", "copyright": "benchmark"}, "scene": 0,
+                 "scenes": [{"nodes": list(range(n_parts))}], "meshes": [], "nodes": [],
+                 "materials": []}
+    b = Builder(doc)
+    per, per_t = len(pts) // n_parts, len(tris) // n_parts
+    parts = []
+    for k in range(n_parts):
+        p = pts[k * per:(k + 1) * per]
+        prim = {"attributes": {
+            "POSITION": b.accessor(p, target=ARRAY_BUFFER, minmax=True),
+            "NORMAL": b.accessor(np.tile(np.float32([0, 0, 1]), (per, 1)), target=ARRAY_BUFFER),
+            "TEXCOORD_0": b.accessor(p[:, :2].copy(), target=ARRAY_BUFFER)},
+            "indices": b.accessor((tris[k * per_t:(k + 1) * per_t] - k * per).astype(
+                np.uint32).ravel()), "material": k}
+        doc["materials"].append({"name": f"m{k}"})
+        doc["meshes"].append({"primitives": [prim]})
+        doc["nodes"].append({"name": f"part{k}", "mesh": k})
+        parts.append(Part(f"part{k}", {"node": k, "mesh": k, "primitive": 0}, k * per,
+                          (k + 1) * per, k * per_t, (k + 1) * per_t, k))
+    b.write(path, binary=True)
+    return parts
+
+
+def asset_analysis(source: Path, parts: list) -> object:
+    """A 12-component, 300-frame analysis of the grids, read from ``source`` as ``parts``."""
+    from scipy import sparse
+
+    from assetjump.analysis.result import Analysis, LoopTable
+    from assetjump.animation import Topology
+
+    rng = np.random.default_rng(2)
+    pts, tris = asset_grids()
+    n, c, l = len(pts), 12, 300
+    jm = sparse.csr_matrix((np.ones(l), (np.arange(l), (np.arange(l) + 1) % l)), shape=(l, l))
+    return Analysis(
+        mean=pts, eigenframes=(0.01 * rng.standard_normal((c, n, 3))).astype(np.float32),
+        weights=rng.standard_normal((l, c)).astype(np.float32), eigenvalues=np.ones(c),
+        explained_variance=np.full(c, 1 / c), velocity_mean=np.zeros((n, 3), np.float32),
+        velocity_eigenframes=np.zeros((0, n, 3), np.float32),
+        velocity_weights=np.zeros((l, 0), np.float32), normal_mean=None, normal_offsets=None,
+        jump_map=jm, loop_table=LoopTable.empty(), errors={}, compression_ratio=1.0, clips=(),
+        topology=Topology(np.full(len(tris), 3, np.int32), tris.ravel()),
+        times=np.arange(l) / 30.0, frame_rate=30.0, metadata={"source": str(source)},
+        parts=tuple(parts))
+
+
+def whole_asset(folder: Path, repeat: int) -> None:
+    """Per-point cost of writing a multi-part asset against the single-mesh path.
+
+    The budget applies to 12 parts of 2,000 points (Matt's parts average 2,300 points,
+    Punk's 850); 24 parts of 1,000 are printed as the harder case.
+    """
+    import json as _json
+
+    runs = []
+    for n_parts in (1, 12, 24):
+        src = folder / f"source{n_parts}.glb"
+        an = asset_analysis(src, make_source(src, n_parts))
+        out = folder / f"asset{n_parts}.glb"
+        runs.append((n_parts, an, out))
+    writes = [lambda r=r: aj.write(r[1], r[2]) for r in runs]
+    wall = best(writes, repeat)
+    # CPU time as well: on a shared machine the wall clock mostly measures the neighbours
+    cpu = best(writes, repeat, time.process_time)
+    for n_parts, _, out in runs:  # each really is its source asset, part by part
+        raw = out.read_bytes()
+        doc = _json.loads(raw[20:20 + struct.unpack_from("<I", raw, 12)[0]])
+        assert len(doc["materials"]) == n_parts and doc["asset"]["copyright"] == "benchmark"
+    print(f"whole asset: {ASSET_POINTS} points, 12 eigenframes, 300 frames, written into "
+          "the source asset (wall / CPU time; the same points each time, so the per-point "
+          "ratio is the time ratio):")
+    print(f"  1 mesh                             {wall[0] * 1e3:8.1f} / {cpu[0] * 1e3:.1f} ms")
+    for (n_parts, _, _), t, c in zip(runs[1:], wall[1:], cpu[1:]):
+        ratio, cpu_ratio = t / wall[0], c / cpu[0]
+        verdict = ""
+        if n_parts == ASSET_PARTS:
+            ok = min(ratio, cpu_ratio) <= ASSET_BUDGET
+            verdict = f" (budget {ASSET_BUDGET}x: {'ok' if ok else 'OVER'})"
+        print(f"  {n_parts:2d} parts of {ASSET_POINTS // n_parts:5d} points         "
+              f"{t * 1e3:8.1f} / {c * 1e3:.1f} ms   per-point ratio {ratio:.2f} / "
+              f"{cpu_ratio:.2f}{verdict}")
 
 if __name__ == "__main__":
     main()

@@ -240,8 +240,11 @@ def render(url: str, shot: Path) -> dict:
     import shutil
 
     node = shutil.which("node")
-    proc = subprocess.run([node, str(JS / "three_check.mjs"), url, str(shot)],
-                          capture_output=True, text=True, timeout=180, check=False)
+    for _ in range(2):  # one retry: a browser start can time out on a loaded machine
+        proc = subprocess.run([node, str(JS / "three_check.mjs"), url, str(shot)],
+                              capture_output=True, text=True, timeout=180, check=False)
+        if proc.returncode == 0:
+            break
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout)
     assert result["ok"], result

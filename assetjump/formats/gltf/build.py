@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import struct
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "Builder", "f32_list"]
+__all__ = ["ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "Builder", "Carrier", "f32_json", "f32_list"]
 
 ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
@@ -29,6 +30,17 @@ _TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 def f32_list(a: np.ndarray) -> list[float]:
     """Float32 values as the shortest decimal strings that round-trip (JSON-exact)."""
     return [float(repr_) for repr_ in np.asarray(a, np.float32).ravel().astype(str)]
+
+
+def f32_json(a: np.ndarray) -> list[float]:
+    """Float32 values as 9-significant-digit decimals, which round-trip to the same float32.
+
+    Ten times faster than :func:`f32_list` (numpy's shortest float32 decimals take ~4 us a
+    number) and shorter in JSON than the exact doubles; for the many accessor bounds of
+    assets with many parts.
+    """
+    return [float(f"{v:.9g}") for v in np.asarray(a, np.float32).astype(np.float64).ravel()
+            .tolist()]
 
 
 class Builder:
@@ -65,23 +77,52 @@ class Builder:
         return len(self.doc["bufferViews"]) - 1
 
     def accessor(self, array: np.ndarray, *, target: int | None = None, minmax: bool = False,
-                 name: str | None = None) -> int:
-        """Store ``array`` (shape (count,) or (count, k); k in 1..4 or 16) as an accessor."""
+                 name: str | None = None,
+                 bounds: tuple[list[Any], list[Any]] | None = None) -> int:
+        """Store ``array`` (shape (count,) or (count, k); k in 1..4 or 16) as an accessor.
+
+        ``minmax`` computes the accessor's min/max; ``bounds`` gives them precomputed (one
+        reduction over many accessors is far cheaper than one per accessor).
+        """
         a = np.ascontiguousarray(array)
         if a.dtype.byteorder == ">":
             a = a.astype(a.dtype.newbyteorder("<"))
         count = a.shape[0]
-        k = 1 if a.ndim == 1 else int(np.prod(a.shape[1:]))
+        k = 1 if a.ndim == 1 else math.prod(a.shape[1:])
         flat = a.reshape(count, k)
         bv = self.view(flat.tobytes(), target)
         acc: dict[str, Any] = {"bufferView": bv, "componentType": _CTYPES[a.dtype],
                                "count": int(count), "type": _TYPES[k]}
-        if minmax:
+        if bounds is not None:
+            acc["min"], acc["max"] = bounds
+        elif minmax:
             acc["min"], acc["max"] = self.bounds(flat)
         if name:
             acc["name"] = name
         self.doc["accessors"].append(acc)
         return len(self.doc["accessors"]) - 1
+
+    def vec3_block(self, block: np.ndarray, bounds: list[tuple[list[Any], list[Any]] | None]
+                   ) -> list[int]:
+        """Store float32 ``block`` (k, n, 3) as k VEC3 vertex accessors in one bufferView.
+
+        One view (byteStride 12) for many attributes of the same vertices keeps the JSON
+        of assets with many small parts short. ``bounds[i]``: min/max of accessor i, or
+        None for none.
+        """
+        a = np.ascontiguousarray(block, dtype="<f4")
+        k, n = a.shape[0], a.shape[1]
+        bv = self.view(a.tobytes(), ARRAY_BUFFER, stride=12)
+        out = []
+        for i in range(k):
+            acc: dict[str, Any] = {"bufferView": bv, "byteOffset": 12 * n * i,
+                                   "componentType": 5126, "count": int(n), "type": "VEC3"}
+            span = bounds[i]
+            if span is not None:
+                acc["min"], acc["max"] = span
+            self.doc["accessors"].append(acc)
+            out.append(len(self.doc["accessors"]) - 1)
+        return out
 
     @staticmethod
     def bounds(flat: np.ndarray) -> tuple[list[Any], list[Any]]:
@@ -178,14 +219,17 @@ class Carrier:
         """New index of the source accessor ``index`` (copied on first use)."""
         if index in self._accessors:
             return self._accessors[index]
-        acc = json.loads(json.dumps(self.src.item("accessors", index)))
+        # a shallow copy: only bufferView indices change (min/max lists are never mutated)
+        acc = dict(self.src.item("accessors", index))
         if "bufferView" in acc:
             acc["bufferView"] = self.view(acc["bufferView"])
         sparse = acc.get("sparse")
         if isinstance(sparse, dict):
+            acc["sparse"] = sparse = dict(sparse)
             for key in ("indices", "values"):
                 if isinstance(sparse.get(key), dict) and "bufferView" in sparse[key]:
-                    sparse[key]["bufferView"] = self.view(sparse[key]["bufferView"])
+                    sparse[key] = {**sparse[key],
+                                   "bufferView": self.view(sparse[key]["bufferView"])}
         self.b.doc["accessors"].append(acc)
         new = len(self.b.doc["accessors"]) - 1
         self._accessors[index] = new

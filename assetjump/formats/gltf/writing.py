@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import copy
+import json
 import logging
 import os
 import re
@@ -27,7 +28,7 @@ from ...animation import Animation, Part, Topology, vertex_normals
 from ...errors import ReadError, WriteError
 from . import skin as sk
 from .accessors import Document, load_document, resolve_uri
-from .build import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, Builder, Carrier
+from .build import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, Builder, Carrier, f32_json
 from .extras import (
     FORMAT_VERSION,
     GENERATOR,
@@ -422,7 +423,7 @@ def _layout(src: Document, parts: tuple[Part, ...], morph: _Morph, meta: Any
         t = tris[t0:t1] - part.point_start
         if t.size and (t.min() < 0 or t.max() >= part.n_points):
             raise WriteError(f"{where}: its faces use points outside its range", src.path)
-        local.append(t.astype(np.int32))
+        local.append(t.astype(np.int32, copy=False))
         groups.setdefault(node, []).append(k)
     return _Layout(plist, groups, local)
 
@@ -530,8 +531,10 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
     parents = sk.node_parents(src)
     part_nodes = set(layout.groups)
     baked = _baked_nodes(src, parents, part_nodes)
-    doc: dict[str, Any] = {k: copy.deepcopy(v) for k, v in j.items()
-                           if k not in ("accessors", "bufferViews", "buffers", "animations")}
+    # a JSON round trip copies plain JSON several times faster than copy.deepcopy
+    doc: dict[str, Any] = json.loads(json.dumps(
+        {k: v for k, v in j.items()
+         if k not in ("accessors", "bufferViews", "buffers", "animations")}))
     asset = doc.setdefault("asset", {"version": "2.0"})
     gen = asset.get("generator")
     asset["generator"] = f"{gen}; {GENERATOR}" if isinstance(gen, str) and gen else GENERATOR
@@ -571,8 +574,10 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
                 inst["attributes"][key] = carrier.accessor(a)
 
     # the part meshes, on nodes whose world transform is the identity
-    rest = sk.global_transforms(src, parents, sorted(part_nodes), [], np.zeros(1))
+    rest = _rest_worlds(src, parents, part_nodes)
     shared: dict[tuple[int, int], dict[str, Any]] = {}
+    bounds = _range_bounds(morph, [(p.point_start, p.point_stop) for p in layout.parts])
+    initial = f32_json(morph.initial)
     mesh_nodes: list[int] = []
     out_parts: list[dict[str, int]] = [{} for _ in layout.parts]
     for node, members in layout.groups.items():
@@ -584,15 +589,17 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
             sprim = src_mesh["primitives"][part.source["primitive"]]
             rng = (part.point_start, part.point_stop)
             if rng not in shared:
-                shared[rng] = _part_vertices(b, morph, *rng)
+                if rng not in bounds:
+                    raise WriteError(f"part {part.name!r} has no points", src.path)
+                shared[rng] = _part_vertices(b, morph, *rng, bounds[rng])
             prim: dict[str, Any] = {"attributes": dict(shared[rng]["attributes"])}
             for key, a in (sprim.get("attributes") or {}).items():
                 if _REPLACED.match(key):
                     continue
-                if int(src.accessor_info(a)[1]) != part.n_points:
-                    raise WriteError(f"part {part.name!r}: attribute {key} has "
-                                     f"{src.accessor_info(a)[1]} values for {part.n_points} "
-                                     "vertices", src.path)
+                count = int(src.accessor_info(a)[1])
+                if count != part.n_points:
+                    raise WriteError(f"part {part.name!r}: attribute {key} has {count} values "
+                                     f"for {part.n_points} vertices", src.path)
                 prim["attributes"][key] = carrier.accessor(a)
             prim["indices"] = _indices(b, layout.triangles[k], part.n_points)
             prim["mode"] = 4
@@ -614,7 +621,7 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
         extras = dict(src_mesh.get("extras") or {}) if isinstance(src_mesh.get("extras"),
                                                                    dict) else {}
         if morph.target_names:
-            mesh["weights"] = [float(x) for x in np.asarray(morph.initial, np.float32)]
+            mesh["weights"] = initial
             extras["targetNames"] = morph.target_names
         else:
             extras.pop("targetNames", None)
@@ -630,7 +637,7 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
         nd = nodes[node]
         for key in ("skin", "weights"):
             nd.pop(key, None)
-        if np.allclose(rest[node][0], np.eye(4), rtol=0, atol=1e-9):
+        if node not in rest or float(np.abs(rest[node][0] - np.eye(4)).max()) <= 1e-9:
             nd["mesh"] = m
             host = node
         else:
@@ -667,19 +674,78 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
         _copy_beside(path, copies)
 
 
-def _part_vertices(b: Builder, morph: _Morph, p0: int, p1: int) -> dict[str, Any]:
-    """POSITION, NORMAL and morph targets of points [p0, p1) (shared by primitives)."""
-    attrs = {"POSITION": b.accessor(morph.base[p0:p1].astype(np.float32),
-                                    target=ARRAY_BUFFER, minmax=True)}
+def _range_bounds(morph: _Morph, ranges: list[tuple[int, int]]
+                  ) -> dict[tuple[int, int], tuple[list[float], list[float]]]:
+    """Min/max of the base and of every target over each point range, as JSON floats.
+
+    One ``reduceat`` per array for all ranges: per-accessor reductions cost more than the
+    data they reduce on assets of many small parts.
+    """
+    ranges = [r for r in dict.fromkeys(ranges) if r[1] > r[0]]
+    if not ranges:
+        return {}
+    order = sorted(ranges)
+    # reduceat over [start_i, start_{i+1}); ranges may overlap or leave gaps, so reduce
+    # over every boundary and combine the pieces of each range
+    cuts = sorted({c for r in order for c in r})
+    at = {c: i for i, c in enumerate(cuts)}
+    pieces = []
+    for a in (morph.base[None], morph.tpos):  # (1 | T, V, 3)
+        pieces.append((np.minimum.reduceat(a, cuts[:-1], axis=1),
+                       np.maximum.reduceat(a, cuts[:-1], axis=1)))
+    lo = np.stack([np.concatenate([p[0][:, at[r[0]]:at[r[1]]].min(axis=1) for p in pieces])
+                   for r in order])  # (ranges, T + 1, 3)
+    hi = np.stack([np.concatenate([p[1][:, at[r[0]]:at[r[1]]].max(axis=1) for p in pieces])
+                   for r in order])
+    lo_l, hi_l = f32_json(lo), f32_json(hi)
+    width = lo.shape[1] * 3
+    return {r: (lo_l[i * width:(i + 1) * width], hi_l[i * width:(i + 1) * width])
+            for i, r in enumerate(order)}
+
+
+_TRS = ("translation", "rotation", "scale", "matrix")
+
+
+def _rest_worlds(src: Document, parents: np.ndarray, part_nodes: set[int]
+                 ) -> dict[int, np.ndarray]:
+    """Rest world matrices (1, 4, 4) of the part nodes that have a transform on their path
+    to the root; nodes absent from the result are at the identity."""
+    nodes = src.array("nodes")
+    moved = [i for i in sorted(part_nodes)
+             if any(k in nodes[a] for a in sk.ancestors(parents, i) for k in _TRS)]
+    if not moved:
+        return {}
+    return sk.global_transforms(src, parents, moved, [], np.zeros(1))
+
+
+def _part_vertices(b: Builder, morph: _Morph, p0: int, p1: int,
+                   bounds: tuple[list[float], list[float]]) -> dict[str, Any]:
+    """POSITION, NORMAL and morph targets of points [p0, p1) (shared by primitives).
+
+    ``bounds``: the range's (min, max) of the base then of each target, flattened. All
+    of a part's vertex arrays share one bufferView.
+    """
+    lo, hi = bounds
+    n_t = morph.tpos.shape[0]
+    arrays = [morph.base[p0:p1][None], morph.tpos[:, p0:p1]]
+    spans: list[tuple[list[Any], list[Any]] | None] = [
+        (lo[3 * k:3 * k + 3], hi[3 * k:3 * k + 3]) for k in range(n_t + 1)]
     if morph.base_n is not None:
-        attrs["NORMAL"] = b.accessor(morph.base_n[p0:p1], target=ARRAY_BUFFER)
+        arrays.append(morph.base_n[p0:p1][None])
+        spans.append(None)
+    if morph.tnrm is not None:
+        arrays.append(morph.tnrm[:, p0:p1])
+        spans += [None] * n_t
+    acc = b.vec3_block(np.concatenate(arrays), spans)
+    attrs = {"POSITION": acc[0]}
+    if morph.base_n is not None:
+        attrs["NORMAL"] = acc[n_t + 1]
+    first_n = n_t + 2 if morph.base_n is not None else n_t + 1
     targets = []
-    for k in range(morph.tpos.shape[0]):
-        t = {"POSITION": b.accessor(morph.tpos[k, p0:p1].astype(np.float32),
-                                    target=ARRAY_BUFFER, minmax=True)}
+    for k in range(n_t):
+        t = {"POSITION": acc[1 + k]}
         if morph.tnrm is not None:
-            t["NORMAL"] = b.accessor(morph.tnrm[k, p0:p1].astype(np.float32),
-                                     target=ARRAY_BUFFER)
+            t["NORMAL"] = acc[first_n + k]
         targets.append(t)
     return {"attributes": attrs, "targets": targets}
 
