@@ -296,3 +296,83 @@ def test_render_matches_the_source(key, tmp_path):
     both = ma & mb
     mean_a, mean_b = a[both].mean(axis=0), b[both].mean(axis=0)
     assert np.abs(mean_a - mean_b).max() < 0.04 * 255, (mean_a, mean_b)
+
+
+def test_what_was_not_baked_stays(tmp_path):
+    # MorphStressTest plus a camera on an animated node and vertex colours on one primitive
+    # (an extra data-URI buffer): the camera's channel joins the clip it came from, the
+    # colours are carried with the UV sets, and the camera itself is kept
+    import base64
+
+    src_dir = data_file("gltf", "MorphStressTest")
+    for name in ("MorphStressTest.bin", "Base_AO.png", "TinyGrid.png", "ColorSwatches.png"):
+        (tmp_path / name).write_bytes((src_dir / name).read_bytes())
+    doc = json.loads((src_dir / "MorphStressTest.gltf").read_text())
+    n0 = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]["count"]
+    colours = np.linspace(0, 1, n0 * 4, dtype=np.float32).reshape(n0, 4)
+    keys = np.array([0.0, 1.0], np.float32)
+    moves = np.array([[0, 1, 5], [1, 1, 5]], np.float32)
+    blob = colours.tobytes() + keys.tobytes() + moves.tobytes()
+    doc["buffers"].append({"byteLength": len(blob), "uri": "data:application/octet-stream;"
+                           "base64," + base64.b64encode(blob).decode()})
+    b = len(doc["buffers"]) - 1
+    for off, length in ((0, colours.nbytes), (colours.nbytes, 8), (colours.nbytes + 8, 24)):
+        doc["bufferViews"].append({"buffer": b, "byteOffset": off, "byteLength": length})
+    v = len(doc["bufferViews"]) - 3
+    doc["accessors"] += [
+        {"bufferView": v, "componentType": 5126, "count": n0, "type": "VEC4"},
+        {"bufferView": v + 1, "componentType": 5126, "count": 2, "type": "SCALAR",
+         "min": [0.0], "max": [1.0]},
+        {"bufferView": v + 2, "componentType": 5126, "count": 2, "type": "VEC3"}]
+    a = len(doc["accessors"]) - 3
+    doc["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = a
+    doc["cameras"] = [{"type": "perspective", "perspective": {"yfov": 0.7, "znear": 0.1}}]
+    doc["nodes"].append({"name": "Cam", "camera": 0, "translation": [0, 1, 5]})
+    doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
+    wave = next(x for x in doc["animations"] if x["name"] == "TheWave")
+    wave["samplers"].append({"input": a + 1, "output": a + 2})
+    wave["channels"].append({"sampler": len(wave["samplers"]) - 1,
+                             "target": {"node": len(doc["nodes"]) - 1, "path": "translation"}})
+    src = tmp_path / "MorphStressTest.gltf"
+    src.write_text(json.dumps(doc))
+
+    an = aj.analyze(aj.read(src), n_components=6)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    path = aj.write(an, out_dir / "a.glb")
+    d = gltf_json(path)
+    assert d["cameras"] == doc["cameras"]
+    cam = next(i for i, nd in enumerate(d["nodes"]) if nd.get("name") == "Cam")
+    wave = next(x for x in d["animations"] if x["name"] == "TheWave")
+    paths = sorted((ch["target"]["node"], ch["target"]["path"]) for ch in wave["channels"])
+    assert (cam, "translation") in paths and any(p == "weights" for _, p in paths)
+    for other in d["animations"]:
+        if other is not wave:
+            assert all(ch["target"]["path"] == "weights" for ch in other["channels"])
+    prim = d["meshes"][0]["primitives"][0]
+    from assetjump.formats.gltf.accessors import load_document
+
+    out_doc = load_document(path)
+    np.testing.assert_array_equal(out_doc.accessor(prim["attributes"]["COLOR_0"]), colours)
+    src_doc = load_document(src)
+    uv = doc["meshes"][0]["primitives"][1]["attributes"]["TEXCOORD_1"]
+    np.testing.assert_array_equal(
+        out_doc.accessor(d["meshes"][0]["primitives"][1]["attributes"]["TEXCOORD_1"]),
+        src_doc.accessor(uv))
+    reports = gltf.khronos_validate_many([path])
+    if reports is not None:
+        assert [m for m in reports[0] if m["severity"] == "error"] == [], reports[0]
+
+
+def test_points_bake_and_animation_stay_valid(tmp_path):
+    _, anim, an = analysed("fox")
+    seq = aj.generate(an, loop_length=20)
+    baked = aj.write(seq, tmp_path / "p.glb", bake="points")
+    d = gltf_json(baked)
+    assert len(d["materials"]) == 1 and len(d["images"]) == 1  # the source asset
+    assert len(d["meshes"][0]["primitives"][0]["targets"]) == seq.n_frames - 1
+    plain = gltf_json(aj.write(anim, tmp_path / "anim.glb"))
+    assert "materials" not in plain  # an Animation is baked data, written standalone
+    reports = gltf.khronos_validate_many([baked])
+    if reports is not None:
+        assert reports[0] == [], reports[0]
