@@ -10,10 +10,26 @@ A schedule is a list of segments ``(target, frames)``: "walk for 200 frames, the
   hop of a lowest-cost path to ``G``: the entry ``j`` minimising
   ``(max(cost(f, j), 0) + STEP) + togo(j)`` (first in index order on ties), where ``togo``
   is the cost-to-go to ``G`` from Dijkstra over the kept component with edge weights
-  ``max(cost, 0) + STEP``. Its row has that single entry. ``STEP = 0.25`` (in cost units)
+  ``max(cost, 0) + STEP``. Its row has that single entry. ``STEP = 0.5`` (in cost units)
   charges every move for the time it takes: without it, zero-cost natural play makes the
   "cheapest" path wander through whole clips to a slightly cheaper jump (measured on the
-  Fox asset: up to 95 frames to reach "Walk" with ``STEP = 0``, at most 30 with 0.25).
+  Fox asset: up to 95 frames to reach "Walk" with ``STEP = 0``, at most 30 with 0.25). 0.25
+  left the 90th percentile of time-to-target on the 24-clip Punk 1.16 s above the shortest
+  path plus the blend (0.43 s with 0.5; issue 19 asks for at most 1 s).
+
+  Addition (issue 19): the graph follows the walk, not the jump map. A crossfade jump
+  ``f -> j`` with blend ``b`` emits ``j .. j + b`` and continues at ``j + b``, so its edge
+  lands at ``L = j + b`` (freeze: ``L = j``), or at the first goal frame ``max(j, lo)`` when
+  the blend already shows the target ``[lo, hi)``, and costs ``max(cost, 0) + STEP * (L - j
+  + 1)`` (one STEP per emitted frame; a natural step is the jump-free case ``L = j = f + 1``).
+  A hop is the entry minimising ``(max(cost, 0) + STEP * (L - j + 1)) + togo(L)``. Planning
+  to ``j`` while the walk went on from ``j + b`` made hops chase each other in cycles: 78 of
+  the 380 clip pairs of the shared Matt character (and 22 of Punk's 552) never reached their
+  target in 10 s although the shortest path was under a second. Where a frame reaches ``G``
+  only through a jump's own target (the blend skips the frame the route needs), the jump
+  also counts as stopping at ``j`` with ``DETOUR`` added, so a reachable target stays
+  reachable: the score of an entry is ``min(weight + togo(L), (max(cost, 0) + STEP + DETOUR)
+  + togo(j))`` (the second term only where ``L != j``), over a graph holding both edges.
 
 Costs are :func:`assetjump.synthesis.walk.transition_cost_matrix`. Paths stay inside the
 kept component, so the walk never meets a dead end; a target with no frame in the kept
@@ -36,9 +52,12 @@ from ..errors import SynthesisError
 
 log = logging.getLogger("assetjump.synthesis")
 
-__all__ = ["STEP", "Segment", "cost_to_go", "parse_schedule", "reached", "schedule_tables"]
+__all__ = ["DETOUR", "STEP", "Segment", "cost_to_go", "landings", "parse_schedule", "reached",
+           "schedule_tables"]
 
-STEP = 0.25
+STEP = 0.5
+#: extra cost of planning a jump as if the walk stopped at its target (see the docstring)
+DETOUR = 1.0e6
 
 _RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
 
@@ -130,8 +149,48 @@ def parse_schedule(analysis: Analysis, schedule: Any) -> list[Segment]:
     return segs
 
 
-def cost_to_go(base: Any, goal: np.ndarray) -> np.ndarray:
+def landings(base: Any, goal_range: tuple[int, int], blend: Any, mode: str,
+             max_blend: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where each kept entry of the jump map leaves the walk, and its edge weight.
+
+    Returns
+    -------
+    landing : ndarray of int64, shape (nnz,)
+        ``L`` of every entry of ``base`` (CSR order), see the module docstring.
+    weight : ndarray of float64, shape (nnz,)
+        ``max(cost, 0) + STEP * (L - j + 1)``.
+    """
+    from . import blending
+
+    rows = np.repeat(np.arange(base.l), np.diff(base.indptr))
+    j = base.indices
+    nat = (j == rows + 1) & base.natural[rows]
+    b = np.zeros(j.shape[0], np.int64)
+    jump = np.flatnonzero(~nat)
+    if mode != "freeze":
+        b[jump] = blending.blend_lengths(base.w64, base.navail, base.step, rows[jump], j[jump],
+                                         blend, mode, max_blend, top=base.top,
+                                         far_cap=base.far_cap, natural=base.natural)
+    lo, hi = goal_range
+    first = np.maximum(j, lo)
+    land = np.where((first <= j + b) & (first < hi), first, j + b)
+    weight = np.maximum(base.costs, 0.0) + STEP * (land - j + 1)
+    return land, weight
+
+
+def _detour(base: Any, landing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Entries whose landing is not their target, and their stop-at-target weight."""
+    ex = np.flatnonzero(landing != base.indices)
+    return ex, (np.maximum(base.costs[ex], 0.0) + STEP) + DETOUR
+
+
+def cost_to_go(base: Any, goal: np.ndarray, landing: np.ndarray | None = None,
+               weight: np.ndarray | None = None) -> np.ndarray:
     """Lowest path cost from every frame to the set ``goal`` (inf when unreachable).
+
+    ``landing``/``weight`` (from :func:`landings`) give each entry's edge, plus the detour
+    edges of the module docstring; default: the jump map's own edges with
+    ``max(cost, 0) + STEP``.
 
     Returns
     -------
@@ -141,8 +200,21 @@ def cost_to_go(base: Any, goal: np.ndarray) -> np.ndarray:
     from scipy.sparse import csgraph
 
     l = base.l
-    w = np.maximum(base.costs, 0.0) + STEP
-    g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
+    if landing is None or weight is None:
+        w = np.maximum(base.costs, 0.0) + STEP
+        g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
+    else:
+        rows = np.repeat(np.arange(l), np.diff(base.indptr))
+        ex, plain = _detour(base, landing)
+        r = np.concatenate([rows, rows[ex]])
+        c = np.concatenate([landing, base.indices[ex]])
+        w = np.concatenate([weight, plain])
+        # parallel edges keep their lightest weight (a CSR built from pairs would sum them)
+        order = np.lexsort((w, c, r))
+        r, c, w = r[order], c[order], w[order]
+        first = np.ones(r.shape[0], bool)
+        first[1:] = (r[1:] != r[:-1]) | (c[1:] != c[:-1])
+        g = sparse.csr_matrix((w[first], (r[first], c[first])), shape=(l, l))
     d = csgraph.dijkstra(g.T.tocsr(), directed=True, indices=np.asarray(goal, np.int64),
                          min_only=True)
     return np.asarray(d, np.float64)
@@ -164,21 +236,28 @@ def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode
     if goal.size == 0:
         raise SynthesisError(f"schedule: target {name!r} cannot be reached (none of its frames "
                              f"is in the kept component of the jump map)")
-    togo = cost_to_go(base, goal)
+    land, weight = landings(base, (min(target), max(target) + 1), blend, mode, max_blend)
+    togo = cost_to_go(base, goal, land, weight)
+    ex, plain = _detour(base, land)
+    entry_score = weight + togo[land]
+    entry_score[ex] = np.minimum(entry_score[ex], plain + togo[base.indices[ex]])
     tg_rows: list[Any] = [None] * l
     pr_rows: list[Any] = [None] * l
+    rows = np.repeat(np.arange(l), np.diff(base.indptr))
+    # per row the lowest score, first in index order on ties (one sort for all rows)
+    order = np.lexsort((np.arange(rows.shape[0]), entry_score, rows))
+    stays = in_g[rows] & in_g[base.indices]
+    n_stay = np.bincount(rows[stays], minlength=l)
     for f in base.kept_frames().tolist():
-        tg, pr, co = base.row(f)
-        if in_g[f]:
-            stay = in_g[tg]
-            if stay.any():
-                tg_rows[f], pr_rows[f] = tg[stay], pr[stay]
-                continue
-        score = (np.maximum(co, 0.0) + STEP) + togo[tg]
-        h = int(np.argmin(score))
-        if not np.isfinite(score[h]):
+        a, b = int(base.indptr[f]), int(base.indptr[f + 1])
+        if in_g[f] and n_stay[f]:
+            st = stays[a:b]
+            tg_rows[f], pr_rows[f] = base.indices[a:b][st], base.probs[a:b][st]
+            continue
+        h = int(order[a]) if b > a else -1
+        if h < 0 or not np.isfinite(entry_score[h]):
             raise SynthesisError(f"schedule: target {name!r} cannot be reached from frame {f}")
-        tg_rows[f], pr_rows[f] = tg[h:h + 1], np.ones(1)
+        tg_rows[f], pr_rows[f] = base.indices[h:h + 1], np.ones(1)
     got = build_table(base, tg_rows, pr_rows, blend, mode, max_blend)
     base.tables[key] = got
     return got

@@ -23,7 +23,9 @@ const TWO32 = 4294967296;
 /** Fixed PCG32 stream (initseq) of the portable mode. */
 export const PCG32_STREAM = 54;
 /** Steering's per-move cost (assetjump.synthesis.steering.STEP) when a block lacks it. */
-export const DEFAULT_STEER_STEP = 0.25;
+export const DEFAULT_STEER_STEP = 0.5;
+/** steering.py DETOUR: planning a jump as if the walk stopped at its target. */
+const DETOUR = 1.0e6;
 export const BLEND_MODES = Object.freeze(["crossfade", "freeze"]);
 
 export class AssetJumpPlayerError extends Error {
@@ -334,6 +336,9 @@ export function prepare(extras) {
     count += 1;
   }
   const step = count ? sum / count : 0;
+  // largest natural-step distance and the far-jump blend cap (blending.py, issue 19)
+  let top = 0;
+  for (let f = 0; f < l; f++) if (natural[f]) top = Math.max(top, dist(w64, c, f + 1, f));
 
   const player = extras.player || {};
   const opts = extras.options || {};
@@ -345,8 +350,9 @@ export function prepare(extras) {
     extras, l, c, w32, w64, keep, indptr, indices: Int32Array.from(idx),
     probs: Float64Array.from(probs), costs: Float64Array.from(costs), natural, navail, step,
     clipOf, clips, history, window, steerStep, frameRate: Number(extras.frameRate) || 30,
-    tables: new Map(), reverse: null,
+    tables: new Map(), top, farCap: 0,
   };
+  base.farCap = Math.floor(base.frameRate + 0.5);
   baseCache.set(extras, base);
   return base;
 }
@@ -371,7 +377,14 @@ function dist(w64, c, a, b) {
 
 // -- per-row tables (walk.py build_table) --------------------------------------------------
 
-function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail) {
+/** j - 1 when j - 1 -> j is a natural step, else j (blending.landing_anchor). */
+function landingAnchor(natural, j) {
+  return j >= 1 && natural[j - 1] ? j - 1 : j;
+}
+
+/** blending.blend_lengths; `far`: random play's longer blends for far crossfade jumps. */
+function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail, far = false,
+  natural = base.natural) {
   let b;
   if (blend === "auto") {
     const x = mode === "freeze" ? src : src + Math.min(1, navail[src]);
@@ -381,6 +394,16 @@ function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail
     b = Math.min(Math.max(b, 1), maxBlend);
   } else {
     b = blend;
+    if (far && mode === "crossfade" && base.top > 0 && blend > 0) {
+      const n = navail[src];
+      const d = n >= 1 ? dist(base.w64, base.c, src + 1, dst)
+        : dist(base.w64, base.c, src, landingAnchor(natural, dst));
+      if (d > base.top) {
+        const need = Math.ceil(4 * d / base.top) - 1;
+        const cap = Math.max(base.farCap, maxBlend, blend);
+        b = Math.min(Math.max(need, blend), cap);
+      }
+    }
   }
   if (mode === "crossfade") b = Math.min(b, navail[dst]);
   return b;
@@ -442,7 +465,7 @@ function buildTable(base, rowOf, blend, mode, maxBlend) {
   const jcost = new Float64Array(n);
   for (let f = 0; f < l; f++) {
     for (let i = jptr[f]; i < jptr[f + 1]; i++) {
-      jblend[i] = blendLength(base, f, jtg[i], blend, mode, maxBlend);
+      jblend[i] = blendLength(base, f, jtg[i], blend, mode, maxBlend, base.navail, true);
       jcost[i] = entryCost(base, f, jtg[i]);
     }
   }
@@ -452,15 +475,46 @@ function buildTable(base, rowOf, blend, mode, maxBlend) {
   };
 }
 
+/**
+ * Entries random play may take (walk.py smooth_entries): a jump whose discontinuity exceeds
+ * the largest natural step only when its row has nothing else.
+ */
+function smoothEntries(base) {
+  const { l, c, w64, navail, natural } = base;
+  const ok = new Uint8Array(base.indices.length);
+  for (let f = 0; f < l; f++) {
+    const a = base.indptr[f];
+    const b = base.indptr[f + 1];
+    let any = false;
+    for (let i = a; i < b; i++) {
+      const j = base.indices[i];
+      const d = navail[f] >= 1 ? dist(w64, c, f + 1, j) : dist(w64, c, f, landingAnchor(natural, j));
+      if (d <= base.top || (j === f + 1 && natural[f])) {
+        ok[i] = 1;
+        any = true;
+      }
+    }
+    if (!any) for (let i = a; i < b; i++) ok[i] = 1;
+  }
+  return ok;
+}
+
 function freeTable(base, blend, mode, maxBlend) {
   const key = `free|${blend}|${mode}|${maxBlend}`;
   let got = base.tables.get(key);
   if (!got) {
+    const smooth = smoothEntries(base);
     got = buildTable(base, (f) => {
       if (!base.keep[f]) return null;
-      const a = base.indptr[f];
-      const b = base.indptr[f + 1];
-      return [base.indices.subarray(a, b), base.probs.subarray(a, b)];
+      const tg = [];
+      const pr = [];
+      for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
+        if (smooth[i]) {
+          tg.push(base.indices[i]);
+          pr.push(base.probs[i]);
+        }
+      }
+      return [tg, pr];
     }, blend, mode, maxBlend);
     base.tables.set(key, got);
   }
@@ -469,28 +523,59 @@ function freeTable(base, blend, mode, maxBlend) {
 
 // -- steering (steering.py) -----------------------------------------------------------------
 
-/** Lowest path cost from every frame to the goal set (Dijkstra, edge max(cost,0)+STEP). */
-function costToGo(base, goal) {
+/**
+ * Where each kept entry leaves the walk and its edge weight (steering.py landings): a
+ * crossfade jump f -> j with blend b continues at L = j + b, or at the first goal frame
+ * max(j, lo) when the blend already shows [lo, hi); weight max(cost, 0) + STEP * (L - j + 1).
+ */
+function landings(base, lo, hi, blend, mode, maxBlend) {
+  const nnz = base.indices.length;
+  const land = new Int32Array(nnz);
+  const weight = new Float64Array(nnz);
+  for (let f = 0; f < base.l; f++) {
+    for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
+      const j = base.indices[i];
+      let b = 0;
+      if (mode !== "freeze" && !(j === f + 1 && base.natural[f])) {
+        b = blendLength(base, f, j, blend, mode, maxBlend, base.navail, true);
+      }
+      const first = Math.max(j, lo);
+      const L = first <= j + b && first < hi ? first : j + b;
+      land[i] = L;
+      weight[i] = Math.max(base.costs[i], 0) + base.steerStep * (L - j + 1);
+    }
+  }
+  return { land, weight };
+}
+
+/** Lowest path cost from every frame to the goal set (Dijkstra over the landing edges). */
+function costToGo(base, goal, land, weight) {
   const { l } = base;
-  if (!base.reverse) {
-    // incoming edges of each frame: j <- f with weight max(cost(f, j), 0) + STEP
-    const counts = new Int32Array(l + 1);
-    for (let i = 0; i < base.indices.length; i++) counts[base.indices[i] + 1] += 1;
-    for (let j = 0; j < l; j++) counts[j + 1] += counts[j];
-    const src = new Int32Array(base.indices.length);
-    const wt = new Float64Array(base.indices.length);
-    const at = counts.slice(0, l);
-    for (let f = 0; f < l; f++) {
-      for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
-        const j = base.indices[i];
+  // incoming edges of each frame: landings L <- f, and detours j <- f where L != j
+  const nnz = land.length;
+  const ptr = new Int32Array(l + 1);
+  for (let i = 0; i < nnz; i++) {
+    ptr[land[i] + 1] += 1;
+    if (land[i] !== base.indices[i]) ptr[base.indices[i] + 1] += 1;
+  }
+  for (let j = 0; j < l; j++) ptr[j + 1] += ptr[j];
+  const src = new Int32Array(ptr[l]);
+  const wt = new Float64Array(ptr[l]);
+  const at = ptr.slice(0, l);
+  for (let f = 0; f < l; f++) {
+    for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
+      const L = land[i];
+      src[at[L]] = f;
+      wt[at[L]] = weight[i];
+      at[L] += 1;
+      const j = base.indices[i];
+      if (L !== j) {
         src[at[j]] = f;
-        wt[at[j]] = Math.max(base.costs[i], 0) + base.steerStep;
+        wt[at[j]] = (Math.max(base.costs[i], 0) + base.steerStep) + DETOUR;
         at[j] += 1;
       }
     }
-    base.reverse = { ptr: counts, src, wt };
   }
-  const { ptr, src, wt } = base.reverse;
   const d = new Float64Array(l).fill(Infinity);
   const done = new Uint8Array(l);
   const heap = []; // [dist, node]
@@ -554,7 +639,8 @@ function targetTable(base, name, target, blend, mode, maxBlend) {
     fail(`schedule: target ${JSON.stringify(name)} cannot be reached (none of its frames is in ` +
          "the kept component of the jump map)");
   }
-  const togo = costToGo(base, goal);
+  const { land, weight } = landings(base, lo, hi, blend, mode, maxBlend);
+  const togo = costToGo(base, goal, land, weight);
   const rows = new Array(base.l).fill(null);
   for (let f = 0; f < base.l; f++) {
     if (!base.keep[f]) continue;
@@ -578,7 +664,11 @@ function targetTable(base, name, target, blend, mode, maxBlend) {
     let h = -1;
     let bestScore = Infinity;
     for (let i = a; i < b; i++) {
-      const score = (Math.max(base.costs[i], 0) + base.steerStep) + togo[base.indices[i]];
+      let score = weight[i] + togo[land[i]];
+      const j = base.indices[i];
+      if (land[i] !== j) {
+        score = Math.min(score, ((Math.max(base.costs[i], 0) + base.steerStep) + DETOUR) + togo[j]);
+      }
       if (h < 0 || score < bestScore) {
         h = i;
         bestScore = score;
@@ -857,10 +947,13 @@ class Walker {
     this.sink.jump(this.out, f, j, bl, tab.jcost[idx]);
     const { sink } = this;
     const navail = this.base.navail;
+    const ne = navail[f];
+    // past its end the old stream goes on with the new one's motion (blending.py)
+    const anchor = ne >= 1 ? j + ne - 1 : landingAnchor(this.base.natural, j);
     for (let t = 1; t <= bl; t++) {
       const alpha = t / (bl + 1);
       if (this.freeze) sink.push(j, f, alpha);
-      else sink.push(j + t - 1, f + Math.min(t, navail[f]), alpha);
+      else sink.push(j + t - 1, f + Math.min(t, ne), alpha, t > ne ? anchor : -1);
     }
     sink.push(this.freeze ? j : j + bl, -1, 1);
     this.out += bl + 1;
@@ -869,11 +962,15 @@ class Walker {
   }
 }
 
-/** Growable per-output-frame description: path frame, old-stream frame (-1), alpha. */
+/**
+ * Growable per-output-frame description: path frame, old-stream frame (-1), alpha, anchor of
+ * an old stream past its end (-1).
+ */
 class FrameBuffer {
   constructor(capacity = 1024) {
     this.newF = new Int32Array(capacity);
     this.oldF = new Int32Array(capacity);
+    this.ancF = new Int32Array(capacity);
     this.alpha = new Float64Array(capacity);
     this.offset = 0; // output index of element 0
     this.length = 0;
@@ -881,10 +978,11 @@ class FrameBuffer {
     this.keepJumps = true;
   }
 
-  push(nf, of, a) {
+  push(nf, of, a, an = -1) {
     if (this.length === this.newF.length) this.grow(this.length * 2);
     this.newF[this.length] = nf;
     this.oldF[this.length] = of;
+    this.ancF[this.length] = an;
     this.alpha[this.length] = a;
     this.length += 1;
   }
@@ -894,7 +992,7 @@ class FrameBuffer {
   }
 
   grow(n) {
-    for (const key of ["newF", "oldF"]) {
+    for (const key of ["newF", "oldF", "ancF"]) {
       const a = new Int32Array(n);
       a.set(this[key].subarray(0, this.length));
       this[key] = a;
@@ -910,6 +1008,7 @@ class FrameBuffer {
     if (n <= 0) return;
     this.newF.copyWithin(0, n, this.length);
     this.oldF.copyWithin(0, n, this.length);
+    this.ancF.copyWithin(0, n, this.length);
     this.alpha.copyWithin(0, n, this.length);
     this.length -= n;
     this.offset = o;
@@ -930,7 +1029,15 @@ function frameWeights(base, buf, o, out) {
     for (let k = 0; k < c; k++) out[k] = w32[nf * c + k];
   } else {
     const a = buf.alpha[i];
-    for (let k = 0; k < c; k++) out[k] = Math.fround((1 - a) * w64[of * c + k] + a * w64[nf * c + k]);
+    const an = buf.ancF[i];
+    if (an < 0) {
+      for (let k = 0; k < c; k++) out[k] = Math.fround((1 - a) * w64[of * c + k] + a * w64[nf * c + k]);
+    } else {
+      for (let k = 0; k < c; k++) {
+        const old = (w64[of * c + k] + w64[nf * c + k]) - w64[an * c + k];
+        out[k] = Math.fround((1 - a) * old + a * w64[nf * c + k]);
+      }
+    }
   }
   return out;
 }
@@ -1035,7 +1142,8 @@ function loopBlends(base, jumps, blend, mode, maxBlend) {
   const avail = clipAvail(base);
   const k = jumps.length;
   return jumps.map(([s, d], i) => {
-    let b = blendLength(base, s, d, blend, mode, maxBlend, avail);
+    // far jumps blend as long as their distance needs (crossfade keeps the loop's length)
+    let b = blendLength(base, s, d, blend, mode, maxBlend, avail, true, avail.map((x) => (x > 0 ? 1 : 0)));
     if (mode === "crossfade") b = Math.min(b, jumps[(i + 1) % k][0] - d);
     return Math.max(b, 0);
   });
@@ -1093,6 +1201,7 @@ function buildLoop(base, n, o, start, sink) {
   const freeze = o.blendMode === "freeze";
   const newF = [];
   const oldF = [];
+  const ancF = [];
   const alpha = [];
   const recs = [];
   for (let seg = 0; seg < k; seg++) {
@@ -1101,14 +1210,19 @@ function buildLoop(base, n, o, start, sink) {
     const b = bl[jj];
     const stop = jumps[seg][0];
     recs.push({ start: newF.length, from: e, to: j, blend: b, cost: rawCost(base, e, j) });
+    // crossfade: an old stream past its clip's end goes on with the new one's motion
+    const ne = avail[e];
+    const anchor = ne >= 1 ? j + ne - 1 : j >= 1 && avail[j - 1] >= 1 ? j - 1 : j;
     for (let t = 1; t <= b; t++) {
       newF.push(freeze ? j : j + t - 1);
-      oldF.push(freeze ? e : e + Math.min(t, avail[e]));
+      oldF.push(freeze ? e : e + Math.min(t, ne));
+      ancF.push(!freeze && t > ne ? anchor : -1);
       alpha.push(t / (b + 1));
     }
     for (let f = freeze ? j : j + b; f <= stop; f++) {
       newF.push(f);
       oldF.push(-1);
+      ancF.push(-1);
       alpha.push(1);
     }
   }
@@ -1128,7 +1242,7 @@ function buildLoop(base, n, o, start, sink) {
   }
   for (let i = 0; i < n; i++) {
     const at = (i + shift) % n;
-    sink.push(newF[at], oldF[at], alpha[at]);
+    sink.push(newF[at], oldF[at], alpha[at], ancF[at]);
   }
   for (const r of recs) r.start = (r.start - shift + n) % n;
   recs.sort((x, y) => x.start - y.start);
