@@ -68,6 +68,14 @@ ASSETS = {
 }
 
 
+def a_loop(an: aj.Analysis) -> aj.Sequence:
+    """A seamless loop of the analysis (the length its loop table has nearest 30)."""
+    lengths = np.asarray(an.loop_table.lengths)
+    if lengths.size == 0:
+        return aj.generate(an, n_frames=30, seed=0)
+    return aj.generate(an, loop_length=int(lengths[np.argmin(np.abs(lengths - 30))]))
+
+
 @functools.cache
 def analysed(key: str) -> tuple[Path, Animation, aj.Analysis]:
     src = data_file(*ASSETS[key])
@@ -81,7 +89,7 @@ def analysed(key: str) -> tuple[Path, Animation, aj.Analysis]:
 def test_outputs_keep_the_source_asset(key, suffix, tmp_path):
     src, _, an = analysed(key)
     out = aj.write(an, tmp_path / f"{key}.jump{suffix}")
-    seq = aj.write(aj.generate(an, loop_length=30), tmp_path / f"{key}.seq{suffix}")
+    seq = aj.write(a_loop(an), tmp_path / f"{key}.seq{suffix}")
     s = gltf_json(src)
     for path in (out, seq):
         d = gltf_json(path)
@@ -366,7 +374,7 @@ def test_what_was_not_baked_stays(tmp_path):
 
 def test_points_bake_and_animation_stay_valid(tmp_path):
     _, anim, an = analysed("fox")
-    seq = aj.generate(an, loop_length=20)
+    seq = a_loop(an)
     baked = aj.write(seq, tmp_path / "p.glb", bake="points")
     d = gltf_json(baked)
     assert len(d["materials"]) == 1 and len(d["images"]) == 1  # the source asset
@@ -376,3 +384,22 @@ def test_points_bake_and_animation_stay_valid(tmp_path):
     reports = gltf.khronos_validate_many([baked])
     if reports is not None:
         assert reports[0] == [], reports[0]
+
+
+@pytest.mark.parametrize("key", ["truck", "morphstress"])
+def test_an_analysis_read_back_writes_the_asset_again(key, tmp_path):
+    # read_analysis names the analysis asset as the source: a sequence written from it
+    # starts from that asset, its parts where partMeshes says
+    src, _, an = analysed(key)
+    first = aj.write(an, tmp_path / "a.glb")
+    back = aj.read_analysis(first)
+    seq = aj.write(aj.generate(back, n_frames=40, seed=3), tmp_path / "s.gltf")
+    d, s = gltf_json(seq), gltf_json(src)
+    assert len(d["materials"]) == len(s["materials"])
+    assert primitive_sets(d, "TEXCOORD_") == primitive_sets(s, "TEXCOORD_")
+    blocks = [nd["extras"]["assetjump"] for nd in d["nodes"]
+              if "assetjump" in nd.get("extras", {})]
+    assert len(blocks) == 1 and blocks[0]["kind"] == "sequence"
+    assert len(blocks[0]["partMeshes"]) == len(gltf_json(first)["nodes"][
+        next(i for i, nd in enumerate(gltf_json(first)["nodes"])
+             if "assetjump" in nd.get("extras", {}))]["extras"]["assetjump"]["partMeshes"])

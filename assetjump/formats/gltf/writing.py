@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import copy
+import dataclasses
 import json
 import logging
 import os
@@ -38,6 +39,7 @@ from .extras import (
     _remap,
     _rle,
     _sequence_block,
+    analysis_node,
 )
 
 #: Largest frames x targets product for ``bake="points"`` (engines decode it densely).
@@ -346,31 +348,49 @@ def _prim_key(prim: dict[str, Any]) -> tuple[Any, ...]:
                   if isinstance(t, dict)))
 
 
+def _own_part_meshes(src: Document) -> list[tuple[int, int, int]] | None:
+    """``partMeshes`` of a source that is itself an assetjump asset (re-written analyses)."""
+    found = analysis_node(src)
+    listed = found[2].get("partMeshes") if found is not None else None
+    if not isinstance(listed, list) or not listed:
+        return None
+    try:
+        return [(int(e["node"]), int(e["mesh"]), int(e["primitive"])) for e in listed]
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def _implied_parts(src: Document, meta: dict[str, Any], n_points: int) -> list[Part] | None:
-    """Parts of an animation read before part tables: one per primitive of its node."""
+    """Parts of an analysis without a part table: the part meshes of an assetjump asset,
+    or one per primitive of the node it was read from."""
+    addresses = _own_part_meshes(src)
     node = meta.get("node")
-    if isinstance(node, bool) or not isinstance(node, int):
-        return None
-    nodes = src.array("nodes")
-    if not 0 <= node < len(nodes) or not isinstance(nodes[node].get("mesh"), int):
-        return None
-    m = nodes[node]["mesh"]
-    prims = src.item("meshes", m).get("primitives") or []
+    if addresses is None:
+        if isinstance(node, bool) or not isinstance(node, int):
+            return None
+        nodes = src.array("nodes")
+        if not 0 <= node < len(nodes) or not isinstance(nodes[node].get("mesh"), int):
+            return None
+        m = nodes[node]["mesh"]
+        addresses = [(node, m, pi) for pi in range(len(src.item("meshes", m).get(
+            "primitives") or []))]
     seen: dict[tuple[Any, ...], tuple[int, int]] = {}
     out, total, faces = [], 0, 0
-    for pi, prim in enumerate(prims):
+    for node, m, pi in addresses:
+        prims = src.item("meshes", m).get("primitives") or []
+        prim = prims[pi] if 0 <= pi < len(prims) else None
         if not isinstance(prim, dict) or prim.get("mode", 4) != 4:
             return None
         attrs = prim.get("attributes") or {}
         count = int(src.accessor_info(attrs["POSITION"])[1])
-        key = _prim_key(prim)
+        key = (node, *_prim_key(prim))
         if key not in seen:
             seen[key] = (total, total + count)
             total += count
         n_idx = (int(src.accessor_info(prim["indices"])[1]) if "indices" in prim else count)
         p0, p1 = seen[key]
-        name = str(nodes[node].get("name") or f"node{node}")
-        out.append(Part(name if len(prims) == 1 else f"{name}.{pi}",
+        name = str(src.item("nodes", node).get("name") or f"node{node}")
+        out.append(Part(name if len(prims) == 1 else f"{name}/{pi}",
                         {"node": node, "mesh": m, "primitive": pi}, p0, p1,
                         faces, faces + n_idx // 3, prim.get("material")))
         faces += n_idx // 3
@@ -384,7 +404,13 @@ def _layout(src: Document, parts: tuple[Part, ...], morph: _Morph, meta: Any
     n_points = morph.base.shape[0]
     explicit = bool(parts) and all(
         isinstance(p.source.get(k), int) for p in parts for k in ("node", "mesh", "primitive"))
-    if explicit:
+    own = _own_part_meshes(src) if explicit else None
+    if own is not None and len(own) == len(parts):
+        # an analysis read back from an assetjump asset: its parts address the original
+        # source, the asset holds them where partMeshes says
+        plist = [dataclasses.replace(p, source={"node": n, "mesh": m, "primitive": pi})
+                 for p, (n, m, pi) in zip(parts, own)]
+    elif explicit:
         plist = list(parts)
     else:
         plist = _implied_parts(src, meta if isinstance(meta, dict) else {}, n_points) or []
