@@ -372,11 +372,9 @@ def test_viewer_plays_every_part_with_its_texture(key, suffix, n_meshes, tmp_pat
     # a whole asset: every part mesh (two wheel nodes; two primitives of one mesh) gets the
     # same influences, in the asset's textured materials (PNGs served from beside a .gltf)
     from conftest import data_file
-    from test_gltf_asset import ASSETS, joint_read
+    from test_gltf_asset import ASSETS
 
-    rel, names = ASSETS[key]
-    src = data_file(*rel)
-    anim = aj.read(src) if names is None else joint_read(src, names)
+    anim = aj.read(data_file(*ASSETS[key]))
     an = aj.analyze(anim, n_components=6, n_velocity_components=2)
     path = aj.write(an, tmp_path / f"{key}.jump{suffix}")
     times = (0.25, 0.6, 1.1)

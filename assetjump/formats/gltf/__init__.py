@@ -20,10 +20,24 @@ Reading
     1e-6 of the bounding box). Positions are in world space; ``space="local"`` keeps mesh
     space for unskinned parts; ``mesh=`` reads a single mesh node.
 
-Writing (one self-contained file; GLB or .gltf with an embedded base64 buffer, by suffix)
+Writing (GLB or .gltf with an embedded base64 buffer, by suffix)
+    - Analyses and sequences read from a glTF file start from that document (``metadata
+      ["source"]``): materials, textures, images, samplers, UV sets, vertex colours, other
+      nodes and meshes, cameras, lights, extensions, the scene graph and the copyright are
+      kept (our generator appended). Each part (:attr:`~assetjump.Animation.parts`)
+      becomes a primitive of a morph mesh on its node, or on a new root node when the node's
+      world transform is not the identity (positions are world space); the primitives of
+      one node form one mesh, one weights channel per part mesh, all channels of a clip on
+      one sampler. Skins and channels baked into the parts are dropped (with the accessors
+      only they used); other channels stay in their clip. ``partMeshes`` in the block lists
+      where each part went. Images stay in the GLB's buffer, or are copied beside a
+      ``.gltf`` under the same relative URIs; unsafe source URIs are refused. Without a
+      glTF source the document is standalone (one mesh node).
     - Analysis: base = mean with each component's weights remapped to [0, 1] (DCC importers
       clamp morph weights: Blender to >= 0, Godot to [-1, 1]), one morph target per
-      eigenframe (POSITION with min/max, NORMAL deltas), ``mesh.extras.targetNames``, one
+      eigenframe (POSITION with min/max, NORMAL deltas scaled per vertex by the base
+      normal's 1/|n| so engines' normalised sums follow the analysed normals; read back
+      through ``accessors.normalScale``), ``mesh.extras.targetNames``, one
       weights animation per clip reproducing the original frames, and the jump map, loop
       table, weight remap, per-frame weights and everything else in ``node.extras.assetjump``
       (JSON Schema: ``assetjump/schemas/gltf/assetjump-extras.schema.json``).
