@@ -49,6 +49,8 @@ ATTRIBUTES: tuple[tuple[str, str, str], ...] = (
     ("jumpMap:rowPointers", "int[]", "CSR row pointers of the jump map (l + 1)."),
     ("jumpMap:columnIndices", "int[]", "CSR column indices of the jump map (nnz)."),
     ("jumpMap:probabilities", "double[]", "Transition probabilities; every row sums to 1."),
+    ("jumpMap:costs", "double[]",
+     "Transition cost of every jump-map entry (nnz, the order of probabilities), >= 0."),
     ("loops:lengths", "int[]", "Loop lengths that have a loop (n_loops)."),
     ("loops:costs", "double[]", "Cost of each loop (n_loops)."),
     ("loops:jumpOffsets", "int[]", "Loop i's jumps are jumps[offsets[i]:offsets[i+1]]."),
@@ -62,6 +64,7 @@ ATTRIBUTES: tuple[tuple[str, str, str], ...] = (
     ("errors", "string", "JSON: reconstruction errors E, E*, KG (formulas included)."),
     ("diagnostics", "string", "JSON: dead ends removed, dropped frames, reachability."),
     ("metadata", "string", "JSON: metadata of the source animation."),
+    ("parts", "string", "JSON: part table (name, source, point and face ranges, material)."),
     ("sequence:sourceFrames", "int[]", "Input frame each generated frame shows; -1 in a blend."),
     ("sequence:transitionFrom", "int[]", "Source frame of every jump taken."),
     ("sequence:transitionTo", "int[]", "Destination frame of every jump taken."),
@@ -73,6 +76,8 @@ ATTRIBUTES: tuple[tuple[str, str, str], ...] = (
     ("sequence:frameRate", "double", "Frames per second of the generated sequence."),
     ("sequence:bake", "token", "How the sequence was baked: 'weights' or 'points'."),
     ("sequence:options", "string", "JSON: options of the generator."),
+    ("partMeshes", "string[]",
+     "Meshes whose blend shapes hold the eigenframes, one per part, in point order."),
 )
 
 TYPES: dict[str, str] = {f"{NAMESPACE}:{n}": t for n, t, _ in ATTRIBUTES}
