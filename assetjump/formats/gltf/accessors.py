@@ -4,8 +4,11 @@ pygltflib decodes no accessors and mis-reads sparse accessors (``byteOffset`` de
 even without a bufferView), so the document is read as plain JSON and every accessor is
 decoded here: all component types, normalized integers, ``byteStride``, matrix column
 padding, sparse substitution and KHR_mesh_quantization (which only widens the allowed
-component types). Every byte range is checked against the buffer it lives in, and every
-allocation whose size comes from the file is checked against a limit first.
+component types; :func:`.codecs.check_attribute_types` checks them). Compressed geometry is
+decoded here too, below the accessors (:mod:`.codecs`): Draco primitives when the document
+is loaded, meshopt buffer views on first use. Every byte range is checked against the
+buffer it lives in, and every allocation whose size comes from the file is checked against
+a limit first.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from ...errors import ReadError
+from .codecs import DRACO, MESHOPT, check_attribute_types, decode_draco, meshopt_extension, \
+    meshopt_view
 
 __all__ = [
     "COMPONENT_DTYPES",
@@ -60,14 +65,6 @@ _CHUNK_JSON = 0x4E4F534A
 _CHUNK_BIN = 0x004E4942
 _SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*:")
 
-# compressed geometry we do not decode: name -> how to make the file readable
-_COMPRESSION = {
-    "KHR_draco_mesh_compression": "gltf-transform decompress IN OUT (or Blender re-export)",
-    "EXT_meshopt_compression": "gltf-transform copy IN OUT after 'gltf-transform meshopt' "
-                               "decoding, or re-export without meshopt",
-    "KHR_meshopt_compression": "re-export without meshopt compression",
-}
-
 
 # required extensions that do not change vertex positions, or that the decoder implements
 _GEOMETRY_NEUTRAL = frozenset({
@@ -76,7 +73,7 @@ _GEOMETRY_NEUTRAL = frozenset({
     "KHR_materials_transmission", "KHR_materials_volume", "KHR_materials_clearcoat",
     "KHR_materials_sheen", "KHR_materials_iridescence", "KHR_materials_anisotropy",
     "KHR_materials_dispersion", "KHR_texture_basisu", "EXT_texture_webp", "EXT_texture_avif",
-    "KHR_lights_punctual", "KHR_materials_variants",
+    "KHR_lights_punctual", "KHR_materials_variants", DRACO, *MESHOPT,
 })
 
 
@@ -108,6 +105,10 @@ class Document:
         Allocation limit for decoded arrays, in scalar elements.
     max_bytes : int
         Size limit of one buffer.
+    decoded : dict
+        Accessor index -> its values, shape (count, n_components) in the accessor's
+        component type, for accessors whose data was decoded from a compressed stream
+        (Draco primitives) rather than read from a bufferView.
     """
 
     path: Path
@@ -115,7 +116,9 @@ class Document:
     glb_bin: bytes | memoryview | None = None
     max_elements: int = DEFAULT_MAX_ELEMENTS
     max_bytes: int = DEFAULT_MAX_BYTES
+    decoded: dict[int, np.ndarray] = field(default_factory=dict)
     _buffers: dict[int, bytes | memoryview] = field(default_factory=dict)
+    _views: dict[int, bytes] = field(default_factory=dict)
 
     # -- top-level arrays ---------------------------------------------------------------
     def array(self, key: str) -> list[Any]:
@@ -188,13 +191,17 @@ class Document:
     def _view(self, index: Any, what: str) -> tuple[bytes | memoryview, int, int, int | None]:
         """(buffer bytes, absolute offset, byteLength, byteStride) of a bufferView."""
         bv = self.item("bufferViews", index)
-        if "extensions" in bv and isinstance(bv["extensions"], dict):
-            for name in _COMPRESSION:
-                if name in bv["extensions"]:
-                    raise ReadError(compression_message(name), self.path)
-        data = self.buffer(_int(bv.get("buffer"), f"{what}.buffer", self.path))
-        off = _int(bv.get("byteOffset", 0), f"{what}.byteOffset", self.path)
         length = _int(bv.get("byteLength"), f"{what}.byteLength", self.path, minimum=1)
+        meshopt = meshopt_extension(bv)
+        if meshopt is not None:
+            # the plain bytes replace the fallback buffer (which may hold nothing)
+            if index not in self._views:
+                self._views[index] = meshopt_view(self, index, *meshopt, length)
+            data: bytes | memoryview = self._views[index]
+            off = 0
+        else:
+            data = self.buffer(_int(bv.get("buffer"), f"{what}.buffer", self.path))
+            off = _int(bv.get("byteOffset", 0), f"{what}.byteOffset", self.path)
         if off + length > len(data):
             raise ReadError(f"{what}: bytes [{off}, {off + length}) exceed buffer "
                             f"{bv.get('buffer')} of {len(data)} bytes", self.path)
@@ -221,7 +228,7 @@ class Document:
         ncomp = TYPE_SIZES[atype]
         self.check_elements(count * ncomp, what)
         dtype = COMPONENT_DTYPES[ctype]
-        if "bufferView" in acc:
+        if "bufferView" in acc and index not in self.decoded:
             # bound the count by the bytes behind it before any caller sizes arrays by it
             bv = acc["bufferView"]
             view_len = self._view(bv, f"bufferViews[{bv}]")[2]
@@ -262,7 +269,11 @@ class Document:
         else:
             col_bytes = ncomp * item
             elem = ncomp * item
-        if "bufferView" in acc:
+        if index in self.decoded:
+            out = self.decoded[index].reshape(count, -1).copy()
+            if dim is not None:  # stored column-major, like a bufferView's matrices
+                out = out.reshape(count, dim, dim)
+        elif "bufferView" in acc:
             data, view_off, view_len, stride = self._view(acc["bufferView"],
                                                           f"bufferViews[{acc['bufferView']}]")
             off = _int(acc.get("byteOffset", 0), f"{what}.byteOffset", self.path)
@@ -289,7 +300,7 @@ class Document:
             out = np.array(raw)  # owns its memory, C order
         else:
             out = np.zeros((count, dim, dim) if dim else (count, ncomp), dtype)
-        if "sparse" in acc:
+        if "sparse" in acc and index not in self.decoded:
             self._apply_sparse(acc["sparse"], out, count, ncomp, dtype, what)
         if dim is not None:
             out = np.ascontiguousarray(out.transpose(0, 2, 1))  # column-major -> row-major
@@ -343,9 +354,9 @@ class Document:
 
 
 def compression_message(name: str) -> str:
-    """One-line error for a compression extension we do not decode."""
-    return (f"geometry is compressed with {name}, which assetjump does not decode; "
-            f"decompress it first: {_COMPRESSION.get(name, 'gltf-transform copy IN OUT')}")
+    """One-line error for a compression extension that is still present after decoding."""
+    return (f"geometry is compressed with {name}, which was not decoded; decompress it "
+            "first: gltf-transform copy IN OUT")
 
 
 def resolve_uri(path: Path, uri: str, what: str) -> Path:
@@ -387,10 +398,14 @@ def load_document(path: Path, *, max_elements: int = DEFAULT_MAX_ELEMENTS,
                   max_bytes: int = DEFAULT_MAX_BYTES) -> Document:
     """Parse a .gltf or .glb file (buffers are loaded on first use).
 
+    Draco-compressed primitives are decoded here (their accessors then read like any
+    other); meshopt buffer views are decoded when first read.
+
     Raises
     ------
     ReadError
-        Malformed container or JSON, unsupported version, compressed geometry.
+        Malformed container or JSON, unsupported version, compressed geometry that does
+        not decode, attribute types that neither glTF nor KHR_mesh_quantization allow.
     """
     path = Path(path)
     size = path.stat().st_size
@@ -415,13 +430,13 @@ def load_document(path: Path, *, max_elements: int = DEFAULT_MAX_ELEMENTS,
     required = doc_json.get("extensionsRequired", [])
     if isinstance(required, list):
         for name in required:
-            if name in _COMPRESSION:
-                raise ReadError(compression_message(name), path)
             if name not in _GEOMETRY_NEUTRAL:
                 log.warning("%s: required extension %s is not implemented; geometry may "
                             "differ from what a viewer supporting it shows", path, name)
     doc = Document(path, doc_json, glb_bin, max_elements=max_elements, max_bytes=max_bytes)
     check_image_uris(doc)
+    check_attribute_types(doc)
+    decode_draco(doc)
     return doc
 
 
