@@ -16,7 +16,17 @@ if TYPE_CHECKING:
     from ..analysis.result import Analysis
     from ..animation import Animation
 
-__all__ = ["kind_of", "read", "read_analysis", "write"]
+__all__ = ["WriteResult", "kind_of", "read", "read_analysis", "write"]
+
+
+class WriteResult(type(Path())):  # type: ignore[misc]
+    """The written path; ``report`` holds what the format's writer returned (a dict).
+
+    glTF writers report the compression and the reconstruction error it added, e.g.
+    ``aj.write(an, "x.glb", compression="quantize").report["maxRelativeError"]``.
+    """
+
+    report: dict[str, Any]
 
 
 def _check_readable(path: str | os.PathLike[str]) -> Path:
@@ -159,8 +169,8 @@ def write(obj: object, path: str | os.PathLike[str], format: str | None = None,
 
     Returns
     -------
-    pathlib.Path
-        The written path.
+    WriteResult
+        The written path (a :class:`pathlib.Path`) with the writer's ``report``.
     """
     target = Path(path)
     kind = kind_of(obj)
@@ -169,9 +179,11 @@ def write(obj: object, path: str | os.PathLike[str], format: str | None = None,
     check_not_input(target, meta.get("source") if isinstance(meta, dict) else None)
     try:
         with atomic_path(target) as tmp:
-            module.write(obj, tmp, **options)
+            report = module.write(obj, tmp, **options)
     except AssetJumpError:
         raise
     except OSError as exc:
         raise WriteError(f"{type(exc).__name__}: {exc}", target) from exc
-    return target
+    result = WriteResult(target)
+    result.report = report if isinstance(report, dict) else {}
+    return result

@@ -26,8 +26,14 @@ from typing import Any
 import numpy as np
 
 from ...errors import ReadError
-from .codecs import DRACO, MESHOPT, check_attribute_types, decode_draco, meshopt_extension, \
-    meshopt_view
+from .codecs import (
+    DRACO,
+    MESHOPT,
+    check_attribute_types,
+    decode_draco,
+    meshopt_extension,
+    meshopt_view,
+)
 
 __all__ = [
     "COMPONENT_DTYPES",
@@ -109,6 +115,10 @@ class Document:
         Accessor index -> its values, shape (count, n_components) in the accessor's
         component type, for accessors whose data was decoded from a compressed stream
         (Draco primitives) rather than read from a bufferView.
+    dequantize : dict
+        Accessor index -> (scale, offset (3,)) applied to its float values: quantized
+        positions whose dequantization assetjump's writer put into the node transform
+        (``node.extras.quantization``, taken out of the node again on load).
     """
 
     path: Path
@@ -117,6 +127,7 @@ class Document:
     max_elements: int = DEFAULT_MAX_ELEMENTS
     max_bytes: int = DEFAULT_MAX_BYTES
     decoded: dict[int, np.ndarray] = field(default_factory=dict)
+    dequantize: dict[int, tuple[float, np.ndarray]] = field(default_factory=dict)
     _buffers: dict[int, bytes | memoryview] = field(default_factory=dict)
     _views: dict[int, bytes] = field(default_factory=dict)
 
@@ -308,8 +319,13 @@ class Document:
             return out
         if acc.get("normalized") is True and acc["componentType"] in _NORM_DIVISORS:
             f = out.astype(np.float32) / np.float32(_NORM_DIVISORS[acc["componentType"]])
-            return np.maximum(f, np.float32(-1.0)) if dtype.kind == "i" else f
-        return out.astype(np.float32, copy=False)
+            f = np.maximum(f, np.float32(-1.0)) if dtype.kind == "i" else f
+        else:
+            f = out.astype(np.float32, copy=False)
+        if index in self.dequantize:
+            s, o = self.dequantize[index]
+            f = (f.astype(np.float64) * s + o).astype(np.float32)
+        return f
 
     def _apply_sparse(self, sparse: Any, out: np.ndarray, count: int, ncomp: int,
                       dtype: np.dtype[Any], what: str) -> None:
@@ -437,7 +453,45 @@ def load_document(path: Path, *, max_elements: int = DEFAULT_MAX_ELEMENTS,
     check_image_uris(doc)
     check_attribute_types(doc)
     decode_draco(doc)
+    _dequantized_nodes(doc)
     return doc
+
+
+def _dequantized_nodes(doc: Document) -> None:
+    """Move the position dequantization of assetjump's quantized files back into accessors.
+
+    A node marked ``extras.quantization`` (written by :mod:`.compress`) has the transform
+    ``node * translate(offset) * scale(scale)``; its mesh's positions (and, scaled only,
+    its morph target positions) are given back in mesh space and the node its own
+    transform, so every reader sees the geometry it would see in the uncompressed file.
+    """
+    from .compress import pop_dequantization
+
+    nodes = doc.array("nodes")
+    users: dict[Any, int] = {}
+    for nd in nodes:
+        if isinstance(nd, dict) and "mesh" in nd:
+            users[nd["mesh"]] = users.get(nd["mesh"], 0) + 1
+    for ni, nd in enumerate(nodes):
+        if not isinstance(nd, dict) or "mesh" not in nd or users.get(nd["mesh"]) != 1:
+            continue
+        extras = nd.get("extras")
+        if not isinstance(extras, dict) or "quantization" not in extras:
+            continue
+        mesh = doc.item("meshes", nd["mesh"])
+        rec = pop_dequantization(nd)
+        if rec is None:
+            raise ReadError(f"nodes[{ni}].extras.quantization: expected a positive scale and "
+                            "a 3-vector offset", doc.path)
+        s, o = rec
+        for prim in mesh.get("primitives", []) if isinstance(mesh.get("primitives"),
+                                                             list) else []:
+            attrs = prim.get("attributes") if isinstance(prim, dict) else None
+            if isinstance(attrs, dict) and isinstance(attrs.get("POSITION"), int):
+                doc.dequantize[attrs["POSITION"]] = (s, o)
+            for tgt in prim.get("targets", []) if isinstance(prim.get("targets"), list) else []:
+                if isinstance(tgt, dict) and isinstance(tgt.get("POSITION"), int):
+                    doc.dequantize[tgt["POSITION"]] = (s, np.zeros(3))
 
 
 def _split_glb(raw: bytes, path: Path) -> tuple[bytes, memoryview | None]:

@@ -211,7 +211,7 @@ def _write_points(anim: Animation, path: Path, binary: bool,
 
 
 def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
-          **options: Any) -> None:
+          compression: str = "none", **options: Any) -> dict[str, Any]:
     """Write an Animation, Analysis or Sequence as one self-contained .glb or .gltf.
 
     Parameters
@@ -223,7 +223,19 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
     bake : {"weights", "points"}, optional
         Sequences only: a weights animation over the eigenframe morph targets (default),
         or each frame baked as a morph target. Animations are always baked as points.
+    compression : {"none", "quantize", "meshopt"}
+        ``"quantize"``: KHR_mesh_quantization (int16 positions and per-target morph
+        deltas, int8 normals, uint16 weight keys and texture coordinates);
+        ``"meshopt"``: that plus EXT_meshopt_compression. See :mod:`.compress`.
+
+    Returns
+    -------
+    dict
+        What :func:`.compress.compress_file` reports: the mode, the file size and per
+        mesh the added reconstruction error (absolute and relative to the bbox diagonal).
     """
+    from .compress import MODES, compress_file
+
     from ...analysis.result import Analysis
     from ...synthesis.sequence import Sequence
 
@@ -231,6 +243,9 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
     binary = p.suffix.lower() == ".glb"
     if options:
         log.debug("gltf.write: ignoring options %s", sorted(options))
+    if compression not in MODES:
+        raise WriteError(f"compression must be one of {', '.join(MODES)}, got "
+                         f"{compression!r}", p)
     if bake not in (None, "weights", "points"):
         raise WriteError(f"bake must be 'weights' or 'points', got {bake!r}", p)
     if isinstance(obj, Sequence):
@@ -244,3 +259,4 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
         _write_points(obj, p, binary)
     else:
         raise WriteError(f"glTF cannot store {type(obj).__name__}", p)
+    return compress_file(p, compression)

@@ -1,0 +1,582 @@
+"""Compact glTF out: KHR_mesh_quantization and EXT_meshopt_compression as a document transform.
+
+:func:`compress_file` rewrites a finished glTF/GLB (whatever wrote it) in place:
+
+``"quantize"`` (KHR_mesh_quantization)
+    - Base positions: normalized int16 around the bounding-box centre; the uniform
+      dequantization scale ``S`` and offset ``o`` go into the mesh node's transform (so
+      engines draw the same thing) and are recorded in ``node.extras.quantization`` so that
+      :mod:`.accessors` hands readers the mesh-space floats again. Nodes that are skinned,
+      have children, are TRS-animated or share their mesh keep float positions.
+    - Morph target position deltas: normalized int16 with **per-target precision**: target
+      ``k`` is stored as ``T_k / (S a_k)`` with ``a_k = max|T_k| / S`` (<= 1: ``S`` covers
+      the largest target), so a small target uses the whole int16 range instead of being
+      rounded away by a mesh-wide scale. ``a_k`` is folded into the target's weights
+      (animation keys, ``mesh.weights``, ``node.weights`` and, for assetjump analyses and
+      sequences, ``extras.assetjump.weightRemap.scale``), which stay inside [0, 1].
+    - Normals: normalized int8; normal deltas: normalized int8 of ``dN_k / a_k`` (float
+      where that leaves [-1, 1]); texture coordinates inside [0, 1]: normalized uint16.
+    - Weights animation keys inside [0, 1]: normalized uint16.
+``"meshopt"``
+    The quantized document with every geometry and animation buffer view compressed by
+    meshoptimizer's codecs (EXT_meshopt_compression): vertex streams in ATTRIBUTES mode
+    (normals with the OCTAHEDRAL filter), triangle indices in TRIANGLES mode, animation
+    and other data as 4-byte ATTRIBUTES rows. Images stay as they are. The uncompressed
+    bytes live in a fallback buffer with no data, so the extension is required.
+
+The reconstruction error the quantization adds is measured on every animation key of
+every quantized mesh (and bounded for any influences in [0, 1]) and reported; it must stay
+within ``max_error`` (default 0.1 %) of the mesh's bounding-box diagonal.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...errors import WriteError
+from .accessors import Document, load_document
+from .build import ARRAY_BUFFER, Builder
+
+__all__ = ["MODES", "compress_file", "octahedral_encode"]
+
+MODES = ("none", "quantize", "meshopt")
+#: default bound on the added reconstruction error, as a fraction of the bbox diagonal
+MAX_ERROR = 1e-3
+_QUANT = "KHR_mesh_quantization"
+_MESHOPT = "EXT_meshopt_compression"
+_I16, _I8, _U16 = 32767.0, 127.0, 65535.0
+
+
+def _q(values: np.ndarray, dtype: Any, scale: float, width: int) -> np.ndarray:
+    """Normalized integers of ``values / 1`` in ``dtype``, rows padded to ``width``."""
+    q = np.clip(np.rint(values * scale), -scale if np.dtype(dtype).kind == "i" else 0, scale)
+    out = np.zeros((values.shape[0], width), dtype)
+    out[:, :values.shape[1]] = q.astype(dtype)
+    return out
+
+
+class _Packer(Builder):
+    """A Builder that can also append bytes that are not a bufferView (meshopt streams)."""
+
+    def append(self, data: bytes) -> int:
+        pad = -self._size % 4
+        if pad:
+            self._chunks.append(b"\0" * pad)
+            self._size += pad
+        off = self._size
+        self._chunks.append(data)
+        self._size += len(data)
+        return off
+
+
+class _Stream:
+    """A rewritten accessor: stored rows, accessor JSON fields, meshopt hints."""
+
+    def __init__(self, rows: np.ndarray, ncomp: int, *, normalized: bool, target: int | None,
+                 minmax: bool, filt: str = "NONE") -> None:
+        self.rows = np.ascontiguousarray(rows)
+        self.ncomp = ncomp
+        self.normalized = normalized
+        self.target = target
+        self.minmax = minmax
+        self.filter = filt
+        self.sparse = False
+
+
+_CTYPE = {np.dtype("<i1"): 5120, np.dtype("<u1"): 5121, np.dtype("<i2"): 5122,
+          np.dtype("<u2"): 5123, np.dtype("<f4"): 5126}
+_ATYPE = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}
+
+
+def octahedral_encode(normals: np.ndarray) -> np.ndarray:
+    """Unit vectors as meshopt's OCTAHEDRAL filter stores them in 8 bits.
+
+    Parameters
+    ----------
+    normals : ndarray, shape (n, 3)
+
+    Returns
+    -------
+    ndarray, shape (n, 4), int8
+        ``(u, v, 127, 0)`` rows that ``meshopt_decodeFilterOct`` turns back into
+        ``127 * normal``.
+    """
+    n = np.asarray(normals, np.float64)
+    l1 = np.abs(n).sum(axis=1, keepdims=True)
+    n = np.where(l1 > 0, n / np.where(l1 > 0, l1, 1.0), 0.0)
+    x, y, z = n[:, 0], n[:, 1], n[:, 2]
+    u = np.where(z >= 0, x, (1 - np.abs(y)) * np.where(x >= 0, 1.0, -1.0))
+    v = np.where(z >= 0, y, (1 - np.abs(x)) * np.where(y >= 0, 1.0, -1.0))
+    out = np.zeros((n.shape[0], 4), np.int8)
+    out[:, 0] = np.rint(u * _I8).astype(np.int8)
+    out[:, 1] = np.rint(v * _I8).astype(np.int8)
+    out[:, 2] = 127
+    return out
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.where(n > 1e-12, v / np.where(n > 1e-12, n, 1.0), np.array([0.0, 0.0, 1.0]))
+
+
+def _node_ok(doc: Document, ni: int, node: dict[str, Any], users: dict[int, int]) -> bool:
+    """Whether node ``ni`` can take its mesh's dequantization transform."""
+    if "skin" in node or node.get("children") or users.get(node["mesh"], 0) != 1:
+        return False
+    for anim in doc.array("animations"):
+        for ch in anim.get("channels", []):
+            tgt = ch.get("target", {})
+            if tgt.get("node") == ni and tgt.get("path") in ("translation", "rotation",
+                                                            "scale"):
+                return False
+    return True
+
+
+def _quat_rotate(q: list[float], v: np.ndarray) -> np.ndarray:
+    x, y, z, w = q
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.asarray(r @ v)
+
+
+def _push_dequantization(node: dict[str, Any], scale: float, offset: np.ndarray) -> None:
+    """node transform := node transform * translate(offset) * scale(scale)."""
+    if "matrix" in node:
+        m = np.asarray(node["matrix"], np.float64).reshape(4, 4).T  # column-major
+        d = np.diag([scale, scale, scale, 1.0])
+        d[:3, 3] = offset
+        node["matrix"] = [float(x) for x in (m @ d).T.ravel()]
+    else:
+        s = np.asarray(node.get("scale", [1.0, 1.0, 1.0]), np.float64)
+        t = np.asarray(node.get("translation", [0.0, 0.0, 0.0]), np.float64)
+        t = t + _quat_rotate(node.get("rotation", [0.0, 0.0, 0.0, 1.0]), s * offset)
+        node["translation"] = [float(x) for x in t]
+        node["scale"] = [float(x) for x in s * scale]
+    extras = node.setdefault("extras", {})
+    extras["quantization"] = {"scale": float(scale), "offset": [float(x) for x in offset]}
+
+
+def pop_dequantization(node: dict[str, Any]) -> tuple[float, np.ndarray] | None:
+    """Undo :func:`_push_dequantization` on a node read from a file; (S, o) or None."""
+    rec = node.get("extras", {}).get("quantization") if isinstance(
+        node.get("extras"), dict) else None
+    if not isinstance(rec, dict):
+        return None
+    s, o = rec.get("scale"), rec.get("offset")
+    if not isinstance(s, (int, float)) or isinstance(s, bool) or not s > 0 or \
+            not isinstance(o, list) or len(o) != 3 or \
+            not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in o):
+        return None
+    off = np.asarray(o, np.float64)
+    if "matrix" in node:
+        m = np.asarray(node["matrix"], np.float64).reshape(4, 4).T
+        d_inv = np.diag([1 / s, 1 / s, 1 / s, 1.0])
+        d_inv[:3, 3] = -off / s
+        node["matrix"] = [float(x) for x in (m @ d_inv).T.ravel()]
+    else:
+        sc = np.asarray(node.get("scale", [1.0, 1.0, 1.0]), np.float64) / s
+        t = np.asarray(node.get("translation", [0.0, 0.0, 0.0]), np.float64)
+        node["translation"] = [float(x) for x in t - _quat_rotate(
+            node.get("rotation", [0.0, 0.0, 0.0, 1.0]), sc * off)]
+        node["scale"] = [float(x) for x in sc]
+    return float(s), off
+
+
+def _weights_channels(doc: Document, ni: int) -> list[int]:
+    """Output accessors of the samplers driving node ``ni``'s morph weights."""
+    outs = []
+    for anim in doc.array("animations"):
+        for ch in anim.get("channels", []):
+            tgt = ch.get("target", {})
+            if tgt.get("node") == ni and tgt.get("path") == "weights":
+                outs.append(anim["samplers"][ch["sampler"]]["output"])
+    return outs
+
+
+def _quantize(doc: Document, max_error: float) -> tuple[dict[int, _Stream], dict[str, Any]]:
+    """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report)."""
+    streams: dict[int, _Stream] = {}
+    nodes = doc.array("nodes")
+    users: dict[int, int] = {}
+    for nd in nodes:
+        if isinstance(nd, dict) and "mesh" in nd:
+            users[nd["mesh"]] = users.get(nd["mesh"], 0) + 1
+    report: dict[str, Any] = {"meshes": []}
+    done_meshes: set[int] = set()
+    for ni, node in enumerate(nodes):
+        if not isinstance(node, dict) or "mesh" not in node or node["mesh"] in done_meshes:
+            continue
+        mi = node["mesh"]
+        done_meshes.add(mi)
+        mesh = doc.item("meshes", mi)
+        with_node = _node_ok(doc, ni, node, users)
+        prims = mesh["primitives"]
+        n_t = max((len(p.get("targets", [])) for p in prims), default=0)
+        # one scale and offset per mesh node (the node transform is per node) and one
+        # a_k per target (a target's weight is shared by all primitives)
+        base = {id(p): doc.accessor(p["attributes"]["POSITION"]).astype(np.float64)
+                for p in prims}
+        tpos = {id(p): [doc.accessor(t["POSITION"]).astype(np.float64) if "POSITION" in t
+                        else None for t in p.get("targets", [])] for p in prims}
+        allp = np.concatenate(list(base.values()))
+        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        diag = float(np.linalg.norm(hi - lo))
+        m_k = np.zeros(n_t)
+        for p in prims:
+            for k, t in enumerate(tpos[id(p)]):
+                if t is not None and t.size:
+                    m_k[k] = max(m_k[k], float(np.abs(t).max()))
+        scale = max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30)
+        offset = (lo + hi) / 2
+        a = np.where(m_k > 0, m_k / scale, 1.0) if with_node else np.ones(n_t)
+        err_base = 0.0
+        err_t = np.zeros(n_t)
+        decoded_base: dict[int, np.ndarray] = {}
+        decoded_t: dict[int, list[np.ndarray | None]] = {}
+        for p in prims:
+            attrs = p["attributes"]
+            b = base[id(p)]
+            if with_node:
+                rows = _q((b - offset) / scale, np.int16, _I16, 4)
+                back = rows[:, :3] / _I16 * scale + offset
+                err_base = max(err_base, float(np.linalg.norm(back - b, axis=1).max()))
+                streams[attrs["POSITION"]] = _Stream(rows, 3, normalized=True,
+                                                     target=ARRAY_BUFFER, minmax=True)
+                decoded_base[id(p)] = back
+            else:
+                decoded_base[id(p)] = b
+            if "NORMAL" in attrs:
+                nrm = _unit(doc.accessor(attrs["NORMAL"]).astype(np.float64))
+                streams[attrs["NORMAL"]] = _Stream(_q(nrm, np.int8, _I8, 4), 3,
+                                                   normalized=True, target=ARRAY_BUFFER,
+                                                   minmax=False, filt="OCTAHEDRAL")
+            for name, idx in attrs.items():
+                if name.startswith("TEXCOORD_"):
+                    uv = doc.accessor(idx).astype(np.float64)
+                    # 1/65535 of the texture: exact enough for textures up to 32k texels
+                    if uv.size and uv.min() >= 0 and uv.max() <= 1:
+                        streams[idx] = _Stream(_q(uv, np.uint16, _U16, 2), 2,
+                                               normalized=True, target=ARRAY_BUFFER,
+                                               minmax=False)
+            dec: list[np.ndarray | None] = []
+            for k, t in enumerate(p.get("targets", [])):
+                tp = tpos[id(p)][k]
+                if tp is None or not with_node:
+                    dec.append(tp)
+                    continue
+                unit = scale * a[k]
+                rows = _q(tp / unit, np.int16, _I16, 4)
+                back = rows[:, :3] / _I16 * unit
+                err_t[k] = max(err_t[k], float(np.linalg.norm(back - tp, axis=1).max()))
+                streams[t["POSITION"]] = _Stream(rows, 3, normalized=True,
+                                                 target=ARRAY_BUFFER, minmax=True)
+                dec.append(back / a[k])  # what the engine applies per unit of new weight
+                if "NORMAL" in t:
+                    dn = doc.accessor(t["NORMAL"]).astype(np.float64) / a[k]
+                    if dn.size and np.abs(dn).max() <= 1.0:
+                        streams[t["NORMAL"]] = _Stream(_q(dn, np.int8, _I8, 4), 3,
+                                                       normalized=True, target=ARRAY_BUFFER,
+                                                       minmax=False)
+                    else:
+                        streams[t["NORMAL"]] = _Stream(
+                            np.ascontiguousarray(dn, np.float32), 3, normalized=False,
+                            target=ARRAY_BUFFER, minmax=False)
+            decoded_t[id(p)] = dec
+        if with_node and n_t and np.any(a != 1.0):
+            _fold_weights(doc, ni, node, mesh, a, streams)
+        elif n_t:
+            _fold_weights(doc, ni, node, mesh, np.ones(n_t), streams)
+        if with_node:
+            _push_dequantization(node, scale, offset)
+        measured = _measured_error(doc, ni, prims, base, tpos, decoded_base, decoded_t, a,
+                                   streams)
+        bound = err_base + float(err_t.sum()) + float(
+            (m_k / np.maximum(a, 1e-30)).sum() * 0.5 / _U16)
+        entry = {"mesh": mi, "node": ni, "positions": "int16" if with_node else "float32",
+                 "bboxDiagonal": diag, "maxError": measured, "errorBound": bound,
+                 "relativeError": measured / diag if diag > 0 else 0.0}
+        report["meshes"].append(entry)
+        if diag > 0 and measured > max_error * diag:
+            raise WriteError(f"meshes[{mi}]: quantization error {measured:.3g} is "
+                             f"{measured / diag:.3%} of the bounding-box diagonal, above "
+                             f"{max_error:.3%}; write with compression='none'")
+    rel = [m["relativeError"] for m in report["meshes"]]
+    report["maxRelativeError"] = max(rel, default=0.0)
+    return streams, report
+
+
+def _fold_weights(doc: Document, ni: int, node: dict[str, Any], mesh: dict[str, Any],
+                  a: np.ndarray, streams: dict[int, _Stream]) -> None:
+    """Scale every weight of target k by a_k; weight keys in [0, 1] become uint16."""
+    for holder in (mesh, node):
+        if isinstance(holder.get("weights"), list) and len(holder["weights"]) == a.size:
+            holder["weights"] = [float(np.float32(w * ak)) for w, ak in
+                                 zip(holder["weights"], a)]
+    block = node.get("extras", {}).get("assetjump") if isinstance(node.get("extras"),
+                                                                    dict) else None
+    if isinstance(block, dict) and isinstance(block.get("weightRemap"), dict):
+        first = int(block.get("targets", {}).get("first", 0))
+        sc = block["weightRemap"].get("scale")
+        if isinstance(sc, list):
+            block["weightRemap"]["scale"] = [
+                float(np.float32(s / a[first + k])) for k, s in enumerate(sc)]
+    for out in _weights_channels(doc, ni):
+        if out in streams:
+            continue
+        w = doc.accessor(out).astype(np.float64).reshape(-1, a.size) * a
+        acc = doc.item("accessors", out)
+        if "sparse" in acc:
+            streams[out] = _Stream(w.reshape(-1, 1).astype(np.float32), 1, normalized=False,
+                                   target=None, minmax=False)
+            streams[out].sparse = True
+        elif w.size and w.min() >= 0 and w.max() <= 1:
+            streams[out] = _Stream(_q(w.reshape(-1, 1), np.uint16, _U16, 1), 1,
+                                   normalized=True, target=None, minmax=False)
+
+
+def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
+                    base: dict[int, np.ndarray], tpos: dict[int, list[Any]],
+                    dbase: dict[int, np.ndarray], dtpos: dict[int, list[Any]],
+                    a: np.ndarray, streams: dict[int, _Stream]) -> float:
+    """Largest position error over the node's weight keys and the rest pose.
+
+    ``dtpos`` holds each target as the engine applies it per unit of the *new* weight;
+    the original keys ``u`` and the stored keys ``v`` (about ``u * a``) are compared.
+    """
+    pairs = [(np.zeros((1, a.size)), np.zeros((1, a.size)))]
+    for out in _weights_channels(doc, ni):
+        orig = doc.accessor(out).astype(np.float64).reshape(-1, a.size)
+        s = streams.get(out)
+        new = (s.rows[:, 0].astype(np.float64).reshape(-1, a.size) / _U16
+               if s is not None and s.normalized else orig * a)
+        step = max(1, orig.shape[0] // 256)  # at most ~256 keys per channel
+        pairs.append((orig[::step], new[::step]))
+    worst = 0.0
+    for p in prims:
+        b, db = base[id(p)], dbase[id(p)]
+        for orig, new in pairs:
+            for u, v in zip(orig, new):
+                x, y = b.copy(), db.copy()
+                for k, (t, dt) in enumerate(zip(tpos[id(p)], dtpos[id(p)])):
+                    if t is not None:
+                        x += u[k] * t
+                        y += v[k] * dt
+                worst = max(worst, float(np.linalg.norm(y - x, axis=1).max()))
+    return worst
+
+
+# ======================================================================================
+# layout: accessors re-stored, untouched buffer views copied, meshopt streams
+# ======================================================================================
+def _view_bytes(doc: Document, index: int) -> tuple[bytes, dict[str, Any]]:
+    data, off, length, _ = doc._view(index, f"bufferViews[{index}]")
+    return bytes(data[off:off + length]), doc.item("bufferViews", index)
+
+
+def _meshopt_stream(packer: _Packer, raw: bytes, stride: int, mode: str, filt: str,
+                    index_size: int = 0) -> tuple[bytes, dict[str, Any]]:
+    """(fallback bytes, extension object) of one compressed view."""
+    import meshoptimizer as mo
+
+    if mode == "ATTRIBUTES":
+        raw = raw + b"\0" * (-len(raw) % stride)
+        count = len(raw) // stride
+        mo.encode_vertex_version(0)  # EXT_meshopt_compression decoders know version 0
+        data = np.frombuffer(raw, np.uint8).reshape(count, stride)
+        enc = mo.encode_vertex_buffer(data, count, stride)
+    else:
+        idx = np.frombuffer(raw, np.uint16 if index_size == 2 else np.uint32)
+        count = idx.size
+        mo.encode_index_version(1)
+        enc = (mo.encode_index_buffer(idx, count) if mode == "TRIANGLES"
+               else mo.encode_index_sequence(idx, count))
+        stride = index_size
+    ext: dict[str, Any] = {"buffer": 0, "byteOffset": packer.append(enc),
+                           "byteLength": len(enc), "byteStride": stride, "count": count,
+                           "mode": mode}
+    if filt != "NONE":
+        ext["filter"] = filt
+    return raw, ext
+
+
+def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
+            ) -> tuple[_Packer, int]:
+    """Re-store the accessors in ``streams``, copy every other view; (packer, fallback)."""
+    js = doc.json
+    accessors = js.get("accessors", [])
+    # roles of the views kept as they are
+    keep: dict[int, str] = {}
+    index_size: dict[int, int] = {}
+    tri_views: set[int] = set()
+    for mesh in doc.array("meshes"):
+        for p in mesh.get("primitives", []):
+            if "indices" in p:
+                acc = accessors[p["indices"]]
+                if "bufferView" in acc and p["indices"] not in streams:
+                    index_size[acc["bufferView"]] = 2 if acc["componentType"] == 5123 else (
+                        1 if acc["componentType"] == 5121 else 4)
+                    if p.get("mode", 4) == 4 and acc["count"] % 3 == 0:
+                        tri_views.add(acc["bufferView"])
+    for i, acc in enumerate(accessors):
+        if i in streams:
+            continue
+        if "bufferView" in acc:
+            keep[acc["bufferView"]] = "data"
+        if "sparse" in acc:
+            for part in ("indices", "values"):
+                keep[acc["sparse"][part]["bufferView"]] = "data"
+    for img in doc.array("images"):
+        if isinstance(img, dict) and "bufferView" in img:
+            keep[img["bufferView"]] = "image"
+    packer = _Packer({})
+    views: list[dict[str, Any]] = []
+    fallback = 0
+
+    def add_view(raw: bytes, src: dict[str, Any], role: str, stride: int | None,
+                 target: int | None, filt: str = "NONE", isize: int = 0,
+                 tris: bool = False) -> int:
+        nonlocal fallback
+        bv: dict[str, Any] = {}
+        if stride is not None:
+            bv["byteStride"] = stride
+        if target is not None:
+            bv["target"] = target
+        for key in ("name", "extras"):
+            if key in src:
+                bv[key] = src[key]
+        if meshopt and role != "image":
+            if isize:
+                mode = "TRIANGLES" if tris else "INDICES"
+                plain, ext = _meshopt_stream(packer, raw, isize, mode, "NONE", isize)
+            else:
+                plain, ext = _meshopt_stream(packer, raw, stride or 4, "ATTRIBUTES", filt)
+            fallback += -fallback % 4
+            bv.update({"buffer": 1, "byteOffset": fallback, "byteLength": len(plain),
+                       "extensions": {_MESHOPT: ext}})
+            fallback += len(plain)
+        else:
+            bv.update({"buffer": 0, "byteOffset": packer.append(raw), "byteLength": len(raw)})
+        views.append({k: bv[k] for k in ("buffer", "byteOffset", "byteLength", "byteStride",
+                                         "target", "name", "extensions", "extras") if k in bv})
+        return len(views) - 1
+
+    remap: dict[int, int] = {}
+    for vi in sorted(keep):
+        raw, src = _view_bytes(doc, vi)
+        stride = src.get("byteStride")
+        isize = index_size.get(vi, 0)
+        if isize == 1 and meshopt:  # the index codecs take 2- or 4-byte indices
+            isize = 0
+        remap[vi] = add_view(raw, src, keep[vi], stride, src.get("target"), "NONE", isize,
+                             vi in tri_views and isize > 0)
+    for i, acc in enumerate(accessors):
+        if "bufferView" in acc and acc["bufferView"] in remap and i not in streams:
+            acc["bufferView"] = remap[acc["bufferView"]]
+        if "sparse" in acc and i not in streams:
+            for part in ("indices", "values"):
+                acc["sparse"][part]["bufferView"] = remap[acc["sparse"][part]["bufferView"]]
+    for img in doc.array("images"):
+        if isinstance(img, dict) and "bufferView" in img:
+            img["bufferView"] = remap[img["bufferView"]]
+    for i in sorted(streams):
+        s = streams[i]
+        acc = accessors[i]
+        row_bytes = s.rows.dtype.itemsize * s.rows.shape[1]
+        if s.sparse:  # re-stored as the non-zeros of the scaled weights
+            nz = np.flatnonzero(s.rows[:, 0])
+            nz = nz if nz.size else np.zeros(1, np.int64)  # sparse.count must be >= 1
+            acc["sparse"] = {
+                "count": int(nz.size),
+                "indices": {"bufferView": add_view(nz.astype(np.uint32).tobytes(), {}, "data",
+                                                   None, None), "componentType": 5125},
+                "values": {"bufferView": add_view(s.rows[nz, 0].astype(np.float32).tobytes(),
+                                                  {}, "data", None, None)}}
+            acc.pop("min", None)
+            acc.pop("max", None)
+            continue
+        vertex = s.target == ARRAY_BUFFER
+        acc["bufferView"] = add_view(s.rows.tobytes(), {}, "data",
+                                     row_bytes if vertex else None, s.target, s.filter)
+        acc.pop("byteOffset", None)
+        acc["componentType"] = _CTYPE[s.rows.dtype]
+        acc["type"] = _ATYPE[s.ncomp]
+        if s.normalized:
+            acc["normalized"] = True
+        else:
+            acc.pop("normalized", None)
+        if s.minmax:
+            flat = s.rows[:, :s.ncomp]
+            lo, hi = Builder.bounds(flat)
+            acc["min"], acc["max"] = lo, hi
+        else:
+            acc.pop("min", None)
+            acc.pop("max", None)
+    js["bufferViews"] = views
+    packer.doc = js
+    return packer, fallback
+
+
+def _meshopt_normals(streams: dict[int, _Stream]) -> None:
+    for s in streams.values():
+        if s.filter == "OCTAHEDRAL":
+            s.rows = octahedral_encode(s.rows[:, :3].astype(np.float64) / _I8)
+
+
+def _declare(js: dict[str, Any], name: str) -> None:
+    for key in ("extensionsUsed", "extensionsRequired"):
+        lst = js.setdefault(key, [])
+        if name not in lst:
+            lst.append(name)
+
+
+def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
+                  ) -> dict[str, Any]:
+    """Rewrite the glTF/GLB at ``path`` quantized (``"quantize"``) or meshopt-compressed.
+
+    Parameters
+    ----------
+    path : path-like
+        A file just written (GLB or .gltf with an embedded buffer); overwritten.
+    mode : {"none", "quantize", "meshopt"}
+    max_error : float
+        Largest added position error, as a fraction of each mesh's bbox diagonal.
+
+    Returns
+    -------
+    dict
+        ``{"compression": mode, "meshes": [{"mesh", "node", "positions", "bboxDiagonal",
+        "maxError", "errorBound", "relativeError"}, ...], "maxRelativeError": float,
+        "bytes": int}``. ``maxError`` is measured on every animation key (at most ~256
+        per channel) and the rest pose; ``errorBound`` holds for any influences in
+        [0, 1].
+    """
+    p = Path(path)
+    if mode not in MODES:
+        raise WriteError(f"compression must be one of {', '.join(MODES)}, got {mode!r}", p)
+    if mode == "none":
+        return {"compression": "none", "meshes": [], "maxRelativeError": 0.0,
+                "bytes": p.stat().st_size}
+    doc = load_document(p)
+    doc.json = copy.deepcopy(doc.json)
+    streams, report = _quantize(doc, max_error)
+    if mode == "meshopt":
+        _meshopt_normals(streams)
+    packer, fallback = _layout(doc, streams, mode == "meshopt")
+    js = packer.doc
+    if any(s.rows.dtype.kind in "iu" and s.target == ARRAY_BUFFER for s in streams.values()):
+        _declare(js, _QUANT)
+    binary = p.suffix.lower() == ".glb"
+    packer.write(p, binary=binary)  # sets buffers to the one real buffer
+    if mode == "meshopt":
+        _declare(js, _MESHOPT)
+        js["buffers"].append({"byteLength": fallback,
+                              "extensions": {_MESHOPT: {"fallback": True}}})
+        packer.write(p, binary=binary)
+    report["compression"] = mode
+    report["bytes"] = p.stat().st_size
+    return report
