@@ -322,6 +322,11 @@ class Document:
             f = np.maximum(f, np.float32(-1.0)) if dtype.kind == "i" else f
         else:
             f = out.astype(np.float32, copy=False)
+        ext_q = acc.get("extras", {}).get("quantization") if isinstance(
+            acc.get("extras"), dict) else None
+        if isinstance(ext_q, dict) and isinstance(ext_q.get("scale"), (int, float)):
+            # assetjump's own int16 data (velocity basis, normal mean): value * scale
+            f = (f.astype(np.float64) * float(ext_q["scale"])).astype(np.float32)
         if index in self.dequantize:
             s, o = self.dequantize[index]
             f = (f.astype(np.float64) * s + o).astype(np.float32)

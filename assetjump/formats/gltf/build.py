@@ -45,6 +45,8 @@ class Builder:
         self.doc = doc
         self._chunks: list[bytes] = []
         self._size = 0
+        #: buffers after the one holding the data (meshopt's fallback buffer)
+        self.extra_buffers: list[dict[str, Any]] = []
         doc.setdefault("bufferViews", [])
         doc.setdefault("accessors", [])
 
@@ -120,7 +122,7 @@ class Builder:
             if not binary:
                 buf["uri"] = "data:application/octet-stream;base64," + \
                     base64.b64encode(blob).decode("ascii")
-            self.doc["buffers"] = [buf]
+            self.doc["buffers"] = [buf, *self.extra_buffers]
         else:
             self.doc.pop("bufferViews", None)
             self.doc.pop("accessors", None)

@@ -198,8 +198,13 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
     return outs
 
 
-def _quantize(doc: Document, max_error: float) -> tuple[dict[int, _Stream], dict[str, Any]]:
-    """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report)."""
+def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
+              ) -> tuple[dict[int, _Stream], dict[str, Any]]:
+    """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
+
+    ``coarsen``: node-scale multipliers tried in order (meshopt: coarser positions
+    compress better); the first whose measured error is within half the bound is kept.
+    """
     streams: dict[int, _Stream] = {}
     nodes = doc.array("nodes")
     users: dict[int, int] = {}
@@ -215,104 +220,125 @@ def _quantize(doc: Document, max_error: float) -> tuple[dict[int, _Stream], dict
         done_meshes.add(mi)
         mesh = doc.item("meshes", mi)
         with_node = _node_ok(doc, ni, node, users)
-        prims = mesh["primitives"]
-        n_t = max((len(p.get("targets", [])) for p in prims), default=0)
-        # one scale and offset per mesh node (the node transform is per node) and one
-        # a_k per target (a target's weight is shared by all primitives)
-        base = {id(p): doc.accessor(p["attributes"]["POSITION"]).astype(np.float64)
-                for p in prims}
-        tpos = {id(p): [doc.accessor(t["POSITION"]).astype(np.float64) if "POSITION" in t
-                        else None for t in p.get("targets", [])] for p in prims}
-        allp = np.concatenate(list(base.values()))
-        lo, hi = allp.min(axis=0), allp.max(axis=0)
-        diag = float(np.linalg.norm(hi - lo))
-        m_k = np.zeros(n_t)
-        for p in prims:
-            for k, t in enumerate(tpos[id(p)]):
-                if t is not None and t.size:
-                    m_k[k] = max(m_k[k], float(np.abs(t).max()))
-        scale = max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30)
-        offset = (lo + hi) / 2
-        a = np.where(m_k > 0, m_k / scale, 1.0) if with_node else np.ones(n_t)
-        err_base = 0.0
-        err_t = np.zeros(n_t)
-        decoded_base: dict[int, np.ndarray] = {}
-        decoded_t: dict[int, list[np.ndarray | None]] = {}
-        for p in prims:
-            attrs = p["attributes"]
-            b = base[id(p)]
-            if with_node:
-                rows = _q((b - offset) / scale, np.int16, _I16, 4)
-                back = rows[:, :3] / _I16 * scale + offset
-                err_base = max(err_base, float(np.linalg.norm(back - b, axis=1).max()))
-                streams[attrs["POSITION"]] = _Stream(rows, 3, normalized=True,
-                                                     target=ARRAY_BUFFER, minmax=True)
-                decoded_base[id(p)] = back
-            else:
-                decoded_base[id(p)] = b
-            if "NORMAL" in attrs:
-                nrm = _unit(doc.accessor(attrs["NORMAL"]).astype(np.float64))
-                streams[attrs["NORMAL"]] = _Stream(_q(nrm, np.int8, _I8, 4), 3,
-                                                   normalized=True, target=ARRAY_BUFFER,
-                                                   minmax=False, filt="OCTAHEDRAL")
-            for name, idx in attrs.items():
-                if name.startswith("TEXCOORD_"):
-                    uv = doc.accessor(idx).astype(np.float64)
-                    # 1/65535 of the texture: exact enough for textures up to 32k texels
-                    if uv.size and uv.min() >= 0 and uv.max() <= 1:
-                        streams[idx] = _Stream(_q(uv, np.uint16, _U16, 2), 2,
-                                               normalized=True, target=ARRAY_BUFFER,
-                                               minmax=False)
-            dec: list[np.ndarray | None] = []
-            for k, t in enumerate(p.get("targets", [])):
-                tp = tpos[id(p)][k]
-                if tp is None or not with_node:
-                    dec.append(tp)
-                    continue
-                unit = scale * a[k]
-                rows = _q(tp / unit, np.int16, _I16, 4)
-                back = rows[:, :3] / _I16 * unit
-                err_t[k] = max(err_t[k], float(np.linalg.norm(back - tp, axis=1).max()))
-                streams[t["POSITION"]] = _Stream(rows, 3, normalized=True,
-                                                 target=ARRAY_BUFFER, minmax=True)
-                dec.append(back / a[k])  # what the engine applies per unit of new weight
-                if "NORMAL" in t:
-                    dn = doc.accessor(t["NORMAL"]).astype(np.float64) / a[k]
-                    if dn.size and np.abs(dn).max() <= 1.0:
-                        streams[t["NORMAL"]] = _Stream(_q(dn, np.int8, _I8, 4), 3,
-                                                       normalized=True, target=ARRAY_BUFFER,
-                                                       minmax=False)
-                    else:
-                        streams[t["NORMAL"]] = _Stream(
-                            np.ascontiguousarray(dn, np.float32), 3, normalized=False,
-                            target=ARRAY_BUFFER, minmax=False)
-            decoded_t[id(p)] = dec
-        if with_node and n_t and np.any(a != 1.0):
-            _fold_weights(doc, ni, node, mesh, a, streams)
-        elif n_t:
-            _fold_weights(doc, ni, node, mesh, np.ones(n_t), streams)
+        tries = coarsen if with_node else (1,)
+        for i, c in enumerate(tries):
+            local, entry, a, scale, offset = _quantize_mesh(doc, ni, mesh, with_node, c)
+            if entry["bboxDiagonal"] == 0 or i == len(tries) - 1 or \
+                    entry["maxError"] <= 0.5 * max_error * entry["bboxDiagonal"]:
+                break
+        streams.update(local)
+        _fold_json(node, mesh, a)
         if with_node:
             _push_dequantization(node, scale, offset)
-        measured = _measured_error(doc, ni, prims, base, tpos, decoded_base, decoded_t, a,
-                                   streams)
-        bound = err_base + float(err_t.sum()) + float(
-            (m_k / np.maximum(a, 1e-30)).sum() * 0.5 / _U16)
-        entry = {"mesh": mi, "node": ni, "positions": "int16" if with_node else "float32",
-                 "bboxDiagonal": diag, "maxError": measured, "errorBound": bound,
-                 "relativeError": measured / diag if diag > 0 else 0.0}
         report["meshes"].append(entry)
+        diag, measured = entry["bboxDiagonal"], entry["maxError"]
         if diag > 0 and measured > max_error * diag:
             raise WriteError(f"meshes[{mi}]: quantization error {measured:.3g} is "
                              f"{measured / diag:.3%} of the bounding-box diagonal, above "
                              f"{max_error:.3%}; write with compression='none'")
+    _quantize_extras_data(doc, streams)
     rel = [m["relativeError"] for m in report["meshes"]]
     report["maxRelativeError"] = max(rel, default=0.0)
     return streams, report
 
 
-def _fold_weights(doc: Document, ni: int, node: dict[str, Any], mesh: dict[str, Any],
-                  a: np.ndarray, streams: dict[int, _Stream]) -> None:
-    """Scale every weight of target k by a_k; weight keys in [0, 1] become uint16."""
+def _quantize_mesh(doc: Document, ni: int, mesh: dict[str, Any], with_node: bool,
+                   coarsen: int) -> tuple[dict[int, _Stream], dict[str, Any], np.ndarray,
+                                          float, np.ndarray]:
+    """Streams of one mesh node; (streams, report entry, a (n_targets,), S, offset)."""
+    streams: dict[int, _Stream] = {}
+    prims = mesh["primitives"]
+    n_t = max((len(p.get("targets", [])) for p in prims), default=0)
+    # one scale and offset per mesh node (the node transform is per node) and one a_k per
+    # target (a target's weight is shared by all primitives)
+    base = {id(p): doc.accessor(p["attributes"]["POSITION"]).astype(np.float64)
+            for p in prims}
+    tpos = {id(p): [doc.accessor(t["POSITION"]).astype(np.float64) if "POSITION" in t
+                    else None for t in p.get("targets", [])] for p in prims}
+    tnrm = {id(p): [doc.accessor(t["NORMAL"]).astype(np.float64) if "NORMAL" in t
+                    else None for t in p.get("targets", [])] for p in prims}
+    allp = np.concatenate(list(base.values()))
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    m_k = np.zeros(n_t)
+    n_k = np.zeros(n_t)
+    for p in prims:
+        for k, (t, nt) in enumerate(zip(tpos[id(p)], tnrm[id(p)])):
+            if t is not None and t.size:
+                m_k[k] = max(m_k[k], float(np.abs(t).max()))
+            if nt is not None and nt.size:
+                n_k[k] = max(n_k[k], float(np.abs(nt).max()))
+    scale = max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30) * coarsen
+    offset = (lo + hi) / 2
+    # a_k: the smallest weight factor that keeps the target's positions and normal deltas
+    # inside [-1, 1] (so a small target still spans the int16 range)
+    a = np.clip(np.maximum(m_k / scale, n_k), 1e-6, 1.0) if with_node else np.ones(n_t)
+    a = np.where((m_k > 0) | (n_k > 0), a, 1.0)
+    err_base = 0.0
+    err_t = np.zeros(n_t)
+    decoded_base: dict[int, np.ndarray] = {}
+    decoded_t: dict[int, list[np.ndarray | None]] = {}
+    for p in prims:
+        attrs = p["attributes"]
+        b = base[id(p)]
+        if with_node:
+            rows = _q((b - offset) / scale, np.int16, _I16, 4)
+            back = rows[:, :3] / _I16 * scale + offset
+            err_base = max(err_base, float(np.linalg.norm(back - b, axis=1).max()))
+            streams[attrs["POSITION"]] = _Stream(rows, 3, normalized=True,
+                                                 target=ARRAY_BUFFER, minmax=True)
+            decoded_base[id(p)] = back
+        else:
+            decoded_base[id(p)] = b
+        if "NORMAL" in attrs:
+            nrm = _unit(doc.accessor(attrs["NORMAL"]).astype(np.float64))
+            streams[attrs["NORMAL"]] = _Stream(_q(nrm, np.int8, _I8, 4), 3,
+                                               normalized=True, target=ARRAY_BUFFER,
+                                               minmax=False, filt="OCTAHEDRAL")
+        for name, idx in attrs.items():
+            if name.startswith("TEXCOORD_"):
+                uv = doc.accessor(idx).astype(np.float64)
+                # 1/65535 of the texture: exact enough for textures up to 32k texels
+                if uv.size and uv.min() >= 0 and uv.max() <= 1:
+                    streams[idx] = _Stream(_q(uv, np.uint16, _U16, 2), 2,
+                                           normalized=True, target=ARRAY_BUFFER,
+                                           minmax=False)
+        dec: list[np.ndarray | None] = []
+        for k, t in enumerate(p.get("targets", [])):
+            tp = tpos[id(p)][k]
+            if tp is None or not with_node:
+                dec.append(tp)
+                continue
+            unit = scale * a[k]
+            rows = _q(tp / unit, np.int16, _I16, 4)
+            back = rows[:, :3] / _I16 * unit
+            err_t[k] = max(err_t[k], float(np.linalg.norm(back - tp, axis=1).max()))
+            streams[t["POSITION"]] = _Stream(rows, 3, normalized=True,
+                                             target=ARRAY_BUFFER, minmax=True)
+            dec.append(back / a[k])  # what the engine applies per unit of new weight
+            nt = tnrm[id(p)][k]
+            if nt is not None:
+                streams[t["NORMAL"]] = _Stream(_q(np.clip(nt / a[k], -1, 1), np.int8, _I8, 4),
+                                               3, normalized=True, target=ARRAY_BUFFER,
+                                               minmax=False)
+        decoded_t[id(p)] = dec
+    if n_t:
+        streams.update(_weight_streams(doc, ni, a))
+    measured = _measured_error(doc, ni, prims, base, tpos, decoded_base, decoded_t, a,
+                               streams)
+    bound = err_base + float(err_t.sum()) + float(
+        (m_k / np.maximum(a, 1e-30)).sum() * 0.5 / _U16)
+    entry = {"mesh": doc.array("nodes")[ni]["mesh"], "node": ni,
+             "positions": "int16" if with_node else "float32", "bboxDiagonal": diag,
+             "maxError": measured, "errorBound": bound,
+             "relativeError": measured / diag if diag > 0 else 0.0}
+    return streams, entry, a, scale, offset
+
+
+def _fold_json(node: dict[str, Any], mesh: dict[str, Any], a: np.ndarray) -> None:
+    """Scale the JSON weights of target k by a_k (the keys are in the weight streams)."""
+    if not a.size or np.all(a == 1.0):
+        return
     for holder in (mesh, node):
         if isinstance(holder.get("weights"), list) and len(holder["weights"]) == a.size:
             holder["weights"] = [float(np.float32(w * ak)) for w, ak in
@@ -325,9 +351,12 @@ def _fold_weights(doc: Document, ni: int, node: dict[str, Any], mesh: dict[str, 
         if isinstance(sc, list):
             block["weightRemap"]["scale"] = [
                 float(np.float32(s / a[first + k])) for k, s in enumerate(sc)]
+
+
+def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]:
+    """Weight keys times a_k: uint16 when inside [0, 1], sparse ones stay sparse floats."""
+    streams: dict[int, _Stream] = {}
     for out in _weights_channels(doc, ni):
-        if out in streams:
-            continue
         w = doc.accessor(out).astype(np.float64).reshape(-1, a.size) * a
         acc = doc.item("accessors", out)
         if "sparse" in acc:
@@ -337,6 +366,31 @@ def _fold_weights(doc: Document, ni: int, node: dict[str, Any], mesh: dict[str, 
         elif w.size and w.min() >= 0 and w.max() <= 1:
             streams[out] = _Stream(_q(w.reshape(-1, 1), np.uint16, _U16, 1), 1,
                                    normalized=True, target=None, minmax=False)
+        elif not np.all(a == 1.0):
+            streams[out] = _Stream(w.reshape(-1, 1).astype(np.float32), 1, normalized=False,
+                                   target=None, minmax=False)
+    return streams
+
+
+def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> None:
+    """assetjump's own float data (``assetjump.*`` accessors): int16 with a scale.
+
+    Only assetjump reads these (velocity basis, normal mean); the scale goes into the
+    accessor's ``extras.quantization``, which :mod:`.accessors` applies on read.
+    """
+    for i, acc in enumerate(doc.array("accessors")):
+        name = acc.get("name") if isinstance(acc, dict) else None
+        if not (isinstance(name, str) and name.startswith("assetjump.")) or i in streams \
+                or acc.get("componentType") != 5126 or "sparse" in acc:
+            continue
+        v = doc.accessor(i).astype(np.float64)
+        v = v.reshape(v.shape[0], -1)
+        s = float(np.abs(v).max()) if v.size else 0.0
+        if not s > 0 or v.shape[1] > 4:
+            continue
+        streams[i] = _Stream(_q(v / s, np.int16, _I16, v.shape[1]), v.shape[1],
+                             normalized=True, target=None, minmax=False)
+        acc.setdefault("extras", {})["quantization"] = {"scale": s}
 
 
 def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
@@ -563,20 +617,19 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
                 "bytes": p.stat().st_size}
     doc = load_document(p)
     doc.json = copy.deepcopy(doc.json)
-    streams, report = _quantize(doc, max_error)
+    streams, report = _quantize(doc, max_error, (16, 8, 4, 2, 1) if mode == "meshopt"
+                                else (1,))
     if mode == "meshopt":
         _meshopt_normals(streams)
     packer, fallback = _layout(doc, streams, mode == "meshopt")
     js = packer.doc
     if any(s.rows.dtype.kind in "iu" and s.target == ARRAY_BUFFER for s in streams.values()):
         _declare(js, _QUANT)
-    binary = p.suffix.lower() == ".glb"
-    packer.write(p, binary=binary)  # sets buffers to the one real buffer
     if mode == "meshopt":
         _declare(js, _MESHOPT)
-        js["buffers"].append({"byteLength": fallback,
-                              "extensions": {_MESHOPT: {"fallback": True}}})
-        packer.write(p, binary=binary)
+        packer.extra_buffers = [{"byteLength": fallback,
+                                 "extensions": {_MESHOPT: {"fallback": True}}}]
+    packer.write(p, binary=p.suffix.lower() == ".glb")
     report["compression"] = mode
     report["bytes"] = p.stat().st_size
     return report

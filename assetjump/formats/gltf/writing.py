@@ -234,10 +234,9 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
         What :func:`.compress.compress_file` reports: the mode, the file size and per
         mesh the added reconstruction error (absolute and relative to the bbox diagonal).
     """
-    from .compress import MODES, compress_file
-
     from ...analysis.result import Analysis
     from ...synthesis.sequence import Sequence
+    from .compress import MODES, compress_file
 
     p = Path(path)
     binary = p.suffix.lower() == ".glb"
