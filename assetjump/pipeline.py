@@ -41,6 +41,8 @@ DEFAULT_OPTIONS: dict[str, Any] = {
         {"name": "loop", "loop_length": "auto"},
     ],
     "sequence_format": "glb",
+    # glTF outputs: "auto" (quantize for .glb, none for .gltf), "none", "quantize", "meshopt"
+    "compression": "auto",
     "seed": 0,
     "contact_sheet": {"count": 16, "size": 192},
     "figure": True,
@@ -220,6 +222,7 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
     """
     from . import formats
     from .analysis import analyze
+    from .formats.gltf.compress import write_options
     from .render import contact_sheet
     from .render.figures import jump_map_figure, used_frames_figure
     from .synthesis import generate
@@ -261,7 +264,8 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
         report.analysis = summarize(an)
         for fmt in opts["analysis_formats"]:
             with timed(f"write analysis .{fmt}"):
-                path = formats.write(an, out / f"{stem}.jump.{fmt}")
+                path = formats.write(an, out / f"{stem}.jump.{fmt}",
+                                     **write_options(f".{fmt}", opts["compression"]))
             report.outputs.append(_file_record(path, "analysis"))
         first_seq = None
         for job in opts["sequences"]:
@@ -280,7 +284,7 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
                 seq = generate(an, **job)
             path = out / f"{stem}.{name}.{opts['sequence_format']}"
             with timed(f"write {name}"):
-                formats.write(seq, path)
+                formats.write(seq, path, **write_options(path, opts["compression"]))
             report.outputs.append(_file_record(path, "sequence", name=name))
             report.sequences.append({"name": name, "frames": seq.n_frames,
                                      "jumps": int(seq.transitions.shape[0]),

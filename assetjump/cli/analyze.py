@@ -19,6 +19,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", help="animation file (USD, glTF, npz)")
     parser.add_argument("-o", "--output", required=True, metavar="ANALYSIS",
                         help="analysis asset: .usda .usdc .usdz .gltf .glb or .npz")
+    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
+                        default="auto",
+                        help="glTF geometry compression (default auto: quantize for .glb, "
+                             "none for .gltf); meshopt needs a meshopt decoder in the engine")
     src = parser.add_argument_group("input")
     src.add_argument("--mesh", help="mesh prim path / glTF mesh or node (default: first animated)")
     src.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
@@ -72,6 +76,7 @@ def _dead_end_text(info: object) -> str:
 def run(args: argparse.Namespace) -> int:
     from .. import formats
     from ..analysis import analyze
+    from ..formats.gltf.compress import write_options
     from ..pipeline import summarize
     from ._main import emit
     from ._options import collected
@@ -87,11 +92,12 @@ def run(args: argparse.Namespace) -> int:
         bar(f"analyze {anim.n_frames} x {anim.n_points}", 1, 3)
         an = analyze(anim, **collected(args))
         bar(f"write {Path(args.output).name}", 2, 3)
-        out = formats.write(an, args.output)
+        out = formats.write(an, args.output, **write_options(args.output, args.compression))
     finally:
         bar.close()
     summary = summarize(an)
     report = {"input": args.file, "output": str(out), "bytes": out.stat().st_size,
+              "compression": getattr(out, "report", {}),
               "analysis": summary, "errors": dict(an.errors), "options": dict(an.options)}
     emit(args, report, summary_text(str(out), summary))
     return 0

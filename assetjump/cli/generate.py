@@ -37,10 +37,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="portable PCG32 (same walk in JavaScript) or numpy's generator")
     parser.add_argument("--bake", choices=("weights", "points"), default="weights",
                         help="store blend-shape / morph weights (compact) or baked points")
+    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
+                        default="none",
+                        help="glTF geometry compression (auto: quantize for .glb); meshopt "
+                             "needs a meshopt decoder in the engine")
 
 
 def run(args: argparse.Namespace) -> int:
     from .. import formats
+    from ..formats.gltf.compress import write_options
     from ..synthesis import generate
     from ._main import UsageError, emit
     from ._progress import Progress
@@ -61,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
                        blend_mode=args.blend_mode, history=args.history, rng=args.rng,
                        max_blend=args.max_blend)
         bar(f"write {out_name}", 2, 3)
-        out = formats.write(seq, args.output, bake=args.bake)
+        out = formats.write(seq, args.output, bake=args.bake,
+                            **write_options(args.output, args.compression))
     finally:
         bar.close()
     blends = int((seq.source_frames < 0).sum())

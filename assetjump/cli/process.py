@@ -15,10 +15,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE",
                         help="TOML or JSON options (keys of assetjump.pipeline.DEFAULT_OPTIONS)")
     parser.add_argument("--seed", type=int, help="random seed (overrides the config)")
+    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
+                        help="glTF geometry compression of the GLB/glTF outputs (overrides "
+                             "the config's compression; default auto: quantize for .glb)")
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
-    return {"seed": args.seed} if args.seed is not None else {}
+    out: dict[str, Any] = {"seed": args.seed} if args.seed is not None else {}
+    if getattr(args, "compression", None) is not None:
+        out["compression"] = args.compression
+    return out
 
 
 def format_report(report: Any) -> str:

@@ -281,9 +281,8 @@ class Document:
             col_bytes = ncomp * item
             elem = ncomp * item
         if index in self.decoded:
-            out = self.decoded[index].reshape(count, -1).copy()
-            if dim is not None:  # stored column-major, like a bufferView's matrices
-                out = out.reshape(count, dim, dim)
+            out = self.decoded[index].reshape(
+                (count, dim, dim) if dim is not None else (count, -1)).copy()
         elif "bufferView" in acc:
             data, view_off, view_len, stride = self._view(acc["bufferView"],
                                                           f"bufferViews[{acc['bufferView']}]")

@@ -135,7 +135,8 @@ def check_attribute_types(doc: Document) -> None:
     for ai, anim in enumerate(doc.array("animations")):
         if not isinstance(anim, dict):
             continue
-        samplers = anim.get("samplers") if isinstance(anim.get("samplers"), list) else []
+        samplers: list[Any] = anim["samplers"] if isinstance(anim.get("samplers"),
+                                                              list) else []
         channels = anim.get("channels")
         for ci, ch in enumerate(channels if isinstance(channels, list) else []):
             tgt = ch.get("target") if isinstance(ch, dict) else None
@@ -331,7 +332,7 @@ def _draco_primitive(doc: Document, prim: dict[str, Any], ext: dict[str, Any],
                             path)
         acc = doc.item("accessors", attrs[sem])
         count = _int(acc.get("count"), f"accessors[{attrs[sem]}].count", path, minimum=1)
-        ncomp = TYPE_SIZES.get(acc.get("type"), 0)
+        ncomp = TYPE_SIZES.get(str(acc.get("type")), 0)
         ctype = acc.get("componentType")
         if ncomp == 0 or ctype not in COMPONENT_DTYPES:
             raise ReadError(f"accessors[{attrs[sem]}]: bad type or componentType", path)

@@ -633,3 +633,24 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
     report["compression"] = mode
     report["bytes"] = p.stat().st_size
     return report
+
+
+#: ``compression=`` values the CLI and ``process`` accept: ``auto`` is quantize for GLB
+CHOICES = ("auto", *MODES)
+
+
+def write_options(path: str | Path, compression: str) -> dict[str, Any]:
+    """Writer options for ``compression`` at ``path``: ``{}`` for formats other than glTF.
+
+    ``"auto"`` is ``"quantize"`` for ``.glb`` (three.js, Babylon.js and Blender read it)
+    and ``"none"`` for ``.gltf``.
+    """
+    suffix = Path(path).suffix.lower()
+    if compression not in CHOICES:
+        raise WriteError(f"compression must be one of {', '.join(CHOICES)}, got "
+                         f"{compression!r}", Path(path))
+    if suffix not in (".glb", ".gltf"):
+        return {}
+    if compression == "auto":
+        compression = "quantize" if suffix == ".glb" else "none"
+    return {"compression": compression}
