@@ -10,22 +10,18 @@ streams with glTF Transform.
 
 from __future__ import annotations
 
-import json
 import shutil
-import struct
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT, data_file
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import assetjump as aj
-from assetjump.errors import ReadError
 from assetjump.formats.gltf.accessors import load_document
-
-from conftest import ROOT, data_file
 
 JS = ROOT / "tests" / "js"
 COMPRESSED = ("CesiumMilkTruck", "Characters_Matt_SingleWeapon", "Punk")
@@ -128,3 +124,119 @@ def test_read_compressed_animation_equals_decompressed(references, kind):
     tol = 1e-5 if kind != "meshopt" else 2e-3  # one int16/int8 unit through the joints
     assert np.abs(a.points - b.points).max() <= tol * np.linalg.norm(bbox)
     assert [c.name for c in a.clips] == [c.name for c in b.clips]
+
+
+# ======================================================================================
+# writing
+# ======================================================================================
+@pytest.fixture(scope="module")
+def fox_outputs(tmp_path_factory):
+    """The Fox analysed at the default component count, written in every mode."""
+    an = aj.analyze(aj.read(data_file("gltf", "Fox", "Fox.glb")))
+    out = tmp_path_factory.mktemp("fox_modes")
+    return an, {m: aj.write(an, out / f"fox.{m}.glb", compression=m)
+                for m in ("none", "quantize", "meshopt")}
+
+
+@pytest.mark.parametrize("mode", ["quantize", "meshopt"])
+def test_compressed_analysis_reads_back(fox_outputs, mode):
+    an, files = fox_outputs
+    path = files[mode]
+    rep = path.report
+    assert rep["compression"] == mode and rep["bytes"] == path.stat().st_size
+    assert 0 < rep["maxRelativeError"] <= 1e-3
+    back = aj.read_analysis(path)
+    assert (back.jump_map != an.jump_map).nnz == 0
+    np.testing.assert_array_equal(back.loop_table.jumps, an.loop_table.jumps)
+    np.testing.assert_array_equal(back.loop_table.jump_offsets, an.loop_table.jump_offsets)
+    assert [(c.name, c.start, c.stop) for c in back.clips] == \
+        [(c.name, c.start, c.stop) for c in an.clips]
+    np.testing.assert_array_equal(back.weights, an.weights)
+    # the reported error bounds what the file reconstructs, frame by frame
+    diag = rep["meshes"][0]["bboxDiagonal"]
+    err = np.linalg.norm(back.reconstruct_points(back.weights) -
+                         an.reconstruct_points(an.weights), axis=-1).max()
+    assert err <= rep["meshes"][0]["errorBound"] + 1e-4 * diag
+    assert err <= 1e-3 * diag
+
+
+def test_compressed_sizes_shrink(fox_outputs):
+    _, files = fox_outputs
+    sizes = {m: p.stat().st_size for m, p in files.items()}
+    assert sizes["meshopt"] < sizes["quantize"] < sizes["none"]
+
+
+def test_compression_deterministic(fox_outputs, tmp_path):
+    an, files = fox_outputs
+    again = aj.write(an, tmp_path / "again.glb", compression="meshopt")
+    assert again.read_bytes() == files["meshopt"].read_bytes()
+
+
+def test_compressed_outputs_pass_khronos_validator(fox_outputs):
+    from assetjump.formats.gltf import khronos_validate_many
+
+    _, files = fox_outputs
+    reports = khronos_validate_many([files["quantize"], files["meshopt"]])
+    if reports is None:
+        pytest.skip("node or the Khronos validator (tests/js) missing")
+    for path, messages in zip(("quantize", "meshopt"), reports):
+        assert [m for m in messages if m["severity"] in ("error", "warning", 0, 1)] == [], path
+
+
+def test_meshopt_output_decodes_in_gltf_transform(fox_outputs, tmp_path):
+    """Our meshopt streams, decoded by meshoptimizer's JavaScript decoder, read the same."""
+    _, files = fox_outputs
+    ref = tmp_path / "ref.glb"
+    decompress([(files["meshopt"], ref)])
+    ours, theirs = streams(files["meshopt"]), streams(ref)
+    for key, a in ours.items():
+        b = theirs[key]
+        step = 1 / 127 if key[-1] == "NORMAL" else 1e-6  # SIMD octahedral rounding
+        assert np.abs(a.astype(np.float64) - b).max() <= step * max(1.0, np.abs(b).max()), key
+
+
+def test_compressed_sequence_and_animation(tmp_path, fox_outputs):
+    an, _ = fox_outputs
+    seq = aj.generate(an, n_frames=60, seed=3)
+    for bake in ("weights", "points"):
+        p = aj.write(seq, tmp_path / f"s_{bake}.glb", bake=bake, compression="meshopt")
+        assert p.report["maxRelativeError"] <= 1e-3
+        a = aj.read(p)
+        assert a.n_frames >= 60 and a.n_points == an.n_points
+
+
+def test_octahedral_encoding_round_trips_through_meshopt():
+    import meshoptimizer as mo
+
+    from assetjump.formats.gltf.compress import octahedral_encode
+
+    rng = np.random.default_rng(0)
+    n = rng.standard_normal((500, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    rows = octahedral_encode(n)
+    dec = mo.decode_filter_oct(rows.view(np.uint8).reshape(-1), 500, 4)
+    back = dec.view(np.int8).reshape(500, 4)[:, :3] / 127.0
+    assert np.degrees(np.arccos(np.clip((back * n).sum(1) /
+                                        np.linalg.norm(back, axis=1), -1, 1))).max() < 1.5
+
+
+def test_unknown_compression_refused(fox_outputs, tmp_path):
+    an, _ = fox_outputs
+    with pytest.raises(aj.WriteError, match="compression"):
+        aj.write(an, tmp_path / "x.glb", compression="zip")
+    assert not list(tmp_path.iterdir())
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31), st.floats(1e-4, 1e4))
+def test_per_target_precision_keeps_small_targets(seed, size):
+    """A target 1000x smaller than the mesh keeps its relative precision (no mesh-wide
+    scale wiping it): the int16 range is spent per target and a_k folded into weights."""
+    from assetjump.formats.gltf.compress import _q
+
+    rng = np.random.default_rng(seed)
+    t = rng.standard_normal((50, 3)) * size * 1e-3
+    m = np.abs(t).max()
+    rows = _q(t / m, np.int16, 32767.0, 4)
+    back = rows[:, :3] / 32767.0 * m
+    assert np.abs(back - t).max() <= m / 32767.0

@@ -109,11 +109,15 @@ def test_huge_animation_span_refused(tmp_path):
         aj.read(p)
 
 
-def test_draco_gives_fix(tmp_path):
+def test_draco_not_a_stream_names_the_primitive(tmp_path):
     doc = _doc("g.bin")
     doc["extensionsUsed"] = doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    with pytest.raises(ReadError, match=r"KHR_draco_mesh_compression.*gltf-transform"):
-        aj.read(_write(tmp_path, doc))
+    doc["meshes"][0]["primitives"][0]["extensions"] = {
+        "KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}}
+    p = _write(tmp_path, doc)
+    (p.parent / "g.bin").write_bytes(BASE.tobytes())
+    with pytest.raises(ReadError, match=r"meshes\[0\]\.primitives\[0\].*no DRACO header"):
+        aj.read(p)
 
 
 def test_meshopt_gives_fix(tmp_path):

@@ -435,8 +435,9 @@ GLTF_CASES: list[tuple[str, str, Mut, str, tuple[str, ...]]] = [
     ("weights_output_nan", "morph", _write_floats(6, [np.nan, 0.5]), "finite", ()),
     ("no_mesh_node", "morph", _set("nodes", [{"name": "empty"}]), "no node with a mesh", ()),
     ("mesh_no_primitives", "morph", _set("meshes.0.primitives", []), "no primitives", ()),
-    ("draco_compressed", "morph", _set("extensionsRequired", ["KHR_draco_mesh_compression"]),
-     "decompress", ()),
+    ("draco_not_a_stream", "morph", _set("meshes.0.primitives.0.extensions", {
+        "KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}}),
+     "no draco header", ()),
     # -- skins ----------------------------------------------------------------------------
     ("skin_no_joints", "skin", _set("skins.0.joints", []), "has no joints", ()),
     ("skin_joint_missing_node", "skin", _set("skins.0.joints", [1, 77]), "77", ()),
@@ -983,6 +984,114 @@ def _real_cases(out: Path, data: Path) -> list[Case]:
     return cases
 
 
+def _compressed_cases(out: Path, data: Path) -> list[Case]:
+    """Broken Draco, meshopt and quantized files, made from the shared compressed Matt."""
+    cases: list[Case] = []
+    folder = data / "gltf" / "compressed"
+    stem = "Characters_Matt_SingleWeapon"
+    if not (folder / f"{stem}_draco.glb").is_file():
+        return cases
+
+    def add(name: str, kind: str, edit: Callable[[Json, bytearray], Any], match: str) -> None:
+        doc0, binary = _split_glb((folder / f"{stem}_{kind}.glb").read_bytes())
+        b = bytearray(binary)
+        # every mesh gets the same damage: whichever the reader picks must refuse it
+        for mi in range(len(doc0["meshes"])):
+            doc0["meshes"][0], doc0["meshes"][mi] = doc0["meshes"][mi], doc0["meshes"][0]
+            edit(doc0, b)
+            doc0["meshes"][0], doc0["meshes"][mi] = doc0["meshes"][mi], doc0["meshes"][0]
+        doc = doc0
+        (out / f"{name}.glb").write_bytes(glb_bytes(doc, bytes(b)))
+        cases.append(Case(name, f"{name}.glb", "read", "ReadError", match, ("data",)))
+
+    def draco(doc: Json) -> tuple[Json, Json]:
+        prim = doc["meshes"][0]["primitives"][0]
+        bv = doc["bufferViews"][prim["extensions"]["KHR_draco_mesh_compression"]["bufferView"]]
+        return prim, bv
+
+    def cut(doc: Json, b: bytearray) -> None:
+        draco(doc)[1]["byteLength"] = 40
+
+    def garbage(doc: Json, b: bytearray) -> None:
+        bv = draco(doc)[1]
+        start = bv.get("byteOffset", 0) + 16
+        rng = np.random.default_rng(7)
+        b[start:start + bv["byteLength"] - 16] = rng.integers(0, 256, bv["byteLength"] - 16,
+                                                              np.uint8).tobytes()
+
+    def no_header(doc: Json, b: bytearray) -> None:
+        start = draco(doc)[1].get("byteOffset", 0)
+        b[start:start + 5] = b"XXXXX"
+
+    def more_vertices(doc: Json, b: bytearray) -> None:
+        for i in draco(doc)[0]["attributes"].values():
+            doc["accessors"][i]["count"] = 10 ** 6 + 7
+
+    def fewer_indices(doc: Json, b: bytearray) -> None:
+        doc["accessors"][draco(doc)[0]["indices"]]["count"] = 3
+
+    def missing_attribute(doc: Json, b: bytearray) -> None:
+        draco(doc)[0]["extensions"]["KHR_draco_mesh_compression"]["attributes"]["NORMAL"] = 99
+
+    add("draco_stream_cut", "draco", cut, "draco stream does not decode")
+    add("draco_garbage", "draco", garbage, "khr_draco_mesh_compression")
+    add("draco_no_header", "draco", no_header, "no draco header")
+    add("draco_vertex_count_wrong", "draco", more_vertices, "vertices")
+    add("draco_index_count_wrong", "draco", fewer_indices, "indices")
+    add("draco_attribute_id_missing", "draco", missing_attribute, "no attribute with id 99")
+
+    def meshopt(doc: Json, mode: str = "ATTRIBUTES") -> Json:
+        prim = doc["meshes"][0]["primitives"][0]
+        acc = doc["accessors"][prim["attributes"]["POSITION"] if mode == "ATTRIBUTES"
+                               else prim["indices"]]
+        return doc["bufferViews"][acc["bufferView"]]["extensions"]["EXT_meshopt_compression"]
+
+    def bad_header(doc: Json, b: bytearray) -> None:
+        b[meshopt(doc).get("byteOffset", 0)] = 0x00
+
+    def stream_cut(doc: Json, b: bytearray) -> None:
+        meshopt(doc)["byteLength"] = 24
+
+    def past_buffer(doc: Json, b: bytearray) -> None:
+        meshopt(doc)["byteOffset"] = len(b) - 8
+
+    def tri_count(doc: Json, b: bytearray) -> None:
+        meshopt(doc, "TRIANGLES")["count"] = 3001
+
+    add("meshopt_bad_header", "meshopt", bad_header, "header byte")
+    add("meshopt_bad_stride", "meshopt", lambda d, b: meshopt(d).__setitem__("byteStride", 6),
+        "multiple of 4")
+    add("meshopt_count_past_view", "meshopt",
+        lambda d, b: meshopt(d).__setitem__("count", 10 ** 6), "bytelength")
+    add("meshopt_stream_past_buffer", "meshopt", past_buffer, "exceed buffer")
+    add("meshopt_unknown_filter", "meshopt",
+        lambda d, b: meshopt(d).__setitem__("filter", "WAVELET"), "filter 'wavelet'")
+    add("meshopt_unknown_mode", "meshopt",
+        lambda d, b: meshopt(d).__setitem__("mode", "STRIPS"), "mode 'strips'")
+    add("meshopt_stream_cut", "meshopt", stream_cut, "does not decode")
+    add("meshopt_triangles_count", "meshopt", tri_count, "multiple of 3")
+    add("meshopt_filter_on_indices", "meshopt",
+        lambda d, b: meshopt(d, "TRIANGLES").__setitem__("filter", "OCTAHEDRAL"),
+        "needs mode attributes")
+
+    def qtype(attr: str, ctype: int, normalized: bool) -> Callable[[Json, bytearray], None]:
+        def edit(doc: Json, b: bytearray) -> None:
+            attrs = doc["meshes"][0]["primitives"][0]["attributes"]
+            if attr not in attrs:
+                return
+            acc = doc["accessors"][attrs[attr]]
+            acc["componentType"] = ctype
+            acc["normalized"] = normalized
+        return edit
+
+    add("quantized_normal_unsigned", "quantized", qtype("NORMAL", 5121, True), "not allowed")
+    add("quantized_position_uint32", "quantized", qtype("POSITION", 5125, False),
+        "not allowed")
+    add("quantized_joints_float", "quantized",
+        qtype("JOINTS_0", 5126, False), "not allowed")
+    return cases
+
+
 # ======================================================================================
 def build(out: str | Path, data: str | Path | None = DATA) -> list[Case]:
     """Write every case into ``out`` (an empty folder) and return the case list.
@@ -995,7 +1104,7 @@ def build(out: str | Path, data: str | Path | None = DATA) -> list[Case]:
     cases = _gltf_cases(out) + _uri_cases(out) + _usd_cases(out) + _usd_written_cases(out)
     cases += _analysis_cases(out) + _npz_animation_cases(out)
     if data is not None and Path(data).is_dir():
-        cases += _real_cases(out, Path(data))
+        cases += _real_cases(out, Path(data)) + _compressed_cases(out, Path(data))
     names = [c.name for c in cases]
     dupes = {n for n in names if names.count(n) > 1}
     if dupes:
