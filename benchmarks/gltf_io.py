@@ -8,6 +8,10 @@ Import: a 20,000-vertex, 100-target morph GLB with a 300-key LINEAR weights anim
 
 Export: a 10,000-frame weights sequence (2,000 vertices, 12 eigenframes) written as GLB
 with ``aj.write``; budget 0.5 s. The baseline is writing the bare float32 weights bytes.
+
+Sizes: the analysis GLB of the shared Fox and Matt (default component count) written with
+``compression="none" | "quantize" | "meshopt"``, as ratios to the source GLB (targets:
+quantize <= 1.3x, meshopt <= 1.0x), with the reconstruction error each mode reports.
 """
 
 from __future__ import annotations
@@ -141,5 +145,29 @@ def main() -> None:
           f"{'ok' if t_write <= EXPORT_BUDGET else 'OVER'} ({t_write / EXPORT_BUDGET:.2f} of it)")
 
 
+SIZE_ASSETS = (("Fox", "Fox.glb"), ("Matt", "Characters_Matt_SingleWeapon.glb"))
+SIZE_TARGETS = {"none": None, "quantize": 1.3, "meshopt": 1.0}
+
+
+def sizes(folder: Path) -> None:
+    data = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "gltf"
+    for name, file in SIZE_ASSETS:
+        src = data / name / file
+        if not src.is_file():
+            print(f"sizes: {src} not available")
+            continue
+        an = aj.analyze(aj.read(src))
+        print(f"analysis GLB of {file} ({src.stat().st_size / 1e3:.1f} kB, "
+              f"c={an.n_components}, c*={an.n_velocity_components}):")
+        for mode, target in SIZE_TARGETS.items():
+            out = aj.write(an, folder / f"{name}.{mode}.glb", compression=mode)
+            ratio = out.stat().st_size / src.stat().st_size
+            verdict = "" if target is None else \
+                f" (target {target}x: {'ok' if ratio <= target else 'OVER'})"
+            print(f"  {mode:9s} {out.stat().st_size / 1e3:8.1f} kB   ratio {ratio:.2f}{verdict}"
+                  f"   max error {out.report['maxRelativeError']:.2e} of the bbox diagonal")
+
+
 if __name__ == "__main__":
     main()
+    sizes(Path(tempfile.mkdtemp()))
