@@ -202,8 +202,11 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
               ) -> tuple[dict[int, _Stream], dict[str, Any]]:
     """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
 
-    ``coarsen``: node-scale multipliers tried in order (meshopt: coarser positions
-    compress better); the first whose measured error is within half the bound is kept.
+    Mesh nodes whose weights come from the same sampler outputs (the parts of one
+    analysis) form a group sharing one ``a_k`` per target, since one weight drives target
+    ``k`` of every part. ``coarsen``: node-scale multipliers tried in order (meshopt:
+    coarser positions compress better); the first whose measured error is within half the
+    bound on every node of the group is kept.
     """
     streams: dict[int, _Stream] = {}
     nodes = doc.array("nodes")
@@ -211,46 +214,71 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
     for nd in nodes:
         if isinstance(nd, dict) and "mesh" in nd:
             users[nd["mesh"]] = users.get(nd["mesh"], 0) + 1
+    mesh_nodes: list[int] = []
+    seen: set[int] = set()
+    for ni, nd in enumerate(nodes):
+        if isinstance(nd, dict) and "mesh" in nd and nd["mesh"] not in seen:
+            seen.add(nd["mesh"])
+            mesh_nodes.append(ni)
+    # groups: union of nodes sharing a weights output
+    group = {ni: ni for ni in mesh_nodes}
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            i = group[i]
+        return i
+
+    owner: dict[int, int] = {}
+    for ni in mesh_nodes:
+        for out in _weights_channels(doc, ni):
+            if out in owner:
+                group[root(ni)] = root(owner[out])
+            else:
+                owner[out] = ni
+    groups: dict[int, list[int]] = {}
+    for ni in mesh_nodes:
+        groups.setdefault(root(ni), []).append(ni)
     report: dict[str, Any] = {"meshes": []}
-    done_meshes: set[int] = set()
-    for ni, node in enumerate(nodes):
-        if not isinstance(node, dict) or "mesh" not in node or node["mesh"] in done_meshes:
+    for members in groups.values():
+        info = {ni: _mesh_stats(doc, ni, _node_ok(doc, ni, nodes[ni], users))
+                for ni in members}
+        n_ts = {st["n_t"] for st in info.values() if st["n_t"]}
+        if len(n_ts) > 1:  # parts driven by one sampler must agree; keep them as they are
             continue
-        mi = node["mesh"]
-        done_meshes.add(mi)
-        mesh = doc.item("meshes", mi)
-        with_node = _node_ok(doc, ni, node, users)
-        tries = coarsen if with_node else (1,)
+        tries = coarsen if any(st["with_node"] for st in info.values()) else (1,)
         for i, c in enumerate(tries):
-            local, entry, a, scale, offset = _quantize_mesh(doc, ni, mesh, with_node, c)
-            if entry["bboxDiagonal"] == 0 or i == len(tries) - 1 or \
-                    entry["maxError"] <= 0.5 * max_error * entry["bboxDiagonal"]:
+            a = _group_factor(info, c)
+            results = {ni: _quantize_mesh(doc, ni, info[ni], c, a) for ni in members}
+            ok = all(e["bboxDiagonal"] == 0 or
+                     e["maxError"] <= 0.5 * max_error * e["bboxDiagonal"]
+                     for _, e, _ in results.values())
+            if ok or i == len(tries) - 1:
                 break
-        streams.update(local)
-        _fold_json(node, mesh, a)
-        if with_node:
-            _push_dequantization(node, scale, offset)
-        report["meshes"].append(entry)
-        diag, measured = entry["bboxDiagonal"], entry["maxError"]
-        if diag > 0 and measured > max_error * diag:
-            raise WriteError(f"meshes[{mi}]: quantization error {measured:.3g} is "
-                             f"{measured / diag:.3%} of the bounding-box diagonal, above "
-                             f"{max_error:.3%}; write with compression='none'")
+        for ni in members:
+            local, entry, scale = results[ni]
+            streams.update(local)
+            node = nodes[ni]
+            _fold_json(node, doc.item("meshes", node["mesh"]), a)
+            if info[ni]["with_node"]:
+                _push_dequantization(node, scale, info[ni]["offset"])
+            report["meshes"].append(entry)
+            diag, measured = entry["bboxDiagonal"], entry["maxError"]
+            if diag > 0 and measured > max_error * diag:
+                raise WriteError(f"meshes[{node['mesh']}]: quantization error {measured:.3g} "
+                                 f"is {measured / diag:.3%} of the bounding-box diagonal, "
+                                 f"above {max_error:.3%}; write with compression='none'")
     _quantize_extras_data(doc, streams)
+    report["meshes"].sort(key=lambda e: e["node"])
     rel = [m["relativeError"] for m in report["meshes"]]
     report["maxRelativeError"] = max(rel, default=0.0)
     return streams, report
 
 
-def _quantize_mesh(doc: Document, ni: int, mesh: dict[str, Any], with_node: bool,
-                   coarsen: int) -> tuple[dict[int, _Stream], dict[str, Any], np.ndarray,
-                                          float, np.ndarray]:
-    """Streams of one mesh node; (streams, report entry, a (n_targets,), S, offset)."""
-    streams: dict[int, _Stream] = {}
+def _mesh_stats(doc: Document, ni: int, with_node: bool) -> dict[str, Any]:
+    """Decoded positions, targets and their ranges of node ``ni``'s mesh."""
+    mesh = doc.item("meshes", doc.array("nodes")[ni]["mesh"])
     prims = mesh["primitives"]
     n_t = max((len(p.get("targets", [])) for p in prims), default=0)
-    # one scale and offset per mesh node (the node transform is per node) and one a_k per
-    # target (a target's weight is shared by all primitives)
     base = {id(p): doc.accessor(p["attributes"]["POSITION"]).astype(np.float64)
             for p in prims}
     tpos = {id(p): [doc.accessor(t["POSITION"]).astype(np.float64) if "POSITION" in t
@@ -259,7 +287,6 @@ def _quantize_mesh(doc: Document, ni: int, mesh: dict[str, Any], with_node: bool
                     else None for t in p.get("targets", [])] for p in prims}
     allp = np.concatenate(list(base.values()))
     lo, hi = allp.min(axis=0), allp.max(axis=0)
-    diag = float(np.linalg.norm(hi - lo))
     m_k = np.zeros(n_t)
     n_k = np.zeros(n_t)
     for p in prims:
@@ -268,19 +295,44 @@ def _quantize_mesh(doc: Document, ni: int, mesh: dict[str, Any], with_node: bool
                 m_k[k] = max(m_k[k], float(np.abs(t).max()))
             if nt is not None and nt.size:
                 n_k[k] = max(n_k[k], float(np.abs(nt).max()))
-    scale = max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30) * coarsen
-    offset = (lo + hi) / 2
-    # a_k: the smallest weight factor that keeps the target's positions and normal deltas
-    # inside [-1, 1] (so a small target still spans the int16 range)
-    a = np.clip(np.maximum(m_k / scale, n_k), 1e-6, 1.0) if with_node else np.ones(n_t)
-    a = np.where((m_k > 0) | (n_k > 0), a, 1.0)
+    return {"mesh": mesh, "prims": prims, "n_t": n_t, "base": base, "tpos": tpos,
+            "tnrm": tnrm, "lo": lo, "hi": hi, "m_k": m_k, "n_k": n_k,
+            "with_node": with_node, "offset": (lo + hi) / 2,
+            "scale": max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30)}
+
+
+def _group_factor(info: dict[int, dict[str, Any]], coarsen: int) -> np.ndarray:
+    """a_k for a group: the smallest factor keeping every part's target positions (int16
+    parts) and normal deltas inside [-1, 1], so a small target still spans the int16
+    range; at most 1, so the weights stay inside [0, 1]."""
+    n_t = max(st["n_t"] for st in info.values())
+    need = np.zeros(n_t)
+    for st in info.values():
+        if not st["n_t"]:
+            continue
+        need = np.maximum(need, st["n_k"])
+        if st["with_node"]:
+            need = np.maximum(need, st["m_k"] / (st["scale"] * coarsen))
+        else:
+            need = np.maximum(need, 1.0)  # float targets: nothing to gain from a_k
+    return np.where(need > 0, np.clip(need, 1e-6, 1.0), 1.0)
+
+
+def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: int, a: np.ndarray
+                   ) -> tuple[dict[int, _Stream], dict[str, Any], float]:
+    """Streams of one mesh node; (streams, report entry, node scale S)."""
+    streams: dict[int, _Stream] = {}
+    prims, with_node = st["prims"], st["with_node"]
+    scale, offset = st["scale"] * coarsen, st["offset"]
+    m_k = st["m_k"]
+    n_t = st["n_t"]
     err_base = 0.0
     err_t = np.zeros(n_t)
     decoded_base: dict[int, np.ndarray] = {}
     decoded_t: dict[int, list[np.ndarray | None]] = {}
     for p in prims:
         attrs = p["attributes"]
-        b = base[id(p)]
+        b = st["base"][id(p)]
         if with_node:
             rows = _q((b - offset) / scale, np.int16, _I16, 4)
             back = rows[:, :3] / _I16 * scale + offset
@@ -305,18 +357,24 @@ def _quantize_mesh(doc: Document, ni: int, mesh: dict[str, Any], with_node: bool
                                            minmax=False)
         dec: list[np.ndarray | None] = []
         for k, t in enumerate(p.get("targets", [])):
-            tp = tpos[id(p)][k]
-            if tp is None or not with_node:
-                dec.append(tp)
-                continue
-            unit = scale * a[k]
-            rows = _q(tp / unit, np.int16, _I16, 4)
-            back = rows[:, :3] / _I16 * unit
-            err_t[k] = max(err_t[k], float(np.linalg.norm(back - tp, axis=1).max()))
-            streams[t["POSITION"]] = _Stream(rows, 3, normalized=True,
-                                             target=ARRAY_BUFFER, minmax=True)
-            dec.append(back / a[k])  # what the engine applies per unit of new weight
-            nt = tnrm[id(p)][k]
+            tp = st["tpos"][id(p)][k]
+            if tp is None:
+                dec.append(None)
+            elif with_node:
+                unit = scale * a[k]
+                rows = _q(tp / unit, np.int16, _I16, 4)
+                back = rows[:, :3] / _I16 * unit
+                err_t[k] = max(err_t[k], float(np.linalg.norm(back - tp, axis=1).max()))
+                streams[t["POSITION"]] = _Stream(rows, 3, normalized=True,
+                                                 target=ARRAY_BUFFER, minmax=True)
+                dec.append(back / a[k])  # what the engine applies per unit of new weight
+            else:
+                dec.append(tp / a[k])
+                if a[k] != 1.0:
+                    streams[t["POSITION"]] = _Stream((tp / a[k]).astype(np.float32), 3,
+                                                     normalized=False, target=ARRAY_BUFFER,
+                                                     minmax=True)
+            nt = st["tnrm"][id(p)][k]
             if nt is not None:
                 streams[t["NORMAL"]] = _Stream(_q(np.clip(nt / a[k], -1, 1), np.int8, _I8, 4),
                                                3, normalized=True, target=ARRAY_BUFFER,
@@ -324,15 +382,16 @@ def _quantize_mesh(doc: Document, ni: int, mesh: dict[str, Any], with_node: bool
         decoded_t[id(p)] = dec
     if n_t:
         streams.update(_weight_streams(doc, ni, a))
-    measured = _measured_error(doc, ni, prims, base, tpos, decoded_base, decoded_t, a,
-                               streams)
+    measured = _measured_error(doc, ni, prims, st["base"], st["tpos"], decoded_base,
+                               decoded_t, a, streams)
     bound = err_base + float(err_t.sum()) + float(
         (m_k / np.maximum(a, 1e-30)).sum() * 0.5 / _U16)
+    diag = float(np.linalg.norm(st["hi"] - st["lo"]))
     entry = {"mesh": doc.array("nodes")[ni]["mesh"], "node": ni,
              "positions": "int16" if with_node else "float32", "bboxDiagonal": diag,
              "maxError": measured, "errorBound": bound,
              "relativeError": measured / diag if diag > 0 else 0.0}
-    return streams, entry, a, scale, offset
+    return streams, entry, scale
 
 
 def _fold_json(node: dict[str, Any], mesh: dict[str, Any], a: np.ndarray) -> None:
