@@ -10,6 +10,7 @@ streams with glTF Transform.
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 from pathlib import Path
@@ -240,3 +241,97 @@ def test_per_target_precision_keeps_small_targets(seed, size):
     rows = _q(t / m, np.int16, 32767.0, 4)
     back = rows[:, :3] / 32767.0 * m
     assert np.abs(back - t).max() <= m / 32767.0
+
+
+# ======================================================================================
+# three.js in headless Chromium
+# ======================================================================================
+def _three_positions(folder: Path, files: dict[str, Path], times: list[float], every: int
+                     ) -> dict[str, np.ndarray]:
+    """World positions of every ``every``-th vertex at ``times``, per file, in three.js."""
+    import functools
+    import http.server
+    import threading
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None or not (JS / "node_modules" / "playwright-core").is_dir() or \
+            not (JS / "node_modules" / "three").is_dir():
+        pytest.skip("needs chromium and tests/js/node_modules (three, playwright-core)")
+
+    class Handler(http.server.SimpleHTTPRequestHandler):
+        extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map,  # noqa: RUF012
+                          ".js": "text/javascript", ".glb": "model/gltf-binary"}
+
+        def translate_path(self, path: str) -> str:
+            path = path.split("?", 1)[0]
+            if path.startswith("/three/"):
+                return str(JS / "node_modules" / "three" / path[len("/three/"):])
+            if path.startswith("/asset/"):
+                return str(folder / Path(path).name)
+            return str(JS / Path(path).name)
+
+        def log_message(self, *args: object) -> None:
+            pass
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                            functools.partial(Handler, directory=str(JS)))
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    out = {}
+    try:
+        for mode, path in files.items():
+            url = (f"http://127.0.0.1:{httpd.server_address[1]}/three_page.html?file=/asset/"
+                   f"{path.name}&times={','.join(map(str, times))}&every={every}")
+            proc = subprocess.run(["node", str(JS / "three_check.mjs"), url,
+                                   str(folder / f"{mode}.png")], capture_output=True,
+                                  text=True, timeout=180, check=False)
+            assert proc.returncode == 0, proc.stderr[-2000:]
+            result = json.loads(proc.stdout)
+            assert result["ok"], result
+            out[mode] = np.array(result["positions"], np.float64)
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+    return out
+
+
+def test_compressed_sequences_play_in_threejs(fox_outputs, tmp_path):
+    """A Fox sequence written in every mode plays in three.js (meshopt through three's own
+    decoder) with the same world-space vertices, within the reported error."""
+    an, _ = fox_outputs
+    seq = aj.generate(an, n_frames=90, seed=5)
+    files = {m: aj.write(seq, tmp_path / f"seq_{m}.glb", compression=m)
+             for m in ("none", "quantize", "meshopt")}
+    times = [0.0, 0.71, 1.93, 2.9]
+    pos = _three_positions(tmp_path, files, times, every=7)
+    ref = pos["none"]
+    assert ref.shape[0] == len(times) and ref.shape[1] > 200
+    assert np.ptp(ref[:, :, 0]) > 0  # the walk moves
+    diag = np.linalg.norm(np.ptp(ref.reshape(-1, 3), axis=0))
+    for mode in ("quantize", "meshopt"):
+        err = np.linalg.norm(pos[mode] - ref, axis=-1).max()
+        assert err <= files[mode].report["maxRelativeError"] * diag * 1.5 + 1e-6 * diag, mode
+        assert err <= 1e-3 * diag, mode
+
+
+def test_viewer_walk_on_meshopt_fox_is_pythons(fox_outputs, tmp_path):
+    """`assetjump view` on the meshopt Fox: the same walk per seed as aj.generate (frames
+    and source frames), with influences from the file's own weight remap."""
+    import test_web_view as tw
+
+    if not (tw.NODE and tw.CHROMIUM and tw.THREE.is_dir()):
+        pytest.skip("needs node, chromium and three.js (tests/js/node_modules)")
+    an, files = fox_outputs
+    path = files["meshopt"]
+    back = aj.read_analysis(path)
+    expected, seq = tw.reference_influences(back, tw.block_of(path), tw.TIMES, seed=3)
+    with tw.Served(path) as srv:
+        url = (f"{srv.url}?clock=fixed&duration=10&size=320x240&panel=0&seed=3&tick=60"
+               f"&samples={','.join(map(str, tw.TIMES))}")
+        result = tw.run_page(url, tmp_path / "shot.png")
+    got = result["samples"]
+    ref_seq = aj.generate(an, n_frames=seq.n_frames, seed=3)
+    np.testing.assert_array_equal(seq.source_frames, ref_seq.source_frames)
+    for s, t in zip(got, tw.TIMES):
+        i = int(np.floor(t * an.frame_rate))
+        assert s["frame"] == i and s["sourceFrame"] == int(ref_seq.source_frames[i])
+    np.testing.assert_allclose(np.array([s["influences"] for s in got]), expected, atol=1e-4)

@@ -10,6 +10,7 @@
 //   {ok, samples: [{t, influences, frame, sourceFrame}], steps, ...}.
 import * as THREE from "three";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
+import { MeshoptDecoder } from "three/addons/libs/meshopt_decoder.module.js";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { createPlayer } from "./player.js";
 
@@ -41,7 +42,8 @@ async function main() {
   renderer.setSize(sized ? width : window.innerWidth, sized ? height : window.innerHeight);
   $("view").appendChild(renderer.domElement);
 
-  const gltf = await new GLTFLoader().loadAsync(file);
+  // EXT_meshopt_compression (aj.write(..., compression="meshopt")) needs three's decoder
+  const gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).loadAsync(file);
   let mesh = null;
   gltf.scene.traverse((o) => {
     if (!mesh && o.isMesh && o.userData.assetjump && o.userData.assetjump.kind === "analysis") mesh = o;
