@@ -228,19 +228,57 @@ def test_unknown_compression_refused(fox_outputs, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-@settings(max_examples=25, deadline=None)
-@given(st.integers(0, 2**31), st.floats(1e-4, 1e4))
-def test_per_target_precision_keeps_small_targets(seed, size):
-    """A target 1000x smaller than the mesh keeps its relative precision (no mesh-wide
-    scale wiping it): the int16 range is spent per target and a_k folded into weights."""
-    from assetjump.formats.gltf.compress import _q
+def _analysis(seed: int, small: float):
+    """An Analysis by plain SVD of a synthetic wave whose third component moves ``small``
+    times as much as the others (a target far below the mesh-wide quantization step)."""
+    from scipy import sparse
 
-    rng = np.random.default_rng(seed)
-    t = rng.standard_normal((50, 3)) * size * 1e-3
-    m = np.abs(t).max()
-    rows = _q(t / m, np.int16, 32767.0, 4)
-    back = rows[:, :3] / 32767.0 * m
-    assert np.abs(back - t).max() <= m / 32767.0
+    from assetjump.analysis.result import Analysis, LoopTable
+    from assetjump.testing import synthetic
+
+    anim = synthetic.wave(n_frames=12, n_points=64, seed=seed)
+    l, n, c = anim.n_frames, anim.n_points, 3
+    x = anim.points.reshape(l, n * 3).astype(np.float64)
+    mean = x.mean(axis=0)
+    _, s, vt = np.linalg.svd(x - mean, full_matrices=False)
+    weights = (x - mean) @ vt[:c].T
+    weights[:, 2] *= small
+    v = np.gradient(x, axis=0)
+    vmean = v.mean(axis=0)
+    _, _, vvt = np.linalg.svd(v - vmean, full_matrices=False)
+    rows = np.repeat(np.arange(l), 2)
+    cols = np.stack([(np.arange(l) + 1) % l, (np.arange(l) + 3) % l], axis=1).ravel()
+    jm = sparse.csr_matrix((np.tile([0.75, 0.25], l), (rows, cols)), shape=(l, l))
+    loops = LoopTable(np.array([l - 3], np.int32), np.array([0.5]), np.array([0, 1], np.int32),
+                      np.array([[l - 2, 2]], np.int32), l)
+    ev = s[:c] ** 2 / (l - 1)
+    return Analysis(
+        mean=mean.reshape(n, 3).astype(np.float32),
+        eigenframes=vt[:c].reshape(c, n, 3).astype(np.float32),
+        weights=weights.astype(np.float32), eigenvalues=ev,
+        explained_variance=ev / (s**2 / (l - 1)).sum(),
+        velocity_mean=vmean.reshape(n, 3).astype(np.float32),
+        velocity_eigenframes=vvt[:2].reshape(2, n, 3).astype(np.float32),
+        velocity_weights=((v - vmean) @ vvt[:2].T).astype(np.float32), normal_mean=None,
+        normal_offsets=None, jump_map=jm, loop_table=loops, errors={"E": 1.0},
+        compression_ratio=2.0, clips=(), topology=anim.topology, times=anim.times,
+        frame_rate=anim.frame_rate, name="small_target")
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**16), st.floats(1e-6, 1.0), st.sampled_from(["quantize", "meshopt"]))
+def test_per_target_precision_keeps_small_targets(tmp_path_factory, seed, small, mode):
+    """A morph target a million times smaller than the others keeps its own relative
+    precision: the int16 range is spent per target (a_k folded into the weights), so its
+    eigenframe reads back within 1e-3 of itself instead of being rounded to zero."""
+    an = _analysis(seed, small)
+    path = aj.write(an, tmp_path_factory.mktemp("small") / "a.glb", compression=mode)
+    back = aj.read_analysis(path)
+    np.testing.assert_array_equal(back.weights, an.weights)
+    for k in range(3):
+        e, f = an.eigenframes[k].astype(np.float64), back.eigenframes[k].astype(np.float64)
+        assert np.abs(f - e).max() <= 1e-3 * np.abs(e).max(), (k, small)
+    assert path.report["maxRelativeError"] <= 1e-3
 
 
 # ======================================================================================
