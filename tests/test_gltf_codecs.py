@@ -22,6 +22,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import assetjump as aj
+from assetjump.errors import ReadError
 from assetjump.formats.gltf.accessors import load_document
 
 JS = ROOT / "tests" / "js"
@@ -414,3 +415,139 @@ def test_blender_imports_quantized_fox(fox_outputs, tmp_path):
     diag = float(np.linalg.norm(np.ptp(expected, axis=0)))
     assert got.shape == expected.shape
     assert np.linalg.norm(got - expected, axis=1).max() <= 1e-3 * diag
+
+
+# ======================================================================================
+# KHR_mesh_quantization: every allowed type
+# ======================================================================================
+_DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5126: np.float32}
+# the extension's tables (README "Extending Mesh Attributes" / "Extending Morph Target
+# Attributes"), written out here independently of assetjump's copy
+_BYTE_SHORT = [(c, n) for c in (5120, 5121, 5122, 5123) for n in (False, True)]
+ALLOWED = {
+    ("POSITION", False): _BYTE_SHORT,
+    ("NORMAL", False): [(5120, True), (5122, True)],
+    ("TANGENT", False): [(5120, True), (5122, True)],
+    ("TEXCOORD_0", False): [(5120, False), (5120, True), (5121, False), (5121, True),
+                            (5122, False), (5122, True), (5123, False), (5123, True)],
+    ("POSITION", True): [(5120, False), (5120, True), (5122, False), (5122, True)],
+    ("NORMAL", True): [(5120, True), (5122, True)],
+    ("TANGENT", True): [(5120, True), (5122, True)],
+    # glTF core already allows normalized byte/short texture coordinate deltas
+    ("TEXCOORD_0", True): [(5120, False), (5120, True), (5122, False), (5122, True),
+                           (5121, True), (5123, True)],
+}
+_NCOMP = {"POSITION": 3, "NORMAL": 3, "TANGENT": 4, "TEXCOORD_0": 2}
+
+
+def _quantized_doc(tmp_path: Path, name: str, target: bool, ctype: int, normalized: bool,
+                   values: np.ndarray) -> Path:
+    """A 3-vertex triangle whose ``name`` attribute (or target delta) is stored as given."""
+    k = _NCOMP[name]
+    width = (k * np.dtype(_DTYPES[ctype]).itemsize + 3) // 4 * 4  # 4-byte aligned rows
+    rows = np.zeros((3, width), np.uint8)
+    rows[:, :k * np.dtype(_DTYPES[ctype]).itemsize] = \
+        np.ascontiguousarray(values.astype(_DTYPES[ctype])).view(np.uint8).reshape(3, -1)
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    blob = pos.tobytes() + rows.tobytes()
+    views = [{"buffer": 0, "byteOffset": 0, "byteLength": 36, "target": 34962},
+             {"buffer": 0, "byteOffset": 36, "byteLength": rows.nbytes, "byteStride": width,
+              "target": 34962}]
+    acc = [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+            "min": [0, 0, 0], "max": [1, 1, 0]},
+           {"bufferView": 1, "componentType": ctype, "count": 3,
+            "type": {2: "VEC2", 3: "VEC3", 4: "VEC4"}[k], "normalized": normalized}]
+    if name == "POSITION" or target:
+        lo = values.min(axis=0).astype(float).tolist()
+        hi = values.max(axis=0).astype(float).tolist()
+        acc[1]["min"], acc[1]["max"] = lo, hi
+    prim: dict = {"attributes": {"POSITION": 0}}
+    if target:
+        prim["targets"] = [{name: 1}]
+    elif name == "POSITION":
+        prim["attributes"]["POSITION"] = 1
+    else:
+        prim["attributes"][name] = 1
+    doc = {"asset": {"version": "2.0"}, "extensionsUsed": ["KHR_mesh_quantization"],
+           "extensionsRequired": ["KHR_mesh_quantization"], "scene": 0,
+           "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [prim], **({"weights": [0.5]} if target else {})}],
+           "buffers": [{"byteLength": len(blob), "uri": "q.bin"}],
+           "bufferViews": views, "accessors": acc}
+    (tmp_path / "q.bin").write_bytes(blob)
+    path = tmp_path / "q.gltf"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+_CASES = [(n, t, c, z) for (n, t), types in ALLOWED.items() for c, z in types]
+
+
+@pytest.mark.parametrize("name,target,ctype,normalized", _CASES,
+                         ids=[f"{'target-' if t else ''}{n}-{c}{'n' if z else ''}"
+                              for n, t, c, z in _CASES])
+def test_every_quantized_type_decodes(tmp_path, name, target, ctype, normalized):
+    info = np.iinfo(_DTYPES[ctype])
+    rng = np.random.default_rng(ctype + 7 * normalized)
+    values = rng.integers(info.min, info.max, (3, _NCOMP[name]), endpoint=True)
+    values[0, 0] = info.min  # -128 / -32768 decode to -1 like -127 / -32767
+    path = _quantized_doc(tmp_path, name, target, ctype, normalized, values)
+    doc = load_document(path)
+    got = doc.accessor(1).astype(np.float64)
+    expected = values.astype(np.float64)
+    if normalized:
+        expected = np.maximum(expected / info.max, -1.0)
+    np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("target", [False, True])
+@pytest.mark.parametrize("name", list(_NCOMP))
+def test_disallowed_quantized_types_refused(tmp_path, name, target):
+    allowed = set(ALLOWED[name, target])
+    for ctype in (5120, 5121, 5122, 5123, 5125):
+        for normalized in (False, True):
+            if (ctype, normalized) in allowed:
+                continue
+            folder = tmp_path / f"{ctype}{normalized}"
+            folder.mkdir()
+            values = np.ones((3, _NCOMP[name]), np.int64)
+            if ctype == 5125:  # the test's builder has no uint32 rows: the type check
+                ctype_written = 5123  # comes before the data is read anyway
+            else:
+                ctype_written = ctype
+            path = _quantized_doc(folder, name, target, ctype_written, normalized, values)
+            doc = json.loads(path.read_text())
+            doc["accessors"][1]["componentType"] = ctype
+            path.write_text(json.dumps(doc))
+            with pytest.raises(ReadError, match="not allowed") as info:
+                load_document(path)
+            assert "accessors[1]" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_normalized_weights_animation_reads(tmp_path):
+    """Weights keys stored as normalized uint8 / int16 (glTF core) read as floats."""
+    for ctype, keys in ((5121, np.array([0, 255, 128], np.uint8)),
+                        (5122, np.array([0, 32767, -32767], np.int16))):
+        path = _quantized_doc(tmp_path, "POSITION", True, 5122, True,
+                              np.array([[0, 0, 0], [0, 32767, 0], [0, 0, 0]]))
+        doc = json.loads(path.read_text())
+        blob = (tmp_path / "q.bin").read_bytes()
+        times = np.array([0.0, 0.5, 1.0], np.float32)
+        extra = times.tobytes() + keys.tobytes() + b"\0" * (-keys.nbytes % 4)
+        off = len(blob)
+        doc["bufferViews"] += [{"buffer": 0, "byteOffset": off, "byteLength": 12},
+                               {"buffer": 0, "byteOffset": off + 12, "byteLength": keys.nbytes}]
+        doc["accessors"] += [{"bufferView": 2, "componentType": 5126, "count": 3,
+                              "type": "SCALAR", "min": [0.0], "max": [1.0]},
+                             {"bufferView": 3, "componentType": ctype, "count": 3,
+                              "type": "SCALAR", "normalized": True}]
+        doc["animations"] = [{"samplers": [{"input": 2, "output": 3}],
+                              "channels": [{"sampler": 0, "target": {"node": 0,
+                                                                     "path": "weights"}}]}]
+        doc["buffers"][0]["byteLength"] = off + len(extra)
+        (tmp_path / "q.bin").write_bytes(blob + extra)
+        path.write_text(json.dumps(doc))
+        anim = aj.read(path, fps=2)
+        y = anim.points[:, 1, 1]  # vertex 1 moves along y by the weight
+        w = np.maximum(keys.astype(np.float64) / np.iinfo(keys.dtype).max, -1)
+        np.testing.assert_allclose(y, w, atol=1e-6)

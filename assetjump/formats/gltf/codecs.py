@@ -60,8 +60,8 @@ _QUANTIZED = {
     "TEXCOORD": _both(_B, _S) | {(_UB, False), (_US, False)},
 }
 _CORE_TARGET = {"POSITION": {_F}, "NORMAL": {_F}, "TANGENT": {_F},
-                "TEXCOORD": {_F, (_UB, True), (_US, True)},
-                "COLOR": {_F, (_UB, True), (_US, True)}}
+                "TEXCOORD": {_F, (_B, True), (_UB, True), (_S, True), (_US, True)},
+                "COLOR": {_F, (_B, True), (_UB, True), (_S, True), (_US, True)}}
 _QUANTIZED_TARGET = {"POSITION": _both(_B, _S), "NORMAL": {(_B, True), (_S, True)},
                      "TANGENT": {(_B, True), (_S, True)}, "TEXCOORD": _both(_B, _S)}
 # animation sampler outputs by target path (glTF core, "Animations")
