@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import struct
 import subprocess
 from pathlib import Path
 
@@ -551,3 +552,47 @@ def test_normalized_weights_animation_reads(tmp_path):
         y = anim.points[:, 1, 1]  # vertex 1 moves along y by the weight
         w = np.maximum(keys.astype(np.float64) / np.iinfo(keys.dtype).max, -1)
         np.testing.assert_allclose(y, w, atol=1e-6)
+
+
+def test_gltf_json_output_compresses_too(fox_outputs, tmp_path):
+    an, files = fox_outputs
+    p = aj.write(an, tmp_path / "fox.gltf", compression="meshopt")
+    doc = json.loads(p.read_text())
+    assert doc["buffers"][0]["uri"].startswith("data:") and \
+        doc["buffers"][1]["extensions"]["EXT_meshopt_compression"]["fallback"] is True
+    a, b = aj.read_analysis(p), aj.read_analysis(files["meshopt"])
+    np.testing.assert_array_equal(a.eigenframes, b.eigenframes)
+
+
+def test_meshopt_indices_mode_decodes(fox_outputs, tmp_path):
+    """INDICES mode (index sequences, no shipped asset uses it): our TRIANGLES view
+    re-encoded as a sequence reads the same."""
+    import meshoptimizer as mo
+
+    _, files = fox_outputs
+    raw = files["meshopt"].read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    doc = json.loads(raw[20:20 + n])
+    blob = bytearray(raw[20 + n + 8:])
+    src = load_document(files["meshopt"])
+    prim = doc["meshes"][next(nd["mesh"] for nd in doc["nodes"] if "mesh" in nd)][
+        "primitives"][0]
+    bv_index = doc["accessors"][prim["indices"]]["bufferView"]
+    ext = doc["bufferViews"][bv_index]["extensions"]["EXT_meshopt_compression"]
+    assert ext["mode"] == "TRIANGLES"
+    indices = src.accessor(prim["indices"], as_float=False).ravel()
+    mo.encode_index_version(1)
+    enc = mo.encode_index_sequence(indices.astype(np.uint32), indices.size)
+    pad = -len(blob) % 4
+    ext.update({"mode": "INDICES", "byteOffset": len(blob) + pad, "byteLength": len(enc)})
+    blob += b"\0" * pad + enc
+    blob += b"\0" * (-len(blob) % 4)
+    doc["buffers"][0]["byteLength"] = len(blob)
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    out = tmp_path / "indices.glb"
+    out.write_bytes(struct.pack("<III", 0x46546C67, 2, 28 + len(js) + len(blob)) +
+                    struct.pack("<II", len(js), 0x4E4F534A) + js +
+                    struct.pack("<II", len(blob), 0x004E4942) + bytes(blob))
+    got = load_document(out).accessor(prim["indices"], as_float=False).ravel()
+    np.testing.assert_array_equal(got, indices)
