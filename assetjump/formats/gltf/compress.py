@@ -24,8 +24,8 @@
     and other data as 4-byte ATTRIBUTES rows. Images stay as they are. The uncompressed
     bytes live in a fallback buffer with no data, so the extension is required.
 
-The reconstruction error the quantization adds is measured on every animation key of
-every quantized mesh (and bounded for any influences in [0, 1]) and reported; it must stay
+The reconstruction error the quantization adds is measured on every weight key of every
+quantized mesh (and bounded for any influences in [0, 1]) and reported; it must stay
 within ``max_error`` (default 0.1 %) of the mesh's bounding-box diagonal.
 """
 
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import WriteError
-from .accessors import Document, load_document
+from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document, load_document
 from .build import ARRAY_BUFFER, Builder
 
 __all__ = ["MODES", "compress_file", "octahedral_encode"]
@@ -85,6 +85,8 @@ class _Stream:
         self.minmax = minmax
         self.filter = filt
         self.sparse = False
+        #: element sizes in bytes whose multiples of 4 are tried as meshopt row strides
+        self.elems: tuple[int, ...] = (self.rows.dtype.itemsize * ncomp,)
 
 
 _CTYPE = {np.dtype("<i1"): 5120, np.dtype("<u1"): 5121, np.dtype("<i2"): 5122,
@@ -205,8 +207,8 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
     Mesh nodes whose weights come from the same sampler outputs (the parts of one
     analysis) form a group sharing one ``a_k`` per target, since one weight drives target
     ``k`` of every part. ``coarsen``: node-scale multipliers tried in order (meshopt:
-    coarser positions compress better); the first whose measured error is within half the
-    bound on every node of the group is kept.
+    coarser positions compress better); the first whose measured error is within 90 % of
+    the bound on every node of the group is kept.
     """
     streams: dict[int, _Stream] = {}
     nodes = doc.array("nodes")
@@ -246,11 +248,13 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
         if len(n_ts) > 1:  # parts driven by one sampler must agree; keep them as they are
             continue
         tries = coarsen if any(st["with_node"] for st in info.values()) else (1,)
+        # every key is measured, so the bound may be used nearly fully (0.9: margin for
+        # float32 rounding in the engines)
         for i, c in enumerate(tries):
             a = _group_factor(info, c)
             results = {ni: _quantize_mesh(doc, ni, info[ni], c, a) for ni in members}
             ok = all(e["bboxDiagonal"] == 0 or
-                     e["maxError"] <= 0.5 * max_error * e["bboxDiagonal"]
+                     e["maxError"] <= 0.9 * max_error * e["bboxDiagonal"]
                      for _, e, _ in results.values())
             if ok or i == len(tries) - 1:
                 break
@@ -425,6 +429,7 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
         elif w.size and w.min() >= 0 and w.max() <= 1:
             streams[out] = _Stream(_q(w.reshape(-1, 1), np.uint16, _U16, 1), 1,
                                    normalized=True, target=None, minmax=False)
+            streams[out].elems = (2, 2 * a.size)  # one key's weights per meshopt row
         elif not np.all(a == 1.0):
             streams[out] = _Stream(w.reshape(-1, 1).astype(np.float32), 1, normalized=False,
                                    target=None, minmax=False)
@@ -456,30 +461,34 @@ def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
                     base: dict[int, np.ndarray], tpos: dict[int, list[Any]],
                     dbase: dict[int, np.ndarray], dtpos: dict[int, list[Any]],
                     a: np.ndarray, streams: dict[int, _Stream]) -> float:
-    """Largest position error over the node's weight keys and the rest pose.
+    """Largest position error over every weight key of the node and the rest pose.
 
     ``dtpos`` holds each target as the engine applies it per unit of the *new* weight;
-    the original keys ``u`` and the stored keys ``v`` (about ``u * a``) are compared.
+    the original keys ``u`` and the stored keys ``v`` (about ``u * a``) are compared. The
+    error is affine in the weights, so its largest norm along a LINEAR segment is at a
+    key: the keys bound the whole animation.
     """
-    pairs = [(np.zeros((1, a.size)), np.zeros((1, a.size)))]
+    olds = [np.zeros((1, a.size))]
+    news = [np.zeros((1, a.size))]
     for out in _weights_channels(doc, ni):
         orig = doc.accessor(out).astype(np.float64).reshape(-1, a.size)
         s = streams.get(out)
-        new = (s.rows[:, 0].astype(np.float64).reshape(-1, a.size) / _U16
-               if s is not None and s.normalized else orig * a)
-        step = max(1, orig.shape[0] // 256)  # at most ~256 keys per channel
-        pairs.append((orig[::step], new[::step]))
+        olds.append(orig)
+        news.append(s.rows[:, 0].astype(np.float64).reshape(-1, a.size) / _U16
+                    if s is not None and s.normalized else orig * a)
+    u_all, v_all = np.concatenate(olds), np.concatenate(news)
     worst = 0.0
     for p in prims:
         b, db = base[id(p)], dbase[id(p)]
-        for orig, new in pairs:
-            for u, v in zip(orig, new):
-                x, y = b.copy(), db.copy()
-                for k, (t, dt) in enumerate(zip(tpos[id(p)], dtpos[id(p)])):
-                    if t is not None:
-                        x += u[k] * t
-                        y += v[k] * dt
-                worst = max(worst, float(np.linalg.norm(y - x, axis=1).max()))
+        ks = [k for k, t in enumerate(tpos[id(p)]) if t is not None]
+        t = np.stack([tpos[id(p)][k] for k in ks]) if ks else np.zeros((0,) + b.shape)
+        dt = np.stack([dtpos[id(p)][k] for k in ks]) if ks else np.zeros((0,) + b.shape)
+        step = max(1, (1 << 22) // max(1, b.size * max(1, len(ks))))  # bounded memory
+        for i in range(0, u_all.shape[0], step):
+            u, v = u_all[i:i + step][:, ks], v_all[i:i + step][:, ks]
+            err = (db - b)[None] + np.einsum("fk,kvi->fvi", v, dt) - \
+                np.einsum("fk,kvi->fvi", u, t)
+            worst = max(worst, float(np.sqrt((err * err).sum(-1)).max()))
     return worst
 
 
@@ -491,17 +500,34 @@ def _view_bytes(doc: Document, index: int) -> tuple[bytes, dict[str, Any]]:
     return bytes(data[off:off + length]), doc.item("bufferViews", index)
 
 
-def _meshopt_stream(packer: _Packer, raw: bytes, stride: int, mode: str, filt: str,
-                    index_size: int = 0) -> tuple[bytes, dict[str, Any]]:
-    """(fallback bytes, extension object) of one compressed view."""
+def _meshopt_stream(packer: _Packer, raw: bytes, stride: int | None, mode: str, filt: str,
+                    index_size: int = 0, elems: tuple[int, ...] = ()
+                    ) -> tuple[bytes, dict[str, Any]]:
+    """(fallback bytes, extension object) of one compressed view.
+
+    Without a ``stride`` (data that is not a vertex stream), rows of the smallest multiple
+    of 4 bytes holding whole elements are tried (the codec predicts each byte from the
+    same byte of the previous row, so rows that line up with components compress better)
+    and the smallest encoding is kept.
+    """
+    import math
+
     import meshoptimizer as mo
 
     if mode == "ATTRIBUTES":
-        raw = raw + b"\0" * (-len(raw) % stride)
-        count = len(raw) // stride
         mo.encode_vertex_version(0)  # EXT_meshopt_compression decoders know version 0
-        data = np.frombuffer(raw, np.uint8).reshape(count, stride)
-        enc = mo.encode_vertex_buffer(data, count, stride)
+        cands = [stride] if stride else sorted(
+            {4} | {math.lcm(e, 4) for e in elems if 0 < e and math.lcm(e, 4) <= 256})
+        best: tuple[bytes, bytes, int] | None = None
+        for st in cands:
+            padded = raw + b"\0" * (-len(raw) % st)
+            data = np.frombuffer(padded, np.uint8).reshape(-1, st)
+            e = mo.encode_vertex_buffer(data, data.shape[0], st)
+            if best is None or len(e) < len(best[1]):
+                best = (padded, e, st)
+        assert best is not None
+        raw, enc, stride = best
+        count = len(raw) // stride
     else:
         idx = np.frombuffer(raw, np.uint16 if index_size == 2 else np.uint32)
         count = idx.size
@@ -552,7 +578,7 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
 
     def add_view(raw: bytes, src: dict[str, Any], role: str, stride: int | None,
                  target: int | None, filt: str = "NONE", isize: int = 0,
-                 tris: bool = False) -> int:
+                 tris: bool = False, elems: tuple[int, ...] = ()) -> int:
         nonlocal fallback
         bv: dict[str, Any] = {}
         if stride is not None:
@@ -567,7 +593,8 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
                 mode = "TRIANGLES" if tris else "INDICES"
                 plain, ext = _meshopt_stream(packer, raw, isize, mode, "NONE", isize)
             else:
-                plain, ext = _meshopt_stream(packer, raw, stride or 4, "ATTRIBUTES", filt)
+                plain, ext = _meshopt_stream(packer, raw, stride, "ATTRIBUTES", filt,
+                                             elems=elems)
             fallback += -fallback % 4
             bv.update({"buffer": 1, "byteOffset": fallback, "byteLength": len(plain),
                        "extensions": {_MESHOPT: ext}})
@@ -578,6 +605,13 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
                                          "target", "name", "extensions", "extras") if k in bv})
         return len(views) - 1
 
+    # element sizes per kept view (meshopt row strides to try)
+    elem_hint: dict[int, set[int]] = {}
+    for acc in accessors:
+        if isinstance(acc, dict) and "bufferView" in acc and acc.get("type") in TYPE_SIZES \
+                and acc.get("componentType") in COMPONENT_DTYPES:
+            size = COMPONENT_DTYPES[acc["componentType"]].itemsize * TYPE_SIZES[acc["type"]]
+            elem_hint.setdefault(acc["bufferView"], set()).add(size)
     remap: dict[int, int] = {}
     for vi in sorted(keep):
         raw, src = _view_bytes(doc, vi)
@@ -586,7 +620,8 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
         if isize == 1 and meshopt:  # the index codecs take 2- or 4-byte indices
             isize = 0
         remap[vi] = add_view(raw, src, keep[vi], stride, src.get("target"), "NONE", isize,
-                             vi in tri_views and isize > 0)
+                             vi in tri_views and isize > 0,
+                             tuple(sorted(elem_hint.get(vi, ()))))
     for i, acc in enumerate(accessors):
         if "bufferView" in acc and acc["bufferView"] in remap and i not in streams:
             acc["bufferView"] = remap[acc["bufferView"]]
@@ -614,7 +649,8 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
             continue
         vertex = s.target == ARRAY_BUFFER
         acc["bufferView"] = add_view(s.rows.tobytes(), {}, "data",
-                                     row_bytes if vertex else None, s.target, s.filter)
+                                     row_bytes if vertex else None, s.target, s.filter,
+                                     elems=s.elems)
         acc.pop("byteOffset", None)
         acc["componentType"] = _CTYPE[s.rows.dtype]
         acc["type"] = _ATYPE[s.ncomp]
@@ -664,9 +700,9 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
     dict
         ``{"compression": mode, "meshes": [{"mesh", "node", "positions", "bboxDiagonal",
         "maxError", "errorBound", "relativeError"}, ...], "maxRelativeError": float,
-        "bytes": int}``. ``maxError`` is measured on every animation key (at most ~256
-        per channel) and the rest pose; ``errorBound`` holds for any influences in
-        [0, 1].
+        "bytes": int}``. ``maxError`` is measured on every weight key and the rest
+        pose (the error is affine in the weights, so between LINEAR keys it is no larger);
+        ``errorBound`` holds for any influences in [0, 1].
     """
     p = Path(path)
     if mode not in MODES:
@@ -676,7 +712,7 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
                 "bytes": p.stat().st_size}
     doc = load_document(p)
     doc.json = copy.deepcopy(doc.json)
-    streams, report = _quantize(doc, max_error, (16, 8, 4, 2, 1) if mode == "meshopt"
+    streams, report = _quantize(doc, max_error, (64, 32, 16, 8, 4, 2, 1) if mode == "meshopt"
                                 else (1,))
     if mode == "meshopt":
         _meshopt_normals(streams)
