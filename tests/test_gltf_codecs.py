@@ -14,6 +14,7 @@ import json
 import shutil
 import struct
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -596,3 +597,63 @@ def test_meshopt_indices_mode_decodes(fox_outputs, tmp_path):
                     struct.pack("<II", len(blob), 0x004E4942) + bytes(blob))
     got = load_document(out).accessor(prim["indices"], as_float=False).ravel()
     np.testing.assert_array_equal(got, indices)
+
+
+_FUZZ_CHILD = r"""
+import json, os, struct, sys, tempfile
+import numpy as np
+from assetjump.errors import ReadError
+from assetjump.formats.gltf.accessors import load_document
+
+src, seed, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+raw = bytearray(open(src, "rb").read())
+n = struct.unpack_from("<I", raw, 12)[0]
+doc = json.loads(raw[20:20 + n])
+base = 20 + n + 8
+spans = []  # (bufferView index or None, start, length) of every compressed stream
+for m in doc["meshes"]:
+    for p in m["primitives"]:
+        d = p.get("extensions", {}).get("KHR_draco_mesh_compression")
+        if d:
+            bv = doc["bufferViews"][d["bufferView"]]
+            spans.append((None, base + bv.get("byteOffset", 0), bv["byteLength"]))
+for i, bv in enumerate(doc["bufferViews"]):
+    e = bv.get("extensions", {}).get("EXT_meshopt_compression")
+    if e:
+        spans.append((i, base + e.get("byteOffset", 0), e["byteLength"]))
+rng = np.random.default_rng(seed)
+path = os.path.join(tempfile.mkdtemp(), "fuzz.glb")
+read = refused = 0
+for it in range(count):
+    r = bytearray(raw)
+    view, start, length = spans[rng.integers(len(spans))]
+    if it % 3 == 0:  # a run of garbage
+        a = int(rng.integers(0, length))
+        b = min(length, a + 64)
+        r[start + a:start + b] = rng.integers(0, 256, b - a, dtype=np.uint8).tobytes()
+    else:  # scattered bytes
+        for _ in range(int(rng.integers(1, 30))):
+            r[start + int(rng.integers(0, length))] = int(rng.integers(0, 256))
+    open(path, "wb").write(r)
+    try:
+        d = load_document(path)
+        if view is not None:
+            d._view(view, "fuzz")
+        read += 1
+    except ReadError as exc:
+        assert "\n" not in str(exc)
+        refused += 1
+print(json.dumps({"read": read, "refused": refused}))
+"""
+
+
+@pytest.mark.parametrize("kind", ["draco", "meshopt"])
+def test_mutated_compressed_streams_never_crash(kind):
+    """Random damage to every Draco / meshopt stream of Matt, decoded in a child process:
+    each mutation reads or is a one-line ReadError; the native decoders never crash."""
+    src = data_file("gltf", "compressed", f"Characters_Matt_SingleWeapon_{kind}.glb")
+    proc = subprocess.run([sys.executable, "-c", _FUZZ_CHILD, str(src), "11", "240"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    counts = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert counts["read"] + counts["refused"] == 240 and counts["refused"] > 60
