@@ -176,14 +176,22 @@ def test_compression_deterministic(fox_outputs, tmp_path):
     assert again.read_bytes() == files["meshopt"].read_bytes()
 
 
-def test_compressed_outputs_pass_khronos_validator(fox_outputs):
+def test_compressed_outputs_pass_khronos_validator(fox_outputs, tmp_path):
+    """Analyses, weights and points sequences and a plain animation, both modes."""
     from assetjump.formats.gltf import khronos_validate_many
 
-    _, files = fox_outputs
-    reports = khronos_validate_many([files["quantize"], files["meshopt"]])
+    an, files = fox_outputs
+    seq = aj.generate(an, n_frames=40, seed=2)
+    anim = aj.read(data_file("gltf", "Fox", "Fox.glb"), clip="Walk")
+    paths = [files["quantize"], files["meshopt"]]
+    for mode in ("quantize", "meshopt"):
+        paths += [aj.write(seq, tmp_path / f"w_{mode}.glb", compression=mode),
+                  aj.write(seq, tmp_path / f"p_{mode}.glb", bake="points", compression=mode),
+                  aj.write(anim, tmp_path / f"a_{mode}.glb", compression=mode)]
+    reports = khronos_validate_many(paths)
     if reports is None:
         pytest.skip("node or the Khronos validator (tests/js) missing")
-    for path, messages in zip(("quantize", "meshopt"), reports):
+    for path, messages in zip(paths, reports):
         assert [m for m in messages if m["severity"] in ("error", "warning", 0, 1)] == [], path
 
 
