@@ -665,3 +665,68 @@ def test_mutated_compressed_streams_never_crash(kind):
     assert proc.returncode == 0, proc.stderr[-2000:]
     counts = json.loads(proc.stdout.strip().splitlines()[-1])
     assert counts["read"] + counts["refused"] == 240 and counts["refused"] > 60
+
+
+# ======================================================================================
+# command line
+# ======================================================================================
+def _required(path: Path) -> list[str]:
+    raw = path.read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    return json.loads(raw[20:20 + n]).get("extensionsRequired", [])
+
+
+def test_cli_compression(tmp_path, capsys):
+    from assetjump.cli import main
+
+    src = data_file("gltf", "Fox", "Fox.glb")
+    glb = tmp_path / "fox.jump.glb"
+    assert main(["analyze", str(src), "-o", str(glb), "--components", "4",
+                 "--velocity-components", "2", "-q", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert _required(glb) == ["KHR_mesh_quantization"]  # auto: quantize for GLB
+    assert 0 < report["compression"]["maxRelativeError"] <= 1e-3
+    seq = tmp_path / "seq.glb"
+    assert main(["generate", str(glb), "-o", str(seq), "--frames", "30",
+                 "--compression", "meshopt", "-q"]) == 0
+    assert set(_required(seq)) == {"KHR_mesh_quantization", "EXT_meshopt_compression"}
+    plain = tmp_path / "plain.glb"
+    assert main(["generate", str(glb), "-o", str(plain), "--frames", "30", "-q"]) == 0
+    # starts from the quantized analysis (its UVs stay as they are) but positions are float
+    # and no dequantization marker is carried over from the source node
+    doc = load_document(plain)
+    assert "EXT_meshopt_compression" not in _required(plain) and not doc.dequantize
+    nodes = [nd for nd in doc.json["nodes"] if "mesh" in nd]
+    assert all("quantization" not in nd.get("extras", {}) for nd in nodes)
+    for nd in nodes:
+        prim = doc.json["meshes"][nd["mesh"]]["primitives"][0]
+        assert doc.item("accessors", prim["attributes"]["POSITION"])["componentType"] == 5126
+    np.testing.assert_allclose(aj.read(plain).points, aj.read(seq).points, atol=2e-3 * 200)
+    capsys.readouterr()
+    usd = tmp_path / "x.usda"
+    assert main(["generate", str(glb), "-o", str(usd), "--frames", "30",
+                 "--compression", "meshopt"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "glTF outputs" in err and len(err.splitlines()) == 1 and not usd.exists()
+
+
+def test_process_config_compression(tmp_path):
+    from assetjump.pipeline import load_options, process
+
+    src = data_file("gltf", "Fox", "Fox.glb")
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({"compression": "meshopt", "analysis_formats": ["glb"],
+                               "analysis": {"n_components": 3, "n_velocity_components": 2},
+                               "sequences": [{"name": "s", "n_frames": 20}],
+                               "contact_sheet": {"count": 2, "size": 32}, "figure": False}))
+    report = process(src, tmp_path / "out", load_options(cfg))
+    glbs = [Path(o["path"]) for o in report.outputs if o["path"].endswith(".glb")]
+    assert len(glbs) == 2
+    for p in glbs:
+        assert "EXT_meshopt_compression" in _required(p)
+    default = process(src, tmp_path / "out2", load_options(None, {
+        "analysis_formats": ["glb"], "analysis": {"n_components": 3,
+                                                  "n_velocity_components": 2},
+        "sequences": [], "contact_sheet": {"count": 2, "size": 32}, "figure": False}))
+    path = Path(next(o["path"] for o in default.outputs if o["path"].endswith(".glb")))
+    assert _required(path) == ["KHR_mesh_quantization"]

@@ -82,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from ._options import collected
     from ._progress import Progress
 
+    wopts = write_options(args.output, args.compression, strict=True)  # before the work
     opts = reader_options(args)
     if args.fps:
         opts["fps"] = args.fps
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         bar(f"analyze {anim.n_frames} x {anim.n_points}", 1, 3)
         an = analyze(anim, **collected(args))
         bar(f"write {Path(args.output).name}", 2, 3)
-        out = formats.write(an, args.output, **write_options(args.output, args.compression))
+        out = formats.write(an, args.output, **wopts)
     finally:
         bar.close()
     summary = summarize(an)

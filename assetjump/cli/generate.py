@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     out_name = os.path.basename(args.output)
     if args.frames is None and args.seconds is None and args.loop is None and not args.schedule:
         raise UsageError("give one of --frames, --seconds, --loop or --schedule")
+    wopts = write_options(args.output, args.compression, strict=True)  # before the work
     bar = Progress(args)
     try:
         bar("read analysis", 0, 3)
@@ -66,8 +67,7 @@ def run(args: argparse.Namespace) -> int:
                        blend_mode=args.blend_mode, history=args.history, rng=args.rng,
                        max_blend=args.max_blend)
         bar(f"write {out_name}", 2, 3)
-        out = formats.write(seq, args.output, bake=args.bake,
-                            **write_options(args.output, args.compression))
+        out = formats.write(seq, args.output, bake=args.bake, **wopts)
     finally:
         bar.close()
     blends = int((seq.source_frames < 0).sum())

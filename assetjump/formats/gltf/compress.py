@@ -164,7 +164,11 @@ def _push_dequantization(node: dict[str, Any], scale: float, offset: np.ndarray)
 
 
 def pop_dequantization(node: dict[str, Any]) -> tuple[float, np.ndarray] | None:
-    """Undo :func:`_push_dequantization` on a node read from a file; (S, o) or None."""
+    """Undo :func:`_push_dequantization` on a node read from a file; (S, o) or None.
+
+    The marker is removed too, so a writer copying the node from this document (the
+    whole-asset writer starts from its source) does not carry it onto float positions.
+    """
     rec = node.get("extras", {}).get("quantization") if isinstance(
         node.get("extras"), dict) else None
     if not isinstance(rec, dict):
@@ -175,6 +179,9 @@ def pop_dequantization(node: dict[str, Any]) -> tuple[float, np.ndarray] | None:
             not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in o):
         return None
     off = np.asarray(o, np.float64)
+    del node["extras"]["quantization"]
+    if not node["extras"]:
+        del node["extras"]
     if "matrix" in node:
         m = np.asarray(node["matrix"], np.float64).reshape(4, 4).T
         d_inv = np.diag([1 / s, 1 / s, 1 / s, 1.0])
@@ -734,17 +741,23 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
 CHOICES = ("auto", *MODES)
 
 
-def write_options(path: str | Path, compression: str) -> dict[str, Any]:
+def write_options(path: str | Path, compression: str, *, strict: bool = False
+                  ) -> dict[str, Any]:
     """Writer options for ``compression`` at ``path``: ``{}`` for formats other than glTF.
 
     ``"auto"`` is ``"quantize"`` for ``.glb`` (three.js, Babylon.js and Blender read it)
-    and ``"none"`` for ``.gltf``.
+    and ``"none"`` for ``.gltf``. ``strict``: asking for quantize/meshopt for a file that
+    is not glTF is an error (one output named on the command line) instead of a no-op (a
+    pipeline writing several formats).
     """
     suffix = Path(path).suffix.lower()
     if compression not in CHOICES:
         raise WriteError(f"compression must be one of {', '.join(CHOICES)}, got "
                          f"{compression!r}", Path(path))
     if suffix not in (".glb", ".gltf"):
+        if strict and compression in ("quantize", "meshopt"):
+            raise WriteError(f"compression={compression!r} applies to glTF outputs "
+                             "(.glb, .gltf) only", Path(path))
         return {}
     if compression == "auto":
         compression = "quantize" if suffix == ".glb" else "none"
