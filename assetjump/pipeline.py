@@ -264,8 +264,8 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
         report.analysis = summarize(an)
         for fmt in opts["analysis_formats"]:
             with timed(f"write analysis .{fmt}"):
-                target = out / f"{stem}.jump.{fmt}"
-                path = formats.write(an, target, **write_options(target, opts["compression"]))
+                dest = out / f"{stem}.jump.{fmt}"
+                path = formats.write(an, dest, **write_options(dest, opts["compression"]))
             report.outputs.append(_file_record(path, "analysis"))
         first_seq = None
         for job in opts["sequences"]:

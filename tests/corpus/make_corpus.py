@@ -405,8 +405,8 @@ GLTF_CASES: list[tuple[str, str, Mut, str, tuple[str, ...]]] = [
     # -- morph targets and animation samplers -------------------------------------------
     ("morph_target_counts_differ", "morph2",
      lambda d, b: d["meshes"][0]["primitives"][1]["targets"].pop(), "morph targets", ()),
-    ("morph_target_wrong_vertex_count", "morph",
-     _set("meshes.0.primitives.0.targets.0.POSITION", 2), "vec3 values", ()),
+    ("morph_target_wrong_vertex_count", "morph", _set("accessors.3.count", 3),
+     "vec3 values", ()),
     ("mesh_weights_wrong_length", "morph", _set("meshes.0.weights", [0.0]), "weights", ()),
     ("weights_output_count_mismatch", "morph", _set("accessors.6.count", 7), "output", ()),
     ("sampler_input_output_mismatch", "morph", _set("accessors.5.count", 3), "output", ()),

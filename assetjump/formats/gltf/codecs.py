@@ -105,8 +105,8 @@ def check_attribute_types(doc: Document) -> None:
             return False  # the reader reports a bad index where it uses it
         acc = accessors[index]
         key = (acc.get("componentType"), acc.get("normalized") is True)
-        if key in allowed_core:
-            return False
+        if key in allowed_core or key[0] not in _CT_NAMES:
+            return False  # (not a glTF component type at all: the accessor reader says so)
         if key in allowed_ext:
             return not declared
         raise ReadError(f"{where} (accessors[{index}]): {_type_name(*key)} is not allowed "
