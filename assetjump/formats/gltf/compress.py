@@ -52,7 +52,21 @@ _I16, _I8, _U16 = 32767.0, 127.0, 65535.0
 
 
 def _q(values: np.ndarray, dtype: Any, scale: float, width: int) -> np.ndarray:
-    """Normalized integers of ``values / 1`` in ``dtype``, rows padded to ``width``."""
+    """``values`` in [-1, 1] (or [0, 1]) as normalized integers of ``dtype``.
+
+    Parameters
+    ----------
+    values : ndarray, shape (n, k), float
+    dtype : numpy integer type
+    scale : float
+        The type's normalized maximum (127, 32767, 65535).
+    width : int
+        Row length >= k; the padding (4-byte aligned vertex rows) is zero.
+
+    Returns
+    -------
+    ndarray, shape (n, width), ``dtype``
+    """
     q = np.clip(np.rint(values * scale), -scale if np.dtype(dtype).kind == "i" else 0, scale)
     out = np.zeros((values.shape[0], width), dtype)
     out[:, :values.shape[1]] = q.astype(dtype)
@@ -63,6 +77,7 @@ class _Packer(Builder):
     """A Builder that can also append bytes that are not a bufferView (meshopt streams)."""
 
     def append(self, data: bytes) -> int:
+        """Append ``data`` 4-byte aligned to the buffer; returns its byte offset."""
         pad = -self._size % 4
         if pad:
             self._chunks.append(b"\0" * pad)
