@@ -156,8 +156,13 @@ def trs_matrix(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
     return m
 
 
-def animation_channels(doc: Document, index: int, nodes: set[int] | None = None) -> list[Channel]:
-    """Decode the channels of ``animations[index]`` (optionally only those on ``nodes``)."""
+def animation_channels(doc: Document, index: int, nodes: set[int] | None = None,
+                       times_cache: dict[Any, np.ndarray] | None = None) -> list[Channel]:
+    """Decode the channels of ``animations[index]`` (optionally only those on ``nodes``).
+
+    ``times_cache`` (a dict the caller keeps across animations) decodes each key-time
+    accessor once: exporters share one input accessor among a clip's hundred channels.
+    """
     anim = doc.item("animations", index)
     what = f"animations[{index}]"
     samplers = anim.get("samplers", [])
@@ -184,10 +189,16 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None)
         interp = smp.get("interpolation", "LINEAR")
         if not isinstance(interp, str) or interp not in _INTERPOLATIONS:
             raise ReadError(f"{what}.samplers[{si}].interpolation {interp!r} unknown", doc.path)
-        times = doc.accessor(smp.get("input")).astype(np.float64).ravel()
-        if not np.isfinite(times).all() or (times.size > 1 and not (np.diff(times) > 0).all()):
-            raise ReadError(f"{what}.samplers[{si}].input: key times must be finite and "
-                            "strictly increasing", doc.path)
+        key = smp.get("input")
+        times = None if times_cache is None or not isinstance(key, int) else times_cache.get(key)
+        if times is None:
+            times = doc.accessor(key).astype(np.float64).ravel()
+            if not np.isfinite(times).all() or (
+                    times.size > 1 and not (np.diff(times) > 0).all()):
+                raise ReadError(f"{what}.samplers[{si}].input: key times must be finite and "
+                                "strictly increasing", doc.path)
+            if times_cache is not None and isinstance(key, int):
+                times_cache[key] = times
         values = doc.accessor(smp.get("output")).astype(np.float64)
         if not np.isfinite(values).all():  # NaN keys would put NaN into every point
             raise ReadError(f"{what}.samplers[{si}].output (accessor {smp.get('output')}): "
@@ -314,8 +325,12 @@ def depth_order(parents: np.ndarray, nodes: Iterable[int]) -> tuple[list[int], n
 
 
 def global_transforms(doc: Document, parents: np.ndarray, nodes: Iterable[int],
-                      channels: list[Channel], t: np.ndarray) -> dict[int, np.ndarray]:
+                      channels: list[Channel], t: np.ndarray,
+                      rest_cache: dict[int, Any] | None = None) -> dict[int, np.ndarray]:
     """World matrices of ``nodes`` (and their ancestors) at times ``t``.
+
+    ``rest_cache`` (a dict the caller keeps across calls) holds each node's validated rest
+    transform, so block after block does not re-read the JSON.
 
     All nodes are evaluated together: their local TRS stacks are filled with the rest
     values and the sampled channels, composed in one vectorised ``T R S``, and multiplied
@@ -332,7 +347,13 @@ def global_transforms(doc: Document, parents: np.ndarray, nodes: Iterable[int],
            "scale": np.empty((n_nodes, n_t, 3))}
     fixed: dict[int, np.ndarray] = {}
     for n in order:
-        m, tr, rot, sc = rest_matrix(doc, n)
+        if rest_cache is None or n not in rest_cache:
+            rest = rest_matrix(doc, n)
+            if rest_cache is not None:
+                rest_cache[n] = rest
+        else:
+            rest = rest_cache[n]
+        m, tr, rot, sc = rest
         k = pos[n]
         trs["translation"][k], trs["rotation"][k], trs["scale"][k] = tr, rot, sc
         if m is not None:
@@ -360,7 +381,7 @@ def cofactor(m: np.ndarray) -> np.ndarray:
 
 
 def _normalise(v: np.ndarray) -> None:
-    length = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
+    length = np.linalg.norm(v, axis=-1, keepdims=True)
     np.divide(v, length, out=v, where=length > 0)
 
 
@@ -489,11 +510,14 @@ class LinearBlend:
     def _product(self, x: Any, m: np.ndarray, width: int) -> np.ndarray:
         """``(F, 3, V)``: rows ``3 f + i`` of ``R @ X.T`` for matrices ``m (F, J, 3, width)``."""
         f, j = m.shape[:2]
-        r = np.ascontiguousarray(m.transpose(0, 2, 1, 3).reshape(3 * f, j * width),
-                                 dtype=self.dtype)
         if self.dense:
+            r = np.ascontiguousarray(m.transpose(0, 2, 1, 3).reshape(3 * f, j * width),
+                                     dtype=self.dtype)
             return (r @ x).reshape(f, 3, self.n_verts)
-        return np.ascontiguousarray(np.asarray(x @ r.T).T).reshape(f, 3, self.n_verts)
+        # the sparse kernel wants the dense operand C-contiguous as (width J, 3 F)
+        rt = np.ascontiguousarray(m.transpose(1, 3, 0, 2).reshape(j * width, 3 * f),
+                                  dtype=self.dtype)
+        return np.ascontiguousarray(np.asarray(x @ rt).T).reshape(f, 3, self.n_verts)
 
     def _static_block(self, m: np.ndarray, out_p: np.ndarray, out_n: np.ndarray | None
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -511,6 +535,8 @@ class LinearBlend:
                        out_p: np.ndarray, out_n: np.ndarray | None
                        ) -> tuple[np.ndarray, np.ndarray]:
         f, j = m.shape[:2]
+        if j == 1:  # a rigid morphed part: one matrix per frame, a batched product
+            return self._rigid_morphed_block(m[:, 0], p, n, out_p, out_n)
         lin = np.ascontiguousarray(m[:, :, :3, :].transpose(1, 0, 2, 3).reshape(j, f * 12),
                                    dtype=self.dtype)
         blend = np.asarray(self.weights @ lin).reshape(self.n_verts, f, 3, 4)
@@ -526,8 +552,34 @@ class LinearBlend:
             nrm = np.einsum("vfic,vfc->vfi", cb, nv)
             _normalise(nrm)
             out_n[...] = nrm.transpose(1, 0, 2)
-        flat = res.reshape(-1, 3)
-        return flat.min(axis=0), flat.max(axis=0)
+        return bounds3(res)
+
+    def _rigid_morphed_block(self, m: np.ndarray, p: np.ndarray, n: np.ndarray | None,
+                             out_p: np.ndarray, out_n: np.ndarray | None
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        # (F, V, 3) @ (F, 3, 3) then the translation: the one-mesh reader's arithmetic, so
+        # a morphed mesh under a node transform reads bit for bit as before
+        lin = m[:, :3, :3].astype(self.dtype)
+        res = np.matmul(p.astype(self.dtype, copy=False), lin.transpose(0, 2, 1))
+        res += m[:, None, :3, 3].astype(self.dtype)
+        out_p[...] = res
+        if out_n is not None and n is not None:
+            nrm = np.matmul(n.astype(self.dtype, copy=False),
+                            cofactor(m[:, :3, :3]).astype(self.dtype).transpose(0, 2, 1))
+            _normalise(nrm)
+            out_n[...] = nrm
+        return bounds3(res)
+
+
+def bounds3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-coordinate ``(min, max)`` of a C-contiguous ``(..., 3)`` array.
+
+    Three strided 1-D reductions: ``reshape(-1, 3).min(axis=0)`` runs 3-element inner
+    loops and took 20x longer on a (805, 6000, 3) block.
+    """
+    flat = np.ascontiguousarray(a).reshape(-1)
+    return (np.array([flat[i::3].min() for i in range(3)], np.float64),
+            np.array([flat[i::3].max() for i in range(3)], np.float64))
 
 
 def _scatter(res: np.ndarray, out: np.ndarray) -> None:
