@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--mesh", help="mesh prim path / glTF mesh or node (default: first animated)")
     src.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
     src.add_argument("--fps", type=float, help="sampling rate for non-uniform keyframes")
+    parser.add_argument("--no-quality", dest="quality", action="store_false",
+                        help="skip the motion-quality probe (random play of 10x the input "
+                             "and one steering probe per clip pair)")
     src.add_argument("--components", dest="opt_n_components", type=_value,
                      default=argparse.SUPPRESS, metavar="N|auto",
                      help="position components c (default: 10)")
@@ -51,7 +54,7 @@ def summary_text(path: str, summary: dict[str, Any]) -> str:
     dead = d.get("dead_ends", d)
     loop_text = (f"{loops['count']} lengths in {loops['min']}..{loops['max']}"
                  if loops["count"] else "none")
-    return "\n".join([
+    lines = [
         f"{path}: {summary['frames']} frames x {summary['points']} points",
         f"  components  c={summary['components']} ({summary['explained_variance'] * 100:.3f}% "
         f"variance), c*={summary['velocity_components']}",
@@ -61,7 +64,12 @@ def summary_text(path: str, summary: dict[str, Any]) -> str:
         f"  jump map    {summary['transitions']} transitions",
         f"  loops       {loop_text}",
         f"  dead ends   {_dead_end_text(dead)}",
-    ])
+    ]
+    if "quality" in summary:
+        from ..synthesis.quality import quality_text
+
+        lines.append(quality_text(summary["quality"]))
+    return "\n".join(lines)
 
 
 def _dead_end_text(info: object) -> str:
@@ -96,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         out = formats.write(an, args.output, **wopts)
     finally:
         bar.close()
-    summary = summarize(an)
+    summary = summarize(an, quality=args.quality)
     report = {"input": args.file, "output": str(out), "bytes": out.stat().st_size,
               "compression": getattr(out, "report", {}),
               "analysis": summary, "errors": dict(an.errors), "options": dict(an.options)}

@@ -52,6 +52,14 @@ c. A jump ``e -> j`` with blend ``b`` is recorded at output index ``o`` (the num
 Schedules (:mod:`assetjump.synthesis.steering`) swap the per-row tables per segment; the
 procedure is the same. Segment switches happen only at free positions.
 
+Additions to the paper's skeleton (issue 19; each documented where it lives, with the
+failure it prevents, and measured by :mod:`assetjump.synthesis.quality`): the jump map has
+no in-clip skips of 1-3 frames and no in-clip cycles shorter than 0.5 s
+(:mod:`assetjump.analysis.deadends`, ``min_jump_gap`` / ``min_cycle_seconds``); far
+crossfade jumps blend as long as their distance needs and an old stream past its clip's end
+goes on with the new stream's motion (:mod:`assetjump.synthesis.blending`); steering plans
+where the walk lands after a blend (:mod:`assetjump.synthesis.steering`).
+
 Why it is fast
 --------------
 A per-frame Python loop cannot make a million frames in a second. Here Python work happens
@@ -133,6 +141,10 @@ class WalkBase:
     w64 : ndarray of float64, shape (l, c)
     step : float
         Mean natural-step distance ``s``.
+    top : float
+        Largest natural-step distance (far jumps' blends, :mod:`.blending`).
+    far_cap : int
+        Longest blend of a far jump: the frame rate rounded half up.
     """
 
     analysis: Analysis
@@ -147,6 +159,8 @@ class WalkBase:
     w64: np.ndarray
     step: float
     clip_of: np.ndarray
+    top: float = 0.0
+    far_cap: int = 0
     tables: dict[Any, Any] = field(default_factory=dict)
 
     def row(self, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -230,8 +244,11 @@ def _build_base(analysis: Analysis) -> WalkBase:
             navail[f] = navail[f + 1] + 1
     w64 = analysis.weights.astype(np.float64)
     step = blending.mean_step(w64, natural)
+    src = np.flatnonzero(natural)
+    top = float(blending.distances(w64, src + 1, src).max()) if src.size else 0.0
+    far_cap = int(np.floor(float(analysis.frame_rate) + 0.5))
     return WalkBase(analysis, l, keep, indptr, indices, probs, costs, natural, navail, w64,
-                    step, clip_of)
+                    step, clip_of, top, far_cap)
 
 
 # -- per-row tables -----------------------------------------------------------------------
@@ -264,38 +281,43 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
     q: list[Any] = [None] * l
     has_nat = [False] * l
     sets: list[Any] = [None] * l
-    j_src, j_dst = [], []
-    for f in range(l):
-        tg, pr = row_targets[f], row_probs[f]
-        if tg is None or pr is None:
-            continue
-        tg = np.asarray(tg, np.int64)
-        pr = np.asarray(pr, np.float64)
-        nat = (tg == f + 1) & bool(base.natural[f])
-        a = float(pr[nat].sum()) if nat.any() else 0.0
-        jt = tg[~nat]
-        jq = pr[~nat].tolist()
+    # every row at once: numpy per table, Python only for the per-row lists
+    rows_f = [f for f in range(l) if row_targets[f] is not None and row_probs[f] is not None]
+    tg_all = np.concatenate([np.asarray(row_targets[f], np.int64) for f in rows_f]
+                            or [np.zeros(0, np.int64)])
+    pr_all = np.concatenate([np.asarray(row_probs[f], np.float64) for f in rows_f]
+                            or [np.zeros(0)])
+    r_all = np.repeat(np.asarray(rows_f, np.int64),
+                      [len(row_targets[f]) for f in rows_f])  # type: ignore[arg-type]
+    nat = (tg_all == r_all + 1) & base.natural[r_all]
+    a_row = np.zeros(l, np.float64)
+    np.add.at(a_row, r_all[nat], pr_all[nat])
+    src, dst = r_all[~nat], tg_all[~nat]
+    jt_list, jq_list = dst.tolist(), pr_all[~nat].tolist()
+    ends = np.cumsum(np.bincount(src, minlength=l)).tolist()
+    a_list = a_row.tolist()
+    for f in rows_f:
+        lo, hi = (ends[f - 1] if f else 0), ends[f]
+        jq = jq_list[lo:hi]
         c = list(accumulate(jq))
         t = c[-1] if c else 0.0
-        targets[f] = jt.tolist()
+        a = a_list[f]
+        targets[f] = jt_list[lo:hi]
         sets[f] = frozenset(targets[f])
         cum[f] = c
         total[f] = t
         q[f] = jq
         has_nat[f] = a > 0
         p[f] = a / (a + t) if a > 0 else 0.0
-        j_src.append(np.full(jt.shape[0], f, np.int64))
-        j_dst.append(jt)
     s = np.ones(l, np.float64)
     cols = np.empty((l, WINDOW), np.float64)
     for k in range(WINDOW):
         s = s * p[k:k + l]
         cols[:, k] = s
     neg = (-cols).tolist()
-    src = np.concatenate(j_src) if j_src else np.zeros(0, np.int64)
-    dst = np.concatenate(j_dst) if j_dst else np.zeros(0, np.int64)
     bl = blending.blend_lengths(base.w64, base.navail, base.step, src, dst, blend, mode,
-                                max_blend)
+                                max_blend, top=base.top, far_cap=base.far_cap,
+                                natural=base.natural)
     co = _entry_costs(base, src, dst)
     blend_rows: list[Any] = [None] * l
     cost_rows: list[Any] = [None] * l
@@ -313,12 +335,14 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
 
 def _entry_costs(base: WalkBase, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Base costs of arbitrary kept edges ``src -> dst`` (inf when not an entry)."""
-    out = np.full(src.shape[0], np.inf)
-    for i, (f, j) in enumerate(zip(src.tolist(), dst.tolist())):
-        tg, _, co = base.row(f)
-        k = int(np.searchsorted(tg, j))
-        if k < tg.shape[0] and int(tg[k]) == j:
-            out[i] = co[k]
+    rows = np.repeat(np.arange(base.l, dtype=np.int64), np.diff(base.indptr))
+    keys = rows * base.l + base.indices  # sorted: CSR rows in order, sorted indices
+    want = np.asarray(src, np.int64) * base.l + np.asarray(dst, np.int64)
+    at = np.minimum(np.searchsorted(keys, want), max(keys.shape[0] - 1, 0))
+    out = np.full(want.shape[0], np.inf)
+    if keys.size:
+        hit = keys[at] == want
+        out[hit] = base.costs[at[hit]]
     return out
 
 
@@ -329,12 +353,34 @@ def free_table(base: WalkBase, blend: int | str, mode: str, max_blend: int) -> T
     if got is None:
         tg: list[np.ndarray | None] = [None] * base.l
         pr: list[np.ndarray | None] = [None] * base.l
+        smooth = smooth_entries(base)
         for f in base.kept_frames().tolist():
-            t, p, _ = base.row(f)
-            tg[f], pr[f] = t, p
+            a, b = int(base.indptr[f]), int(base.indptr[f + 1])
+            ok = smooth[a:b]
+            tg[f], pr[f] = base.indices[a:b][ok], base.probs[a:b][ok]
         got = build_table(base, tg, pr, blend, mode, max_blend)
         base.tables[key] = got
     return got
+
+
+def smooth_entries(base: WalkBase) -> np.ndarray:
+    """Entries random play may take, bool shape (nnz,) in CSR order.
+
+    A jump whose discontinuity ``d`` (:mod:`.blending`: ``||w_(f+1) - w_j||``, or
+    ``||w_f - w_a||`` at a clip's end) exceeds the largest natural step ``top`` is taken only
+    when its row has nothing else (no natural successor, no jump with ``d <= top``).
+    Addition (issue 19): such jumps show two unlike poses at once for their whole blend
+    (ghosting) and were taken by choice, not by need.
+    """
+    rows = np.repeat(np.arange(base.l, dtype=np.int64), np.diff(base.indptr))
+    j = base.indices
+    n = base.navail[rows]
+    d = blending.distances(base.w64, np.where(n >= 1, rows + 1, rows),
+                           np.where(n >= 1, j, blending.landing_anchor(j, base.natural)))
+    near = d <= base.top
+    near |= (j == rows + 1) & base.natural[rows]
+    has = np.bincount(rows[near], minlength=base.l) > 0
+    return near | ~has[rows]
 
 
 # -- the engine ---------------------------------------------------------------------------
@@ -547,11 +593,12 @@ def _transitions(jumps: np.ndarray) -> np.ndarray:
 
 
 def _describe(base: WalkBase, blk: Block, freeze: bool) -> tuple[np.ndarray, ...]:
-    new, old, alp = blending.assemble(blk.o_first, blk.o_end, blk.anchor, blk.jumps, freeze,
-                                      base.navail)
+    """(new, old, alpha, anchor) of a block's outputs (:func:`.blending.assemble`)."""
+    desc = blending.assemble(blk.o_first, blk.o_end, blk.anchor, blk.jumps, freeze,
+                             base.navail, None if freeze else base.natural)
     if not blk.include_anchor:
-        new, old, alp = new[1:], old[1:], alp[1:]
-    return new, old, alp
+        return tuple(a[1:] for a in desc)
+    return desc
 
 
 def _n_frames(analysis: Analysis, n_frames: Any, seconds: Any) -> int | None:
@@ -655,10 +702,10 @@ def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float 
     got = 0
     for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
                            stream, block=min(65536, n)):
-        new, old, alp = _describe(base, blk, plan.freeze)
+        new, old, alp, anc = _describe(base, blk, plan.freeze)
         take = min(new.shape[0], n - got)
-        new, old, alp = new[:take], old[:take], alp[:take]
-        wparts.append(blending.blend_weights(base.w64, new, old, alp))
+        new, old, alp, anc = new[:take], old[:take], alp[:take], anc[:take]
+        wparts.append(blending.blend_weights(base.w64, new, old, alp, anc))
         sparts.append(np.where(old >= 0, -1, new).astype(np.int32))
         if keep_path:
             pparts.append(new.astype(np.int32))
@@ -708,8 +755,8 @@ def _endless(base: WalkBase, plan: _Plan, stream: UniformStream, block: int) -> 
     index = 0
     for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
                            stream, block=block):
-        new, old, alp = _describe(base, blk, plan.freeze)
-        weights = blending.blend_weights(base.w64, new, old, alp)
+        new, old, alp, anc = _describe(base, blk, plan.freeze)
+        weights = blending.blend_weights(base.w64, new, old, alp, anc)
         source = np.where(old >= 0, -1, new).tolist()
         for i in range(len(source)):
             yield Frame(index, int(source[i]), weights[i])
