@@ -474,10 +474,11 @@ def _dequantized_nodes(doc: Document) -> None:
     nodes = doc.array("nodes")
     users: dict[Any, int] = {}
     for nd in nodes:
-        if isinstance(nd, dict) and "mesh" in nd:
+        if isinstance(nd, dict) and isinstance(nd.get("mesh"), int):
             users[nd["mesh"]] = users.get(nd["mesh"], 0) + 1
     for ni, nd in enumerate(nodes):
-        if not isinstance(nd, dict) or "mesh" not in nd or users.get(nd["mesh"]) != 1:
+        if not isinstance(nd, dict) or not isinstance(nd.get("mesh"), int) or \
+                users.get(nd["mesh"]) != 1:
             continue
         extras = nd.get("extras")
         if not isinstance(extras, dict) or "quantization" not in extras:
@@ -490,7 +491,9 @@ def _dequantized_nodes(doc: Document) -> None:
         s, o = rec
         for prim in mesh.get("primitives", []) if isinstance(mesh.get("primitives"),
                                                              list) else []:
-            attrs = prim.get("attributes") if isinstance(prim, dict) else None
+            if not isinstance(prim, dict):
+                continue  # the scene reader refuses it
+            attrs = prim.get("attributes")
             if isinstance(attrs, dict) and isinstance(attrs.get("POSITION"), int):
                 doc.dequantize[attrs["POSITION"]] = (s, o)
             for tgt in prim.get("targets", []) if isinstance(prim.get("targets"), list) else []:

@@ -104,9 +104,12 @@ def check_attribute_types(doc: Document) -> None:
                 0 <= index < len(accessors) or not isinstance(accessors[index], dict):
             return False  # the reader reports a bad index where it uses it
         acc = accessors[index]
-        key = (acc.get("componentType"), acc.get("normalized") is True)
-        if key in allowed_core or key[0] not in _CT_NAMES:
-            return False  # (not a glTF component type at all: the accessor reader says so)
+        ctype = acc.get("componentType")
+        if not isinstance(ctype, int) or ctype not in _CT_NAMES:
+            return False  # not a glTF component type at all: the accessor reader says so
+        key = (ctype, acc.get("normalized") is True)
+        if key in allowed_core:
+            return False
         if key in allowed_ext:
             return not declared
         raise ReadError(f"{where} (accessors[{index}]): {_type_name(*key)} is not allowed "
@@ -142,7 +145,8 @@ def check_attribute_types(doc: Document) -> None:
             tgt = ch.get("target") if isinstance(ch, dict) else None
             s = ch.get("sampler") if isinstance(ch, dict) else None
             path = tgt.get("path") if isinstance(tgt, dict) else None
-            if path in _OUTPUTS and isinstance(s, int) and 0 <= s < len(samplers) and \
+            if isinstance(path, str) and path in _OUTPUTS and isinstance(s, int) and \
+                    0 <= s < len(samplers) and \
                     isinstance(samplers[s], dict):
                 check(samplers[s].get("output"), _OUTPUTS[path], set(),
                       f"animations[{ai}].channels[{ci}] {path} output")
