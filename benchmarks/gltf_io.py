@@ -9,16 +9,20 @@ Import: a 20,000-vertex, 100-target morph GLB with a 300-key LINEAR weights anim
 Export: a 10,000-frame weights sequence (2,000 vertices, 12 eigenframes) written as GLB
 with ``aj.write``; budget 0.5 s. The baseline is writing the bare float32 weights bytes.
 
-Whole assets: an analysis of 24,000 points written into its source asset, as 12 parts (12
-textured mesh nodes of 2,000 points; 24 of 1,000 also shown) and as one mesh of the same
-points; the time per point of the 12-part write must stay within 1.2x of the single mesh's.
-
 Skinned import (the shared Punk.glb, all 4 skinned meshes x 805 frames, and Fox.glb):
 ``aj.read`` end to end (file, sampling, joint transforms, skinning with normals) against a
 bare numpy GEMM skinning of the same decoded data, timed in the same run: per block of
 frames one dense ``weights (V, J) @ joint matrices (J, 12 F)`` product, then the blended
 matrices applied to the rest positions and normals (the joint matrices are given to it, not
 timed). Budget: ratio <= 1.5; goal >= 15 M vertex-frames/s; all of Punk read in < 1 s.
+
+Sizes: the analysis GLB of the shared Fox and Matt (default component count) written with
+``compression="none" | "quantize" | "meshopt"``, as ratios to the source GLB (targets:
+quantize <= 1.3x, meshopt <= 1.0x), with the reconstruction error each mode reports.
+
+Whole assets: an analysis of 24,000 points written into its source asset, as 12 parts (12
+textured mesh nodes of 2,000 points; 24 of 1,000 also shown) and as one mesh of the same
+points; the time per point of the 12-part write must stay within 1.2x of the single mesh's.
 """
 
 from __future__ import annotations
@@ -40,10 +44,10 @@ from assetjump.synthesis.sequence import TRANSITION_DTYPE, Sequence
 
 N_POINTS, N_TARGETS, N_KEYS = 20_000, 100, 300
 EXPORT_FRAMES, EXPORT_BUDGET, IMPORT_BUDGET = 10_000, 0.5, 1.5
-ASSET_POINTS, ASSET_PARTS, ASSET_BUDGET = 24_000, 12, 1.2
 SKIN_BUDGET, SKIN_GOAL, PUNK_BUDGET = 1.5, 15e6, 1.0
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "gltf"
 SKINNED = {"Punk": DATA / "Punk" / "Punk.glb", "Fox": DATA / "Fox" / "Fox.glb"}
+ASSET_POINTS, ASSET_PARTS, ASSET_BUDGET = 24_000, 12, 1.2
 
 
 def best(fns, repeat: int, clock=time.perf_counter) -> list[float]:
@@ -249,8 +253,30 @@ def main() -> None:
           f"{t_write / t_raw:.1f}; budget {EXPORT_BUDGET} s: "
           f"{'ok' if t_write <= EXPORT_BUDGET else 'OVER'} ({t_write / EXPORT_BUDGET:.2f} of it)")
     skinned_rows(args.repeat)
-
     whole_asset(folder, args.repeat)
+
+
+SIZE_ASSETS = (("Fox", "Fox.glb"), ("Matt", "Characters_Matt_SingleWeapon.glb"))
+SIZE_TARGETS = {"none": None, "quantize": 1.3, "meshopt": 1.0}
+
+
+def sizes(folder: Path) -> None:
+    data = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "gltf"
+    for name, file in SIZE_ASSETS:
+        src = data / name / file
+        if not src.is_file():
+            print(f"sizes: {src} not available")
+            continue
+        an = aj.analyze(aj.read(src))
+        print(f"analysis GLB of {file} ({src.stat().st_size / 1e3:.1f} kB, "
+              f"c={an.n_components}, c*={an.n_velocity_components}):")
+        for mode, target in SIZE_TARGETS.items():
+            out = aj.write(an, folder / f"{name}.{mode}.glb", compression=mode)
+            ratio = out.stat().st_size / src.stat().st_size
+            verdict = "" if target is None else \
+                f" (target {target}x: {'ok' if ratio <= target else 'OVER'})"
+            print(f"  {mode:9s} {out.stat().st_size / 1e3:8.1f} kB   ratio {ratio:.2f}{verdict}"
+                  f"   max error {out.report['maxRelativeError']:.2e} of the bbox diagonal")
 
 
 def asset_grids() -> tuple[np.ndarray, np.ndarray]:
@@ -357,3 +383,4 @@ def whole_asset(folder: Path, repeat: int) -> None:
 
 if __name__ == "__main__":
     main()
+    sizes(Path(tempfile.mkdtemp()))

@@ -37,10 +37,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="portable PCG32 (same walk in JavaScript) or numpy's generator")
     parser.add_argument("--bake", choices=("weights", "points"), default="weights",
                         help="store blend-shape / morph weights (compact) or baked points")
+    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
+                        default="none",
+                        help="glTF geometry compression (auto: quantize for .glb); meshopt "
+                             "needs a meshopt decoder in the engine")
 
 
 def run(args: argparse.Namespace) -> int:
     from .. import formats
+    from ..formats.gltf.compress import write_options
     from ..synthesis import generate
     from ._main import UsageError, emit
     from ._progress import Progress
@@ -48,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     out_name = os.path.basename(args.output)
     if args.frames is None and args.seconds is None and args.loop is None and not args.schedule:
         raise UsageError("give one of --frames, --seconds, --loop or --schedule")
+    wopts = write_options(args.output, args.compression, strict=True)  # before the work
     bar = Progress(args)
     try:
         bar("read analysis", 0, 3)
@@ -61,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                        blend_mode=args.blend_mode, history=args.history, rng=args.rng,
                        max_blend=args.max_blend)
         bar(f"write {out_name}", 2, 3)
-        out = formats.write(seq, args.output, bake=args.bake)
+        out = formats.write(seq, args.output, bake=args.bake, **wopts)
     finally:
         bar.close()
     blends = int((seq.source_frames < 0).sum())

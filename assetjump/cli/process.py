@@ -15,6 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE",
                         help="TOML or JSON options (keys of assetjump.pipeline.DEFAULT_OPTIONS)")
     parser.add_argument("--seed", type=int, help="random seed (overrides the config)")
+    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
+                        help="glTF geometry compression of the GLB/glTF outputs (overrides "
+                             "the config's compression; default auto: quantize for .glb)")
     parser.add_argument("--mesh", help="read only this mesh (prim path / glTF mesh or node)")
     from ._options import add_root_option
 
@@ -23,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {"seed": args.seed} if args.seed is not None else {}
+    if getattr(args, "compression", None) is not None:
+        out["compression"] = args.compression
     read = {k: getattr(args, k) for k in ("mesh", "root") if getattr(args, k, None)}
     if read:
         out["read"] = read
