@@ -147,3 +147,21 @@ def test_corrupt_npz_is_read_error(tmp_path):
     p.write_bytes(b"PK\x03\x04garbage")
     with pytest.raises(ReadError, match=r"bad\.npz"):
         aj.read(p)
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".gltf", ".usda", ".usdc", ".npz"])
+def test_unknown_options_are_refused_by_name(tmp_path: Path, suffix: str) -> None:
+    """A misspelt option is an error naming it, for writing, reading and reading back, and
+    nothing is written (it used to be ignored: ``compresion=`` wrote an uncompressed file)."""
+    an = aj.analyze(wave(n_frames=40, n_points=60), n_components=3, n_velocity_components=2)
+    out = tmp_path / f"x{suffix}"
+    with pytest.raises(WriteError, match=r"unknown write option\(s\) 'compresion'"):
+        aj.write(an, out, compresion="meshopt")
+    assert list(tmp_path.iterdir()) == []
+    aj.write(an, out)
+    with pytest.raises(ReadError, match=r"'bogus'.*accepted"):
+        aj.read_analysis(out, bogus=1)
+    anim_out = tmp_path / f"anim{suffix}"
+    aj.write(wave(n_frames=5, n_points=30), anim_out)
+    with pytest.raises(ReadError, match=r"unknown read option\(s\) 'mseh'"):
+        aj.read(anim_out, mseh="x")

@@ -89,7 +89,7 @@ def _need(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
     return arrays[key]
 
 
-def read(path: Path, **options: Any) -> Animation:
+def read(path: Path) -> Animation:
     """Read an Animation written by :func:`write` (or the animation part of an analysis)."""
     arrays, meta = _load(path)
     if meta.get("kind") != "animation":
@@ -116,7 +116,7 @@ def read(path: Path, **options: Any) -> Animation:
         raise ReadError(f"corrupt archive ({type(exc).__name__}: {exc})", path) from None
 
 
-def read_analysis(path: Path, **options: Any) -> Any:
+def read_analysis(path: Path) -> Any:
     """Read an Analysis written by :func:`write`."""
     from ..analysis.result import Analysis, LoopTable
     from ..analysis.schema import csr
@@ -160,7 +160,7 @@ def _meta(d: dict[str, Any]) -> np.ndarray:
     return np.frombuffer(json.dumps(d, sort_keys=True).encode("utf-8"), dtype=np.uint8)
 
 
-def write(obj: Any, path: Path, **options: Any) -> None:
+def write(obj: Any, path: Path) -> None:
     """Write an Animation or Analysis losslessly (uncompressed, deterministic)."""
     from ..analysis.result import Analysis
 

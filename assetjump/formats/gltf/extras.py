@@ -61,7 +61,8 @@ def _rle(counts: np.ndarray) -> list[list[int]]:
     return [[int(counts[s]), int(n)] for s, n in zip(starts, lengths)]
 
 
-def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
+def read_analysis(path: str | os.PathLike[str], *,
+                  max_elements: int = DEFAULT_MAX_ELEMENTS) -> Any:
     """Read an :class:`~assetjump.Analysis` back from a file written by :func:`write`.
 
     Eigenframes and the mean are recovered from the remapped morph targets
@@ -73,7 +74,7 @@ def read_analysis(path: str | os.PathLike[str], **options: Any) -> Any:
     from ...analysis.schema import csr
 
     p = Path(path)
-    doc = load_document(p, max_elements=int(options.get("max_elements", DEFAULT_MAX_ELEMENTS)))
+    doc = load_document(p, max_elements=int(max_elements))
     found = analysis_node(doc)
     if found is None:
         raise ReadError("no node with an assetjump analysis in extras.assetjump", p)

@@ -848,7 +848,7 @@ def _animations(src: Document, carrier: Carrier, b: Builder, tracks: list[_Track
 
 
 def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
-          compression: str = "none", **options: Any) -> dict[str, Any]:
+          compression: str = "none") -> dict[str, Any]:
     """Write an Animation, Analysis or Sequence as one self-contained .glb or .gltf.
 
     Parameters
@@ -877,8 +877,6 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
 
     p = Path(path)
     binary = p.suffix.lower() == ".glb"
-    if options:
-        log.debug("gltf.write: ignoring options %s", sorted(options))
     if compression not in MODES:
         raise WriteError(f"compression must be one of {', '.join(MODES)}, got "
                          f"{compression!r}", p)
