@@ -29,12 +29,17 @@ from ._segments import Segments
 
 __all__ = ["Sweep", "chunk_columns", "diff_rows"]
 
+#: Fewest columns of a chunk (16 vertices): with fewer, the computed normals of a chunk
+#: read a neighbourhood several times the chunk itself and per-chunk overheads dominate;
+#: 30,000 frames gave 6-column chunks and a sweep 6x the 12,000-frame one for 2.5x frames
+MIN_CHUNK = 48
+
 
 def chunk_columns(n_frames: int) -> int:
     """Columns of a sweep chunk: near 2 MB per float64 buffer however many frames there are
-    (smaller ones suit one thread, but two threads then contend for the GIL); a multiple
-    of 3."""
-    return max(3, (2**21 // (8 * max(n_frames, 1))) // 3 * 3)
+    (smaller ones suit one thread, but two threads then contend for the GIL) and at least
+    ``MIN_CHUNK``; a multiple of 3."""
+    return max(MIN_CHUNK, (2**21 // (8 * max(n_frames, 1))) // 3 * 3)
 
 
 def diff_rows(m: np.ndarray, segments: Segments, ends: str,
