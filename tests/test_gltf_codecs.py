@@ -201,6 +201,7 @@ def test_meshopt_output_decodes_in_gltf_transform(fox_outputs, tmp_path):
     ref = tmp_path / "ref.glb"
     decompress([(files["meshopt"], ref)])
     ours, theirs = streams(files["meshopt"]), streams(ref)
+    assert ours and sorted(map(str, ours)) == sorted(map(str, theirs))
     for key, a in ours.items():
         b = theirs[key]
         step = 1 / 127 if key[-1] == "NORMAL" else 1e-6  # SIMD octahedral rounding

@@ -171,6 +171,10 @@ def test_every_clip_matches_threejs_point_for_point(rel, tmp_path):
     ref = _three(path, queries, tmp_path)
     lo, hi = anim.bounds()
     tol = 2e-5 * float(np.linalg.norm(hi - lo))
+    # every query answered with every frame and part: zip alone would compare nothing
+    assert [len(g) for g in ref] == [len(f) for f in checks], rel
+    keys = {"{node}/{mesh}/{primitive}".format(**p.source) for p in anim.parts}
+    assert all(set(three) >= keys for got in ref for three in got), rel
     for frames, got in zip(checks, ref):
         for f, three in zip(frames, got):
             for part in anim.parts:
@@ -189,6 +193,7 @@ def test_between_keys_step_linear_cubic_match_threejs(tmp_path):
                 "times": [c["start"] + k / 7 for k in range(len(anim.clips[i]))]}
                for i, c in enumerate(anim.metadata["clip_times"])]
     ref = _three(path, queries, tmp_path)
+    assert [len(g) for g in ref] == [len(c) for c in anim.clips]
     for clip, got in zip(anim.clips, ref):
         for k, three in enumerate(got):
             for part in anim.parts:

@@ -272,11 +272,12 @@ def test_analysis_over_the_source_plays_the_reconstruction(tmp_path: Path, asset
     # ...which is the source up to the PCA error: nothing moves twice
     np.testing.assert_allclose(played, _placed(an, anim.points), atol=0.5)
     # UsdValidation: nothing the source did not have already (stage metadata is fixed)
-    assert _errors(out) <= {e.replace(str(asset), str(out)) for e in _errors(asset)}
+    errors = _errors(out)
+    assert errors <= {e.replace(str(asset), str(out)) for e in _errors(asset)}
     if asset != INTERP or suffix == ".usdz" or opts:
         # InterpolationTest's own token-typed shader input stays an error over the
         # sublayer; flattened outputs declare it as its shader defines it
-        assert _errors(out) == set()
+        assert errors == set()
 
 
 def test_the_layer_keeps_the_source_and_names_it_relatively(tmp_path: Path) -> None:

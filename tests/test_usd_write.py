@@ -20,10 +20,10 @@ from test_usd_support import RIGGED_USDZ, need, random_sequence, svd_analysis
 
 import assetjump as aj
 import assetjump.formats.usd
+from assetjump.analysis import schema
 from assetjump.animation import vertex_normals
 from assetjump.errors import ReadError, WriteError
 from assetjump.formats.usd import schema as _usd_schema
-from assetjump.formats.usd import writing as _usd_write
 
 SUFFIXES = ("usda", "usdc", "usdz")
 
@@ -261,8 +261,8 @@ def test_refuses_unknown_objects_and_options(tmp_path: Path, analysis: aj.Analys
 @given(arrays(np.float32, st.tuples(st.integers(1, 30), st.integers(1, 5)),
               elements=st.floats(-1e4, 1e4, width=32)))
 def test_remap_to_unit_range(w: np.ndarray) -> None:
-    lo, scale = _usd_write._remap(w)
-    u = _usd_write._unit_weights(w, lo, scale)
+    lo, scale = schema.power_of_two_scales(w)
+    u = schema.unit_weights(w, lo, scale)
     assert u.min() >= 0.0 and u.max() <= 1.0
     mant, _ = np.frexp(scale)
     assert np.all(mant == 0.5)  # powers of two: eigenframe * scale is exact

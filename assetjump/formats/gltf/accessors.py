@@ -364,20 +364,6 @@ class Document:
             raise ReadError(f"{what}: needs {need} bytes, bufferView has {view_len}", self.path)
         return np.frombuffer(data, dtype, n * ncomp, view_off + off).reshape(n, ncomp)
 
-    def accessor_bounds(self, index: Any) -> tuple[list[float] | None, list[float] | None]:
-        """The accessor's declared ``min``/``max`` (None when absent or malformed)."""
-        acc = self.item("accessors", index)
-        lo, hi = acc.get("min"), acc.get("max")
-        ok = all(isinstance(v, list) and all(isinstance(x, (int, float)) for x in v)
-                 for v in (lo, hi))
-        return (lo, hi) if ok else (None, None)
-
-
-def compression_message(name: str) -> str:
-    """One-line error for a compression extension that is still present after decoding."""
-    return (f"geometry is compressed with {name}, which was not decoded; decompress it "
-            "first: gltf-transform copy IN OUT")
-
 
 def resolve_uri(path: Path, uri: str, what: str) -> Path:
     """Resolve a relative URI against the asset folder; refuse anything outside it.

@@ -40,6 +40,7 @@ import numpy as np
 from ...errors import WriteError
 from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document, load_document
 from .build import ARRAY_BUFFER, Builder
+from .skin import quat_to_matrix
 
 __all__ = ["MODES", "compress_file", "octahedral_encode"]
 
@@ -154,11 +155,7 @@ def _node_ok(doc: Document, ni: int, node: dict[str, Any], users: dict[int, int]
 
 
 def _quat_rotate(q: list[float], v: np.ndarray) -> np.ndarray:
-    x, y, z, w = q
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    return np.asarray(r @ v)
+    return np.asarray(quat_to_matrix(np.asarray(q, np.float64)) @ v)
 
 
 def _push_dequantization(node: dict[str, Any], scale: float, offset: np.ndarray) -> None:

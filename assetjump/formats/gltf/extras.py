@@ -225,8 +225,8 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
         if m not in meshes:
             meshes.append(m)
     if len(meshes) <= 1:
-        return _geometry(doc, int(meshes[0] if meshes else node["mesh"]), skinned=False)
-    geos = [_geometry(doc, m, skinned=False) for m in meshes]
+        return _geometry(doc, int(meshes[0] if meshes else node["mesh"]))
+    geos = [_geometry(doc, m) for m in meshes]
     if len({g.target_positions.shape[0] for g in geos}) != 1:
         raise ReadError("extras.assetjump.partMeshes: the part meshes have different morph "
                         "target counts", doc.path)

@@ -64,14 +64,9 @@ def _triangles_of(doc: Document, prim: dict[str, Any], n_verts: int, where: str
     return np.stack([idx[i + 1], idx[i + 2], np.full_like(i, idx[0])], axis=1)  # fan
 
 
-def _geometry(doc: Document, mesh_index: int, n_joints: int = 0, *, skinned: bool = False
-              ) -> _Geometry:
-    """Merged vertices and triangles of a mesh; skin attributes read when ``n_joints``.
-
-    ``skinned`` is accepted for callers of the one-mesh reader (``skinned=False`` is the
-    default; skin attributes need the joint count to be checked).
-    """
-    del skinned
+def _geometry(doc: Document, mesh_index: int, n_joints: int = 0) -> _Geometry:
+    """Merged vertices and triangles of a mesh; skin attributes read when ``n_joints``
+    (the joint count they are checked against)."""
     skinned = n_joints > 0
     mesh = doc.item("meshes", mesh_index)
     prims = mesh.get("primitives")
@@ -88,11 +83,6 @@ def _geometry(doc: Document, mesh_index: int, n_joints: int = 0, *, skinned: boo
         where = f"meshes[{mesh_index}].primitives[{pi}]"
         if not isinstance(prim, dict) or not isinstance(prim.get("attributes"), dict):
             raise ReadError(f"{where}: malformed primitive", doc.path)
-        ext = prim.get("extensions")
-        if isinstance(ext, dict) and "KHR_draco_mesh_compression" in ext:
-            from .accessors import compression_message
-
-            raise ReadError(compression_message("KHR_draco_mesh_compression"), doc.path)
         attrs = prim["attributes"]
         if "POSITION" not in attrs:
             raise ReadError(f"{where}: no POSITION attribute", doc.path)

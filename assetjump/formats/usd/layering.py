@@ -56,8 +56,7 @@ class Source:
     placement: np.ndarray | None  # (4, 4) float64 for local-space analyses
 
 
-def find_source(meta: dict[str, Any], parts: tuple[Part, ...], n_points: int,
-                out: Path) -> Source | None:
+def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Source | None:
     """The USD source to write over, or None when the object has none (then the writer
     builds a standalone asset)."""
     from pxr import UsdGeom, UsdSkel

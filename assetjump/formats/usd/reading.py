@@ -546,8 +546,7 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
     placement = {} if world else _placement(m0)
     meta = stage_meta(stage)
     tcps = float(fps) if fps else meta["time_codes_per_second"]
-    times = (tc - tc[0]) / tcps if not stage.HasAuthoredTimeCodeRange() else (
-        tc - meta["start_time_code"]) / tcps
+    times = (tc - tc[0]) / tcps  # tc[0] is the authored start when there is one
     first = data[0].prim
     aj_root = _root_of(first)
     extra = _json(aj_root, "metadata") or {}
@@ -578,8 +577,7 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         "up_axis": meta["up_axis"],
         "meters_per_unit": meta["meters_per_unit"],
         "time_codes_per_second": tcps,
-        "start_time_code": float(tc[0]) if not stage.HasAuthoredTimeCodeRange()
-        else meta["start_time_code"],
+        "start_time_code": float(tc[0]),
         "time_codes": [float(tc[0]), float(tc[-1])],
         "skinned": any(d.skinned for d in data),
         "space": "world" if world else "local",

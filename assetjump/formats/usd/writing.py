@@ -17,6 +17,7 @@ import numpy as np
 
 from ..._json import jsonable
 from ..._version import __version__
+from ...analysis.schema import power_of_two_scales, unit_weights
 from ...animation import Animation, Topology, vertex_normals
 from ...errors import WriteError
 from . import layering as _layering
@@ -91,20 +92,6 @@ def _set_aj(prim: Any, name: str, value: Any) -> None:
     else:
         value = str(value)
     attr.Set(value)
-
-
-def _remap(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per component offset ``lo`` and power-of-two scale ``s >= max - min`` (the formats'
-    one remap, :func:`assetjump.analysis.schema.power_of_two_scales`)."""
-    from ...analysis.schema import power_of_two_scales
-
-    return power_of_two_scales(weights)
-
-
-def _unit_weights(weights: np.ndarray, lo: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    from ...analysis.schema import unit_weights
-
-    return unit_weights(weights, lo, scale)
 
 
 @contextlib.contextmanager
@@ -438,13 +425,13 @@ def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarra
 def write_analysis(an: Any, path: Path, *, flatten: bool = False) -> None:
     if an.n_frames < 1:
         raise WriteError("analysis has no frames", path)
-    lo, scale = _remap(an.weights)
+    lo, scale = power_of_two_scales(an.weights)
     tc = time_codes_for(an.times, an.frame_rate)
     meta = dict(an.metadata)
-    unit = _unit_weights(an.weights, lo, scale)
+    unit = unit_weights(an.weights, lo, scale)
     layer_data = {"kind": "analysis", "source": meta.get("source"),
                   "options": _dumps(an.options)}
-    src = _layering.find_source(meta, an.parts, an.n_points, path)
+    src = _layering.find_source(meta, an.parts, path)
     if src is not None:
         shapes = _Shapes(an, lo, scale, unit)
 
@@ -529,11 +516,11 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights",
                   "analysis_options": _dumps(an.options)}
     name = _identifier(an.name, "sequence")
     # the same remap as the analysis asset whenever the weights stay in its range
-    lo, scale = _remap(np.concatenate([an.weights, seq.weights]))
-    src = _layering.find_source(meta, an.parts, an.n_points, path)
+    lo, scale = power_of_two_scales(an.weights, seq.weights)
+    src = _layering.find_source(meta, an.parts, path)
     if src is not None:
         if bake == "weights":
-            unit = _unit_weights(seq.weights, lo, scale)
+            unit = unit_weights(seq.weights, lo, scale)
             shapes = _Shapes(an, lo, scale, unit)
 
             def author(w: _layering.Written) -> None:
@@ -571,7 +558,7 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights",
             _set_aj(root, "mean", an.mean)
             _set_aj(root, "weightOffsets", lo)
             _set_aj(root, "weightScales", scale)
-            _skel_asset(stage, root, an, lo, scale, _unit_weights(seq.weights, lo, scale), tc)
+            _skel_asset(stage, root, an, lo, scale, unit_weights(seq.weights, lo, scale), tc)
         else:
             root = _stage_setup(stage, name, "Xform", tc, seq.frame_rate, meta, layer_data)
             root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
