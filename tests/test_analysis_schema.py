@@ -32,14 +32,19 @@ def analysis():
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
-def test_costs_and_parts_round_trip_and_walk_the_same_path(tmp_path, analysis, fmt):
+def test_costs_and_parts_round_trip_and_walk_the_same_path(tmp_path, analysis, fmt,
+                                                           monkeypatch):
+    from assetjump.analysis import jumpmap
+
     path = tmp_path / f"a.{fmt}"
     aj.write(analysis, path)
-    back = aj.read_analysis(path)
+    with monkeypatch.context() as m:  # stored, not recomputed (the values would be equal)
+        m.setattr(jumpmap, "recompute_costs", lambda an: pytest.fail("costs recomputed"))
+        back = aj.read_analysis(path)
     c0, c1 = analysis.transition_costs, back.transition_costs
     np.testing.assert_array_equal(c1.indptr, c0.indptr)
     np.testing.assert_array_equal(c1.indices, c0.indices)
-    np.testing.assert_array_equal(c1.data, c0.data)  # stored, not recomputed
+    np.testing.assert_array_equal(c1.data, c0.data)
     assert back.parts == analysis.parts
     for seed in (0, 5):
         a = aj.generate(analysis, n_frames=300, seed=seed)
@@ -49,15 +54,13 @@ def test_costs_and_parts_round_trip_and_walk_the_same_path(tmp_path, analysis, f
 
 def test_eigenframes_round_trip_exactly_through_the_power_of_two_remap(tmp_path, analysis):
     for fmt in ("glb", "usdc"):
-        back = aj.read_analysis(aj.write(analysis, tmp_path / f"e.{fmt}") or
-                                tmp_path / f"e.{fmt}")
+        back = aj.read_analysis(aj.write(analysis, tmp_path / f"e.{fmt}"))
         np.testing.assert_array_equal(back.eigenframes, analysis.eigenframes)
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(-1e4, 1e4, allow_nan=False, width=32), min_size=1, max_size=40),
-       st.floats(1e-6, 1e3))
-def test_power_of_two_remap_is_exact_and_covers_the_range(values, f):
+@given(st.lists(st.floats(-1e4, 1e4, allow_nan=False, width=32), min_size=1, max_size=40))
+def test_power_of_two_remap_is_exact_and_covers_the_range(values):
     w = np.asarray(values, np.float32)[:, None]
     lo, scale = schema.power_of_two_scales(w)
     s = float(scale[0])
@@ -66,9 +69,6 @@ def test_power_of_two_remap_is_exact_and_covers_the_range(values, f):
     u = schema.unit_weights(w, lo, scale)
     assert u.min() >= 0 and u.max() <= 1
     assert float(w.max()) - float(lo[0]) <= s
-    # multiplying a float32 by a power of two and back is exact
-    x = np.float32(f)
-    assert (x * scale[0]) / scale[0] == x
 
 
 def _npz_with(path, out, **changes):

@@ -513,3 +513,22 @@ def test_random_maps_match_reference(data):
     assert np.array_equal(seq.weights, wts)
     assert [tuple(int(t[k]) for k in ("start", "from", "to", "blend"))
             for t in seq.transitions] == taken
+
+
+def test_walk_tables_do_not_keep_the_analysis_alive() -> None:
+    """The per-analysis walk cache is keyed weakly; its value once held the analysis, so
+    every analysis ever walked (and its tables) stayed in memory."""
+    import gc
+    import weakref
+
+    import assetjump as aj
+    from assetjump.synthesis import walk
+    from assetjump.testing import wave
+
+    an = aj.analyze(wave(n_frames=60, n_points=50), n_components=3, n_velocity_components=2)
+    aj.generate(an, n_frames=100, seed=1)
+    assert an in walk._bases
+    ref = weakref.ref(an)
+    del an
+    gc.collect()
+    assert ref() is None

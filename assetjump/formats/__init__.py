@@ -124,51 +124,22 @@ _ROW_SUM_TOLERANCE = 1e-6
 
 
 def _check_analysis(an: Analysis, path: Path) -> None:
-    """Refuse a stored analysis that synthesis could not play, whatever format it came from.
+    """Refuse a stored jump map whose rows do not sum to 1, whatever format it came from.
 
-    Checks the jump map (a CSR matrix over the frames, finite probabilities >= 0, every row
-    summing to 1), the loop table (offsets, frame indices in range) and that the bases and
-    weights are finite, so a corrupted asset fails here with one message instead of deep
-    inside synthesis.
+    Everything else a stored analysis must satisfy (CSR layout, index ranges, finite
+    values, loop table offsets) is checked when the :class:`Analysis` is constructed
+    (:func:`assetjump.analysis.schema.check_analysis`); this adds the row sums of a map
+    read from a file.
     """
     import numpy as np
 
-    l = an.n_frames
-    try:
-        jm = an.jump_map.tocsr()
-        indptr = np.asarray(jm.indptr, np.int64)
-        cols = np.asarray(jm.indices, np.int64)
-        probs = np.asarray(jm.data, np.float64)
-    except (AttributeError, TypeError, ValueError) as exc:
-        raise ReadError(f"jump map is not a sparse matrix ({exc})", path) from None
-    if indptr.shape != (l + 1,) or (l and indptr[0] != 0) or np.any(np.diff(indptr) < 0) \
-            or indptr[-1] != cols.size or cols.size != probs.size:
-        raise ReadError(f"jump map is not a valid {l} x {l} CSR matrix", path)
-    if cols.size and (cols.min() < 0 or cols.max() >= l):
-        raise ReadError(f"jump map: column index outside [0, {l})", path)
-    if not np.isfinite(probs).all() or (probs < 0).any():
-        raise ReadError("jump map: probabilities must be finite and >= 0", path)
-    sums = np.bincount(np.repeat(np.arange(l), np.diff(indptr)), weights=probs, minlength=l)
+    jm = an.jump_map.tocsr()
+    sums = np.asarray(jm.sum(axis=1), np.float64).ravel()
     bad = np.flatnonzero(np.abs(sums - 1.0) > _ROW_SUM_TOLERANCE)
     if bad.size:
         i = int(bad[0])
         raise ReadError(f"jump map: {bad.size} row(s) do not sum to 1 (row {i} sums to "
                         f"{sums[i]:.9g})", path)
-    lt = an.loop_table
-    n = len(lt)
-    offs = np.asarray(lt.jump_offsets, np.int64)
-    jumps = np.asarray(lt.jumps, np.int64)
-    if np.asarray(lt.costs).shape != (n,) or offs.shape != (n + 1,) or offs[0] != 0 \
-            or np.any(np.diff(offs) < 0) or jumps.ndim != 2 or jumps.shape[1:] != (2,) \
-            or offs[-1] != jumps.shape[0]:
-        raise ReadError("loop table: lengths, costs, offsets and jumps do not agree", path)
-    if jumps.size and (jumps.min() < 0 or jumps.max() >= l):
-        raise ReadError(f"loop table: jump frame outside [0, {l})", path)
-    for name in ("mean", "eigenframes", "weights", "velocity_mean", "velocity_eigenframes",
-                 "velocity_weights", "normal_mean", "normal_offsets", "times"):
-        a = getattr(an, name)
-        if a is not None and not np.isfinite(a).all():
-            raise ReadError(f"{name}: values are not finite (NaN or Inf)", path)
 
 
 def kind_of(obj: object) -> str:

@@ -130,7 +130,6 @@ class WalkBase:
         Longest blend of a far jump: the frame rate rounded half up.
     """
 
-    analysis: Analysis
     l: int
     keep: np.ndarray
     indptr: np.ndarray
@@ -155,6 +154,8 @@ class WalkBase:
         return np.flatnonzero(self.keep)
 
 
+# a WalkBase must not refer back to its analysis: a value holding its weak key keeps the
+# entry (and every table cached on it) alive for the life of the process
 _bases: weakref.WeakKeyDictionary[Analysis, WalkBase] = weakref.WeakKeyDictionary()
 
 
@@ -230,7 +231,7 @@ def _build_base(analysis: Analysis) -> WalkBase:
     src = np.flatnonzero(natural)
     top = float(blending.distances(w64, src + 1, src).max()) if src.size else 0.0
     far_cap = int(np.floor(float(analysis.frame_rate) + 0.5))
-    return WalkBase(analysis, l, keep, indptr, indices, probs, costs, natural, navail, w64,
+    return WalkBase(l, keep, indptr, indices, probs, costs, natural, navail, w64,
                     step, clip_of, top, far_cap)
 
 
