@@ -156,7 +156,8 @@ def analyze(
         p_hat, cost, sigma, sigma_star = jumpmap.scores_and_costs(weights, vweights, segments,
                                                                   jm_opts)
         near = deadends.near_matrix(p_hat > 0, segments, stage["dead_ends"],
-                                    float(animation.frame_rate))
+                                    float(animation.frame_rate),
+                                    deadends.motion_arc(weights, segments))
         # the future cost runs without skips and short cycles (so it sees dead ends) ...
         cost[near] = np.inf
         clock.lap("jump map (dense)")
@@ -170,12 +171,15 @@ def analyze(
         pruned = deadends.drop_transitions(pruned, near, scores)
         del near
         clock.lap("prune")
-        jm, de_info = deadends.restrict(pruned, scores, cost, stage["dead_ends"])
+        jm, de_info = deadends.restrict(pruned, scores, cost, stage["dead_ends"],
+                                       segments)
         clock.lap("dead ends")
         costs = jumpmap.sparse_costs(jm, cost)
         del cost
         del scores
 
+    jm = deadends.natural_floor(jm, segments.successor, stage["dead_ends"],
+                                float(animation.frame_rate))
     table, loop_info = loops.loop_table(jm, costs, segments, stage["loops"])
     clock.lap("loop table")
     extra = (jm.data.nbytes + jm.indices.nbytes + jm.indptr.nbytes + table.lengths.nbytes

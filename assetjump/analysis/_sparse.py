@@ -304,7 +304,7 @@ def jump_map(
     """
     from scipy.sparse.csgraph import connected_components
 
-    from .deadends import _largest, _reaches, near_transitions
+    from .deadends import _largest, _reaches, motion_arc, near_transitions
 
     l = weights.shape[0]
     w = np.ascontiguousarray(weights, dtype=np.float64)
@@ -346,7 +346,7 @@ def jump_map(
     norm_ps = normalisers(r, xs)
     # skips and short in-clip cycles (deadends.near_transitions), as in the dense path: out
     # of the future cost, scored for pruning (row maxima, neighbours), dropped after it
-    far = ~near_transitions(r, c, segments, de_options, frame_rate)
+    far = ~near_transitions(r, c, segments, de_options, frame_rate, motion_arc(w, segments))
     far |= ~(np.bincount(r, weights=far, minlength=l) > 0)[r]  # a row keeps some transition
 
     def p_hat_of(pp: np.ndarray, pps: np.ndarray) -> np.ndarray:

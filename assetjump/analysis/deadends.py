@@ -38,6 +38,8 @@ __all__ = [
     "clip_reachability",
     "drop_transitions",
     "future_cost",
+    "motion_arc",
+    "natural_floor",
     "near_matrix",
     "near_transitions",
     "restrict",
@@ -75,6 +77,24 @@ class DeadEndOptions:
         non-looping clip that ends in a held pose jumps one frame back and random play
         ping-pongs there for seconds (Punk "Death": 267 s of a 268 s probe; MorphStressTest
         "Pulse" 2.0 s). 0 keeps them.
+    min_cycle_motion : float
+        Addition to the paper (issue 19, *still traps*): a backward transition ``i -> j``
+        inside ``i``'s clip must also replay motion: the natural steps of ``j .. i`` (RMS of
+        the weight differences, summed) must reach this fraction of what an average
+        stretch of the clip as long as the minimum cycle holds. A cycle that is long in
+        frames but replays a held pose shows nothing but its blends; where a clip holds
+        still for longer than the minimum cycle, such cycles fill its still stretch and
+        random play stays there (whole Matt, clip "Duck" holding still 0.67 s: 18 s of a
+        20 s play over 31 frames, jumping every 1-12 frames). 0 keeps them.
+    min_run_seconds : float
+        Addition to the paper (issue 19, *churn*): the natural successor of a row keeps at
+        least the probability ``R / (R + 1)`` with ``R = min_run_seconds * frame_rate``
+        (its jumps are scaled down to share the rest), so random play shows on average at
+        least ``R`` natural steps between free jumps. Eq. 3 gives every target as close to
+        ``i + 1`` as the successor nearly the successor's probability; where a performance
+        holds a near-neutral pose over many clips (Matt's Idle, No, Yes, Wave) dozens of
+        targets qualify and the walk jumped every 1-4 frames among them, never playing the
+        performance. Rows without a natural successor are unchanged. 0 keeps eq. 3-8.
     connect : bool
         With ``"future-cost"``: before restricting, bridge the pruned map's strongly
         connected components with their cheapest transitions (the component that is not
@@ -91,6 +111,8 @@ class DeadEndOptions:
     connect: bool = True
     min_jump_gap: int = 4
     min_cycle_seconds: float = 0.5
+    min_cycle_motion: float = 0.5
+    min_run_seconds: float = 0.5
 
     def __post_init__(self) -> None:
         if self.dead_ends not in METHODS:
@@ -107,6 +129,14 @@ class DeadEndOptions:
         if not (isinstance(self.min_cycle_seconds, (int, float)) and self.min_cycle_seconds >= 0):
             raise AnalysisError(f"min_cycle_seconds: expected a number >= 0, got "
                                 f"{self.min_cycle_seconds!r}")
+        if not (isinstance(self.min_cycle_motion, (int, float))
+                and 0 <= self.min_cycle_motion < float("inf")):
+            raise AnalysisError(f"min_cycle_motion: expected a number >= 0, got "
+                                f"{self.min_cycle_motion!r}")
+        if not (isinstance(self.min_run_seconds, (int, float))
+                and 0 <= self.min_run_seconds < float("inf")):
+            raise AnalysisError(f"min_run_seconds: expected a number >= 0, got "
+                                f"{self.min_run_seconds!r}")
         if not self.tol > 0 or self.max_sweeps < 1:
             raise AnalysisError("tol must be > 0 and max_sweeps >= 1")
 
@@ -114,9 +144,34 @@ class DeadEndOptions:
         return asdict(self)
 
 
+def motion_arc(weights: np.ndarray, segments: Any) -> np.ndarray:
+    """Motion played from each segment's first frame up to every frame.
+
+    Parameters
+    ----------
+    weights : ndarray of float, shape (l, c)
+        Eigenframe weights (orthonormal eigenframes: their L2 distance over ``sqrt(N)`` is
+        the RMS over vertices; the scale cancels in :func:`near_transitions`).
+    segments : Segments
+
+    Returns
+    -------
+    ndarray of float64, shape (l,)
+        ``arc[f]`` = sum of ``|w[k+1] - w[k]|`` for ``k`` from the segment's start to
+        ``f - 1`` (0 at every segment's first frame).
+    """
+    w = np.asarray(weights, np.float64)
+    step = np.zeros(w.shape[0], np.float64)
+    has = np.flatnonzero(segments.successor >= 0)
+    step[has + 1] = np.sqrt(((w[has + 1] - w[has]) ** 2).sum(axis=1))
+    arc = np.cumsum(step)
+    starts = segments.bounds[:, 0]
+    return arc - np.repeat(arc[starts], np.diff(segments.bounds, axis=1)[:, 0])
+
+
 def near_transitions(i: np.ndarray, j: np.ndarray, segments: Any, options: DeadEndOptions,
-                     frame_rate: float) -> np.ndarray:
-    """Which transitions ``i -> j`` are skips or short cycles (see ``min_jump_gap``).
+                     frame_rate: float, arc: np.ndarray | None = None) -> np.ndarray:
+    """Which transitions ``i -> j`` are skips, short cycles or still cycles.
 
     Parameters
     ----------
@@ -125,13 +180,17 @@ def near_transitions(i: np.ndarray, j: np.ndarray, segments: Any, options: DeadE
     segments : Segments
     options : DeadEndOptions
     frame_rate : float
+    arc : ndarray of float64, shape (l,), optional
+        :func:`motion_arc` of the weights; without it ``min_cycle_motion`` is not applied.
 
     Returns
     -------
     ndarray of bool, the broadcast shape
         True for a transition to remove: same segment, not the natural successor, and
         ``i + 1 < j < i + 1 + gap`` or ``i - cycle + 1 < j <= i`` with ``cycle`` the
-        segment's minimum cycle length in frames.
+        segment's minimum cycle length in frames, or ``j <= i`` with
+        ``arc[i] - arc[j] < min_cycle_motion * cycle * mean_step`` (the segment's mean
+        natural step).
     """
     gap = int(options.min_jump_gap)
     label = segments.label
@@ -142,20 +201,65 @@ def near_transitions(i: np.ndarray, j: np.ndarray, segments: Any, options: DeadE
     delta = np.asarray(j) - np.asarray(i) - 1
     near = (delta > 0) & (delta < gap)
     near |= (delta < 0) & (-delta < cyc[li])
+    if arc is not None and options.min_cycle_motion > 0:
+        last = segments.bounds[:, 1] - 1
+        mean_step = arc[last] / np.maximum(seg_len - 1, 1)
+        need = float(options.min_cycle_motion) * np.maximum(cyc, 1) * mean_step
+        near |= (delta < 0) & (arc[i] - arc[j] < need[li])
     return near & (li == label[j])
 
 
 def near_matrix(valid: np.ndarray, segments: Any, options: DeadEndOptions,
-                frame_rate: float) -> np.ndarray:
+                frame_rate: float, arc: np.ndarray | None = None) -> np.ndarray:
     """Dense form of :func:`near_transitions` for an ``(l, l)`` map, bool ``(l, l)``.
 
     A row keeps its entries when removing them would leave none of ``valid`` (bool
     ``(l, l)``, where transitions exist).
     """
     ii = np.arange(valid.shape[0])
-    near = near_transitions(ii[:, None], ii[None, :], segments, options, frame_rate)
+    near = near_transitions(ii[:, None], ii[None, :], segments, options, frame_rate, arc)
     near &= (valid & ~near).any(axis=1)[:, None]
     return near
+
+
+def natural_floor(jump_map: Any, successor: np.ndarray, options: DeadEndOptions,
+                  frame_rate: float) -> Any:
+    """``jump_map`` with every natural successor at least ``R / (R + 1)`` likely.
+
+    Parameters
+    ----------
+    jump_map : scipy.sparse.csr_matrix of float64, shape (l, l)
+        Row-stochastic.
+    successor : ndarray of int64, shape (l,)
+        Natural successor per frame (-1: none), :attr:`Segments.successor`.
+    options : DeadEndOptions
+        ``min_run_seconds`` gives ``R = min_run_seconds * frame_rate``.
+    frame_rate : float
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of float64, shape (l, l)
+        Same sparsity; in a row whose successor entry ``a < R / (R + 1)`` the successor
+        gets ``R / (R + 1)`` and the row's other entries are scaled by
+        ``(1 - R / (R + 1)) / (1 - a)``. Rows still sum to 1.
+    """
+    run = float(options.min_run_seconds) * float(frame_rate)
+    jm = jump_map.tocsr(copy=True)
+    if run <= 0 or jm.nnz == 0:
+        return jm
+    floor = run / (run + 1.0)
+    rows = np.repeat(np.arange(jm.shape[0]), np.diff(jm.indptr))
+    nat = (jm.indices == successor[rows]) & (successor[rows] >= 0)
+    a = np.zeros(jm.shape[0], np.float64)
+    a[rows[nat]] = jm.data[nat]
+    low = (a > 0) & (a < floor)
+    # rows whose successor is their only entry have a == 1 and stay as they are
+    scale = np.ones(jm.shape[0], np.float64)
+    scale[low] = (1.0 - floor) / (1.0 - a[low])
+    data = jm.data * scale[rows]
+    data[nat & low[rows]] = floor
+    jm.data = data
+    return jm
 
 
 def drop_transitions(jump_map: Any, drop: np.ndarray, scores: np.ndarray) -> Any:
@@ -354,7 +458,12 @@ def _largest(labels: np.ndarray, n: int) -> int:
     return int(np.lexsort((first, -sizes))[0])
 
 
-def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray) -> tuple[Any, list[list[Any]]]:
+#: a bridge leaves from at least this many frames into its segment (see :func:`bridge`)
+BRIDGE_LEAD = 3
+
+
+def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray,
+           sources: np.ndarray | None = None) -> tuple[Any, list[list[Any]]]:
     """Add the cheapest transitions that make a jump map strongly connected.
 
     Repeatedly, with ``K`` the largest strongly connected component: a source component of
@@ -369,6 +478,13 @@ def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray) -> tuple[Any, l
         Weights of the new entries (floored to a tiny positive value).
     costs : ndarray of float64, shape (l, l)
         Transition costs (``inf``: none).
+    sources : ndarray of bool, shape (l,), optional
+        Frames a bridge should leave from (others only when no such bridge exists).
+        :func:`restrict` passes the frames at least ``BRIDGE_LEAD`` frames into their
+        segment: random play enters a clip by a crossfade whose first frames are blend
+        frames, so it never stands on them, and a component reached only by a bridge from
+        them stayed unreachable for steering (whole Matt: "Duck" bridged from "Idle"'s
+        second frame, 190 of 380 clip pairs missed).
 
     Returns
     -------
@@ -413,6 +529,10 @@ def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray) -> tuple[Any, l
             snk = [x for x in comp_of[stuck] if outdeg[x] == 0] or list(stuck)
             x = int(snk[0])
             sub = np.where((labels == x)[:, None] & kmask[None, :], costs, np.inf)
+        if sources is not None:
+            pref = np.where(sources[:, None], sub, np.inf)
+            if np.isfinite(pref).any():
+                sub = pref
         flat = int(np.argmin(sub))
         u, v = divmod(flat, l)
         if not np.isfinite(sub[u, v]):
@@ -437,7 +557,8 @@ def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray) -> tuple[Any, l
 
 
 def restrict(
-    jump_map: Any, scores: np.ndarray, costs: np.ndarray, options: DeadEndOptions | None = None
+    jump_map: Any, scores: np.ndarray, costs: np.ndarray, options: DeadEndOptions | None = None,
+    segments: Any = None,
 ) -> tuple[Any, dict[str, Any]]:
     """Restrict a pruned jump map to its largest strongly connected component.
 
@@ -472,7 +593,10 @@ def restrict(
                     "dropped_frames": [], "redirected_frames": [], "removed_transitions": 0}
     bridges: list[list[Any]] = []
     if opts.dead_ends == "future-cost" and opts.connect:
-        jm, bridges = bridge(jm, scores, costs)
+        lead = None
+        if segments is not None:
+            lead = np.arange(l) - segments.bounds[segments.label, 0] >= BRIDGE_LEAD
+        jm, bridges = bridge(jm, scores, costs, lead)
     n, labels = connected_components(jm, directed=True, connection="strong")
     sizes = np.bincount(labels, minlength=n)
     best = _largest(labels, n)

@@ -10,6 +10,17 @@ options of :func:`assetjump.synthesis.generate` and judged by:
 *stutter*
     the longest output window, in seconds, whose path frames hold at most 3 distinct input
     frames (a ping-pong at a dead end; natural play shows a new frame every output frame);
+*trap*
+    the longest output stretch, in seconds, covered by 4 s windows (``TRAP_WINDOW_S``) that
+    each jump more often than every ``TRAP_GAP_S`` = 0.25 s on average (or every shortest
+    clip, for clips shorter than that) *and* show at most a quarter as many distinct input
+    frames as output frames (and fewer than half the kept frames): the walk churns among
+    a few similar frames, one blend after another, and the performance does not move on
+    (whole Matt before issue 19's ``min_cycle_motion`` / ``min_run_seconds``: 18 s inside
+    the held pose of "Duck", a jump every 1-12 frames, 18 distinct frames per 4 s). Stutter
+    cannot see it (many frames, each shown for a few output frames); a loop plays its
+    frames in order with one jump per cycle, and healthy random play shows many distinct
+    frames between its jumps (Matt after the fix: 95 per 4 s);
 *coverage*
     the fraction of the kept frames (the walk's strongly connected component) shown at
     least once;
@@ -28,7 +39,7 @@ eigenframes' Gram matrix (c, c), which is the exact geometric distance of the re
 frames (``G`` is the identity up to rounding for orthonormal eigenframes).
 
 Targets (:data:`TARGETS`): pops <= 1.25, stutter <= 0.5 s (or the input's own longest
-still stretch when longer), ghosting <= 0.5 %, coverage >= 95 % (judged for one-clip
+still stretch when longer), trap <= 1 s, ghosting <= 0.5 %, coverage >= 95 % (judged for one-clip
 inputs; reported for all), every pair reached with the 90th percentile of
 ``frames - shortest`` within the blend plus 1 s. Every target not met is named in
 ``failures`` with the measured value.
@@ -50,10 +61,15 @@ __all__ = ["TARGETS", "quality_report", "quality_text"]
 TARGETS: dict[str, float] = {
     "pops": 1.25,          # max output step / max natural step
     "stutter_s": 0.5,      # seconds
+    "trap_s": 1.0,         # seconds of jumping at least every TRAP_GAP_S on average
     "ghosting": 0.005,     # fraction of output frames
     "coverage": 0.95,      # fraction of kept frames (one-clip inputs)
     "steer_excess_s": 1.0,  # p90 of (frames - shortest - blend) in seconds
 }
+
+#: trap windows: this long, jumping more often than every TRAP_GAP_S on average
+TRAP_WINDOW_S = 4.0
+TRAP_GAP_S = 0.25
 
 #: a frame "holds still" when its natural step is below this fraction of the largest one
 STILL = 0.05
@@ -134,28 +150,57 @@ def _longest_few(path: np.ndarray, few: int = 3) -> tuple[int, int]:
 
 def _probe(analysis: Analysis, n: int, seed: int, schedule: Any = None,
            start: Any = None, **options: Any) -> tuple[np.ndarray, ...]:
-    """``n`` output frames of the walk: path frames, old-stream frames, alphas, anchors."""
+    """``n`` output frames of the walk of :func:`~.walk.generate` (same plan, same loop):
+    path frames, old-stream frames, alphas, anchors, and the output index of every jump."""
     from ._rng import make_stream
-    from .walk import _describe, _plan, base_for, walk_blocks
+    from .walk import DEFAULT_RNG, _plan, _run, base_for
 
-    plan = _plan(analysis, start=start, schedule=schedule, blend=options.get("blend", 3),
-                 blend_mode=options.get("blend_mode", "crossfade"),
-                 history=options.get("history"), max_blend=options.get("max_blend", 10))
-    stream, _ = make_stream(options.get("rng", "portable"), seed)
+    plan = _plan(analysis, start=start, schedule=schedule,
+                 **{k: v for k, v in options.items() if k != "rng"})
+    stream, _ = make_stream(options.get("rng", DEFAULT_RNG), seed)
     # short probes need few uniforms (values do not depend on the block size)
     stream.block_size = min(stream.block_size, max(1024, n))
-    base = base_for(analysis)
     parts: list[tuple[np.ndarray, ...]] = []
-    got = 0
-    for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
-                           stream, block=min(65536, n)):
-        desc = _describe(base, blk, plan.freeze)
-        take = min(desc[0].shape[0], n - got)
-        parts.append(tuple(a[:take] for a in desc))
-        got += take
-        if got >= n:
-            break
-    return tuple(np.concatenate(a) for a in zip(*parts))
+    starts: list[np.ndarray] = [np.zeros(0, np.int64)]
+    for blk, desc in _run(base_for(analysis), plan, stream, n):
+        parts.append(desc)
+        starts.append(blk.jumps[:, 0].astype(np.int64))
+    at = np.concatenate(starts)
+    return (*(np.concatenate(a) for a in zip(*parts)), at[at < n])
+
+
+def _trap(path: np.ndarray, jump_at: np.ndarray, window: int, gap: float,
+          kept: int) -> tuple[int, int]:
+    """Longest output stretch covered by trapped windows (see the module docstring).
+
+    A window of ``window`` output frames is trapped when it holds more than
+    ``window / gap`` jumps and at most ``window / 4`` distinct path frames, fewer than
+    half of ``kept``. Consecutive trapped windows starting at ``s .. s'`` make the stretch
+    ``[s, s' + window)``.
+
+    Returns
+    -------
+    (frames, start) : tuple of int
+        0, 0 when no window is trapped.
+    """
+    n = int(path.shape[0])
+    if n < window or window < 2:
+        return 0, 0
+    srt = np.sort(np.lib.stride_tricks.sliding_window_view(path, window), axis=1)
+    distinct = 1 + (np.diff(srt, axis=1) != 0).sum(axis=1)
+    marks = np.zeros(n + 1, np.int64)
+    np.add.at(marks, np.minimum(jump_at, n), 1)
+    cum = np.concatenate([[0], np.cumsum(marks[:n])])
+    jumps = cum[window:] - cum[:-window]
+    bad = (jumps > window / gap) & (distinct <= window / 4) & (2 * distinct < kept)
+    if not bad.any():
+        return 0, 0
+    idx = np.flatnonzero(bad)
+    breaks = np.flatnonzero(np.diff(idx) != 1)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    stops = np.concatenate([idx[breaks], [idx[-1]]]) + window
+    k = int(np.argmax(stops - starts))
+    return int(stops[k] - starts[k]), int(starts[k])
 
 
 def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: float,
@@ -164,7 +209,7 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
     from .walk import base_for
 
     base = base_for(analysis)
-    new, old, alp, anc = _probe(analysis, n, seed, **options)
+    new, old, alp, anc, jump_at = _probe(analysis, n, seed, **options)
     w = blending.blend_weights(base.w64, new, old, alp, anc).astype(np.float64)
     npts = analysis.n_points
     steps = _rms(g, npts, np.diff(w, axis=0)) if n > 1 else np.zeros(0)
@@ -172,7 +217,11 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
     biggest = float(steps[at]) if steps.size else 0.0
     fps = float(analysis.frame_rate)
     length, s_at = _longest_few(new)
+    clip_len = min((c.stop - c.start for c in analysis.clip_ranges()), default=analysis.n_frames)
+    trap_gap = min(TRAP_GAP_S * fps, float(clip_len))
     kept = base.kept_frames()
+    trap, trap_at = _trap(new, jump_at, min(n, round(TRAP_WINDOW_S * fps)), trap_gap,
+                          kept.size)
     shown = np.zeros(analysis.n_frames, bool)
     shown[new[new >= 0]] = True
     inside = np.flatnonzero(old >= 0)
@@ -193,6 +242,10 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
         "stutter_s": length / fps,
         "stutter_frames": int(length),
         "stutter_at": int(s_at),
+        "trap_s": trap / fps,
+        "trap_at": trap_at,
+        "trap_gap_frames": trap_gap,
+        "jumps": int(jump_at.size),
         "coverage": float(shown[kept].mean()) if kept.size else 0.0,
         "kept_frames": int(kept.size),
         "unshown_frames": unshown.tolist()[:50],
@@ -328,6 +381,8 @@ def quality_report(analysis: Analysis, *, seed: int = 0, probe: float = 10.0,
                  "ok": rnd["pops"] is not None and rnd["pops"] <= TARGETS["pops"]},
         "stutter_s": {"value": rnd["stutter_s"], "limit": stutter_limit,
                       "ok": rnd["stutter_s"] <= stutter_limit + 1e-9},
+        "trap_s": {"value": rnd["trap_s"], "limit": TARGETS["trap_s"],
+                   "ok": rnd["trap_s"] <= TARGETS["trap_s"] + 1e-9},
         "ghosting": {"value": rnd["ghosting"], "limit": TARGETS["ghosting"],
                      "ok": rnd["ghosting"] <= TARGETS["ghosting"]},
     }
@@ -375,7 +430,8 @@ def quality_text(report: dict[str, Any], indent: str = "  ") -> str:
     lines = [
         f"{indent}quality     random play {r['frames']} frames (seed {r['seed']}): "
         f"pops {_fmt(r['pops'])}{mark('pops')}, stutter {r['stutter_s']:.3g} s"
-        f"{mark('stutter_s')}, coverage {r['coverage'] * 100:.1f}%{mark('coverage')}, "
+        f"{mark('stutter_s')}, trap {r['trap_s']:.3g} s{mark('trap_s')}, "
+        f"coverage {r['coverage'] * 100:.1f}%{mark('coverage')}, "
         f"ghosting {r['ghosting'] * 100:.2f}%{mark('ghosting')}",
     ]
     s = report.get("steering")

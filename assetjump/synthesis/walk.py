@@ -99,6 +99,12 @@ __all__ = ["WINDOW", "Frame", "WalkBase", "base_for", "transition_cost_matrix"]
 
 WINDOW = 64
 
+# the defaults of every walk entry point (generate, generate_endless, the quality probe)
+DEFAULT_BLEND: int | str = 3
+DEFAULT_BLEND_MODE = "crossfade"
+DEFAULT_MAX_BLEND = 10
+DEFAULT_RNG = "portable"
+
 def transition_cost_matrix(analysis: Analysis) -> Any:
     """Cost of every jump-map entry, CSR float64 with the jump map's sparsity: the
     analysis' stored :attr:`~assetjump.Analysis.transition_costs`."""
@@ -531,8 +537,9 @@ def _resolve_start(analysis: Analysis, base: WalkBase, start: Any,
     return s
 
 
-def _plan(analysis: Analysis, *, start: Any, schedule: Any, blend: Any, blend_mode: str,
-          history: Any, max_blend: int) -> _Plan:
+def _plan(analysis: Analysis, *, start: Any = None, schedule: Any = None,
+          blend: Any = DEFAULT_BLEND, blend_mode: str = DEFAULT_BLEND_MODE,
+          history: Any = None, max_blend: int = DEFAULT_MAX_BLEND) -> _Plan:
     from . import steering
 
     if blend_mode not in blending.BLEND_MODES:
@@ -585,6 +592,21 @@ def _describe(base: WalkBase, blk: Block, freeze: bool) -> tuple[np.ndarray, ...
     return desc
 
 
+def _run(base: WalkBase, plan: _Plan, stream: UniformStream,
+         n: int) -> Iterator[tuple[Block, tuple[np.ndarray, ...]]]:
+    """The first ``n`` outputs of a plan's walk, per block: the block and its
+    ``(new, old, alpha, anchor)`` (:func:`_describe`) cut to what is left of ``n``."""
+    got = 0
+    for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
+                           stream, block=min(65536, n)):
+        desc = _describe(base, blk, plan.freeze)
+        take = min(desc[0].shape[0], n - got)
+        yield blk, tuple(a[:take] for a in desc)
+        got += take
+        if got >= n:
+            return
+
+
 def _n_frames(analysis: Analysis, n_frames: Any, seconds: Any) -> int | None:
     if n_frames is not None and seconds is not None:
         raise SynthesisError("give n_frames or seconds, not both")
@@ -605,9 +627,9 @@ def _n_frames(analysis: Analysis, n_frames: Any, seconds: Any) -> int | None:
 
 def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float | None = None,
              loop_length: int | None = None, seed: int | None = 0, start: int | str | None = None,
-             schedule: Any = None, blend: int | str = 3, blend_mode: str = "crossfade",
-             history: int | None = None, rng: Any = "portable",
-             max_blend: int = 10) -> Sequence:
+             schedule: Any = None, blend: int | str = DEFAULT_BLEND,
+             blend_mode: str = DEFAULT_BLEND_MODE, history: int | None = None,
+             rng: Any = DEFAULT_RNG, max_blend: int = DEFAULT_MAX_BLEND) -> Sequence:
     """Generate a new frame sequence from an analysis.
 
     Random play (``n_frames`` or ``seconds``), a fixed-length loop (``loop_length``) or a
@@ -683,20 +705,12 @@ def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float 
     # weights and source frames are built per block (cache-sized temporaries), then joined
     wparts, sparts, pparts, jumps = [], [], [], [np.zeros((0, 5))]
     keep_path = bool(plan.options.get("schedule"))
-    got = 0
-    for blk in walk_blocks(plan.tables, plan.bounds, plan.start, plan.history, plan.freeze,
-                           stream, block=min(65536, n)):
-        new, old, alp, anc = _describe(base, blk, plan.freeze)
-        take = min(new.shape[0], n - got)
-        new, old, alp, anc = new[:take], old[:take], alp[:take], anc[:take]
+    for blk, (new, old, alp, anc) in _run(base, plan, stream, n):
         wparts.append(blending.blend_weights(base.w64, new, old, alp, anc))
         sparts.append(np.where(old >= 0, -1, new).astype(np.int32))
         if keep_path:
             pparts.append(new.astype(np.int32))
         jumps.append(blk.jumps)
-        got += take
-        if got >= n:
-            break
     weights = np.concatenate(wparts)
     source = np.concatenate(sparts)
     jall = np.concatenate(jumps)
@@ -715,9 +729,9 @@ def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float 
 
 def generate_endless(analysis: Analysis, *, seed: int | None = 0,
                      start: int | str | None = None, schedule: Any = None,
-                     blend: int | str = 3, blend_mode: str = "crossfade",
-                     history: int | None = None, rng: Any = "portable", max_blend: int = 10,
-                     block: int = 4096) -> Iterator[Frame]:
+                     blend: int | str = DEFAULT_BLEND, blend_mode: str = DEFAULT_BLEND_MODE,
+                     history: int | None = None, rng: Any = DEFAULT_RNG,
+                     max_blend: int = DEFAULT_MAX_BLEND, block: int = 4096) -> Iterator[Frame]:
     """Random play forever, one :class:`Frame` at a time, in constant memory.
 
     Same walk as :func:`generate` (the first ``n`` frames equal ``generate(n_frames=n)``
