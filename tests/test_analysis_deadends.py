@@ -133,3 +133,72 @@ def test_modes_on_real_analyses():
         aj.analyze(anim, dead_ends="magic")
     with pytest.raises(aj.AnalysisError, match="alpha"):
         aj.analyze(anim, alpha=1.0)
+
+
+def test_bridge_prefers_sources_the_walk_stands_on():
+    g = _graph([(0, 1), (1, 0), (2, 3), (3, 2)], 4)
+    costs = np.full((4, 4), 9.0)
+    np.fill_diagonal(costs, np.inf)
+    costs[0, 2] = 1.0  # cheapest, but frame 0 is not a source
+    costs[1, 2] = 2.0
+    costs[3, 0] = 2.0
+    _, bridges = deadends.bridge(g, np.ones((4, 4)), costs)
+    assert (0, 2) in {tuple(b[:2]) for b in bridges}
+    ok = np.array([False, True, True, True])
+    _, bridges = deadends.bridge(g, np.ones((4, 4)), costs, ok)
+    assert {tuple(b[:2]) for b in bridges} == {(1, 2), (3, 0)}
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 12), st.integers(0, 10**6), st.floats(0.0, 3.0))
+def test_natural_floor_keeps_rows_stochastic_and_jump_ratios(n, seed, seconds):
+    rng = np.random.default_rng(seed)
+    dense = rng.random((n, n)) * (rng.random((n, n)) < 0.6)
+    np.fill_diagonal(dense, 0)
+    succ = np.arange(1, n + 1)
+    succ[-1] = -1
+    succ[rng.random(n) < 0.2] = -1
+    for i in range(n):
+        if succ[i] >= 0 and rng.random() < 0.8:
+            dense[i, succ[i]] = rng.random() + 1e-3
+        if not dense[i].any():
+            dense[i, (i + 1) % n] = 1.0
+    dense /= dense.sum(1, keepdims=True)
+    jm = sparse.csr_matrix(dense)
+    out = deadends.natural_floor(jm, succ, DeadEndOptions(min_run_seconds=seconds), 10.0)
+    o = out.toarray()
+    np.testing.assert_allclose(o.sum(1), 1.0, rtol=0, atol=1e-12)
+    assert ((o > 0) == (dense > 0)).all()  # same sparsity
+    r = seconds * 10.0
+    floor = r / (r + 1) if r > 0 else 0.0
+    for i in range(n):
+        has = succ[i] >= 0 and dense[i, succ[i]] > 0
+        if not has:
+            np.testing.assert_array_equal(o[i], dense[i])
+            continue
+        assert o[i, succ[i]] >= min(floor, 1.0) - 1e-12
+        assert o[i, succ[i]] >= dense[i, succ[i]] - 1e-12
+        others = [j for j in range(n) if j != succ[i] and dense[i, j] > 0]
+        if len(others) > 1:  # jumps keep their ratios to each other
+            np.testing.assert_allclose(o[i, others] / o[i, others].sum(),
+                                       dense[i, others] / dense[i, others].sum(), rtol=1e-9)
+
+
+def test_still_cycles_are_removed_moving_ones_kept():
+    # one 40-frame clip: moves over frames 0-10 and 30-39, holds still over 10-30
+    t = np.concatenate([np.linspace(0, 1, 11), np.ones(19), np.linspace(1, 2, 10)])
+    w = np.stack([t, 0 * t], axis=1)
+    from assetjump.analysis._segments import Segments
+
+    seg = Segments.from_clips(40, ())
+    arc = deadends.motion_arc(w, seg)
+    np.testing.assert_allclose(arc[[0, 10, 29, 39]], [0, 1, 1, 2])
+    opts = DeadEndOptions(min_jump_gap=0, min_cycle_seconds=0.25)  # 10 frames at 40 fps
+    i = np.array([28, 28, 29, 38])
+    j = np.array([12, 2, 15, 5])
+    near = deadends.near_transitions(i, j, seg, opts, 40.0, arc)
+    # still cycle 12..28 replays nothing; 2..28 replays 0.8 of 2.0 / 39 * 10 * 0.5 = 0.26
+    assert near.tolist() == [True, False, True, False]
+    assert not deadends.near_transitions(i, j, seg, opts, 40.0).any()  # frames alone: fine
+    off = DeadEndOptions(min_jump_gap=0, min_cycle_seconds=0.25, min_cycle_motion=0.0)
+    assert not deadends.near_transitions(i, j, seg, off, 40.0, arc).any()

@@ -16,8 +16,11 @@ from assetjump.synthesis import quality
 from assetjump.synthesis.quality import TARGETS, _gram, _longest_few, _rms, quality_report
 from assetjump.testing import synthetic
 
-#: the paper's skeleton: no skips or short-cycle removal in the jump map
-PAPER = {"min_jump_gap": 0, "min_cycle_seconds": 0.0}
+#: the paper's skeleton: none of issue 19's jump-map additions
+PAPER = {"min_jump_gap": 0, "min_cycle_seconds": 0.0, "min_cycle_motion": 0.0,
+         "min_run_seconds": 0.0}
+#: the jump-map defaults of the session before the whole-asset trap was found
+BEFORE_TRAP = {"min_cycle_motion": 0.0, "min_run_seconds": 0.0}
 
 
 def _brute_longest_few(path, few=3):
@@ -38,6 +41,45 @@ def test_longest_window_of_few_frames_equals_brute_force(path):
     assert len(set(path[got[1]:got[1] + got[0]])) <= 3
 
 
+def _brute_trap(path, jump_at, window, gap, kept):
+    n = len(path)
+    bad = []
+    for s in range(n - window + 1):
+        k = sum(1 for p in jump_at if s <= p < s + window)
+        d = len(set(path[s:s + window]))
+        bad.append(k > window / gap and d <= window / 4 and 2 * d < kept)
+    best, at, run = 0, 0, 0
+    for s, b in enumerate(bad):
+        run = run + 1 if b else 0
+        if b and run - 1 + window > best:
+            best, at = run - 1 + window, s - run + 1
+    return best, at
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 6), min_size=2, max_size=60), st.data())
+def test_trap_window_equals_brute_force(path, data):
+    n = len(path)
+    jump_at = sorted(set(data.draw(st.lists(st.integers(0, n - 1), max_size=n))))
+    window = data.draw(st.integers(2, n))
+    gap = data.draw(st.sampled_from([1.0, 1.5, 2.0, 3.0]))
+    kept = data.draw(st.integers(1, 20))
+    got = quality._trap(np.array(path, np.int64), np.array(jump_at, np.int64), window, gap,
+                        kept)
+    assert got == _brute_trap(path, jump_at, window, gap, kept)
+
+
+def test_a_loop_is_no_trap_and_churn_among_few_frames_is():
+    loop = np.tile(np.arange(30), 20)                 # a 30-frame cycle, one jump a cycle
+    at = np.arange(0, loop.size, 30)
+    assert quality._trap(loop, at, 120, 7.5, 600) == (0, 0)
+    rng = np.random.default_rng(0)
+    churn = rng.integers(0, 18, 600)                  # 18 frames, a jump every 5 frames
+    at = np.arange(0, 600, 5)
+    length, start = quality._trap(churn, at, 120, 7.5, 600)
+    assert length >= 580 and start <= 20
+
+
 def test_weight_space_distance_is_the_geometric_rms():
     an = aj.analyze(synthetic.multi_clip(n_points=200, frames=(30, 25, 20)), n_components=6)
     w = an.weights.astype(np.float64)
@@ -49,7 +91,7 @@ def test_weight_space_distance_is_the_geometric_rms():
 
 
 def test_report_is_json_and_names_every_target_not_met():
-    an = aj.analyze(synthetic.long_performance(), **PAPER)
+    an = aj.analyze(synthetic.ending_in_pose(), **PAPER)
     rep = quality_report(an)
     json.dumps(rep, allow_nan=False)
     r = rep["random"]
@@ -59,9 +101,8 @@ def test_report_is_json_and_names_every_target_not_met():
         named = any(line.startswith(f"{key} =") for line in rep["failures"])
         assert named == (not t["ok"])
     assert rep["ok"] == (not rep["failures"])
-    # this long performance keeps part of itself unshown even with the defaults
-    assert not rep["targets"]["coverage"]["ok"]
-    assert "coverage" in quality.quality_text(rep)
+    assert not rep["ok"]  # the paper's rules fail this case (see the README's table)
+    assert "coverage" in quality.quality_text(rep) and "trap" in quality.quality_text(rep)
 
 
 def test_trap_reproduced_by_the_paper_and_gone_by_default():
@@ -104,25 +145,47 @@ def test_steering_miss_is_named_with_its_reason():
 def test_punk_death_trap_real():
     """The shared Punk "Death" clip ends in two identical frames: 267 s of ping-pong."""
     path = data_file("gltf", "Punk", "Punk.glb")
-    # the body mesh, as the one-mesh reader read this file when the case was found (the
-    # whole-asset read of all 4 meshes is another analysis)
-    anim = aj.read(path, clip="Death", mesh="Punk_Body")
+    anim = aj.read(path, clip="Death")  # the whole character (4 meshes), as a user reads it
     paper = quality_report(aj.analyze(anim, **PAPER))
     assert paper["random"]["stutter_s"] > 5
     now = quality_report(aj.analyze(anim))
     assert now["random"]["stutter_s"] <= TARGETS["stutter_s"]
 
 
-def test_matt_every_clip_pair_reached_real():
+@pytest.fixture(scope="module")
+def matt():
+    return aj.read(data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb"))
+
+
+def test_matt_whole_trap_real(matt):
+    """Whole Matt (3 parts, 20 clips): random play stayed in the held pose of "Duck" (31
+    distinct frames in 20 s, a jump every 1-12 frames); the trap measure sees it, the
+    defaults remove it."""
+    before = aj.analyze(matt, **BEFORE_TRAP)
+    rep = quality_report(before, steering=False)
+    assert rep["random"]["trap_s"] > 10, rep["random"]["trap_s"]  # measured 53.7 s
+    assert any(line.startswith("trap_s") for line in rep["failures"])
+    seq = aj.generate(before, seconds=20, seed=3)
+    late = seq.source_frames[60:]
+    assert len(set(late[late >= 0].tolist())) < 40
+    an = aj.analyze(matt)
+    for seed in (0, 1, 2, 3, 7):
+        r = quality_report(an, seed=seed, steering=False)["random"]
+        assert r["trap_s"] == 0, (seed, r["trap_s"])
+    seq = aj.generate(an, seconds=20, seed=3)
+    late = seq.source_frames[60:]
+    assert len(set(late[late >= 0].tolist())) > 100  # measured 173
+
+
+def test_matt_every_clip_pair_reached_real(matt):
     """78 of Matt's 380 clip pairs were never reached when steering planned to the jump's
-    target instead of where the blend lets the walk continue."""
-    # the knife prop, as the one-mesh reader read this file when the case was found (the
-    # whole character is another analysis)
-    an = aj.analyze(aj.read(data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb"),
-                            mesh="Knife"))
-    s = quality_report(an)["steering"]
+    target instead of where the blend lets the walk continue; 190 when a bridge left from
+    a clip's second frame (a blend frame the walk never stands on)."""
+    rep = quality_report(aj.analyze(matt))
+    s = rep["steering"]
     assert s["pairs"] == 380 and s["reached"] == 380, s["missed"][:3]
     assert s["p90_excess_s"] <= TARGETS["steer_excess_s"]
+    assert rep["targets"]["pops"]["ok"] and rep["targets"]["trap_s"]["ok"], rep["failures"]
 
 
 def test_cli_analyze_prints_the_report(tmp_path, capsys):
