@@ -46,6 +46,8 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "seed": 0,
     "contact_sheet": {"count": 16, "size": 192},
     "figure": True,
+    # the motion-quality probe of the analysis in the report (analysis.quality); false skips it
+    "quality": True,
 }
 
 
@@ -228,6 +230,8 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
     from .synthesis import generate
 
     opts = load_options(None, options or {})
+    if not isinstance(opts["quality"], bool):
+        raise AssetJumpError(f"option 'quality' must be true or false, got {opts['quality']!r}")
     src = Path(source)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -261,7 +265,7 @@ def process(source: str | os.PathLike[str], out_dir: str | os.PathLike[str],
                               "points": anim.n_points})
         with timed("analyze"):
             an = analyze(anim, **opts["analysis"])
-        report.analysis = summarize(an)
+        report.analysis = summarize(an, quality=opts["quality"])
         for fmt in opts["analysis_formats"]:
             with timed(f"write analysis .{fmt}"):
                 dest = out / f"{stem}.jump.{fmt}"

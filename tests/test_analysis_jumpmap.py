@@ -260,13 +260,16 @@ def test_analyze_jump_map_equals_the_dense_pipeline(q):
     opts = JumpMapOptions(q=q)
     dj = jumpmap.dense(an.weights, an.velocity_weights, seg, opts)
     # skips and short in-clip cycles: out of the future cost, neighbours in pruning
-    near = deadends.near_matrix(dj.P_hat > 0, seg, deadends.DeadEndOptions(), an.frame_rate)
+    de = deadends.DeadEndOptions()
+    near = deadends.near_matrix(dj.P_hat > 0, seg, de, an.frame_rate,
+                                deadends.motion_arc(an.weights, seg))
     cost = np.where(near, np.inf, dj.cost)
     scores, _ = deadends.anticipate(dj.P_hat, cost)
     pruned = jumpmap.prune(scores, seg, opts)
     scores[near] = 0.0
     pruned = deadends.drop_transitions(pruned, near, scores)
-    ref, _ = deadends.restrict(pruned, scores, cost)
+    ref, _ = deadends.restrict(pruned, scores, cost, de, seg)
+    ref = deadends.natural_floor(ref, seg.successor, de, an.frame_rate)
     np.testing.assert_array_equal(ref.indptr, an.jump_map.indptr)
     np.testing.assert_array_equal(ref.indices, an.jump_map.indices)
     np.testing.assert_allclose(ref.data, an.jump_map.data, rtol=1e-9)

@@ -53,6 +53,19 @@ def test_process_report_matches_schema(multi_npz, tmp_path):
     assert an.n_components == 6
 
 
+def test_process_quality_probe_can_be_turned_off(multi_npz, tmp_path):
+    fast = {**FAST, "analysis_formats": ["glb"], "sequences": [],
+            "figure": False}
+    on = aj.process(multi_npz, tmp_path / "on", fast).to_json()
+    assert on["analysis"]["quality"]["steering"]["pairs"] == 6
+    off = aj.process(multi_npz, tmp_path / "off", {**fast, "quality": False}).to_json()
+    assert "quality" not in off["analysis"]
+    jsonschema.validate(off, SCHEMA)
+    with pytest.raises(aj.AssetJumpError, match="'quality' must be true or false"):
+        aj.process(multi_npz, tmp_path / "bad", {**fast, "quality": "no"})
+    assert not (tmp_path / "bad").exists()
+
+
 def test_config_file_pins_options(tmp_path):
     cfg = tmp_path / "opts.toml"
     cfg.write_text('seed = 4\nsequence_format = "usdc"\n[analysis]\nn_components = 3\n'

@@ -422,10 +422,12 @@ QUALITY_CASES = {
     "ending_in_pose": (synthetic.ending_in_pose, [{"seed": 1}, {"seed": 2, "blend": 5}]),
     "weak_clips": (synthetic.weak_clips, [
         {"seed": 3}, {"seed": 5, "schedule": "clip00:30,clip07:120,clip13:120,clip03:100,clip09"}]),
-    # three clips: some frames reach a target only through a detour edge (steering.DETOUR)
+    # three clips: some frames reach a target only through a detour edge (steering.DETOUR),
+    # analysed with bridge_lead=0 (QUALITY_ANALYSIS): a bridge from a clip's first frames
     "weak3": (lambda: synthetic.weak_clips(n_clips=3, n_frames=90), [
         {"seed": 6, "schedule": "clip00:40,clip02:40,clip01:40,clip02:40,clip00"}]),
 }
+QUALITY_ANALYSIS = {"weak3": {"bridge_lead": 0}}
 
 
 def test_quality_rules_equal_generate(tmp_path):
@@ -434,7 +436,7 @@ def test_quality_rules_equal_generate(tmp_path):
     files, expected = [], []
     far = past = 0
     for name, (make, cases) in QUALITY_CASES.items():
-        an = aj.analyze(make())
+        an = aj.analyze(make(), **QUALITY_ANALYSIS.get(name, {}))
         path = aj.write(an, tmp_path / f"{name}.jump.glb")
         seqs = [aj.generate(an, n_frames=3000, **c) for c in cases]
         files.append({"file": str(path),

@@ -95,6 +95,13 @@ class DeadEndOptions:
         holds a near-neutral pose over many clips (Matt's Idle, No, Yes, Wave) dozens of
         targets qualify and the walk jumped every 1-4 frames among them, never playing the
         performance. Rows without a natural successor are unchanged. 0 keeps eq. 3-8.
+    bridge_lead : int
+        Addition (issue 19): bridges leave from frames at least this many frames into their
+        clip when such a bridge exists. Random play enters a clip by a crossfade whose first
+        frames (3 with the default blend) are blend frames, so it never stands on them; a
+        component reached only by a bridge from them was reachable for steering only
+        through a detour the walk cannot take (whole Matt: "Duck" bridged from "Idle"'s
+        second frame, 190 of 380 clip pairs missed). 0: the cheapest bridge from anywhere.
     connect : bool
         With ``"future-cost"``: before restricting, bridge the pruned map's strongly
         connected components with their cheapest transitions (the component that is not
@@ -113,6 +120,7 @@ class DeadEndOptions:
     min_cycle_seconds: float = 0.5
     min_cycle_motion: float = 0.5
     min_run_seconds: float = 0.5
+    bridge_lead: int = 3
 
     def __post_init__(self) -> None:
         if self.dead_ends not in METHODS:
@@ -137,6 +145,9 @@ class DeadEndOptions:
                 and 0 <= self.min_run_seconds < float("inf")):
             raise AnalysisError(f"min_run_seconds: expected a number >= 0, got "
                                 f"{self.min_run_seconds!r}")
+        if isinstance(self.bridge_lead, bool) or not isinstance(self.bridge_lead, int) \
+                or self.bridge_lead < 0:
+            raise AnalysisError(f"bridge_lead: expected an int >= 0, got {self.bridge_lead!r}")
         if not self.tol > 0 or self.max_sweeps < 1:
             raise AnalysisError("tol must be > 0 and max_sweeps >= 1")
 
@@ -458,10 +469,6 @@ def _largest(labels: np.ndarray, n: int) -> int:
     return int(np.lexsort((first, -sizes))[0])
 
 
-#: a bridge leaves from at least this many frames into its segment (see :func:`bridge`)
-BRIDGE_LEAD = 3
-
-
 def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray,
            sources: np.ndarray | None = None) -> tuple[Any, list[list[Any]]]:
     """Add the cheapest transitions that make a jump map strongly connected.
@@ -480,11 +487,8 @@ def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray,
         Transition costs (``inf``: none).
     sources : ndarray of bool, shape (l,), optional
         Frames a bridge should leave from (others only when no such bridge exists).
-        :func:`restrict` passes the frames at least ``BRIDGE_LEAD`` frames into their
-        segment: random play enters a clip by a crossfade whose first frames are blend
-        frames, so it never stands on them, and a component reached only by a bridge from
-        them stayed unreachable for steering (whole Matt: "Duck" bridged from "Idle"'s
-        second frame, 190 of 380 clip pairs missed).
+        :func:`restrict` passes the frames at least ``bridge_lead`` frames into their
+        segment (:class:`DeadEndOptions`).
 
     Returns
     -------
@@ -571,6 +575,9 @@ def restrict(
     costs : ndarray of float64, shape (l, l)
         Transition costs (``inf``: none); choose the redirect targets.
     options : DeadEndOptions, optional
+    segments : Segments, optional
+        Where clips start (bridges prefer sources ``bridge_lead`` frames in); without it
+        bridges leave from anywhere.
 
     Returns
     -------
@@ -594,8 +601,8 @@ def restrict(
     bridges: list[list[Any]] = []
     if opts.dead_ends == "future-cost" and opts.connect:
         lead = None
-        if segments is not None:
-            lead = np.arange(l) - segments.bounds[segments.label, 0] >= BRIDGE_LEAD
+        if segments is not None and opts.bridge_lead > 0:
+            lead = np.arange(l) - segments.bounds[segments.label, 0] >= opts.bridge_lead
         jm, bridges = bridge(jm, scores, costs, lead)
     n, labels = connected_components(jm, directed=True, connection="strong")
     sizes = np.bincount(labels, minlength=n)

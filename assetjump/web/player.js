@@ -382,6 +382,18 @@ function landingAnchor(natural, j) {
   return j >= 1 && natural[j - 1] ? j - 1 : j;
 }
 
+/** A jump's discontinuity (blending.py, walk.smooth_entries): ||w(f+1) - w(j)||, or
+ * ||w(f) - w(anchor(j))|| at a clip's end. */
+function jumpDistance(base, f, j, navail = base.navail, natural = base.natural) {
+  return navail[f] >= 1 ? dist(base.w64, base.c, f + 1, j)
+    : dist(base.w64, base.c, f, landingAnchor(natural, j));
+}
+
+/** steering.py _detour: the weight of planning entry i as if the walk stopped at its target. */
+function detourWeight(base, i) {
+  return (Math.max(base.costs[i], 0) + base.steerStep) + DETOUR;
+}
+
 /** blending.blend_lengths; `far`: random play's longer blends for far crossfade jumps. */
 function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail, far = false,
   natural = base.natural) {
@@ -395,9 +407,7 @@ function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail
   } else {
     b = blend;
     if (far && mode === "crossfade" && base.top > 0 && blend > 0) {
-      const n = navail[src];
-      const d = n >= 1 ? dist(base.w64, base.c, src + 1, dst)
-        : dist(base.w64, base.c, src, landingAnchor(natural, dst));
+      const d = jumpDistance(base, src, dst, navail, natural);
       if (d > base.top) {
         const need = Math.ceil(4 * d / base.top) - 1;
         const cap = Math.max(base.farCap, maxBlend, blend);
@@ -480,7 +490,7 @@ function buildTable(base, rowOf, blend, mode, maxBlend) {
  * the largest natural step only when its row has nothing else.
  */
 function smoothEntries(base) {
-  const { l, c, w64, navail, natural } = base;
+  const { l, navail, natural } = base;
   const ok = new Uint8Array(base.indices.length);
   for (let f = 0; f < l; f++) {
     const a = base.indptr[f];
@@ -488,7 +498,7 @@ function smoothEntries(base) {
     let any = false;
     for (let i = a; i < b; i++) {
       const j = base.indices[i];
-      const d = navail[f] >= 1 ? dist(w64, c, f + 1, j) : dist(w64, c, f, landingAnchor(natural, j));
+      const d = jumpDistance(base, f, j, navail, natural);
       if (d <= base.top || (j === f + 1 && natural[f])) {
         ok[i] = 1;
         any = true;
@@ -571,7 +581,7 @@ function costToGo(base, goal, land, weight) {
       const j = base.indices[i];
       if (L !== j) {
         src[at[j]] = f;
-        wt[at[j]] = (Math.max(base.costs[i], 0) + base.steerStep) + DETOUR;
+        wt[at[j]] = detourWeight(base, i);
         at[j] += 1;
       }
     }
@@ -667,7 +677,7 @@ function targetTable(base, name, target, blend, mode, maxBlend) {
       let score = weight[i] + togo[land[i]];
       const j = base.indices[i];
       if (land[i] !== j) {
-        score = Math.min(score, ((Math.max(base.costs[i], 0) + base.steerStep) + DETOUR) + togo[j]);
+        score = Math.min(score, detourWeight(base, i) + togo[j]);
       }
       if (h < 0 || score < bestScore) {
         h = i;
