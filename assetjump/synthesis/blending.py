@@ -37,15 +37,23 @@ wrap-around included) blend a still pose with a moving one: 4-9 % of the output 
 shared Punk/Matt clips ghosted (two poses further apart than the largest natural step).
 Weights are ``(1 - alpha) ((w_old + w_new) - w_a) + alpha w_new`` in float64 in that order.
 
-*Far jumps get the blend their distance needs* (crossfade, constant ``blend > 0``): with
-``top`` the largest natural-step distance and the jump's discontinuity
-``d = ||w_(e+1) - w_j||`` (``n >= 1``) or ``||w_e - w_a||`` (``n = 0``), a jump with
-``d > top`` blends over ``b = min(max(blend, ceil(4 d / top) - 1), max(far_cap, max_blend,
-blend))`` frames (``far_cap`` = the frame rate rounded half up: at most a second), then the
-crossfade cap. A blend of ``b`` spreads ``d`` over ``b + 1`` steps, so each step grows by at
-most ``top / 4`` beyond the natural one (pops <= 1.25); the 3-frame blend is that rule for
-``d = top``. Without it the forced jump out of a one-shot clip's end popped at 1.5-2x the
-largest natural step (Punk "Run" 1.54, RiggedSimple.usdz 1.97).
+*Far jumps hold and ease* (crossfade, constant ``blend > 0``): with ``top`` the largest
+natural-step distance and the jump's discontinuity ``d`` (:func:`jump_distances`:
+``||w_(e+1) - w_j||`` when ``n = navail(e) >= 1``, else ``||w_e - w_a||`` with the landing
+anchor ``a`` below), a jump with ``d > top`` is a *hold*: like freeze, ``b`` frames are
+inserted between ``e`` and ``j``, both poses held, with the eased fraction
+``alpha_t = x^2 (3 - 2 x)``, ``x = t / (b + 1)`` (computed ``x * x * (3 - 2 * x)``), over
+``b = min(max(blend, ceil(HOLD_SPREAD * D / top) - 1), max(far_cap, max_blend, blend))``
+frames with ``D = ||w_e - w_j||`` and ``far_cap`` the frame rate rounded half up (at most a
+second); the walk goes on at ``j``. The eased fraction's steepest step is at most 1.5 times
+the linear one, so ``HOLD_SPREAD = 1.2`` keeps every step within ``1.25 top``; it starts
+and ends at rest. A crossfade cannot leave the end of a one-shot clip (a collapse, a
+jump) for its start without either a cut (a pop) or a long blend of two moving streams:
+Punk "Death" 55 %, Matt "Jump" 83 % of the output ghosted with the long crossfade blends of
+the previous rule (``ceil(4 d / top) - 1`` frames of two moving streams), 1.5-2x pops
+without them (Punk "Run" 1.54, RiggedSimple.usdz 1.97). A hold shows one pose easing into
+another, a single mesh in motion; :mod:`.quality` counts ghosting only where two *moving*
+streams blend (the mesh analogue of a video crossfade's double image).
 """
 
 from __future__ import annotations
@@ -53,11 +61,14 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "BLEND_MODES", "alpha", "assemble", "blend_lengths", "blend_weights", "distances",
-    "landing_anchor", "mean_step", "old_weights",
+    "BLEND_MODES", "HOLD_SPREAD", "alpha", "assemble", "blend_lengths", "blend_weights",
+    "distances", "ease", "holds", "jump_distances", "landing_anchor", "mean_step",
+    "old_weights",
 ]
 
 BLEND_MODES = ("crossfade", "freeze")
+#: frames per unit of pose distance (in ``top``) of a hold (see the module docstring)
+HOLD_SPREAD = 1.2
 
 
 def distances(w64: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -98,6 +109,41 @@ def landing_anchor(dst: np.ndarray, natural: np.ndarray) -> np.ndarray:
     return np.where((dst >= 1) & natural[prev], prev, dst)
 
 
+def jump_distances(w64: np.ndarray, navail: np.ndarray, natural: np.ndarray, src: np.ndarray,
+                   dst: np.ndarray) -> np.ndarray:
+    """Discontinuity of each jump ``src[i] -> dst[i]``, float64 shape (n,).
+
+    ``||w_(e+1) - w_j||`` where ``navail(e) >= 1``, else ``||w_e - w_a||`` with ``a`` the
+    :func:`landing_anchor` of ``j`` (what the viewer sees change at the jump).
+    """
+    src = np.asarray(src, np.int64)
+    dst = np.asarray(dst, np.int64)
+    n = navail[src]
+    return distances(w64, np.where(n >= 1, src + 1, src),
+                     np.where(n >= 1, dst, landing_anchor(dst, natural)))
+
+
+def holds(w64: np.ndarray, navail: np.ndarray, src: np.ndarray, dst: np.ndarray,
+          blend: int | str, mode: str, *, top: float = 0.0,
+          natural: np.ndarray | None = None) -> np.ndarray:
+    """Which jumps ``src[i] -> dst[i]`` hold and ease (module docstring), bool shape (n,).
+
+    Only crossfade with a constant ``blend > 0``, ``top > 0`` and ``natural`` given
+    (random play and steering; loops never hold).
+    """
+    src = np.asarray(src, np.int64)
+    if mode != "crossfade" or blend == "auto" or int(blend) <= 0 or top <= 0 \
+            or natural is None or src.size == 0:
+        return np.zeros(src.shape, bool)
+    return jump_distances(w64, navail, natural, src, dst) > top
+
+
+def ease(x: np.ndarray) -> np.ndarray:
+    """The hold's eased fraction ``x * x * (3 - 2 x)`` in float64."""
+    x = np.asarray(x, np.float64)
+    return x * x * (3.0 - 2.0 * x)
+
+
 def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndarray,
                   dst: np.ndarray, blend: int | str, mode: str, max_blend: int, *,
                   top: float = 0.0, far_cap: int = 0,
@@ -105,8 +151,8 @@ def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndar
     """Blend length of each jump ``src[i] -> dst[i]``, int64 shape (n,).
 
     See the module docstring for the rule; ``blend`` is an int >= 0 or ``"auto"``. With
-    ``top > 0`` and ``natural`` (bool, shape (l,)) far crossfade jumps get longer blends
-    (random play; loops keep the constant).
+    ``top > 0`` and ``natural`` (bool, shape (l,)) far crossfade jumps are holds
+    (:func:`holds`) with their own length (random play; loops keep the constant).
     """
     src = np.asarray(src, np.int64)
     dst = np.asarray(dst, np.int64)
@@ -120,17 +166,14 @@ def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndar
         b = np.clip(b, 1, max_blend).astype(np.int64)
     else:
         b = np.full(src.shape, int(blend), np.int64)
-        if mode == "crossfade" and top > 0 and int(blend) > 0 and natural is not None \
-                and src.size:
-            n = navail[src]
-            d = distances(w64, np.where(n >= 1, src + 1, src),
-                          np.where(n >= 1, dst, landing_anchor(dst, natural)))
-            need = np.ceil(4.0 * d / top) - 1
-            cap = max(int(far_cap), int(max_blend), int(blend))
-            longer = np.minimum(np.maximum(need, int(blend)), cap).astype(np.int64)
-            b = np.where(d > top, longer, b)
+    hold = holds(w64, navail, src, dst, blend, mode, top=top, natural=natural)
     if mode == "crossfade":
         b = np.minimum(b, navail[dst])
+    if hold.any():
+        pose = distances(w64, src[hold], dst[hold])
+        need = np.ceil(HOLD_SPREAD * pose / top) - 1
+        cap = max(int(far_cap), int(max_blend), int(blend))
+        b[hold] = np.minimum(np.maximum(need, int(blend)), cap).astype(np.int64)
     return b
 
 
@@ -151,8 +194,9 @@ def assemble(o_first: int, o_end: int, anchor_frame: int,
         Output index range ``[o_first, o_end)``; output ``o_first`` shows ``anchor_frame``
         and everything up to the first jump follows it naturally.
     jumps : ndarray of float64, shape (n_jumps, >= 4)
-        Rows ``(start, e, j, b, ...)`` in output order; ``start`` is the output index of
-        the jump's first blend frame.
+        Rows ``(start, e, j, b, cost, hold)`` in output order (``cost``, ``hold`` optional);
+        ``start`` is the output index of the jump's first blend frame; ``hold`` 1 for a
+        hold (inserted frames, both poses held, eased fraction) in crossfade mode.
     freeze : bool
         Freeze mode (blend frames inserted) instead of crossfade.
     navail : ndarray of int64, shape (l,)
@@ -175,7 +219,9 @@ def assemble(o_first: int, o_end: int, anchor_frame: int,
     n = o_end - o_first
     arr = np.asarray(jumps, np.float64).reshape(-1, np.asarray(jumps).shape[-1] or 5)
     p, e, j, b = (arr[:, i].astype(np.int64) for i in range(4))
-    seg_out = np.concatenate([[o_first], p + b if freeze else p])
+    still = np.ones(p.shape, bool) if freeze else (
+        arr[:, 5] > 0 if arr.shape[1] > 5 else np.zeros(p.shape, bool))
+    seg_out = np.concatenate([[o_first], np.where(still, p + b, p)])
     seg_frame = np.concatenate([[anchor_frame], j])
     lens = np.diff(np.concatenate([seg_out, [o_end]]))
     lens = np.maximum(lens, 0)
@@ -190,19 +236,19 @@ def assemble(o_first: int, o_end: int, anchor_frame: int,
         bp = np.repeat(p, b) + t - 1 - o_first
         bb = np.repeat(b, b)
         be = np.repeat(e, b)
+        bj = np.repeat(j, b)
+        bs = np.repeat(still, b)
         keep = (bp >= 0) & (bp < n)
-        bp, t, bb, be = bp[keep], t[keep], bb[keep], be[keep]
-        alp[bp] = alpha(t, bb)
-        if freeze:
-            old[bp] = be
-            new[bp] = np.repeat(j, b)[keep]
-        else:
-            ne = navail[be]
-            old[bp] = be + np.minimum(t, ne)
-            if natural is not None:
-                bj = np.repeat(j, b)[keep]
-                a = np.where(ne >= 1, bj + ne - 1, landing_anchor(bj, natural))
-                anc[bp] = np.where(t > ne, a, -1)
+        bp, t, bb, be, bj, bs = bp[keep], t[keep], bb[keep], be[keep], bj[keep], bs[keep]
+        a_lin = alpha(t, bb)
+        alp[bp] = a_lin if freeze else np.where(bs, ease(a_lin), a_lin)
+        # held blends (freeze, holds): both poses still; crossfade: both streams move
+        ne = navail[be]
+        old[bp] = np.where(bs, be, be + np.minimum(t, ne))
+        new[bp] = np.where(bs, bj, new[bp])
+        if natural is not None and not freeze:
+            a = np.where(ne >= 1, bj + ne - 1, landing_anchor(bj, natural))
+            anc[bp] = np.where((t > ne) & ~bs, a, -1)
     return new, old, alp, anc
 
 

@@ -25,8 +25,13 @@ options of :func:`assetjump.synthesis.generate` and judged by:
     the fraction of the kept frames (the walk's strongly connected component) shown at
     least once;
 *ghosting*
-    the fraction of output frames that blend two poses further apart than the largest
-    natural step (a crossfade between unlike poses shows both at once);
+    the fraction of output frames that blend two *moving* streams further apart than the
+    largest natural step. A crossfade between unlike moving poses superimposes two
+    motions (each vertex follows a mixture of two trajectories): the mesh analogue of a
+    video crossfade's double image. A held blend (freeze mode, or a far jump's hold in
+    :mod:`.blending`) eases one still pose into another: a single mesh in motion, bounded
+    by *pops*; its frames are reported as ``held_blend_frames`` (``held_far_frames`` of them
+    further apart than the largest natural step), not as ghosting;
 *steering*
     for every ordered pair of clips ``(A, B)``: play ``A`` for half its length, then
     schedule ``B`` for 10 s; the output frames until ``B`` first shows, beside the shortest
@@ -151,7 +156,8 @@ def _longest_few(path: np.ndarray, few: int = 3) -> tuple[int, int]:
 def _probe(analysis: Analysis, n: int, seed: int, schedule: Any = None,
            start: Any = None, **options: Any) -> tuple[np.ndarray, ...]:
     """``n`` output frames of the walk of :func:`~.walk.generate` (same plan, same loop):
-    path frames, old-stream frames, alphas, anchors, and the output index of every jump."""
+    path frames, old-stream frames, alphas, anchors, the output index of every jump and
+    which output frames are held blends (freeze, holds: both poses still)."""
     from ._rng import make_stream
     from .walk import DEFAULT_RNG, _plan, _run, base_for
 
@@ -161,12 +167,19 @@ def _probe(analysis: Analysis, n: int, seed: int, schedule: Any = None,
     # short probes need few uniforms (values do not depend on the block size)
     stream.block_size = min(stream.block_size, max(1024, n))
     parts: list[tuple[np.ndarray, ...]] = []
-    starts: list[np.ndarray] = [np.zeros(0, np.int64)]
+    rows: list[np.ndarray] = [np.zeros((0, 6))]
     for blk, desc in _run(base_for(analysis), plan, stream, n):
         parts.append(desc)
-        starts.append(blk.jumps[:, 0].astype(np.int64))
-    at = np.concatenate(starts)
-    return (*(np.concatenate(a) for a in zip(*parts)), at[at < n])
+        rows.append(blk.jumps)
+    jr = np.concatenate(rows)
+    at = jr[:, 0].astype(np.int64)
+    held = np.zeros(n + 1, np.int64)
+    still = (jr[:, 5] > 0) | plan.freeze
+    b = jr[still, 3].astype(np.int64)
+    np.add.at(held, np.minimum(at[still], n), 1)
+    np.add.at(held, np.minimum(at[still] + b, n), -1)
+    return (*(np.concatenate(a) for a in zip(*parts)), at[at < n],
+            np.cumsum(held[:n]) > 0)
 
 
 def _trap(path: np.ndarray, jump_at: np.ndarray, window: int, gap: float,
@@ -209,7 +222,7 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
     from .walk import base_for
 
     base = base_for(analysis)
-    new, old, alp, anc, jump_at = _probe(analysis, n, seed, **options)
+    new, old, alp, anc, jump_at, held = _probe(analysis, n, seed, **options)
     w = blending.blend_weights(base.w64, new, old, alp, anc).astype(np.float64)
     npts = analysis.n_points
     steps = _rms(g, npts, np.diff(w, axis=0)) if n > 1 else np.zeros(0)
@@ -228,9 +241,11 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
     if inside.size:
         ow = blending.old_weights(base.w64, new[inside], old[inside], anc[inside])
         gap = _rms(g, npts, base.w64[new[inside]] - ow)
-        ghosts = int((gap > top * (1 + 1e-9)).sum())
+        far = gap > top * (1 + 1e-9)
+        ghosts = int((far & ~held[inside]).sum())
+        held_far = int((far & held[inside]).sum())
     else:
-        ghosts = 0
+        ghosts = held_far = 0
     unshown = kept[~shown[kept]]
     return {
         "frames": int(n),
@@ -252,6 +267,8 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
         "n_unshown": int(unshown.size),
         "ghosting": ghosts / n,
         "ghost_frames": ghosts,
+        "held_blend_frames": int(held.sum()),
+        "held_far_frames": held_far,
         "blend_frames": int(inside.size),
     }
 

@@ -19,8 +19,8 @@ A schedule is a list of segments ``(target, frames)``: "walk for 200 frames, the
 
   Addition (issue 19): the graph follows the walk, not the jump map. A crossfade jump
   ``f -> j`` with blend ``b`` emits ``j .. j + b`` and continues at ``j + b``, so its edge
-  lands at ``L = j + b`` (freeze: ``L = j``), or at the first goal frame ``max(j, lo)`` when
-  the blend already shows the target ``[lo, hi)``, and costs ``max(cost, 0) + STEP * (L - j
+  lands at ``L = j + b`` (freeze and holds: ``L = j``), or at the first goal frame
+  ``max(j, lo)`` when the blend already shows the target ``[lo, hi)``, and costs ``max(cost, 0) + STEP * (L - j
   + 1)`` (one STEP per emitted frame; a natural step is the jump-free case ``L = j = f + 1``).
   A hop is the entry minimising ``(max(cost, 0) + STEP * (L - j + 1)) + togo(L)``. Planning
   to ``j`` while the walk went on from ``j + b`` made hops chase each other in cycles: 78 of
@@ -171,6 +171,9 @@ def landings(base: Any, goal_range: tuple[int, int], blend: Any, mode: str,
         b[jump] = blending.blend_lengths(base.w64, base.navail, base.step, rows[jump], j[jump],
                                          blend, mode, max_blend, top=base.top,
                                          far_cap=base.far_cap, natural=base.natural)
+        # a hold goes on at its target, as freeze does
+        b[jump[blending.holds(base.w64, base.navail, rows[jump], j[jump], blend, mode,
+                              top=base.top, natural=base.natural)]] = 0
     lo, hi = goal_range
     first = np.maximum(j, lo)
     land = np.where((first <= j + b) & (first < hi), first, j + b)

@@ -46,8 +46,9 @@ b. Otherwise frame ``e = f + k`` jumps. Its history ``H`` is the last ``m`` emit
      order), no draw.
 c. A jump ``e -> j`` with blend ``b`` is recorded at output index ``o`` (the number of frames
    emitted so far). Crossfade: frames ``j .. j+b`` are emitted (the first ``b`` blended) and
-   the next free position is at ``j + b``. Freeze: ``b`` inserted blend frames and ``j`` are
-   emitted; the next free position is at ``j``.
+   the next free position is at ``j + b``. Freeze, and a *hold* in crossfade mode (a far
+   jump, :func:`assetjump.synthesis.blending.holds`): ``b`` inserted blend frames and ``j``
+   are emitted; the next free position is at ``j``.
 
 Schedules (:mod:`assetjump.synthesis.steering`) swap the per-row tables per segment; the
 procedure is the same. Segment switches happen only at free positions.
@@ -56,8 +57,9 @@ Additions to the paper's skeleton (issue 19; each documented where it lives, wit
 failure it prevents, and measured by :mod:`assetjump.synthesis.quality`): the jump map has
 no in-clip skips of 1-3 frames and no in-clip cycles shorter than 0.5 s
 (:mod:`assetjump.analysis.deadends`, ``min_jump_gap`` / ``min_cycle_seconds``); far
-crossfade jumps blend as long as their distance needs and an old stream past its clip's end
-goes on with the new stream's motion (:mod:`assetjump.synthesis.blending`); steering plans
+jumps hold both poses and ease from one to the other over as many frames as their distance
+needs, and an old stream past its clip's end goes on with the new stream's motion
+(:mod:`assetjump.synthesis.blending`); steering plans
 where the walk lands after a blend (:mod:`assetjump.synthesis.steering`).
 
 Why it is fast
@@ -254,6 +256,7 @@ class Table:
     q: list[Any]          # jump probabilities
     blend: list[Any]      # blend length per jump entry
     cost: list[Any]       # cost per jump entry
+    hold: list[Any]       # 1 where the jump holds and eases (blending: far jumps)
     has_nat: list[bool]   # a_f > 0
     target_sets: list[Any]
 
@@ -308,9 +311,12 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
     bl = blending.blend_lengths(base.w64, base.navail, base.step, src, dst, blend, mode,
                                 max_blend, top=base.top, far_cap=base.far_cap,
                                 natural=base.natural)
+    hd = blending.holds(base.w64, base.navail, src, dst, blend, mode, top=base.top,
+                        natural=base.natural)
     co = _entry_costs(base, src, dst)
     blend_rows: list[Any] = [None] * l
     cost_rows: list[Any] = [None] * l
+    hold_rows: list[Any] = [None] * l
     at = 0
     for f in range(l):
         if targets[f] is None:
@@ -319,8 +325,10 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
         n = len(targets[f])
         blend_rows[f] = bl[at:at + n].tolist()
         cost_rows[f] = co[at:at + n].tolist()
+        hold_rows[f] = hd[at:at + n].astype(int).tolist()
         at += n
-    return Table(neg_s, targets, cum, total, q, blend_rows, cost_rows, has_nat, sets)
+    return Table(neg_s, targets, cum, total, q, blend_rows, cost_rows, hold_rows, has_nat,
+                 sets)
 
 
 def _entry_costs(base: WalkBase, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -364,9 +372,7 @@ def smooth_entries(base: WalkBase) -> np.ndarray:
     """
     rows = np.repeat(np.arange(base.l, dtype=np.int64), np.diff(base.indptr))
     j = base.indices
-    n = base.navail[rows]
-    d = blending.distances(base.w64, np.where(n >= 1, rows + 1, rows),
-                           np.where(n >= 1, j, blending.landing_anchor(j, base.natural)))
+    d = blending.jump_distances(base.w64, base.navail, base.natural, rows, j)
     near = d <= base.top
     near |= (j == rows + 1) & base.natural[rows]
     has = np.bincount(rows[near], minlength=base.l) > 0
@@ -382,7 +388,7 @@ class Block(NamedTuple):
     o_end: int
     anchor: int
     include_anchor: bool
-    jumps: np.ndarray  # float64 (n_jumps, 5): start, e, j, b, cost
+    jumps: np.ndarray  # float64 (n_jumps, 6): start, e, j, b, cost, hold
 
 
 def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, freeze: bool,
@@ -397,13 +403,14 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
     tab = tables[0]
     neg_s, targets, cum, total = tab.neg_s, tab.targets, tab.cum, tab.total
     qs, blends, costs, has_nat, sets = tab.q, tab.blend, tab.cost, tab.has_nat, tab.target_sets
+    holds = tab.hold
     # one C-level iterator over the endless sequence of uniform blocks
     draw = chain.from_iterable(iter(stream.next_block, None)).__next__
     f = start
     out = 1
     rs = start                 # first frame of the current contiguous run
     prev: tuple[Any, ...] = ((), start, start - 1)  # history before the run: tail, lo, hi
-    jumps: list[float] = []  # flat (start, e, j, b, cost) records; list.extend is fastest
+    jumps: list[float] = []  # flat (start, e, j, b, cost, hold) records; extend is fastest
     jext = jumps.extend
     o_first, anchor, include = 0, start, True
     block_end = block
@@ -412,7 +419,7 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
         if out >= nxt:
             if out >= block_end:
                 yield Block(o_first, out, anchor, include,
-                            np.array(jumps, np.float64).reshape(-1, 5))
+                            np.array(jumps, np.float64).reshape(-1, 6))
                 jumps = []
                 jext = jumps.extend
                 o_first, anchor, include = out - 1, f, False
@@ -424,7 +431,7 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
                 tab = tables[seg]
                 neg_s, targets, cum, total = tab.neg_s, tab.targets, tab.cum, tab.total
                 qs, blends, costs, has_nat = tab.q, tab.blend, tab.cost, tab.has_nat
-                sets = tab.target_sets
+                sets, holds = tab.target_sets, tab.hold
             nxt = min(block_end, bound)
         v = draw()
         k = bisect_left(neg_s[f], -v)
@@ -482,10 +489,11 @@ def walk_blocks(tables: list[Table], bounds: list[float], start: int, m: int, fr
                 idx = len(cf) - 1
         j = tg[idx]
         b = blends[f][idx]
-        jext((out, f, j, b, costs[f][idx]))
+        h = holds[f][idx]
+        jext((out, f, j, b, costs[f][idx], h))
         out += b + 1
         rs = j
-        f = j if freeze else j + b
+        f = j if freeze or h else j + b
 
 
 # -- public entry points ------------------------------------------------------------------
@@ -703,7 +711,7 @@ def generate(analysis: Analysis, *, n_frames: int | None = None, seconds: float 
     stream, rng_name = make_stream(rng, seed)
     base = base_for(analysis)
     # weights and source frames are built per block (cache-sized temporaries), then joined
-    wparts, sparts, pparts, jumps = [], [], [], [np.zeros((0, 5))]
+    wparts, sparts, pparts, jumps = [], [], [], [np.zeros((0, 6))]
     keep_path = bool(plan.options.get("schedule"))
     for blk, (new, old, alp, anc) in _run(base, plan, stream, n):
         wparts.append(blending.blend_weights(base.w64, new, old, alp, anc))

@@ -394,7 +394,16 @@ function detourWeight(base, i) {
   return (Math.max(base.costs[i], 0) + base.steerStep) + DETOUR;
 }
 
-/** blending.blend_lengths; `far`: random play's longer blends for far crossfade jumps. */
+/** blending.py HOLD_SPREAD: frames per unit of pose distance (in top) of a hold. */
+const HOLD_SPREAD = 1.2;
+
+/** blending.holds: a far crossfade jump holds both poses and eases (random play, steering). */
+function isHold(base, src, dst, blend, mode, navail = base.navail, natural = base.natural) {
+  return mode === "crossfade" && blend !== "auto" && blend > 0 && base.top > 0
+    && jumpDistance(base, src, dst, navail, natural) > base.top;
+}
+
+/** blending.blend_lengths; `far`: random play's holds for far crossfade jumps. */
 function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail, far = false,
   natural = base.natural) {
   let b;
@@ -406,16 +415,14 @@ function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail
     b = Math.min(Math.max(b, 1), maxBlend);
   } else {
     b = blend;
-    if (far && mode === "crossfade" && base.top > 0 && blend > 0) {
-      const d = jumpDistance(base, src, dst, navail, natural);
-      if (d > base.top) {
-        const need = Math.ceil(4 * d / base.top) - 1;
-        const cap = Math.max(base.farCap, maxBlend, blend);
-        b = Math.min(Math.max(need, blend), cap);
-      }
-    }
   }
   if (mode === "crossfade") b = Math.min(b, navail[dst]);
+  if (far && isHold(base, src, dst, blend, mode, navail, natural)) {
+    const pose = dist(base.w64, base.c, src, dst);
+    const need = Math.ceil(HOLD_SPREAD * pose / base.top) - 1;
+    const cap = Math.max(base.farCap, maxBlend, blend);
+    b = Math.min(Math.max(need, blend), cap);
+  }
   return b;
 }
 
@@ -473,15 +480,17 @@ function buildTable(base, rowOf, blend, mode, maxBlend) {
   const jtg = Int32Array.from(jt);
   const jblend = new Int32Array(n);
   const jcost = new Float64Array(n);
+  const jhold = new Uint8Array(n);
   for (let f = 0; f < l; f++) {
     for (let i = jptr[f]; i < jptr[f + 1]; i++) {
       jblend[i] = blendLength(base, f, jtg[i], blend, mode, maxBlend, base.navail, true);
       jcost[i] = entryCost(base, f, jtg[i]);
+      jhold[i] = isHold(base, f, jtg[i], blend, mode) ? 1 : 0;
     }
   }
   return {
     hasRow, hasNat, total, surv, jptr, jtg, jq: Float64Array.from(jq), jcum: Float64Array.from(jc),
-    jblend, jcost,
+    jblend, jcost, jhold,
   };
 }
 
@@ -535,7 +544,7 @@ function freeTable(base, blend, mode, maxBlend) {
 
 /**
  * Where each kept entry leaves the walk and its edge weight (steering.py landings): a
- * crossfade jump f -> j with blend b continues at L = j + b, or at the first goal frame
+ * crossfade jump f -> j with blend b continues at L = j + b (freeze, holds: j), or at the first goal frame
  * max(j, lo) when the blend already shows [lo, hi); weight max(cost, 0) + STEP * (L - j + 1).
  */
 function landings(base, lo, hi, blend, mode, maxBlend) {
@@ -546,7 +555,9 @@ function landings(base, lo, hi, blend, mode, maxBlend) {
     for (let i = base.indptr[f]; i < base.indptr[f + 1]; i++) {
       const j = base.indices[i];
       let b = 0;
-      if (mode !== "freeze" && !(j === f + 1 && base.natural[f])) {
+      if (mode !== "freeze" && !(j === f + 1 && base.natural[f])
+        && !isHold(base, f, j, blend, mode)) {
+        // a hold goes on at its target, as freeze does
         b = blendLength(base, f, j, blend, mode, maxBlend, base.navail, true);
       }
       const first = Math.max(j, lo);
@@ -954,6 +965,8 @@ class Walker {
     }
     const j = tg[idx];
     const bl = tab.jblend[idx];
+    const hold = tab.jhold[idx] === 1;
+    const still = this.freeze || hold;
     this.sink.jump(this.out, f, j, bl, tab.jcost[idx]);
     const { sink } = this;
     const navail = this.base.navail;
@@ -961,14 +974,15 @@ class Walker {
     // past its end the old stream goes on with the new one's motion (blending.py)
     const anchor = ne >= 1 ? j + ne - 1 : landingAnchor(this.base.natural, j);
     for (let t = 1; t <= bl; t++) {
-      const alpha = t / (bl + 1);
-      if (this.freeze) sink.push(j, f, alpha);
-      else sink.push(j + t - 1, f + Math.min(t, ne), alpha, t > ne ? anchor : -1);
+      const x = t / (bl + 1);
+      // freeze and holds insert frames between two still poses; a hold eases
+      if (still) sink.push(j, f, hold ? x * x * (3 - 2 * x) : x);
+      else sink.push(j + t - 1, f + Math.min(t, ne), x, t > ne ? anchor : -1);
     }
-    sink.push(this.freeze ? j : j + bl, -1, 1);
+    sink.push(still ? j : j + bl, -1, 1);
     this.out += bl + 1;
     this.rs = j;
-    this.f = this.freeze ? j : j + bl;
+    this.f = still ? j : j + bl;
   }
 }
 
