@@ -20,8 +20,9 @@ A schedule is a list of segments ``(target, frames)``: "walk for 200 frames, the
   Addition (issue 19): the graph follows the walk, not the jump map. A crossfade jump
   ``f -> j`` with blend ``b`` emits ``j .. j + b`` and continues at ``j + b``, so its edge
   lands at ``L = j + b`` (freeze and holds: ``L = j``), or at the first goal frame
-  ``max(j, lo)`` when the blend already shows the target ``[lo, hi)``, and costs ``max(cost, 0) + STEP * (L - j
-  + 1)`` (one STEP per emitted frame; a natural step is the jump-free case ``L = j = f + 1``).
+  ``max(j, lo)`` when the blend already shows the target ``[lo, hi)``, and costs
+  ``max(cost, 0) + STEP * (L - j + 1)`` (one STEP per emitted frame; a natural step is the
+  jump-free case ``L = j = f + 1``).
   A hop is the entry minimising ``(max(cost, 0) + STEP * (L - j + 1)) + togo(L)``. Planning
   to ``j`` while the walk went on from ``j + b`` made hops chase each other in cycles: 78 of
   the 380 clip pairs of the shared Matt character (and 22 of Punk's 552) never reached their
