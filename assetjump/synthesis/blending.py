@@ -40,7 +40,8 @@ Weights are ``(1 - alpha) ((w_old + w_new) - w_a) + alpha w_new`` in float64 in 
 *Far jumps hold and ease* (crossfade, constant ``blend > 0``): with ``top`` the largest
 natural-step distance and the jump's discontinuity ``d`` (:func:`jump_distances`:
 ``||w_(e+1) - w_j||`` when ``n = navail(e) >= 1``, else ``||w_e - w_a||`` with the landing
-anchor ``a`` below), a jump with ``d > top`` is a *hold*: like freeze, ``b`` frames are
+anchor ``a`` below), a jump with ``d > top``, or whose crossfade would blend streams
+drifting further apart (:func:`holds`), is a *hold*: like freeze, ``b`` frames are
 inserted between ``e`` and ``j``, both poses held, with the eased fraction
 ``alpha_t = x^2 (3 - 2 x)``, ``x = t / (b + 1)`` (computed ``x * x * (3 - 2 * x)``), over
 ``b = min(max(blend, ceil(HOLD_SPREAD * D / top) - 1), max(far_cap, max_blend, blend))``
@@ -129,13 +130,37 @@ def holds(w64: np.ndarray, navail: np.ndarray, src: np.ndarray, dst: np.ndarray,
     """Which jumps ``src[i] -> dst[i]`` hold and ease (module docstring), bool shape (n,).
 
     Only crossfade with a constant ``blend > 0``, ``top > 0`` and ``natural`` given
-    (random play and steering; loops never hold).
+    (random play and steering; loops never hold). A jump holds when its discontinuity
+    (:func:`jump_distances`) exceeds ``top``, or when its crossfade of
+    ``b = min(blend, navail(j))`` frames would blend two streams further apart than
+    ``top * (b + 1) / 4`` at some ``t = 1 .. b``: the gap ``||w_(j+t-1) - w_(e+t)||`` while
+    the old stream has frames (``t <= n = navail(e)``), then ``||w_a - w_(e+n)||`` (the
+    anchor ``a``, see "old stream past its end"). A crossfade's step is at most the natural
+    one plus ``1 / (b + 1)`` of the gap, so crossfades that pass keep pops <= 1.25 and show
+    no two moving poses further apart than ``top``; streams that drift apart during the
+    blend (ending_in_pose: 1.42x) hold instead.
     """
     src = np.asarray(src, np.int64)
+    dst = np.asarray(dst, np.int64)
     if mode != "crossfade" or blend == "auto" or int(blend) <= 0 or top <= 0 \
             or natural is None or src.size == 0:
         return np.zeros(src.shape, bool)
-    return jump_distances(w64, navail, natural, src, dst) > top
+    far = jump_distances(w64, navail, natural, src, dst) > top
+    b = np.minimum(int(blend), navail[dst])
+    ne = navail[src]
+    # the anchor matters where t > ne, so only within the blend (clipped elsewhere)
+    anchor = np.where(ne >= 1, np.minimum(dst + ne - 1, w64.shape[0] - 1),
+                      landing_anchor(dst, natural))
+    past = distances(w64, anchor, src + ne)
+    for t in range(1, int(blend) + 1):
+        live = t <= b
+        if not live.any():
+            break
+        inside = t <= ne
+        g = np.where(inside, distances(w64, np.where(live, dst + t - 1, dst),
+                                       np.where(inside, src + t, src)), past)
+        far |= live & (g * 4.0 > top * (b + 1))
+    return far
 
 
 def ease(x: np.ndarray) -> np.ndarray:

@@ -10,6 +10,8 @@ options of :func:`assetjump.synthesis.generate` and judged by:
 *stutter*
     the longest output window, in seconds, whose path frames hold at most 3 distinct input
     frames (a ping-pong at a dead end; natural play shows a new frame every output frame);
+    each frame of a held blend (freeze, holds) counts as a pose of its own: it shows a new
+    in-between pose, while its path frame is the held target;
 *trap*
     the longest output stretch, in seconds, covered by 4 s windows (``TRAP_WINDOW_S``) that
     each jump more often than every ``TRAP_GAP_S`` = 0.25 s on average (or every shortest
@@ -229,7 +231,10 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
     at = int(np.argmax(steps)) if steps.size else 0
     biggest = float(steps[at]) if steps.size else 0.0
     fps = float(analysis.frame_rate)
-    length, s_at = _longest_few(new)
+    # a held blend's frames are in-between poses, each new on screen (its path frame is the
+    # target, held): distinct labels, so a hold is not a stutter
+    shown_pose = np.where(held, -1 - np.arange(n), new)
+    length, s_at = _longest_few(shown_pose)
     clip_len = min((c.stop - c.start for c in analysis.clip_ranges()), default=analysis.n_frames)
     trap_gap = min(TRAP_GAP_S * fps, float(clip_len))
     kept = base.kept_frames()

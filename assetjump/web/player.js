@@ -397,10 +397,22 @@ function detourWeight(base, i) {
 /** blending.py HOLD_SPREAD: frames per unit of pose distance (in top) of a hold. */
 const HOLD_SPREAD = 1.2;
 
-/** blending.holds: a far crossfade jump holds both poses and eases (random play, steering). */
+/**
+ * blending.holds: a far crossfade jump, or one whose crossfade would blend streams further
+ * apart than top * (b + 1) / 4, holds both poses and eases (random play, steering).
+ */
 function isHold(base, src, dst, blend, mode, navail = base.navail, natural = base.natural) {
-  return mode === "crossfade" && blend !== "auto" && blend > 0 && base.top > 0
-    && jumpDistance(base, src, dst, navail, natural) > base.top;
+  if (!(mode === "crossfade" && blend !== "auto" && blend > 0 && base.top > 0)) return false;
+  if (jumpDistance(base, src, dst, navail, natural) > base.top) return true;
+  const b = Math.min(blend, navail[dst]);
+  const ne = navail[src];
+  const a = ne >= 1 ? dst + ne - 1 : landingAnchor(natural, dst);
+  for (let t = 1; t <= b; t++) {
+    const g = t <= ne ? dist(base.w64, base.c, dst + t - 1, src + t)
+      : dist(base.w64, base.c, a, src + ne);
+    if (g * 4 > base.top * (b + 1)) return true;
+  }
+  return false;
 }
 
 /** blending.blend_lengths; `far`: random play's holds for far crossfade jumps. */
