@@ -682,7 +682,10 @@ def render_markdown(res: dict[str, Any]) -> str:
         "frames `0..l`. "
         + ("E* is eq. 13 as printed, \"a relative velocity error per vertex\": the mean "
            "over the vertices of each vertex's relative squared velocity error, so a vertex "
-           "that barely moves in a frame weighs as much as one that moves fast. "
+           "that barely moves in a frame weighs as much as one that moves fast. A vertex "
+           "whose speed is within 16 float32 rounding steps of the asset's extent does not "
+           "move and is left out, like a zero speed (at exact zero, rounding jitter of "
+           "skinned or held parts gave E* up to 1e11 on MorphStressTest and 1e19 on Matt). "
            if per_vertex else
            "E* is read like eq. 12, each frame's ratio of summed squared errors to summed "
            "squared velocities (eq. 13's 1/N and per-vertex denominator are not applied). ")

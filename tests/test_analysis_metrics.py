@@ -65,10 +65,12 @@ def _explicit_errors(anim, an, c, cv):
     vrec = (vm + vw @ vf).reshape(l, -1, 3)
     es = 0.0
     n = anim.n_points
+    # still: at most 16 float32 rounding steps of the extent (RMS radius, farthest frame)
+    floor = (16 * np.finfo(np.float32).eps) ** 2 * (pts**2).sum(axis=(1, 2)).max() / n
     for i in range(1, l - 1):  # eq. 13: mean over vertices of per-vertex relative errors
         for k in range(n):
             den = (v[i, k] ** 2).sum()
-            if den > 0:
+            if den > floor:
                 es += ((v[i, k] - vrec[i, k]) ** 2).sum() / den / n
     return e, es
 
@@ -89,6 +91,28 @@ def test_errors_match_explicit_reconstruction():
     json.dumps(an.errors, allow_nan=False)
     assert len(an.errors["per_frame"]["E"]) == 30
     assert an.errors["E_star_zero_velocity_vertices"] == 0
+
+
+def test_a_part_held_still_within_rounding_is_still_for_eq_13():
+    # a prop held still whose evaluated points jitter by an ulp per frame (world-space
+    # evaluation does that): eq. 13 taken at exact zero divided by ulp-sized speeds
+    anim = wave(30, 150, seed=5)
+    rng = np.random.default_rng(1)
+    prop = np.tile(rng.uniform(-1, 1, (1, 40, 3)).astype(np.float32), (30, 1, 1))
+    jitter = rng.integers(-1, 2, prop.shape)
+    prop = np.nextafter(prop, np.where(jitter > 0, np.inf, -np.inf).astype(np.float32),
+                        where=jitter != 0, out=prop.copy())
+    both = Animation(np.concatenate([anim.points, prop], axis=1), anim.face_vertex_counts,
+                     anim.face_vertex_indices)
+    base = aj.analyze(anim, n_components=4, n_velocity_components=3).errors
+    e = aj.analyze(both, n_components=4, n_velocity_components=3).errors
+    # the prop's vertices are left out of every summed frame's terms ...
+    assert e["E_star_zero_velocity_vertices"] >= 40 * 28
+    # ... and eq. 13 is the wave's, diluted by the larger N (it was ~1e9 at exact zero)
+    assert e["E_star"] == pytest.approx(base["E_star"] * 150 / 190, rel=0.05)
+    _, es = _explicit_errors(both, aj.analyze(both, n_components=4, n_velocity_components=3),
+                             4, 3)
+    assert e["E_star"] == pytest.approx(es, rel=1e-4)
 
 
 def test_error_table_has_the_shape_of_table_1():

@@ -93,8 +93,11 @@ class Sweep:
     """
 
     def __init__(self, x: np.ndarray, normals: Any, rows: np.ndarray, u: np.ndarray,
-                 n_pos: int, n_vel: int, segments: Segments, ends: str) -> None:
+                 n_pos: int, n_vel: int, segments: Segments, ends: str,
+                 still_sq: float = 0.0) -> None:
         self.x, self.normals, self.rows = x, normals, rows
+        # velocities are doubled here, so their squares are 4x
+        self.still = max(4.0 * still_sq, float(np.finfo(np.float64).tiny))
         self.c, self.cv = n_pos, n_vel
         self.segments, self.ends = segments, ends
         self._local = threading.local()
@@ -206,10 +209,10 @@ class Sweep:
         # coordinate sums by strided adds (a product with ones(3) is slower)
         vn = np.add(sq[:, 0::3], sq[:, 1::3], out=s["vn"][: l * nv].reshape(l, nv))
         vn += sq[:, 2::3]
-        tiny = np.finfo(np.float64).tiny
-        # below tiny 1/|v|^2 overflows: such a vertex counts as still (omega 0)
-        ok = np.greater(vn, tiny, out=s["ok"][: l * nv].reshape(l, nv))
-        omega = np.maximum(vn, tiny, out=s["om"][: l * nv].reshape(l, nv))
+        # a vertex at or below the rounding floor (never below tiny, where 1/|v|^2
+        # overflows) counts as still (omega 0)
+        ok = np.greater(vn, self.still, out=s["ok"][: l * nv].reshape(l, nv))
+        omega = np.maximum(vn, self.still, out=s["om"][: l * nv].reshape(l, nv))
         np.divide(1.0, omega, out=omega)
         np.copyto(omega, 0.0, where=~ok)
         # omega_in |v_in|^2 is 1 for a moving vertex, 0 for a still one: the count of moving

@@ -45,9 +45,14 @@ from ._eigs import top_eigh
 from ._segments import Segments
 from ._sweep import Sweep, chunk_columns, diff_rows
 
-__all__ = ["PCAOptions", "PCAResult", "eigenframes"]
+__all__ = ["STILL_ULPS", "PCAOptions", "PCAResult", "eigenframes"]
 
 log = logging.getLogger("assetjump.analysis.eigenframes")
+
+#: A vertex whose speed is at most this many float32 rounding steps of the asset's extent
+#: does not move (eq. 13 leaves it out). Real motion on the shared assets is 1e3-1e5 times
+#: larger; world-space evaluation of held parts jitters by 1-4 steps.
+STILL_ULPS = 16
 
 
 @dataclass(frozen=True)
@@ -179,9 +184,12 @@ class PCAResult:
         ``||n_i||^2``, ``||n_i - n~_i||^2`` of the fit, ``N |centroid(n_i)|^2``.
     velocity_vertex_error : (l, c* + 1)
         ``sum_n |v_in - v~_in|^2 / |v_in|^2`` per frame with ``0..c*`` velocity components
-        (vertices with ``v_in = 0`` contribute nothing), for eq. 13.
+        (still vertices, ``|v_in|^2 <= velocity_still_sq``, contribute nothing), for eq. 13.
     velocity_zero_vertices : (l,) int64
-        Vertices with zero velocity per frame (left out of eq. 13).
+        Still vertices per frame (left out of eq. 13).
+    velocity_still_sq : float
+        Squared speed at or below which a vertex counts as still: :data:`STILL_ULPS`
+        float32 rounding steps of the asset's extent, squared (see ``metrics``).
     info : dict
         JSON-able: requested and kept component counts, why they differ.
     """
@@ -210,6 +218,7 @@ class PCAResult:
     normal_centroid_sq: np.ndarray | None
     velocity_vertex_error: np.ndarray
     velocity_zero_vertices: np.ndarray
+    velocity_still_sq: float
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -497,8 +506,13 @@ def eigenframes(
     nrm, source = _normals_for(pts, normals, topo, opts.normals)
     nf = (None if nrm is None else nrm if isinstance(nrm, ComputedNormals)
           else np.asarray(nrm).reshape(l, n3))
-    sweep = Sweep(x, nf, rows, u, c, cv, segments, opts.velocity_ends).run(b_sweep,
-                                                                        opts.threads)
+    # a vertex that moves by float32 rounding only is still: world-space evaluation of a
+    # held prop jitters by an ulp per frame, and eq. 13 divided by that gave Matt
+    # E* = 2.8e19. The extent is the RMS distance from the origin of the farthest frame.
+    still_sq = (STILL_ULPS * float(np.finfo(np.float32).eps)) ** 2 * float(
+        frame_sq.max()) / n_points
+    sweep = Sweep(x, nf, rows, u, c, cv, segments, opts.velocity_ends,
+                  still_sq).run(b_sweep, opts.threads)
     proj = sweep.proj
     clock.lap("sweep")
     mean = x[0].astype(np.float64) + proj[-1]
@@ -555,5 +569,5 @@ def eigenframes(
         velocity_centered_sq=velocity_centered_sq, velocity_centroid_sq=velocity_centroid_sq,
         normal_sq=normal_sq, normal_residual_sq=normal_res,
         normal_centroid_sq=normal_centroid_sq, velocity_vertex_error=vertex_err,
-        velocity_zero_vertices=zero_vertices, info=info,
+        velocity_zero_vertices=zero_vertices, velocity_still_sq=still_sq, info=info,
     )

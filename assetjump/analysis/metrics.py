@@ -12,7 +12,12 @@ the geometry; E* is, as the paper says, "a relative velocity error per vertex": 
 over the vertices of each vertex's relative squared error, which is why it exceeds 100 in
 Table 1. Terms whose denominator is zero are skipped (a frame at the origin for E; a
 vertex that does not move in that frame for E*, counted in
-``E_star_zero_velocity_vertices``). ``E_mean``/``E_star_mean`` divide by the number of
+``E_star_zero_velocity_vertices``). "Does not move" is judged at the input's precision:
+a speed of at most ``eigenframes.STILL_ULPS`` float32 rounding steps of the asset's extent
+(``PCAResult.velocity_still_sq``) is no motion. Taken at exact zero, a prop held still in
+world space, whose evaluated points jitter by an ulp per frame, made a single frame's term
+1e19 (the whole Matt character). The ratio form skips frames whose whole velocity is at
+that floor for the same reason. ``E_mean``/``E_star_mean`` divide by the number of
 frames summed. ``E_star_ratio`` is the velocity error in eq. 12's ratio-of-sums form:
 eq. 13 taken literally is dominated by vertices that barely move (a rounding-level velocity
 with an ordinary reconstruction error gives a huge ratio), so compare assets by
@@ -96,7 +101,7 @@ def residual_curve(centered_sq: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 def relative_curve(
-    residual_sq: np.ndarray, norm_sq: np.ndarray, frames: np.ndarray
+    residual_sq: np.ndarray, norm_sq: np.ndarray, frames: np.ndarray, floor: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Sum and mean over ``frames`` of ``residual_sq / norm_sq``.
 
@@ -107,19 +112,21 @@ def relative_curve(
     norm_sq : ndarray of float64, shape (l,)
         Squared norm per frame (the denominator).
     frames : ndarray of int, shape (n,)
+    floor : float
+        Denominators at or below it are skipped (0: only zero ones).
 
     Returns
     -------
     sums : ndarray of float64, shape (n_c,)
     means : ndarray of float64, shape (n_c,)
     n_terms : int
-        Terms with a non-zero denominator.
+        Terms with a denominator above ``floor``.
     """
     res = np.asarray(residual_sq, dtype=np.float64)
     if res.ndim == 1:
         res = res[:, None]
     den = np.asarray(norm_sq, dtype=np.float64)[frames]
-    ok = den > 0
+    ok = den > floor
     terms = res[frames][ok] / den[ok][:, None]
     sums = terms.sum(axis=0)
     n = int(ok.sum())
@@ -224,10 +231,11 @@ def errors(pca: PCAResult, options: MetricsOptions | None = None,
     else:
         vres_curve = pca.velocity_centered_sq[:, None].copy()
     # ratio-of-sums form (like eq. 12) for velocities, kept as E_star_ratio
-    esr_sum, esr_mean, _ = relative_curve(vres_curve, pca.velocity_sq, frames)
+    n_pts = pca.mean.shape[0]
+    esr_sum, esr_mean, _ = relative_curve(vres_curve, pca.velocity_sq, frames,
+                                          n_pts * pca.velocity_still_sq)
     vres = vres_curve[:, -1]
     # eq. 13: (1/N) sum_n |v_in - v~_in|^2 / |v_in|^2 per frame, summed over the frames
-    n_pts = pca.mean.shape[0]
     per_vertex = pca.velocity_vertex_error / n_pts  # (l, cv + 1), column k: k components
     es_all = per_vertex[frames].sum(axis=0)
     n_es = int(frames.size)
