@@ -432,6 +432,58 @@ def test_blender_imports_quantized_fox(fox_outputs, tmp_path):
     assert np.linalg.norm(got - expected, axis=1).max() <= 1e-3 * diag
 
 
+def _blender_import(path: Path, u: np.ndarray, tmp_path: Path) -> dict:
+    blender = shutil.which("blender")
+    if blender is None:
+        pytest.skip("Blender not installed (Debian: apt-get install blender python3-numpy)")
+    out = tmp_path / "blender.json"
+    proc = subprocess.run([blender, "-b", "--factory-startup", "--python",
+                           str(ROOT / "tests" / "blender_import.py"), "--", str(path), str(out),
+                           json.dumps(u.tolist())], capture_output=True, text=True,
+                          timeout=300, check=False, env=_system_path_env(blender))
+    assert out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
+    result = json.loads(out.read_text())
+    assert result["ok"], result
+    return result
+
+
+def test_blender_imports_every_part_of_a_textured_character(tmp_path):
+    """The DCC round trip of a whole asset: Blender imports the quantized (the CLI's
+    default) analysis GLB of Matt (textured skinned body, knife and bat on a joint) with every part
+    a shape-keyed mesh driven by the same weights, each in place for a frame, and the
+    source's materials and images."""
+    src = data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb")
+    an = aj.analyze(aj.read(src))
+    assert len(an.parts) == 3
+    path = aj.write(an, tmp_path / "matt.jump.glb", compression="quantize")
+    from assetjump.formats.gltf import analysis_node
+
+    doc = load_document(path)
+    block = analysis_node(doc)[2]
+    offset = np.asarray(block["weightRemap"]["offset"])
+    scale = np.asarray(block["weightRemap"]["scale"])
+    frame = an.clips[5].start + 4  # inside "Jump": the props away from their rest pose
+    u = (an.weights[frame].astype(np.float64) - offset) / scale
+    result = _blender_import(path, u, tmp_path)
+    source = load_document(src)
+    assert result["n_materials"] == len(source.array("materials"))
+    assert result["n_images"] == len(source.array("images"))
+    # a prop's original node stays where it was (an empty under its joint) beside its
+    # new root-level mesh node of the same name, which Blender suffixes ".001"
+    objects = {o["name"].split(".")[0]: o for o in result["objects"]}
+    names = [doc.array("nodes")[pm["node"]].get("name") for pm in block["partMeshes"]]
+    assert len(objects) == len(result["objects"]) and sorted(objects) == sorted(names)
+    expected = an.reconstruct_points(an.weights[frame:frame + 1])[0]
+    diag = float(np.linalg.norm(np.ptp(expected, axis=0)))
+    for part, name in zip(an.parts, names):
+        got = np.array(objects[name]["points"])
+        want = expected[part.point_start:part.point_stop]
+        assert got.shape == want.shape, name
+        assert np.linalg.norm(got - want, axis=1).max() <= 1e-3 * diag, name
+        assert objects[name]["materials"], f"{name} lost its material"
+        assert objects[name]["uv_layers"] >= 1, f"{name} lost its UVs"
+
+
 # ======================================================================================
 # KHR_mesh_quantization: every allowed type
 # ======================================================================================
