@@ -400,38 +400,6 @@ def _system_path_env(blender: str) -> dict[str, str]:
     return {**os.environ, "PATH": os.pathsep.join([folder, "/usr/local/bin", "/usr/bin", "/bin"])}
 
 
-def test_blender_imports_quantized_fox(fox_outputs, tmp_path):
-    """Blender's own glTF importer reads the quantized analysis: shape keys named after the
-    eigenframes, and with the file's influences for a frame it shows that frame."""
-    blender = shutil.which("blender")
-    if blender is None:
-        pytest.skip("Blender not installed (Debian: apt-get install blender python3-numpy)")
-    an, files = fox_outputs
-    path = files["quantize"]
-    from assetjump.formats.gltf import analysis_node
-
-    block = analysis_node(load_document(path))[2]
-    offset = np.asarray(block["weightRemap"]["offset"])
-    scale = np.asarray(block["weightRemap"]["scale"])
-    frame = an.n_frames // 3
-    u = (an.weights[frame].astype(np.float64) - offset) / scale
-    assert u.min() >= 0 and u.max() <= 1  # Blender clamps shape keys to [0, 1]
-    out = tmp_path / "blender.json"
-    proc = subprocess.run([blender, "-b", "--factory-startup", "--python",
-                           str(ROOT / "tests" / "blender_import.py"), "--", str(path), str(out),
-                           json.dumps(u.tolist())], capture_output=True, text=True,
-                          timeout=300, check=False, env=_system_path_env(blender))
-    assert out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
-    result = json.loads(out.read_text())
-    assert result["ok"], result
-    assert result["names"] == [f"eigenframe_{k + 1}" for k in range(an.n_components)]
-    got = np.array(result["points"])
-    expected = an.reconstruct_points(an.weights[frame:frame + 1])[0]
-    diag = float(np.linalg.norm(np.ptp(expected, axis=0)))
-    assert got.shape == expected.shape
-    assert np.linalg.norm(got - expected, axis=1).max() <= 1e-3 * diag
-
-
 def _blender_import(path: Path, u: np.ndarray, tmp_path: Path) -> dict:
     blender = shutil.which("blender")
     if blender is None:
@@ -445,6 +413,28 @@ def _blender_import(path: Path, u: np.ndarray, tmp_path: Path) -> dict:
     result = json.loads(out.read_text())
     assert result["ok"], result
     return result
+
+
+def test_blender_imports_quantized_fox(fox_outputs, tmp_path):
+    """Blender's own glTF importer reads the quantized analysis: shape keys named after the
+    eigenframes, and with the file's influences for a frame it shows that frame."""
+    an, files = fox_outputs
+    path = files["quantize"]
+    from assetjump.formats.gltf import analysis_node
+
+    block = analysis_node(load_document(path))[2]
+    offset = np.asarray(block["weightRemap"]["offset"])
+    scale = np.asarray(block["weightRemap"]["scale"])
+    frame = an.n_frames // 3
+    u = (an.weights[frame].astype(np.float64) - offset) / scale
+    assert u.min() >= 0 and u.max() <= 1  # Blender clamps shape keys to [0, 1]
+    result = _blender_import(path, u, tmp_path)
+    assert result["names"] == [f"eigenframe_{k + 1}" for k in range(an.n_components)]
+    got = np.array(result["points"])
+    expected = an.reconstruct_points(an.weights[frame:frame + 1])[0]
+    diag = float(np.linalg.norm(np.ptp(expected, axis=0)))
+    assert got.shape == expected.shape
+    assert np.linalg.norm(got - expected, axis=1).max() <= 1e-3 * diag
 
 
 def test_blender_imports_every_part_of_a_textured_character(tmp_path):
