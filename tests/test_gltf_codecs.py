@@ -458,11 +458,11 @@ def test_blender_imports_every_part_of_a_textured_character(tmp_path):
     source = load_document(src)
     assert result["n_materials"] == len(source.array("materials"))
     assert result["n_images"] == len(source.array("images"))
-    # a prop's original node stays where it was (an empty under its joint) beside its
-    # new root-level mesh node of the same name, which Blender suffixes ".001"
-    objects = {o["name"].split(".")[0]: o for o in result["objects"]}
+    # each part keeps its node's name: the props are not left behind as empties of the
+    # same name (Blender would call the mesh "Knife.001")
+    objects = {o["name"]: o for o in result["objects"]}
     names = [doc.array("nodes")[pm["node"]].get("name") for pm in block["partMeshes"]]
-    assert len(objects) == len(result["objects"]) and sorted(objects) == sorted(names)
+    assert sorted(objects) == sorted(names) == ["Knife", "Matt", "WoodenBat_Saw"]
     expected = an.reconstruct_points(an.weights[frame:frame + 1])[0]
     diag = float(np.linalg.norm(np.ptp(expected, axis=0)))
     for part, name in zip(an.parts, names):

@@ -25,8 +25,10 @@ Writing (GLB or .gltf with an embedded base64 buffer, by suffix)
       ["source"]``): materials, textures, images, samplers, UV sets, vertex colours, other
       nodes and meshes, cameras, lights, extensions, the scene graph and the copyright are
       kept (our generator appended). Each part (:attr:`~assetjump.Animation.parts`)
-      becomes a primitive of a morph mesh on its node, or on a new root node when the node's
-      world transform is not the identity (positions are world space); the primitives of
+      becomes a primitive of a morph mesh on its node (positions are world space: a node
+      whose world transform is not the identity moves to the scene root at the identity
+      when it is a leaf and no joint, as a prop on a hand, and otherwise keeps its place
+      while the mesh goes on a new root node of the same name); the primitives of
       one node form one mesh, one weights channel per part mesh, all channels of a clip on
       one sampler. Skins and channels baked into the parts are dropped (with the accessors
       only they used); other channels stay in their clip. ``partMeshes`` in the block lists

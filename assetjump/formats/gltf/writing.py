@@ -601,6 +601,7 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
 
     # the part meshes, on nodes whose world transform is the identity
     rest = _rest_worlds(src, parents, part_nodes)
+    joints = {int(j) for skin in src.array("skins") for j in skin.get("joints") or []}
     shared: dict[tuple[int, int], dict[str, Any]] = {}
     bounds = _range_bounds(morph, [(p.point_start, p.point_stop) for p in layout.parts])
     initial = f32_json(morph.initial)
@@ -666,9 +667,26 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
         if node not in rest or float(np.abs(rest[node][0] - np.eye(4)).max()) <= 1e-9:
             nd["mesh"] = m
             host = node
+        elif not nd.get("children") and node not in joints:
+            # the analysed points are world space: a leaf that is no joint (a prop on a
+            # hand) moves to the scene root at the identity, keeping its index and name
+            parent = int(parents[node])
+            if parent != -1:
+                root = sk.ancestors(parents, node)[-1]
+                siblings = nodes[parent]["children"]
+                siblings.remove(node)
+                if not siblings:
+                    del nodes[parent]["children"]
+                for scene in doc.get("scenes") or []:
+                    if root in (scene.get("nodes") or []):
+                        scene["nodes"].append(node)
+            for key in _TRS:
+                nd.pop(key, None)
+            nd["mesh"] = m
+            host = node
         else:
-            # the analysed points are world space: the mesh goes on a new root node, the
-            # original node keeps its transform and children
+            # a node with children or a joint role keeps its place and transform, the mesh
+            # goes on a new root node (the two then share the name)
             nd.pop("mesh")
             nodes.append({"name": nd.get("name") or mesh.get("name") or f"part{node}",
                           "mesh": m})
