@@ -229,7 +229,7 @@ def table_row(asset: dict[str, Any], anim) -> dict[str, Any]:
         "rows": rows,
         "quality": {
             "probe_frames": qr["frames"], "pops": qr["pops"], "stutter_s": qr["stutter_s"],
-            "coverage": qr["coverage"], "ghosting": qr["ghosting"],
+            "trap_s": qr["trap_s"], "coverage": qr["coverage"], "ghosting": qr["ghosting"],
             "steering": None if qs is None else {
                 "pairs": qs["pairs"], "reached": qs["reached"], "p90_s": qs["p90_s"],
                 "p90_excess_s": qs["p90_excess_s"]},
@@ -732,12 +732,13 @@ def render_markdown(res: dict[str, Any]) -> str:
     add("Motion quality of each asset under the default options (the analysis at c = 10, "
         "c* = 5; `Analysis.quality_report()`: random play of 10x the input, seed 0; "
         "steering: every ordered clip pair, 10 s window; targets pops <= 1.25, stutter "
-        "<= 0.5 s, coverage >= 95% for one clip, ghosting <= 0.5%, every pair reached with "
-        "the 90th percentile at most 1 s over the shortest path plus the blend):")
+        "<= 0.5 s, trap <= 1 s, coverage >= 95% for one clip, ghosting (two moving streams) "
+        "<= 0.5%, every pair reached with the 90th percentile at most 1 s over the shortest "
+        "path plus the blend):")
     add("")
-    add("| animation | probe frames | pops | stutter | coverage | ghosting | steering | "
+    add("| animation | probe frames | pops | stutter | trap | coverage | ghosting | steering | "
         "targets not met |")
-    add("|---|---|---|---|---|---|---|---|")
+    add("|---|---|---|---|---|---|---|---|---|")
     for t in res["table1"].values():
         q = t.get("quality")
         if not q:
@@ -746,7 +747,9 @@ def render_markdown(res: dict[str, Any]) -> str:
         steer = ("–" if st is None else f"{st['reached']}/{st['pairs']}, p90 "
                  f"{_g(st['p90_s'], 3)} s (+{_g(st['p90_excess_s'], 2)} s)")
         add(f"| {t['label']} | {q['probe_frames']} | {_g(q['pops'], 3)} | "
-            f"{_g(q['stutter_s'], 3)} s | {q['coverage'] * 100:.1f}% | "
+            f"{_g(q['stutter_s'], 3)} s | "
+            + ("–" if q.get("trap_s") is None else f"{_g(q['trap_s'], 3)} s")
+            + f" | {q['coverage'] * 100:.1f}% | "
             f"{q['ghosting'] * 100:.2f}% | {steer} | "
             + ("none" if q["ok"] else "; ".join(q["failures"])) + " |")
     add("")

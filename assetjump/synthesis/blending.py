@@ -44,9 +44,11 @@ anchor ``a`` below), a jump with ``d > top``, or whose crossfade would blend str
 drifting further apart (:func:`holds`), is a *hold*: like freeze, ``b`` frames are
 inserted between ``e`` and ``j``, both poses held, with the eased fraction
 ``alpha_t = x^2 (3 - 2 x)``, ``x = t / (b + 1)`` (computed ``x * x * (3 - 2 * x)``), over
-``b = min(max(blend, ceil(HOLD_SPREAD * D / top) - 1), max(far_cap, max_blend, blend))``
-frames with ``D = ||w_e - w_j||`` and ``far_cap`` the frame rate rounded half up (at most a
-second); the walk goes on at ``j``. The eased fraction's steepest step is at most 1.5 times
+``b = min(max(blend, ceil(HOLD_SPREAD * D / top) - 1), max(2 far_cap, max_blend, blend))``
+frames with ``D = ||w_e - w_j||`` and ``far_cap`` the frame rate rounded half up (at most
+``HOLD_SECONDS`` = 2 s: a one-second cap left the return of clips that travel, RiggedFigure's
+walk across the scene and InterpolationTest's rotation, at 1.39-1.76x); the walk goes on
+at ``j``. The eased fraction's steepest step is at most 1.5 times
 the linear one, so ``HOLD_SPREAD = 1.2`` keeps every step within ``1.25 top``; it starts
 and ends at rest. A crossfade cannot leave the end of a one-shot clip (a collapse, a
 jump) for its start without either a cut (a pop) or a long blend of two moving streams:
@@ -62,14 +64,16 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "BLEND_MODES", "HOLD_SPREAD", "alpha", "assemble", "blend_lengths", "blend_weights",
-    "distances", "ease", "holds", "jump_distances", "landing_anchor", "mean_step",
-    "old_weights",
+    "BLEND_MODES", "HOLD_SECONDS", "HOLD_SPREAD", "alpha", "assemble", "blend_lengths",
+    "blend_weights", "distances", "ease", "holds", "jump_distances", "landing_anchor",
+    "mean_step", "old_weights",
 ]
 
 BLEND_MODES = ("crossfade", "freeze")
 #: frames per unit of pose distance (in ``top``) of a hold (see the module docstring)
 HOLD_SPREAD = 1.2
+#: longest hold, in seconds (times ``far_cap``, the frame rate rounded half up)
+HOLD_SECONDS = 2
 
 
 def distances(w64: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -197,7 +201,7 @@ def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndar
     if hold.any():
         pose = distances(w64, src[hold], dst[hold])
         need = np.ceil(HOLD_SPREAD * pose / top) - 1
-        cap = max(int(far_cap), int(max_blend), int(blend))
+        cap = max(HOLD_SECONDS * int(far_cap), int(max_blend), int(blend))
         b[hold] = np.minimum(np.maximum(need, int(blend)), cap).astype(np.int64)
     return b
 

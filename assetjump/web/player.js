@@ -396,6 +396,8 @@ function detourWeight(base, i) {
 
 /** blending.py HOLD_SPREAD: frames per unit of pose distance (in top) of a hold. */
 const HOLD_SPREAD = 1.2;
+/** blending.py HOLD_SECONDS: the longest hold, in seconds (times base.farCap). */
+const HOLD_SECONDS = 2;
 
 /**
  * blending.holds: a far crossfade jump, or one whose crossfade would blend streams further
@@ -432,7 +434,7 @@ function blendLength(base, src, dst, blend, mode, maxBlend, navail = base.navail
   if (far && isHold(base, src, dst, blend, mode, navail, natural)) {
     const pose = dist(base.w64, base.c, src, dst);
     const need = Math.ceil(HOLD_SPREAD * pose / base.top) - 1;
-    const cap = Math.max(base.farCap, maxBlend, blend);
+    const cap = Math.max(HOLD_SECONDS * base.farCap, maxBlend, blend);
     b = Math.min(Math.max(need, blend), cap);
   }
   return b;
