@@ -110,10 +110,47 @@ def test_trap_reproduced_by_the_paper_and_gone_by_default():
     anim = synthetic.non_cyclic()
     paper = quality_report(aj.analyze(anim, **PAPER))
     assert paper["random"]["stutter_s"] > 10  # measured 18.1 s of a 20 s probe
+    assert paper["random"]["trap_s"] > 10
     assert any(line.startswith("stutter_s") for line in paper["failures"])
     now = quality_report(aj.analyze(anim))
-    assert now["random"]["stutter_s"] <= TARGETS["stutter_s"]
-    assert now["random"]["coverage"] >= TARGETS["coverage"]
+    assert now["ok"], now["failures"]  # before holds: ghosting 84% (a long crossfade back)
+
+
+def test_ending_in_pose_trap_reproduced_by_the_paper_and_gone_by_default():
+    """Waves, then decelerates into a pose it never had: the paper's jump map sends the
+    held tail a few frames back again and again (the walk churns there)."""
+    anim = synthetic.ending_in_pose()
+    paper = quality_report(aj.analyze(anim, **PAPER))
+    assert paper["random"]["trap_s"] > 10, paper["random"]  # measured 34.4 s of 40 s
+    assert any(line.startswith("trap_s") for line in paper["failures"])
+    now = quality_report(aj.analyze(anim))
+    assert now["ok"], now["failures"]  # before holds: pops 1.45, coverage 71%, ghosting 1.2%
+
+
+def test_holds_keep_one_shots_free_of_ghosts_and_pops():
+    """Far jumps hold both poses and ease; crossfades never blend streams further apart than
+    the largest natural step, and every output step stays within 1.25 of it."""
+    from assetjump.synthesis import blending
+    from assetjump.synthesis.walk import base_for
+
+    for make in (synthetic.non_cyclic, synthetic.ending_in_pose, synthetic.one_shot):
+        an = aj.analyze(make())
+        rep = quality_report(an)
+        r = rep["random"]
+        assert r["ghost_frames"] == 0 and r["pops"] <= TARGETS["pops"], (make.__name__, r)
+        seq = aj.generate(an, n_frames=600, seed=1)
+        tr = seq.transitions
+        base = base_for(an)
+        hold = blending.holds(base.w64, base.navail, tr["from"], tr["to"], 3, "crossfade",
+                              top=base.top, natural=base.natural)
+        for t, h in zip(tr, hold):
+            inside = seq.source_frames[t["start"]:t["start"] + t["blend"]]
+            assert (inside == -1).all()
+            if h and t["start"] + t["blend"] < seq.n_frames:
+                # the walk goes on at the target after a hold (no frames skipped)
+                assert seq.source_frames[t["start"] + t["blend"]] == t["to"]
+        # the one-bend clips leave their end only by holds (one_shot's idle rarely needs one)
+        assert hold.any() or make is synthetic.one_shot, make.__name__
 
 
 def test_one_shot_leaves_without_pops_or_ghosts():
@@ -143,13 +180,15 @@ def test_steering_miss_is_named_with_its_reason():
 
 
 def test_punk_death_trap_real():
-    """The shared Punk "Death" clip ends in two identical frames: 267 s of ping-pong."""
+    """The shared Punk "Death" clip ends in two identical frames: 267 s of ping-pong on the
+    body mesh alone; the whole character churns among its last frames (trap 10.4 s of an
+    11 s probe) with the paper's rules."""
     path = data_file("gltf", "Punk", "Punk.glb")
     anim = aj.read(path, clip="Death")  # the whole character (4 meshes), as a user reads it
     paper = quality_report(aj.analyze(anim, **PAPER))
-    assert paper["random"]["stutter_s"] > 5
+    assert paper["random"]["trap_s"] > 5, paper["random"]
     now = quality_report(aj.analyze(anim))
-    assert now["random"]["stutter_s"] <= TARGETS["stutter_s"]
+    assert now["ok"], now["failures"]  # before holds: ghosting 55-65%
 
 
 @pytest.fixture(scope="module")

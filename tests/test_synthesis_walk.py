@@ -141,6 +141,20 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
             t += p
         pn[f] = a[f] / (a[f] + t) if a[f] > 0 else 0.0
 
+    def is_hold(e, j):  # far jumps and drifting crossfades hold and ease (issue 19)
+        if mode != "crossfade" or blend == "auto" or blend <= 0 or top <= 0:
+            return False
+        d = dist(e + 1, j) if navail[e] >= 1 else dist(e, anchor_of(j))
+        if d > top:
+            return True
+        b, n_e = min(blend, navail[j]), navail[e]
+        anc = j + n_e - 1 if n_e >= 1 else anchor_of(j)
+        for t in range(1, b + 1):
+            g = dist(j + t - 1, e + t) if t <= n_e else dist(anc, e + n_e)
+            if g * 4 > top * (b + 1):
+                return True
+        return False
+
     def blen(e, j):
         if blend == "auto":
             x = e if mode == "freeze" else e + min(1, navail[e])
@@ -151,12 +165,12 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
                 b = max_blend if d > 0 else 1
         else:
             b = blend
-            if mode == "crossfade" and top > 0 and blend > 0:  # far jumps (issue 19)
-                d = dist(e + 1, j) if navail[e] >= 1 else dist(e, anchor_of(j))
-                if d > top:
-                    cap = max(int(np.floor(an.frame_rate + 0.5)), max_blend, blend)
-                    b = min(max(int(np.ceil(4 * d / top)) - 1, blend), cap)
-        return min(b, navail[j]) if mode == "crossfade" else b
+        if mode == "crossfade":
+            b = min(b, navail[j])
+        if is_hold(e, j):
+            cap = max(2 * int(np.floor(an.frame_rate + 0.5)), max_blend, blend)
+            b = min(max(int(np.ceil(1.2 * dist(e, j) / top)) - 1, blend), cap)
+        return b
 
     rng = _Pcg(seed)
     f = min(rows) if start is None else start
@@ -197,7 +211,8 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
             j = jumps[f][qs.index(max(qs))][0]
         b = blen(f, j)
         taken.append((len(out), f, j, b))
-        if mode == "crossfade":
+        hold = is_hold(f, j)
+        if mode == "crossfade" and not hold:
             n_e = navail[f]
             anc = j + n_e - 1 if n_e >= 1 else anchor_of(j)
             for t in range(1, b + 1):
@@ -206,9 +221,10 @@ def reference_walk(an, n, seed, m, blend, mode, max_blend=10, start=None):
             out.append((j + b, -1, 1.0, -1))
             path.append(j + b)
             f = j + b
-        else:
+        else:  # freeze, or a hold: inserted frames between two still poses
             for t in range(1, b + 1):
-                out.append((j, f, t / (b + 1), -1))
+                x = t / (b + 1)
+                out.append((j, f, x * x * (3 - 2 * x) if hold else x, -1))
             out.append((j, -1, 1.0, -1))
             path.append(j)
             f = j
@@ -465,15 +481,17 @@ def _golden_analysis():
 def test_golden_paths_of_the_portable_walk():
     # the contract with other implementations (web player): these change only with the
     # walk's specification (issue 19: random play takes a jump farther than the largest
-    # natural step only when its row has nothing else, so here it circles 6 .. 11)
+    # natural step only when its row has nothing else, so here it circles 6 .. 11; such
+    # far jumps hold and ease: 6 -> 7 inserts 2 frames and goes on at 7 instead of
+    # crossfading into 9, and 11 -> 6, a cut before (6 ends its clip), eases over 3 frames)
     an = _golden_analysis()
     s0 = generate(an, n_frames=40, seed=0, blend=2, history=3)
     assert s0.source_frames.tolist() == [
-        0, 1, 2, 3, 4, 5, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9, 10, 11,
-        6, -1, -1, 9, 10, 11, 6, -1, -1, 9, 10, 11, 6, -1, -1, 9]
+        0, 1, 2, 3, 4, 5, 6, -1, -1, 7, 8, 9, 10, 11, -1, -1, -1, 6, -1, -1, 7, 8, 9, 10,
+        11, -1, -1, -1, 6, -1, -1, 7, 8, 9, 10, 11, -1, -1, -1, 6]
     assert [(int(t["from"]), int(t["to"]), int(t["start"]), int(t["blend"]))
-            for t in s0.transitions[:4]] == [(6, 7, 7, 2), (11, 6, 12, 0), (6, 7, 13, 2),
-                                              (11, 6, 18, 0)]
+            for t in s0.transitions[:4]] == [(6, 7, 7, 2), (11, 6, 14, 3), (6, 7, 18, 2),
+                                              (11, 6, 25, 3)]
     s5 = generate(an, n_frames=40, seed=5, blend="auto", blend_mode="freeze", history=2)
     assert s5.source_frames.tolist() == [
         0, 1, 2, 3, 4, 5, 6, -1, 7, 8, 9, 10, 11, -1, -1, -1, 6, -1, 7, 8, 9, 10, 11, -1,

@@ -10,8 +10,10 @@ options of :func:`assetjump.synthesis.generate` and judged by:
 *stutter*
     the longest output window, in seconds, whose path frames hold at most 3 distinct input
     frames (a ping-pong at a dead end; natural play shows a new frame every output frame);
-    each frame of a held blend (freeze, holds) counts as a pose of its own: it shows a new
-    in-between pose, while its path frame is the held target;
+    each frame of a held blend (freeze, holds) between poses further apart than the largest
+    natural step counts as a pose of its own: it shows a new in-between pose, while its
+    path frame is the held target (a hold between near poses is a pause: its frames count
+    as the target);
 *trap*
     the longest output stretch, in seconds, covered by 4 s windows (``TRAP_WINDOW_S``) that
     each jump more often than every ``TRAP_GAP_S`` = 0.25 s on average (or every shortest
@@ -231,9 +233,14 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
     at = int(np.argmax(steps)) if steps.size else 0
     biggest = float(steps[at]) if steps.size else 0.0
     fps = float(analysis.frame_rate)
-    # a held blend's frames are in-between poses, each new on screen (its path frame is the
-    # target, held): distinct labels, so a hold is not a stutter
-    shown_pose = np.where(held, -1 - np.arange(n), new)
+    inside = np.flatnonzero(old >= 0)
+    far = np.zeros(n, bool)
+    if inside.size:
+        ow = blending.old_weights(base.w64, new[inside], old[inside], anc[inside])
+        far[inside] = _rms(g, npts, base.w64[new[inside]] - ow) > top * (1 + 1e-9)
+    # a hold travelling further than a natural step shows a new in-between pose every frame
+    # (its path frame is the held target): distinct labels, so such a hold is no stutter
+    shown_pose = np.where(held & far, -1 - np.arange(n), new)
     length, s_at = _longest_few(shown_pose)
     clip_len = min((c.stop - c.start for c in analysis.clip_ranges()), default=analysis.n_frames)
     trap_gap = min(TRAP_GAP_S * fps, float(clip_len))
@@ -242,15 +249,8 @@ def _random_play(analysis: Analysis, n: int, seed: int, g: np.ndarray, top: floa
                           kept.size)
     shown = np.zeros(analysis.n_frames, bool)
     shown[new[new >= 0]] = True
-    inside = np.flatnonzero(old >= 0)
-    if inside.size:
-        ow = blending.old_weights(base.w64, new[inside], old[inside], anc[inside])
-        gap = _rms(g, npts, base.w64[new[inside]] - ow)
-        far = gap > top * (1 + 1e-9)
-        ghosts = int((far & ~held[inside]).sum())
-        held_far = int((far & held[inside]).sum())
-    else:
-        ghosts = held_far = 0
+    ghosts = int((far & ~held).sum())
+    held_far = int((far & held).sum())
     unshown = kept[~shown[kept]]
     return {
         "frames": int(n),
