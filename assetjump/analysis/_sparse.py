@@ -466,6 +466,8 @@ def jump_map(
         ar, ac = kr.astype(np.int64), kc.astype(np.int64)
         av, acost = kd / sums[kr], kcost.astype(np.float64)
         if de_options.dead_ends == "future-cost" and de_options.connect:
+            lead = (np.arange(l) - segments.bounds[segments.label, 0] >= de_options.bridge_lead
+                    if de_options.bridge_lead > 0 else None)
             g = jm
             for _ in range(l):
                 n, labels = connected_components(g, directed=True, connection="strong")
@@ -491,6 +493,8 @@ def jump_map(
                     x_lab = int(([x for x in stuck if outdeg[x] == 0] or list(stuck))[0])
                     src_m, tgt_m = labels == x_lab, kmask
                 br, bc, bv = cheapest(src_m, tgt_m, per_row=False)
+                if lead is not None and lead[br].any():  # as deadends.bridge's sources
+                    br, bc, bv = br[lead[br]], bc[lead[br]], bv[lead[br]]
                 if br.size == 0:
                     raise AnalysisError("jump map: components cannot be bridged by any transition")
                 b = int(np.lexsort((bc, br, bv))[0])
