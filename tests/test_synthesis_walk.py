@@ -550,3 +550,48 @@ def test_walk_tables_do_not_keep_the_analysis_alive() -> None:
     del an
     gc.collect()
     assert ref() is None
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_every_blended_step_stays_within_a_quarter_of_the_largest_natural_step(data):
+    """Issue 19's walk rules bound what a viewer sees: a crossfade passes only when its two
+    streams stay within top (b + 1) / 4 of each other, so each of its steps is at most the
+    natural one plus a quarter of top; a hold eases over enough frames for 1.25 top. Only
+    cuts (a blend of 0 frames into a clip's last frame) and holds at their 2 s cap are
+    exempt."""
+    from assetjump.synthesis import blending
+    from assetjump.synthesis.walk import base_for
+
+    l = data.draw(st.integers(min_value=4, max_value=14), label="frames")
+    dense = data.draw(st.lists(st.lists(st.sampled_from([0.0, 0.0, 0.1, 0.5, 1.0, 3.0]),
+                                        min_size=l, max_size=l), min_size=l, max_size=l))
+    p = np.array(dense)
+    np.fill_diagonal(p, 0.0)
+    for f in range(l - 1):
+        p[f, f + 1] += data.draw(st.sampled_from([0.5, 2.0, 8.0]))
+    p[l - 1, 0] += 1.0
+    cut = data.draw(st.integers(min_value=0, max_value=l - 2))
+    clips = (Clip("a", 0, cut), Clip("b", cut, l)) if cut > 1 else ()
+    w = np.asarray(data.draw(st.lists(st.floats(-2, 2, width=32), min_size=2 * l,
+                                      max_size=2 * l)), np.float32).reshape(l, 2)
+    an = hand_analysis(p, weights=w, clips=clips)
+    blend = data.draw(st.sampled_from([1, 2, 3, 5]))
+    seq = generate(an, n_frames=300, seed=data.draw(st.integers(0, 2**32)), blend=blend,
+                   history=data.draw(st.integers(0, 3)), max_blend=5)
+    base = base_for(an)
+    if base.top <= 0:
+        return
+    out = seq.weights.astype(np.float64)
+    steps = np.sqrt((np.diff(out, axis=0) ** 2).sum(axis=1))  # step into output i + 1
+    exempt = np.zeros(steps.shape, bool)
+    tr = seq.transitions
+    hold = blending.holds(base.w64, base.navail, tr["from"], tr["to"], blend, "crossfade",
+                          top=base.top, natural=base.natural)
+    cap = max(2 * base.far_cap, 5, blend)
+    for t, h in zip(tr, hold):
+        s, b = int(t["start"]), int(t["blend"])
+        if (b == 0 and not h) or (h and b >= cap):
+            exempt[max(s - 1, 0):s + b + 1] = True
+    bad = ~exempt & (steps > 1.25 * base.top * (1 + 1e-4) + 1e-5)
+    assert not bad.any(), (np.flatnonzero(bad)[:5], steps[bad][:5] / base.top)
