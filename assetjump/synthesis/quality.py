@@ -380,8 +380,9 @@ def quality_report(analysis: Analysis, *, seed: int = 0, probe: float = 10.0,
     dict
         JSON-able: ``natural_step`` (largest natural step, RMS over vertices),
         ``input_still_s``, ``random`` (pops, stutter_s, trap_s, coverage, ghosting and
-        their details, e.g. ``held_blend_frames``), ``steering`` (None with fewer than 2 clips), ``targets``
-        ``{name: {"value", "limit", "ok"}}`` and ``failures`` (one line per target not met).
+        their details, e.g. ``held_blend_frames``), ``steering`` (None with fewer than 2
+        clips), ``targets`` ``{name: {"value", "limit", "ok"}}`` and ``failures`` (one line
+        per target not met).
 
     Raises
     ------
