@@ -18,8 +18,9 @@ Preparation (once per analysis and options)
 4. Survival table, window ``W = 64``: ``S_f(0) = 1``, ``S_f(k) = S_f(k-1) * p_(f+k-1)`` in
    float64 for ``k = 1 .. W`` (``p`` is 0 for frames without a natural successor).
 5. ``navail(f)``: number of natural steps available from ``f`` (0 without a natural
-   successor, else ``1 + navail(f + 1)``). Blend lengths per jump entry: see
-   :mod:`assetjump.synthesis.blending`. Costs per entry: :func:`transition_cost_matrix`.
+   successor, else ``1 + navail(f + 1)``). Blend lengths and holds per jump entry: see
+   :mod:`assetjump.synthesis.blending` (:func:`~assetjump.synthesis.blending.blend_lengths`,
+   :func:`~assetjump.synthesis.blending.holds`). Costs per entry: :func:`transition_cost_matrix`.
 
 The walk (``m`` = history length, uniforms ``u`` drawn one at a time from the stream of
 :mod:`assetjump.synthesis._rng`)

@@ -558,8 +558,9 @@ function freeTable(base, blend, mode, maxBlend) {
 
 /**
  * Where each kept entry leaves the walk and its edge weight (steering.py landings): a
- * crossfade jump f -> j with blend b continues at L = j + b (freeze, holds: j), or at the first goal frame
- * max(j, lo) when the blend already shows [lo, hi); weight max(cost, 0) + STEP * (L - j + 1).
+ * crossfade jump f -> j with blend b continues at L = j + b (freeze, holds: j), or at the
+ * first goal frame max(j, lo) when the blend already shows [lo, hi); weight
+ * max(cost, 0) + STEP * (L - j + 1).
  */
 function landings(base, lo, hi, blend, mode, maxBlend) {
   const nnz = base.indices.length;
