@@ -105,6 +105,16 @@ def test_report_is_json_and_names_every_target_not_met():
     assert "coverage" in quality.quality_text(rep) and "trap" in quality.quality_text(rep)
 
 
+def test_stutter_is_not_judged_on_a_three_frame_input():
+    # OpenUSD's blendshapes.usda has 3 frames: any window shows at most 3 distinct frames
+    src = data_file("usd", "openusd", "blendshapes.usda")
+    an = aj.analyze(aj.read(src))
+    assert an.n_frames == 3
+    rep = quality_report(an)
+    assert rep["random"]["stutter_s"] > TARGETS["stutter_s"]
+    assert rep["targets"]["stutter_s"]["ok"] and not rep["failures"]
+
+
 def test_trap_reproduced_by_the_paper_and_gone_by_default():
     """A clip that only ever bends further: its last frame's only exit is one frame back."""
     anim = synthetic.non_cyclic()

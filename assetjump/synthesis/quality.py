@@ -48,7 +48,8 @@ eigenframes' Gram matrix (c, c), which is the exact geometric distance of the re
 frames (``G`` is the identity up to rounding for orthonormal eigenframes).
 
 Targets (:data:`TARGETS`): pops <= 1.25, stutter <= 0.5 s (or the input's own longest
-still stretch when longer), trap <= 1 s, ghosting <= 0.5 %, coverage >= 95 % (judged for one-clip
+still stretch when longer; not judged on inputs of at most 3 frames, whose every window
+shows at most 3 distinct frames), trap <= 1 s, ghosting <= 0.5 %, coverage >= 95 % (judged for one-clip
 inputs; reported for all), every pair reached with the 90th percentile of
 ``frames - shortest`` within the blend plus 1 s. Every target not met is named in
 ``failures`` with the measured value.
@@ -399,6 +400,10 @@ def quality_report(analysis: Analysis, *, seed: int = 0, probe: float = 10.0,
     steer = (_steering(analysis, int(seed), float(steer_seconds), options)
              if steering and len(clips) > 1 else None)
     stutter_limit = max(TARGETS["stutter_s"], still)
+    if analysis.n_frames <= 3:
+        # every window of a 3-frame input shows at most 3 distinct frames: the measure
+        # cannot tell stutter from play, so the whole output is allowed
+        stutter_limit = max(stutter_limit, n / float(analysis.frame_rate))
     targets: dict[str, dict[str, Any]] = {
         "pops": {"value": rnd["pops"], "limit": TARGETS["pops"],
                  "ok": rnd["pops"] is not None and rnd["pops"] <= TARGETS["pops"]},
