@@ -49,8 +49,8 @@ frames (``G`` is the identity up to rounding for orthonormal eigenframes).
 
 Targets (:data:`TARGETS`): pops <= 1.25, stutter <= 0.5 s (or the input's own longest
 still stretch when longer; not judged on inputs of at most 3 frames, whose every window
-shows at most 3 distinct frames), trap <= 1 s, ghosting <= 0.5 %, coverage >= 95 % (judged for one-clip
-inputs; reported for all), every pair reached with the 90th percentile of
+shows at most 3 distinct frames), trap <= 1 s, ghosting <= 0.5 %, coverage >= 95 % (judged
+for one-clip inputs; reported for all), every pair reached with the 90th percentile of
 ``frames - shortest`` within the blend plus 1 s. Every target not met is named in
 ``failures`` with the measured value.
 """
