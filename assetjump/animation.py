@@ -145,6 +145,28 @@ def check_parts(parts: Sequence[Part], n_points: int, n_faces: int) -> tuple[Par
     return out
 
 
+def check_looks(looks: Sequence[Any], parts: Sequence[Part],
+                face_vertex_counts: np.ndarray) -> tuple[Any, ...]:
+    """Validate :class:`~assetjump.look.PartLook` records against the parts they colour.
+
+    ``looks`` is empty or holds one look per part, in order, each sized for its part's
+    points and corners; raises :class:`AnimationError` otherwise.
+    """
+    from .look import PartLook
+
+    out = tuple(looks)
+    if not out:
+        return out
+    if len(out) != len(parts):
+        raise AnimationError(f"looks: {len(out)} looks for {len(parts)} parts")
+    corner_end = np.concatenate([[0], np.cumsum(face_vertex_counts, dtype=np.int64)])
+    for look, part in zip(out, parts):
+        if not isinstance(look, PartLook):
+            raise AnimationError(f"looks: expected PartLook, got {type(look).__name__}")
+        look.check(part.n_points, int(corner_end[part.face_stop] - corner_end[part.face_start]))
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class Topology:
     """Polygon connectivity shared by all frames (USD's face-vertex form).
@@ -280,6 +302,12 @@ class Animation:
     parts : tuple of Part
         Which points and faces came from which source mesh; empty when the animation was
         not read from a file (:meth:`part_ranges` then gives one part spanning everything).
+    looks : tuple of PartLook
+        How each part is coloured (:class:`~assetjump.look.PartLook`: base colour,
+        UVs, vertex colours, texture), one per entry of :meth:`part_ranges` in the same
+        order; empty when unknown (renderers then draw a neutral grey). Filled by the
+        readers from the asset's materials; not stored by writers (the written assets keep
+        the source's own materials).
 
     All arrays are stored read-only. Construction validates shapes, dtypes, finite values,
     strictly increasing times and topology index ranges, raising :class:`AnimationError`
@@ -298,6 +326,7 @@ class Animation:
     metadata: Mapping[str, Any] = field(default_factory=dict)
     velocities: np.ndarray | None = None
     parts: tuple[Part, ...] = ()
+    looks: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -396,6 +425,7 @@ class Animation:
             prev_stop = clip.stop
         set_(self, "clips", clips)
         set_(self, "parts", check_parts(self.parts, n_points, counts.shape[0]))
+        set_(self, "looks", check_looks(self.looks, self.part_ranges(), counts))
         set_(self, "name", str(self.name))
         set_(self, "metadata", dict(self.metadata))
 

@@ -516,7 +516,7 @@ def test_visibility_matches_brute_force_ray_casting(seed):
     w, h = 24, 20
     screen = cam.project(pts, w, h)
     setup = raster._tri_setup(screen, tris, w, h, False, False)
-    got = raster._visibility(setup, w, h).reshape(h, w)
+    got = raster._visibility(setup, w, h)[0].reshape(h, w)
     got = np.where(got >= 0, setup["idx"][np.maximum(got, 0)], -1)
     want, robust = ray_cast_ids(pts, tris, cam, w, h)
     assert robust.mean() > 0.5

@@ -249,6 +249,7 @@ def analyze(
         name=animation.name,
         parts=animation.parts,
         transition_costs=costs,
+        looks=animation.looks,
     )
     clock.lap("diagnostics")
     log.info("analysed %s: %d frames x %d points, c=%d, c*=%d, %d transitions, %d loops",

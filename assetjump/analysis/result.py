@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..animation import Clip, Part, Topology, check_parts, whole_part
+from ..animation import Clip, Part, Topology, check_looks, check_parts, whole_part
 from ..errors import AnalysisError, AnimationError
 
 __all__ = ["Analysis", "Loop", "LoopTable", "cycle_frames"]
@@ -195,6 +195,10 @@ class Analysis:
         by :func:`~assetjump.analysis.analyze` and stored by every format. When omitted
         (a hand-made analysis, a file of an older format version) it is recomputed once at
         construction from the stored weights and options.
+    looks : tuple of PartLook
+        The source animation's :attr:`assetjump.Animation.looks` (one per part, or
+        empty), for contact sheets; not stored (written assets keep the source's
+        materials, and reading them back fills the looks again).
     """
 
     mean: np.ndarray
@@ -221,6 +225,7 @@ class Analysis:
     name: str = "analysis"
     parts: tuple[Part, ...] = ()
     transition_costs: Any = None  # scipy.sparse.csr_matrix, like jump_map
+    looks: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
         from . import jumpmap
@@ -229,6 +234,8 @@ class Analysis:
         try:
             object.__setattr__(self, "parts", check_parts(self.parts, self.mean.shape[0],
                                                           self.topology.n_faces))
+            object.__setattr__(self, "looks", check_looks(
+                self.looks, self.part_ranges(), self.topology.face_vertex_counts))
         except AnimationError as exc:
             raise AnalysisError(str(exc)) from None
         # every stored field against the others, before anything (the cost recomputation

@@ -15,13 +15,17 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..animation import Topology
 from ..errors import RenderError
 from .camera import Camera
+
+if TYPE_CHECKING:
+    from .surface import Surface
 
 __all__ = ["Style", "fan_edge_mask", "linear_to_srgb", "render", "srgb_to_linear"]
 
@@ -213,19 +217,27 @@ def _size_class(n: np.ndarray) -> np.ndarray:
     return np.where(n <= 4, n, pow2)
 
 
-def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.ndarray:
-    """Index (into the setup arrays) of the nearest triangle per pixel, -1 where empty.
+AlphaTest = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _visibility(setup: dict[str, np.ndarray], width: int, height: int,
+                alpha_test: AlphaTest | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Index (into the setup arrays) of the nearest triangle per pixel, -1 where empty,
+    and the inverse depth there (float32, 0 where empty).
 
     Triangles are grouped by the size class of their pixel bounding box, so each group is
     one dense (triangles x candidate pixels) block evaluated by broadcasting, without
-    per-fragment gathers.
+    per-fragment gathers. ``alpha_test(setup_index, bary)`` (alpha-masked materials)
+    returns which fragments of the triangles flagged ``setup["masked"]`` survive, from
+    their perspective-correct barycentrics (k, 3).
     """
     n_pix = width * height
     zbuf = np.zeros(n_pix, np.float32)  # inverse depth; 0 = infinitely far
     ids = np.full(n_pix, -1, np.int64)
     n_tri = setup["w"].size
     if n_tri == 0:
-        return ids
+        return ids, zbuf
+    masked = setup.get("masked") if alpha_test is not None else None
     cw, ch = _size_class(setup["w"]), _size_class(setup["h"])
     key = cw * 65536 + ch
     order = np.argsort(key, kind="stable")
@@ -267,11 +279,27 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int) -> np.nda
             rs = _take(r[:, 9:12], tri)
             iz = (np.take(e0, sel) * rs[:, 0] + np.take(e1, sel) * rs[:, 1]
                   + np.take(e2, sel) * rs[:, 2])
+            if masked is not None and alpha_test is not None:
+                setup_idx = _take(order[a:b], tri)
+                test = np.flatnonzero(np.take(masked, setup_idx))
+                if test.size:
+                    ts = _take(sel, test)
+                    bary = np.stack([np.take(e0, ts), np.take(e1, ts), np.take(e2, ts)],
+                                    axis=1) * _take(rs, test)
+                    bary /= np.maximum(_take(iz, test), np.float32(1e-30))[:, None]
+                    drop = _take(test, np.flatnonzero(
+                        ~alpha_test(_take(setup_idx, test), bary)))
+                    if drop.size:
+                        keep = np.ones(sel.size, bool)
+                        keep[drop] = False
+                        sel, tri, iz = sel[keep], tri[keep], iz[keep]
+                        if sel.size == 0:
+                            continue
             pix = np.take(py, sel) * width + np.take(px, sel)
             np.maximum.at(zbuf, pix, iz)
             win = np.flatnonzero(iz >= _take(zbuf, pix))
             np.put(ids, _take(pix, win), _take(order[a:b], _take(tri, win)))
-    return ids
+    return ids, zbuf
 
 
 def winding_flipped(points: np.ndarray, triangles: np.ndarray, normals: np.ndarray) -> bool:
@@ -294,7 +322,8 @@ def winding_flipped(points: np.ndarray, triangles: np.ndarray, normals: np.ndarr
 def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int, height: int,
            normals: np.ndarray | None = None, style: Style | None = None,
            edge_mask: np.ndarray | None = None,
-           flipped: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+           flipped: bool | None = None,
+           surface: Surface | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Render one frame of a triangle mesh.
 
     Parameters
@@ -314,6 +343,12 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     flipped : bool, optional
         Whether the normals point against the winding (see :func:`winding_flipped`);
         detected from this frame when None.
+    surface : Surface, optional
+        Per-triangle materials (:func:`assetjump.render.surface.build_surface`): the
+        base colour (factor x vertex colour x texture at perspective-correct UVs) replaces
+        ``style.color`` on triangles with a material; alpha-masked materials drop
+        fragments below their cutoff, blended ones are composited (the nearest blended
+        layer) over the opaque image.
 
     Returns
     -------
@@ -361,13 +396,92 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         flip = winding_flipped(pts, tris_v, nrm) if flipped is None else bool(flipped)
 
     setup = _tri_setup(screen, tris_v, big_w, big_h, style.backfaces == "cull", flip)
-    ids = _visibility(setup, big_w, big_h)
+    # index of each setup triangle in the caller's triangle list
+    glob = _take(tri_sel, setup["idx"])
+    alpha_test = None
+    blend_setup = None
+    if surface is not None:
+        if surface.material.shape != (tris.shape[0],):
+            raise RenderError(f"surface: expected {tris.shape[0]} triangle materials, got "
+                              f"{surface.material.shape}")
+        masked = _take(surface.mode_mask("MASK"), glob)
+        if masked.any():
+            setup["masked"] = masked
+            cutoff = np.array([m.alpha_cutoff for m in surface.materials], np.float32)
+
+            def alpha_test(idx: np.ndarray, bary: np.ndarray) -> np.ndarray:
+                t = _take(glob, idx)
+                _, a = _surface_albedo(surface, t, bary)
+                return a >= np.take(cutoff, np.take(surface.material, t))
+
+        blend = _take(surface.mode_mask("BLEND"), glob)
+        if blend.any():
+            # one transparent layer: the nearest blended surface over the opaque image
+            blend_setup = _setup_subset(setup, blend)
+            setup = _setup_subset(setup, ~blend)
+    ids, zbuf = _visibility(setup, big_w, big_h, alpha_test)
     linear = np.empty((big_h * big_w, 3), np.float32)
     linear[:] = srgb_to_linear(np.array(style.background, np.float32))
     cover = np.zeros(big_h * big_w, np.float32)
+    frame = _Frame(pts, tris, tris_v, tri_sel, nrm_view, rot, camera, big_w, big_h, ss,
+                   style, edge_mask, surface)
     q = np.flatnonzero(ids >= 0)
     if q.size:
-        t = _take(ids, q)
+        shade, _ = frame.shade(setup, q, _take(ids, q))
+        linear[q] = shade
+        np.put(cover, q, 1.0)
+    if blend_setup is not None:
+        ids_b, zbuf_b = _visibility(blend_setup, big_w, big_h)
+        qb = np.flatnonzero((ids_b >= 0) & (zbuf_b > zbuf))
+        if qb.size:
+            shade, a = frame.shade(blend_setup, qb, _take(ids_b, qb))
+            a = np.clip(a, 0.0, 1.0)[:, None]
+            linear[qb] = shade * a + _take(linear, qb) * (1 - a)
+            np.put(cover, qb, np.maximum(_take(cover, qb), a[:, 0]))
+    img = linear.reshape(big_h, big_w, 3)
+    alpha = cover.reshape(big_h, big_w)
+    if ss > 1:
+        img = _downsample(img, ss)
+        alpha = _downsample(alpha, ss)
+    return linear_to_srgb(img), alpha.astype(np.float32)
+
+
+def _surface_albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    from .surface import albedo
+
+    return albedo(surface, tri, bary)
+
+
+def _setup_subset(setup: dict[str, np.ndarray], keep: np.ndarray) -> dict[str, np.ndarray]:
+    """The setup arrays of the triangles where ``keep`` (bool, per setup triangle)."""
+    sel = np.flatnonzero(keep)
+    return {k: _take(v, sel) for k, v in setup.items()}
+
+
+@dataclass
+class _Frame:
+    """What shading the visible pixels of one frame needs."""
+
+    pts: np.ndarray
+    tris: np.ndarray
+    tris_v: np.ndarray
+    tri_sel: np.ndarray
+    nrm_view: np.ndarray | None
+    rot: np.ndarray
+    camera: Camera
+    big_w: int
+    big_h: int
+    ss: int
+    style: Style
+    edge_mask: np.ndarray | None
+    surface: Surface | None
+
+    def shade(self, setup: dict[str, np.ndarray], q: np.ndarray, t: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Linear colour (k, 3) float32 and alpha (k,) of pixels ``q`` showing setup
+        triangles ``t``."""
+        style, big_w, big_h = self.style, self.big_w, self.big_h
         r = _take(setup["coef"], t)
         cx = (q % big_w) + 0.5
         cy = (q // big_w) + 0.5
@@ -377,8 +491,10 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         np.maximum(e, 0.0, out=e)
         persp = (e * r[:, 9:12]).astype(np.float32)
         persp /= persp[:, 0:1] + persp[:, 1:2] + persp[:, 2:3]
-        corner = _take(tris_v, _take(setup["idx"], t))  # (q, 3) vertex indices
+        setup_idx = _take(setup["idx"], t)
+        corner = _take(self.tris_v, setup_idx)  # (q, 3) vertex indices
         front = _take(setup["front"], t)
+        nrm_view = self.nrm_view
         if nrm_view is not None:
             n = (persp[:, 0:1] * _take(nrm_view, corner[:, 0])
                  + persp[:, 1:2] * _take(nrm_view, corner[:, 1])
@@ -386,12 +502,12 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
             # the surface seen from behind is lit from its other side
             n *= np.where(front, np.float32(1), np.float32(-1))[:, None]
         else:
-            pv = pts @ rot.T
+            pv = self.pts @ self.rot.T
             a, b, c = (_take(pv, corner[:, k]) for k in range(3))
             n = np.cross(b - a, c - a)
         n = _normalize(n)
         # view ray per pixel (view space, camera at the origin looking down -z)
-        f = camera.focal()
+        f = self.camera.focal()
         aspect = big_w / big_h
         ray = np.stack([(cx / big_w * 2.0 - 1.0) * aspect / f, (1.0 - cy / big_h * 2.0) / f,
                         -np.ones_like(cx)], axis=1).astype(np.float32)
@@ -406,6 +522,12 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
             albedo = np.where(front[:, None], base[None], back[None])
         else:
             albedo = np.broadcast_to(base, (q.size, 3))
+        alpha = np.ones(q.size, np.float32)
+        if self.surface is not None:
+            # parts with a look show it on both sides (as their material does)
+            rgb, alpha = _surface_albedo(self.surface, _take(self.tri_sel, setup_idx), persp)
+            alpha = np.where(np.isnan(alpha), np.float32(1), alpha)
+            albedo = np.where(np.isnan(rgb), albedo, rgb)
         shade = albedo * (np.float32(style.ambient)
                           + np.float32(1.0 - style.ambient) * diffuse)[:, None]
         if style.shading == "phong" and style.specular > 0:
@@ -414,27 +536,21 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
             spec *= (n @ key) > 0
             shade = shade + (np.float32(style.specular) * spec)[:, None]
         if style.wireframe:
-            mask = np.ones((tris.shape[0], 3), bool) if edge_mask is None else np.asarray(
-                edge_mask, bool)
+            tris = self.tris
+            mask = np.ones((tris.shape[0], 3), bool) if self.edge_mask is None else np.asarray(
+                self.edge_mask, bool)
             if mask.shape != (tris.shape[0], 3):
                 raise RenderError(f"edge_mask: expected shape {(tris.shape[0], 3)}, got "
                                   f"{mask.shape}")
-            mask = _take(_take(mask, tri_sel), _take(setup["idx"], t))
+            mask = _take(_take(mask, self.tri_sel), setup_idx)
             # distance in pixels to edge k: edge function / edge length
             length = np.stack([np.hypot(r[:, 3 * k], r[:, 3 * k + 1]) for k in range(3)], axis=1)
             dist = np.where(mask, e / np.maximum(length, 1e-20), np.inf).min(axis=1)
-            half_w = 0.5 * style.wire_width * ss
+            half_w = 0.5 * style.wire_width * self.ss
             line = np.clip(half_w + 0.5 - dist, 0.0, 1.0)[:, None]
             wire = srgb_to_linear(np.array(style.wire_color, np.float32))
             shade = shade * (1.0 - line) + wire[None] * line
-        linear[q] = shade.astype(np.float32)
-        np.put(cover, q, 1.0)
-    img = linear.reshape(big_h, big_w, 3)
-    alpha = cover.reshape(big_h, big_w)
-    if ss > 1:
-        img = _downsample(img, ss)
-        alpha = _downsample(alpha, ss)
-    return linear_to_srgb(img), alpha.astype(np.float32)
+        return shade.astype(np.float32), alpha.astype(np.float32)
 
 
 def _idle_cpus() -> int:
@@ -454,7 +570,8 @@ def _idle_cpus() -> int:
 def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, size: int,
                   normals: np.ndarray | None = None, style: Style | None = None,
                   edge_mask: np.ndarray | None = None, threads: int | None = None,
-                  flipped: bool | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+                  flipped: bool | None = None, surface: Surface | None = None
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Render several frames (same camera and style), in parallel threads.
 
     Parameters
@@ -470,6 +587,8 @@ def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, siz
         Whether the triangles wind against the normals (:func:`winding_flipped`); default
         decided on the first frame. Callers rendering one sequence in batches decide it
         once, so every batch shades alike.
+    surface : Surface, optional
+        Materials, as for :func:`render`.
 
     Returns
     -------
@@ -486,7 +605,8 @@ def render_frames(points: np.ndarray, triangles: np.ndarray, camera: Camera, siz
 
     def one(i: int) -> tuple[np.ndarray, np.ndarray]:
         return render(points[i], triangles, camera, size, size,
-                      None if normals is None else normals[i], style, edge_mask, flipped)
+                      None if normals is None else normals[i], style, edge_mask, flipped,
+                      surface)
 
     if workers == 1:
         return [one(i) for i in range(n)]

@@ -19,13 +19,14 @@ from ._image import write_image
 from ._text import Label, draw_labels, text_width
 from .camera import Camera, fit_camera
 from .raster import Style, fan_edge_mask, render_frames, winding_flipped
+from .surface import build_surface
 
 log = logging.getLogger("assetjump.render")
 
 __all__ = ["contact_sheet", "pick_frames", "render_cells"]
 
 _VIEW_OPTIONS = ("azimuth", "elevation", "fov", "up_axis")
-_SHEET_OPTIONS = ("labels", "title", "threads", "camera", "source_frames")
+_SHEET_OPTIONS = ("labels", "title", "threads", "camera", "source_frames", "looks")
 
 
 def pick_frames(n_frames: int, count: int = 16, frames: Iterable[int] | None = None) -> np.ndarray:
@@ -78,6 +79,8 @@ class _Source:
     labels: Callable[[int], tuple[str, str]]
     provenance: dict[str, Any]
     source_frames: np.ndarray | None = None
+    parts: tuple[Any, ...] = ()
+    looks: tuple[Any, ...] = ()
 
     def short_label(self, i: int) -> str:
         """Frame number, and ``>source`` (``>b`` in a blend) for sequences."""
@@ -120,7 +123,8 @@ def _animation_source(anim: Animation) -> _Source:
         return f"frame {i}", f"{clip}{anim.times[i]:.3f} s"
 
     return _Source("animation", anim.name, anim.n_frames, anim.topology, lo, hi,
-                   dict(anim.metadata), geometry, labels, {})
+                   dict(anim.metadata), geometry, labels, {}, None, anim.part_ranges(),
+                   anim.looks)
 
 
 def _axis_bounds(points: np.ndarray, reduce: Any) -> np.ndarray:
@@ -152,7 +156,7 @@ def _reconstructed_source(analysis: Any, weights: np.ndarray, kind: str,
         return anim.points, nrm
 
     return _Source(kind, analysis.name, int(w.shape[0]), topo, lo, hi, dict(analysis.metadata),
-                   geometry, labels, {})
+                   geometry, labels, {}, None, analysis.part_ranges(), analysis.looks)
 
 
 def _source(obj: Any, source_frames: Any = None) -> _Source:
@@ -241,7 +245,8 @@ def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
         Cell size in pixels.
     **opts
         :class:`~assetjump.render.raster.Style` fields, and ``azimuth``, ``elevation``,
-        ``fov``, ``up_axis``, ``camera`` (a :class:`Camera`), ``threads``.
+        ``fov``, ``up_axis``, ``camera`` (a :class:`Camera`), ``threads``, ``looks``
+        (see :func:`contact_sheet`).
 
     Returns
     -------
@@ -282,6 +287,8 @@ def _render_batches(src: _Source, idx: np.ndarray, size: int, style: Style, cam:
     """``(position in idx, rgb)`` of every frame, a batch of frames at a time."""
     tris = src.topology.triangles()
     mask = fan_edge_mask(src.topology) if style.wireframe else None
+    looks = sheet.get("looks", src.looks)
+    surface = build_surface(src.topology, src.parts, tuple(looks or ()))
     flipped = None  # the winding is decided once, on the first frame, for every batch
     for start in range(0, idx.size, _BATCH):
         batch = idx[start:start + _BATCH]
@@ -289,9 +296,17 @@ def _render_batches(src: _Source, idx: np.ndarray, size: int, style: Style, cam:
         if flipped is None and nrm is not None and batch.size:
             flipped = winding_flipped(pts[0], tris, nrm[0])
         rendered = render_frames(pts, tris, cam, size, nrm, style, mask,
-                                 threads=sheet.get("threads"), flipped=flipped)
+                                 threads=sheet.get("threads"), flipped=flipped,
+                                 surface=surface)
         for k, (rgb, _) in enumerate(rendered):
             yield start + k, rgb
+
+
+def _look_summary(looks: tuple[Any, ...]) -> dict[str, int]:
+    """How many parts the sheet drew with a look, a texture, vertex colours."""
+    return {"parts": len(looks),
+            "textured": sum(1 for lk in looks if lk.texture is not None and lk.uv is not None),
+            "vertex_colors": sum(1 for lk in looks if lk.colors is not None)}
 
 
 def _render(src: _Source, idx: np.ndarray, size: int, style: Style, view: dict[str, Any],
@@ -330,7 +345,9 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         (see :class:`~assetjump.render.raster.Style`); view options ``azimuth``,
         ``elevation``, ``fov``, ``up_axis``, ``camera``; ``labels`` and ``title``
         (default True); ``threads``; ``source_frames`` (int array, one per frame) to
-        label an Animation baked from a generated sequence like a Sequence.
+        label an Animation baked from a generated sequence like a Sequence; ``looks``
+        (a tuple of :class:`~assetjump.look.PartLook`, one per part) to override the
+        object's own ``looks``, ``()`` for the plain grey style colour.
 
     Returns
     -------
@@ -346,6 +363,11 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
     -----
     The camera is fitted once to the bounds of all frames, so the framing is the same in
     every cell. The same input and options give the same pixels (and file bytes).
+
+    Parts are drawn with their look (``obj.looks``, filled by the readers from the
+    asset's materials: base colour factor, vertex colours, base-colour texture at
+    perspective-correct UVs, alpha mask and blend) times the style's lighting; parts
+    without a look, and animations without looks, use ``color``.
     """
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 16 <= size <= 4096:
         raise RenderError(f"size: expected an integer 16..4096, got {size!r}")
@@ -406,6 +428,7 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         "frames": [int(i) for i in idx],
         "count": int(count), "size": int(size), "columns": cols,
         "camera": cam.to_json(), "style": style.to_json(),
+        "looks": _look_summary(tuple(sheet.get("looks", src.looks) or ())),
     }
     recorded = sheet.get("source_frames")
     if recorded is None and src.kind == "sequence":

@@ -80,5 +80,10 @@ class Sequence:
         """The analysis's part table (which points belong to which source mesh)."""
         return self.analysis.parts
 
+    @property
+    def looks(self) -> tuple[Any, ...]:
+        """The analysis's part looks (:attr:`assetjump.Animation.looks`)."""
+        return self.analysis.looks
+
     def __len__(self) -> int:
         return self.n_frames

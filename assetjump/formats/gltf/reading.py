@@ -553,7 +553,8 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
         (and ``node``, ``mesh``, ``node_name``, ``mesh_name`` for a one-node read),
         ``up_axis`` "Y", ``meters_per_unit`` 1.0, ``skinned``, ``space``, ``clip_times``
         (per clip: name, animation index, start and stop time in seconds),
-        ``morph_targets``.
+        ``morph_targets``; ``looks`` from the parts' materials
+        (:func:`.look.part_looks`; textures decoded when first drawn).
     """
     p = Path(path)
     if world_space is not None:
@@ -684,11 +685,12 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
     else:
         name = p.stem
     from ...errors import AnimationError
+    from .look import part_looks
 
     try:
         return Animation(points, counts, indices, times=times, frame_rate=rate,
                          normals=normals, clips=tuple(clips), name=str(name), metadata=meta,
-                         parts=parts)
+                         parts=parts, looks=part_looks(doc, parts))
     except AnimationError as exc:
         raise ReadError(exc.message, p) from None
 

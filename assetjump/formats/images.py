@@ -1,0 +1,104 @@
+"""Decoding texture images (PNG, JPEG, ... anything OpenImageIO reads) for part looks.
+
+Readers hand the bytes (a GLB bufferView, a data URI, a usdz member) or a checked file path
+to :func:`decode_image`; the renderer gets float pixels and never sees a file.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import MissingDependencyError, ReadError
+
+__all__ = ["MAX_IMAGE_PIXELS", "decode_image"]
+
+#: largest texture decoded (width x height); bigger images are refused, not allocated
+MAX_IMAGE_PIXELS = 1 << 26
+
+_MAGIC = ((b"\x89PNG", ".png"), (b"\xff\xd8", ".jpg"), (b"RIFF", ".webp"), (b"GIF8", ".gif"),
+          (b"BM", ".bmp"), (b"II*\x00", ".tif"), (b"MM\x00*", ".tif"), (b"\x76\x2f\x31\x01", ".exr"))
+
+
+def _suffix(data: bytes, hint: str) -> str:
+    for magic, suffix in _MAGIC:
+        if data.startswith(magic):
+            return suffix
+    return hint or ".png"
+
+
+def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = None,
+                 file: Path | None = None, hint: str = "") -> np.ndarray:
+    """Decode an image to RGBA floats.
+
+    Parameters
+    ----------
+    source : Path
+        The asset the image belongs to (named in errors).
+    what : str
+        Which image ("images[0]", "texture tex.png"), named in errors.
+    data : bytes, optional
+        Encoded image bytes (embedded images).
+    file : Path, optional
+        An image file already checked to lie inside the asset's folder.
+    hint : str
+        Suffix to try when the bytes' signature is not recognised (".png").
+
+    Returns
+    -------
+    ndarray of float32, shape (height, width, 4)
+        Values as stored (sRGB-encoded colour), in [0, 1]; grey expanded to RGB, alpha 1
+        when the image has none.
+
+    Raises
+    ------
+    ReadError
+        The image cannot be decoded or is larger than :data:`MAX_IMAGE_PIXELS`.
+    """
+    try:
+        import OpenImageIO as oiio
+    except ImportError as exc:  # pragma: no cover - a hard dependency
+        raise MissingDependencyError(f"OpenImageIO is needed to read textures ({exc})") from None
+    if data is None and file is None:
+        raise ReadError(f"{what}: no image data", source)
+    with tempfile.TemporaryDirectory(prefix="assetjump-image-") as tmp:
+        if file is None:
+            assert data is not None
+            raw = bytes(data)
+            if not raw:
+                raise ReadError(f"{what}: the image is empty", source)
+            path = Path(tmp) / f"image{_suffix(raw[:8], hint)}"
+            path.write_bytes(raw)
+        else:
+            path = file
+        inp = oiio.ImageInput.open(os.fspath(path))
+        if inp is None:
+            message = oiio.geterror().strip().splitlines()
+            raise ReadError(f"{what}: cannot decode the image ({message[0] if message else 'unknown format'})",
+                            source)
+        try:
+            spec = inp.spec()
+            w, h, nch = int(spec.width), int(spec.height), int(spec.nchannels)
+            if w < 1 or h < 1 or nch < 1 or w * h > MAX_IMAGE_PIXELS:
+                raise ReadError(f"{what}: image of {w}x{h} pixels refused (limit "
+                                f"{MAX_IMAGE_PIXELS} pixels)", source)
+            px = inp.read_image(0, 0, 0, nch, oiio.FLOAT)
+            if px is None:
+                raise ReadError(f"{what}: cannot decode the image ({inp.geterror()})", source)
+        finally:
+            inp.close()
+    px = np.asarray(px, np.float32).reshape(h, w, nch)
+    out = np.ones((h, w, 4), np.float32)
+    if nch <= 2:
+        out[..., :3] = px[..., :1]
+        if nch == 2:
+            out[..., 3] = px[..., 1]
+    else:
+        out[..., :3] = px[..., :3]
+        if nch >= 4:
+            out[..., 3] = px[..., 3]
+    np.clip(out, 0.0, 1.0, out=out)
+    return out

@@ -1,0 +1,177 @@
+"""What an asset's parts look like: the small record readers hand to the renderer.
+
+Readers (``formats/gltf/look.py``, ``formats/usd/look.py``) fill one :class:`PartLook` per
+:class:`~assetjump.animation.Part`; the renderer (``render/surface.py``) turns them into
+per-triangle colours. Neither side knows the other's files or pixels: this module holds
+only numbers and a lazily decoded image handle, so ``analysis/`` may carry it too.
+
+Conventions
+-----------
+- Colours are linear (not sRGB-encoded) RGBA in [0, 1], as glTF's ``baseColorFactor``,
+  ``COLOR_0`` and USD's ``diffuseColor`` / ``displayColor`` are.
+- Texture coordinates follow glTF: ``(0, 0)`` is the top-left corner of the image, ``v``
+  grows downwards (USD's ``st`` is converted by its reader: ``v = 1 - t``).
+- Texture pixels are decoded to float32 RGBA in [0, 1] as stored (sRGB-encoded for a
+  colour texture; :attr:`Texture.srgb` says so).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import AnimationError
+
+__all__ = ["WRAPS", "PartLook", "Texture"]
+
+#: texture wrap modes (glTF sampler wrapS / wrapT, USD UsdUVTexture wrapS / wrapT)
+WRAPS = ("repeat", "mirror", "clamp")
+
+_ALPHA_MODES = ("OPAQUE", "MASK", "BLEND")
+_PER = ("point", "corner")
+
+
+@dataclass(frozen=True, eq=False)
+class Texture:
+    """A base-colour image, decoded on first use and then kept.
+
+    Parameters
+    ----------
+    name : str
+        Where the image comes from, for messages ("images[0] of Fox.glb").
+    load : callable
+        ``load()`` returns the pixels: ndarray of float32, shape (height, width, 4), values
+        in [0, 1] (grey and RGB images expanded, alpha 1 when absent). It raises an
+        :class:`~assetjump.errors.AssetJumpError` naming the file when the image cannot be
+        read.
+    wrap_s, wrap_t : {"repeat", "mirror", "clamp"}
+        Behaviour outside [0, 1] along u and v.
+    transform : ndarray of float32, shape (3, 3), optional
+        Affine map applied to ``(u, v, 1)`` before sampling (``KHR_texture_transform``);
+        identity by default.
+    srgb : bool
+        The stored values are sRGB-encoded (colour textures are).
+    """
+
+    name: str
+    load: Callable[[], np.ndarray]
+    wrap_s: str = "repeat"
+    wrap_t: str = "repeat"
+    transform: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
+    srgb: bool = True
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    _lock: Any = field(default_factory=threading.Lock, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("wrap_s", "wrap_t"):
+            if getattr(self, name) not in WRAPS:
+                raise AnimationError(f"texture {self.name}: {name} must be one of {WRAPS}, "
+                                     f"got {getattr(self, name)!r}")
+        m = np.asarray(self.transform, np.float32)
+        if m.shape != (3, 3) or not np.isfinite(m).all():
+            raise AnimationError(f"texture {self.name}: transform must be a finite 3x3 "
+                                 f"matrix, got shape {m.shape}")
+        object.__setattr__(self, "transform", m)
+
+    def pixels(self) -> np.ndarray:
+        """The decoded image, ndarray of float32, shape (height, width, 4), read-only."""
+        with self._lock:  # sheets render frames in threads; decode once
+            if "pixels" not in self._cache:
+                px = np.ascontiguousarray(self.load(), dtype=np.float32)
+                if px.ndim != 3 or px.shape[2] != 4 or px.shape[0] < 1 or px.shape[1] < 1:
+                    raise AnimationError(f"texture {self.name}: decoded to shape {px.shape}, "
+                                         "expected (height, width, 4)")
+                px.setflags(write=False)
+                self._cache["pixels"] = px
+            return self._cache["pixels"]
+
+
+def _per_array(value: Any, n_cols: int, name: str, part: str) -> np.ndarray | None:
+    if value is None:
+        return None
+    arr = np.ascontiguousarray(value, dtype=np.float32)
+    if arr.ndim != 2 or arr.shape[1] != n_cols:
+        raise AnimationError(f"look of {part!r}: {name} must have shape (n, {n_cols}), got "
+                             f"{arr.shape}")
+    if not np.isfinite(arr).all():
+        raise AnimationError(f"look of {part!r}: {name} holds NaN or Inf")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class PartLook:
+    """How one part is coloured (glTF material + attributes, USD bound material + primvars).
+
+    Parameters
+    ----------
+    part : str
+        The :attr:`Part.name <assetjump.animation.Part.name>` this look belongs to.
+    base_color : ndarray of float32, shape (4,)
+        Linear RGBA factor (glTF ``baseColorFactor``; USD ``diffuseColor`` and
+        ``opacity``); multiplies the texture and the vertex colours.
+    uv : ndarray of float32, shape (n, 2), optional
+        Texture coordinates, glTF orientation (see the module notes). ``n`` is the part's
+        point count (``uv_per="point"``) or its corner count, one per entry of
+        ``face_vertex_indices`` in the part's face range (``uv_per="corner"``, USD
+        faceVarying primvars).
+    uv_per : {"point", "corner"}
+    colors : ndarray of float32, shape (n, 4), optional
+        Linear RGBA vertex colours (glTF ``COLOR_0``, USD ``displayColor`` with
+        ``displayOpacity``), per point or per corner as ``colors_per`` says.
+    colors_per : {"point", "corner"}
+    texture : Texture, optional
+        The base-colour texture sampled at ``uv`` (ignored when ``uv`` is None).
+    alpha_mode : {"OPAQUE", "MASK", "BLEND"}
+        glTF alpha mode: alpha ignored, alpha tested against ``alpha_cutoff``, or blended.
+    alpha_cutoff : float
+    double_sided : bool
+    """
+
+    part: str
+    base_color: np.ndarray = field(default_factory=lambda: np.ones(4, np.float32))
+    uv: np.ndarray | None = None
+    uv_per: str = "point"
+    colors: np.ndarray | None = None
+    colors_per: str = "point"
+    texture: Texture | None = None
+    alpha_mode: str = "OPAQUE"
+    alpha_cutoff: float = 0.5
+    double_sided: bool = False
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        base = np.asarray(self.base_color, np.float32).reshape(-1)
+        if base.shape == (3,):
+            base = np.append(base, np.float32(1.0))
+        if base.shape != (4,) or not np.isfinite(base).all():
+            raise AnimationError(f"look of {self.part!r}: base_color must be 4 finite numbers")
+        base = np.clip(base, 0.0, 1.0)
+        base.setflags(write=False)
+        set_(self, "base_color", base)
+        set_(self, "uv", _per_array(self.uv, 2, "uv", self.part))
+        set_(self, "colors", _per_array(self.colors, 4, "colors", self.part))
+        for name in ("uv_per", "colors_per"):
+            if getattr(self, name) not in _PER:
+                raise AnimationError(f"look of {self.part!r}: {name} must be one of {_PER}")
+        if self.alpha_mode not in _ALPHA_MODES:
+            raise AnimationError(f"look of {self.part!r}: alpha_mode must be one of "
+                                 f"{_ALPHA_MODES}, got {self.alpha_mode!r}")
+        if self.texture is not None and not isinstance(self.texture, Texture):
+            raise AnimationError(f"look of {self.part!r}: texture must be a Texture")
+        set_(self, "alpha_cutoff", float(self.alpha_cutoff))
+        set_(self, "double_sided", bool(self.double_sided))
+
+    def check(self, n_points: int, n_corners: int) -> None:
+        """Raise :class:`AnimationError` unless the arrays fit a part of ``n_points`` points
+        and ``n_corners`` face corners."""
+        for name, per in (("uv", self.uv_per), ("colors", self.colors_per)):
+            arr = getattr(self, name)
+            want = n_points if per == "point" else n_corners
+            if arr is not None and arr.shape[0] != want:
+                raise AnimationError(f"look of {self.part!r}: {name} has {arr.shape[0]} rows "
+                                     f"for {want} {per}s")

@@ -1,0 +1,262 @@
+"""Part looks (:mod:`assetjump.look`) as per-triangle data the rasterizer shades with.
+
+:func:`build_surface` runs once per sheet: it expands every part's UVs and vertex colours
+to the three corners of each of its triangles (the fan triangulation of
+:meth:`Topology.triangles <assetjump.animation.Topology.triangles>`), and decodes and
+linearises each texture once. :func:`albedo` then gives the base colour at shaded pixels
+from perspective-correct barycentrics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..animation import Part, Topology
+from ..errors import AssetJumpError, RenderError
+from ..look import PartLook
+
+__all__ = ["Material", "Surface", "albedo", "build_surface", "sample_texture"]
+
+
+@dataclass(frozen=True, eq=False)
+class Material:
+    """One part's colouring, ready to shade.
+
+    Attributes
+    ----------
+    factor : ndarray of float32, shape (4,)
+        Linear RGBA base colour factor.
+    texture : ndarray of float32, shape (h, w, 4) or None
+        Linear RGB (sRGB decoded) and alpha.
+    wrap : tuple of str
+        (wrap_s, wrap_t), see :data:`assetjump.look.WRAPS`.
+    transform : ndarray of float32, shape (3, 3)
+        UV transform applied before sampling.
+    alpha_mode : str
+    alpha_cutoff : float
+    """
+
+    factor: np.ndarray
+    texture: np.ndarray | None
+    wrap: tuple[str, str]
+    transform: np.ndarray
+    alpha_mode: str
+    alpha_cutoff: float
+
+
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """Per-triangle material data for :func:`assetjump.render.raster.render`.
+
+    Attributes
+    ----------
+    material : ndarray of int32, shape (n_triangles,)
+        Index into ``materials``; -1 draws the style's colour (no look).
+    uv : ndarray of float32, shape (n_triangles, 3, 2) or None
+        Texture coordinates at each triangle corner (zeros where a part has none).
+    color : ndarray of float32, shape (n_triangles, 3, 4) or None
+        Linear RGBA vertex colours at each corner (ones where a part has none).
+    materials : tuple of Material
+    """
+
+    material: np.ndarray
+    uv: np.ndarray | None
+    color: np.ndarray | None
+    materials: tuple[Material, ...]
+
+    def mode_mask(self, mode: str) -> np.ndarray:
+        """Which triangles use a material of alpha ``mode``, bool (n_triangles,)."""
+        ids = [i for i, m in enumerate(self.materials) if m.alpha_mode == mode]
+        if not ids:
+            return np.zeros(self.material.shape, bool)
+        return np.isin(self.material, ids)
+
+
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    from .raster import srgb_to_linear
+
+    return srgb_to_linear(c)
+
+
+def _triangle_corners(topology: Topology) -> np.ndarray:
+    """Positions in ``face_vertex_indices`` of each triangle's corners, int64 (n_tri, 3),
+    in :meth:`Topology.triangles` order."""
+    counts = topology.face_vertex_counts.astype(np.int64)
+    if counts.size == 0:
+        return np.zeros((0, 3), np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    ntri = counts - 2
+    face = np.repeat(np.arange(counts.size), ntri)
+    local = np.arange(face.size) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+    base = starts[face]
+    return np.stack([base, base + local + 1, base + local + 2], axis=1)
+
+
+def build_surface(topology: Topology, parts: Sequence[Part],
+                  looks: Sequence[PartLook]) -> Surface | None:
+    """Per-triangle colouring of a mesh from its parts' looks.
+
+    Parameters
+    ----------
+    topology : Topology
+    parts : sequence of Part
+        The part table (``part_ranges()``); faces outside every part keep the style colour.
+    looks : sequence of PartLook
+        One per part, in order, or empty.
+
+    Returns
+    -------
+    Surface or None
+        None when there are no looks (the style's colour everywhere).
+
+    Raises
+    ------
+    RenderError
+        A texture that cannot be decoded (the message names it and the part).
+    """
+    if not looks:
+        return None
+    if len(looks) != len(parts):
+        raise RenderError(f"looks: {len(looks)} looks for {len(parts)} parts")
+    counts = topology.face_vertex_counts.astype(np.int64)
+    fvi = topology.face_vertex_indices.astype(np.int64)
+    n_corners = fvi.size
+    corner_of = _triangle_corners(topology)
+    tri_start = np.concatenate([[0], np.cumsum(counts - 2)])
+    corner_start = np.concatenate([[0], np.cumsum(counts)])
+    material = np.full(corner_of.shape[0], -1, np.int32)
+    any_uv = any(lk.uv is not None and lk.texture is not None for lk in looks)
+    any_color = any(lk.colors is not None for lk in looks)
+    uv_c = np.zeros((n_corners, 2), np.float32) if any_uv else None
+    col_c = np.ones((n_corners, 4), np.float32) if any_color else None
+    decoded: dict[int, np.ndarray] = {}
+    materials: list[Material] = []
+    for part, look in zip(parts, looks):
+        c0, c1 = int(corner_start[part.face_start]), int(corner_start[part.face_stop])
+        t0, t1 = int(tri_start[part.face_start]), int(tri_start[part.face_stop])
+        tex = None
+        if look.texture is not None and look.uv is not None:
+            key = id(look.texture)
+            if key not in decoded:
+                try:
+                    px = look.texture.pixels()
+                except AssetJumpError as exc:
+                    raise RenderError(f"part {part.name!r}: {exc.message}",
+                                      getattr(exc, "path", None)) from None
+                lin = np.array(px, np.float32)
+                if look.texture.srgb:
+                    lin[..., :3] = _srgb_to_linear(lin[..., :3])
+                decoded[key] = lin
+            tex = decoded[key]
+            assert uv_c is not None
+            uv_c[c0:c1] = _per_corner(look.uv, look.uv_per, fvi[c0:c1] - part.point_start)
+        if look.colors is not None:
+            assert col_c is not None
+            col_c[c0:c1] = _per_corner(look.colors, look.colors_per,
+                                       fvi[c0:c1] - part.point_start)
+        material[t0:t1] = len(materials)
+        texture = look.texture
+        materials.append(Material(
+            look.base_color, tex,
+            (texture.wrap_s, texture.wrap_t) if texture is not None else ("repeat", "repeat"),
+            texture.transform if texture is not None else np.eye(3, dtype=np.float32),
+            look.alpha_mode, look.alpha_cutoff))
+    uv = np.take(uv_c, corner_of, axis=0) if uv_c is not None else None
+    color = np.take(col_c, corner_of, axis=0) if col_c is not None else None
+    return Surface(material, uv, color, tuple(materials))
+
+
+def _per_corner(values: np.ndarray, per: str, local_points: np.ndarray) -> np.ndarray:
+    if per == "corner":
+        return values
+    return np.take(values, local_points, axis=0)
+
+
+def _wrap(i: np.ndarray, n: int, mode: str) -> np.ndarray:
+    if mode == "clamp":
+        return np.clip(i, 0, n - 1)
+    if mode == "mirror":
+        m = np.mod(i, 2 * n)
+        return np.where(m < n, m, 2 * n - 1 - m)
+    return np.mod(i, n)
+
+
+def sample_texture(tex: np.ndarray, uv: np.ndarray, wrap: tuple[str, str] = ("repeat", "repeat"),
+                   transform: np.ndarray | None = None) -> np.ndarray:
+    """Bilinear texture lookup.
+
+    Parameters
+    ----------
+    tex : ndarray of float32, shape (h, w, c)
+    uv : ndarray of float32, shape (k, 2)
+        glTF orientation: (0, 0) is the top-left corner of the image.
+    wrap : (wrap_s, wrap_t)
+    transform : ndarray, shape (3, 3), optional
+        Applied to ``(u, v, 1)`` first.
+
+    Returns
+    -------
+    ndarray of float32, shape (k, c)
+    """
+    h, w = tex.shape[:2]
+    uv = np.asarray(uv, np.float32)
+    if transform is not None and not np.array_equal(transform, np.eye(3, dtype=np.float32)):
+        m = np.asarray(transform, np.float32)
+        uv = uv @ m[:2, :2].T + m[:2, 2]
+    x = uv[:, 0] * np.float32(w) - np.float32(0.5)
+    y = uv[:, 1] * np.float32(h) - np.float32(0.5)
+    fx, fy = np.floor(x), np.floor(y)
+    ax, ay = (x - fx)[:, None], (y - fy)[:, None]
+    x0, y0 = fx.astype(np.int64), fy.astype(np.int64)
+    xa, xb = _wrap(x0, w, wrap[0]), _wrap(x0 + 1, w, wrap[0])
+    ya, yb = _wrap(y0, h, wrap[1]), _wrap(y0 + 1, h, wrap[1])
+    flat = tex.reshape(h * w, -1)
+
+    def at(yy: np.ndarray, xx: np.ndarray) -> np.ndarray:
+        return np.take(flat, yy * w + xx, axis=0)
+
+    top = at(ya, xa) * (1 - ax) + at(ya, xb) * ax
+    bottom = at(yb, xa) * (1 - ax) + at(yb, xb) * ax
+    return (top * (1 - ay) + bottom * ay).astype(np.float32)
+
+
+def albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Linear base colour and alpha at fragments.
+
+    Parameters
+    ----------
+    surface : Surface
+    tri : ndarray of int, shape (k,)
+        Triangle index (into the full triangle list) of each fragment.
+    bary : ndarray of float32, shape (k, 3)
+        Perspective-correct barycentric weights of the triangle's corners.
+
+    Returns
+    -------
+    rgb : ndarray of float32, shape (k, 3)
+        Linear colour; NaN where the triangle has no material (the caller's colour).
+    alpha : ndarray of float32, shape (k,)
+    """
+    k = tri.shape[0]
+    out = np.full((k, 4), np.nan, np.float32)
+    mat = np.take(surface.material, tri)
+    for m_index, m in enumerate(surface.materials):
+        sel = np.flatnonzero(mat == m_index)
+        if sel.size == 0:
+            continue
+        t = np.take(tri, sel)
+        b = np.take(bary, sel, axis=0)
+        c = np.broadcast_to(m.factor, (sel.size, 4)).copy()
+        if surface.color is not None:
+            corners = np.take(surface.color, t, axis=0)  # (s, 3, 4)
+            c *= np.einsum("sk,skc->sc", b, corners)
+        if m.texture is not None and surface.uv is not None:
+            corners_uv = np.take(surface.uv, t, axis=0)  # (s, 3, 2)
+            uv = np.einsum("sk,skc->sc", b, corners_uv)
+            c *= sample_texture(m.texture, uv, m.wrap, m.transform)
+        out[sel] = c
+    return out[:, :3], out[:, 3]
