@@ -181,6 +181,9 @@ def read_analysis(path: str | os.PathLike[str], *,
         tris = geo.triangles
         counts, indices = _regroup(b, tris, np.full(tris.shape[0], 3, np.int32),
                                    tris.reshape(-1))
+        parts = _parts(b.get("parts", []))
+        from .look import part_looks
+
         return Analysis(
             mean=mean.astype(np.float32), eigenframes=eig.astype(np.float32), weights=weights,
             eigenvalues=np.asarray(b.get("eigenvalues", np.zeros(c)), np.float64),
@@ -195,8 +198,9 @@ def read_analysis(path: str | os.PathLike[str], *,
             options=b.get("options", {}), diagnostics=b.get("diagnostics", {}),
             metadata={**b.get("metadata", {}), "source": str(p), "node": node_index},
             name=str(b.get("name", p.stem)),
-            parts=_parts(b.get("parts", [])),
+            parts=parts,
             transition_costs=tcosts,
+            looks=part_looks(doc, parts) if parts else (),
         )
     except AssetJumpError as exc:
         if isinstance(exc, ReadError):

@@ -591,10 +591,13 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         normals.setflags(write=False)
     name = _get(aj_root, "name") or (first.GetName() if single or scope.IsPseudoRoot()
                                      else scope.GetName())
+    from .look import part_looks
+
     try:
         anim = Animation(points, counts, indices, times=times, frame_rate=tcps,
                          normals=normals, clips=_clips_of(aj_root, tc.size),
-                         name=name, metadata=metadata, parts=parts)
+                         name=name, metadata=metadata, parts=parts,
+                         looks=part_looks(path, stage, parts, counts))
     except AnimationError as exc:
         # Animation checks finiteness anyway; only on failure find the part and time code
         for d in data:

@@ -1,0 +1,326 @@
+"""Part looks from USD: the bound UsdPreviewSurface, its UsdUVTexture, displayColor.
+
+One :class:`~assetjump.look.PartLook` per part (``Part.source["prim"]``), from the material
+``UsdShade.MaterialBindingAPI.ComputeBoundMaterial`` binds: ``diffuseColor`` as a constant,
+as a ``UsdUVTexture`` (its ``st`` read through a ``UsdPrimvarReader_float2``, its
+``wrapS``/``wrapT`` and ``scale``) or as a ``UsdPrimvarReader_float3`` of a colour primvar;
+``opacity`` / ``opacityThreshold`` as the alpha mode. Without a UsdPreviewSurface the
+``displayColor`` / ``displayOpacity`` primvars colour the part, as Hydra's fallback does.
+Texture files are decoded on first use, from a ``.usdz`` member or from a file inside the
+folder of the layer that names it (nothing outside is ever opened).
+"""
+
+from __future__ import annotations
+
+import threading
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...animation import Part
+from ...errors import ReadError
+from ...look import PartLook, Texture
+from ..images import decode_image
+
+__all__ = ["part_looks"]
+
+_WRAP = {"repeat": "repeat", "mirror": "mirror", "clamp": "clamp", "black": "clamp",
+         "useMetadata": "repeat"}
+
+
+def _earliest(attr: Any) -> Any:
+    from pxr import Usd
+
+    return attr.Get(Usd.TimeCode.EarliestTime()) if attr and attr.HasValue() else None
+
+
+class _TextureFile:
+    """Decodes one texture asset path once: a usdz member or a file beside its layer."""
+
+    def __init__(self, source: Path, resolved: str, authored: str, folder: Path | None) -> None:
+        self.source, self.resolved, self.authored, self.folder = source, resolved, authored, folder
+        self._pixels: np.ndarray | None = None
+        self._lock = threading.Lock()
+
+    def __call__(self) -> np.ndarray:
+        with self._lock:
+            if self._pixels is None:
+                self._pixels = self._decode()
+            return self._pixels
+
+    def _decode(self) -> np.ndarray:
+        what = f"texture {self.authored!r}"
+        resolved = self.resolved
+        if not resolved:
+            raise ReadError(f"{what} does not resolve to a file", self.source)
+        if resolved.endswith("]") and "[" in resolved:
+            package, _, member = resolved[:-1].partition("[")
+            if "[" in member:  # a package inside a package: read the outer member first
+                raise ReadError(f"{what}: nested packages are not read", self.source)
+            self._inside(Path(package), what)
+            try:
+                with zipfile.ZipFile(package) as zf:
+                    data = zf.read(member)
+            except (OSError, KeyError, zipfile.BadZipFile) as exc:
+                raise ReadError(f"{what}: cannot read {member!r} from {package} ({exc})",
+                                self.source) from None
+            return decode_image(self.source, what, data=data, hint=Path(member).suffix)
+        file = Path(resolved)
+        self._inside(file, what)
+        if not file.is_file():
+            raise ReadError(f"{what}: file {resolved} not found", self.source)
+        return decode_image(self.source, what, file=file)
+
+    def _inside(self, file: Path, what: str) -> None:
+        # the same rule as glTF image URIs: nothing outside the folder of the layer naming it
+        if self.folder is None or not file.resolve().is_relative_to(self.folder):
+            raise ReadError(f"{what} leaves the asset folder ({file})", self.source)
+
+
+def _layer_folder(attr: Any) -> Path | None:
+    """Folder of the strongest layer authoring ``attr`` (textures must lie inside it)."""
+    for spec in attr.GetPropertyStack():
+        real = spec.layer.realPath
+        if real:
+            # a layer inside a package: the package's folder
+            return Path(real.split("[", 1)[0]).resolve().parent
+    return None
+
+
+def _primvar(prim: Any, name: str) -> tuple[np.ndarray, str] | None:
+    """A primvar's flattened values (float64, (n, k)) and interpolation, or None."""
+    from pxr import UsdGeom
+
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
+    if not pv or not pv.HasValue():
+        return None
+    from pxr import Usd
+
+    values = pv.ComputeFlattened(Usd.TimeCode.EarliestTime())
+    if values is None:
+        return None
+    arr = np.asarray(values, np.float64)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    return arr, str(pv.GetInterpolation())
+
+
+def _spread(values: np.ndarray, interp: str, counts: np.ndarray, n_points: int,
+            where: str, path: Path) -> tuple[np.ndarray, str] | None:
+    """Primvar values per point or per corner (constant values return None: a factor)."""
+    n_corners = int(counts.sum())
+    if interp == "constant":
+        return None
+    if interp == "uniform" and values.shape[0] == counts.size:
+        return np.repeat(values, counts, axis=0), "corner"
+    if interp in ("vertex", "varying") and values.shape[0] == n_points:
+        return values, "point"
+    if interp == "faceVarying" and values.shape[0] == n_corners:
+        return values, "corner"
+    raise ReadError(f"{where}: {values.shape[0]} {interp} values for {n_points} points, "
+                    f"{counts.size} faces, {n_corners} corners", path)
+
+
+def _connected(inp: Any) -> tuple[Any, str] | None:
+    """(source shader, output name) an input is connected to, following node graphs."""
+    from pxr import UsdShade
+
+    if not inp:
+        return None
+    found = inp.GetConnectedSources()[0] if hasattr(inp, "GetConnectedSources") else []
+    for info in found:
+        prim = info.source.GetPrim()
+        if prim.IsA(UsdShade.Shader):
+            return UsdShade.Shader(prim), str(info.sourceName)
+        if prim.IsA(UsdShade.NodeGraph):  # an output of a node graph: follow it inward
+            out = UsdShade.NodeGraph(prim).GetOutput(info.sourceName)
+            inner = _connected(out)
+            if inner is not None:
+                return inner
+    return None
+
+
+def _shader_id(shader: Any) -> str:
+    value = shader.GetIdAttr().Get() if shader.GetIdAttr() else None
+    return str(value) if value else ""
+
+
+def _surface(prim: Any) -> Any | None:
+    from pxr import UsdShade
+
+    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    if not material:
+        return None
+    shader = material.ComputeSurfaceSource()[0]
+    if shader and _shader_id(shader) == "UsdPreviewSurface":
+        return shader
+    return None
+
+
+def part_looks(path: Path, stage: Any, parts: Sequence[Part],
+               face_vertex_counts: np.ndarray) -> tuple[PartLook, ...]:
+    """The look of every part of a USD read.
+
+    Parameters
+    ----------
+    path : Path
+        The file read (named in errors).
+    stage : Usd.Stage
+        The open stage the parts' prims live on.
+    parts : sequence of Part
+        ``source["prim"]`` prim paths, point and face ranges of the read animation.
+    face_vertex_counts : ndarray of int32, shape (n_faces,)
+        The read animation's faces (the parts index into them).
+
+    Returns
+    -------
+    tuple of PartLook
+        One per part, or empty when no part has a material or display colour.
+
+    Raises
+    ------
+    ReadError
+        A UV or colour primvar whose size fits neither points, faces nor corners
+        (naming the prim). Textures are decoded when first drawn.
+    """
+    from pxr import Tf
+
+    files: dict[str, _TextureFile] = {}
+    looks, meaningful = [], False
+    for part in parts:
+        prim = stage.GetPrimAtPath(str(part.source.get("prim", "")))
+        counts = np.asarray(face_vertex_counts[part.face_start:part.face_stop], np.int64)
+        if not prim:
+            looks.append(PartLook(part.name))
+            continue
+        try:
+            look, has_any = _part_look(path, prim, part, counts, files)
+        except Tf.ErrorException as exc:
+            raise ReadError(f"{prim.GetPath()}: USD error while reading its material "
+                            f"({' '.join(str(exc).split())[:200]})", path) from None
+        looks.append(look)
+        meaningful |= has_any
+    return tuple(looks) if meaningful else ()
+
+
+def _display_color(path: Path, prim: Any, part: Part, counts: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """(constant factor (4,), per-point/corner colours (n, 4) or None, per)."""
+    where = str(prim.GetPath())
+    factor = np.ones(4, np.float32)
+    colors: np.ndarray | None = None
+    per = "point"
+    found = _primvar(prim, "displayColor")
+    opacity = _primvar(prim, "displayOpacity")
+    if found is not None and found[0].shape[1] == 3 and found[0].shape[0]:
+        spread = _spread(found[0], found[1], counts, part.n_points, where + ".displayColor",
+                         path)
+        if spread is None:
+            factor[:3] = found[0][0]
+        else:
+            colors = np.concatenate([spread[0], np.ones((spread[0].shape[0], 1))], 1)
+            per = spread[1]
+    if opacity is not None and opacity[0].shape[1] == 1 and opacity[0].shape[0]:
+        spread = _spread(opacity[0], opacity[1], counts, part.n_points,
+                         where + ".displayOpacity", path)
+        if spread is None:
+            factor[3] = opacity[0][0, 0]
+        elif colors is not None and spread[1] == per:
+            colors[:, 3] = spread[0][:, 0]
+    return factor, None if colors is None else colors.astype(np.float32), per
+
+
+def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
+               files: dict[str, _TextureFile]) -> tuple[PartLook, bool]:
+    where = str(prim.GetPath())
+    shader = _surface(prim)
+    if shader is None:
+        if _primvar(prim, "displayColor") is None:
+            return PartLook(part.name), False
+        factor, colors, per = _display_color(path, prim, part, counts)
+        return PartLook(part.name, factor, colors=colors, colors_per=per), True
+    factor = np.ones(4, np.float32)
+    factor[:3] = 0.18  # UsdPreviewSurface's diffuseColor fallback
+    texture = uv = colors = None
+    uv_per = colors_per = "point"
+    diffuse = shader.GetInput("diffuseColor")
+    source = _connected(diffuse)
+    if source is None:
+        value = _earliest(diffuse.GetAttr()) if diffuse else None
+        if value is not None:
+            factor[:3] = np.asarray(value, np.float32)
+    else:
+        node, _ = source
+        kind = _shader_id(node)
+        if kind == "UsdUVTexture":
+            texture, uv, uv_per, scale = _uv_texture(path, prim, part, counts, node, files)
+            factor[:3] = scale[:3]
+        elif kind.startswith("UsdPrimvarReader_float"):
+            name = node.GetInput("varname")
+            varname = str(_earliest(name.GetAttr())) if name else ""
+            found = _primvar(prim, varname) if varname else None
+            if found is not None and found[0].shape[1] == 3:
+                spread = _spread(found[0], found[1], counts, part.n_points,
+                                 f"{where}.{varname}", path)
+                if spread is None:
+                    factor[:3] = found[0][0]
+                else:
+                    colors = np.concatenate([spread[0], np.ones((spread[0].shape[0], 1))], 1)
+                    colors_per = spread[1]
+    mode, cutoff = "OPAQUE", 0.5
+    opacity = shader.GetInput("opacity")
+    value = _earliest(opacity.GetAttr()) if opacity and _connected(opacity) is None else None
+    if value is not None:
+        factor[3] = float(value)
+    threshold = shader.GetInput("opacityThreshold")
+    t_value = _earliest(threshold.GetAttr()) if threshold else None
+    if t_value is not None and float(t_value) > 0:
+        mode, cutoff = "MASK", float(t_value)
+    elif factor[3] < 1 or (opacity and _connected(opacity) is not None):
+        mode = "BLEND"
+    return PartLook(part.name, factor, uv, uv_per, colors, colors_per, texture, mode,
+                    cutoff), True
+
+
+def _uv_texture(path: Path, prim: Any, part: Part, counts: np.ndarray, node: Any,
+                files: dict[str, _TextureFile]
+                ) -> tuple[Texture | None, np.ndarray | None, str, np.ndarray]:
+    """A UsdUVTexture's image, UVs (glTF orientation), their layout and its rgb scale."""
+    where = str(prim.GetPath())
+    scale = np.ones(4, np.float32)
+    s_in = node.GetInput("scale")
+    s_val = _earliest(s_in.GetAttr()) if s_in else None
+    if s_val is not None:
+        scale = np.asarray(s_val, np.float32).reshape(4)
+    file_in = node.GetInput("file")
+    asset = _earliest(file_in.GetAttr()) if file_in else None
+    if asset is None or not asset.path:
+        return None, None, "point", scale
+    reader = _connected(node.GetInput("st"))
+    varname = "st"
+    if reader is not None and _shader_id(reader[0]).startswith("UsdPrimvarReader"):
+        name = reader[0].GetInput("varname")
+        value = _earliest(name.GetAttr()) if name else None
+        varname = str(value) if value else varname
+    found = _primvar(prim, varname)
+    if found is None or found[0].shape[1] != 2:
+        return None, None, "point", np.ones(4, np.float32)  # unplaceable: drawn untextured
+    spread = _spread(found[0], found[1], counts, part.n_points, f"{where}.{varname}", path)
+    if spread is None:
+        return None, None, "point", np.ones(4, np.float32)
+    st, per = spread
+    uv = np.stack([st[:, 0], 1.0 - st[:, 1]], axis=1).astype(np.float32)  # USD v is up
+    key = asset.resolvedPath or asset.path
+    if key not in files:
+        files[key] = _TextureFile(path, asset.resolvedPath, asset.path,
+                                  _layer_folder(file_in.GetAttr()))
+    wraps = []
+    for name in ("wrapS", "wrapT"):
+        w_in = node.GetInput(name)
+        w_val = _earliest(w_in.GetAttr()) if w_in else None
+        wraps.append(_WRAP.get(str(w_val), "repeat") if w_val is not None else "repeat")
+    texture = Texture(f"{asset.path} of {path.name}", files[key], wraps[0], wraps[1])
+    return texture, uv, per, scale
