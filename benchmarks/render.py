@@ -2,8 +2,10 @@
 
 Run by hand: ``python3 benchmarks/render.py [--repeat 5]``. Prints the best-of-N wall
 time of ``aj.contact_sheet`` (render + labels + PNG write), its ratio to the 2 s budget,
-the single-thread wall and CPU time and the thread speed-up, and the moderngl path when
-installed (it is not a dependency; without it that line says so).
+the single-thread wall and CPU time and the thread speed-up, the cost of drawing the
+asset's look (the same mesh with a 1024 px texture at per-point UVs, and the real Fox
+from ``../shared/data`` textured against its plain grey sheet, as ratios in this run), and
+the moderngl path when installed (it is not a dependency; without it that line says so).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import assetjump as aj
+from assetjump.look import PartLook, Texture
 from assetjump.render.camera import fit_camera
 from assetjump.render.raster import Style, render_frames
 from assetjump.testing.synthetic import paper_avatar
@@ -30,6 +33,21 @@ def best(fn, repeat: int, clock=time.perf_counter) -> float:
         fn()
         times.append(clock() - t)
     return min(times)
+
+
+def textured_avatar(anim: aj.Animation) -> aj.Animation:
+    """The benchmark mesh with a 1024 x 1024 texture at planar per-point UVs."""
+    import dataclasses
+
+    rest = anim.points[0]
+    lo, hi = rest.min(axis=0), rest.max(axis=0)
+    uv = (rest[:, :2] - lo[:2]) / (hi[:2] - lo[:2])
+    rng = np.random.default_rng(0)
+    pixels = rng.random((1024, 1024, 4), dtype=np.float32)
+    pixels[..., 3] = 1.0
+    look = PartLook("avatar", np.array([1.0, 0.9, 0.8, 1.0]), uv=uv,
+                    texture=Texture("noise", lambda: pixels))
+    return dataclasses.replace(anim, looks=(look,))
 
 
 def main() -> None:
@@ -56,6 +74,19 @@ def main() -> None:
                     args.repeat)
     wire = best(lambda: aj.contact_sheet(anim, out, count=16, size=256, wireframe=True),
                 args.repeat)
+    textured = textured_avatar(anim)
+    tex = best(lambda: aj.contact_sheet(textured, out, count=16, size=256), args.repeat)
+    shared = Path(__file__).resolve().parents[1].parent / "shared"
+    fox_path = shared / "data" / "gltf" / "Fox" / "Fox.glb"
+    fox_rows = []
+    if fox_path.is_file():
+        fox = aj.read(fox_path)
+        fox_tex = best(lambda: aj.contact_sheet(fox, out, count=16, size=256), args.repeat)
+        fox_grey = best(lambda: aj.contact_sheet(fox, out, count=16, size=256, looks=()),
+                        args.repeat)
+        fox_rows = [("Fox sheet, grey (looks=())", fox_grey, ""),
+                    ("Fox sheet, textured", fox_tex,
+                     f"ratio to grey {fox_tex / fox_grey:.2f}")]
 
     import os
 
@@ -72,6 +103,8 @@ def main() -> None:
         ("  rasterizing the 16 frames", raster, f"{raster / sheet:.0%} of the sheet"),
         ("contact_sheet, normals computed", computed, f"ratio to budget {computed / BUDGET:.2f}"),
         ("contact_sheet, wireframe", wire, f"ratio to budget {wire / BUDGET:.2f}"),
+        ("contact_sheet, textured", tex, f"ratio to untextured {tex / sheet:.2f}"),
+        *fox_rows,
     ]
     for label, seconds, note in rows:
         print(f"{label:34s} {seconds:7.3f} s   {note}")
