@@ -156,7 +156,6 @@ def test_usd_constant_colours():
     (look,) = anim.looks
     assert look.texture is None
     assert np.allclose(look.base_color[:3], [0.2796, 0.64, 0.2109], atol=1e-3)
-    lo, hi = anim.bounds()
     cells, _ = render_cells(anim, frames=[0], size=96, **UNLIT)
     img = cells[0]
     mask = np.abs(img - np.array([1.0, 0.0, 1.0])).max(axis=-1) > 0.1

@@ -19,8 +19,9 @@ __all__ = ["MAX_IMAGE_PIXELS", "decode_image"]
 #: largest texture decoded (width x height); bigger images are refused, not allocated
 MAX_IMAGE_PIXELS = 1 << 26
 
-_MAGIC = ((b"\x89PNG", ".png"), (b"\xff\xd8", ".jpg"), (b"RIFF", ".webp"), (b"GIF8", ".gif"),
-          (b"BM", ".bmp"), (b"II*\x00", ".tif"), (b"MM\x00*", ".tif"), (b"\x76\x2f\x31\x01", ".exr"))
+_MAGIC = ((b"\x89PNG", ".png"), (b"\xff\xd8", ".jpg"), (b"RIFF", ".webp"),
+          (b"GIF8", ".gif"), (b"BM", ".bmp"), (b"II*\x00", ".tif"), (b"MM\x00*", ".tif"),
+          (b"\x76\x2f\x31\x01", ".exr"))
 
 
 def _suffix(data: bytes, hint: str) -> str:
@@ -76,9 +77,9 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
             path = file
         inp = oiio.ImageInput.open(os.fspath(path))
         if inp is None:
-            message = oiio.geterror().strip().splitlines()
-            raise ReadError(f"{what}: cannot decode the image ({message[0] if message else 'unknown format'})",
-                            source)
+            lines = oiio.geterror().strip().splitlines()
+            reason = lines[0] if lines else "unknown format"
+            raise ReadError(f"{what}: cannot decode the image ({reason})", source)
         try:
             spec = inp.spec()
             w, h, nch = int(spec.width), int(spec.height), int(spec.nchannels)

@@ -14,8 +14,8 @@ opposite sign: pixel centres on a shared edge are never lost (no cracks).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np

@@ -55,8 +55,7 @@ def _texture_transform(info: dict[str, Any], where: str, doc: Document
     what = f"{where}.extensions.KHR_texture_transform"
     offset = _numbers(tt.get("offset"), 2, (0.0, 0.0), f"{what}.offset", doc)
     scale = _numbers(tt.get("scale"), 2, (1.0, 1.0), f"{what}.scale", doc)
-    rotation = float(_numbers(tt.get("rotation"), 1, (0.0,), f"{what}.rotation", doc)[0]
-                     ) if tt.get("rotation") is not None else 0.0
+    rotation = float(_numbers(tt.get("rotation"), 1, (0.0,), f"{what}.rotation", doc)[0])
     c, s = math.cos(rotation), math.sin(rotation)
     # the extension's matrix: translation * rotation * scale
     t = np.array([[1, 0, offset[0]], [0, 1, offset[1]], [0, 0, 1]], np.float64)
@@ -225,7 +224,6 @@ def _part_look(doc: Document, part: Part, loaders: dict[int, _ImageLoader]
     if mode not in ("OPAQUE", "MASK", "BLEND"):
         raise ReadError(f"{mwhere}.alphaMode: expected OPAQUE, MASK or BLEND, got {mode!r}",
                         doc.path)
-    cutoff = _numbers(mat.get("alphaCutoff"), 1, (0.5,), f"{mwhere}.alphaCutoff", doc) \
-        if mat.get("alphaCutoff") is not None else np.float32([0.5])
+    cutoff = _numbers(mat.get("alphaCutoff"), 1, (0.5,), f"{mwhere}.alphaCutoff", doc)
     return PartLook(part.name, factor, uv, "point", colors, "point", texture, str(mode),
                     float(cutoff[0]), bool(mat.get("doubleSided", False))), True
