@@ -214,3 +214,23 @@ def test_sheets_are_deterministic(tmp_path):
     assert digests[0] == digests[1]
     prov = aj.render.read_provenance(tmp_path / "a.png")
     assert prov["looks"] == {"parts": 1, "textured": 1, "vertex_colors": 0}
+
+
+@pytest.mark.parametrize("suffix", ["usda", "usdz"])
+def test_usd_analysis_assets_keep_the_texture(suffix, tmp_path):
+    anim = aj.read(textured_usd(tmp_path))
+    an = aj.analyze(anim, n_components=8, n_velocity_components=3)
+    (tmp_path / "out").mkdir()
+    out = aj.write(an, tmp_path / "out" / f"textured.jump.{suffix}")
+    eye, at, size = view_of(anim)
+    cam = Camera(eye, at, np.array([0.0, 1.0, 0.0]), 35.0, size / 50)
+    source = cell(anim, cam)
+    mask = silhouette(source)
+    for other in (aj.read(out), aj.read_analysis(out)):
+        textured = [p.name for p, lk in zip(other.part_ranges(), other.looks)
+                    if lk.texture is not None]
+        assert textured == ["Cube"]
+        img = cell(other, cam)
+        both = mask & silhouette(img)
+        assert both.sum() > 0.9 * mask.sum()
+        assert np.abs(img[both].mean(axis=0) - source[both].mean(axis=0)).max() < 0.03 * 255

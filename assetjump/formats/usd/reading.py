@@ -719,6 +719,7 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
 
     from ...analysis.result import Analysis, LoopTable
     from ...analysis.schema import csr
+    from .look import part_looks
 
     try:
         root = asset_root(path, stage, "analysis")
@@ -815,6 +816,7 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
             name=str(_get(root, "name") or root.GetName()),
             parts=parts,
             transition_costs=costs,
+            looks=part_looks(path, stage, parts, counts) if parts else (),
         )
     except Tf.ErrorException as exc:
         raise ReadError(f"USD error while reading the analysis: {tf_message(exc)}",
