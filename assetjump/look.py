@@ -11,8 +11,8 @@ Conventions
   ``COLOR_0`` and USD's ``diffuseColor`` / ``displayColor`` are.
 - Texture coordinates follow glTF: ``(0, 0)`` is the top-left corner of the image, ``v``
   grows downwards (USD's ``st`` is converted by its reader: ``v = 1 - t``).
-- Texture pixels are decoded to float32 RGBA in [0, 1] as stored (sRGB-encoded for a
-  colour texture; :attr:`Texture.srgb` says so).
+- Texture pixels are decoded to RGBA as stored (sRGB-encoded for a colour texture;
+  :attr:`Texture.srgb` says so): uint8 (0..255) for 8-bit images, else float32 in [0, 1].
 """
 
 from __future__ import annotations
@@ -44,8 +44,9 @@ class Texture:
     name : str
         Where the image comes from, for messages ("images[0] of Fox.glb").
     load : callable
-        ``load()`` returns the pixels: ndarray of float32, shape (height, width, 4), values
-        in [0, 1] (grey and RGB images expanded, alpha 1 when absent). It raises an
+        ``load()`` returns the pixels: ndarray of uint8 (0..255) or float32 (in [0, 1]),
+        shape (height, width, 4) (grey and RGB images expanded, opaque alpha when absent).
+        It raises an
         :class:`~assetjump.errors.AssetJumpError` naming the file when the image cannot be
         read.
     wrap_s, wrap_t : {"repeat", "mirror", "clamp"}
@@ -78,10 +79,12 @@ class Texture:
         object.__setattr__(self, "transform", m)
 
     def pixels(self) -> np.ndarray:
-        """The decoded image, ndarray of float32, shape (height, width, 4), read-only."""
+        """The decoded image, ndarray of uint8 or float32, shape (height, width, 4),
+        read-only."""
         with self._lock:  # sheets render frames in threads; decode once
             if "pixels" not in self._cache:
-                px = np.ascontiguousarray(self.load(), dtype=np.float32)
+                px = np.asarray(self.load())
+                px = np.ascontiguousarray(px, np.uint8 if px.dtype == np.uint8 else np.float32)
                 if px.ndim != 3 or px.shape[2] != 4 or px.shape[0] < 1 or px.shape[1] < 1:
                     raise AnimationError(f"texture {self.name}: decoded to shape {px.shape}, "
                                          "expected (height, width, 4)")

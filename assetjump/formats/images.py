@@ -50,9 +50,9 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
 
     Returns
     -------
-    ndarray of float32, shape (height, width, 4)
-        Values as stored (sRGB-encoded colour), in [0, 1]; grey expanded to RGB, alpha 1
-        when the image has none.
+    ndarray of uint8 or float32, shape (height, width, 4)
+        Values as stored (sRGB-encoded colour): uint8 for 8-bit images, else float32 in
+        [0, 1]; grey expanded to RGB, alpha opaque when the image has none.
 
     Raises
     ------
@@ -86,13 +86,16 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
             if w < 1 or h < 1 or nch < 1 or w * h > MAX_IMAGE_PIXELS:
                 raise ReadError(f"{what}: image of {w}x{h} pixels refused (limit "
                                 f"{MAX_IMAGE_PIXELS} pixels)", source)
-            px = inp.read_image(0, 0, 0, nch, oiio.FLOAT)
+            # 8-bit images (PNG, JPEG: nearly every texture) stay 8-bit: a quarter of the
+            # memory, and the renderer linearises them through a 256-entry table
+            eight = spec.format == oiio.UINT8
+            px = inp.read_image(0, 0, 0, nch, oiio.UINT8 if eight else oiio.FLOAT)
             if px is None:
                 raise ReadError(f"{what}: cannot decode the image ({inp.geterror()})", source)
         finally:
             inp.close()
-    px = np.asarray(px, np.float32).reshape(h, w, nch)
-    out = np.ones((h, w, 4), np.float32)
+    px = np.asarray(px, np.uint8 if eight else np.float32).reshape(h, w, nch)
+    out = np.full((h, w, 4), 255 if eight else 1.0, px.dtype)
     if nch <= 2:
         out[..., :3] = px[..., :1]
         if nch == 2:
@@ -101,5 +104,6 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
         out[..., :3] = px[..., :3]
         if nch >= 4:
             out[..., 3] = px[..., 3]
-    np.clip(out, 0.0, 1.0, out=out)
+    if not eight:
+        np.clip(out, 0.0, 1.0, out=out)
     return out
