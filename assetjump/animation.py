@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .errors import AnimationError
+from .look import PartLook
 
 __all__ = ["Animation", "Clip", "Part", "Topology", "vertex_normals"]
 
@@ -145,15 +146,13 @@ def check_parts(parts: Sequence[Part], n_points: int, n_faces: int) -> tuple[Par
     return out
 
 
-def check_looks(looks: Sequence[Any], parts: Sequence[Part],
-                face_vertex_counts: np.ndarray) -> tuple[Any, ...]:
+def check_looks(looks: Sequence[PartLook], parts: Sequence[Part],
+                face_vertex_counts: np.ndarray) -> tuple[PartLook, ...]:
     """Validate :class:`~assetjump.look.PartLook` records against the parts they colour.
 
     ``looks`` is empty or holds one look per part, in order, each sized for its part's
     points and corners; raises :class:`AnimationError` otherwise.
     """
-    from .look import PartLook
-
     out = tuple(looks)
     if not out:
         return out
@@ -326,7 +325,7 @@ class Animation:
     metadata: Mapping[str, Any] = field(default_factory=dict)
     velocities: np.ndarray | None = None
     parts: tuple[Part, ...] = ()
-    looks: tuple[Any, ...] = ()
+    looks: tuple[PartLook, ...] = ()
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__

@@ -404,3 +404,13 @@ def Xform "Root"
     assert look.colors_per == "corner" and look.colors.shape == (8, 4)
     img = shade(anim.subset([0]) if anim.n_frames > 1 else anim)
     assert img[32, 16][0] > 0.9 and img[32, 48][2] > 0.9
+
+
+def test_gltf_broken_material_costs_the_look_not_the_read(tmp_path, caplog):
+    path = gltf_quad(tmp_path, {"uri": "x.png"})
+    doc = json.loads(path.read_text())
+    doc["meshes"][0]["primitives"][0]["material"] = 7
+    path.write_text(json.dumps(doc))
+    anim = aj.read(path)
+    assert anim.n_points == 4 and anim.looks == ()
+    assert "materials[7] does not exist" in caplog.text and "node_0" in caplog.text

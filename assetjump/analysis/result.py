@@ -14,6 +14,7 @@ import numpy as np
 
 from ..animation import Clip, Part, Topology, check_looks, check_parts, whole_part
 from ..errors import AnalysisError, AnimationError
+from ..look import PartLook
 
 __all__ = ["Analysis", "Loop", "LoopTable", "cycle_frames"]
 
@@ -225,7 +226,7 @@ class Analysis:
     name: str = "analysis"
     parts: tuple[Part, ...] = ()
     transition_costs: Any = None  # scipy.sparse.csr_matrix, like jump_map
-    looks: tuple[Any, ...] = ()
+    looks: tuple[PartLook, ...] = ()
 
     def __post_init__(self) -> None:
         from . import jumpmap

@@ -56,6 +56,9 @@ class Style:
         Back faces are lit with the flipped normal; "tint" also draws them in
         ``back_color`` so open meshes show their inside, "cull" does not draw them.
     color, back_color, background : tuple of 3 floats
+        ``color`` is the surface where no part look applies (:attr:`Animation.looks
+        <assetjump.Animation.looks>`); parts with a look use their base colour on both
+        sides.
     wireframe : bool
         Overlay the polygon edges (the fan-triangulation diagonals are not drawn) of the
         visible surface.

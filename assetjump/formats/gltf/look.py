@@ -11,6 +11,7 @@ bufferViews, data URIs, or relative URIs inside the asset folder, checked by
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from collections.abc import Callable, Sequence
@@ -25,6 +26,8 @@ from ..images import decode_image
 from .accessors import Document, resolve_uri
 
 __all__ = ["part_looks"]
+
+log = logging.getLogger("assetjump.formats.gltf")
 
 #: glTF sampler wrap codes -> assetjump.look.WRAPS
 _WRAP = {10497: "repeat", 33648: "mirror", 33071: "clamp"}
@@ -163,12 +166,10 @@ def part_looks(doc: Document, parts: Sequence[Part]) -> tuple[PartLook, ...]:
         (renderers then use their neutral colour). A primitive without a material gets
         glTF's default material (white, opaque, single-sided).
 
-    Raises
-    ------
-    ReadError
-        A malformed material, texture or sampler reference, or a UV / colour accessor of
-        the wrong size; the message names the part. Images are only decoded when the
-        look is drawn (:meth:`Texture.pixels`).
+    A malformed material, texture or sampler reference, or a UV / colour accessor of the
+    wrong size, is logged as a warning naming the part, which then gets the default look
+    (the geometry is still read). Images are only decoded when the look is drawn
+    (:meth:`Texture.pixels`), where an unreadable one raises :class:`ReadError`.
     """
     loaders: dict[int, _ImageLoader] = {}
     looks = []
@@ -177,7 +178,10 @@ def part_looks(doc: Document, parts: Sequence[Part]) -> tuple[PartLook, ...]:
         try:
             look, has_any = _part_look(doc, part, loaders)
         except ReadError as exc:
-            raise ReadError(f"part {part.name!r}: {exc.message}", doc.path) from None
+            # the geometry is sound: a broken material costs the part its look, not the read
+            log.warning("%s: part %r: %s; drawn without its material", doc.path, part.name,
+                        exc.message)
+            look, has_any = PartLook(part.name), False
         looks.append(look)
         meaningful |= has_any
     return tuple(looks) if meaningful else ()

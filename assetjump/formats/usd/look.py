@@ -12,6 +12,7 @@ folder of the layer that names it (nothing outside is ever opened).
 
 from __future__ import annotations
 
+import logging
 import threading
 import zipfile
 from collections.abc import Sequence
@@ -26,6 +27,8 @@ from ...look import PartLook, Texture
 from ..images import decode_image
 
 __all__ = ["part_looks"]
+
+log = logging.getLogger("assetjump.formats.usd")
 
 _WRAP = {"repeat": "repeat", "mirror": "mirror", "clamp": "clamp", "black": "clamp",
          "useMetadata": "repeat"}
@@ -180,11 +183,10 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
     tuple of PartLook
         One per part, or empty when no part has a material or display colour.
 
-    Raises
-    ------
-    ReadError
-        A UV or colour primvar whose size fits neither points, faces nor corners
-        (naming the prim). Textures are decoded when first drawn.
+    A UV or colour primvar whose size fits neither points, faces nor corners, or a USD
+    error while reading the material, is logged as a warning naming the prim, which then
+    gets the default look. Textures are decoded when first drawn (an unreadable one then
+    raises :class:`ReadError`).
     """
     from pxr import Tf
 
@@ -198,9 +200,12 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
             continue
         try:
             look, has_any = _part_look(path, prim, part, counts, files)
-        except Tf.ErrorException as exc:
-            raise ReadError(f"{prim.GetPath()}: USD error while reading its material "
-                            f"({' '.join(str(exc).split())[:200]})", path) from None
+        except (Tf.ErrorException, ReadError) as exc:
+            # the geometry is sound: a broken material costs the part its look, not the read
+            reason = exc.message if isinstance(exc, ReadError) else " ".join(str(exc).split())
+            log.warning("%s: %s: %s; drawn without its material", path, prim.GetPath(),
+                        reason[:200])
+            look, has_any = PartLook(part.name), False
         looks.append(look)
         meaningful |= has_any
     return tuple(looks) if meaningful else ()
