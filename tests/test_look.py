@@ -406,11 +406,26 @@ def Xform "Root"
     assert img[32, 16][0] > 0.9 and img[32, 48][2] > 0.9
 
 
-def test_gltf_broken_material_costs_the_look_not_the_read(tmp_path, caplog):
+def test_gltf_broken_material_costs_the_look_not_the_read(tmp_path):
+    import logging
+
     path = gltf_quad(tmp_path, {"uri": "x.png"})
     doc = json.loads(path.read_text())
     doc["meshes"][0]["primitives"][0]["material"] = 7
     path.write_text(json.dumps(doc))
-    anim = aj.read(path)
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler()
+    handler.emit = records.append  # type: ignore[method-assign]
+    # the CLI's setup (run by other tests) stops "assetjump" propagating: listen directly
+    logger = logging.getLogger("assetjump.formats.gltf")
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING)
+    try:
+        anim = aj.read(path)
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
     assert anim.n_points == 4 and anim.looks == ()
-    assert "materials[7] does not exist" in caplog.text and "node_0" in caplog.text
+    text = " ".join(r.getMessage() for r in records)
+    assert "materials[7] does not exist" in text and "node_0" in text
