@@ -429,3 +429,26 @@ def test_gltf_broken_material_costs_the_look_not_the_read(tmp_path):
     assert anim.n_points == 4 and anim.looks == ()
     text = " ".join(r.getMessage() for r in records)
     assert "materials[7] does not exist" in text and "node_0" in text
+
+
+def test_minified_textures_are_filtered():
+    # a one-texel checkerboard far away: the mip level of the footprint shows its average
+    # (mid grey) evenly, where full-resolution sampling would alias into noise
+    n = 512
+    checks = np.zeros((n, n, 4), np.float32)
+    checks[..., 3] = 1.0
+    checks[(np.add.outer(np.arange(n), np.arange(n)) % 2) == 0, :3] = 1.0
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    look = PartLook("quad", uv=uv, texture=Texture("checks", lambda: checks, srgb=False))
+    lin = srgb_to_linear(shade(quad_animation((look,)), size=48))
+    inner = lin[20:28, 20:28, 0]
+    assert np.abs(inner - 0.5).max() < 0.02, inner
+
+
+def test_mip_levels_halve_down_to_one_texel():
+    from assetjump.render.surface import mip_levels
+
+    tex = np.arange(5 * 3 * 4, dtype=np.float32).reshape(5, 3, 4)
+    levels = mip_levels(tex)
+    assert [lv.shape[:2] for lv in levels] == [(5, 3), (3, 2), (2, 1), (1, 1)]
+    assert np.allclose(levels[1][0, 0], tex[:2, :2].mean(axis=(0, 1)))

@@ -122,7 +122,8 @@ def test_cell_matches_three_js(key, tmp_path):
     both = ma & mb
     assert both.sum() > 0.9 * (ma | mb).sum(), (both.sum(), (ma | mb).sum())
     mean_a, mean_b = theirs[both].mean(axis=0), ours[both].mean(axis=0)
-    assert np.abs(mean_a - mean_b).max() < 0.04 * 255, (mean_a, mean_b)
+    # measured within 0.3 / 255 on every channel (mip-mapped sampling, as WebGL)
+    assert np.abs(mean_a - mean_b).max() < 0.02 * 255, (mean_a, mean_b)
 
 
 def test_usd_texture_from_usdz(tmp_path):

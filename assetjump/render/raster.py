@@ -348,7 +348,8 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         detected from this frame when None.
     surface : Surface, optional
         Per-triangle materials (:func:`assetjump.render.surface.build_surface`): the
-        base colour (factor x vertex colour x texture at perspective-correct UVs) replaces
+        base colour (factor x vertex colour x texture at perspective-correct UVs, from the
+        mip level of each sample's footprint) replaces
         ``style.color`` on triangles with a material; alpha-masked materials drop
         fragments below their cutoff, blended ones are composited (the nearest blended
         layer) over the opaque image.
@@ -449,11 +450,12 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     return linear_to_srgb(img), alpha.astype(np.float32)
 
 
-def _surface_albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray
+def _surface_albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray,
+                    dbary: tuple[np.ndarray, np.ndarray] | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     from .surface import albedo
 
-    return albedo(surface, tri, bary)
+    return albedo(surface, tri, bary, dbary)
 
 
 def _setup_subset(setup: dict[str, np.ndarray], keep: np.ndarray) -> dict[str, np.ndarray]:
@@ -527,8 +529,17 @@ class _Frame:
             albedo = np.broadcast_to(base, (q.size, 3))
         alpha = np.ones(q.size, np.float32)
         if self.surface is not None:
+            # screen derivatives of the perspective-correct barycentrics b_k = w_k / S,
+            # w_k = e_k r_k: db_k = (dw_k - b_k dS) / S, for choosing texture mip levels
+            w = e * r[:, 9:12]
+            total = np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+            dwx = r[:, 0:9:3] * r[:, 9:12]
+            dwy = r[:, 1:9:3] * r[:, 9:12]
+            dbx = (dwx - persp * dwx.sum(axis=1, keepdims=True)) / total
+            dby = (dwy - persp * dwy.sum(axis=1, keepdims=True)) / total
             # parts with a look show it on both sides (as their material does)
-            rgb, alpha = _surface_albedo(self.surface, _take(self.tri_sel, setup_idx), persp)
+            rgb, alpha = _surface_albedo(self.surface, _take(self.tri_sel, setup_idx), persp,
+                                         (dbx, dby))
             alpha = np.where(np.isnan(alpha), np.float32(1), alpha)
             albedo = np.where(np.isnan(rgb), albedo, rgb)
         shade = albedo * (np.float32(style.ambient)

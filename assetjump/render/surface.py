@@ -18,7 +18,7 @@ from ..animation import Part, Topology
 from ..errors import AssetJumpError, RenderError
 from ..look import PartLook
 
-__all__ = ["Material", "Surface", "albedo", "build_surface", "linear_texture",
+__all__ = ["Material", "Surface", "albedo", "build_surface", "linear_texture", "mip_levels",
            "sample_texture"]
 
 
@@ -32,6 +32,9 @@ class Material:
         Linear RGBA base colour factor.
     texture : ndarray of float32, shape (h, w, 4) or None
         Linear RGB (sRGB decoded) and alpha.
+    levels : tuple of ndarray of float32
+        The texture's mip pyramid: ``texture``, then 2x2 box-filtered halvings down to one
+        texel (empty without a texture).
     wrap : tuple of str
         (wrap_s, wrap_t), see :data:`assetjump.look.WRAPS`.
     transform : ndarray of float32, shape (3, 3)
@@ -46,6 +49,7 @@ class Material:
     transform: np.ndarray
     alpha_mode: str
     alpha_cutoff: float
+    levels: tuple[np.ndarray, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,6 +105,27 @@ def linear_texture(px: np.ndarray, srgb: bool) -> np.ndarray:
     return out
 
 
+def mip_levels(tex: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A mip pyramid: ``tex`` (h, w, c), then 2x2 box averages down to 1 x 1.
+
+    An odd side repeats its last row or column before halving, so every level covers the
+    same [0, 1] square of texture space.
+    """
+    levels = [tex]
+    while levels[-1].shape[0] > 1 or levels[-1].shape[1] > 1:
+        t = levels[-1]
+        if t.shape[0] > 1 and t.shape[0] % 2:
+            t = np.concatenate([t, t[-1:]], axis=0)
+        if t.shape[1] > 1 and t.shape[1] % 2:
+            t = np.concatenate([t, t[:, -1:]], axis=1)
+        if t.shape[0] > 1:
+            t = (t[0::2] + t[1::2]) * np.float32(0.5)
+        if t.shape[1] > 1:
+            t = (t[:, 0::2] + t[:, 1::2]) * np.float32(0.5)
+        levels.append(np.ascontiguousarray(t, np.float32))
+    return tuple(levels)
+
+
 def _triangle_corners(topology: Topology) -> np.ndarray:
     """Positions in ``face_vertex_indices`` of each triangle's corners, int64 (n_tri, 3),
     in :meth:`Topology.triangles` order."""
@@ -152,12 +177,13 @@ def build_surface(topology: Topology, parts: Sequence[Part],
     any_color = any(lk.colors is not None for lk in looks)
     uv_c = np.zeros((n_corners, 2), np.float32) if any_uv else None
     col_c = np.ones((n_corners, 4), np.float32) if any_color else None
-    decoded: dict[tuple[int, bool], np.ndarray] = {}
+    decoded: dict[tuple[int, bool], tuple[np.ndarray, ...]] = {}
     materials: list[Material] = []
     for part, look in zip(parts, looks):
         c0, c1 = int(corner_start[part.face_start]), int(corner_start[part.face_stop])
         t0, t1 = int(tri_start[part.face_start]), int(tri_start[part.face_stop])
         tex = None
+        levels: tuple[np.ndarray, ...] = ()
         if look.texture is not None and look.uv is not None:
             try:
                 px = look.texture.pixels()
@@ -167,8 +193,9 @@ def build_surface(topology: Topology, parts: Sequence[Part],
             # textures sharing one image (two samplers of the truck's JPEG) linearise once
             key = (id(px), look.texture.srgb)
             if key not in decoded:
-                decoded[key] = linear_texture(px, look.texture.srgb)
-            tex = decoded[key]
+                decoded[key] = mip_levels(linear_texture(px, look.texture.srgb))
+            levels = decoded[key]
+            tex = levels[0]
             assert uv_c is not None
             uv_c[c0:c1] = _per_corner(look.uv, look.uv_per, fvi[c0:c1] - part.point_start)
         if look.colors is not None:
@@ -181,7 +208,7 @@ def build_surface(topology: Topology, parts: Sequence[Part],
             look.base_color, tex,
             (texture.wrap_s, texture.wrap_t) if texture is not None else ("repeat", "repeat"),
             texture.transform if texture is not None else np.eye(3, dtype=np.float32),
-            look.alpha_mode, look.alpha_cutoff))
+            look.alpha_mode, look.alpha_cutoff, levels))
     uv = np.take(uv_c, corner_of, axis=0) if uv_c is not None else None
     color = np.take(col_c, corner_of, axis=0) if col_c is not None else None
     return Surface(material, uv, color, tuple(materials))
@@ -241,7 +268,28 @@ def sample_texture(tex: np.ndarray, uv: np.ndarray, wrap: tuple[str, str] = ("re
     return (top * (1 - ay) + bottom * ay).astype(np.float32)
 
 
-def albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray
+def _sample_mip(m: Material, uv: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Bilinear samples from the mip level nearest each fragment's footprint (texels per
+    sample, after the UV transform)."""
+    lin = m.transform[:2, :2].astype(np.float32)
+    h, w = m.texture.shape[:2] if m.texture is not None else (1, 1)
+    size = np.array([w, h], np.float32)
+    fx = (dx.astype(np.float32) @ lin.T) * size
+    fy = (dy.astype(np.float32) @ lin.T) * size
+    rho = np.sqrt(np.maximum(np.einsum("ij,ij->i", fx, fx), np.einsum("ij,ij->i", fy, fy)))
+    with np.errstate(divide="ignore"):
+        lod = np.log2(np.maximum(rho, np.float32(1e-30)))
+    level = np.clip(np.rint(lod), 0, len(m.levels) - 1).astype(np.int64)
+    out = np.empty((uv.shape[0], m.levels[0].shape[2]), np.float32)
+    for li in np.unique(level):
+        sel = np.flatnonzero(level == li)
+        out[sel] = sample_texture(m.levels[int(li)], np.take(uv, sel, axis=0), m.wrap,
+                                  m.transform)
+    return out
+
+
+def albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray,
+           dbary: tuple[np.ndarray, np.ndarray] | None = None
            ) -> tuple[np.ndarray, np.ndarray]:
     """Linear base colour and alpha at fragments.
 
@@ -252,6 +300,10 @@ def albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray
         Triangle index (into the full triangle list) of each fragment.
     bary : ndarray of float32, shape (k, 3)
         Perspective-correct barycentric weights of the triangle's corners.
+    dbary : (ndarray, ndarray) of float, shape (k, 3) each, optional
+        Their derivatives along screen x and y (per sample): textures are then sampled
+        from the mip level matching each fragment's footprint, as GPUs do; from the full
+        resolution image when None.
 
     Returns
     -------
@@ -275,6 +327,11 @@ def albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray
         if m.texture is not None and surface.uv is not None:
             corners_uv = np.take(surface.uv, t, axis=0)  # (s, 3, 2)
             uv = np.einsum("sk,skc->sc", b, corners_uv)
-            c *= sample_texture(m.texture, uv, m.wrap, m.transform)
+            if dbary is None or len(m.levels) < 2:
+                c *= sample_texture(m.texture, uv, m.wrap, m.transform)
+            else:
+                dx = np.einsum("sk,skc->sc", np.take(dbary[0], sel, axis=0), corners_uv)
+                dy = np.einsum("sk,skc->sc", np.take(dbary[1], sel, axis=0), corners_uv)
+                c *= _sample_mip(m, uv, dx, dy)
         out[sel] = c
     return out[:, :3], out[:, 3]
