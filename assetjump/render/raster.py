@@ -531,12 +531,13 @@ class _Frame:
         if self.surface is not None:
             # screen derivatives of the perspective-correct barycentrics b_k = w_k / S,
             # w_k = e_k r_k: db_k = (dw_k - b_k dS) / S, for choosing texture mip levels
-            w = e * r[:, 9:12]
-            total = np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
-            dwx = r[:, 0:9:3] * r[:, 9:12]
-            dwy = r[:, 1:9:3] * r[:, 9:12]
-            dbx = (dwx - persp * dwx.sum(axis=1, keepdims=True)) / total
-            dby = (dwy - persp * dwy.sum(axis=1, keepdims=True)) / total
+            rz = r[:, 9:12]
+            total = (e[:, 0] * rz[:, 0] + e[:, 1] * rz[:, 1] + e[:, 2] * rz[:, 2])[:, None]
+            inv = (1.0 / np.maximum(total, 1e-300)).astype(np.float32)
+            dwx = (r[:, 0:9:3] * rz).astype(np.float32)
+            dwy = (r[:, 1:9:3] * rz).astype(np.float32)
+            dbx = (dwx - persp * dwx.sum(axis=1, keepdims=True)) * inv
+            dby = (dwy - persp * dwy.sum(axis=1, keepdims=True)) * inv
             # parts with a look show it on both sides (as their material does)
             rgb, alpha = _surface_albedo(self.surface, _take(self.tri_sel, setup_idx), persp,
                                          (dbx, dby))

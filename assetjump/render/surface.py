@@ -268,6 +268,14 @@ def sample_texture(tex: np.ndarray, uv: np.ndarray, wrap: tuple[str, str] = ("re
     return (top * (1 - ay) + bottom * ay).astype(np.float32)
 
 
+def _mix(weights: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Per-fragment weighted sum of corner values: (s, 3) x (s, 3, c) -> (s, c) float32
+    (three multiply-adds beat einsum's generic loop ~4x on these short rows)."""
+    w = weights.astype(np.float32, copy=False)
+    return (w[:, 0:1] * corners[:, 0] + w[:, 1:2] * corners[:, 1]
+            + w[:, 2:3] * corners[:, 2]).astype(np.float32, copy=False)
+
+
 def _sample_mip(m: Material, uv: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     """Bilinear samples from the mip level nearest each fragment's footprint (texels per
     sample, after the UV transform)."""
@@ -276,7 +284,8 @@ def _sample_mip(m: Material, uv: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> 
     size = np.array([w, h], np.float32)
     fx = (dx.astype(np.float32) @ lin.T) * size
     fy = (dy.astype(np.float32) @ lin.T) * size
-    rho = np.sqrt(np.maximum(np.einsum("ij,ij->i", fx, fx), np.einsum("ij,ij->i", fy, fy)))
+    rho = np.sqrt(np.maximum(fx[:, 0] * fx[:, 0] + fx[:, 1] * fx[:, 1],
+                             fy[:, 0] * fy[:, 0] + fy[:, 1] * fy[:, 1]))
     with np.errstate(divide="ignore"):
         lod = np.log2(np.maximum(rho, np.float32(1e-30)))
     level = np.clip(np.rint(lod), 0, len(m.levels) - 1).astype(np.int64)
@@ -322,16 +331,15 @@ def albedo(surface: Surface, tri: np.ndarray, bary: np.ndarray,
         b = np.take(bary, sel, axis=0)
         c = np.broadcast_to(m.factor, (sel.size, 4)).copy()
         if surface.color is not None:
-            corners = np.take(surface.color, t, axis=0)  # (s, 3, 4)
-            c *= np.einsum("sk,skc->sc", b, corners)
+            c *= _mix(b, np.take(surface.color, t, axis=0))
         if m.texture is not None and surface.uv is not None:
             corners_uv = np.take(surface.uv, t, axis=0)  # (s, 3, 2)
-            uv = np.einsum("sk,skc->sc", b, corners_uv)
+            uv = _mix(b, corners_uv)
             if dbary is None or len(m.levels) < 2:
                 c *= sample_texture(m.texture, uv, m.wrap, m.transform)
             else:
-                dx = np.einsum("sk,skc->sc", np.take(dbary[0], sel, axis=0), corners_uv)
-                dy = np.einsum("sk,skc->sc", np.take(dbary[1], sel, axis=0), corners_uv)
+                dx = _mix(np.take(dbary[0], sel, axis=0), corners_uv)
+                dy = _mix(np.take(dbary[1], sel, axis=0), corners_uv)
                 c *= _sample_mip(m, uv, dx, dy)
         out[sel] = c
     return out[:, :3], out[:, 3]
