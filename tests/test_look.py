@@ -452,3 +452,13 @@ def test_mip_levels_halve_down_to_one_texel():
     levels = mip_levels(tex)
     assert [lv.shape[:2] for lv in levels] == [(5, 3), (3, 2), (2, 1), (1, 1)]
     assert np.allclose(levels[1][0, 0], tex[:2, :2].mean(axis=(0, 1)))
+
+
+def test_sheet_looks_option_is_checked(tmp_path):
+    anim = quad_animation()
+    with pytest.raises(RenderError, match="uv has 2 rows for 4 points"):
+        aj.contact_sheet(anim, tmp_path / "s.png", count=1, size=32,
+                         looks=(PartLook("quad", uv=np.zeros((2, 2))),))
+    with pytest.raises(RenderError, match="expected PartLook"):
+        aj.contact_sheet(anim, tmp_path / "s.png", count=1, size=32, looks=("red",))
+    assert not (tmp_path / "s.png").exists()

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
-from ..animation import Animation, Clip, Topology, vertex_normals
-from ..errors import RenderError
+from ..animation import Animation, Clip, Topology, check_looks, vertex_normals
+from ..errors import AnimationError, RenderError
 from ._image import write_image
 from ._text import Label, draw_labels, text_width
 from .camera import Camera, fit_camera
@@ -287,8 +287,7 @@ def _render_batches(src: _Source, idx: np.ndarray, size: int, style: Style, cam:
     """``(position in idx, rgb)`` of every frame, a batch of frames at a time."""
     tris = src.topology.triangles()
     mask = fan_edge_mask(src.topology) if style.wireframe else None
-    looks = sheet.get("looks", src.looks)
-    surface = build_surface(src.topology, src.parts, tuple(looks or ()))
+    surface = build_surface(src.topology, src.parts, _looks(src, sheet))
     flipped = None  # the winding is decided once, on the first frame, for every batch
     for start in range(0, idx.size, _BATCH):
         batch = idx[start:start + _BATCH]
@@ -300,6 +299,18 @@ def _render_batches(src: _Source, idx: np.ndarray, size: int, style: Style, cam:
                                  surface=surface)
         for k, (rgb, _) in enumerate(rendered):
             yield start + k, rgb
+
+
+def _looks(src: _Source, sheet: dict[str, Any]) -> tuple[Any, ...]:
+    """The looks to draw: the ``looks=`` option (checked against the parts) or the
+    object's own."""
+    if "looks" not in sheet:
+        return tuple(src.looks)
+    try:
+        return check_looks(tuple(sheet["looks"] or ()), src.parts,
+                           src.topology.face_vertex_counts)
+    except (AnimationError, TypeError) as exc:
+        raise RenderError(f"looks: {exc}") from None
 
 
 def _look_summary(looks: tuple[Any, ...]) -> dict[str, int]:
@@ -428,7 +439,7 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         "frames": [int(i) for i in idx],
         "count": int(count), "size": int(size), "columns": cols,
         "camera": cam.to_json(), "style": style.to_json(),
-        "looks": _look_summary(tuple(sheet.get("looks", src.looks) or ())),
+        "looks": _look_summary(_looks(src, sheet)),
     }
     recorded = sheet.get("source_frames")
     if recorded is None and src.kind == "sequence":
