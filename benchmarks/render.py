@@ -36,15 +36,19 @@ def best(fn, repeat: int, clock=time.perf_counter) -> float:
 
 
 def textured_avatar(anim: aj.Animation) -> aj.Animation:
-    """The benchmark mesh with a 1024 x 1024 texture at planar per-point UVs."""
+    """The benchmark mesh with a 1024 x 1024 8-bit texture at planar per-point UVs."""
     import dataclasses
 
     rest = anim.points[0]
     lo, hi = rest.min(axis=0), rest.max(axis=0)
     uv = (rest[:, :2] - lo[:2]) / (hi[:2] - lo[:2])
+    # 16-texel checks in 64 colours: detail like a real atlas (white noise would make the
+    # PNG encoder, not the renderer, the cost being measured)
     rng = np.random.default_rng(0)
-    pixels = rng.random((1024, 1024, 4), dtype=np.float32)
-    pixels[..., 3] = 1.0
+    palette = rng.integers(0, 256, (64, 4), dtype=np.uint8)
+    palette[:, 3] = 255
+    cells = np.add.outer(np.arange(1024) // 16 * 7, np.arange(1024) // 16 * 3) % 64
+    pixels = palette[cells]
     look = PartLook("avatar", np.array([1.0, 0.9, 0.8, 1.0]), uv=uv,
                     texture=Texture("noise", lambda: pixels))
     return dataclasses.replace(anim, looks=(look,))
@@ -76,6 +80,13 @@ def main() -> None:
                 args.repeat)
     textured = textured_avatar(anim)
     tex = best(lambda: aj.contact_sheet(textured, out, count=16, size=256), args.repeat)
+    cpu_clock = time.process_time
+    # the look's cost as CPU time on one thread: wall times swing 1.4x-2.2x with the
+    # other processes' load on a shared machine
+    tex_cpu = best(lambda: aj.contact_sheet(textured, out, count=16, size=256, threads=1),
+                   args.repeat, cpu_clock)
+    plain_cpu = best(lambda: aj.contact_sheet(anim, out, count=16, size=256, threads=1),
+                     args.repeat, cpu_clock)
     shared = Path(__file__).resolve().parents[1].parent / "shared"
     fox_path = shared / "data" / "gltf" / "Fox" / "Fox.glb"
     fox_rows = []
@@ -84,9 +95,15 @@ def main() -> None:
         fox_tex = best(lambda: aj.contact_sheet(fox, out, count=16, size=256), args.repeat)
         fox_grey = best(lambda: aj.contact_sheet(fox, out, count=16, size=256, looks=()),
                         args.repeat)
+        fox_tex_cpu = best(lambda: aj.contact_sheet(fox, out, count=16, size=256, threads=1),
+                           args.repeat, cpu_clock)
+        fox_grey_cpu = best(lambda: aj.contact_sheet(fox, out, count=16, size=256, threads=1,
+                                                     looks=()), args.repeat, cpu_clock)
         fox_rows = [("Fox sheet, grey (looks=())", fox_grey, ""),
                     ("Fox sheet, textured", fox_tex,
-                     f"ratio to grey {fox_tex / fox_grey:.2f}")]
+                     f"ratio to grey {fox_tex / fox_grey:.2f}"),
+                    ("Fox sheet, textured, CPU time", fox_tex_cpu,
+                     f"ratio to grey CPU {fox_tex_cpu / fox_grey_cpu:.2f}")]
 
     import os
 
@@ -104,6 +121,8 @@ def main() -> None:
         ("contact_sheet, normals computed", computed, f"ratio to budget {computed / BUDGET:.2f}"),
         ("contact_sheet, wireframe", wire, f"ratio to budget {wire / BUDGET:.2f}"),
         ("contact_sheet, textured", tex, f"ratio to untextured {tex / sheet:.2f}"),
+        ("contact_sheet, textured, CPU time", tex_cpu,
+         f"ratio to untextured CPU {tex_cpu / plain_cpu:.2f}"),
         *fox_rows,
     ]
     for label, seconds, note in rows:
