@@ -290,27 +290,78 @@ def _points_count(path: Path, attr: Any, t: float, prim_path: str) -> int:
     return len(first)
 
 
-def _sample_points(path: Path, attr: Any, tc: np.ndarray, prim_path: str,
-                   out: np.ndarray | None = None) -> np.ndarray:
-    """Points at every time code, float32 (n_frames, n, 3), into ``out`` when given (a view
-    of the joint array: parts are sampled in place, never concatenated)."""
+def _layer_samples(attr: Any, tc: list[float]) -> list[Any] | None:
+    """The values of ``attr`` at the time codes ``tc`` straight from the one layer whose
+    time samples USD resolves, in one call, or None when anything else could contribute.
+
+    ``Get`` per time code costs ~1.6 us of call overhead; a many-part asset of small
+    meshes pays it per part and frame (10 parts of 2,000 points: 3,000 calls for the
+    points of one 20,000-point mesh's 300). The fast path holds only where ``Get`` would
+    return the layer's own sample unchanged: the strongest opinion is time samples (no
+    value clips, no default in a stronger layer), the layer is not retimed by an offset,
+    and every time code is an authored sample (nothing to interpolate).
+    """
     from pxr import Usd
 
-    n = _points_count(path, attr, tc[0], prim_path) if out is None else out.shape[1]
-    if out is None:
-        out = np.empty((tc.size, n, 3), np.float32)
-    # resolves the value's source once (measured 25-45% less per-sample overhead, which
-    # is what a many-part asset of small meshes pays most)
-    get = Usd.AttributeQuery(attr).Get
-    for i, t in enumerate(tc.tolist()):
-        v = get(t)
-        if v is None or len(v) != n:
-            got = "no value" if v is None else f"{len(v)} points"
-            raise ReadError(
-                f"{prim_path}.points has {got} at time code {t:g} but {n} at {tc[0]:g} "
-                f"(topology changes over time)", path)
-        out[i] = v
-    return out
+    if attr.GetResolveInfo(tc[0]).GetSource() != Usd.ResolveInfoSourceTimeSamples:
+        return None
+    for spec, offset in attr.GetPropertyStackWithLayerOffsets():
+        if spec.HasInfo("timeSamples"):
+            break
+        if spec.HasDefaultValue():
+            return None
+    else:
+        return None
+    if not offset.IsIdentity():
+        return None
+    samples = spec.GetInfo("timeSamples")
+    try:
+        return [samples[t] for t in tc]
+    except KeyError:
+        return None
+
+
+def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
+                   out: np.ndarray, offsets: np.ndarray) -> None:
+    """Points of every part at every time code into ``out`` float32 (n_frames, n, 3).
+
+    ``parts``: (points attribute, prim path) in point order; part ``k`` fills
+    ``out[:, offsets[k]:offsets[k + 1]]``. The values of a block of frames are gathered
+    first and copied by one ``np.concatenate`` in frame order: the joint array is written
+    front to back once (a part-by-part fill revisits every frame's cache lines once per
+    part), and numpy loops over the chunks in C (a Python assignment per part and frame
+    costs ~2 us, as much as copying 2,000 points).
+    """
+    from pxr import Usd
+
+    times = tc.tolist()
+    sizes = np.diff(offsets).tolist()
+    flat = out.reshape(-1, 3)
+    n_points = out.shape[1]
+    # values held at a time: a bounded share of the output (interpolated or usda values
+    # are fresh arrays, not views of the layer)
+    step = max(1, (64 << 20) // max(1, 12 * n_points))
+    fast = [_layer_samples(attr, times) for attr, _ in parts]
+    gets = [Usd.AttributeQuery(attr).Get for attr, _ in parts]
+    for a in range(0, len(times), step):
+        block = times[a:a + step]
+        cols = [col[a:a + step] if col is not None else [get(t) for t in block]
+                for col, get in zip(fast, gets)]
+        for col, n, (_, prim_path) in zip(cols, sizes, parts):
+            try:
+                ok = set(map(len, col)) == {n}
+            except TypeError:  # None (no value) or a blocked sample
+                ok = False
+            if not ok:
+                for t, v in zip(block, col):
+                    if v is None or not hasattr(v, "__len__") or len(v) != n:
+                        got = "no value" if v is None or not hasattr(v, "__len__") else (
+                            f"{len(v)} points")
+                        raise ReadError(
+                            f"{prim_path}.points has {got} at time code {t:g} but {n} at "
+                            f"{times[0]:g} (topology changes over time)", path)
+        np.concatenate([v for row in zip(*cols) for v in row], axis=0,
+                       out=flat[a * n_points:(a + len(block)) * n_points])
 
 
 def _normals_source(mesh: Any) -> tuple[Any, str] | None:
@@ -460,7 +511,7 @@ class _PartData:
         self.counts, self.indices = _topology(path, geom)
         self.points_vary = self.skinned or attr.GetNumTimeSamples() > 1
         with diagnostics(str(path)):
-            self.points = _sample_points(path, attr, tc, self.prim_path, out)
+            self.points = out  # filled by _sample_points, jointly for all parts
             n = self.points.shape[1]
             if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
                 raise ReadError(f"mesh {self.prim_path}: face_vertex_indices "
@@ -532,6 +583,9 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         seen: dict[Any, bool] = {}  # after the bakes: they may author xform ops
         data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]], seen)
                 for i, (p, skinned) in enumerate(prims)]
+        with diagnostics(str(path)):
+            _sample_points(path, [(UsdGeom.Mesh(p).GetPointsAttr(), d.prim_path)
+                                  for (p, _), d in zip(prims, data)], tc, points, offsets)
         m0 = data[0].mats[0]
         # one local space only when every part sits still under the same transform
         world = bool(world_space) or any(d.varies for d in data) or any(
