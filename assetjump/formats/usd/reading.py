@@ -321,6 +321,11 @@ def _layer_samples(attr: Any, tc: list[float]) -> list[Any] | None:
         return None
 
 
+#: bytes of point values gathered before a copy (interpolated and usda values are fresh
+#: arrays, not views of the layer, so a whole read's would double the memory)
+_BLOCK_BYTES = 64 << 20
+
+
 def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
                    out: np.ndarray, offsets: np.ndarray) -> None:
     """Points of every part at every time code into ``out`` float32 (n_frames, n, 3).
@@ -338,9 +343,7 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
     sizes = np.diff(offsets).tolist()
     flat = out.reshape(-1, 3)
     n_points = out.shape[1]
-    # values held at a time: a bounded share of the output (interpolated or usda values
-    # are fresh arrays, not views of the layer)
-    step = max(1, (64 << 20) // max(1, 12 * n_points))
+    step = max(1, _BLOCK_BYTES // max(1, 12 * n_points))
     fast = [_layer_samples(attr, times) for attr, _ in parts]
     gets = [Usd.AttributeQuery(attr).Get for attr, _ in parts]
     for a in range(0, len(times), step):
