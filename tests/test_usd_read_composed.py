@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import assetjump as aj
-import assetjump.formats.usd  # noqa: F401  (the schema registers before any stage opens)
+import assetjump.formats.usd
 from assetjump.formats.usd import reading
 
 

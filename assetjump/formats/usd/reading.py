@@ -305,16 +305,12 @@ def _layer_samples(attr: Any, tc: list[float]) -> list[Any] | None:
 
     if attr.GetResolveInfo(tc[0]).GetSource() != Usd.ResolveInfoSourceTimeSamples:
         return None
-    for spec, offset in attr.GetPropertyStackWithLayerOffsets():
-        if spec.HasInfo("timeSamples"):
-            break
-        if spec.HasDefaultValue():
-            return None
-    else:
+    # the strongest spec with a value opinion is the one USD resolves
+    found = next(((spec, offset) for spec, offset in attr.GetPropertyStackWithLayerOffsets()
+                  if spec.HasInfo("timeSamples") or spec.HasDefaultValue()), None)
+    if found is None or not found[0].HasInfo("timeSamples") or not found[1].IsIdentity():
         return None
-    if not offset.IsIdentity():
-        return None
-    samples = spec.GetInfo("timeSamples")
+    samples = found[0].GetInfo("timeSamples")
     try:
         return [samples[t] for t in tc]
     except KeyError:
