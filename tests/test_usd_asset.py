@@ -272,12 +272,52 @@ def test_analysis_over_the_source_plays_the_reconstruction(tmp_path: Path, asset
     # ...which is the source up to the PCA error: nothing moves twice
     np.testing.assert_allclose(played, _placed(an, anim.points), atol=0.5)
     # UsdValidation: nothing the source did not have already (stage metadata is fixed)
-    errors = _errors(out)
-    assert errors <= {e.replace(str(asset), str(out)) for e in _errors(asset)}
-    if asset != INTERP or suffix == ".usdz" or opts:
-        # InterpolationTest's own token-typed shader input stays an error over the
-        # sublayer; flattened outputs declare it as its shader defines it
-        assert errors == set()
+    # (InterpolationTest's own token-typed shader input included: see
+    # test_a_mistyped_shader_input_is_replaced_in_the_layer)
+    assert _errors(out) == set()
+
+
+@pytest.mark.parametrize("flatten", [False, True], ids=["layer", "flat"])
+def test_a_mistyped_shader_input_is_replaced_in_the_layer(tmp_path: Path,
+                                                          flatten: bool) -> None:
+    import hashlib
+
+    from pxr import Sdf, Usd, UsdShade
+
+    mat = "/InterpolationTest/Materials/Material_009"
+    _, an = _analysis(INTERP)
+    before = hashlib.md5(INTERP.read_bytes()).hexdigest()
+    finding = ("usdShadeValidators:ShaderSdrCompliance.MismatchedPropertyType Incorrect type "
+               f"for {mat}/uvReader_st.inputs:varname. Expected 'string'; got 'token'.")
+    assert finding in _errors(INTERP)  # the source's own error...
+    out = tmp_path / ("an.usdc" if flatten else "an.usda")
+    aj.write(an, out, flatten=flatten)
+    assert _errors(out) == set()  # ...is not the output's
+    assert hashlib.md5(INTERP.read_bytes()).hexdigest() == before
+    src = Usd.Stage.Open(str(INTERP))
+    assert src.GetAttributeAtPath(f"{mat}/uvReader_st.inputs:varname").GetTypeName() == (
+        Sdf.ValueTypeNames.Token)
+    dst = Usd.Stage.Open(str(out))
+    # the texture still reads its UVs from primvar "st" through a PrimvarReader_float2
+    texture = UsdShade.Shader(dst.GetPrimAtPath(f"{mat}/diffuseColor_texture"))
+    (conn,) = texture.GetInput("st").GetConnectedSources()[0]
+    reader = UsdShade.Shader(conn.source.GetPrim())
+    assert reader.GetIdAttr().Get() == "UsdPrimvarReader_float2"
+    varname = reader.GetInput("varname")
+    assert varname.GetTypeName() == Sdf.ValueTypeNames.String and varname.Get() == "st"
+    assert conn.sourceName == "result"
+    if flatten:  # one layer: the input is re-declared in place
+        assert reader.GetPath() == f"{mat}/uvReader_st"
+        assert not dst.GetPrimAtPath(f"{mat}/assetjump_uvReader_st")
+    else:  # over the source: a copy, the source's shader inactive in the layer only
+        assert reader.GetPath() == f"{mat}/assetjump_uvReader_st"
+        assert not dst.GetPrimAtPath(f"{mat}/uvReader_st").IsActive()
+        assert Sdf.Layer.FindOrOpen(str(out)).GetPrimAtPath(
+            f"{mat}/uvReader_st").active is False
+    # the surface still samples that texture for its colour
+    surface = UsdShade.Material(dst.GetPrimAtPath(mat)).ComputeSurfaceSource()[0]
+    (diffuse,) = surface.GetInput("diffuseColor").GetConnectedSources()[0]
+    assert diffuse.source.GetPath() == texture.GetPath()
 
 
 def test_the_layer_keeps_the_source_and_names_it_relatively(tmp_path: Path) -> None:

@@ -158,17 +158,17 @@ def _skeleton(stage: Any, src: Source, names: list[str], unit_weights: np.ndarra
     return skel
 
 
-def _conform_shader_inputs(stage: Any, src: Source) -> None:
-    """Shader inputs the source authored as ``token`` where the shader's Sdr definition
-    says ``string`` (or the reverse), re-declared with the defined type for flattened
-    outputs: the value is the same text, and UsdValidation's ShaderSdrCompliance no longer
-    fails the output for a legacy habit of converters (usdzconvert's ``token
-    inputs:varname``)."""
+def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
+    """(shader prim, {input attribute name: Sdf type its Sdr definition declares}) for
+    every shader whose inputs are authored as ``token`` where the definition says
+    ``string`` or the reverse (usdzconvert's ``token inputs:varname``, a legacy habit of
+    converters that UsdValidation's ShaderSdrCompliance rejects). Inputs with time samples
+    are left alone."""
     from pxr import Sdf, Sdr, UsdShade
 
     registry = Sdr.Registry()
     pair = {Sdf.ValueTypeNames.Token, Sdf.ValueTypeNames.String}
-    for prim in src.stage.Traverse():
+    for prim in stage.Traverse():
         if not prim.IsA(UsdShade.Shader):
             continue
         shader = UsdShade.Shader(prim)
@@ -176,22 +176,94 @@ def _conform_shader_inputs(stage: Any, src: Source) -> None:
         node = registry.GetShaderNodeByIdentifier(ident) if ident else None
         if not node:
             continue
+        fixes = {}
         for inp in shader.GetInputs():
             definition = node.GetShaderInput(inp.GetBaseName())
             if definition is None:
                 continue
             want = definition.GetTypeAsSdfType().GetSdfType()
             have = inp.GetTypeName()
-            if want == have or {want, have} != pair or inp.GetAttr().GetNumTimeSamples():
-                continue
-            value = inp.Get()
-            if value is None:
-                continue
+            if (want != have and {want, have} == pair and not inp.GetAttr().GetNumTimeSamples()
+                    and inp.Get() is not None):
+                fixes[inp.GetAttr().GetName()] = want
+        if fixes:
+            yield prim, fixes
+
+
+def _conform_shader_inputs(stage: Any, src: Source) -> None:
+    """Mistyped shader inputs re-declared with the defined type, for flattened outputs:
+    the value is the same text; flattening keeps only the (stronger) re-declaration."""
+    from pxr import Sdf
+
+    for prim, fixes in _mistyped_inputs(src.stage):
+        for name, want in fixes.items():
+            attr = prim.GetAttribute(name)
             # Sdf level: Usd's CreateAttribute keeps the composed (source) type
             spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), prim.GetPath())
-            attr = Sdf.AttributeSpec(spec, inp.GetAttr().GetName(), want,
-                                     inp.GetAttr().GetVariability())
-            attr.default = str(value)
+            Sdf.AttributeSpec(spec, name, want, attr.GetVariability()).default = str(
+                attr.Get())
+
+
+#: attribute metadata the copy of a shader authors through its own calls
+_COPIED_BY_CALLS = {"typeName", "custom", "variability", "default", "timeSamples",
+                    "connectionPaths"}
+
+
+def _replace_mistyped_shaders(stage: Any, src: Source) -> None:
+    """Mistyped shader inputs over the sublayered source: each such shader is replaced by
+    a copy with the defined types (``assetjump_<name>`` beside it, connections repointed)
+    and the source's shader deactivated in the layer.
+
+    Measured (usd-core 26.11): an override composes the stronger ``typeName``, but
+    UsdValidation's AttributeTypeMismatch then reports the source's weaker spec of the
+    other type, so a layer can only be clean by not composing that shader at all. The
+    source is never modified. A shader with children or asset-valued attributes (whose
+    relative paths would resolve against this layer instead) keeps the error.
+    """
+    from pxr import Sdf, UsdShade
+
+    moved: dict[Any, Any] = {}
+    for prim, fixes in _mistyped_inputs(src.stage):
+        attrs = prim.GetAuthoredAttributes()
+        if prim.GetChildren() or any(a.GetTypeName() in (Sdf.ValueTypeNames.Asset,
+                                                         Sdf.ValueTypeNames.AssetArray)
+                                     for a in attrs):
+            log.info("%s: mistyped inputs %s kept (the shader cannot be copied)",
+                     prim.GetPath(), ", ".join(fixes))
+            continue
+        new_path = prim.GetPath().GetParentPath().AppendChild(PREFIX + prim.GetName())
+        copy = UsdShade.Shader.Define(stage, new_path).GetPrim()
+        for schema in prim.GetAppliedSchemas():
+            copy.AddAppliedSchema(schema)
+        for attr in attrs:
+            name = attr.GetName()
+            new = copy.CreateAttribute(name, fixes.get(name, attr.GetTypeName()),
+                                       attr.IsCustom(), attr.GetVariability())
+            for key, value in attr.GetAllAuthoredMetadata().items():
+                if key not in _COPIED_BY_CALLS:
+                    new.SetMetadata(key, value)
+            if attr.HasAuthoredValue():
+                value = attr.Get()
+                new.Set(str(value) if name in fixes else value)
+                for t in attr.GetTimeSamples():
+                    new.Set(attr.Get(t), t)
+            if attr.HasAuthoredConnections():
+                new.SetConnections(attr.GetConnections())
+        for rel in prim.GetAuthoredRelationships():
+            copy.CreateRelationship(rel.GetName(), rel.IsCustom()).SetTargets(
+                rel.GetTargets())
+        moved[prim.GetPath()] = new_path
+    if not moved:
+        return
+    for prim in stage.Traverse():
+        for attr in prim.GetAttributes():
+            targets = attr.GetConnections() if attr.HasAuthoredConnections() else []
+            if any(t.GetPrimPath() in moved for t in targets):
+                attr.SetConnections([
+                    moved[t.GetPrimPath()].AppendProperty(t.name)
+                    if t.GetPrimPath() in moved else t for t in targets])
+    for old in moved:
+        stage.GetPrimAtPath(old).SetActive(False)
 
 
 def _block(prim: Any, name: str) -> None:
@@ -298,6 +370,7 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                 _conform_shader_inputs(stage, src)
                 _write_flat(path, stage, out_dir, package)
             else:
+                _replace_mistyped_shaders(stage, src)
                 layer.subLayerPaths[0] = _rel(src.path.resolve(), out_dir)
                 if not layer.Export(str(path)):
                     raise WriteError("USD could not write the layer", path)
