@@ -136,6 +136,32 @@ def test_unreadable_analysis_is_reported(tmp_path: Path, written: list[Path]) ->
     assert "formatVersion 99 not supported" in errors[0]["message"]
 
 
+def test_each_rule_runs_once_on_a_readable_analysis(tmp_path: Path, written: list[Path],
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    from pxr import Usd
+
+    from assetjump.formats.usd import validation
+
+    calls: list[str] = []
+    for name, (fn, doc) in list(validation.RULES.items()):
+        if fn is not validation.readable_findings:
+            monkeypatch.setitem(validation.RULES, name, (
+                lambda root, _fn=fn, _n=name: calls.append(_n) or _fn(root), doc))
+    good = Usd.Stage.Open(str(written[0]))
+    # readable: the other rules (validators of their own) are not asked again
+    assert validation.readable_findings(good.GetDefaultPrim()) == [] and calls == []
+
+    def spoil(stage: object) -> None:
+        stage.GetDefaultPrim().GetAttribute("assetjump:formatVersion").Set(99)  # type: ignore[attr-defined]
+
+    bad = Usd.Stage.Open(str(_edit(written[0], tmp_path / "bad.usda", spoil)))
+    # unreadable: they are, so a finding they already report is not reported twice
+    assert [c for c, _, _ in validation.readable_findings(bad.GetDefaultPrim())] == [
+        "AnalysisUnreadable"]
+    assert sorted(calls) == sorted(n for n, (fn, _) in validation.RULES.items()
+                                   if n != "AnalysisReadable")
+
+
 def test_usd_core_rules_are_reported(tmp_path: Path) -> None:
     from pxr import Usd, UsdGeom
 

@@ -187,13 +187,15 @@ def readable_findings(root: Any) -> list[tuple[str, str, str]]:
 
     if _get(root, "kind") != "analysis":
         return []
-    if any(fn(root) for fn, _ in RULES.values() if fn is not readable_findings):
-        return []  # the specific rules already say what is wrong
     path = Path(root.GetStage().GetRootLayer().realPath)
     try:
         # the reader's own checks on the stage already open, not a second read of the file
         _check_analysis(analysis_of_stage(path, root.GetStage()), path)
     except AssetJumpError as exc:
+        # the other rules run as validators of their own: asked again only for an asset
+        # that fails, so a readable one pays for each rule once
+        if any(fn(root) for fn, _ in RULES.values() if fn is not readable_findings):
+            return []  # the specific rules already say what is wrong
         return [("AnalysisUnreadable", exc.message, str(root.GetPath()))]
     return []
 
