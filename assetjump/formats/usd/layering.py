@@ -130,23 +130,32 @@ def _copy_stage_metadata(src_layer: Any, layer: Any, stage: Any, src: Source) ->
     layer.defaultPrim = src.root.name
 
 
-def _skeleton(stage: Any, src: Source, names: list[str], unit_weights: np.ndarray | None,
-              tc: np.ndarray) -> Any:
-    """assetjump's one-joint skeleton (and the SkelAnimation of the weights)."""
+def skeleton(stage: Any, parent: Any, names: list[str], unit_weights: np.ndarray | None,
+             tc: np.ndarray, *, skel_name: str = PREFIX + "skeleton",
+             anim_name: str = PREFIX + "animation", placement: np.ndarray | None = None,
+             reset_xform: bool = True) -> Any:
+    """assetjump's one-joint skeleton under the prim path ``parent`` and, with
+    ``unit_weights`` float32 (n_frames, n_components), the SkelAnimation playing them as
+    the blend shapes ``names`` at the time codes ``tc``.
+
+    Over a source the skeleton resets its transform stack (skinned points land in
+    skeleton space: it sits where the points are expressed, the world or the parts'
+    shared ``placement`` (4, 4), whatever its parents do); a standalone asset's skeleton
+    sits in its root's space (``reset_xform=False``).
+    """
     from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
 
-    skel = UsdSkel.Skeleton.Define(stage, src.root.AppendChild(PREFIX + "skeleton"))
+    skel = UsdSkel.Skeleton.Define(stage, parent.AppendChild(skel_name))
     skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
     skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
     skel.CreateRestTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
-    # skinned points land in skeleton space: the skeleton sits where the points are
-    # expressed (the world, or the parts' shared placement), whatever its parents do
-    xf = UsdGeom.Xformable(skel)
-    xf.SetResetXformStack(True)
-    if src.placement is not None:
-        xf.AddTransformOp().Set(Gf.Matrix4d(*map(float, src.placement.ravel())))
+    if reset_xform:
+        xf = UsdGeom.Xformable(skel)
+        xf.SetResetXformStack(True)
+        if placement is not None:
+            xf.AddTransformOp().Set(Gf.Matrix4d(*map(float, placement.ravel())))
     if unit_weights is not None:
-        anim = UsdSkel.Animation.Define(stage, src.root.AppendChild(PREFIX + "animation"))
+        anim = UsdSkel.Animation.Define(stage, parent.AppendChild(anim_name))
         anim.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
         w_attr = anim.CreateBlendShapeWeightsAttr()
         from_numpy = Vt.FloatArray.FromNumpy
@@ -156,6 +165,19 @@ def _skeleton(stage: Any, src: Source, names: list[str], unit_weights: np.ndarra
         UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
             [anim.GetPath()])
     return skel
+
+
+def bind_rigidly(prim: Any, skel: Any) -> Any:
+    """Bind a mesh prim to the one joint of :func:`skeleton` with weight 1 (a
+    blend-shape-only mesh may draw wrongly in usdview without a skeleton binding)."""
+    from pxr import Gf, UsdSkel, Vt
+
+    binding = UsdSkel.BindingAPI.Apply(prim)
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+    return binding
 
 
 def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -275,7 +297,7 @@ def _block(prim: Any, name: str) -> None:
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
                    has_normals: bool) -> Any:
     """The part mesh as an override: its own transform and skinning neutralised."""
-    from pxr import Gf, UsdGeom, UsdSkel, Vt
+    from pxr import UsdGeom
 
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
@@ -290,11 +312,7 @@ def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
         _block(prim, "primvars:normals")
         _block(prim, "normals")
     if skel is not None:
-        binding = UsdSkel.BindingAPI.Apply(prim)
-        binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-        binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-        binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-        binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+        binding = bind_rigidly(prim, skel)
         _block(prim, "skel:joints")
         _block(prim, "skel:skinningMethod")
         _block(prim, "skel:blendShapes")
@@ -359,8 +377,8 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                 stage.GetPrimAtPath(top).SetTypeName("SkelRoot")
             root = stage.OverridePrim(src.root)
             root.AddAppliedSchema(SCHEMA_NAME)
-            skel = _skeleton(stage, src, names, unit_weights if skinned else None,
-                             tc) if any(bind) else None
+            skel = skeleton(stage, src.root, names, unit_weights if skinned else None, tc,
+                            placement=src.placement) if any(bind) else None
             meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
                       for m, b in zip(src.meshes, bind)]
             author(Written(stage, root, skel, meshes))

@@ -395,30 +395,14 @@ class _Shapes:
 def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
                 unit_weights: np.ndarray, tc: np.ndarray) -> None:
     """Skeleton (one identity joint), Mesh with blend shapes, SkelAnimation of weights."""
-    from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
+    from pxr import UsdGeom
 
     shapes = _Shapes(an, lo, scale, unit_weights)
-    root_path = root.GetPath()
-    skel = UsdSkel.Skeleton.Define(stage, root_path.AppendChild("Skeleton"))
-    skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
-    skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
-    skel.CreateRestTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
-    anim = UsdSkel.Animation.Define(stage, root_path.AppendChild("Animation"))
-    anim.CreateBlendShapesAttr().Set(Vt.TokenArray(shapes.names))
-    w_attr = anim.CreateBlendShapeWeightsAttr()
-    with Sdf.ChangeBlock():
-        for i in range(unit_weights.shape[0]):
-            w_attr.Set(Vt.FloatArray.FromNumpy(unit_weights[i]), float(tc[i]))
-    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
-        [anim.GetPath()])
-    mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild("Mesh"))
+    skel = _layering.skeleton(stage, root.GetPath(), shapes.names, unit_weights, tc,
+                              skel_name="Skeleton", anim_name="Animation", reset_xform=False)
+    mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild("Mesh"))
     _topology_attrs(mesh, an.topology)
-    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    # a blend-shape-only mesh may draw wrongly in usdview: bind it rigidly to the joint
-    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+    _layering.bind_rigidly(mesh.GetPrim(), skel)
     shapes.author(stage, mesh, 0, an.n_points)
 
 
