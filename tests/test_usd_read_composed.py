@@ -1,9 +1,9 @@
 """USD import of composed stages: points equal USD's own ``Get`` at every time code.
 
-The reader takes a layer's authored time samples in one call when they are what ``Get``
-would return and falls back to ``Get`` otherwise; these stages put something between the
-two (layer offsets, stronger opinions, value clips, sparse keys, several parts), so a
-wrong shortcut would read different points than USD.
+The reader samples all parts jointly, frame by frame, in blocks of frames; these stages
+put composition between the file and the values (layer offsets, stronger opinions, value
+clips, sparse keys, parts of several sizes), so a shortcut around USD's value resolution
+or a misplaced block would read different points than USD.
 """
 
 from __future__ import annotations

@@ -290,33 +290,6 @@ def _points_count(path: Path, attr: Any, t: float, prim_path: str) -> int:
     return len(first)
 
 
-def _layer_samples(attr: Any, tc: list[float]) -> list[Any] | None:
-    """The values of ``attr`` at the time codes ``tc`` straight from the one layer whose
-    time samples USD resolves, in one call, or None when anything else could contribute.
-
-    ``Get`` per time code costs ~1.6 us of call overhead; a many-part asset of small
-    meshes pays it per part and frame (10 parts of 2,000 points: 3,000 calls for the
-    points of one 20,000-point mesh's 300). The fast path holds only where ``Get`` would
-    return the layer's own sample unchanged: the strongest opinion is time samples (no
-    value clips, no default in a stronger layer), the layer is not retimed by an offset,
-    and every time code is an authored sample (nothing to interpolate).
-    """
-    from pxr import Usd
-
-    if attr.GetResolveInfo(tc[0]).GetSource() != Usd.ResolveInfoSourceTimeSamples:
-        return None
-    # the strongest spec with a value opinion is the one USD resolves
-    found = next(((spec, offset) for spec, offset in attr.GetPropertyStackWithLayerOffsets()
-                  if spec.HasInfo("timeSamples") or spec.HasDefaultValue()), None)
-    if found is None or not found[0].HasInfo("timeSamples") or not found[1].IsIdentity():
-        return None
-    samples = found[0].GetInfo("timeSamples")
-    try:
-        return [samples[t] for t in tc]
-    except KeyError:
-        return None
-
-
 #: bytes of point values gathered before a copy (interpolated and usda values are fresh
 #: arrays, not views of the layer, so a whole read's would double the memory)
 _BLOCK_BYTES = 64 << 20
@@ -331,7 +304,8 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
     first and copied by one ``np.concatenate`` in frame order: the joint array is written
     front to back once (a part-by-part fill revisits every frame's cache lines once per
     part), and numpy loops over the chunks in C (a Python assignment per part and frame
-    costs ~2 us, as much as copying 2,000 points).
+    costs ~2 us, as much as copying 2,000 points). ``np.asarray`` first: handed the Vt
+    arrays themselves, numpy's coercion raises and clears an AttributeError per array.
     """
     from pxr import Usd
 
@@ -340,25 +314,25 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
     flat = out.reshape(-1, 3)
     n_points = out.shape[1]
     step = max(1, _BLOCK_BYTES // max(1, 12 * n_points))
-    fast = [_layer_samples(attr, times) for attr, _ in parts]
+    # resolves the value's source once (measured 25-45% less per-sample overhead than
+    # UsdAttribute.Get, which is what a many-part asset of small meshes pays most)
     gets = [Usd.AttributeQuery(attr).Get for attr, _ in parts]
+    asarray = np.asarray
     for a in range(0, len(times), step):
         block = times[a:a + step]
-        cols = [col[a:a + step] if col is not None else [get(t) for t in block]
-                for col, get in zip(fast, gets)]
-        for col, n, (_, prim_path) in zip(cols, sizes, parts):
+        cols = []
+        for get, n, (_, prim_path) in zip(gets, sizes, parts):
+            col = [get(t) for t in block]
             try:
                 ok = set(map(len, col)) == {n}
-            except TypeError:  # None (no value) or a blocked sample
+            except TypeError:  # None: no value
                 ok = False
             if not ok:
-                for t, v in zip(block, col):
-                    if v is None or not hasattr(v, "__len__") or len(v) != n:
-                        got = "no value" if v is None or not hasattr(v, "__len__") else (
-                            f"{len(v)} points")
-                        raise ReadError(
-                            f"{prim_path}.points has {got} at time code {t:g} but {n} at "
-                            f"{times[0]:g} (topology changes over time)", path)
+                t, v = next((t, v) for t, v in zip(block, col) if v is None or len(v) != n)
+                got = "no value" if v is None else f"{len(v)} points"
+                raise ReadError(f"{prim_path}.points has {got} at time code {t:g} but {n} "
+                                f"at {times[0]:g} (topology changes over time)", path)
+            cols.append(list(map(asarray, col)))
         np.concatenate([v for row in zip(*cols) for v in row], axis=0,
                        out=flat[a * n_points:(a + len(block)) * n_points])
 
