@@ -21,7 +21,10 @@ Run by hand: ``python3 benchmarks/synthesis.py [--frames 1000000] [--recon-frame
    of an array the size of the output in the same run (the memory-bandwidth bound: a
    copy reads and writes every byte once; the product only writes). Ratio = copy time /
    product time; the target is >= 0.5. Also the whole ``reconstruct()`` call (allocation
-   and Animation validation included) and the streaming ``reconstruct_chunks``.
+   and Animation validation included) and the streaming ``reconstruct_chunks``. Copy and
+   product alternate over ``--recon-repeat`` rounds (default 9; the machine is shared, and
+   a lone copy varied 5x between runs): the ratio of the best times and the median of the
+   per-round ratios are printed. ``--only-reconstruction`` skips 1 and 2.
 """
 
 from __future__ import annotations
@@ -138,18 +141,39 @@ def basis_analysis(n_points: int, c: int, l: int = 115):
         normal_mean=nm, normal_offsets=0.1 * ef, jump_map=sparse.csr_matrix(small.jump_map))
 
 
-def _copy_and_product(an, w: np.ndarray, repeat: int) -> tuple[float, float, float]:
+def interleaved(fns, repeat: int) -> list[list[float]]:
+    """Wall times of each function over ``repeat`` rounds, the functions alternating
+    within a round so that load from other processes hits them alike."""
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            t = time.perf_counter()
+            fn()
+            times[i].append(time.perf_counter() - t)
+    return times
+
+
+def _ratio_line(t_copy: list[float], t_prod: list[float]) -> str:
+    pair = np.array(t_copy) / np.array(t_prod)
+    return (f"ratio copy/product: of the best times {min(t_copy) / min(t_prod):.2f}, median "
+            f"of the {pair.size} rounds {np.median(pair):.2f} (rounds {pair.min():.2f}-"
+            f"{pair.max():.2f})")
+
+
+def _copy_and_product(an, w: np.ndarray, repeat: int) -> tuple[list[float], list[float], float]:
     out = np.empty((w.shape[0], an.n_points, 3), np.float32)
     src = np.ones_like(out)
     out.fill(0.0)  # touch the pages so neither timing pays for first faults
-    t_copy, _ = best(lambda: np.copyto(out, src), repeat)
-    t_prod, _ = best(lambda: points_into(an, w, out), repeat)
+    # interleaved rounds: measured on the shared 2-core machine, a copy alone varied 0.17-
+    # 0.92 s between runs of one process, so separate best-of-N series compared neighbours
+    t_copy, t_prod = interleaved([lambda: np.copyto(out, src),
+                                  lambda: points_into(an, w, out)], repeat)
     out = None  # free it before the allocating pair
     # the same pair when both allocate their output (page faults included in both)
-    t_copy_a, _ = best(lambda: src.copy(), repeat)
-    t_prod_a, _ = best(lambda: points_into(an, w, np.empty_like(src)), repeat)
-    print(f"  allocating forms: copy {t_copy_a:6.3f} s, product {t_prod_a:6.3f} s, ratio "
-          f"{t_copy_a / t_prod_a:.2f}")
+    t_copy_a, t_prod_a = interleaved([lambda: src.copy(),
+                                      lambda: points_into(an, w, np.empty_like(src))], repeat)
+    print(f"  allocating forms: copy {min(t_copy_a):6.3f} s, product {min(t_prod_a):6.3f} s, "
+          f"{_ratio_line(t_copy_a, t_prod_a)}")
     return t_copy, t_prod, src.nbytes / 1e9
 
 
@@ -158,13 +182,15 @@ def bench_reconstruct(n: int, n_points: int, c: int, repeat: int, full: bool) ->
     an = basis_analysis(n_points, c)
     w = rng.normal(size=(n, an.n_components)).astype(np.float32)
     print(f"reconstruction: {n:,} frames x {an.n_points:,} vertices, {an.n_components} "
-          f"components (output {n * an.n_points * 12 / 1e9:.2f} GB float32), best of {repeat}")
-    t_copy, t_prod, gb = _copy_and_product(an, w, repeat)
+          f"components (output {n * an.n_points * 12 / 1e9:.2f} GB float32), {repeat} "
+          f"interleaved rounds")
+    copies, products, gb = _copy_and_product(an, w, repeat)
+    t_copy, t_prod = min(copies), min(products)
     print(f"  numpy copy of the output size  {t_copy:6.3f} s  ({2 * gb / t_copy:5.1f} GB/s "
           f"read+write)")
     print(f"  batched product (points)       {t_prod:6.3f} s  ({gb / t_prod:5.1f} GB/s written, "
-          f"{n / t_prod:,.0f} frames/s)  ratio copy/product {t_copy / t_prod:.2f} "
-          f"(target >= 0.5)")
+          f"{n / t_prod:,.0f} frames/s)")
+    print(f"  {_ratio_line(copies, products)} (target >= 0.5)")
     seq_w = w[: min(n, 2000)]
     t_chunks, _ = best(lambda: sum(ch.points.shape[0] for ch in
                                    reconstruct_chunks(an, seq_w, chunk=256, normals=True)), 1)
@@ -183,11 +209,19 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=20948)
     parser.add_argument("--components", type=int, default=10)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--recon-repeat", type=int, default=9,
+                        help="interleaved copy/product rounds of the reconstruction")
+    parser.add_argument("--only-reconstruction", action="store_true")
     parser.add_argument("--full", action="store_true", help="also time reconstruct() itself")
     args = parser.parse_args()
+    if args.only_reconstruction:
+        bench_reconstruct(args.recon_frames, args.points, args.components, args.recon_repeat,
+                          args.full)
+        return
     bench_path(args.frames, args.repeat)
     bench_quality(args.repeat)
-    bench_reconstruct(args.recon_frames, args.points, args.components, args.repeat, args.full)
+    bench_reconstruct(args.recon_frames, args.points, args.components, args.recon_repeat,
+                      args.full)
 
 
 if __name__ == "__main__":

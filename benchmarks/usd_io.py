@@ -6,8 +6,9 @@ Run by hand (not by pytest)::
     python3 benchmarks/usd_io.py --quick    # smaller, for a smoke test
 
 Prints one line per benchmark: assetjump's time, the baseline's, their ratio and the
-target. Times are the best of ``--repeat`` runs, the two sides interleaved so machine load
-hits both alike.
+target. Times are the best of ``--repeat`` rounds (default 7), each round running both
+sides one after the other so machine load hits both alike; the median of the per-round
+ratios is printed beside the ratio of the best times.
 
 1. import: ``aj.read`` of a usdc with 300 frames x 20,000 time-sampled points, against a
    bare ``attr.Get(t)`` loop into a preallocated numpy stack (Stage.Open included in
@@ -23,8 +24,8 @@ hits both alike.
    points are read jointly (10 parts), against the same 300 frames x 20,000 points as one
    mesh (one part) in the same layout; and both against bare ``attr.Get`` loops over the
    same meshes, which shows USD's own cost of ten meshes (a ``Get`` per mesh and sample).
-   Target: assetjump's cost over the bare loop no higher for 10 parts than for 1, ratio
-   <= 1.2.
+   Target: 10 parts cost no more than 1 part of the same points, ratio <= 1.2; assetjump's
+   cost over the bare loops is printed for both.
 5. whole asset, export over the source: the analysis of each and a 2,000-frame sequence
    (``bake="points"`` and ``"weights"``) written as layers over their sources, 10 parts
    against 1 part. Target: ratio <= 1.2.
@@ -52,13 +53,25 @@ def best_of(fn: Callable[[], object], repeat: int) -> float:
     return min(times)
 
 
+#: per-round ratios of the last :func:`interleaved` call (the median is printed beside the
+#: ratio of the best times: on the shared machine one slow round moves a mean, not these)
+last_rounds: list[float] = []
+
+
 def interleaved(a: Callable[[], object], b: Callable[[], object],
                 repeat: int) -> tuple[float, float]:
+    """Best times of ``a`` and ``b`` over ``repeat`` rounds that run both, alternating."""
     ta, tb = [], []
     for _ in range(repeat):
         tb.append(best_of(b, 1))
         ta.append(best_of(a, 1))
+    last_rounds[:] = [x / y for x, y in zip(ta, tb)]
     return min(ta), min(tb)
+
+
+def med() -> str:
+    """The median per-round ratio of the last :func:`interleaved` call, for a report."""
+    return f"median of {len(last_rounds)} rounds {float(np.median(last_rounds)):.2f}"
 
 
 def make_time_sampled(path: Path, n_frames: int, n_points: int) -> None:
@@ -177,7 +190,7 @@ def analysis_and_sequence(n_points: int, n_frames: int):  # type: ignore[no-unty
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
     import assetjump as aj
     from assetjump.formats import usd  # registers the schema before any stage opens
@@ -192,7 +205,8 @@ def main() -> None:
         check = aj.read(src).points
         assert np.array_equal(check, bare_read(src))
         print(f"import  {frames} frames x {points} points (usdc): assetjump {ours:.3f} s, "
-              f"bare attr.Get loop {base:.3f} s, ratio {ours / base:.2f} (target <= 1.25)")
+              f"bare attr.Get loop {base:.3f} s, ratio {ours / base:.2f} ({med()}) "
+              f"(target <= 1.25)")
 
         an, seq = analysis_and_sequence(seq_points, seq_frames)
         tw = best_of(lambda: aj.write(seq, d / "w.usdc", bake="weights"), args.repeat)
@@ -208,23 +222,26 @@ def main() -> None:
             lambda: bare_write(d / "bare.usdc", topo, rec.points, nrm, vel), args.repeat)
         print(f"export  {seq.n_frames} frames x {an.n_points} points, points bake "
               f"(points+normals+velocities): assetjump {ours:.3f} s, bare FromNumpy+Set "
-              f"{base:.3f} s, ratio {ours / base:.2f} (target <= 1.5)")
+              f"{base:.3f} s, ratio {ours / base:.2f} ({med()}) (target <= 1.5)")
 
         multi, single = d / "parts10.usdc", d / "parts1.usdc"
         make_parts(multi, frames, points, 10)
         make_parts(single, frames, points, 1)
         tm, ts = interleaved(lambda: aj.read(multi), lambda: aj.read(single), args.repeat)
+        rounds_import = med()
         am, a1 = aj.read(multi), aj.read(single)
         assert len(am.parts) == 10 and len(a1.parts) == 1 and am.n_points == a1.n_points
         print(f"whole asset import  {frames} frames x {am.n_points} points: 10 parts "
-              f"{tm:.3f} s, 1 part {ts:.3f} s, ratio {tm / ts:.2f}")
+              f"{tm:.3f} s, 1 part {ts:.3f} s, ratio {tm / ts:.2f} ({rounds_import}) "
+              f"(target <= 1.2)")
         tbm, tbs = interleaved(lambda: bare_read_all(multi), lambda: bare_read_all(single),
                                args.repeat)
         assert np.array_equal(bare_read_all(multi), am.points)
         print(f"whole asset import  the same with bare attr.Get loops: 10 meshes {tbm:.3f} s, "
-              f"1 mesh {tbs:.3f} s, ratio {tbm / tbs:.2f} (USD's own cost of ten meshes); "
+              f"1 mesh {tbs:.3f} s, ratio {tbm / tbs:.2f} ({med()}; USD's own cost of ten "
+              f"meshes); "
               f"assetjump over bare: 10 parts {tm / tbm:.2f}, 1 part {ts / tbs:.2f}, "
-              f"ratio {(tm / tbm) / (ts / tbs):.2f} (target <= 1.2)")
+              f"ratio {(tm / tbm) / (ts / tbs):.2f}")
         an_m = aj.analyze(am.subset(np.arange(0, frames, 3)), n_components=10,
                           n_velocity_components=5)
         an_1 = aj.analyze(a1.subset(np.arange(0, frames, 3)), n_components=10,
@@ -241,7 +258,7 @@ def main() -> None:
                                  args.repeat)
             print(f"whole asset export over the source, {what} ({om.n_frames} frames x "
                   f"{am.n_points} points): 10 parts {tm:.3f} s, 1 part {ts:.3f} s, ratio "
-                  f"{tm / ts:.2f} (target <= 1.2)")
+                  f"{tm / ts:.2f} ({med()}) (target <= 1.2)")
         del usd
 
 

@@ -93,7 +93,7 @@ def _scope(path: Path, stage: Any, root: str | None) -> Any:
 
 def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
     """Animated mesh paths under ``scope`` in traversal order, their SkelRoots, and the
-    points sample count of every mesh."""
+    points sample count (0 or 1) of every mesh that does not move."""
     from pxr import Usd, UsdGeom
 
     skinned = _skinned_meshes(stage)
@@ -105,10 +105,13 @@ def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict
         if not prim.IsA(UsdGeom.Mesh):
             continue
         p = str(prim.GetPath())
-        n = UsdGeom.Mesh(prim).GetPointsAttr().GetNumTimeSamples()
-        counts[p] = n
-        if p in skinned or n > 1 or _xform_varies(prim, seen):
+        points = UsdGeom.Mesh(prim).GetPointsAttr()
+        # not GetNumTimeSamples: it lists every sample (measured 70 us for 300 samples in a
+        # usdc, per part and call), where "more than one" is all that is asked
+        if p in skinned or points.ValueMightBeTimeVarying() or _xform_varies(prim, seen):
             animated.append(p)
+        else:
+            counts[p] = points.GetNumTimeSamples()
     return animated, skinned, counts
 
 
@@ -229,7 +232,7 @@ def _normals_for_baking(mesh: Any) -> None:
     from pxr import UsdGeom
 
     pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
-    if not pv or not pv.HasAuthoredValue() or pv.GetAttr().GetNumTimeSamples() > 1:
+    if not pv or not pv.HasAuthoredValue() or pv.GetAttr().ValueMightBeTimeVarying():
         return
     value = pv.ComputeFlattened()
     if value is None:
@@ -359,7 +362,7 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
         return None, "none"
     obj, interp = src
     attr = obj.GetAttr() if isinstance(obj, UsdGeom.Primvar) else obj
-    if points_vary and attr.GetNumTimeSamples() < 2:
+    if points_vary and not attr.ValueMightBeTimeVarying():
         # static normals on moving points would be wrong after the first frame
         return None, "static (ignored)"
     if interp not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying, UsdGeom.Tokens.faceVarying):
@@ -482,7 +485,7 @@ class _PartData:
                 raise ReadError(f"UsdSkel did not bake {self.prim_path} on the animation's "
                                 f"time codes", path)
         self.counts, self.indices = _topology(path, geom)
-        self.points_vary = self.skinned or attr.GetNumTimeSamples() > 1
+        self.points_vary = self.skinned or attr.ValueMightBeTimeVarying()
         with diagnostics(str(path)):
             self.points = out  # filled by _sample_points, jointly for all parts
             n = self.points.shape[1]
