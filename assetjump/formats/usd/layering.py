@@ -14,9 +14,13 @@ sublayers the source by a path relative to the output's folder and authors only 
   animation's time-code range.
 
 Materials, bindings, UV and colour primvars and every other prim come from the source
-unchanged. ``flatten=True`` writes one layer without the reference (asset paths rewritten
-relative to the output's folder); ``.usdz`` is always flattened and packages the layer
-with every asset it names (textures), so the file is self-contained.
+unchanged, except a shader whose inputs the source mistyped (``token`` where its Sdr
+definition says ``string``): over the sublayer it is authored again beside it as
+``assetjump_<name>`` with the defined types, and the source's shader is deactivated in the
+layer, so UsdValidation finds no error in the output. ``flatten=True`` writes one layer
+without the reference (asset paths rewritten relative to the output's folder); ``.usdz`` is
+always flattened and packages the layer with every asset it names (textures), so the file
+is self-contained.
 """
 
 from __future__ import annotations
