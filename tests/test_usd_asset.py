@@ -320,6 +320,84 @@ def test_a_mistyped_shader_input_is_replaced_in_the_layer(tmp_path: Path,
     assert diffuse.source.GetPath() == texture.GetPath()
 
 
+def _mistyped_source(path: Path, taken: bool) -> Path:
+    """An animated mesh bound to a material whose PrimvarReader_float2 declares
+    ``token inputs:varname`` (``taken``: a prim already holds the copy's name)."""
+    from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
+
+    from assetjump.testing.synthetic import grid_topology
+
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(9)
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/Asset").GetPrim())
+    rest, counts, idx = grid_topology(25)
+    mesh = UsdGeom.Mesh.Define(stage, "/Asset/Sheet")
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(idx))
+    for t in range(10):
+        p = rest.astype(np.float32).copy()
+        p[:, 2] = np.sin(2.0 * p[:, 0] + 0.5 * t) * np.cos(1.3 * p[:, 1] - 0.3 * t)
+        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(p), float(t))
+    mat = UsdShade.Material.Define(stage, "/Asset/Mat")
+    surface = UsdShade.Shader.Define(stage, "/Asset/Mat/Surface")
+    surface.SetShaderId("UsdPreviewSurface")
+    reader = UsdShade.Shader.Define(stage, "/Asset/Mat/reader")
+    reader.SetShaderId("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+    out = reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.5)
+    surface.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    # a float2 feeding nothing visible is enough for the network to be connected
+    uv = UsdShade.Shader.Define(stage, "/Asset/Mat/Transform")
+    uv.SetShaderId("UsdTransform2d")
+    uv.CreateInput("in", Sdf.ValueTypeNames.Float2).ConnectToSource(out)
+    uv.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    mat.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    if taken:
+        UsdGeom.Scope.Define(stage, "/Asset/Mat/assetjump_reader")
+    stage.GetRootLayer().Save()
+    return path
+
+
+@pytest.mark.parametrize("taken", [False, True], ids=["copied", "name-taken"])
+def test_a_mistyped_shader_of_any_source_is_replaced_unless_its_name_is_taken(
+        tmp_path: Path, taken: bool, caplog: pytest.LogCaptureFixture) -> None:
+    import logging
+
+    from pxr import Usd
+
+    src = _mistyped_source(tmp_path / "src.usda", taken)
+    an = aj.analyze(aj.read(src), n_components=3, n_velocity_components=2)
+    out = tmp_path / "an.usda"
+    with caplog.at_level(logging.INFO, logger="assetjump.formats.usd"):
+        aj.write(an, out)
+    mismatch = [e for e in _errors(out) if "MismatchedPropertyType" in e]
+    dst = Usd.Stage.Open(str(out))
+    conn = dst.GetAttributeAtPath("/Asset/Mat/Transform.inputs:in").GetConnections()
+    if taken:  # kept as the source has it, and said so
+        assert len(mismatch) == 1 and "reader.inputs:varname" in mismatch[0]
+        assert [str(c) for c in conn] == ["/Asset/Mat/reader.outputs:result"]
+        assert "mistyped inputs inputs:varname kept" in caplog.text
+    else:
+        assert _errors(out) == set()
+        assert [str(c) for c in conn] == ["/Asset/Mat/assetjump_reader.outputs:result"]
+        assert not dst.GetPrimAtPath("/Asset/Mat/reader").IsActive()
+    # a source of time-sampled points (no default) is written over too, not standalone,
+    # and the layer's mean and blend shapes hide the source's samples
+    from pxr import Sdf
+
+    assert Sdf.Layer.FindOrOpen(str(out)).subLayerPaths == ["src.usda"]
+    rec = aj.reconstruct(an, an.weights).points  # type: ignore[attr-defined]
+    np.testing.assert_allclose(_played(out, an.parts, an.n_frames),  # type: ignore[attr-defined]
+                               _placed(an, rec), atol=1e-5)
+    assert Usd.Stage.Open(str(src)).GetAttributeAtPath(
+        "/Asset/Mat/reader.inputs:varname").GetTypeName() == "token"
+
+
 def test_the_layer_keeps_the_source_and_names_it_relatively(tmp_path: Path) -> None:
     import hashlib
 

@@ -63,7 +63,7 @@ class Source:
 def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Source | None:
     """The USD source to write over, or None when the object has none (then the writer
     builds a standalone asset)."""
-    from pxr import UsdGeom, UsdSkel
+    from pxr import Usd, UsdGeom, UsdSkel
 
     from . import SUFFIXES
 
@@ -85,8 +85,11 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Sou
     meshes = []
     for part in parts:
         prim = stage.GetPrimAtPath(str(part.source["prim"]))
+        # the earliest sample, not the default: a time-sampled mesh has no default points
+        # (it would be refused, and its asset written standalone)
         if not prim or not prim.IsA(UsdGeom.Mesh) or prim.IsInstanceProxy() or len(
-                UsdGeom.Mesh(prim).GetPointsAttr().Get() or []) != part.n_points:
+                UsdGeom.Mesh(prim).GetPointsAttr().Get(Usd.TimeCode.EarliestTime()) or []
+        ) != part.n_points:
             log.info("%s: part %s does not match %s in the source; writing a standalone "
                      "asset", out, part.name, part.source["prim"])
             return None
@@ -258,6 +261,10 @@ def _replace_mistyped_shaders(stage: Any, src: Source) -> None:
                      prim.GetPath(), ", ".join(fixes))
             continue
         new_path = prim.GetPath().GetParentPath().AppendChild(PREFIX + prim.GetName())
+        if stage.GetPrimAtPath(new_path):
+            log.info("%s: mistyped inputs %s kept (%s exists)", prim.GetPath(),
+                     ", ".join(fixes), new_path)
+            continue
         copy = UsdShade.Shader.Define(stage, new_path).GetPrim()
         for schema in prim.GetAppliedSchemas():
             copy.AddAppliedSchema(schema)
