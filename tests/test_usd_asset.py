@@ -375,6 +375,9 @@ def test_a_mistyped_shader_of_any_source_is_replaced_unless_its_name_is_taken(
     out = tmp_path / "an.usda"
     with caplog.at_level(logging.INFO, logger="assetjump.formats.usd"):
         aj.write(an, out)
+    # the relative sublayer path is set after the stage is gone: no recomposition that
+    # resolves it against the working directory
+    assert "Could not load sublayer" not in caplog.text
     mismatch = [e for e in _errors(out) if "MismatchedPropertyType" in e]
     dst = Usd.Stage.Open(str(out))
     conn = dst.GetAttributeAtPath("/Asset/Mat/Transform.inputs:in").GetConnections()

@@ -400,6 +400,11 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                 _write_flat(path, stage, out_dir, package)
             else:
                 _replace_mistyped_shaders(stage, src)
+                # the stage goes first: a sublayer path changed under an open stage
+                # recomposes it, resolving the relative path against the working directory
+                # (measured: "Could not load sublayer" warnings and a recomposition per
+                # write, or another file of that name loaded)
+                del stage, root, skel, meshes
                 layer.subLayerPaths[0] = _rel(src.path.resolve(), out_dir)
                 if not layer.Export(str(path)):
                     raise WriteError("USD could not write the layer", path)
