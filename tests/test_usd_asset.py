@@ -365,7 +365,7 @@ def _mistyped_source(path: Path, taken: bool) -> Path:
 
 @pytest.mark.parametrize("taken", [False, True], ids=["copied", "name-taken"])
 def test_a_mistyped_shader_of_any_source_is_replaced_unless_its_name_is_taken(
-        tmp_path: Path, taken: bool, caplog: pytest.LogCaptureFixture) -> None:
+        tmp_path: Path, taken: bool) -> None:
     import logging
 
     from pxr import Usd
@@ -373,18 +373,33 @@ def test_a_mistyped_shader_of_any_source_is_replaced_unless_its_name_is_taken(
     src = _mistyped_source(tmp_path / "src.usda", taken)
     an = aj.analyze(aj.read(src), n_components=3, n_velocity_components=2)
     out = tmp_path / "an.usda"
-    with caplog.at_level(logging.INFO, logger="assetjump.formats.usd"):
+    records: list[str] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            records.append(record.getMessage())
+
+    # a handler of its own: the CLI tests leave this logger unpropagated
+    logger = logging.getLogger("assetjump.formats.usd")
+    handler, old_level = Keep(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
         aj.write(an, out)
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(old_level)
+    text = "\n".join(records)
     # the relative sublayer path is set after the stage is gone: no recomposition that
     # resolves it against the working directory
-    assert "Could not load sublayer" not in caplog.text
+    assert "Could not load sublayer" not in text
     mismatch = [e for e in _errors(out) if "MismatchedPropertyType" in e]
     dst = Usd.Stage.Open(str(out))
     conn = dst.GetAttributeAtPath("/Asset/Mat/Transform.inputs:in").GetConnections()
     if taken:  # kept as the source has it, and said so
         assert len(mismatch) == 1 and "reader.inputs:varname" in mismatch[0]
         assert [str(c) for c in conn] == ["/Asset/Mat/reader.outputs:result"]
-        assert "mistyped inputs inputs:varname kept" in caplog.text
+        assert "mistyped inputs inputs:varname kept" in text
     else:
         assert _errors(out) == set()
         assert [str(c) for c in conn] == ["/Asset/Mat/assetjump_reader.outputs:result"]
