@@ -272,12 +272,148 @@ def test_analysis_over_the_source_plays_the_reconstruction(tmp_path: Path, asset
     # ...which is the source up to the PCA error: nothing moves twice
     np.testing.assert_allclose(played, _placed(an, anim.points), atol=0.5)
     # UsdValidation: nothing the source did not have already (stage metadata is fixed)
-    errors = _errors(out)
-    assert errors <= {e.replace(str(asset), str(out)) for e in _errors(asset)}
-    if asset != INTERP or suffix == ".usdz" or opts:
-        # InterpolationTest's own token-typed shader input stays an error over the
-        # sublayer; flattened outputs declare it as its shader defines it
-        assert errors == set()
+    # (InterpolationTest's own token-typed shader input included: see
+    # test_a_mistyped_shader_input_is_replaced_in_the_layer)
+    assert _errors(out) == set()
+
+
+@pytest.mark.parametrize("flatten", [False, True], ids=["layer", "flat"])
+def test_a_mistyped_shader_input_is_replaced_in_the_layer(tmp_path: Path,
+                                                          flatten: bool) -> None:
+    import hashlib
+
+    from pxr import Sdf, Usd, UsdShade
+
+    mat = "/InterpolationTest/Materials/Material_009"
+    _, an = _analysis(INTERP)
+    before = hashlib.md5(INTERP.read_bytes()).hexdigest()
+    finding = ("usdShadeValidators:ShaderSdrCompliance.MismatchedPropertyType Incorrect type "
+               f"for {mat}/uvReader_st.inputs:varname. Expected 'string'; got 'token'.")
+    assert finding in _errors(INTERP)  # the source's own error...
+    out = tmp_path / ("an.usdc" if flatten else "an.usda")
+    aj.write(an, out, flatten=flatten)
+    assert _errors(out) == set()  # ...is not the output's
+    assert hashlib.md5(INTERP.read_bytes()).hexdigest() == before
+    src = Usd.Stage.Open(str(INTERP))
+    assert src.GetAttributeAtPath(f"{mat}/uvReader_st.inputs:varname").GetTypeName() == (
+        Sdf.ValueTypeNames.Token)
+    dst = Usd.Stage.Open(str(out))
+    # the texture still reads its UVs from primvar "st" through a PrimvarReader_float2
+    texture = UsdShade.Shader(dst.GetPrimAtPath(f"{mat}/diffuseColor_texture"))
+    (conn,) = texture.GetInput("st").GetConnectedSources()[0]
+    reader = UsdShade.Shader(conn.source.GetPrim())
+    assert reader.GetIdAttr().Get() == "UsdPrimvarReader_float2"
+    varname = reader.GetInput("varname")
+    assert varname.GetTypeName() == Sdf.ValueTypeNames.String and varname.Get() == "st"
+    assert conn.sourceName == "result"
+    if flatten:  # one layer: the input is re-declared in place
+        assert reader.GetPath() == f"{mat}/uvReader_st"
+        assert not dst.GetPrimAtPath(f"{mat}/assetjump_uvReader_st")
+    else:  # over the source: a copy, the source's shader inactive in the layer only
+        assert reader.GetPath() == f"{mat}/assetjump_uvReader_st"
+        assert not dst.GetPrimAtPath(f"{mat}/uvReader_st").IsActive()
+        assert Sdf.Layer.FindOrOpen(str(out)).GetPrimAtPath(
+            f"{mat}/uvReader_st").active is False
+    # the surface still samples that texture for its colour
+    surface = UsdShade.Material(dst.GetPrimAtPath(mat)).ComputeSurfaceSource()[0]
+    (diffuse,) = surface.GetInput("diffuseColor").GetConnectedSources()[0]
+    assert diffuse.source.GetPath() == texture.GetPath()
+
+
+def _mistyped_source(path: Path, taken: bool) -> Path:
+    """An animated mesh bound to a material whose PrimvarReader_float2 declares
+    ``token inputs:varname`` (``taken``: a prim already holds the copy's name)."""
+    from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
+
+    from assetjump.testing.synthetic import grid_topology
+
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(9)
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/Asset").GetPrim())
+    rest, counts, idx = grid_topology(25)
+    mesh = UsdGeom.Mesh.Define(stage, "/Asset/Sheet")
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(idx))
+    for t in range(10):
+        p = rest.astype(np.float32).copy()
+        p[:, 2] = np.sin(2.0 * p[:, 0] + 0.5 * t) * np.cos(1.3 * p[:, 1] - 0.3 * t)
+        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(p), float(t))
+    mat = UsdShade.Material.Define(stage, "/Asset/Mat")
+    surface = UsdShade.Shader.Define(stage, "/Asset/Mat/Surface")
+    surface.SetShaderId("UsdPreviewSurface")
+    reader = UsdShade.Shader.Define(stage, "/Asset/Mat/reader")
+    reader.SetShaderId("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+    out = reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.5)
+    surface.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    # a float2 feeding nothing visible is enough for the network to be connected
+    uv = UsdShade.Shader.Define(stage, "/Asset/Mat/Transform")
+    uv.SetShaderId("UsdTransform2d")
+    uv.CreateInput("in", Sdf.ValueTypeNames.Float2).ConnectToSource(out)
+    uv.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    mat.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
+    if taken:
+        UsdGeom.Scope.Define(stage, "/Asset/Mat/assetjump_reader")
+    stage.GetRootLayer().Save()
+    return path
+
+
+@pytest.mark.parametrize("taken", [False, True], ids=["copied", "name-taken"])
+def test_a_mistyped_shader_of_any_source_is_replaced_unless_its_name_is_taken(
+        tmp_path: Path, taken: bool) -> None:
+    import logging
+
+    from pxr import Usd
+
+    src = _mistyped_source(tmp_path / "src.usda", taken)
+    an = aj.analyze(aj.read(src), n_components=3, n_velocity_components=2)
+    out = tmp_path / "an.usda"
+    records: list[str] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            records.append(record.getMessage())
+
+    # a handler of its own: the CLI tests leave this logger unpropagated
+    logger = logging.getLogger("assetjump.formats.usd")
+    handler, old_level = Keep(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        aj.write(an, out)
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(old_level)
+    text = "\n".join(records)
+    # the relative sublayer path is set after the stage is gone: no recomposition that
+    # resolves it against the working directory
+    assert "Could not load sublayer" not in text
+    mismatch = [e for e in _errors(out) if "MismatchedPropertyType" in e]
+    dst = Usd.Stage.Open(str(out))
+    conn = dst.GetAttributeAtPath("/Asset/Mat/Transform.inputs:in").GetConnections()
+    if taken:  # kept as the source has it, and said so
+        assert len(mismatch) == 1 and "reader.inputs:varname" in mismatch[0]
+        assert [str(c) for c in conn] == ["/Asset/Mat/reader.outputs:result"]
+        assert "mistyped inputs inputs:varname kept" in text
+    else:
+        assert _errors(out) == set()
+        assert [str(c) for c in conn] == ["/Asset/Mat/assetjump_reader.outputs:result"]
+        assert not dst.GetPrimAtPath("/Asset/Mat/reader").IsActive()
+    # a source of time-sampled points (no default) is written over too, not standalone,
+    # and the layer's mean and blend shapes hide the source's samples
+    from pxr import Sdf
+
+    assert Sdf.Layer.FindOrOpen(str(out)).subLayerPaths == ["src.usda"]
+    rec = aj.reconstruct(an, an.weights).points  # type: ignore[attr-defined]
+    np.testing.assert_allclose(_played(out, an.parts, an.n_frames),  # type: ignore[attr-defined]
+                               _placed(an, rec), atol=1e-5)
+    assert Usd.Stage.Open(str(src)).GetAttributeAtPath(
+        "/Asset/Mat/reader.inputs:varname").GetTypeName() == "token"
 
 
 def test_the_layer_keeps_the_source_and_names_it_relatively(tmp_path: Path) -> None:

@@ -14,9 +14,13 @@ sublayers the source by a path relative to the output's folder and authors only 
   animation's time-code range.
 
 Materials, bindings, UV and colour primvars and every other prim come from the source
-unchanged. ``flatten=True`` writes one layer without the reference (asset paths rewritten
-relative to the output's folder); ``.usdz`` is always flattened and packages the layer
-with every asset it names (textures), so the file is self-contained.
+unchanged, except a shader whose inputs the source mistyped (``token`` where its Sdr
+definition says ``string``): over the sublayer it is authored again beside it as
+``assetjump_<name>`` with the defined types, and the source's shader is deactivated in the
+layer, so UsdValidation finds no error in the output. ``flatten=True`` writes one layer
+without the reference (asset paths rewritten relative to the output's folder); ``.usdz`` is
+always flattened and packages the layer with every asset it names (textures), so the file
+is self-contained.
 """
 
 from __future__ import annotations
@@ -59,7 +63,7 @@ class Source:
 def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Source | None:
     """The USD source to write over, or None when the object has none (then the writer
     builds a standalone asset)."""
-    from pxr import UsdGeom, UsdSkel
+    from pxr import Usd, UsdGeom, UsdSkel
 
     from . import SUFFIXES
 
@@ -81,8 +85,11 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Sou
     meshes = []
     for part in parts:
         prim = stage.GetPrimAtPath(str(part.source["prim"]))
+        # the earliest sample, not the default: a time-sampled mesh has no default points
+        # (it would be refused, and its asset written standalone)
         if not prim or not prim.IsA(UsdGeom.Mesh) or prim.IsInstanceProxy() or len(
-                UsdGeom.Mesh(prim).GetPointsAttr().Get() or []) != part.n_points:
+                UsdGeom.Mesh(prim).GetPointsAttr().Get(Usd.TimeCode.EarliestTime()) or []
+        ) != part.n_points:
             log.info("%s: part %s does not match %s in the source; writing a standalone "
                      "asset", out, part.name, part.source["prim"])
             return None
@@ -130,23 +137,32 @@ def _copy_stage_metadata(src_layer: Any, layer: Any, stage: Any, src: Source) ->
     layer.defaultPrim = src.root.name
 
 
-def _skeleton(stage: Any, src: Source, names: list[str], unit_weights: np.ndarray | None,
-              tc: np.ndarray) -> Any:
-    """assetjump's one-joint skeleton (and the SkelAnimation of the weights)."""
+def skeleton(stage: Any, parent: Any, names: list[str], unit_weights: np.ndarray | None,
+             tc: np.ndarray, *, skel_name: str = PREFIX + "skeleton",
+             anim_name: str = PREFIX + "animation", placement: np.ndarray | None = None,
+             reset_xform: bool = True) -> Any:
+    """assetjump's one-joint skeleton under the prim path ``parent`` and, with
+    ``unit_weights`` float32 (n_frames, n_components), the SkelAnimation playing them as
+    the blend shapes ``names`` at the time codes ``tc``.
+
+    Over a source the skeleton resets its transform stack (skinned points land in
+    skeleton space: it sits where the points are expressed, the world or the parts'
+    shared ``placement`` (4, 4), whatever its parents do); a standalone asset's skeleton
+    sits in its root's space (``reset_xform=False``).
+    """
     from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
 
-    skel = UsdSkel.Skeleton.Define(stage, src.root.AppendChild(PREFIX + "skeleton"))
+    skel = UsdSkel.Skeleton.Define(stage, parent.AppendChild(skel_name))
     skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
     skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
     skel.CreateRestTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
-    # skinned points land in skeleton space: the skeleton sits where the points are
-    # expressed (the world, or the parts' shared placement), whatever its parents do
-    xf = UsdGeom.Xformable(skel)
-    xf.SetResetXformStack(True)
-    if src.placement is not None:
-        xf.AddTransformOp().Set(Gf.Matrix4d(*map(float, src.placement.ravel())))
+    if reset_xform:
+        xf = UsdGeom.Xformable(skel)
+        xf.SetResetXformStack(True)
+        if placement is not None:
+            xf.AddTransformOp().Set(Gf.Matrix4d(*map(float, placement.ravel())))
     if unit_weights is not None:
-        anim = UsdSkel.Animation.Define(stage, src.root.AppendChild(PREFIX + "animation"))
+        anim = UsdSkel.Animation.Define(stage, parent.AppendChild(anim_name))
         anim.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
         w_attr = anim.CreateBlendShapeWeightsAttr()
         from_numpy = Vt.FloatArray.FromNumpy
@@ -158,17 +174,30 @@ def _skeleton(stage: Any, src: Source, names: list[str], unit_weights: np.ndarra
     return skel
 
 
-def _conform_shader_inputs(stage: Any, src: Source) -> None:
-    """Shader inputs the source authored as ``token`` where the shader's Sdr definition
-    says ``string`` (or the reverse), re-declared with the defined type for flattened
-    outputs: the value is the same text, and UsdValidation's ShaderSdrCompliance no longer
-    fails the output for a legacy habit of converters (usdzconvert's ``token
-    inputs:varname``)."""
+def bind_rigidly(prim: Any, skel: Any) -> Any:
+    """Bind a mesh prim to the one joint of :func:`skeleton` with weight 1 (a
+    blend-shape-only mesh may draw wrongly in usdview without a skeleton binding)."""
+    from pxr import Gf, UsdSkel, Vt
+
+    binding = UsdSkel.BindingAPI.Apply(prim)
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+    return binding
+
+
+def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
+    """(shader prim, {input attribute name: Sdf type its Sdr definition declares}) for
+    every shader whose inputs are authored as ``token`` where the definition says
+    ``string`` or the reverse (usdzconvert's ``token inputs:varname``, a legacy habit of
+    converters that UsdValidation's ShaderSdrCompliance rejects). Inputs with time samples
+    are left alone."""
     from pxr import Sdf, Sdr, UsdShade
 
     registry = Sdr.Registry()
     pair = {Sdf.ValueTypeNames.Token, Sdf.ValueTypeNames.String}
-    for prim in src.stage.Traverse():
+    for prim in stage.Traverse():
         if not prim.IsA(UsdShade.Shader):
             continue
         shader = UsdShade.Shader(prim)
@@ -176,22 +205,98 @@ def _conform_shader_inputs(stage: Any, src: Source) -> None:
         node = registry.GetShaderNodeByIdentifier(ident) if ident else None
         if not node:
             continue
+        fixes = {}
         for inp in shader.GetInputs():
             definition = node.GetShaderInput(inp.GetBaseName())
             if definition is None:
                 continue
             want = definition.GetTypeAsSdfType().GetSdfType()
             have = inp.GetTypeName()
-            if want == have or {want, have} != pair or inp.GetAttr().GetNumTimeSamples():
-                continue
-            value = inp.Get()
-            if value is None:
-                continue
+            if (want != have and {want, have} == pair and not inp.GetAttr().GetNumTimeSamples()
+                    and inp.Get() is not None):
+                fixes[inp.GetAttr().GetName()] = want
+        if fixes:
+            yield prim, fixes
+
+
+def _conform_shader_inputs(stage: Any, src: Source) -> None:
+    """Mistyped shader inputs re-declared with the defined type, for flattened outputs:
+    the value is the same text; flattening keeps only the (stronger) re-declaration."""
+    from pxr import Sdf
+
+    for prim, fixes in _mistyped_inputs(src.stage):
+        for name, want in fixes.items():
+            attr = prim.GetAttribute(name)
             # Sdf level: Usd's CreateAttribute keeps the composed (source) type
             spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), prim.GetPath())
-            attr = Sdf.AttributeSpec(spec, inp.GetAttr().GetName(), want,
-                                     inp.GetAttr().GetVariability())
-            attr.default = str(value)
+            Sdf.AttributeSpec(spec, name, want, attr.GetVariability()).default = str(
+                attr.Get())
+
+
+#: attribute metadata the copy of a shader authors through its own calls
+_COPIED_BY_CALLS = {"typeName", "custom", "variability", "default", "timeSamples",
+                    "connectionPaths"}
+
+
+def _replace_mistyped_shaders(stage: Any, src: Source) -> None:
+    """Mistyped shader inputs over the sublayered source: each such shader is replaced by
+    a copy with the defined types (``assetjump_<name>`` beside it, connections repointed)
+    and the source's shader deactivated in the layer.
+
+    Measured (usd-core 26.11): an override composes the stronger ``typeName``, but
+    UsdValidation's AttributeTypeMismatch then reports the source's weaker spec of the
+    other type, so a layer can only be clean by not composing that shader at all. The
+    source is never modified. A shader with children or asset-valued attributes (whose
+    relative paths would resolve against this layer instead) keeps the error.
+    """
+    from pxr import Sdf, UsdShade
+
+    moved: dict[Any, Any] = {}
+    for prim, fixes in _mistyped_inputs(src.stage):
+        attrs = prim.GetAuthoredAttributes()
+        if prim.GetChildren() or any(a.GetTypeName() in (Sdf.ValueTypeNames.Asset,
+                                                         Sdf.ValueTypeNames.AssetArray)
+                                     for a in attrs):
+            log.info("%s: mistyped inputs %s kept (the shader cannot be copied)",
+                     prim.GetPath(), ", ".join(fixes))
+            continue
+        new_path = prim.GetPath().GetParentPath().AppendChild(PREFIX + prim.GetName())
+        if stage.GetPrimAtPath(new_path):
+            log.info("%s: mistyped inputs %s kept (%s exists)", prim.GetPath(),
+                     ", ".join(fixes), new_path)
+            continue
+        copy = UsdShade.Shader.Define(stage, new_path).GetPrim()
+        for schema in prim.GetAppliedSchemas():
+            copy.AddAppliedSchema(schema)
+        for attr in attrs:
+            name = attr.GetName()
+            new = copy.CreateAttribute(name, fixes.get(name, attr.GetTypeName()),
+                                       attr.IsCustom(), attr.GetVariability())
+            for key, value in attr.GetAllAuthoredMetadata().items():
+                if key not in _COPIED_BY_CALLS:
+                    new.SetMetadata(key, value)
+            if attr.HasAuthoredValue():
+                value = attr.Get()
+                new.Set(str(value) if name in fixes else value)
+                for t in attr.GetTimeSamples():
+                    new.Set(attr.Get(t), t)
+            if attr.HasAuthoredConnections():
+                new.SetConnections(attr.GetConnections())
+        for rel in prim.GetAuthoredRelationships():
+            copy.CreateRelationship(rel.GetName(), rel.IsCustom()).SetTargets(
+                rel.GetTargets())
+        moved[prim.GetPath()] = new_path
+    if not moved:
+        return
+    for prim in stage.Traverse():
+        for attr in prim.GetAttributes():
+            targets = attr.GetConnections() if attr.HasAuthoredConnections() else []
+            if any(t.GetPrimPath() in moved for t in targets):
+                attr.SetConnections([
+                    moved[t.GetPrimPath()].AppendProperty(t.name)
+                    if t.GetPrimPath() in moved else t for t in targets])
+    for old in moved:
+        stage.GetPrimAtPath(old).SetActive(False)
 
 
 def _block(prim: Any, name: str) -> None:
@@ -203,7 +308,7 @@ def _block(prim: Any, name: str) -> None:
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
                    has_normals: bool) -> Any:
     """The part mesh as an override: its own transform and skinning neutralised."""
-    from pxr import Gf, UsdGeom, UsdSkel, Vt
+    from pxr import UsdGeom
 
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
@@ -218,11 +323,7 @@ def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
         _block(prim, "primvars:normals")
         _block(prim, "normals")
     if skel is not None:
-        binding = UsdSkel.BindingAPI.Apply(prim)
-        binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-        binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-        binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-        binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+        binding = bind_rigidly(prim, skel)
         _block(prim, "skel:joints")
         _block(prim, "skel:skinningMethod")
         _block(prim, "skel:blendShapes")
@@ -287,8 +388,8 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                 stage.GetPrimAtPath(top).SetTypeName("SkelRoot")
             root = stage.OverridePrim(src.root)
             root.AddAppliedSchema(SCHEMA_NAME)
-            skel = _skeleton(stage, src, names, unit_weights if skinned else None,
-                             tc) if any(bind) else None
+            skel = skeleton(stage, src.root, names, unit_weights if skinned else None, tc,
+                            placement=src.placement) if any(bind) else None
             meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
                       for m, b in zip(src.meshes, bind)]
             author(Written(stage, root, skel, meshes))
@@ -298,6 +399,12 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                 _conform_shader_inputs(stage, src)
                 _write_flat(path, stage, out_dir, package)
             else:
+                _replace_mistyped_shaders(stage, src)
+                # the stage goes first: a sublayer path changed under an open stage
+                # recomposes it, resolving the relative path against the working directory
+                # (measured: "Could not load sublayer" warnings and a recomposition per
+                # write, or another file of that name loaded)
+                del stage, root, skel, meshes
                 layer.subLayerPaths[0] = _rel(src.path.resolve(), out_dir)
                 if not layer.Export(str(path)):
                     raise WriteError("USD could not write the layer", path)

@@ -93,7 +93,7 @@ def _scope(path: Path, stage: Any, root: str | None) -> Any:
 
 def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
     """Animated mesh paths under ``scope`` in traversal order, their SkelRoots, and the
-    points sample count of every mesh."""
+    points sample count (0 or 1) of every mesh that does not move."""
     from pxr import Usd, UsdGeom
 
     skinned = _skinned_meshes(stage)
@@ -105,10 +105,13 @@ def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict
         if not prim.IsA(UsdGeom.Mesh):
             continue
         p = str(prim.GetPath())
-        n = UsdGeom.Mesh(prim).GetPointsAttr().GetNumTimeSamples()
-        counts[p] = n
-        if p in skinned or n > 1 or _xform_varies(prim, seen):
+        points = UsdGeom.Mesh(prim).GetPointsAttr()
+        # not GetNumTimeSamples: it lists every sample (measured 70 us for 300 samples in a
+        # usdc, per part and call), where "more than one" is all that is asked
+        if p in skinned or points.ValueMightBeTimeVarying() or _xform_varies(prim, seen):
             animated.append(p)
+        else:
+            counts[p] = points.GetNumTimeSamples()
     return animated, skinned, counts
 
 
@@ -229,7 +232,7 @@ def _normals_for_baking(mesh: Any) -> None:
     from pxr import UsdGeom
 
     pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
-    if not pv or not pv.HasAuthoredValue() or pv.GetAttr().GetNumTimeSamples() > 1:
+    if not pv or not pv.HasAuthoredValue() or pv.GetAttr().ValueMightBeTimeVarying():
         return
     value = pv.ComputeFlattened()
     if value is None:
@@ -290,27 +293,51 @@ def _points_count(path: Path, attr: Any, t: float, prim_path: str) -> int:
     return len(first)
 
 
-def _sample_points(path: Path, attr: Any, tc: np.ndarray, prim_path: str,
-                   out: np.ndarray | None = None) -> np.ndarray:
-    """Points at every time code, float32 (n_frames, n, 3), into ``out`` when given (a view
-    of the joint array: parts are sampled in place, never concatenated)."""
+#: bytes of point values gathered before a copy (interpolated and usda values are fresh
+#: arrays, not views of the layer, so a whole read's would double the memory)
+_BLOCK_BYTES = 64 << 20
+
+
+def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
+                   out: np.ndarray, offsets: np.ndarray) -> None:
+    """Points of every part at every time code into ``out`` float32 (n_frames, n, 3).
+
+    ``parts``: (points attribute, prim path) in point order; part ``k`` fills
+    ``out[:, offsets[k]:offsets[k + 1]]``. The values of a block of frames are gathered
+    first and copied by one ``np.concatenate`` in frame order: the joint array is written
+    front to back once (a part-by-part fill revisits every frame's cache lines once per
+    part), and numpy loops over the chunks in C (a Python assignment per part and frame
+    costs ~2 us, as much as copying 2,000 points). ``np.asarray`` first: handed the Vt
+    arrays themselves, numpy's coercion raises and clears an AttributeError per array.
+    """
     from pxr import Usd
 
-    n = _points_count(path, attr, tc[0], prim_path) if out is None else out.shape[1]
-    if out is None:
-        out = np.empty((tc.size, n, 3), np.float32)
-    # resolves the value's source once (measured 25-45% less per-sample overhead, which
-    # is what a many-part asset of small meshes pays most)
-    get = Usd.AttributeQuery(attr).Get
-    for i, t in enumerate(tc.tolist()):
-        v = get(t)
-        if v is None or len(v) != n:
-            got = "no value" if v is None else f"{len(v)} points"
-            raise ReadError(
-                f"{prim_path}.points has {got} at time code {t:g} but {n} at {tc[0]:g} "
-                f"(topology changes over time)", path)
-        out[i] = v
-    return out
+    times = tc.tolist()
+    sizes = np.diff(offsets).tolist()
+    flat = out.reshape(-1, 3)
+    n_points = out.shape[1]
+    step = max(1, _BLOCK_BYTES // max(1, 12 * n_points))
+    # resolves the value's source once (measured 25-45% less per-sample overhead than
+    # UsdAttribute.Get, which is what a many-part asset of small meshes pays most)
+    gets = [Usd.AttributeQuery(attr).Get for attr, _ in parts]
+    asarray = np.asarray
+    for a in range(0, len(times), step):
+        block = times[a:a + step]
+        cols = []
+        for get, n, (_, prim_path) in zip(gets, sizes, parts):
+            col = [get(t) for t in block]
+            try:
+                ok = set(map(len, col)) == {n}
+            except TypeError:  # None: no value
+                ok = False
+            if not ok:
+                t, v = next((t, v) for t, v in zip(block, col) if v is None or len(v) != n)
+                got = "no value" if v is None else f"{len(v)} points"
+                raise ReadError(f"{prim_path}.points has {got} at time code {t:g} but {n} "
+                                f"at {times[0]:g} (topology changes over time)", path)
+            cols.append(list(map(asarray, col)))
+        np.concatenate([v for row in zip(*cols) for v in row], axis=0,
+                       out=flat[a * n_points:(a + len(block)) * n_points])
 
 
 def _normals_source(mesh: Any) -> tuple[Any, str] | None:
@@ -335,7 +362,7 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
         return None, "none"
     obj, interp = src
     attr = obj.GetAttr() if isinstance(obj, UsdGeom.Primvar) else obj
-    if points_vary and attr.GetNumTimeSamples() < 2:
+    if points_vary and not attr.ValueMightBeTimeVarying():
         # static normals on moving points would be wrong after the first frame
         return None, "static (ignored)"
     if interp not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying, UsdGeom.Tokens.faceVarying):
@@ -458,9 +485,9 @@ class _PartData:
                 raise ReadError(f"UsdSkel did not bake {self.prim_path} on the animation's "
                                 f"time codes", path)
         self.counts, self.indices = _topology(path, geom)
-        self.points_vary = self.skinned or attr.GetNumTimeSamples() > 1
+        self.points_vary = self.skinned or attr.ValueMightBeTimeVarying()
         with diagnostics(str(path)):
-            self.points = _sample_points(path, attr, tc, self.prim_path, out)
+            self.points = out  # filled by _sample_points, jointly for all parts
             n = self.points.shape[1]
             if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
                 raise ReadError(f"mesh {self.prim_path}: face_vertex_indices "
@@ -532,6 +559,9 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         seen: dict[Any, bool] = {}  # after the bakes: they may author xform ops
         data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]], seen)
                 for i, (p, skinned) in enumerate(prims)]
+        with diagnostics(str(path)):
+            _sample_points(path, [(UsdGeom.Mesh(p).GetPointsAttr(), d.prim_path)
+                                  for (p, _), d in zip(prims, data)], tc, points, offsets)
         m0 = data[0].mats[0]
         # one local space only when every part sits still under the same transform
         world = bool(world_space) or any(d.varies for d in data) or any(
