@@ -215,7 +215,7 @@ def test_extras_checks_catch_inconsistency(tmp_path, analysis):
     path = aj.write(analysis, tmp_path / "a.gltf")
     doc = json.loads(path.read_text())
     block = doc["nodes"][0]["extras"]["assetjump"]
-    block["jumpMap"]["indptr"] = block["jumpMap"]["indptr"][:-1]
+    doc["accessors"][block["accessors"]["jumpMap.indptr"]]["count"] -= 1
     block["weightRemap"]["scale"][0] = 0
     path.write_text(json.dumps(doc))
     codes = {m["code"] for m in gltf.extras_messages(path)}
@@ -371,15 +371,38 @@ def test_read_analysis_of_a_file_from_before_the_accessor_names(tmp_path, analys
     np.testing.assert_array_equal(back.normal_mean, analysis.normal_mean)
 
 
-@pytest.mark.parametrize(("field", "value", "message"), [
-    ("jumps", [[1.5, 0]], "loopTable.jumps: expected integers"),
-    ("jumps", [[1, 2, 3]], r"loopTable.jumps: expected \[from, to\] pairs"),
-    ("lengths", [2**31], "loopTable.lengths: expected integers"),  # wraps in int32
-])
-def test_read_analysis_refuses_a_bad_loop_table(tmp_path, analysis, field, value, message):
-    path = aj.write(analysis, tmp_path / "a.gltf")
+def _set_stored(path: Path, key: str, values: np.ndarray | None = None,
+                count: int | None = None) -> None:
+    """Overwrite the stored accessor ``assetjump.<key>`` of a .gltf: its first values, or
+    its element count."""
     doc = json.loads(path.read_text())
-    doc["nodes"][0]["extras"]["assetjump"]["loopTable"][field] = value
+    acc = next(a for a in doc["accessors"] if a.get("name") == f"assetjump.{key}")
+    if count is not None:
+        acc["count"] = count
+    if values is not None:
+        uri = doc["buffers"][0]["uri"]
+        head, data = uri.split(",", 1)
+        blob = bytearray(base64.b64decode(data))
+        start = doc["bufferViews"][acc["bufferView"]]["byteOffset"] + acc.get("byteOffset", 0)
+        raw = values.tobytes()
+        blob[start:start + len(raw)] = raw
+        doc["buffers"][0]["uri"] = head + "," + base64.b64encode(bytes(blob)).decode()
     path.write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize(("key", "values", "count", "message"), [
+    ("loopTable.jumps", np.uint32([10**6]), None, "loopTable: the loop table's"),
+    ("loopTable.jumps", None, -1, r"loopTable.jumps: expected \[from, to\] pairs"),
+    ("loopTable.lengths", np.uint32([2**31]), None, "loopTable.lengths: expected integers"),
+    ("jumpMap.data", np.float64([np.nan]).view(np.uint32), None, "jump_map.data: non-finite"),
+])
+def test_read_analysis_refuses_a_bad_loop_table(tmp_path, analysis, key, values, count,
+                                                 message):
+    path = aj.write(analysis, tmp_path / "a.gltf")
+    if count is not None:
+        doc = json.loads(path.read_text())
+        count += next(a for a in doc["accessors"] if a.get("name") == f"assetjump.{key}"
+                      )["count"]
+    _set_stored(path, key, values, count)
     with pytest.raises(ReadError, match=message):
         aj.read_analysis(path)

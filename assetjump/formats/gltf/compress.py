@@ -40,6 +40,7 @@ import numpy as np
 from ...errors import WriteError
 from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document, load_document
 from .build import ARRAY_BUFFER, Builder
+from .extras import BINARY
 from .skin import quat_to_matrix
 
 __all__ = ["MODES", "compress_file", "octahedral_encode"]
@@ -464,6 +465,7 @@ def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> None:
     for i, acc in enumerate(doc.array("accessors")):
         name = acc.get("name") if isinstance(acc, dict) else None
         if not (isinstance(name, str) and name.startswith("assetjump.")) or i in streams \
+                or name[len("assetjump."):] in BINARY \
                 or acc.get("componentType") != 5126 or "sparse" in acc:
             continue
         v = doc.accessor(i).astype(np.float64)

@@ -19,8 +19,19 @@ from .reading import _extras_block, _Geometry, _geometry, _regroup
 
 #: Version of the ``node.extras.assetjump`` block. 2: ``jumpMap.costs`` is always written
 #: and read back, ``parts`` holds the part table, the weight remap's scales are powers of
-#: two; version-1 blocks read with the costs recomputed.
-FORMAT_VERSION = 2
+#: two; version-1 blocks read with the costs recomputed. 3: the arrays of :data:`BINARY`
+#: are accessors in the buffer instead of JSON lists (versions 1 and 2 still read).
+FORMAT_VERSION = 3
+
+#: Arrays of an analysis stored as accessors named ``assetjump.<key>`` from format version
+#: 3, with their dtype. They are stored exactly: ints as uint32, float32 as float32, and a
+#: float64 as two uint32 words (a VEC2 accessor holding the value's little-endian bytes),
+#: which meshopt compresses losslessly and no quantizer touches. An empty array has no
+#: accessor (glTF accessors hold at least one element): its ``accessors`` entry is null.
+BINARY = {"weights": "float32", "times": "float64", "jumpMap.indptr": "uint32",
+          "jumpMap.indices": "uint32", "jumpMap.data": "float64", "jumpMap.costs": "float64",
+          "loopTable.lengths": "uint32", "loopTable.costs": "float64",
+          "loopTable.jumpOffsets": "uint32", "loopTable.jumps": "uint32"}
 
 #: The walk parameters a web player needs to replay ``assetjump.generate`` (the procedure
 #: is the docstring of :mod:`assetjump.synthesis.walk`): written as data, so a changed
@@ -100,17 +111,9 @@ def read_analysis(path: str | os.PathLike[str], *,
         tp = geo.target_positions[first:first + c].astype(np.float64)
         eig = tp / scale[:, None, None]
         mean = geo.positions.astype(np.float64) - np.einsum("k,kvi->vi", offset, eig)
-        with np.errstate(over="ignore", invalid="ignore"):
-            weights = np.asarray(b["weights"], np.float64).reshape(l, c).astype(np.float32)
-        times = np.asarray(b["times"], np.float64)
-        rate = float(b["frameRate"])
-        if not np.isfinite(weights).all():
-            raise ReadError("extras.assetjump.weights: non-finite or out-of-range values", p)
-        if times.shape != (l,) or not np.isfinite(times).all() or np.any(np.diff(times) <= 0):
-            raise ReadError(f"extras.assetjump.times: expected {l} increasing finite values", p)
-        if not (np.isfinite(rate) and rate > 0):
-            raise ReadError(f"extras.assetjump.frameRate: must be > 0, got {rate!r}", p)
         acc = b.get("accessors", {})
+        if not isinstance(acc, dict):
+            raise ReadError("extras.assetjump.accessors: expected an object", p)
 
         # tools such as gltf-transform prune and renumber accessors referenced only from
         # extras: find them by name. Files from writers before the names (no accessor named
@@ -128,6 +131,44 @@ def read_analysis(path: str | os.PathLike[str], *,
             if a.size != int(np.prod(shape)):
                 raise ReadError(f"extras.assetjump.accessors.{key}: expected {shape} values", p)
             return a.reshape(shape)
+
+        def array(key: str, dtype: Any) -> np.ndarray:
+            """Field ``key`` (``jumpMap.data``): a JSON list before version 3, else its
+            accessor (see :data:`BINARY`)."""
+            if version < 3:
+                holder, _, leaf = key.rpartition(".")
+                value = (b[holder] if holder else b).get(leaf)
+                if key == "weights" and isinstance(value, list):
+                    value = [v for row in value for v in (row if isinstance(row, list)
+                                                          else [row])]
+                elif key == "loopTable.jumps":
+                    if not isinstance(value, list) or not all(
+                            isinstance(j, list) and len(j) == 2 for j in value):
+                        raise ReadError("extras.assetjump.loopTable.jumps: expected [from, to] "
+                                        "pairs", p)
+                    value = [v for j in value for v in j]
+                return _list_array(value, dtype, key, p)
+            if key in acc and acc[key] is None and f"assetjump.{key}" not in named:
+                return np.zeros(0, dtype)
+            index = named.get(f"assetjump.{key}", acc.get(key))
+            if index is None:
+                raise ReadError(f"extras.assetjump.accessors.{key}: no accessor named "
+                                f"assetjump.{key}", p)
+            return _binary_array(doc, index, key, BINARY[key], p).astype(dtype)
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            flat_w = array("weights", np.float64)
+        if flat_w.size != l * c:
+            raise ReadError(f"extras.assetjump.weights: expected {l} rows of {c} values", p)
+        weights = flat_w.reshape(l, c).astype(np.float32)
+        times = array("times", np.float64)
+        rate = float(b["frameRate"])
+        if not np.isfinite(weights).all():
+            raise ReadError("extras.assetjump.weights: non-finite or out-of-range values", p)
+        if times.shape != (l,) or not np.isfinite(times).all() or np.any(np.diff(times) <= 0):
+            raise ReadError(f"extras.assetjump.times: expected {l} increasing finite values", p)
+        if not (np.isfinite(rate) and rate > 0):
+            raise ReadError(f"extras.assetjump.frameRate: must be > 0, got {rate!r}", p)
 
         cv = int(b.get("nVelocityComponents", 0))
         vmean = data("velocityMean", (n_pts, 3))
@@ -151,24 +192,22 @@ def read_analysis(path: str | os.PathLike[str], *,
                 normal_offsets = normal_offsets / inv.astype(np.float64)[None, :, None]
             normal_offsets = normal_offsets.astype(np.float32)
         jm = b["jumpMap"]
-        data_ = _list_array(jm["data"], np.float64, "jumpMap.data", p)
-        cols = _list_array(jm["indices"], np.int64, "jumpMap.indices", p)
-        indptr = _list_array(jm["indptr"], np.int64, "jumpMap.indptr", p)
+        data_ = array("jumpMap.data", np.float64)
+        cols = array("jumpMap.indices", np.int64)
+        indptr = array("jumpMap.indptr", np.int64)
         jump = csr(indptr, cols, data_, l)
         tcosts = None
         if version >= 2 or "costs" in jm:
-            tcosts = csr(indptr, cols, _list_array(jm.get("costs"), np.float64,
-                                                   "jumpMap.costs", p), l, "transition_costs")
+            tcosts = csr(indptr, cols, array("jumpMap.costs", np.float64), l,
+                         "transition_costs")
         lt = b["loopTable"]
-        lengths = _list_array(lt["lengths"], np.int64, "loopTable.lengths", p)
-        costs = _list_array(lt["costs"], np.float64, "loopTable.costs", p)
-        offsets = _list_array(lt["jumpOffsets"], np.int64, "loopTable.jumpOffsets", p)
-        raw = lt["jumps"]
-        if not isinstance(raw, list) or not all(isinstance(j, list) and len(j) == 2
-                                                for j in raw):
+        lengths = array("loopTable.lengths", np.int64)
+        costs = array("loopTable.costs", np.float64)
+        offsets = array("loopTable.jumpOffsets", np.int64)
+        ljumps = array("loopTable.jumps", np.int64)
+        if ljumps.size % 2:
             raise ReadError("extras.assetjump.loopTable.jumps: expected [from, to] pairs", p)
-        ljumps = _list_array([v for j in raw for v in j], np.int64, "loopTable.jumps",
-                             p).reshape(-1, 2)
+        ljumps = ljumps.reshape(-1, 2)
         if (costs.size != lengths.size or offsets.size != lengths.size + 1
                 or ljumps.ndim != 2 or ljumps.shape[1] != 2 or offsets[0] != 0
                 or np.any(np.diff(offsets) < 0) or offsets[-1] != ljumps.shape[0]
@@ -257,6 +296,62 @@ def _parts(raw: Any) -> tuple[Any, ...]:
                  for x in raw)
 
 
+def stored_accessor(doc: Document, block: dict[str, Any], key: str) -> int | None:
+    """Index of the accessor holding ``key`` of a version-3 block: the one named
+    ``assetjump.<key>`` (tools renumber accessors), else the stored index; None for an
+    empty array."""
+    acc = block.get("accessors") or {}
+    for i, a in enumerate(doc.array("accessors")):
+        if isinstance(a, dict) and a.get("name") == f"assetjump.{key}":
+            return i
+    index = acc.get(key)
+    return None if index is None else int(index)
+
+
+def _binary_array(doc: Document, index: int, key: str, kind: str, path: Path) -> np.ndarray:
+    """The 1-D array a version-3 writer stored as accessor ``index`` (see :data:`BINARY`)."""
+    what = f"extras.assetjump.accessors.{key}"
+    acc, _, ncomp, dtype = doc.accessor_info(index)
+    want = {"float32": (np.dtype("<f4"), 1), "uint32": (np.dtype("<u4"), 1),
+            "float64": (np.dtype("<u4"), 2)}[kind]
+    if (dtype, ncomp) != want or acc.get("normalized") or "sparse" in acc:
+        raise ReadError(f"{what}: expected {kind} values stored as "
+                        f"{'VEC2' if want[1] == 2 else 'SCALAR'} {want[0].name}", path)
+    raw = np.ascontiguousarray(doc.accessor(index, as_float=False), want[0])
+    if kind == "float64":
+        return raw.reshape(-1).view("<f8").astype(np.float64)
+    if kind == "uint32" and raw.size and int(raw.max()) >= 2**31:
+        raise ReadError(f"{what}: expected integers below 2**31", path)
+    return raw.reshape(-1)
+
+
+def binary_arrays(an: Any) -> dict[str, np.ndarray]:
+    """The :data:`BINARY` arrays of an analysis, as the accessors store them.
+
+    Returns
+    -------
+    dict of str to ndarray
+        1-D arrays: float32, uint32, or float64 viewed as (n, 2) uint32 words.
+    """
+    m = an.jump_map.tocsr()
+    m.sort_indices()
+    lt = an.loop_table
+    values = {"weights": np.asarray(an.weights, np.float32).reshape(-1),
+              "times": an.times, "jumpMap.indptr": m.indptr, "jumpMap.indices": m.indices,
+              "jumpMap.data": m.data, "jumpMap.costs": an.transition_costs.data,
+              "loopTable.lengths": lt.lengths, "loopTable.costs": lt.costs,
+              "loopTable.jumpOffsets": lt.jump_offsets,
+              "loopTable.jumps": np.asarray(lt.jumps).reshape(-1)}
+    out = {}
+    for key, kind in BINARY.items():
+        v = np.asarray(values[key])
+        if kind == "float64":
+            out[key] = np.ascontiguousarray(v, "<f8").reshape(-1).view("<u4").reshape(-1, 2)
+        else:
+            out[key] = np.ascontiguousarray(v, "<f4" if kind == "float32" else "<u4").reshape(-1)
+    return out
+
+
 def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
     """A 1-D array from a JSON list of numbers, or a ReadError naming the field."""
     if not isinstance(value, list) or not all(
@@ -301,25 +396,6 @@ def _influences(weights: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> n
     return unit_weights(weights, offset, scale)
 
 
-def _csr_json(jm: Any, costs: list[float] | None = None) -> dict[str, Any]:
-    m = jm.tocsr()
-    m.sort_indices()
-    out = {"format": "csr", "shape": [int(m.shape[0]), int(m.shape[1])],
-           "indptr": m.indptr.astype(np.int64).tolist(),
-           "indices": m.indices.astype(np.int64).tolist(),
-           "data": m.data.astype(np.float64).tolist()}
-    if costs is not None:
-        out["costs"] = costs
-    return out
-
-
-def _loops_json(lt: Any) -> dict[str, Any]:
-    return {"maxLength": int(lt.max_length), "lengths": np.asarray(lt.lengths).tolist(),
-            "costs": np.asarray(lt.costs, np.float64).tolist(),
-            "jumpOffsets": np.asarray(lt.jump_offsets).tolist(),
-            "jumps": np.asarray(lt.jumps).reshape(-1, 2).tolist()}
-
-
 def _player_block(an: Any) -> dict[str, Any]:
     """:data:`PLAYER` plus the history length the analysis records."""
     history = (an.options or {}).get("history", 3)
@@ -327,7 +403,7 @@ def _player_block(an: Any) -> dict[str, Any]:
 
 
 def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
-                    accessors: dict[str, int]) -> dict[str, Any]:
+                    accessors: dict[str, int | None]) -> dict[str, Any]:
     return {
         "formatVersion": FORMAT_VERSION, "kind": "analysis", "generator": GENERATOR,
         "name": an.name, "frameRate": float(an.frame_rate), "nFrames": an.n_frames,
@@ -335,14 +411,12 @@ def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
         "nVelocityComponents": an.n_velocity_components,
         "targets": {"first": 0, "count": an.n_components},
         "weightRemap": {"offset": f32_list(offset), "scale": f32_list(scale)},
-        "weights": np.asarray(an.weights, np.float32).astype(str).astype(float).tolist()
-        if an.weights.size else [[] for _ in range(an.n_frames)],
-        "times": np.asarray(an.times, np.float64).tolist(),
         "clips": [c.to_json() for c in an.clips],
-        "jumpMap": _csr_json(an.jump_map, np.asarray(an.transition_costs.data,
-                                                     np.float64).tolist()),
+        "jumpMap": {"format": "csr", "shape": [an.n_frames, an.n_frames],
+                    "nnz": int(an.jump_map.nnz)},
         "parts": [p.to_json() for p in an.parts],
-        "loopTable": _loops_json(an.loop_table),
+        "loopTable": {"maxLength": int(an.loop_table.max_length),
+                      "count": int(np.asarray(an.loop_table.lengths).size)},
         "eigenvalues": np.asarray(an.eigenvalues, np.float64).tolist(),
         "explainedVariance": np.asarray(an.explained_variance, np.float64).tolist(),
         "errors": _jsonable(an.errors), "compressionRatio": float(an.compression_ratio),

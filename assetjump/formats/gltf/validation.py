@@ -127,20 +127,24 @@ def _consistency(doc: Document, node: dict[str, Any], b: dict[str, Any], where: 
         l, c = int(b["nFrames"]), int(b["nComponents"])
         if n_targets < c:
             err("ASSETJUMP_TARGETS", f"{where}: {c} components but {n_targets} morph targets")
-        if len(b["weights"]) != l or any(len(r) != c for r in b["weights"]):
-            err("ASSETJUMP_WEIGHTS", f"{where}/weights: expected {l} rows of {c}")
-        jm = b["jumpMap"]
-        if jm["shape"] != [l, l] or len(jm["indptr"]) != l + 1 or \
-                len(jm["indices"]) != len(jm["data"]) or jm["indptr"][-1] != len(jm["data"]):
-            err("ASSETJUMP_JUMPMAP", f"{where}/jumpMap: not a {l}x{l} CSR matrix")
-        elif jm["indices"] and (min(jm["indices"]) < 0 or max(jm["indices"]) >= l):
-            err("ASSETJUMP_JUMPMAP", f"{where}/jumpMap: column index out of range")
-        lt = b["loopTable"]
-        if len(lt["jumpOffsets"]) != len(lt["lengths"]) + 1 or \
-                lt["jumpOffsets"][-1] != len(lt["jumps"]):
-            err("ASSETJUMP_LOOPS", f"{where}/loopTable: offsets do not match jumps")
-        if len(b["times"]) != l:
-            err("ASSETJUMP_TIMES", f"{where}/times: expected {l} values")
+        if int(b.get("formatVersion", 0)) >= 3:
+            _binary_counts(doc, b, where, err)
+        else:
+            if len(b["weights"]) != l or any(len(r) != c for r in b["weights"]):
+                err("ASSETJUMP_WEIGHTS", f"{where}/weights: expected {l} rows of {c}")
+            jm = b["jumpMap"]
+            if jm["shape"] != [l, l] or len(jm["indptr"]) != l + 1 or \
+                    len(jm["indices"]) != len(jm["data"]) or \
+                    jm["indptr"][-1] != len(jm["data"]):
+                err("ASSETJUMP_JUMPMAP", f"{where}/jumpMap: not a {l}x{l} CSR matrix")
+            elif jm["indices"] and (min(jm["indices"]) < 0 or max(jm["indices"]) >= l):
+                err("ASSETJUMP_JUMPMAP", f"{where}/jumpMap: column index out of range")
+            lt = b["loopTable"]
+            if len(lt["jumpOffsets"]) != len(lt["lengths"]) + 1 or \
+                    lt["jumpOffsets"][-1] != len(lt["jumps"]):
+                err("ASSETJUMP_LOOPS", f"{where}/loopTable: offsets do not match jumps")
+            if len(b["times"]) != l:
+                err("ASSETJUMP_TIMES", f"{where}/times: expected {l} values")
         for clip in b["clips"]:
             if not 0 <= clip["start"] < clip["stop"] <= l:
                 err("ASSETJUMP_CLIPS", f"{where}/clips: {clip['name']!r} outside [0, {l})")
@@ -157,10 +161,30 @@ def _consistency(doc: Document, node: dict[str, Any], b: dict[str, Any], where: 
         elif any(s == 0 for s in b["weightRemap"]["scale"]):
             err("ASSETJUMP_REMAP", f"{where}/weightRemap: zero scale")
     for key, idx in (b.get("accessors") or {}).items():
+        if idx is None:  # an empty array (format version 3)
+            continue
         try:
             doc.accessor_info(idx)
         except ReadError as exc:
             err("ASSETJUMP_ACCESSOR", f"{where}/accessors/{key}: {exc.message}")
+
+
+def _binary_counts(doc: Document, b: dict[str, Any], where: str, err: Any) -> None:
+    """Element counts of a version-3 block's accessors against its sizes."""
+    from .extras import stored_accessor
+
+    l, c = int(b["nFrames"]), int(b["nComponents"])
+    nnz, loops = int(b["jumpMap"]["nnz"]), int(b["loopTable"]["count"])
+    want = {"weights": l * c, "times": l, "jumpMap.indptr": l + 1, "jumpMap.indices": nnz,
+            "jumpMap.data": nnz, "jumpMap.costs": nnz, "loopTable.lengths": loops,
+            "loopTable.costs": loops, "loopTable.jumpOffsets": loops + 1}
+    code = {"weights": "ASSETJUMP_WEIGHTS", "times": "ASSETJUMP_TIMES",
+            "jumpMap": "ASSETJUMP_JUMPMAP", "loopTable": "ASSETJUMP_LOOPS"}
+    for key, n in want.items():
+        index = stored_accessor(doc, b, key)
+        count = 0 if index is None else int(doc.accessor_info(index)[1])  # VEC2 for float64
+        if count != n:
+            err(code[key.split(".")[0]], f"{where}/accessors/{key}: {count} values, expected {n}")
 
 
 def validate(path: str | os.PathLike[str], **options: Any) -> list[dict[str, Any]]:

@@ -36,6 +36,7 @@ from .extras import (
     _analysis_block,
     _influences,
     _jsonable,
+    binary_arrays,
     _remap,
     _rle,
     _sequence_block,
@@ -135,8 +136,8 @@ def _animation(b: Builder, track: _Track, nodes: list[int]) -> dict[str, Any]:
 
 
 def _emit(meta: Any, parts: tuple[Part, ...], path: Path, binary: bool, morph: _Morph,
-          tracks: list[_Track], block: Callable[[dict[str, int]], dict[str, Any]],
-          extra: Callable[[Builder], dict[str, int]] | None = None,
+          tracks: list[_Track], block: Callable[[dict[str, int | None]], dict[str, Any]],
+          extra: Callable[[Builder], dict[str, int | None]] | None = None,
           doc_name: str | None = None) -> None:
     """Write ``morph`` driven by ``tracks`` into the source asset, or standalone."""
     source = _source_document(meta, path)
@@ -152,9 +153,27 @@ def _emit(meta: Any, parts: tuple[Part, ...], path: Path, binary: bool, morph: _
     acc = extra(b) if extra is not None else {}
     if tracks:
         doc["animations"] = [_animation(b, t, [0]) for t in tracks]
+        _keep_data(doc, acc)
     doc["nodes"] = [{"name": doc_name or morph.name, "mesh": 0,
                      "extras": {"assetjump": block(acc)}}]
     b.write(path, binary=binary)
+
+
+def _keep_data(doc: dict[str, Any], acc: dict[str, int | None]) -> None:
+    """Reference the analysis data accessors from samplers of the first animation.
+
+    Tools such as gltf-transform prune accessors that only ``extras`` reference, and an
+    animation needs at least one channel: so each data accessor becomes the output of a
+    channel-less STEP sampler (with the animation's key times as input) in the first
+    animation. Engines play channels only; gltf-transform keeps samplers, renumbering the
+    accessors (the reader finds them by name).
+    """
+    anim = doc["animations"][0]
+    keys = anim["samplers"][0]["input"]
+    for key in sorted(acc, key=lambda k: acc[k] if acc[k] is not None else -1):
+        if acc[key] is not None:
+            anim["samplers"].append({"input": keys, "interpolation": "STEP",
+                                     "output": acc[key]})
 
 
 def _analysis_arrays(an: Any, offset: np.ndarray, scale: np.ndarray
@@ -207,8 +226,10 @@ def _write_analysis(an: Any, path: Path, binary: bool) -> None:
     u = _influences(an.weights, offset, scale)
     morph = _eigen_morph(an, offset, scale, u[0] if u.size else np.zeros(0))
 
-    def extra(b: Builder) -> dict[str, int]:
-        acc: dict[str, int] = {}
+    def extra(b: Builder) -> dict[str, int | None]:
+        acc: dict[str, int | None] = {}
+        for key, values in binary_arrays(an).items():
+            acc[key] = b.accessor(values, name=f"assetjump.{key}") if values.size else None
         if an.n_velocity_components:
             acc["velocityMean"] = b.accessor(an.velocity_mean.astype(np.float32),
                                              name="assetjump.velocityMean")
@@ -544,8 +565,8 @@ def _copy_beside(out: Path, copies: list[tuple[Path, str]]) -> None:
 
 
 def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[_Track],
-                    block: Callable[[dict[str, int]], dict[str, Any]],
-                    extra: Callable[[Builder], dict[str, int]] | None, path: Path,
+                    block: Callable[[dict[str, int | None]], dict[str, Any]],
+                    extra: Callable[[Builder], dict[str, int | None]] | None, path: Path,
                     binary: bool) -> None:
     """The source document with each animated part replaced by its morph mesh.
 
@@ -688,6 +709,8 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
     doc["animations"] = _animations(src, carrier, b, tracks, mesh_nodes, baked, part_nodes)
     if not doc["animations"]:
         del doc["animations"]
+    else:
+        _keep_data(doc, acc)
     blk = block(acc)
     blk["partMeshes"] = out_parts
     host_node = nodes[mesh_nodes[0]]
