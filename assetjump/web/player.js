@@ -206,6 +206,7 @@ function strongComponents(n, indptr, indices) {
  */
 export function prepare(extras) {
   if (!extras || typeof extras !== "object") fail("no assetjump extras block (userData.assetjump)");
+  requireArrays(extras);
   const cached = baseCache.get(extras);
   if (cached) return cached;
   if (extras.kind !== "analysis") {
@@ -1254,6 +1255,102 @@ function buildLoop(base, n, o, start, sink) {
 
 function defaultClock() {
   return (globalThis.performance ? globalThis.performance.now() : Date.now()) / 1000;
+}
+
+// -- loading: format-version-3 blocks keep their arrays in the buffer --------------------
+
+/** Arrays a format-version-3 writer stores as accessors named `assetjump.<key>`, with
+ * their stored kind (extras.py BINARY): float64 values are VEC2 uint32 accessors holding
+ * each value's two little-endian words, so they come back bit-exact. */
+export const BINARY_ARRAYS = Object.freeze({
+  weights: "float32", times: "float64", "jumpMap.indptr": "uint32", "jumpMap.indices": "uint32",
+  "jumpMap.data": "float64", "jumpMap.costs": "float64", "loopTable.lengths": "uint32",
+  "loopTable.costs": "float64", "loopTable.jumpOffsets": "uint32", "loopTable.jumps": "uint32",
+});
+
+function storedValues(key, kind, arr) {
+  if (kind === "float64") {
+    if (!(arr instanceof Uint32Array) || arr.length % 2) fail(`accessor assetjump.${key}: expected VEC2 uint32 words`);
+    return Array.from(new Float64Array(Uint32Array.from(arr).buffer)); // copy: 8-byte aligned
+  }
+  if (kind === "float32" ? !(arr instanceof Float32Array) : !(arr instanceof Uint32Array)) {
+    fail(`accessor assetjump.${key}: expected ${kind} values`);
+  }
+  return Array.from(arr);
+}
+
+/**
+ * The analysis block with its buffer-stored arrays filled in (a new object in the layout
+ * of format version 2: weights as nFrames rows, loop jumps as [from, to] pairs); blocks
+ * of versions 1 and 2 are returned as they are.
+ *
+ * @param {object} block  node.extras.assetjump
+ * @param {object[]} accessors  the document's accessors JSON (found by name: tools renumber them)
+ * @param {(index: number) => Promise<ArrayLike<number>> | ArrayLike<number>} getArray
+ *   the decoded values of accessor `index` as the stored typed array (Uint32Array,
+ *   Float32Array), e.g. `(i) => parser.getDependency("accessor", i).then((a) => a.array)`
+ */
+export async function inflateAnalysis(block, accessors, getArray) {
+  if (!block || typeof block !== "object" || !(block.formatVersion >= 3) || Array.isArray(block.weights)) return block;
+  const stored = block.accessors || {};
+  const byName = new Map();
+  (accessors || []).forEach((a, i) => { if (a && typeof a.name === "string") byName.set(a.name, i); });
+  const values = {};
+  for (const [key, kind] of Object.entries(BINARY_ARRAYS)) {
+    const index = byName.has(`assetjump.${key}`) ? byName.get(`assetjump.${key}`) : stored[key];
+    if (index === null || index === undefined) {
+      if (index === undefined) fail(`extras.assetjump.accessors.${key}: no accessor named assetjump.${key}`);
+      values[key] = [];
+      continue;
+    }
+    values[key] = storedValues(key, kind, await getArray(index));
+  }
+  const c = block.nComponents;
+  const rows = [];
+  for (let f = 0; f < block.nFrames; f++) rows.push(values.weights.slice(f * c, (f + 1) * c));
+  const pairs = [];
+  for (let i = 0; i + 1 < values["loopTable.jumps"].length; i += 2) {
+    pairs.push([values["loopTable.jumps"][i], values["loopTable.jumps"][i + 1]]);
+  }
+  return {
+    ...block, weights: rows, times: values.times,
+    jumpMap: { ...block.jumpMap, indptr: values["jumpMap.indptr"], indices: values["jumpMap.indices"],
+               data: values["jumpMap.data"], costs: values["jumpMap.costs"] },
+    loopTable: { ...block.loopTable, lengths: values["loopTable.lengths"], costs: values["loopTable.costs"],
+                 jumpOffsets: values["loopTable.jumpOffsets"], jumps: pairs },
+  };
+}
+
+/**
+ * After three.js GLTFLoader: fill in the analysis arrays of every object whose
+ * `userData.assetjump` is an analysis (through `parser.getDependency("accessor", i)`, so
+ * meshopt-compressed buffers are decoded by the loader's decoder), replacing
+ * `userData.assetjump` with the complete block; returns that block (or null).
+ *
+ *   const gltf = await loader.loadAsync("walk.jump.glb");
+ *   await loadAnalysis(gltf);
+ *   const player = createPlayer(gltf.scene, { seed: 7 });
+ */
+export async function loadAnalysis(gltf) {
+  const parser = gltf?.parser;
+  const holders = [];
+  (gltf?.scene ?? gltf)?.traverse?.((o) => { if (o.userData?.assetjump?.kind === "analysis") holders.push(o); });
+  let first = null;
+  for (const o of holders) {
+    const getArray = (i) => {
+      if (!parser) fail("loadAnalysis needs the GLTFLoader result (gltf.parser)");
+      return parser.getDependency("accessor", i).then((a) => a.array);
+    };
+    o.userData.assetjump = await inflateAnalysis(o.userData.assetjump, parser?.json?.accessors, getArray);
+    first = first ?? o.userData.assetjump;
+  }
+  return first;
+}
+
+function requireArrays(extras) {
+  if (extras && extras.formatVersion >= 3 && !Array.isArray(extras.weights)) {
+    fail("extras.assetjump: format version 3 keeps its arrays in the buffer; call loadAnalysis(gltf) (three.js) or inflateAnalysis first");
+  }
 }
 
 /** The object holding the analysis block: `target` itself or the first one below it. */

@@ -13,7 +13,7 @@ import * as THREE from "three";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 import { MeshoptDecoder } from "three/addons/libs/meshopt_decoder.module.js";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
-import { createPlayer } from "./player.js";
+import { createPlayer, loadAnalysis } from "./player.js";
 
 const params = new URLSearchParams(location.search);
 const $ = (id) => document.getElementById(id);
@@ -45,6 +45,7 @@ async function main() {
 
   // EXT_meshopt_compression (aj.write(..., compression="meshopt")) needs three's decoder
   const gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).loadAsync(file);
+  await loadAnalysis(gltf); // the jump map, loop table and weights live in the buffer
   let holder = null;
   gltf.scene.traverse((o) => {
     if (!holder && o.userData.assetjump && o.userData.assetjump.kind === "analysis") holder = o;

@@ -3,18 +3,11 @@
 // influences follow simulatePath, steering reaches its target, seeking is reproducible,
 // memory stays bounded in endless play.
 import assert from "node:assert/strict";
-import { readFileSync } from "node:fs";
 import test from "node:test";
 import { createPlayer, parseSchedule, prepare, simulatePath } from "../../assetjump/web/player.js";
+import { analysisBlock } from "./glb_analysis.mjs";
 
-function analysisExtras(path) {
-  const raw = readFileSync(path);
-  const n = raw.readUInt32LE(12);
-  const doc = JSON.parse(raw.subarray(20, 20 + n).toString("utf8"));
-  return doc.nodes.find((nd) => nd.extras && nd.extras.assetjump).extras.assetjump;
-}
-
-const extras = analysisExtras(process.env.ASSETJUMP_TEST_GLB);
+const extras = await analysisBlock(process.env.ASSETJUMP_TEST_GLB);
 const c = extras.nComponents;
 const fps = extras.frameRate;
 const { offset, scale } = extras.weightRemap;

@@ -8,30 +8,14 @@
 //         "pcg": [{"raw": [uint32, ...], "uniform": [...]}]}
 import { readFileSync, writeFileSync } from "node:fs";
 import { PCG32, simulatePath } from "../../assetjump/web/player.js";
-
-export function gltfJson(path) {
-  const raw = readFileSync(path);
-  if (raw.readUInt32LE(0) === 0x46546c67) {
-    const n = raw.readUInt32LE(12);
-    return JSON.parse(raw.subarray(20, 20 + n).toString("utf8"));
-  }
-  return JSON.parse(raw.toString("utf8"));
-}
-
-export function analysisExtras(doc) {
-  for (const node of doc.nodes || []) {
-    const b = node.extras && node.extras.assetjump;
-    if (b && b.kind === "analysis") return b;
-  }
-  throw new Error("no analysis block in node extras");
-}
+import { analysisBlock } from "./glb_analysis.mjs";
 
 const b64 = (a) => Buffer.from(a.buffer, a.byteOffset, a.byteLength).toString("base64");
 
 const [jobPath, outPath] = process.argv.slice(2);
 const job = JSON.parse(readFileSync(jobPath, "utf8"));
-function runCases(file, cases) {
-  const extras = analysisExtras(gltfJson(file));
+async function runCases(file, cases) {
+  const extras = await analysisBlock(file);
   const results = [];
   for (const c of cases || []) {
     try {
@@ -49,9 +33,9 @@ function runCases(file, cases) {
 }
 
 const out = { cases: [], pcg: [], files: [] };
-if (job.file) out.cases = runCases(job.file, job.cases);
+if (job.file) out.cases = await runCases(job.file, job.cases);
 // several assets in one run: "files": [{"file": ..., "cases": [...]}]
-for (const f of job.files || []) out.files.push(runCases(f.file, f.cases));
+for (const f of job.files || []) out.files.push(await runCases(f.file, f.cases));
 for (const p of job.pcg || []) {
   const g = new PCG32(BigInt(p.seed));
   const vals = [];
