@@ -459,3 +459,37 @@ def test_quality_rules_equal_generate(tmp_path):
     for seqs, got in zip(expected, out["files"]):
         for seq, case in zip(seqs, got):
             assert_same(seq, case, seq.n_frames)
+
+
+GLTF_TRANSFORM = JS / "node_modules" / ".bin" / "gltf-transform"
+
+
+@pytest.mark.skipif(not GLTF_TRANSFORM.exists(), reason="needs @gltf-transform/cli (npm ci in "
+                    "tests/js)")
+def test_compressed_and_processed_files_walk_the_same(fox, tmp_path):
+    """The path per seed (and the blended weights, bit for bit) is the in-memory
+    analysis's in every compression mode and in gltf-transform's pruned, quantized and
+    meshopt copies, read by Python (read_analysis) and by the JavaScript player."""
+    an, plain = fox
+    files = {m: aj.write(an, tmp_path / f"fox.{m}.glb", compression=m)
+             for m in ("quantize", "meshopt")}
+    for cmd in ("prune", "quantize", "meshopt"):
+        out = tmp_path / f"fox.gt-{cmd}.glb"
+        proc = subprocess.run([str(GLTF_TRANSFORM), cmd, str(plain), str(out)],
+                              capture_output=True, text=True, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        files[f"gltf-transform {cmd}"] = out
+    cases = [{"seed": 1}, {"seed": 5, "blend": "auto"},
+             {"seed": 7, "schedule": "Survey:300,Run:300,Walk:200,Survey"}]
+    n = 3000
+    got = run_node(tmp_path, {"files": [{"file": str(p), "cases": [
+        js_options({"n_frames": n, **c}) for c in cases]} for p in files.values()]})
+    for (name, path), results in zip(files.items(), got["files"]):
+        back = aj.read_analysis(path)
+        assert (back.jump_map != an.jump_map).nnz == 0, name
+        np.testing.assert_array_equal(back.weights, an.weights, err_msg=name)
+        for c, case in zip(cases, results):
+            seq = aj.generate(an, n_frames=n, **c)
+            np.testing.assert_array_equal(aj.generate(back, n_frames=n, **c).source_frames,
+                                          seq.source_frames, err_msg=name)
+            assert_same(seq, case, n)
