@@ -39,19 +39,25 @@ def test_fox_analysis_round_trip_gives_same_walk(fox_analysis, fox_file):
 
 
 def test_fox_extras_carry_the_walk(fox_analysis, fox_file):
-    import json
-    import struct
+    from assetjump.formats.gltf.accessors import load_document
+    from assetjump.formats.gltf.extras import analysis_node
 
-    raw = fox_file.read_bytes()
-    n = struct.unpack_from("<I", raw, 12)[0]
-    block = next(nd["extras"]["assetjump"] for nd in json.loads(raw[20:20 + n])["nodes"]
-             if "assetjump" in nd.get("extras", {}))
+    doc = load_document(fox_file)
+    block = analysis_node(doc)[2]
+
+    def stored(key: str) -> np.ndarray:  # format 3: accessor "assetjump.<key>"
+        i = next(i for i, a in enumerate(doc.json["accessors"])
+                 if a.get("name") == f"assetjump.{key}")
+        return doc.accessor(i, as_float=False)
+
     jm = fox_analysis.jump_map.tocsr()
-    assert block["jumpMap"]["indptr"] == jm.indptr.tolist()
-    assert len(block["jumpMap"]["costs"]) == jm.nnz
+    assert stored("jumpMap.indptr").ravel().tolist() == jm.indptr.tolist()
+    assert stored("jumpMap.costs").view("<f8").ravel().tolist() == \
+        fox_analysis.transition_costs.data.tolist()
+    assert block["jumpMap"]["nnz"] == jm.nnz
     assert block["player"]["history"] == fox_analysis.options.get("history", 3)
     assert block["player"]["rng"]["algorithm"] == "pcg32"
-    assert len(block["weights"]) == fox_analysis.n_frames
+    assert stored("weights").size == fox_analysis.weights.size
 
 
 @pytest.mark.skipif(not VALIDATOR, reason="node or tests/js/node_modules/gltf-validator missing")

@@ -151,13 +151,14 @@ class Builder:
         self.doc["accessors"].append(acc)
         return len(self.doc["accessors"]) - 1
 
-    def _blob(self) -> bytes:
+    def blob(self) -> bytes:
+        """The buffer so far (its views and accessors are in :attr:`doc`), 4-byte padded."""
         pad = -self._size % 4
         return b"".join(self._chunks) + b"\0" * pad
 
     def write(self, path: Path, *, binary: bool) -> None:
         """Write a GLB (``binary``) or a .gltf with the buffer embedded as a data URI."""
-        blob = self._blob()
+        blob = self.blob()
         if blob:
             buf: dict[str, Any] = {"byteLength": len(blob)}
             if not binary:

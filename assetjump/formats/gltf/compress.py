@@ -1,6 +1,6 @@
 """Compact glTF out: KHR_mesh_quantization and EXT_meshopt_compression as a document transform.
 
-:func:`compress_file` rewrites a finished glTF/GLB (whatever wrote it) in place:
+:func:`compress_builder` writes a document built by the writers (in memory, one write):
 
 ``"quantize"`` (KHR_mesh_quantization)
     - Base positions: normalized int16 around the bounding-box centre; the uniform
@@ -31,19 +31,18 @@ within ``max_error`` (default 0.1 %) of the mesh's bounding-box diagonal.
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ...errors import WriteError
-from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document, load_document
+from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document
 from .build import ARRAY_BUFFER, Builder
 from .extras import BINARY
 from .skin import quat_to_matrix
 
-__all__ = ["MODES", "compress_file", "octahedral_encode"]
+__all__ = ["MODES", "compress_builder", "octahedral_encode"]
 
 MODES = ("none", "quantize", "meshopt")
 #: default bound on the added reconstruction error, as a fraction of the bbox diagonal
@@ -704,14 +703,19 @@ def _declare(js: dict[str, Any], name: str) -> None:
             lst.append(name)
 
 
-def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
-                  ) -> dict[str, Any]:
-    """Rewrite the glTF/GLB at ``path`` quantized (``"quantize"``) or meshopt-compressed.
+def compress_builder(builder: Builder, path: str | Path, mode: str, *,
+                     max_error: float = MAX_ERROR) -> dict[str, Any]:
+    """Write the document being built in ``builder`` to ``path``, quantized or compressed.
+
+    The built document is transformed in memory and written once (``path`` is the
+    caller's temporary file: :func:`assetjump.write` renames it into place).
 
     Parameters
     ----------
+    builder : Builder
+        A finished document (JSON plus its buffer chunks); consumed.
     path : path-like
-        A file just written (GLB or .gltf with an embedded buffer); overwritten.
+        ``.glb`` writes binary glTF, anything else JSON with an embedded buffer.
     mode : {"none", "quantize", "meshopt"}
     max_error : float
         Largest added position error, as a fraction of each mesh's bbox diagonal.
@@ -726,13 +730,17 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
         ``errorBound`` holds for any influences in [0, 1].
     """
     p = Path(path)
+    binary = p.suffix.lower() == ".glb"
     if mode not in MODES:
         raise WriteError(f"compression must be one of {', '.join(MODES)}, got {mode!r}", p)
     if mode == "none":
+        builder.write(p, binary=binary)
         return {"compression": "none", "meshes": [], "maxRelativeError": 0.0,
                 "bytes": p.stat().st_size}
-    doc = load_document(p)
-    doc.json = copy.deepcopy(doc.json)
+    blob = builder.blob()
+    js = builder.doc
+    js["buffers"] = [{"byteLength": len(blob)}] if blob else []
+    doc = Document(p, js, memoryview(blob) if blob else None)
     streams, report = _quantize(doc, max_error, (64, 32, 16, 8, 4, 2, 1) if mode == "meshopt"
                                 else (1,))
     if mode == "meshopt":
@@ -745,7 +753,7 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
         _declare(js, _MESHOPT)
         packer.extra_buffers = [{"byteLength": fallback,
                                  "extensions": {_MESHOPT: {"fallback": True}}}]
-    packer.write(p, binary=p.suffix.lower() == ".glb")
+    packer.write(p, binary=binary)
     report["compression"] = mode
     report["bytes"] = p.stat().st_size
     return report

@@ -342,7 +342,7 @@ def binary_arrays(an: Any) -> dict[str, np.ndarray]:
               "loopTable.lengths": lt.lengths, "loopTable.costs": lt.costs,
               "loopTable.jumpOffsets": lt.jump_offsets,
               "loopTable.jumps": np.asarray(lt.jumps).reshape(-1)}
-    out = {}
+    out: dict[str, np.ndarray] = {}
     for key, kind in BINARY.items():
         v = np.asarray(values[key])
         if kind == "float64":

@@ -36,11 +36,11 @@ from .extras import (
     _analysis_block,
     _influences,
     _jsonable,
-    binary_arrays,
     _remap,
     _rle,
     _sequence_block,
     analysis_node,
+    binary_arrays,
 )
 
 #: Largest frames x targets product for ``bake="points"`` (engines decode it densely).
@@ -135,17 +135,24 @@ def _animation(b: Builder, track: _Track, nodes: list[int]) -> dict[str, Any]:
                          for n in nodes]}
 
 
+@dataclass
+class _Built:
+    """A document built in memory: the builder, and images to copy beside a .gltf."""
+
+    builder: Builder
+    copies: list[tuple[Path, str]]
+
+
 def _emit(meta: Any, parts: tuple[Part, ...], path: Path, binary: bool, morph: _Morph,
           tracks: list[_Track], block: Callable[[dict[str, int | None]], dict[str, Any]],
           extra: Callable[[Builder], dict[str, int | None]] | None = None,
-          doc_name: str | None = None) -> None:
-    """Write ``morph`` driven by ``tracks`` into the source asset, or standalone."""
+          doc_name: str | None = None) -> _Built:
+    """Build ``morph`` driven by ``tracks`` into the source asset, or standalone."""
     source = _source_document(meta, path)
     if source is not None:
         layout = _layout(source, parts, morph, meta)
         if layout is not None:
-            _asset_document(source, layout, morph, tracks, block, extra, path, binary)
-            return
+            return _asset_document(source, layout, morph, tracks, block, extra, binary)
     doc = _doc(doc_name or morph.name)
     b = Builder(doc)
     _morph_mesh(b, morph.name, morph.base, morph.base_n, morph.tpos, morph.tnrm,
@@ -156,7 +163,7 @@ def _emit(meta: Any, parts: tuple[Part, ...], path: Path, binary: bool, morph: _
         _keep_data(doc, acc)
     doc["nodes"] = [{"name": doc_name or morph.name, "mesh": 0,
                      "extras": {"assetjump": block(acc)}}]
-    b.write(path, binary=binary)
+    return _Built(b, [])
 
 
 def _keep_data(doc: dict[str, Any], acc: dict[str, int | None]) -> None:
@@ -170,10 +177,8 @@ def _keep_data(doc: dict[str, Any], acc: dict[str, int | None]) -> None:
     """
     anim = doc["animations"][0]
     keys = anim["samplers"][0]["input"]
-    for key in sorted(acc, key=lambda k: acc[k] if acc[k] is not None else -1):
-        if acc[key] is not None:
-            anim["samplers"].append({"input": keys, "interpolation": "STEP",
-                                     "output": acc[key]})
+    for index in sorted(i for i in acc.values() if i is not None):
+        anim["samplers"].append({"input": keys, "interpolation": "STEP", "output": index})
 
 
 def _analysis_arrays(an: Any, offset: np.ndarray, scale: np.ndarray
@@ -221,7 +226,7 @@ def _clip_animations(meta: Any) -> dict[str, int]:
     return out
 
 
-def _write_analysis(an: Any, path: Path, binary: bool) -> None:
+def _write_analysis(an: Any, path: Path, binary: bool) -> _Built:
     offset, scale = _remap(an.weights)
     u = _influences(an.weights, offset, scale)
     morph = _eigen_morph(an, offset, scale, u[0] if u.size else np.zeros(0))
@@ -252,11 +257,11 @@ def _write_analysis(an: Any, path: Path, binary: bool) -> None:
     tracks = [_Track(c.name, _key_times(an.times[c.start:c.stop]), _dense(u[c.start:c.stop]),
                      sources.get(c.name))
               for c in an.clip_ranges()] if an.n_components else []
-    _emit(an.metadata, an.parts, path, binary, morph, tracks,
-          lambda acc: _analysis_block(an, offset, scale, acc), extra)
+    return _emit(an.metadata, an.parts, path, binary, morph, tracks,
+                 lambda acc: _analysis_block(an, offset, scale, acc), extra)
 
 
-def _write_sequence(seq: Any, path: Path, binary: bool, bake: str) -> None:
+def _write_sequence(seq: Any, path: Path, binary: bool, bake: str) -> _Built:
     an = seq.analysis
     if bake == "points":
         pts = an.reconstruct_points(seq.weights)
@@ -268,8 +273,8 @@ def _write_sequence(seq: Any, path: Path, binary: bool, bake: str) -> None:
         anim = Animation(pts, an.topology.face_vertex_counts, an.topology.face_vertex_indices,
                          frame_rate=seq.frame_rate, normals=nrm, name=f"{an.name}_sequence",
                          metadata=dict(an.metadata), parts=an.parts)
-        _write_points(anim, path, binary, extra=_sequence_block(seq, bake, None, None))
-        return
+        return _write_points(anim, path, binary,
+                             extra=_sequence_block(seq, bake, None, None))
     offset, scale = _remap(an.weights, seq.weights)
     u = _influences(seq.weights, offset, scale)
     times = seq.times
@@ -278,13 +283,13 @@ def _write_sequence(seq: Any, path: Path, binary: bool, bake: str) -> None:
         times = np.append(times, seq.n_frames / seq.frame_rate)
     morph = _eigen_morph(an, offset, scale, u[0] if u.size else np.zeros(0))
     tracks = [_Track("sequence", _key_times(times), _dense(u))] if an.n_components else []
-    _emit(an.metadata, an.parts, path, binary, morph, tracks,
-          lambda acc: _sequence_block(seq, bake, offset, scale),
-          doc_name=f"{an.name}_sequence")
+    return _emit(an.metadata, an.parts, path, binary, morph, tracks,
+                 lambda acc: _sequence_block(seq, bake, offset, scale),
+                 doc_name=f"{an.name}_sequence")
 
 
 def _write_points(anim: Animation, path: Path, binary: bool,
-                  extra: dict[str, Any] | None = None) -> None:
+                  extra: dict[str, Any] | None = None) -> _Built:
     n = anim.n_frames
     n_t = n - 1
     if n * n_t > MAX_POINT_BAKE_KEYS:
@@ -322,7 +327,7 @@ def _write_points(anim: Animation, path: Path, binary: bool,
     block["topology"] = {"faceVertexCounts": _rle(anim.face_vertex_counts)}
     # an Animation is written standalone: it is the baked data, not the user's asset
     meta = anim.metadata if extra is not None else None
-    _emit(meta, anim.parts, path, binary, morph, tracks, lambda acc: block)
+    return _emit(meta, anim.parts, path, binary, morph, tracks, lambda acc: block)
 
 
 # -- the source asset -------------------------------------------------------------------
@@ -566,8 +571,8 @@ def _copy_beside(out: Path, copies: list[tuple[Path, str]]) -> None:
 
 def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[_Track],
                     block: Callable[[dict[str, int | None]], dict[str, Any]],
-                    extra: Callable[[Builder], dict[str, int | None]] | None, path: Path,
-                    binary: bool) -> None:
+                    extra: Callable[[Builder], dict[str, int | None]] | None,
+                    binary: bool) -> _Built:
     """The source document with each animated part replaced by its morph mesh.
 
     Everything else is carried over (materials, textures, images, samplers, other nodes
@@ -718,9 +723,7 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
     if not isinstance(host_node["extras"], dict):
         host_node["extras"] = {}
     host_node["extras"]["assetjump"] = blk
-    b.write(path, binary=binary)
-    if copies:
-        _copy_beside(path, copies)
+    return _Built(b, copies)
 
 
 def _range_bounds(morph: _Morph, ranges: list[tuple[int, int]]
@@ -891,12 +894,12 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
     Returns
     -------
     dict
-        What :func:`.compress.compress_file` reports: the mode, the file size and per
+        What :func:`.compress.compress_builder` reports: the mode, the file size and per
         mesh the added reconstruction error (absolute and relative to the bbox diagonal).
     """
     from ...analysis.result import Analysis
     from ...synthesis.sequence import Sequence
-    from .compress import MODES, compress_file
+    from .compress import MODES, compress_builder
 
     p = Path(path)
     binary = p.suffix.lower() == ".glb"
@@ -906,14 +909,18 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
     if bake not in (None, "weights", "points"):
         raise WriteError(f"bake must be 'weights' or 'points', got {bake!r}", p)
     if isinstance(obj, Sequence):
-        _write_sequence(obj, p, binary, bake or "weights")
+        built = _write_sequence(obj, p, binary, bake or "weights")
     elif isinstance(obj, Analysis):
-        _write_analysis(obj, p, binary)
+        built = _write_analysis(obj, p, binary)
     elif isinstance(obj, Animation):
         if bake == "weights":
             raise WriteError("an Animation has no eigenframes to bake weights over; use "
                              "bake='points' or write an analysis", p)
-        _write_points(obj, p, binary)
+        built = _write_points(obj, p, binary)
     else:
         raise WriteError(f"glTF cannot store {type(obj).__name__}", p)
-    return compress_file(p, compression)
+    # compressed or not, the document is written once, from memory
+    report = compress_builder(built.builder, p, compression)
+    if built.copies:
+        _copy_beside(p, built.copies)
+    return report
