@@ -131,7 +131,7 @@ def test_userdata_carries_enough_for_a_hand_written_walk(tmp_path, server):
     result = json.loads(proc.stdout)
     assert result["ok"], result
     # three.js puts node extras into the mesh's userData
-    assert {"jumpMap", "loopTable", "weightRemap", "weights", "frameRate", "clips",
+    assert {"jumpMap", "loopTable", "weightRemap", "accessors", "frameRate", "clips",
             "player"} <= set(result["userData"])
     path = [0, *result["path"]]
     assert len(path) > 100  # 240 display frames at 60 Hz, 30 source frames per second
