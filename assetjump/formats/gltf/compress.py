@@ -219,8 +219,8 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
     return outs
 
 
-def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
-              ) -> tuple[dict[int, _Stream], dict[str, Any]]:
+def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,),
+              velocity_bits: int = 16) -> tuple[dict[int, _Stream], dict[str, Any]]:
     """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
 
     Mesh nodes whose weights come from the same sampler outputs (the parts of one
@@ -290,7 +290,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
                 raise WriteError(f"meshes[{node['mesh']}]: quantization error {measured:.3g} "
                                  f"is {measured / diag:.3%} of the bounding-box diagonal, "
                                  f"above {max_error:.3%}; write with compression='none'")
-    _quantize_extras_data(doc, streams)
+    report["velocityRelativeError"] = _quantize_extras_data(doc, streams, velocity_bits)
     report["meshes"].sort(key=lambda e: e["node"])
     rel = [m["relativeError"] for m in report["meshes"]]
     report["maxRelativeError"] = max(rel, default=0.0)
@@ -455,12 +455,22 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
     return streams
 
 
-def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> None:
+#: significant bits of the velocity basis in meshopt files: every value within 2^-10 (0.1 %)
+#: of its array's largest magnitude, the position bound's precision; halves Matt's basis
+VELOCITY_BITS = 10
+
+
+def _quantize_extras_data(doc: Document, streams: dict[int, _Stream],
+                          velocity_bits: int = 16) -> float:
     """assetjump's own float data (``assetjump.*`` accessors): int16 with a scale.
 
     Only assetjump reads these (velocity basis, normal mean); the scale goes into the
-    accessor's ``extras.quantization``, which :mod:`.accessors` applies on read.
+    accessor's ``extras.quantization``, which :mod:`.accessors` applies on read. The
+    velocity arrays keep ``velocity_bits`` significant bits (the low bits zero, which the
+    meshopt codec then does not store). Returns the largest error of a velocity value as
+    a fraction of its array's largest magnitude.
     """
+    worst = 0.0
     for i, acc in enumerate(doc.array("accessors")):
         name = acc.get("name") if isinstance(acc, dict) else None
         if not (isinstance(name, str) and name.startswith("assetjump.")) or i in streams \
@@ -472,9 +482,17 @@ def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> None:
         s = float(np.abs(v).max()) if v.size else 0.0
         if not s > 0 or v.shape[1] > 4:
             continue
-        streams[i] = _Stream(_q(v / s, np.int16, _I16, v.shape[1]), v.shape[1],
-                             normalized=True, target=None, minmax=False)
-        acc.setdefault("extras", {})["quantization"] = {"scale": s}
+        top = _I16
+        if name.startswith("assetjump.velocity"):
+            # small integers (the codec stores byte deltas: zeroed low bits would not help)
+            top = float((1 << (velocity_bits - 1)) - 1)
+        rows = _q(v / s, np.int16, top, v.shape[1])
+        if name.startswith("assetjump.velocity"):
+            worst = max(worst, float(np.abs(rows[:, :v.shape[1]] / top - v / s).max()))
+        streams[i] = _Stream(rows, v.shape[1], normalized=True, target=None, minmax=False)
+        # the reader's value: rows / 32767 (normalized int16) times this scale
+        acc.setdefault("extras", {})["quantization"] = {"scale": s * _I16 / top}
+    return worst
 
 
 def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
@@ -741,8 +759,9 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
     js = builder.doc
     js["buffers"] = [{"byteLength": len(blob)}] if blob else []
     doc = Document(p, js, memoryview(blob) if blob else None)
-    streams, report = _quantize(doc, max_error, (64, 32, 16, 8, 4, 2, 1) if mode == "meshopt"
-                                else (1,))
+    meshopt = mode == "meshopt"
+    streams, report = _quantize(doc, max_error, (64, 32, 16, 8, 4, 2, 1) if meshopt else (1,),
+                                VELOCITY_BITS if meshopt else 16)
     if mode == "meshopt":
         _meshopt_normals(streams)
     packer, fallback = _layout(doc, streams, mode == "meshopt")
