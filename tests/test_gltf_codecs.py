@@ -151,6 +151,16 @@ def test_compressed_analysis_reads_back(fox_outputs, mode):
     assert 0 < rep["maxRelativeError"] <= 1e-3
     back = aj.read_analysis(path)
     assert (back.jump_map != an.jump_map).nnz == 0
+    assert (back.transition_costs != an.transition_costs).nnz == 0
+    np.testing.assert_array_equal(back.times, an.times)
+    np.testing.assert_array_equal(back.loop_table.costs, an.loop_table.costs)
+    # the velocity basis and mean normals within the reported fraction of their largest
+    # value (meshopt keeps 10 bits of them, quantize 16)
+    assert 0 < rep["dataRelativeError"] <= 0.5 / (511 if mode == "meshopt" else 32767)
+    for key in ("velocity_eigenframes", "velocity_mean", "velocity_weights", "normal_mean"):
+        a, b = getattr(an, key), getattr(back, key)
+        # (plus float32 rounding of the decoded values)
+        assert np.abs(b - a).max() <= (rep["dataRelativeError"] + 1e-6) * np.abs(a).max(), key
     np.testing.assert_array_equal(back.loop_table.jumps, an.loop_table.jumps)
     np.testing.assert_array_equal(back.loop_table.jump_offsets, an.loop_table.jump_offsets)
     assert [(c.name, c.start, c.stop) for c in back.clips] == \

@@ -220,7 +220,7 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
 
 
 def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,),
-              velocity_bits: int = 16) -> tuple[dict[int, _Stream], dict[str, Any]]:
+              data_bits: int = 16) -> tuple[dict[int, _Stream], dict[str, Any]]:
     """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
 
     Mesh nodes whose weights come from the same sampler outputs (the parts of one
@@ -290,7 +290,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,),
                 raise WriteError(f"meshes[{node['mesh']}]: quantization error {measured:.3g} "
                                  f"is {measured / diag:.3%} of the bounding-box diagonal, "
                                  f"above {max_error:.3%}; write with compression='none'")
-    report["velocityRelativeError"] = _quantize_extras_data(doc, streams, velocity_bits)
+    report["dataRelativeError"] = _quantize_extras_data(doc, streams, data_bits)
     report["meshes"].sort(key=lambda e: e["node"])
     rel = [m["relativeError"] for m in report["meshes"]]
     report["maxRelativeError"] = max(rel, default=0.0)
@@ -455,20 +455,21 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
     return streams
 
 
-#: significant bits of the velocity basis in meshopt files: every value within 2^-10 (0.1 %)
-#: of its array's largest magnitude, the position bound's precision; halves Matt's basis
-VELOCITY_BITS = 10
+#: significant bits of the velocity basis and the mean normals in meshopt files: every
+#: value within 0.5 / 511 (0.1 %) of its array's largest magnitude, the precision of the
+#: position bound (the mean normals: 0.06 degrees); about halves Matt's velocity basis
+DATA_BITS = 10
+_COARSE = ("assetjump.velocity", "assetjump.normalMean")
 
 
 def _quantize_extras_data(doc: Document, streams: dict[int, _Stream],
-                          velocity_bits: int = 16) -> float:
+                          bits: int = 16) -> float:
     """assetjump's own float data (``assetjump.*`` accessors): int16 with a scale.
 
     Only assetjump reads these (velocity basis, normal mean); the scale goes into the
     accessor's ``extras.quantization``, which :mod:`.accessors` applies on read. The
-    velocity arrays keep ``velocity_bits`` significant bits (the low bits zero, which the
-    meshopt codec then does not store). Returns the largest error of a velocity value as
-    a fraction of its array's largest magnitude.
+    velocity arrays and mean normals keep ``bits`` significant bits. Returns the largest
+    error of one of their values as a fraction of its array's largest magnitude.
     """
     worst = 0.0
     for i, acc in enumerate(doc.array("accessors")):
@@ -483,11 +484,11 @@ def _quantize_extras_data(doc: Document, streams: dict[int, _Stream],
         if not s > 0 or v.shape[1] > 4:
             continue
         top = _I16
-        if name.startswith("assetjump.velocity"):
+        if name.startswith(_COARSE):
             # small integers (the codec stores byte deltas: zeroed low bits would not help)
-            top = float((1 << (velocity_bits - 1)) - 1)
+            top = float((1 << (bits - 1)) - 1)
         rows = _q(v / s, np.int16, top, v.shape[1])
-        if name.startswith("assetjump.velocity"):
+        if name.startswith(_COARSE):
             worst = max(worst, float(np.abs(rows[:, :v.shape[1]] / top - v / s).max()))
         streams[i] = _Stream(rows, v.shape[1], normalized=True, target=None, minmax=False)
         # the reader's value: rows / 32767 (normalized int16) times this scale
@@ -743,9 +744,11 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
     dict
         ``{"compression": mode, "meshes": [{"mesh", "node", "positions", "bboxDiagonal",
         "maxError", "errorBound", "relativeError"}, ...], "maxRelativeError": float,
-        "bytes": int}``. ``maxError`` is measured on every weight key and the rest
-        pose (the error is affine in the weights, so between LINEAR keys it is no larger);
-        ``errorBound`` holds for any influences in [0, 1].
+        "dataRelativeError": float, "bytes": int}``. ``maxError`` is measured on every
+        weight key and the rest pose (the error is affine in the weights, so between
+        LINEAR keys it is no larger); ``errorBound`` holds for any influences in [0, 1].
+        ``dataRelativeError``: the largest error of a velocity-basis or mean-normal value
+        as a fraction of its array's largest magnitude (:data:`DATA_BITS`).
     """
     p = Path(path)
     binary = p.suffix.lower() == ".glb"
@@ -761,7 +764,7 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
     doc = Document(p, js, memoryview(blob) if blob else None)
     meshopt = mode == "meshopt"
     streams, report = _quantize(doc, max_error, (64, 32, 16, 8, 4, 2, 1) if meshopt else (1,),
-                                VELOCITY_BITS if meshopt else 16)
+                                DATA_BITS if meshopt else 16)
     if mode == "meshopt":
         _meshopt_normals(streams)
     packer, fallback = _layout(doc, streams, mode == "meshopt")
