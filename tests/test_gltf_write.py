@@ -392,7 +392,7 @@ def _set_stored(path: Path, key: str, values: np.ndarray | None = None,
 
 @pytest.mark.parametrize(("key", "values", "count", "message"), [
     ("loopTable.jumps", np.uint32([10**6]), None, "loopTable: the loop table's"),
-    ("loopTable.jumps", None, -1, r"loopTable.jumps: expected \[from, to\] pairs"),
+    ("loopTable.jumps", None, -1, "loopTable: the loop table's"),
     ("loopTable.lengths", np.uint32([2**31]), None, "loopTable.lengths: expected integers"),
     ("jumpMap.data", np.float64([np.nan]).view(np.uint32), None, "jump_map.data: non-finite"),
 ])

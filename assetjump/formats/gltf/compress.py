@@ -39,7 +39,7 @@ import numpy as np
 from ...errors import WriteError
 from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document
 from .build import ARRAY_BUFFER, Builder
-from .extras import BINARY
+from .extras import BINARY, analysis_node
 from .skin import quat_to_matrix
 
 __all__ = ["MODES", "compress_builder", "octahedral_encode"]
@@ -651,6 +651,8 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
                 and acc.get("componentType") in COMPONENT_DTYPES:
             size = COMPONENT_DTYPES[acc["componentType"]].itemsize * TYPE_SIZES[acc["type"]]
             elem_hint.setdefault(acc["bufferView"], set()).add(size)
+            if acc.get("name") == "assetjump.weights":  # one frame's weights per row
+                elem_hint[acc["bufferView"]].add(size * _components(doc))
     remap: dict[int, int] = {}
     for vi in sorted(keep):
         raw, src = _view_bytes(doc, vi)
@@ -670,6 +672,21 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
     for img in doc.array("images"):
         if isinstance(img, dict) and "bufferView" in img:
             img["bufferView"] = remap[img["bufferView"]]
+    # vertex streams of the same vertex count, row size, type and filter share one view
+    # (a mesh's targets, say): far fewer bufferViews in the JSON, longer meshopt streams
+    shared: dict[tuple[Any, ...], list[int]] = {}
+    for i in sorted(streams):
+        s = streams[i]
+        if s.target == ARRAY_BUFFER and not s.sparse:
+            shared.setdefault((s.rows.shape, s.rows.dtype.str, s.filter), []).append(i)
+    placed: dict[int, tuple[int, int]] = {}
+    for members in shared.values():
+        first = streams[members[0]]
+        row_bytes = first.rows.dtype.itemsize * first.rows.shape[1]
+        view = add_view(b"".join(streams[i].rows.tobytes() for i in members), {}, "data",
+                        row_bytes, ARRAY_BUFFER, first.filter, elems=first.elems)
+        for j, i in enumerate(members):
+            placed[i] = (view, j * first.rows.nbytes)
     for i in sorted(streams):
         s = streams[i]
         acc = accessors[i]
@@ -686,11 +703,14 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
             acc.pop("min", None)
             acc.pop("max", None)
             continue
-        vertex = s.target == ARRAY_BUFFER
-        acc["bufferView"] = add_view(s.rows.tobytes(), {}, "data",
-                                     row_bytes if vertex else None, s.target, s.filter,
-                                     elems=s.elems)
         acc.pop("byteOffset", None)
+        if i in placed:
+            acc["bufferView"], offset = placed[i]
+            if offset:
+                acc["byteOffset"] = offset
+        else:
+            acc["bufferView"] = add_view(s.rows.tobytes(), {}, "data", None, s.target,
+                                         s.filter, elems=s.elems)
         acc["componentType"] = _CTYPE[s.rows.dtype]
         acc["type"] = _ATYPE[s.ncomp]
         if s.normalized:
@@ -707,6 +727,13 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
     js["bufferViews"] = views
     packer.doc = js
     return packer, fallback
+
+
+def _components(doc: Document) -> int:
+    """``nComponents`` of the document's analysis block (1 without one)."""
+    found = analysis_node(doc)
+    c = found[2].get("nComponents") if found is not None else None
+    return c if isinstance(c, int) and not isinstance(c, bool) and c > 0 else 1
 
 
 def _meshopt_normals(streams: dict[int, _Stream]) -> None:

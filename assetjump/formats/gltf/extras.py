@@ -25,13 +25,14 @@ FORMAT_VERSION = 3
 
 #: Arrays of an analysis stored as accessors named ``assetjump.<key>`` from format version
 #: 3, with their dtype. They are stored exactly: ints as uint32, float32 as float32, and a
-#: float64 as two uint32 words (a VEC2 accessor holding the value's little-endian bytes),
+#: float64 as two uint32 words (a VEC2 accessor holding the value's little-endian bytes;
+#: ``uint32x2``: (from, to) pairs as VEC2),
 #: which meshopt compresses losslessly and no quantizer touches. An empty array has no
 #: accessor (glTF accessors hold at least one element): its ``accessors`` entry is null.
 BINARY = {"weights": "float32", "times": "float64", "jumpMap.indptr": "uint32",
           "jumpMap.indices": "uint32", "jumpMap.data": "float64", "jumpMap.costs": "float64",
           "loopTable.lengths": "uint32", "loopTable.costs": "float64",
-          "loopTable.jumpOffsets": "uint32", "loopTable.jumps": "uint32"}
+          "loopTable.jumpOffsets": "uint32", "loopTable.jumps": "uint32x2"}
 
 #: The walk parameters a web player needs to replay ``assetjump.generate`` (the procedure
 #: is the docstring of :mod:`assetjump.synthesis.walk`): written as data, so a changed
@@ -226,7 +227,7 @@ def read_analysis(path: str | os.PathLike[str], *,
             explained_variance=np.asarray(b.get("explainedVariance", np.zeros(c)), np.float64),
             velocity_mean=vmean, velocity_eigenframes=veig, velocity_weights=vw,
             normal_mean=normal_mean, normal_offsets=normal_offsets, jump_map=jump,
-            loop_table=loops, errors=b.get("errors", {}),
+            loop_table=loops, errors=_errors(doc, b, named, p),
             compression_ratio=float(b.get("compressionRatio", 0.0)),
             clips=tuple(Clip.from_json(x) for x in b.get("clips", [])),
             topology=Topology(counts, indices),
@@ -313,14 +314,14 @@ def _binary_array(doc: Document, index: int, key: str, kind: str, path: Path) ->
     what = f"extras.assetjump.accessors.{key}"
     acc, _, ncomp, dtype = doc.accessor_info(index)
     want = {"float32": (np.dtype("<f4"), 1), "uint32": (np.dtype("<u4"), 1),
-            "float64": (np.dtype("<u4"), 2)}[kind]
+            "float64": (np.dtype("<u4"), 2), "uint32x2": (np.dtype("<u4"), 2)}[kind]
     if (dtype, ncomp) != want or acc.get("normalized") or "sparse" in acc:
         raise ReadError(f"{what}: expected {kind} values stored as "
                         f"{'VEC2' if want[1] == 2 else 'SCALAR'} {want[0].name}", path)
     raw = np.ascontiguousarray(doc.accessor(index, as_float=False), want[0])
     if kind == "float64":
         return raw.reshape(-1).view("<f8").astype(np.float64)
-    if kind == "uint32" and raw.size and int(raw.max()) >= 2**31:
+    if kind != "float32" and raw.size and int(raw.max()) >= 2**31:
         raise ReadError(f"{what}: expected integers below 2**31", path)
     return raw.reshape(-1)
 
@@ -341,15 +342,52 @@ def binary_arrays(an: Any) -> dict[str, np.ndarray]:
               "jumpMap.data": m.data, "jumpMap.costs": an.transition_costs.data,
               "loopTable.lengths": lt.lengths, "loopTable.costs": lt.costs,
               "loopTable.jumpOffsets": lt.jump_offsets,
-              "loopTable.jumps": np.asarray(lt.jumps).reshape(-1)}
+              "loopTable.jumps": np.asarray(lt.jumps).reshape(-1, 2)}
     out: dict[str, np.ndarray] = {}
     for key, kind in BINARY.items():
         v = np.asarray(values[key])
         if kind == "float64":
             out[key] = np.ascontiguousarray(v, "<f8").reshape(-1).view("<u4").reshape(-1, 2)
+        elif kind == "uint32x2":
+            out[key] = np.ascontiguousarray(v, "<u4").reshape(-1, 2)
         else:
             out[key] = np.ascontiguousarray(v, "<f4" if kind == "float32" else "<u4").reshape(-1)
     return out
+
+
+def per_frame_errors(an: Any) -> dict[str, np.ndarray]:
+    """``errors["per_frame"]`` lists of numbers as float64 accessor data (format 3).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``errors.per_frame.<name>`` -> (n, 2) uint32 words of the float64 values.
+    """
+    pf = an.errors.get("per_frame") if isinstance(an.errors, dict) else None
+    out: dict[str, np.ndarray] = {}
+    for name, values in (pf.items() if isinstance(pf, dict) else ()):
+        if isinstance(values, list) and values and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            out[f"errors.per_frame.{name}"] = np.ascontiguousarray(
+                values, "<f8").view("<u4").reshape(-1, 2)
+    return out
+
+
+def _errors(doc: Document, block: dict[str, Any], named: dict[Any, int], path: Path
+            ) -> dict[str, Any]:
+    """``errors`` of a block, per-frame lists stored as accessors filled in (format 3)."""
+    errors = block.get("errors", {})
+    pf = errors.get("per_frame") if isinstance(errors, dict) else None
+    if not isinstance(pf, dict):
+        return errors
+    acc = block.get("accessors") or {}
+    filled = dict(pf)
+    for name, value in pf.items():
+        key = f"errors.per_frame.{name}"
+        index = named.get(f"assetjump.{key}", acc.get(key))
+        if value is None and index is not None:
+            filled[name] = _binary_array(doc, index, key, "float64", path).tolist()
+    return {**errors, "per_frame": filled}
 
 
 def _list_array(value: Any, dtype: Any, what: str, path: Path) -> np.ndarray:
@@ -419,12 +457,23 @@ def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
                       "count": int(np.asarray(an.loop_table.lengths).size)},
         "eigenvalues": np.asarray(an.eigenvalues, np.float64).tolist(),
         "explainedVariance": np.asarray(an.explained_variance, np.float64).tolist(),
-        "errors": _jsonable(an.errors), "compressionRatio": float(an.compression_ratio),
+        "errors": _stored_errors(an, accessors),
+        "compressionRatio": float(an.compression_ratio),
         "options": _jsonable(an.options), "diagnostics": _jsonable(an.diagnostics),
         "metadata": _jsonable(an.metadata), "player": _player_block(an),
         "topology": {"faceVertexCounts": _rle(an.topology.face_vertex_counts)},
         "accessors": accessors,
     }
+
+
+def _stored_errors(an: Any, accessors: dict[str, int | None]) -> Any:
+    """``errors`` as JSON, null where a per-frame list went into an accessor."""
+    errors = _jsonable(an.errors)
+    pf = errors.get("per_frame") if isinstance(errors, dict) else None
+    if isinstance(pf, dict):
+        errors["per_frame"] = {k: None if f"errors.per_frame.{k}" in accessors else v
+                               for k, v in pf.items()}
+    return errors
 
 
 def _sequence_block(seq: Any, bake: str, offset: np.ndarray | None,

@@ -41,6 +41,7 @@ from .extras import (
     _sequence_block,
     analysis_node,
     binary_arrays,
+    per_frame_errors,
 )
 
 #: Largest frames x targets product for ``bake="points"`` (engines decode it densely).
@@ -235,6 +236,8 @@ def _write_analysis(an: Any, path: Path, binary: bool) -> _Built:
         acc: dict[str, int | None] = {}
         for key, values in binary_arrays(an).items():
             acc[key] = b.accessor(values, name=f"assetjump.{key}") if values.size else None
+        for key, values in per_frame_errors(an).items():
+            acc[key] = b.accessor(values, name=f"assetjump.{key}")
         if an.n_velocity_components:
             acc["velocityMean"] = b.accessor(an.velocity_mean.astype(np.float32),
                                              name="assetjump.velocityMean")
