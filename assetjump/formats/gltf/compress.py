@@ -101,6 +101,8 @@ class _Stream:
         self.minmax = minmax
         self.filter = filt
         self.sparse = False
+        #: a morph target's delta (stored without vertex padding in quantized files)
+        self.morph = False
         #: element sizes in bytes whose multiples of 4 are tried as meshopt row strides
         self.elems: tuple[int, ...] = (self.rows.dtype.itemsize * ncomp,)
 
@@ -219,7 +221,7 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
     return outs
 
 
-def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,),
+def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0,),
               data_bits: int = 16) -> tuple[dict[int, _Stream], dict[str, Any]]:
     """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
 
@@ -324,7 +326,7 @@ def _mesh_stats(doc: Document, ni: int, with_node: bool) -> dict[str, Any]:
             "scale": max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30)}
 
 
-def _group_factor(info: dict[int, dict[str, Any]], coarsen: int) -> np.ndarray:
+def _group_factor(info: dict[int, dict[str, Any]], coarsen: float) -> np.ndarray:
     """a_k for a group: the smallest factor keeping every part's target positions (int16
     parts) and normal deltas inside [-1, 1], so a small target still spans the int16
     range; at most 1, so the weights stay inside [0, 1]."""
@@ -341,7 +343,7 @@ def _group_factor(info: dict[int, dict[str, Any]], coarsen: int) -> np.ndarray:
     return np.where(need > 0, np.clip(need, 1e-6, 1.0), 1.0)
 
 
-def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: int, a: np.ndarray
+def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a: np.ndarray
                    ) -> tuple[dict[int, _Stream], dict[str, Any], float]:
     """Streams of one mesh node; (streams, report entry, node scale S)."""
     streams: dict[int, _Stream] = {}
@@ -390,6 +392,7 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: int, a: 
                 err_t[k] = max(err_t[k], float(np.linalg.norm(back - tp, axis=1).max()))
                 streams[t["POSITION"]] = _Stream(rows, 3, normalized=True,
                                                  target=ARRAY_BUFFER, minmax=True)
+                streams[t["POSITION"]].morph = True
                 dec.append(back / a[k])  # what the engine applies per unit of new weight
             else:
                 dec.append(tp / a[k])
@@ -402,6 +405,7 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: int, a: 
                 streams[t["NORMAL"]] = _Stream(_q(np.clip(nt / a[k], -1, 1), np.int8, _I8, 4),
                                                3, normalized=True, target=ARRAY_BUFFER,
                                                minmax=False)
+                streams[t["NORMAL"]].morph = True
         decoded_t[id(p)] = dec
     if n_t:
         streams.update(_weight_streams(doc, ni, a))
@@ -460,6 +464,9 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
 #: position bound (the mean normals: 0.06 degrees); about halves Matt's velocity basis
 DATA_BITS = 10
 _COARSE = ("assetjump.velocity", "assetjump.normalMean")
+#: meshopt's node-scale multipliers, coarsest first (half-bit steps: the error is about
+#: linear in it, so the kept one uses 70-100 % of the bound)
+_COARSEN = tuple(float(np.float32(2.0 ** (k / 2))) for k in range(12, -1, -1))
 
 
 def _quantize_extras_data(doc: Document, streams: dict[int, _Stream],
@@ -672,12 +679,40 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
     for img in doc.array("images"):
         if isinstance(img, dict) and "bufferView" in img:
             img["bufferView"] = remap[img["bufferView"]]
+    # quantized (not meshopt) morph deltas: vertex attributes need 4-byte aligned rows (8
+    # bytes for 6 of int16 deltas, 4 for 3 of int8), sparse values do not. So each target
+    # is a sparse accessor substituting every vertex: its values packed, the indices
+    # 0..n-1 one view shared by all (a quarter of the deltas' bytes saved; meshopt
+    # compresses the padding away instead)
+    packed: dict[tuple[Any, ...], list[int]] = {}
+    for i in sorted(streams):
+        s = streams[i]
+        if not meshopt and s.morph and s.rows.dtype.kind == "i" and not s.sparse:
+            packed.setdefault((s.rows.shape[0], s.rows.dtype.str, s.ncomp), []).append(i)
+    index_views: dict[int, tuple[int, int]] = {}
+    substituted: dict[int, dict[str, Any]] = {}
+    for (count, _, ncomp), members in packed.items():
+        if count not in index_views:
+            small = count <= 65535  # largest index 65534: not the uint16 restart value
+            index_views[count] = (add_view(np.arange(count, dtype=np.uint16 if small else
+                                                     np.uint32).tobytes(), {}, "data", None,
+                                           None), 5123 if small else 5125)
+        values = [np.ascontiguousarray(streams[i].rows[:, :ncomp]) for i in members]
+        view = add_view(b"".join(v.tobytes() for v in values), {}, "data", None, None)
+        iv, ictype = index_views[count]
+        for j, i in enumerate(members):
+            vals: dict[str, Any] = {"bufferView": view}
+            if j:
+                vals["byteOffset"] = j * values[0].nbytes
+            substituted[i] = {"count": count, "indices": {"bufferView": iv,
+                                                          "componentType": ictype},
+                              "values": vals}
     # vertex streams of the same vertex count, row size, type and filter share one view
     # (a mesh's targets, say): far fewer bufferViews in the JSON, longer meshopt streams
     shared: dict[tuple[Any, ...], list[int]] = {}
     for i in sorted(streams):
         s = streams[i]
-        if s.target == ARRAY_BUFFER and not s.sparse:
+        if s.target == ARRAY_BUFFER and not s.sparse and i not in substituted:
             shared.setdefault((s.rows.shape, s.rows.dtype.str, s.filter), []).append(i)
     placed: dict[int, tuple[int, int]] = {}
     for members in shared.values():
@@ -704,7 +739,10 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
             acc.pop("max", None)
             continue
         acc.pop("byteOffset", None)
-        if i in placed:
+        if i in substituted:
+            acc.pop("bufferView", None)
+            acc["sparse"] = substituted[i]
+        elif i in placed:
             acc["bufferView"], offset = placed[i]
             if offset:
                 acc["byteOffset"] = offset
@@ -790,7 +828,7 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
     js["buffers"] = [{"byteLength": len(blob)}] if blob else []
     doc = Document(p, js, memoryview(blob) if blob else None)
     meshopt = mode == "meshopt"
-    streams, report = _quantize(doc, max_error, (64, 32, 16, 8, 4, 2, 1) if meshopt else (1,),
+    streams, report = _quantize(doc, max_error, _COARSEN if meshopt else (1,),
                                 DATA_BITS if meshopt else 16)
     if mode == "meshopt":
         _meshopt_normals(streams)
