@@ -155,8 +155,8 @@ def test_compressed_analysis_reads_back(fox_outputs, mode):
     np.testing.assert_array_equal(back.times, an.times)
     np.testing.assert_array_equal(back.loop_table.costs, an.loop_table.costs)
     # the velocity basis and mean normals within the reported fraction of their largest
-    # value (meshopt keeps 10 bits of them, quantize 16)
-    assert 0 < rep["dataRelativeError"] <= 0.5 / (511 if mode == "meshopt" else 32767)
+    # value (normalized int8)
+    assert 0 < rep["dataRelativeError"] <= 0.5 / 127
     for key in ("velocity_eigenframes", "velocity_mean", "velocity_weights", "normal_mean"):
         a, b = getattr(an, key), getattr(back, key)
         # (plus float32 rounding of the decoded values)

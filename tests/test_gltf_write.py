@@ -391,9 +391,9 @@ def _set_stored(path: Path, key: str, values: np.ndarray | None = None,
 
 
 @pytest.mark.parametrize(("key", "values", "count", "message"), [
-    ("loopTable.jumps", np.uint32([10**6]), None, "loopTable: the loop table's"),
+    ("loopTable.jumps", np.uint16([60000]), None, "loopTable: the loop table's"),
     ("loopTable.jumps", None, -1, "loopTable: the loop table's"),
-    ("loopTable.lengths", np.uint32([2**31]), None, "loopTable.lengths: expected integers"),
+    ("jumpMap.indices", np.uint16([60000]), None, r"jump_map.indices: index outside"),
     ("jumpMap.data", np.float64([np.nan]).view(np.uint32), None, "jump_map.data: non-finite"),
 ])
 def test_read_analysis_refuses_a_bad_loop_table(tmp_path, analysis, key, values, count,

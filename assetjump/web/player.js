@@ -1261,12 +1261,12 @@ function defaultClock() {
 
 /** Arrays a format-version-3 writer stores as accessors named `assetjump.<key>`, with
  * their stored kind (extras.py BINARY): float64 values are VEC2 uint32 accessors holding
- * each value's two little-endian words, so they come back bit-exact; uint32x2: the loop
- * jumps' (from, to) pairs as VEC2. */
+ * each value's two little-endian words, so they come back bit-exact; uint: uint16 or
+ * uint32; uint2: the loop jumps' (from, to) pairs as VEC2. */
 export const BINARY_ARRAYS = Object.freeze({
-  weights: "float32", times: "float64", "jumpMap.indptr": "uint32", "jumpMap.indices": "uint32",
-  "jumpMap.data": "float64", "jumpMap.costs": "float64", "loopTable.lengths": "uint32",
-  "loopTable.costs": "float64", "loopTable.jumpOffsets": "uint32", "loopTable.jumps": "uint32x2",
+  weights: "float32", times: "float64", "jumpMap.indptr": "uint", "jumpMap.indices": "uint",
+  "jumpMap.data": "float64", "jumpMap.costs": "float64", "loopTable.lengths": "uint",
+  "loopTable.costs": "float64", "loopTable.jumpOffsets": "uint", "loopTable.jumps": "uint2",
 });
 
 function storedValues(key, kind, arr) {
@@ -1274,7 +1274,7 @@ function storedValues(key, kind, arr) {
     if (!(arr instanceof Uint32Array) || arr.length % 2) fail(`accessor assetjump.${key}: expected VEC2 uint32 words`);
     return Array.from(new Float64Array(Uint32Array.from(arr).buffer)); // copy: 8-byte aligned
   }
-  if (kind === "float32" ? !(arr instanceof Float32Array) : !(arr instanceof Uint32Array)) { // uint32, uint32x2
+  if (kind === "float32" ? !(arr instanceof Float32Array) : !(arr instanceof Uint32Array || arr instanceof Uint16Array)) {
     fail(`accessor assetjump.${key}: expected ${kind} values`);
   }
   return Array.from(arr);

@@ -221,8 +221,8 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
     return outs
 
 
-def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0,),
-              data_bits: int = 16) -> tuple[dict[int, _Stream], dict[str, Any]]:
+def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0,)
+              ) -> tuple[dict[int, _Stream], dict[str, Any]]:
     """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
 
     Mesh nodes whose weights come from the same sampler outputs (the parts of one
@@ -292,7 +292,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0
                 raise WriteError(f"meshes[{node['mesh']}]: quantization error {measured:.3g} "
                                  f"is {measured / diag:.3%} of the bounding-box diagonal, "
                                  f"above {max_error:.3%}; write with compression='none'")
-    report["dataRelativeError"] = _quantize_extras_data(doc, streams, data_bits)
+    report["dataRelativeError"] = _quantize_extras_data(doc, streams)
     report["meshes"].sort(key=lambda e: e["node"])
     rel = [m["relativeError"] for m in report["meshes"]]
     report["maxRelativeError"] = max(rel, default=0.0)
@@ -459,24 +459,23 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
     return streams
 
 
-#: significant bits of the velocity basis and the mean normals in meshopt files: every
-#: value within 0.5 / 511 (0.1 %) of its array's largest magnitude, the precision of the
-#: position bound (the mean normals: 0.06 degrees); about halves Matt's velocity basis
-DATA_BITS = 10
+#: the velocity basis and the mean normals in compact files: normalized int8 with one
+#: scale per array, every value within 0.5 / 127 (0.4 %) of the array's largest magnitude
+#: (mean normals: 0.23 degrees); a quarter of the float32 bytes, a fifth of Matt's file
 _COARSE = ("assetjump.velocity", "assetjump.normalMean")
 #: meshopt's node-scale multipliers, coarsest first (half-bit steps: the error is about
 #: linear in it, so the kept one uses 70-100 % of the bound)
 _COARSEN = tuple(float(np.float32(2.0 ** (k / 2))) for k in range(12, -1, -1))
 
 
-def _quantize_extras_data(doc: Document, streams: dict[int, _Stream],
-                          bits: int = 16) -> float:
-    """assetjump's own float data (``assetjump.*`` accessors): int16 with a scale.
+def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> float:
+    """assetjump's own float data (``assetjump.*`` accessors): integers with a scale.
 
-    Only assetjump reads these (velocity basis, normal mean); the scale goes into the
-    accessor's ``extras.quantization``, which :mod:`.accessors` applies on read. The
-    velocity arrays and mean normals keep ``bits`` significant bits. Returns the largest
-    error of one of their values as a fraction of its array's largest magnitude.
+    Only assetjump reads these: the velocity basis and mean normals become normalized
+    int8 (see :data:`_COARSE`), the normal delta scale int16; the scale goes into the
+    accessor's ``extras.quantization``, which :mod:`.accessors` applies on read. Returns
+    the largest error of a velocity or mean-normal value as a fraction of its array's
+    largest magnitude.
     """
     worst = 0.0
     for i, acc in enumerate(doc.array("accessors")):
@@ -490,16 +489,14 @@ def _quantize_extras_data(doc: Document, streams: dict[int, _Stream],
         s = float(np.abs(v).max()) if v.size else 0.0
         if not s > 0 or v.shape[1] > 4:
             continue
-        top = _I16
-        if name.startswith(_COARSE):
-            # small integers (the codec stores byte deltas: zeroed low bits would not help)
-            top = float((1 << (bits - 1)) - 1)
-        rows = _q(v / s, np.int16, top, v.shape[1])
-        if name.startswith(_COARSE):
-            worst = max(worst, float(np.abs(rows[:, :v.shape[1]] / top - v / s).max()))
+        coarse = name.startswith(_COARSE)
+        top = _I8 if coarse else _I16
+        rows = _q(v / s, np.int8 if coarse else np.int16, top, v.shape[1])
+        if coarse:
+            worst = max(worst, float(np.abs(rows / top - v / s).max()))
         streams[i] = _Stream(rows, v.shape[1], normalized=True, target=None, minmax=False)
-        # the reader's value: rows / 32767 (normalized int16) times this scale
-        acc.setdefault("extras", {})["quantization"] = {"scale": s * _I16 / top}
+        # the reader's value: the normalized integer times this scale
+        acc.setdefault("extras", {})["quantization"] = {"scale": s}
     return worst
 
 
@@ -813,7 +810,7 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
         weight key and the rest pose (the error is affine in the weights, so between
         LINEAR keys it is no larger); ``errorBound`` holds for any influences in [0, 1].
         ``dataRelativeError``: the largest error of a velocity-basis or mean-normal value
-        as a fraction of its array's largest magnitude (:data:`DATA_BITS`).
+        as a fraction of its array's largest magnitude (at most 0.5 / 127).
     """
     p = Path(path)
     binary = p.suffix.lower() == ".glb"
@@ -828,8 +825,7 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
     js["buffers"] = [{"byteLength": len(blob)}] if blob else []
     doc = Document(p, js, memoryview(blob) if blob else None)
     meshopt = mode == "meshopt"
-    streams, report = _quantize(doc, max_error, _COARSEN if meshopt else (1,),
-                                DATA_BITS if meshopt else 16)
+    streams, report = _quantize(doc, max_error, _COARSEN if meshopt else (1.0,))
     if mode == "meshopt":
         _meshopt_normals(streams)
     packer, fallback = _layout(doc, streams, mode == "meshopt")

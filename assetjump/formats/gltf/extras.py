@@ -24,15 +24,17 @@ from .reading import _extras_block, _Geometry, _geometry, _regroup
 FORMAT_VERSION = 3
 
 #: Arrays of an analysis stored as accessors named ``assetjump.<key>`` from format version
-#: 3, with their dtype. They are stored exactly: ints as uint32, float32 as float32, and a
-#: float64 as two uint32 words (a VEC2 accessor holding the value's little-endian bytes;
-#: ``uint32x2``: (from, to) pairs as VEC2),
-#: which meshopt compresses losslessly and no quantizer touches. An empty array has no
+#: 3, with their dtype. They are stored exactly: ints as uint32 (``uint2``: (from, to)
+#: pairs as VEC2, of uint16 below 65535), float32 as float32, and a float64 as two uint32
+#: words (a VEC2 accessor holding the value's little-endian bytes), which meshopt
+#: compresses losslessly and no quantizer touches. Every element is a multiple of 4
+#: bytes: gltf-transform's meshopt pads smaller non-vertex elements to 4 bytes without
+#: saying so in the accessor, which corrupts them. An empty array has no
 #: accessor (glTF accessors hold at least one element): its ``accessors`` entry is null.
-BINARY = {"weights": "float32", "times": "float64", "jumpMap.indptr": "uint32",
-          "jumpMap.indices": "uint32", "jumpMap.data": "float64", "jumpMap.costs": "float64",
-          "loopTable.lengths": "uint32", "loopTable.costs": "float64",
-          "loopTable.jumpOffsets": "uint32", "loopTable.jumps": "uint32x2"}
+BINARY = {"weights": "float32", "times": "float64", "jumpMap.indptr": "uint",
+          "jumpMap.indices": "uint", "jumpMap.data": "float64", "jumpMap.costs": "float64",
+          "loopTable.lengths": "uint", "loopTable.costs": "float64",
+          "loopTable.jumpOffsets": "uint", "loopTable.jumps": "uint2"}
 
 #: The walk parameters a web player needs to replay ``assetjump.generate`` (the procedure
 #: is the docstring of :mod:`assetjump.synthesis.walk`): written as data, so a changed
@@ -313,8 +315,10 @@ def _binary_array(doc: Document, index: int, key: str, kind: str, path: Path) ->
     """The 1-D array a version-3 writer stored as accessor ``index`` (see :data:`BINARY`)."""
     what = f"extras.assetjump.accessors.{key}"
     acc, _, ncomp, dtype = doc.accessor_info(index)
-    want = {"float32": (np.dtype("<f4"), 1), "uint32": (np.dtype("<u4"), 1),
-            "float64": (np.dtype("<u4"), 2), "uint32x2": (np.dtype("<u4"), 2)}[kind]
+    want = {"float32": (np.dtype("<f4"), 1), "uint": (np.dtype("<u4"), 1),
+            "float64": (np.dtype("<u4"), 2), "uint2": (np.dtype("<u4"), 2)}[kind]
+    if kind.startswith("uint") and dtype == np.dtype("<u2"):
+        want = (dtype, want[1])
     if (dtype, ncomp) != want or acc.get("normalized") or "sparse" in acc:
         raise ReadError(f"{what}: expected {kind} values stored as "
                         f"{'VEC2' if want[1] == 2 else 'SCALAR'} {want[0].name}", path)
@@ -348,10 +352,13 @@ def binary_arrays(an: Any) -> dict[str, np.ndarray]:
         v = np.asarray(values[key])
         if kind == "float64":
             out[key] = np.ascontiguousarray(v, "<f8").reshape(-1).view("<u4").reshape(-1, 2)
-        elif kind == "uint32x2":
-            out[key] = np.ascontiguousarray(v, "<u4").reshape(-1, 2)
+        elif kind == "float32":
+            out[key] = np.ascontiguousarray(v, "<f4").reshape(-1)
+        elif kind == "uint2":  # uint16 pairs are 4-byte elements too (65535: restart value)
+            small = not v.size or int(v.max()) < 65535
+            out[key] = np.ascontiguousarray(v, "<u2" if small else "<u4").reshape(-1, 2)
         else:
-            out[key] = np.ascontiguousarray(v, "<f4" if kind == "float32" else "<u4").reshape(-1)
+            out[key] = np.ascontiguousarray(v, "<u4").reshape(-1)
     return out
 
 
