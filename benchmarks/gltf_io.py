@@ -18,7 +18,9 @@ timed). Budget: ratio <= 1.5; goal >= 15 M vertex-frames/s; all of Punk read in 
 
 Sizes: the analysis GLB of the shared Fox and Matt (default component count) written with
 ``compression="none" | "quantize" | "meshopt"``, as ratios to the source GLB (targets:
-quantize <= 1.3x, meshopt <= 1.0x), with the reconstruction error each mode reports.
+quantize <= 1.3x, meshopt <= 1.0x), with the reconstruction error each mode reports and
+the bytes by kind (JSON, the stored bytes of each kind of data). ``--sizes-only``: just
+these rows.
 
 Whole assets: an analysis of 24,000 points written into its source asset, as 12 parts (12
 textured mesh nodes of 2,000 points; 24 of 1,000 also shown) and as one mesh of the same
@@ -227,7 +229,12 @@ def skinned_row(name: str, path: Path, repeat: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=9)
+    parser.add_argument("--sizes-only", action="store_true",
+                        help="only the analysis GLB sizes (deterministic, no timing)")
     args = parser.parse_args()
+    if args.sizes_only:
+        sizes(Path(tempfile.mkdtemp()))
+        return
     folder = Path(tempfile.mkdtemp())
     glb = folder / "morph.glb"
     make_morph_glb(glb)
@@ -254,6 +261,7 @@ def main() -> None:
           f"{'ok' if t_write <= EXPORT_BUDGET else 'OVER'} ({t_write / EXPORT_BUDGET:.2f} of it)")
     skinned_rows(args.repeat)
     whole_asset(folder, args.repeat)
+    sizes(folder)
 
 
 SIZE_ASSETS = (("Fox", "Fox.glb"), ("Matt", "Characters_Matt_SingleWeapon.glb"))
@@ -277,6 +285,70 @@ def sizes(folder: Path) -> None:
                 f" (target {target}x: {'ok' if ratio <= target else 'OVER'})"
             print(f"  {mode:9s} {out.stat().st_size / 1e3:8.1f} kB   ratio {ratio:.2f}{verdict}"
                   f"   max error {out.report['maxRelativeError']:.2e} of the bbox diagonal")
+            kinds = size_breakdown(out)
+            print("            " + ", ".join(f"{k} {v / 1e3:.1f}" for k, v in sorted(
+                kinds.items(), key=lambda kv: -kv[1]) if v >= 500) + " (kB)")
+
+
+def size_breakdown(path: Path) -> dict[str, int]:
+    """Bytes of a GLB by what they hold: the JSON (the extras block apart), and the
+    stored (compressed) bytes of every buffer view, shared by its accessors' uses in
+    proportion to their decoded sizes."""
+    raw = path.read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    doc = json.loads(raw[20:20 + n])
+    accessors = doc.get("accessors", [])
+    sizes = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+    comps = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+    uses: dict[int, dict[str, float]] = {}  # view -> use -> decoded bytes
+    seen: set[int] = set()
+
+    def mark(a: int, what: str) -> None:
+        if a in seen:
+            return
+        seen.add(a)
+        acc = accessors[a]
+        size = acc["count"] * comps[acc["type"]] * sizes[acc["componentType"]]
+        if "bufferView" in acc:
+            uses.setdefault(acc["bufferView"], {}).setdefault(what, 0.0)
+            uses[acc["bufferView"]][what] += size
+        for part in ("indices", "values") if "sparse" in acc else ():
+            view = acc["sparse"][part]["bufferView"]
+            uses.setdefault(view, {}).setdefault(what, 0.0)
+            uses[view][what] += size / acc["sparse"]["count"]  # shared index views
+
+    for i, acc in enumerate(accessors):
+        if str(acc.get("name", "")).startswith("assetjump."):
+            mark(i, acc["name"].split(".")[1])
+    for mesh in doc.get("meshes", []):
+        for prim in mesh["primitives"]:
+            for key, a in prim["attributes"].items():
+                mark(a, key.split("_")[0].lower())
+            if "indices" in prim:
+                mark(prim["indices"], "indices")
+            for tgt in prim.get("targets", []):
+                for key, a in tgt.items():
+                    mark(a, f"target {key.lower()}")
+    for anim in doc.get("animations", []):
+        for smp in anim["samplers"]:
+            mark(smp["input"], "animation")
+            mark(smp["output"], "animation")
+    for i, acc in enumerate(accessors):
+        mark(i, "other")
+    for img in doc.get("images", []):
+        if "bufferView" in img:
+            uses[img["bufferView"]] = {"images": 1.0}
+    block = sum(len(json.dumps(nd["extras"]["assetjump"], separators=(",", ":")))
+                for nd in doc.get("nodes", []) if "assetjump" in nd.get("extras", {}))
+    out = {"json (extras)": float(block), "json (rest)": float(n - block)}
+    for i, bv in enumerate(doc.get("bufferViews", [])):
+        ext = (bv.get("extensions") or {}).get("EXT_meshopt_compression")
+        stored = ext["byteLength"] if ext else bv["byteLength"]
+        share = uses.get(i, {"other": 1.0})
+        total = sum(share.values())
+        for what, b in share.items():
+            out[what] = out.get(what, 0.0) + stored * b / total
+    return {k: int(round(v)) for k, v in out.items()}
 
 
 def asset_grids() -> tuple[np.ndarray, np.ndarray]:
@@ -383,4 +455,3 @@ def whole_asset(folder: Path, repeat: int) -> None:
 
 if __name__ == "__main__":
     main()
-    sizes(Path(tempfile.mkdtemp()))

@@ -1,6 +1,8 @@
 // Type declarations for assetjump/web/player.js (no runtime code).
 
-/** node.extras.assetjump of an analysis asset (three.js: mesh.userData.assetjump). */
+/** node.extras.assetjump of an analysis asset (three.js: mesh.userData.assetjump) with its
+ * arrays: format-version-3 files keep weights, times, the jump map and the loop table in
+ * the buffer, filled in by loadAnalysis / inflateAnalysis. */
 export interface AssetJumpExtras {
   kind: "analysis";
   nFrames: number;
@@ -133,3 +135,25 @@ export function prepare(extras: AssetJumpExtras): unknown;
 export const PCG32_STREAM: number;
 export const DEFAULT_STEER_STEP: number;
 export const BLEND_MODES: readonly ["crossfade", "freeze"];
+
+/** Stored kind of each array a format-version-3 block keeps in the buffer. */
+export const BINARY_ARRAYS: Readonly<Record<string, "float32" | "float64" | "uint" | "uint2">>;
+
+/**
+ * The block with its buffer-stored arrays filled in (format version 3; earlier blocks are
+ * returned as they are). `accessors`: the document's accessors JSON; `getArray(i)`: the
+ * decoded typed array of accessor i.
+ */
+export function inflateAnalysis(
+  block: Record<string, unknown>,
+  accessors: { name?: string }[] | undefined,
+  getArray: (index: number) => Promise<ArrayLike<number>> | ArrayLike<number>,
+): Promise<AssetJumpExtras>;
+
+/** After three.js GLTFLoader: fills in `userData.assetjump` of the analysis object(s)
+ * through `gltf.parser.getDependency("accessor", i)`; returns the block or null. */
+export function loadAnalysis(gltf: {
+  parser: { json: { accessors?: { name?: string }[] };
+            getDependency(type: "accessor", index: number): Promise<{ array: ArrayLike<number> }> };
+  scene: MeshLike;
+}): Promise<AssetJumpExtras | null>;
