@@ -719,28 +719,55 @@ def _analysis_cases(out: Path) -> list[Case]:
         edit(d["nodes"][node]["extras"]["assetjump"])
         add(name, glb_bytes(d, bin0), match, ".glb")
 
-    def scale_rows(b: Json) -> None:
-        b["jumpMap"]["data"] = [2 * x for x in b["jumpMap"]["data"]]
+    def stored(name: str, key: str, edit: Callable[[np.ndarray], Any], match: str,
+               count: int = 0) -> None:
+        """Edit the analysis array ``key`` (format 3: the accessor assetjump.<key>) in
+        place; ``count``: change its element count by that much instead."""
+        d = copy.deepcopy(doc0)
+        blob = bytearray(bin0)
+        acc = next(a for a in d["accessors"] if a.get("name") == f"assetjump.{key}")
+        if count:
+            acc["count"] += count
+        else:
+            dtype = {5123: np.dtype("<u2"), 5125: np.dtype("<u4"),
+                     5126: np.dtype("<f4")}[acc["componentType"]]
+            n = acc["count"] * {"SCALAR": 1, "VEC2": 2}[acc["type"]]
+            start = d["bufferViews"][acc["bufferView"]].get("byteOffset", 0) + \
+                acc.get("byteOffset", 0)
+            values = np.frombuffer(bytes(blob[start:start + n * dtype.itemsize]), dtype).copy()
+            if key in ("jumpMap.data", "jumpMap.costs", "loopTable.costs", "times"):
+                values = values.view("<f8")  # float64: pairs of uint32 words
+            edit(values)
+            raw = values.tobytes()
+            blob[start:start + len(raw)] = raw
+        add(name, glb_bytes(d, bytes(blob)), match, ".glb")
 
-    glb("gltf_analysis_rows_not_stochastic", scale_rows, "sum to 1")
-    glb("gltf_analysis_jump_negative", lambda b: b["jumpMap"]["data"].__setitem__(0, -0.5),
-        "jump_map.data")
-    glb("gltf_analysis_jump_nan", lambda b: b["jumpMap"]["data"].__setitem__(0, float("nan")),
-        "jump_map.data")
-    glb("gltf_analysis_jump_wrong_size", lambda b: b["jumpMap"]["indptr"].pop(),
-        "jump_map.indptr")
-    glb("gltf_analysis_jump_column_out_of_range",
-        lambda b: b["jumpMap"]["indices"].__setitem__(0, 500), "jump_map.indices")
-    glb("gltf_analysis_jump_indptr_decreasing",
-        lambda b: b["jumpMap"]["indptr"].__setitem__(3, 0), "jump_map.indptr")
+    def scale_rows(v: np.ndarray) -> None:
+        v *= 2
+
+    stored("gltf_analysis_rows_not_stochastic", "jumpMap.data", scale_rows, "sum to 1")
+    stored("gltf_analysis_jump_negative", "jumpMap.data", lambda v: v.__setitem__(0, -0.5),
+           "jump_map.data")
+    stored("gltf_analysis_jump_nan", "jumpMap.data",
+           lambda v: v.__setitem__(0, float("nan")), "jump_map.data")
+    stored("gltf_analysis_jump_wrong_size", "jumpMap.indptr", lambda v: None,
+           "jump_map.indptr", count=-1)
+    stored("gltf_analysis_jump_column_out_of_range", "jumpMap.indices",
+           lambda v: v.__setitem__(0, 500), "jump_map.indices")
+    stored("gltf_analysis_jump_indptr_decreasing", "jumpMap.indptr",
+           lambda v: v.__setitem__(3, 0), "jump_map.indptr")
     glb("gltf_analysis_future_version", lambda b: b.__setitem__("formatVersion", 99),
         "formatversion 99")
     glb("gltf_analysis_version_string", lambda b: b.__setitem__("formatVersion", "two"),
         "malformed")
-    glb("gltf_analysis_no_weights", lambda b: b.pop("weights"), "weights")
-    glb("gltf_analysis_frames_huge", lambda b: b.__setitem__("nFrames", 1 << 40), "reshape")
-    glb("gltf_analysis_loop_past_end",
-        lambda b: b["loopTable"].__setitem__("jumps", [[400, 2]]), "loop")
+    d = copy.deepcopy(doc0)  # the weights accessor neither named nor listed
+    next(a for a in d["accessors"] if a.get("name") == "assetjump.weights")["name"] = "x"
+    del d["nodes"][node]["extras"]["assetjump"]["accessors"]["weights"]
+    add("gltf_analysis_no_weights", glb_bytes(d, bin0), "weights", ".glb")
+    glb("gltf_analysis_frames_huge", lambda b: b.__setitem__("nFrames", 1 << 40),
+        "weights: expected")
+    stored("gltf_analysis_loop_past_end", "loopTable.jumps", lambda v: v.__setitem__(0, 400),
+           "loop")
     glb("gltf_analysis_zero_scale",
         lambda b: b["weightRemap"].__setitem__("scale", [0.0, 1.0, 1.0]), "scales")
     d = copy.deepcopy(doc0)

@@ -336,7 +336,8 @@ def binary_arrays(an: Any) -> dict[str, np.ndarray]:
     Returns
     -------
     dict of str to ndarray
-        1-D arrays: float32, uint32, or float64 viewed as (n, 2) uint32 words.
+        Per key of :data:`BINARY`: float32 (n,), uint32 (n,), uint16 or uint32 (n, 2)
+        pairs, or float64 values viewed as (n, 2) uint32 words.
     """
     m = an.jump_map.tocsr()
     m.sort_indices()

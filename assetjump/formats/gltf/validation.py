@@ -148,7 +148,7 @@ def _consistency(doc: Document, node: dict[str, Any], b: dict[str, Any], where: 
         for clip in b["clips"]:
             if not 0 <= clip["start"] < clip["stop"] <= l:
                 err("ASSETJUMP_CLIPS", f"{where}/clips: {clip['name']!r} outside [0, {l})")
-        from . import read_analysis as facade_read_analysis
+        from .. import read_analysis as facade_read_analysis  # with the row-sum check
 
         try:  # what synthesis needs (rows sum to 1, finite values, playable loops)
             facade_read_analysis(doc.path)
