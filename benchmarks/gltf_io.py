@@ -333,7 +333,7 @@ def size_breakdown(path: Path) -> dict[str, int]:
         for smp in anim["samplers"]:
             mark(smp["input"], "animation")
             mark(smp["output"], "animation")
-    for i, acc in enumerate(accessors):
+    for i in range(len(accessors)):
         mark(i, "other")
     for img in doc.get("images", []):
         if "bufferView" in img:
@@ -348,7 +348,7 @@ def size_breakdown(path: Path) -> dict[str, int]:
         total = sum(share.values())
         for what, b in share.items():
             out[what] = out.get(what, 0.0) + stored * b / total
-    return {k: int(round(v)) for k, v in out.items()}
+    return {k: round(v) for k, v in out.items()}
 
 
 def asset_grids() -> tuple[np.ndarray, np.ndarray]:
