@@ -1337,6 +1337,10 @@ export async function inflateAnalysis(block, accessors, getArray) {
   (accessors || []).forEach((a, i) => { if (a && typeof a.name === "string") byName.set(a.name, i); });
   const values = {};
   for (const [key, kind] of Object.entries(BINARY_ARRAYS)) {
+    if (key === "times" && typeof block.timesStart === "number") { // start + k / frameRate
+      values.times = Array.from({ length: block.nFrames }, (_, k) => block.timesStart + k / block.frameRate);
+      continue;
+    }
     const index = byName.has(`assetjump.${key}`) ? byName.get(`assetjump.${key}`) : stored[key];
     if (index === null || index === undefined) {
       if (index === undefined) fail(`extras.assetjump.accessors.${key}: no accessor named assetjump.${key}`);

@@ -101,8 +101,6 @@ class _Stream:
         self.minmax = minmax
         self.filter = filt
         self.sparse = False
-        #: a morph target's delta (stored without vertex padding in quantized files)
-        self.morph = False
         #: element sizes in bytes whose multiples of 4 are tried as meshopt row strides
         self.elems: tuple[int, ...] = (self.rows.dtype.itemsize * ncomp,)
 
@@ -392,7 +390,6 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a
                 err_t[k] = max(err_t[k], float(np.linalg.norm(back - tp, axis=1).max()))
                 streams[t["POSITION"]] = _Stream(rows, 3, normalized=True,
                                                  target=ARRAY_BUFFER, minmax=True)
-                streams[t["POSITION"]].morph = True
                 dec.append(back / a[k])  # what the engine applies per unit of new weight
             else:
                 dec.append(tp / a[k])
@@ -405,7 +402,6 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a
                 streams[t["NORMAL"]] = _Stream(_q(np.clip(nt / a[k], -1, 1), np.int8, _I8, 4),
                                                3, normalized=True, target=ARRAY_BUFFER,
                                                minmax=False)
-                streams[t["NORMAL"]].morph = True
         decoded_t[id(p)] = dec
     if n_t:
         streams.update(_weight_streams(doc, ni, a))
@@ -676,15 +672,16 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
     for img in doc.array("images"):
         if isinstance(img, dict) and "bufferView" in img:
             img["bufferView"] = remap[img["bufferView"]]
-    # quantized (not meshopt) morph deltas: vertex attributes need 4-byte aligned rows (8
-    # bytes for 6 of int16 deltas, 4 for 3 of int8), sparse values do not. So each target
-    # is a sparse accessor substituting every vertex: its values packed, the indices
-    # 0..n-1 one view shared by all (a quarter of the deltas' bytes saved; meshopt
+    # quantized (not meshopt) positions, normals and their morph deltas: vertex attributes
+    # need 4-byte aligned rows (8 bytes for 6 of int16, 4 for 3 of int8), sparse values do
+    # not. So each is a sparse accessor substituting every vertex: its values packed, the
+    # indices 0..n-1 one view shared by all (a quarter of their bytes saved; meshopt
     # compresses the padding away instead)
     packed: dict[tuple[Any, ...], list[int]] = {}
     for i in sorted(streams):
         s = streams[i]
-        if not meshopt and s.morph and s.rows.dtype.kind == "i" and not s.sparse:
+        if not meshopt and s.target == ARRAY_BUFFER and s.rows.dtype.kind == "i" \
+                and s.rows.shape[1] > s.ncomp and not s.sparse:
             packed.setdefault((s.rows.shape[0], s.rows.dtype.str, s.ncomp), []).append(i)
     index_views: dict[int, tuple[int, int]] = {}
     substituted: dict[int, dict[str, Any]] = {}

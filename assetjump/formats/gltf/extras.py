@@ -151,6 +151,9 @@ def read_analysis(path: str | os.PathLike[str], *,
                                         "pairs", p)
                     value = [v for j in value for v in j]
                 return _list_array(value, dtype, key, p)
+            if key == "times" and "timesStart" in b:  # regular_times
+                start = float(b["timesStart"])
+                return start + np.arange(l, dtype=np.float64) / float(b["frameRate"])
             if key in acc and acc[key] is None and f"assetjump.{key}" not in named:
                 return np.zeros(0, dtype)
             index = named.get(f"assetjump.{key}", acc.get(key))
@@ -350,6 +353,8 @@ def binary_arrays(an: Any) -> dict[str, np.ndarray]:
               "loopTable.jumps": np.asarray(lt.jumps).reshape(-1, 2)}
     out: dict[str, np.ndarray] = {}
     for key, kind in BINARY.items():
+        if key == "times" and regular_times(an) is not None:
+            continue  # block["timesStart"]
         v = np.asarray(values[key])
         if kind == "float64":
             out[key] = np.ascontiguousarray(v, "<f8").reshape(-1).view("<u4").reshape(-1, 2)
@@ -361,6 +366,17 @@ def binary_arrays(an: Any) -> dict[str, np.ndarray]:
         else:
             out[key] = np.ascontiguousarray(v, "<u4").reshape(-1)
     return out
+
+
+def regular_times(an: Any) -> float | None:
+    """``times[0]`` when every time is exactly ``times[0] + k / frame_rate`` (float64, the
+    reader's formula), else None: such times are stored as that start alone."""
+    t = np.asarray(an.times, np.float64)
+    if not t.size:
+        return None
+    start = float(t[0])
+    regular = start + np.arange(t.size, dtype=np.float64) / float(an.frame_rate)
+    return start if np.array_equal(regular, t) else None
 
 
 def per_frame_errors(an: Any) -> dict[str, np.ndarray]:
@@ -458,6 +474,7 @@ def _analysis_block(an: Any, offset: np.ndarray, scale: np.ndarray,
         "targets": {"first": 0, "count": an.n_components},
         "weightRemap": {"offset": f32_list(offset), "scale": f32_list(scale)},
         "clips": [c.to_json() for c in an.clips],
+        **({} if regular_times(an) is None else {"timesStart": regular_times(an)}),
         "jumpMap": {"format": "csr", "shape": [an.n_frames, an.n_frames],
                     "nnz": int(an.jump_map.nnz)},
         "parts": [p.to_json() for p in an.parts],

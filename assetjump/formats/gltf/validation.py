@@ -180,6 +180,8 @@ def _binary_counts(doc: Document, b: dict[str, Any], where: str, err: Any) -> No
             "loopTable.costs": loops, "loopTable.jumpOffsets": loops + 1}
     code = {"weights": "ASSETJUMP_WEIGHTS", "times": "ASSETJUMP_TIMES",
             "jumpMap": "ASSETJUMP_JUMPMAP", "loopTable": "ASSETJUMP_LOOPS"}
+    if "timesStart" in b:  # regular times: no accessor
+        del want["times"]
     for key, n in want.items():
         index = stored_accessor(doc, b, key)
         count = 0 if index is None else int(doc.accessor_info(index)[1])  # VEC2 for float64
