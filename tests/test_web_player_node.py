@@ -25,4 +25,4 @@ def test_player_in_node(tmp_path):
                           text=True, timeout=300, check=False,
                           env={**os.environ, "ASSETJUMP_TEST_GLB": str(path)})
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
-    assert "# fail 0" in proc.stdout and "# pass 11" in proc.stdout, proc.stdout[-2000:]
+    assert "# fail 0" in proc.stdout and "# pass 12" in proc.stdout, proc.stdout[-2000:]

@@ -4,8 +4,8 @@
 // memory stays bounded in endless play.
 import assert from "node:assert/strict";
 import test from "node:test";
-import { createPlayer, parseSchedule, prepare, simulatePath } from "../../assetjump/web/player.js";
-import { analysisBlock } from "./glb_analysis.mjs";
+import { createPlayer, inflateAnalysis, parseSchedule, prepare, simulatePath } from "../../assetjump/web/player.js";
+import { accessorArray, analysisBlock, readGltf } from "./glb_analysis.mjs";
 
 const extras = await analysisBlock(process.env.ASSETJUMP_TEST_GLB);
 const c = extras.nComponents;
@@ -190,4 +190,18 @@ test("loop mode plays the fixed loop cyclically", () => {
   assert.equal(player.state.frame, 100 * fps);
   assert.throws(() => player.setLoop(extras.loopTable.maxLength + 7), /no loop of that length/);
   assert.equal(player.loopLength, 0);  // a refused loop leaves play unchanged
+});
+
+test("a format-3 block without its buffer arrays names loadAnalysis; inflating equals", async () => {
+  const doc = readGltf(process.env.ASSETJUMP_TEST_GLB);
+  const raw = doc.json.nodes.find((nd) => nd.extras && nd.extras.assetjump).extras.assetjump;
+  assert.equal(raw.formatVersion, 3);
+  assert.equal(raw.weights, undefined);
+  assert.throws(() => simulatePath(raw, { nFrames: 10 }), /loadAnalysis/);
+  const full = await inflateAnalysis(raw, doc.json.accessors, (i) => accessorArray(doc, i));
+  assert.deepEqual(simulatePath(full, { seed: 4, nFrames: 500 }).sourceFrames,
+                   simulatePath(extras, { seed: 4, nFrames: 500 }).sourceFrames);
+  assert.equal(full.weights.length, raw.nFrames);
+  assert.equal(full.jumpMap.data.length, raw.jumpMap.nnz);
+  assert.equal(full.loopTable.lengths.length, raw.loopTable.count);
 });
