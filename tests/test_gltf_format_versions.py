@@ -49,3 +49,21 @@ def test_version_2_files_read(reference, mode):
         a = aj.generate(back, n_frames=300, seed=seed)
         b = aj.generate(reference, n_frames=300, seed=seed)
         np.testing.assert_array_equal(a.source_frames, b.source_frames)
+
+
+def test_stored_fields_are_named_accessors(reference, tmp_path):
+    """Every field the schema table places in an accessor has one named assetjump.<key>
+    in a written file (regular times: the block's timesStart instead)."""
+    from assetjump.analysis.schema import FIELDS
+
+    path = aj.write(reference, tmp_path / "a.glb")
+    doc = load_document(path)
+    block = analysis_node(doc)[2]
+    assert block["formatVersion"] == 3
+    names = {a.get("name") for a in doc.json["accessors"]}
+    keys = [f.gltf.split(":", 1)[1] for f in FIELDS if f.gltf.startswith("accessor:")]
+    assert "jumpMap.data" in keys and "weights" in keys
+    for key in keys:
+        if key == "times" and "timesStart" in block:
+            continue
+        assert f"assetjump.{key}" in names, key

@@ -30,8 +30,10 @@ __all__ = ["FIELDS", "FORMAT_VERSION", "Field", "check_analysis", "csr", "power_
            "unit_weights"]
 
 #: Version of the stored analysis layout shared by the formats. 2: transition costs and
-#: the part table are stored; version-1 files are read with the costs recomputed.
-FORMAT_VERSION = 2
+#: the part table are stored; version-1 files are read with the costs recomputed. 3: glTF
+#: keeps the weights, times, jump map and loop table in buffer accessors (the ``gltf``
+#: column; npz and USD, unchanged, still write their version 2).
+FORMAT_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ FIELDS: tuple[Field, ...] = (
           "Mean frame F0."),
     Field("eigenframes", "float32", ("c", "N", "3"), False, "eigenframes", "morph",
           "blendShapes", "Orthonormal position eigenframes."),
-    Field("weights", "float32", ("l", "c"), False, "weights", "weights", "weights",
+    Field("weights", "float32", ("l", "c"), False, "weights", "accessor:weights", "weights",
           "Position PCA weights."),
     Field("eigenvalues", "float64", ("c",), False, "eigenvalues", "eigenvalues",
           "eigenvalues", "Variance of every position component."),
@@ -90,26 +92,27 @@ FIELDS: tuple[Field, ...] = (
           "normalMean", "Mean normals."),
     Field("normal_offsets", "float32", ("c", "N", "3"), True, "normal_offsets", "morph",
           "blendShapes", "Least-squares normal offsets per eigenframe."),
-    Field("times", "float64", ("l",), False, "times", "times", "times",
+    Field("times", "float64", ("l",), False, "times", "accessor:times", "times",
           "Sample time of every frame, increasing."),
-    Field("jump_map.indptr", "int32", ("l+1",), False, "jump_indptr", "jumpMap.indptr",
+    Field("jump_map.indptr", "int32", ("l+1",), False, "jump_indptr", "accessor:jumpMap.indptr",
           "jumpMap:rowPointers", "CSR row pointers, from 0, non-decreasing, ending at nnz."),
-    Field("jump_map.indices", "int32", ("nnz",), False, "jump_indices", "jumpMap.indices",
-          "jumpMap:columnIndices", "CSR column indices in [0, l)."),
-    Field("jump_map.data", "float64", ("nnz",), False, "jump_data", "jumpMap.data",
+    Field("jump_map.indices", "int32", ("nnz",), False, "jump_indices",
+          "accessor:jumpMap.indices", "jumpMap:columnIndices", "CSR column indices in [0, l)."),
+    Field("jump_map.data", "float64", ("nnz",), False, "jump_data", "accessor:jumpMap.data",
           "jumpMap:probabilities", "Transition probabilities, finite, >= 0."),
     Field("transition_costs.data", "float64", ("nnz",), False, "transition_costs",
-          "jumpMap.costs", "jumpMap:costs",
+          "accessor:jumpMap.costs", "jumpMap:costs",
           "Cost of every jump-map entry (its sparsity), finite, >= 0."),
     Field("loop_table.lengths", "int32", ("n_loops",), False, "loop_lengths",
-          "loopTable.lengths", "loops:lengths", "Increasing loop lengths >= 2."),
-    Field("loop_table.costs", "float64", ("n_loops",), False, "loop_costs", "loopTable.costs",
-          "loops:costs", "Cost of each loop."),
+          "accessor:loopTable.lengths", "loops:lengths", "Increasing loop lengths >= 2."),
+    Field("loop_table.costs", "float64", ("n_loops",), False, "loop_costs",
+          "accessor:loopTable.costs", "loops:costs", "Cost of each loop."),
     Field("loop_table.jump_offsets", "int32", ("n_loops+1",), False, "loop_offsets",
-          "loopTable.jumpOffsets", "loops:jumpOffsets",
+          "accessor:loopTable.jumpOffsets", "loops:jumpOffsets",
           "Loop i's jumps are jumps[offsets[i]:offsets[i+1]]; from 0, non-decreasing."),
     Field("loop_table.jumps", "int32", ("n_jumps", "2"), False, "loop_jumps",
-          "loopTable.jumps", "loops:jumps", "(source, destination) frame pairs in [0, l)."),
+          "accessor:loopTable.jumps", "loops:jumps",
+          "(source, destination) frame pairs in [0, l)."),
     Field("loop_table.max_length", "int64", (), False, "meta", "loopTable.maxLength",
           "loops:maxLength", "Largest loop length searched."),
     Field("topology.face_vertex_counts", "int32", ("F",), False, "face_vertex_counts", "mesh",
