@@ -17,12 +17,22 @@
     - Normals: normalized int8; normal deltas: normalized int8 of ``dN_k / a_k`` (float
       where that leaves [-1, 1]); texture coordinates inside [0, 1]: normalized uint16.
     - Weights animation keys inside [0, 1]: normalized uint16.
+    - Integer positions, normals and their morph deltas are sparse accessors substituting
+      every vertex (packed values, one shared 0..n-1 index view per vertex count): vertex
+      rows would be padded to 4 bytes.
+    - assetjump's own data: the velocity basis and mean normals as normalized int8, the
+      normal delta scale as int16, each with a scale in ``accessor.extras.quantization``;
+      the analysis arrays of :data:`.extras.BINARY` (weights, jump map, loop table) are
+      never quantized.
 ``"meshopt"``
-    The quantized document with every geometry and animation buffer view compressed by
-    meshoptimizer's codecs (EXT_meshopt_compression): vertex streams in ATTRIBUTES mode
-    (normals with the OCTAHEDRAL filter), triangle indices in TRIANGLES mode, animation
-    and other data as 4-byte ATTRIBUTES rows. Images stay as they are. The uncompressed
-    bytes live in a fallback buffer with no data, so the extension is required.
+    The quantized document (dense vertex streams; those of one row format share a view)
+    with every geometry and animation buffer view compressed by meshoptimizer's codecs
+    (EXT_meshopt_compression): vertex streams in ATTRIBUTES mode (normals with the
+    OCTAHEDRAL filter), triangle indices in TRIANGLES mode, animation and other data as
+    ATTRIBUTES rows of whole elements (the analysis weights: one frame per row). The node
+    scale is coarsened in half-bit steps as far as the error bound allows. Images stay as
+    they are. The uncompressed bytes live in a fallback buffer with no data, so the
+    extension is required.
 
 The reconstruction error the quantization adds is measured on every weight key of every
 quantized mesh (and bounded for any influences in [0, 1]) and reported; it must stay
