@@ -1,6 +1,6 @@
 """Compact glTF out: KHR_mesh_quantization and EXT_meshopt_compression as a document transform.
 
-:func:`compress_file` rewrites a finished glTF/GLB (whatever wrote it) in place:
+:func:`compress_builder` writes a document built by the writers (in memory, one write):
 
 ``"quantize"`` (KHR_mesh_quantization)
     - Base positions: normalized int16 around the bounding-box centre; the uniform
@@ -17,12 +17,22 @@
     - Normals: normalized int8; normal deltas: normalized int8 of ``dN_k / a_k`` (float
       where that leaves [-1, 1]); texture coordinates inside [0, 1]: normalized uint16.
     - Weights animation keys inside [0, 1]: normalized uint16.
+    - Integer positions, normals and their morph deltas are sparse accessors substituting
+      every vertex (packed values, one shared 0..n-1 index view per vertex count): vertex
+      rows would be padded to 4 bytes.
+    - assetjump's own data: the velocity basis and mean normals as normalized int8, the
+      normal delta scale as int16, each with a scale in ``accessor.extras.quantization``;
+      the analysis arrays of :data:`.extras.BINARY` (weights, jump map, loop table) are
+      never quantized.
 ``"meshopt"``
-    The quantized document with every geometry and animation buffer view compressed by
-    meshoptimizer's codecs (EXT_meshopt_compression): vertex streams in ATTRIBUTES mode
-    (normals with the OCTAHEDRAL filter), triangle indices in TRIANGLES mode, animation
-    and other data as 4-byte ATTRIBUTES rows. Images stay as they are. The uncompressed
-    bytes live in a fallback buffer with no data, so the extension is required.
+    The quantized document (dense vertex streams; those of one row format share a view)
+    with every geometry and animation buffer view compressed by meshoptimizer's codecs
+    (EXT_meshopt_compression): vertex streams in ATTRIBUTES mode (normals with the
+    OCTAHEDRAL filter), triangle indices in TRIANGLES mode, animation and other data as
+    ATTRIBUTES rows of whole elements (the analysis weights: one frame per row). The node
+    scale is coarsened in half-bit steps as far as the error bound allows. Images stay as
+    they are. The uncompressed bytes live in a fallback buffer with no data, so the
+    extension is required.
 
 The reconstruction error the quantization adds is measured on every weight key of every
 quantized mesh (and bounded for any influences in [0, 1]) and reported; it must stay
@@ -31,18 +41,18 @@ within ``max_error`` (default 0.1 %) of the mesh's bounding-box diagonal.
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ...errors import WriteError
-from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document, load_document
+from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document
 from .build import ARRAY_BUFFER, Builder
+from .extras import BINARY, analysis_node
 from .skin import quat_to_matrix
 
-__all__ = ["MODES", "compress_file", "octahedral_encode"]
+__all__ = ["MODES", "compress_builder", "octahedral_encode"]
 
 MODES = ("none", "quantize", "meshopt")
 #: default bound on the added reconstruction error, as a fraction of the bbox diagonal
@@ -219,7 +229,7 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
     return outs
 
 
-def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
+def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0,)
               ) -> tuple[dict[int, _Stream], dict[str, Any]]:
     """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
 
@@ -290,7 +300,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[int, ...] = (1,)
                 raise WriteError(f"meshes[{node['mesh']}]: quantization error {measured:.3g} "
                                  f"is {measured / diag:.3%} of the bounding-box diagonal, "
                                  f"above {max_error:.3%}; write with compression='none'")
-    _quantize_extras_data(doc, streams)
+    report["dataRelativeError"] = _quantize_extras_data(doc, streams)
     report["meshes"].sort(key=lambda e: e["node"])
     rel = [m["relativeError"] for m in report["meshes"]]
     report["maxRelativeError"] = max(rel, default=0.0)
@@ -324,7 +334,7 @@ def _mesh_stats(doc: Document, ni: int, with_node: bool) -> dict[str, Any]:
             "scale": max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30)}
 
 
-def _group_factor(info: dict[int, dict[str, Any]], coarsen: int) -> np.ndarray:
+def _group_factor(info: dict[int, dict[str, Any]], coarsen: float) -> np.ndarray:
     """a_k for a group: the smallest factor keeping every part's target positions (int16
     parts) and normal deltas inside [-1, 1], so a small target still spans the int16
     range; at most 1, so the weights stay inside [0, 1]."""
@@ -341,7 +351,7 @@ def _group_factor(info: dict[int, dict[str, Any]], coarsen: int) -> np.ndarray:
     return np.where(need > 0, np.clip(need, 1e-6, 1.0), 1.0)
 
 
-def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: int, a: np.ndarray
+def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a: np.ndarray
                    ) -> tuple[dict[int, _Stream], dict[str, Any], float]:
     """Streams of one mesh node; (streams, report entry, node scale S)."""
     streams: dict[int, _Stream] = {}
@@ -455,15 +465,29 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
     return streams
 
 
-def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> None:
-    """assetjump's own float data (``assetjump.*`` accessors): int16 with a scale.
+#: the velocity basis and the mean normals in compact files: normalized int8 with one
+#: scale per array, every value within 0.5 / 127 (0.4 %) of the array's largest magnitude
+#: (mean normals: 0.23 degrees); a quarter of the float32 bytes, a fifth of Matt's file
+_COARSE = ("assetjump.velocity", "assetjump.normalMean")
+#: meshopt's node-scale multipliers, coarsest first (half-bit steps: the error is about
+#: linear in it, so the kept one uses 70-100 % of the bound)
+_COARSEN = tuple(float(np.float32(2.0 ** (k / 2))) for k in range(12, -1, -1))
 
-    Only assetjump reads these (velocity basis, normal mean); the scale goes into the
-    accessor's ``extras.quantization``, which :mod:`.accessors` applies on read.
+
+def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> float:
+    """assetjump's own float data (``assetjump.*`` accessors): integers with a scale.
+
+    Only assetjump reads these: the velocity basis and mean normals become normalized
+    int8 (see :data:`_COARSE`), the normal delta scale int16; the scale goes into the
+    accessor's ``extras.quantization``, which :mod:`.accessors` applies on read. Returns
+    the largest error of a velocity or mean-normal value as a fraction of its array's
+    largest magnitude.
     """
+    worst = 0.0
     for i, acc in enumerate(doc.array("accessors")):
         name = acc.get("name") if isinstance(acc, dict) else None
         if not (isinstance(name, str) and name.startswith("assetjump.")) or i in streams \
+                or name[len("assetjump."):] in BINARY \
                 or acc.get("componentType") != 5126 or "sparse" in acc:
             continue
         v = doc.accessor(i).astype(np.float64)
@@ -471,9 +495,15 @@ def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> None:
         s = float(np.abs(v).max()) if v.size else 0.0
         if not s > 0 or v.shape[1] > 4:
             continue
-        streams[i] = _Stream(_q(v / s, np.int16, _I16, v.shape[1]), v.shape[1],
-                             normalized=True, target=None, minmax=False)
+        coarse = name.startswith(_COARSE)
+        top = _I8 if coarse else _I16
+        rows = _q(v / s, np.int8 if coarse else np.int16, top, v.shape[1])
+        if coarse:
+            worst = max(worst, float(np.abs(rows / top - v / s).max()))
+        streams[i] = _Stream(rows, v.shape[1], normalized=True, target=None, minmax=False)
+        # the reader's value: the normalized integer times this scale
         acc.setdefault("extras", {})["quantization"] = {"scale": s}
+    return worst
 
 
 def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
@@ -631,6 +661,8 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
                 and acc.get("componentType") in COMPONENT_DTYPES:
             size = COMPONENT_DTYPES[acc["componentType"]].itemsize * TYPE_SIZES[acc["type"]]
             elem_hint.setdefault(acc["bufferView"], set()).add(size)
+            if acc.get("name") == "assetjump.weights":  # one frame's weights per row
+                elem_hint[acc["bufferView"]].add(size * _components(doc))
     remap: dict[int, int] = {}
     for vi in sorted(keep):
         raw, src = _view_bytes(doc, vi)
@@ -650,6 +682,50 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
     for img in doc.array("images"):
         if isinstance(img, dict) and "bufferView" in img:
             img["bufferView"] = remap[img["bufferView"]]
+    # quantized (not meshopt) positions, normals and their morph deltas: vertex attributes
+    # need 4-byte aligned rows (8 bytes for 6 of int16, 4 for 3 of int8), sparse values do
+    # not. So each is a sparse accessor substituting every vertex: its values packed, the
+    # indices 0..n-1 one view shared by all (a quarter of their bytes saved; meshopt
+    # compresses the padding away instead)
+    packed: dict[tuple[Any, ...], list[int]] = {}
+    for i in sorted(streams):
+        s = streams[i]
+        if not meshopt and s.target == ARRAY_BUFFER and s.rows.dtype.kind == "i" \
+                and s.rows.shape[1] > s.ncomp and not s.sparse:
+            packed.setdefault((s.rows.shape[0], s.rows.dtype.str, s.ncomp), []).append(i)
+    index_views: dict[int, tuple[int, int]] = {}
+    substituted: dict[int, dict[str, Any]] = {}
+    for (count, _, ncomp), members in packed.items():
+        if count not in index_views:
+            small = count <= 65535  # largest index 65534: not the uint16 restart value
+            index_views[count] = (add_view(np.arange(count, dtype=np.uint16 if small else
+                                                     np.uint32).tobytes(), {}, "data", None,
+                                           None), 5123 if small else 5125)
+        values = [np.ascontiguousarray(streams[i].rows[:, :ncomp]) for i in members]
+        view = add_view(b"".join(v.tobytes() for v in values), {}, "data", None, None)
+        iv, ictype = index_views[count]
+        for j, i in enumerate(members):
+            vals: dict[str, Any] = {"bufferView": view}
+            if j:
+                vals["byteOffset"] = j * values[0].nbytes
+            substituted[i] = {"count": count, "indices": {"bufferView": iv,
+                                                          "componentType": ictype},
+                              "values": vals}
+    # vertex streams of the same vertex count, row size, type and filter share one view
+    # (a mesh's targets, say): far fewer bufferViews in the JSON, longer meshopt streams
+    shared: dict[tuple[Any, ...], list[int]] = {}
+    for i in sorted(streams):
+        s = streams[i]
+        if s.target == ARRAY_BUFFER and not s.sparse and i not in substituted:
+            shared.setdefault((s.rows.shape, s.rows.dtype.str, s.filter), []).append(i)
+    placed: dict[int, tuple[int, int]] = {}
+    for members in shared.values():
+        first = streams[members[0]]
+        row_bytes = first.rows.dtype.itemsize * first.rows.shape[1]
+        view = add_view(b"".join(streams[i].rows.tobytes() for i in members), {}, "data",
+                        row_bytes, ARRAY_BUFFER, first.filter, elems=first.elems)
+        for j, i in enumerate(members):
+            placed[i] = (view, j * first.rows.nbytes)
     for i in sorted(streams):
         s = streams[i]
         acc = accessors[i]
@@ -666,11 +742,17 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
             acc.pop("min", None)
             acc.pop("max", None)
             continue
-        vertex = s.target == ARRAY_BUFFER
-        acc["bufferView"] = add_view(s.rows.tobytes(), {}, "data",
-                                     row_bytes if vertex else None, s.target, s.filter,
-                                     elems=s.elems)
         acc.pop("byteOffset", None)
+        if i in substituted:
+            acc.pop("bufferView", None)
+            acc["sparse"] = substituted[i]
+        elif i in placed:
+            acc["bufferView"], offset = placed[i]
+            if offset:
+                acc["byteOffset"] = offset
+        else:
+            acc["bufferView"] = add_view(s.rows.tobytes(), {}, "data", None, s.target,
+                                         s.filter, elems=s.elems)
         acc["componentType"] = _CTYPE[s.rows.dtype]
         acc["type"] = _ATYPE[s.ncomp]
         if s.normalized:
@@ -689,6 +771,13 @@ def _layout(doc: Document, streams: dict[int, _Stream], meshopt: bool
     return packer, fallback
 
 
+def _components(doc: Document) -> int:
+    """``nComponents`` of the document's analysis block (1 without one)."""
+    found = analysis_node(doc)
+    c = found[2].get("nComponents") if found is not None else None
+    return c if isinstance(c, int) and not isinstance(c, bool) and c > 0 else 1
+
+
 def _meshopt_normals(streams: dict[int, _Stream]) -> None:
     for s in streams.values():
         if s.filter == "OCTAHEDRAL":
@@ -702,14 +791,19 @@ def _declare(js: dict[str, Any], name: str) -> None:
             lst.append(name)
 
 
-def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
-                  ) -> dict[str, Any]:
-    """Rewrite the glTF/GLB at ``path`` quantized (``"quantize"``) or meshopt-compressed.
+def compress_builder(builder: Builder, path: str | Path, mode: str, *,
+                     max_error: float = MAX_ERROR) -> dict[str, Any]:
+    """Write the document being built in ``builder`` to ``path``, quantized or compressed.
+
+    The built document is transformed in memory and written once (``path`` is the
+    caller's temporary file: :func:`assetjump.write` renames it into place).
 
     Parameters
     ----------
+    builder : Builder
+        A finished document (JSON plus its buffer chunks); consumed.
     path : path-like
-        A file just written (GLB or .gltf with an embedded buffer); overwritten.
+        ``.glb`` writes binary glTF, anything else JSON with an embedded buffer.
     mode : {"none", "quantize", "meshopt"}
     max_error : float
         Largest added position error, as a fraction of each mesh's bbox diagonal.
@@ -719,20 +813,26 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
     dict
         ``{"compression": mode, "meshes": [{"mesh", "node", "positions", "bboxDiagonal",
         "maxError", "errorBound", "relativeError"}, ...], "maxRelativeError": float,
-        "bytes": int}``. ``maxError`` is measured on every weight key and the rest
-        pose (the error is affine in the weights, so between LINEAR keys it is no larger);
-        ``errorBound`` holds for any influences in [0, 1].
+        "dataRelativeError": float, "bytes": int}``. ``maxError`` is measured on every
+        weight key and the rest pose (the error is affine in the weights, so between
+        LINEAR keys it is no larger); ``errorBound`` holds for any influences in [0, 1].
+        ``dataRelativeError``: the largest error of a velocity-basis or mean-normal value
+        as a fraction of its array's largest magnitude (at most 0.5 / 127).
     """
     p = Path(path)
+    binary = p.suffix.lower() == ".glb"
     if mode not in MODES:
         raise WriteError(f"compression must be one of {', '.join(MODES)}, got {mode!r}", p)
     if mode == "none":
+        builder.write(p, binary=binary)
         return {"compression": "none", "meshes": [], "maxRelativeError": 0.0,
                 "bytes": p.stat().st_size}
-    doc = load_document(p)
-    doc.json = copy.deepcopy(doc.json)
-    streams, report = _quantize(doc, max_error, (64, 32, 16, 8, 4, 2, 1) if mode == "meshopt"
-                                else (1,))
+    blob = builder.blob()
+    js = builder.doc
+    js["buffers"] = [{"byteLength": len(blob)}] if blob else []
+    doc = Document(p, js, memoryview(blob) if blob else None)
+    meshopt = mode == "meshopt"
+    streams, report = _quantize(doc, max_error, _COARSEN if meshopt else (1.0,))
     if mode == "meshopt":
         _meshopt_normals(streams)
     packer, fallback = _layout(doc, streams, mode == "meshopt")
@@ -743,7 +843,7 @@ def compress_file(path: str | Path, mode: str, *, max_error: float = MAX_ERROR
         _declare(js, _MESHOPT)
         packer.extra_buffers = [{"byteLength": fallback,
                                  "extensions": {_MESHOPT: {"fallback": True}}}]
-    packer.write(p, binary=p.suffix.lower() == ".glb")
+    packer.write(p, binary=binary)
     report["compression"] = mode
     report["bytes"] = p.stat().st_size
     return report
