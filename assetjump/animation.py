@@ -193,18 +193,30 @@ class Topology:
         ndarray of int32, shape (n_triangles, 3)
             Point indices; face ``f`` with corners ``c0..ck`` gives ``(c0, ci, ci+1)``.
         """
-        counts = self.face_vertex_counts.astype(np.int64)
-        idx = self.face_vertex_indices
-        if counts.size == 0:
+        corners = self.triangle_corners()
+        if corners.size == 0:
             return np.zeros((0, 3), np.int32)
+        return self.face_vertex_indices[corners].astype(np.int32, copy=False)
+
+    def triangle_corners(self) -> np.ndarray:
+        """Face-vertex positions of the fan triangles' corners.
+
+        Returns
+        -------
+        ndarray of int64, shape (n_triangles, 3)
+            Indices into ``face_vertex_indices`` (so into face-varying data such as UVs
+            per corner), in :meth:`triangles` order.
+        """
+        counts = self.face_vertex_counts.astype(np.int64)
+        if counts.size == 0:
+            return np.zeros((0, 3), np.int64)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         ntri = counts - 2
         face_of_tri = np.repeat(np.arange(counts.size), ntri)
         # position of a triangle inside its face's fan: 0..ntri-1
         local = np.arange(face_of_tri.size) - np.repeat(np.cumsum(ntri) - ntri, ntri)
         base = starts[face_of_tri]
-        tris = np.stack([idx[base], idx[base + local + 1], idx[base + local + 2]], axis=1)
-        return tris.astype(np.int32, copy=False)
+        return np.stack([base, base + local + 1, base + local + 2], axis=1)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

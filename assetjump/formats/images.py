@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import os
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import MissingDependencyError, ReadError
 
-__all__ = ["MAX_IMAGE_PIXELS", "decode_image"]
+__all__ = ["MAX_IMAGE_PIXELS", "LazyImage", "decode_image"]
 
 #: largest texture decoded (width x height); bigger images are refused, not allocated
 MAX_IMAGE_PIXELS = 1 << 26
@@ -22,6 +23,24 @@ MAX_IMAGE_PIXELS = 1 << 26
 _MAGIC = ((b"\x89PNG", ".png"), (b"\xff\xd8", ".jpg"), (b"RIFF", ".webp"),
           (b"GIF8", ".gif"), (b"BM", ".bmp"), (b"II*\x00", ".tif"), (b"MM\x00*", ".tif"),
           (b"\x76\x2f\x31\x01", ".exr"))
+
+
+class LazyImage:
+    """Pixels decoded once, on the first call (a sheet may never draw a texture), and
+    shared by every caller and render thread after that. Subclasses define ``_decode``."""
+
+    def __init__(self) -> None:
+        self._pixels: np.ndarray | None = None
+        self._lock = threading.Lock()
+
+    def __call__(self) -> np.ndarray:
+        with self._lock:
+            if self._pixels is None:
+                self._pixels = self._decode()
+            return self._pixels
+
+    def _decode(self) -> np.ndarray:
+        raise NotImplementedError
 
 
 def _suffix(data: bytes, hint: str) -> str:

@@ -126,20 +126,6 @@ def mip_levels(tex: np.ndarray) -> tuple[np.ndarray, ...]:
     return tuple(levels)
 
 
-def _triangle_corners(topology: Topology) -> np.ndarray:
-    """Positions in ``face_vertex_indices`` of each triangle's corners, int64 (n_tri, 3),
-    in :meth:`Topology.triangles` order."""
-    counts = topology.face_vertex_counts.astype(np.int64)
-    if counts.size == 0:
-        return np.zeros((0, 3), np.int64)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    ntri = counts - 2
-    face = np.repeat(np.arange(counts.size), ntri)
-    local = np.arange(face.size) - np.repeat(np.cumsum(ntri) - ntri, ntri)
-    base = starts[face]
-    return np.stack([base, base + local + 1, base + local + 2], axis=1)
-
-
 def build_surface(topology: Topology, parts: Sequence[Part],
                   looks: Sequence[PartLook]) -> Surface | None:
     """Per-triangle colouring of a mesh from its parts' looks.
@@ -169,7 +155,7 @@ def build_surface(topology: Topology, parts: Sequence[Part],
     counts = topology.face_vertex_counts.astype(np.int64)
     fvi = topology.face_vertex_indices.astype(np.int64)
     n_corners = fvi.size
-    corner_of = _triangle_corners(topology)
+    corner_of = topology.triangle_corners()
     tri_start = np.concatenate([[0], np.cumsum(counts - 2)])
     corner_start = np.concatenate([[0], np.cumsum(counts)])
     material = np.full(corner_of.shape[0], -1, np.int32)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -22,7 +21,7 @@ import numpy as np
 from ...animation import Part
 from ...errors import ReadError
 from ...look import PartLook, Texture
-from ..images import decode_image
+from ..images import LazyImage, decode_image
 from .accessors import Document, resolve_uri
 
 __all__ = ["part_looks"]
@@ -71,19 +70,12 @@ def _texture_transform(info: dict[str, Any], where: str, doc: Document
     return (t @ r @ sc).astype(np.float32), tex_coord
 
 
-class _ImageLoader:
+class _ImageLoader(LazyImage):
     """Decodes ``images[i]`` of a document once, when first asked."""
 
     def __init__(self, doc: Document, index: int) -> None:
+        super().__init__()
         self.doc, self.index = doc, index
-        self._pixels: np.ndarray | None = None
-        self._lock = threading.Lock()
-
-    def __call__(self) -> np.ndarray:
-        with self._lock:
-            if self._pixels is None:
-                self._pixels = self._decode()
-            return self._pixels
 
     def _decode(self) -> np.ndarray:
         doc, i = self.doc, self.index

@@ -13,7 +13,6 @@ folder of the layer that names it (nothing outside is ever opened).
 from __future__ import annotations
 
 import logging
-import threading
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,7 +23,7 @@ import numpy as np
 from ...animation import Part
 from ...errors import ReadError
 from ...look import PartLook, Texture
-from ..images import decode_image
+from ..images import LazyImage, decode_image
 
 __all__ = ["part_looks"]
 
@@ -40,19 +39,12 @@ def _earliest(attr: Any) -> Any:
     return attr.Get(Usd.TimeCode.EarliestTime()) if attr and attr.HasValue() else None
 
 
-class _TextureFile:
+class _TextureFile(LazyImage):
     """Decodes one texture asset path once: a usdz member or a file beside its layer."""
 
     def __init__(self, source: Path, resolved: str, authored: str, folder: Path | None) -> None:
+        super().__init__()
         self.source, self.resolved, self.authored, self.folder = source, resolved, authored, folder
-        self._pixels: np.ndarray | None = None
-        self._lock = threading.Lock()
-
-    def __call__(self) -> np.ndarray:
-        with self._lock:
-            if self._pixels is None:
-                self._pixels = self._decode()
-            return self._pixels
 
     def _decode(self) -> np.ndarray:
         what = f"texture {self.authored!r}"
