@@ -304,7 +304,7 @@ def jump_map(
     """
     from scipy.sparse.csgraph import connected_components
 
-    from .deadends import _largest, _reaches, motion_arc, near_transitions
+    from .deadends import _largest, _reaches, motion_arc, near_transitions, stochastic_csr
 
     l = weights.shape[0]
     w = np.ascontiguousarray(weights, dtype=np.float64)
@@ -541,8 +541,7 @@ def jump_map(
             ac = np.concatenate([ac, cc[first]])
             av = np.concatenate([av, np.ones(first.size)])
             acost = np.concatenate([acost, vv[first]])
-        sums = np.bincount(ar, weights=av, minlength=l)
-        jm = _csr(ar, ac, av / sums[ar], l)
+        jm = stochastic_csr(ar, ac, av, l)
         kr, kc, kcost = ar, ac, acost
         de_info = {"bridges": bridges, "n_components": int(n), "kept_frames": int(kept.sum()),
                    "dropped_frames": np.nonzero(~kept)[0].tolist(),

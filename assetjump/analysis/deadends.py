@@ -273,6 +273,21 @@ def natural_floor(jump_map: Any, successor: np.ndarray, options: DeadEndOptions,
     return jm
 
 
+def stochastic_csr(r: np.ndarray, c: np.ndarray, v: np.ndarray, l: int) -> Any:
+    """Entries ``(r, c, v)`` divided by their row sums: a sorted ``l x l`` CSR jump map.
+
+    Every row named in ``r`` must have a positive sum (callers add a fallback entry to a
+    row they emptied first).
+    """
+    from scipy import sparse
+
+    v = np.asarray(v, np.float64)
+    sums = np.bincount(r, weights=v, minlength=l)
+    out = sparse.csr_matrix((v / sums[r], (r, c)), shape=(l, l))
+    out.sort_indices()
+    return out
+
+
 def drop_transitions(jump_map: Any, drop: np.ndarray, scores: np.ndarray) -> Any:
     """``jump_map`` without the entries where ``drop`` is True, rows renormalised.
 
@@ -288,7 +303,6 @@ def drop_transitions(jump_map: Any, drop: np.ndarray, scores: np.ndarray) -> Any
     scipy.sparse.csr_matrix of float64, shape (l, l)
         Rows sum to 1.
     """
-    from scipy import sparse
 
     m = jump_map.tocoo()
     keep = ~drop[m.row, m.col]
@@ -300,10 +314,7 @@ def drop_transitions(jump_map: Any, drop: np.ndarray, scores: np.ndarray) -> Any
         r = np.concatenate([r, empty])
         c = np.concatenate([c, best])
         v = np.concatenate([v, np.ones(empty.size)])
-    sums = np.bincount(r, weights=v, minlength=l)
-    out = sparse.csr_matrix((v / sums[r], (r, c)), shape=(l, l))
-    out.sort_indices()
-    return out
+    return stochastic_csr(r, c, v, l)
 
 
 def _policy_value(cp: np.ndarray, policy: np.ndarray, alpha: float) -> np.ndarray:
@@ -553,11 +564,7 @@ def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray,
         bridges.append([int(u), int(v), float(costs[u, v])])
         g = sparse.csr_matrix((np.asarray(vals), (np.asarray(rows), np.asarray(cols))),
                               shape=(l, l))
-    r, c, dat = np.asarray(rows), np.asarray(cols), np.asarray(vals, np.float64)
-    sums = np.bincount(r, weights=dat, minlength=l)
-    out = sparse.csr_matrix((dat / sums[r], (r, c)), shape=(l, l))
-    out.sort_indices()
-    return out, bridges
+    return stochastic_csr(np.asarray(rows), np.asarray(cols), np.asarray(vals), l), bridges
 
 
 def restrict(
@@ -628,9 +635,7 @@ def restrict(
         c = np.concatenate([c, tgt])
         # a redirected row has this single entry: probability 1
         data = np.concatenate([data, np.ones(redirected.size)])
-    sums = np.bincount(r, weights=data, minlength=l)
-    out = sparse.csr_matrix((data / sums[r], (r, c)), shape=(l, l))
-    out.sort_indices()
+    out = stochastic_csr(r, c, data, l)
     info = {
         "bridges": bridges,
         "n_components": int(n),
