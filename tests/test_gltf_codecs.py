@@ -27,6 +27,9 @@ import assetjump as aj
 from assetjump.errors import ReadError
 from assetjump.formats.gltf.accessors import load_document
 
+sys.path.insert(0, str(ROOT / "tests" / "corpus"))
+import make_corpus as mc
+
 JS = ROOT / "tests" / "js"
 COMPRESSED = ("CesiumMilkTruck", "Characters_Matt_SingleWeapon", "Punk")
 KINDS = ("draco", "meshopt", "quantized")
@@ -253,38 +256,7 @@ def test_unknown_compression_refused(fox_outputs, tmp_path):
 def _analysis(seed: int, small: float):
     """An Analysis by plain SVD of a synthetic wave whose third component moves ``small``
     times as much as the others (a target far below the mesh-wide quantization step)."""
-    from scipy import sparse
-
-    from assetjump.analysis.result import Analysis, LoopTable
-    from assetjump.testing import synthetic
-
-    anim = synthetic.wave(n_frames=12, n_points=64, seed=seed)
-    l, n, c = anim.n_frames, anim.n_points, 3
-    x = anim.points.reshape(l, n * 3).astype(np.float64)
-    mean = x.mean(axis=0)
-    _, s, vt = np.linalg.svd(x - mean, full_matrices=False)
-    weights = (x - mean) @ vt[:c].T
-    weights[:, 2] *= small
-    v = np.gradient(x, axis=0)
-    vmean = v.mean(axis=0)
-    _, _, vvt = np.linalg.svd(v - vmean, full_matrices=False)
-    rows = np.repeat(np.arange(l), 2)
-    cols = np.stack([(np.arange(l) + 1) % l, (np.arange(l) + 3) % l], axis=1).ravel()
-    jm = sparse.csr_matrix((np.tile([0.75, 0.25], l), (rows, cols)), shape=(l, l))
-    loops = LoopTable(np.array([l - 3], np.int32), np.array([0.5]), np.array([0, 1], np.int32),
-                      np.array([[l - 2, 2]], np.int32), l)
-    ev = s[:c] ** 2 / (l - 1)
-    return Analysis(
-        mean=mean.reshape(n, 3).astype(np.float32),
-        eigenframes=vt[:c].reshape(c, n, 3).astype(np.float32),
-        weights=weights.astype(np.float32), eigenvalues=ev,
-        explained_variance=ev / (s**2 / (l - 1)).sum(),
-        velocity_mean=vmean.reshape(n, 3).astype(np.float32),
-        velocity_eigenframes=vvt[:2].reshape(2, n, 3).astype(np.float32),
-        velocity_weights=((v - vmean) @ vvt[:2].T).astype(np.float32), normal_mean=None,
-        normal_offsets=None, jump_map=jm, loop_table=loops, errors={"E": 1.0},
-        compression_ratio=2.0, clips=(), topology=anim.topology, times=anim.times,
-        frame_rate=anim.frame_rate, name="small_target")
+    return mc.tiny_analysis(seed=seed, n_points=64, small=small, name="small_target")
 
 
 @settings(max_examples=20, deadline=None)

@@ -658,19 +658,23 @@ def _usd_written_cases(out: Path) -> list[Case]:
 # ======================================================================================
 # analysis assets
 # ======================================================================================
-def tiny_analysis() -> Any:
-    """An Analysis of a small synthetic wave by plain SVD (independent of the engine)."""
+def tiny_analysis(seed: int = 0, n_points: int = 16, small: float = 1.0,
+                  name: str = "tiny") -> Any:
+    """An Analysis of a small synthetic wave by plain SVD (independent of the engine);
+    its third component's weights are scaled by ``small`` (a target far below the others)."""
     from scipy import sparse
 
     from assetjump.analysis.result import Analysis, LoopTable
     from assetjump.testing import synthetic
 
-    anim = synthetic.wave(n_frames=12, n_points=16, seed=0)
+    anim = synthetic.wave(n_frames=12, n_points=n_points, seed=seed)
     l, n, c, cv = anim.n_frames, anim.n_points, 3, 2
     x = anim.points.reshape(l, n * 3).astype(np.float64)
     mean = x.mean(axis=0)
     _, s, vt = np.linalg.svd(x - mean, full_matrices=False)
     basis = vt[:c]
+    weights = (x - mean) @ basis.T
+    weights[:, 2] *= small
     v = np.gradient(x, axis=0)
     vmean = v.mean(axis=0)
     _, _, vvt = np.linalg.svd(v - vmean, full_matrices=False)
@@ -683,14 +687,14 @@ def tiny_analysis() -> Any:
     return Analysis(
         mean=mean.reshape(n, 3).astype(np.float32),
         eigenframes=basis.reshape(c, n, 3).astype(np.float32),
-        weights=((x - mean) @ basis.T).astype(np.float32), eigenvalues=ev,
+        weights=weights.astype(np.float32), eigenvalues=ev,
         explained_variance=ev / (s**2 / (l - 1)).sum(),
         velocity_mean=vmean.reshape(n, 3).astype(np.float32),
         velocity_eigenframes=vvt[:cv].reshape(cv, n, 3).astype(np.float32),
         velocity_weights=((v - vmean) @ vvt[:cv].T).astype(np.float32),
         normal_mean=None, normal_offsets=None, jump_map=jm, loop_table=loops,
         errors={"E": 1.0}, compression_ratio=2.0, clips=(), topology=anim.topology,
-        times=anim.times, frame_rate=anim.frame_rate, name="tiny")
+        times=anim.times, frame_rate=anim.frame_rate, name=name)
 
 
 def _split_glb(raw: bytes) -> tuple[Json, bytes]:
