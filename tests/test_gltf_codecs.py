@@ -759,3 +759,52 @@ def test_process_config_compression(tmp_path):
         "sequences": [], "contact_sheet": {"count": 2, "size": 32}, "figure": False}))
     path = Path(next(o["path"] for o in default.outputs if o["path"].endswith(".glb")))
     assert _required(path) == ["KHR_mesh_quantization"]
+
+
+# ======================================================================================
+# Meshes carried over unchanged keep their geometry when loading decoded them
+# ======================================================================================
+def _static_positions(path: Path, mesh_name: str) -> list[np.ndarray]:
+    doc = load_document(path)
+    mesh = next(m for m in doc.array("meshes") if m.get("name") == mesh_name)
+    return [doc.accessor(p["attributes"]["POSITION"]) for p in mesh["primitives"]]
+
+
+def test_static_mesh_of_a_draco_source_keeps_its_geometry(tmp_path):
+    """The truck's body does not move, so the writer carries it over; its Draco data was
+    decoded on load, and copying the accessors as they were in the file gave no data."""
+    src = data_file("gltf", "compressed", "CesiumMilkTruck_draco.glb")
+    out = aj.write(aj.analyze(aj.read(src)), tmp_path / "truck.jump.glb")
+    got = _static_positions(out, "Cesium_Milk_Truck")
+    want = _static_positions(src, "Cesium_Milk_Truck")
+    assert len(got) == len(want) == 3
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g, w)
+    assert "KHR_draco_mesh_compression" not in json.dumps(load_document(out).json)
+
+
+def test_static_mesh_of_a_quantized_analysis_keeps_its_scale(tmp_path):
+    """A quantized analysis stores a static prop's positions as int16 with their scale on
+    the node; writing a sequence from it must not copy the integers without the scale."""
+    folder = tmp_path / "src"
+    shutil.copytree(data_file("gltf", "MorphStressTest"), folder)
+    path = folder / "MorphStressTest.gltf"
+    doc = json.loads(path.read_text())
+    first = doc["meshes"][0]["primitives"][0]
+    doc["meshes"].append({"name": "Prop", "primitives": [
+        {"attributes": {"POSITION": first["attributes"]["POSITION"]},
+         "indices": first["indices"]}]})
+    doc["nodes"].append({"name": "Prop", "mesh": len(doc["meshes"]) - 1,
+                         "translation": [3, 0, 0]})
+    doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
+    path.write_text(json.dumps(doc))
+    an = aj.analyze(aj.read(path), n_components=4)
+    quantized = aj.write(an, tmp_path / "q.glb", compression="quantize")
+    assert load_document(quantized).json["accessors"][
+        load_document(quantized).json["meshes"][-1]["primitives"][0]["attributes"]
+        ["POSITION"]]["componentType"] != 5126  # the prop really is stored quantized
+    seq = aj.write(aj.generate(aj.read_analysis(quantized), n_frames=10, seed=1),
+                   tmp_path / "s.glb")
+    (want,) = _static_positions(path, "Prop")
+    (got,) = _static_positions(seq, "Prop")
+    np.testing.assert_allclose(got, want, atol=1e-3 * float(np.linalg.norm(np.ptp(want, 0))))

@@ -222,6 +222,10 @@ class Carrier:
         """New index of the source accessor ``index`` (copied on first use)."""
         if index in self._accessors:
             return self._accessors[index]
+        if index in self.src.decoded or index in self.src.dequantize:
+            new = self._store_decoded(index)
+            self._accessors[index] = new
+            return new
         # a shallow copy: only bufferView indices change (min/max lists are never mutated)
         acc = dict(self.src.item("accessors", index))
         if "bufferView" in acc:
@@ -236,4 +240,21 @@ class Carrier:
         self.b.doc["accessors"].append(acc)
         new = len(self.b.doc["accessors"]) - 1
         self._accessors[index] = new
+        return new
+
+    def _store_decoded(self, index: int) -> int:
+        # loading rewrote what these bytes mean (Draco data decoded into memory; quantized
+        # positions whose dequantization sat on a node transform that was taken off), so
+        # the file's bytes would be wrong here: store the values the document now means
+        src = self.src.item("accessors", index)
+        indices = src.get("type") == "SCALAR"  # Draco's only scalar accessor
+        values = self.src.accessor(index, as_float=False)
+        as_float = index in self.src.dequantize or (
+            not indices and values.dtype.itemsize * values.shape[1] % 4 != 0)
+        if as_float:  # a vertex element must fill whole 4-byte words
+            values = self.src.accessor(index)
+        new = self.b.accessor(values, target=ELEMENT_ARRAY_BUFFER if indices else ARRAY_BUFFER,
+                              minmax="min" in src or as_float, name=src.get("name"))
+        if src.get("normalized") is True and not as_float:
+            self.b.doc["accessors"][new]["normalized"] = True
         return new

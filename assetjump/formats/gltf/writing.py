@@ -30,6 +30,7 @@ from ...errors import ReadError, WriteError
 from . import skin as sk
 from .accessors import Document, load_document, resolve_uri
 from .build import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, Builder, Carrier, f32_json
+from .codecs import DRACO, MESHOPT
 from .extras import (
     FORMAT_VERSION,
     GENERATOR,
@@ -590,6 +591,14 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
     doc: dict[str, Any] = json.loads(json.dumps(
         {k: v for k, v in j.items()
          if k not in ("accessors", "bufferViews", "buffers", "animations")}))
+    # the carrier copies decoded data (Draco primitives and meshopt views were decoded on
+    # load): declaring those extensions would make engines without a decoder refuse a file
+    # that does not use them (compression="meshopt" declares its own again)
+    for key in ("extensionsUsed", "extensionsRequired"):
+        if isinstance(doc.get(key), list):
+            doc[key] = [e for e in doc[key] if e != DRACO and e not in MESHOPT]
+            if not doc[key]:
+                del doc[key]
     asset = doc.setdefault("asset", {"version": "2.0"})
     gen = asset.get("generator")
     asset["generator"] = f"{gen}; {GENERATOR}" if isinstance(gen, str) and gen else GENERATOR
@@ -666,10 +675,8 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
             for key in ("extras",):
                 if key in sprim:
                     prim[key] = copy.deepcopy(sprim[key])
-            ext = {k_: v for k_, v in (sprim.get("extensions") or {}).items()
-                   if k_ != "KHR_draco_mesh_compression"}
-            if ext:
-                prim["extensions"] = copy.deepcopy(ext)
+            if sprim.get("extensions"):  # Draco's was removed when it was decoded
+                prim["extensions"] = copy.deepcopy(sprim["extensions"])
             prims.append(prim)
         mesh: dict[str, Any] = {"primitives": prims}
         if src_mesh.get("name"):
