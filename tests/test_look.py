@@ -157,10 +157,14 @@ def test_blend_composites_over_what_is_behind():
                      looks=(glass, green))
     lin = srgb_to_linear(shade(anim)[32, 32])
     assert np.allclose(lin, [0.25, 0.75, 0], atol=0.01), lin
-    # the blended layer over the background where nothing is behind it
-    alone = dataclasses.replace(anim, points=np.stack([pts, pts]) * [1, 1, 1],
-                                looks=(glass, dataclasses.replace(green)))
-    assert np.allclose(srgb_to_linear(shade(alone)[32, 32]), [0.25, 0.75, 0], atol=0.01)
+    # the blended layer over the background where nothing is behind it (the green quad
+    # moved out of view to the side)
+    aside = np.concatenate([QUAD, back + [10, 0, 0]]).astype(np.float32)
+    img = shade(dataclasses.replace(anim, points=np.stack([aside, aside])))
+    bg = srgb_to_linear(img[0, 0])
+    assert not np.allclose(bg, [0, 0.75, 0], atol=0.05)
+    assert np.allclose(srgb_to_linear(img[32, 32]), 0.25 * np.array([1, 0, 0]) + 0.75 * bg,
+                       atol=0.01)
 
 
 @pytest.mark.parametrize("wrap,expected", [("repeat", 1), ("mirror", 2), ("clamp", 3)])

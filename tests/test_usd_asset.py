@@ -7,14 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_usd_support import DATA, need
 
-pxr = pytest.importorskip("pxr")
-
-from test_usd_support import DATA, need  # noqa: E402
-
-import assetjump as aj  # noqa: E402
-import assetjump.formats.usd  # noqa: E402  (registers AssetJumpAPI before any stage)
-from assetjump.errors import ReadError  # noqa: E402
+import assetjump as aj
+import assetjump.formats.usd
+from assetjump.errors import ReadError
 
 USD = DATA / "usd"
 LBS = USD / "openusd" / "lbs.usda"

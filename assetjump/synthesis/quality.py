@@ -58,7 +58,6 @@ for one-clip inputs; reported for all), every pair reached with the 90th percent
 from __future__ import annotations
 
 from collections import Counter
-from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -294,14 +293,15 @@ def _hops_to(base: Any, goal: np.ndarray) -> np.ndarray:
 
 def _steering(analysis: Analysis, seed: int, seconds: float,
               options: dict[str, Any]) -> dict[str, Any]:
-    from .walk import base_for
+    from .walk import DEFAULT_BLEND, DEFAULT_MAX_BLEND, base_for
 
     base = base_for(analysis)
     fps = float(analysis.frame_rate)
     clips = analysis.clip_ranges()
     window = max(1, round(seconds * fps))
-    blend = options.get("blend", 3)
-    blend_frames = int(options.get("max_blend", 10)) if blend == "auto" else int(blend)
+    blend = options.get("blend", DEFAULT_BLEND)
+    blend_frames = (int(options.get("max_blend", DEFAULT_MAX_BLEND)) if blend == "auto"
+                    else int(blend))
     kept_of = [np.flatnonzero(base.keep[c.start:c.stop]) + c.start for c in clips]
     hops = [(_hops_to(base, k) if k.size else None) for k in kept_of]
     pairs: list[dict[str, Any]] = []
@@ -469,7 +469,7 @@ def quality_text(report: dict[str, Any], indent: str = "  ") -> str:
         lines.append(f"{indent}steering    {s['reached']}/{s['pairs']} clip pairs reached "
                      f"within {s['window_s']:g} s{mark('steering_reached')}; p90 {p90}, "
                      f"p90 over shortest+blend {ex}{mark('steer_excess_s')}")
-    for line in chain(report["failures"][:8]):
+    for line in report["failures"][:8]:
         lines.append(f"{indent}  not met: {line}")
     if len(report["failures"]) > 8:
         lines.append(f"{indent}  ... {len(report['failures']) - 8} more")
