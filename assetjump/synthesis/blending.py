@@ -176,12 +176,15 @@ def ease(x: np.ndarray) -> np.ndarray:
 def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndarray,
                   dst: np.ndarray, blend: int | str, mode: str, max_blend: int, *,
                   top: float = 0.0, far_cap: int = 0,
-                  natural: np.ndarray | None = None) -> np.ndarray:
+                  natural: np.ndarray | None = None,
+                  hold: np.ndarray | None = None) -> np.ndarray:
     """Blend length of each jump ``src[i] -> dst[i]``, int64 shape (n,).
 
     See the module docstring for the rule; ``blend`` is an int >= 0 or ``"auto"``. With
     ``top > 0`` and ``natural`` (bool, shape (l,)) far crossfade jumps are holds
     (:func:`holds`) with their own length (random play; loops keep the constant).
+    ``hold`` (bool, shape (n,)): the caller's :func:`holds` of the same jumps, when it
+    needs them too (they are computed here otherwise).
     """
     src = np.asarray(src, np.int64)
     dst = np.asarray(dst, np.int64)
@@ -195,7 +198,8 @@ def blend_lengths(w64: np.ndarray, navail: np.ndarray, step: float, src: np.ndar
         b = np.clip(b, 1, max_blend).astype(np.int64)
     else:
         b = np.full(src.shape, int(blend), np.int64)
-    hold = holds(w64, navail, src, dst, blend, mode, top=top, natural=natural)
+    if hold is None:
+        hold = holds(w64, navail, src, dst, blend, mode, top=top, natural=natural)
     if mode == "crossfade":
         b = np.minimum(b, navail[dst])
     if hold.any():

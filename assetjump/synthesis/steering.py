@@ -169,12 +169,13 @@ def landings(base: Any, goal_range: tuple[int, int], blend: Any, mode: str,
     b = np.zeros(j.shape[0], np.int64)
     jump = np.flatnonzero(~nat)
     if mode != "freeze":
+        hold = blending.holds(base.w64, base.navail, rows[jump], j[jump], blend, mode,
+                              top=base.top, natural=base.natural)
         b[jump] = blending.blend_lengths(base.w64, base.navail, base.step, rows[jump], j[jump],
                                          blend, mode, max_blend, top=base.top,
-                                         far_cap=base.far_cap, natural=base.natural)
-        # a hold goes on at its target, as freeze does
-        b[jump[blending.holds(base.w64, base.navail, rows[jump], j[jump], blend, mode,
-                              top=base.top, natural=base.natural)]] = 0
+                                         far_cap=base.far_cap, natural=base.natural,
+                                         hold=hold)
+        b[jump[hold]] = 0  # a hold goes on at its target, as freeze does
     lo, hi = goal_range
     first = np.maximum(j, lo)
     land = np.where((first <= j + b) & (first < hi), first, j + b)

@@ -309,11 +309,11 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
         s = s * p[k:k + l]
         cols[:, k] = s
     neg = (-cols).tolist()
-    bl = blending.blend_lengths(base.w64, base.navail, base.step, src, dst, blend, mode,
-                                max_blend, top=base.top, far_cap=base.far_cap,
-                                natural=base.natural)
     hd = blending.holds(base.w64, base.navail, src, dst, blend, mode, top=base.top,
                         natural=base.natural)
+    bl = blending.blend_lengths(base.w64, base.navail, base.step, src, dst, blend, mode,
+                                max_blend, top=base.top, far_cap=base.far_cap,
+                                natural=base.natural, hold=hd)
     co = _entry_costs(base, src, dst)
     blend_rows: list[Any] = [None] * l
     cost_rows: list[Any] = [None] * l

@@ -1180,10 +1180,11 @@ function loopTable(base) {
 /** Blend length of each jump [s, d] of one loop (crossfade: capped by its landing segment). */
 function loopBlends(base, jumps, blend, mode, maxBlend) {
   const avail = clipAvail(base);
+  const natural = avail.map((x) => (x > 0 ? 1 : 0));
   const k = jumps.length;
   return jumps.map(([s, d], i) => {
     // far jumps blend as long as their distance needs (crossfade keeps the loop's length)
-    let b = blendLength(base, s, d, blend, mode, maxBlend, avail, true, avail.map((x) => (x > 0 ? 1 : 0)));
+    let b = blendLength(base, s, d, blend, mode, maxBlend, avail, true, natural);
     if (mode === "crossfade") b = Math.min(b, jumps[(i + 1) % k][0] - d);
     return Math.max(b, 0);
   });
