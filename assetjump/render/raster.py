@@ -408,17 +408,17 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         if surface.material.shape != (tris.shape[0],):
             raise RenderError(f"surface: expected {tris.shape[0]} triangle materials, got "
                               f"{surface.material.shape}")
-        masked = _take(surface.mode_mask("MASK"), glob)
+        masked = _take(surface.masked, glob)
         if masked.any():
             setup["masked"] = masked
-            cutoff = np.array([m.alpha_cutoff for m in surface.materials], np.float32)
+            cutoff = surface.cutoffs
 
             def alpha_test(idx: np.ndarray, bary: np.ndarray) -> np.ndarray:
                 t = _take(glob, idx)
                 _, a = _surface_albedo(surface, t, bary)
                 return a >= np.take(cutoff, np.take(surface.material, t))
 
-        blend = _take(surface.mode_mask("BLEND"), glob)
+        blend = _take(surface.blended, glob)
         if blend.any():
             # one transparent layer: the nearest blended surface over the opaque image
             blend_setup = _setup_subset(setup, blend)

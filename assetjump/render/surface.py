@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -72,12 +73,27 @@ class Surface:
     color: np.ndarray | None
     materials: tuple[Material, ...]
 
-    def mode_mask(self, mode: str) -> np.ndarray:
-        """Which triangles use a material of alpha ``mode``, bool (n_triangles,)."""
+    def _mode_mask(self, mode: str) -> np.ndarray:
         ids = [i for i, m in enumerate(self.materials) if m.alpha_mode == mode]
         if not ids:
             return np.zeros(self.material.shape, bool)
         return np.isin(self.material, ids)
+
+    # one surface serves every frame of a sheet: per-triangle facts are computed once
+    @cached_property
+    def masked(self) -> np.ndarray:
+        """Triangles of an alpha-``MASK`` material, bool (n_triangles,)."""
+        return self._mode_mask("MASK")
+
+    @cached_property
+    def blended(self) -> np.ndarray:
+        """Triangles of an alpha-``BLEND`` material, bool (n_triangles,)."""
+        return self._mode_mask("BLEND")
+
+    @cached_property
+    def cutoffs(self) -> np.ndarray:
+        """Alpha cutoff of each material, float32 (n_materials,)."""
+        return np.array([m.alpha_cutoff for m in self.materials], np.float32)
 
 
 def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
