@@ -65,3 +65,11 @@ def add_root_option(parser: Any) -> None:
     parser.add_argument("--root", metavar="PRIM_PATH",
                         help="USD: read the animated meshes under this prim (default: the "
                              "default prim)")
+
+
+def add_compression_option(parser: Any, default: str | None, default_help: str) -> None:
+    """``--compression {auto,none,quantize,meshopt}``: glTF geometry compression."""
+    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
+                        default=default,
+                        help=f"glTF geometry compression ({default_help}); meshopt needs a "
+                             "meshopt decoder in the engine")

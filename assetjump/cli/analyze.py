@@ -14,17 +14,15 @@ HELP = "analyse an animation (PCA, jump map, loop table) and write the analysis 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from ..analysis import STAGE_OPTIONS
-    from ._options import _value, add_dataclass_options, add_root_option
+    from ._options import _value, add_compression_option, add_dataclass_options, add_root_option
 
     parser.add_argument("file", help="animation file (USD, glTF, npz)")
     parser.add_argument("-o", "--output", required=True, metavar="ANALYSIS",
                         help="analysis asset: .usda .usdc .usdz .gltf .glb or .npz")
-    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
-                        default="auto",
-                        help="glTF geometry compression (default auto: quantize for .glb, "
-                             "none for .gltf); meshopt needs a meshopt decoder in the engine")
+    add_compression_option(parser, "auto", "auto: quantize for .glb, none for .gltf")
     src = parser.add_argument_group("input")
-    src.add_argument("--mesh", help="mesh prim path / glTF mesh or node (default: first animated)")
+    src.add_argument("--mesh", help="read only this mesh: prim path / glTF mesh or node "
+                     "(default: every animated mesh)")
     add_root_option(src)
     src.add_argument("--clip", action="append", help="clip(s) to read (repeatable)")
     src.add_argument("--fps", type=float, help="sampling rate for non-uniform keyframes")

@@ -13,6 +13,8 @@ def _blend(text: str) -> int | str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ._options import add_compression_option
+
     parser.add_argument("analysis", help="analysis asset written by `assetjump analyze`")
     parser.add_argument("-o", "--output", required=True, metavar="OUT",
                         help="sequence: .glb .gltf .usda .usdc .usdz (format by suffix)")
@@ -37,10 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="portable PCG32 (same walk in JavaScript) or numpy's generator")
     parser.add_argument("--bake", choices=("weights", "points"), default="weights",
                         help="store blend-shape / morph weights (compact) or baked points")
-    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
-                        default="none",
-                        help="glTF geometry compression (auto: quantize for .glb); meshopt "
-                             "needs a meshopt decoder in the engine")
+    add_compression_option(parser, "none", "auto: quantize for .glb")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -15,12 +15,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE",
                         help="TOML or JSON options (keys of assetjump.pipeline.DEFAULT_OPTIONS)")
     parser.add_argument("--seed", type=int, help="random seed (overrides the config)")
-    parser.add_argument("--compression", choices=("auto", "none", "quantize", "meshopt"),
-                        help="glTF geometry compression of the GLB/glTF outputs (overrides "
-                             "the config's compression; default auto: quantize for .glb)")
-    parser.add_argument("--mesh", help="read only this mesh (prim path / glTF mesh or node)")
-    from ._options import add_root_option
+    from ._options import add_compression_option, add_root_option
 
+    add_compression_option(parser, None, "of the GLB/glTF outputs, overrides the config's "
+                           "compression; default auto: quantize for .glb")
+    parser.add_argument("--mesh", help="read only this mesh (prim path / glTF mesh or node)")
     add_root_option(parser)
 
 
