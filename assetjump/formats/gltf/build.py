@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "Builder", "Carrier", "f32_json", "f32_list"]
+__all__ = ["ARRAY_BUFFER", "ELEMENT_ARRAY_BUFFER", "Builder", "Carrier", "f32_json", "f32_list",
+           "unit_vectors"]
 
 ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
@@ -41,6 +42,15 @@ def f32_json(a: np.ndarray) -> list[float]:
     """
     return [float(f"{v:.9g}") for v in np.asarray(a, np.float32).astype(np.float64).ravel()
             .tolist()]
+
+
+def unit_vectors(v: np.ndarray, dtype: Any = np.float32) -> np.ndarray:
+    """Rows of ``v`` (..., 3) scaled to unit length in ``dtype``; a zero row becomes
+    (0, 0, 1) (glTF normals must be unit vectors)."""
+    v = np.asarray(v, np.float64)
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    ok = n > 1e-12
+    return np.where(ok, v / np.where(ok, n, 1.0), np.array([0.0, 0.0, 1.0])).astype(dtype)
 
 
 class Builder:

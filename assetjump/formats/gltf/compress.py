@@ -48,7 +48,7 @@ import numpy as np
 
 from ...errors import WriteError
 from .accessors import COMPONENT_DTYPES, TYPE_SIZES, Document
-from .build import ARRAY_BUFFER, Builder
+from .build import ARRAY_BUFFER, Builder, unit_vectors
 from .extras import BINARY, analysis_node
 from .skin import quat_to_matrix
 
@@ -144,11 +144,6 @@ def octahedral_encode(normals: np.ndarray) -> np.ndarray:
     out[:, 1] = np.rint(v * _I8).astype(np.int8)
     out[:, 2] = 127
     return out
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.where(n > 1e-12, v / np.where(n > 1e-12, n, 1.0), np.array([0.0, 0.0, 1.0]))
 
 
 def _node_ok(doc: Document, ni: int, node: dict[str, Any], users: dict[int, int]) -> bool:
@@ -376,7 +371,7 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a
         else:
             decoded_base[id(p)] = b
         if "NORMAL" in attrs:
-            nrm = _unit(doc.accessor(attrs["NORMAL"]).astype(np.float64))
+            nrm = unit_vectors(doc.accessor(attrs["NORMAL"]), np.float64)
             streams[attrs["NORMAL"]] = _Stream(_q(nrm, np.int8, _I8, 4), 3,
                                                normalized=True, target=ARRAY_BUFFER,
                                                minmax=False, filt="OCTAHEDRAL")

@@ -29,7 +29,7 @@ from ...animation import Animation, Part, Topology, vertex_normals
 from ...errors import ReadError, WriteError
 from . import skin as sk
 from .accessors import Document, load_document, resolve_uri
-from .build import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, Builder, Carrier, f32_json
+from .build import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, Builder, Carrier, f32_json, unit_vectors
 from .codecs import DRACO, MESHOPT
 from .extras import (
     FORMAT_VERSION,
@@ -49,15 +49,6 @@ from .extras import (
 MAX_POINT_BAKE_KEYS = 1 << 26
 
 log = logging.getLogger("assetjump.formats.gltf")
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    v = np.asarray(v, np.float64)
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    out = np.where(n > 1e-12, v / np.where(n > 1e-12, n, 1.0), 0.0)
-    bad = (n[..., 0] <= 1e-12)
-    out[bad] = (0.0, 0.0, 1.0)
-    return out.astype(np.float32)
 
 
 def _doc(name: str) -> dict[str, Any]:
@@ -195,12 +186,12 @@ def _analysis_arrays(an: Any, offset: np.ndarray, scale: np.ndarray
         # scaling each vertex's deltas by the base's 1 / |a| keeps that sum parallel to the
         # analysed normal for every weight (unscaled, Matt's normals were 43 degrees off)
         inv = _normal_scale(a)
-        base_n = _unit(a)
+        base_n = unit_vectors(a)
         tnrm = (no * scale[:, None, None] * inv[None, :, None]).astype(np.float32)
     else:
         topo = an.topology
         base_n = vertex_normals(base.astype(np.float32), topo)
-        base_n = _unit(base_n)
+        base_n = unit_vectors(base_n)
         tnrm = None
     return base.astype(np.float32), base_n, tpos.astype(np.float32), tnrm
 
@@ -273,7 +264,7 @@ def _write_sequence(seq: Any, path: Path, binary: bool, bake: str) -> _Built:
         if an.normal_mean is not None and an.normal_offsets is not None:
             c, n = an.n_components, an.n_points
             flat = np.asarray(seq.weights, np.float32) @ an.normal_offsets.reshape(c, n * 3)
-            nrm = _unit(flat.reshape(-1, n, 3) + an.normal_mean)
+            nrm = unit_vectors(flat.reshape(-1, n, 3) + an.normal_mean)
         anim = Animation(pts, an.topology.face_vertex_counts, an.topology.face_vertex_indices,
                          frame_rate=seq.frame_rate, normals=nrm, name=f"{an.name}_sequence",
                          metadata=dict(an.metadata), parts=an.parts)
@@ -303,9 +294,9 @@ def _write_points(anim: Animation, path: Path, binary: bool,
     pts = anim.points
     nrm = anim.normals_or_computed()
     base = pts[0]
-    base_n = _unit(nrm[0])
+    base_n = unit_vectors(nrm[0])
     morph = _Morph(anim.name, base, base_n, pts[1:] - base,
-                   (_unit(nrm[1:]) - base_n).astype(np.float32) if n_t else None,
+                   (unit_vectors(nrm[1:]) - base_n).astype(np.float32) if n_t else None,
                    anim.topology, [f"frame_{i}" for i in range(1, n)], np.zeros(n_t))
     closing = bool(extra and extra.get("closingKey"))
     tracks = []
