@@ -54,7 +54,7 @@ REAL = (
 )
 
 
-def inputs(only: str | None, clips: bool):
+def inputs(clips: bool):
     """(label, thunk returning an Animation) for every case."""
     for name, make in quality_cases().items():
         yield f"synthetic {name}", make
@@ -63,13 +63,16 @@ def inputs(only: str | None, clips: bool):
         if not path.is_file():
             yield rel, FileNotFoundError(f"{path} missing (needs ../shared/data)")
             continue
-        yield rel, (lambda p=path: aj.read(p))
         if not clips:
+            yield rel, (lambda p=path: aj.read(p))
             continue
-        try:
-            names = [c.name for c in aj.read(path).clips]
-        except AssetJumpError:
-            names = []
+        try:  # one read gives the whole asset and its clip names
+            whole = aj.read(path)
+        except AssetJumpError as exc:
+            yield rel, exc
+            continue
+        yield rel, (lambda a=whole: a)
+        names = [c.name for c in whole.clips]
         if len(names) > 1:
             for c in names:
                 yield f"{rel} [{c}]", (lambda p=path, c=c: aj.read(p, clip=c))
@@ -101,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.disable(logging.WARNING)
     warnings.simplefilter("ignore")
     results = []
-    for label, make in inputs(args.only, not args.no_clips):
+    for label, make in inputs(not args.no_clips):
         if args.only and args.only not in label:
             continue
         res = run_one(label, make)
