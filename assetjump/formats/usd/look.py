@@ -203,23 +203,29 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
     return tuple(looks) if meaningful else ()
 
 
-def _display_color(path: Path, prim: Any, part: Part, counts: np.ndarray
+def _colour_primvar(found: Any, counts: np.ndarray, part: Part, what: str, path: Path
+                    ) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """A flattened colour primvar as (constant rgb (3,) or None, rgba per point or corner
+    (n, 4) or None, "point" or "corner")."""
+    spread = _spread(found[0], found[1], counts, part.n_points, what, path)
+    if spread is None:
+        return found[0][0], None, "point"
+    return None, np.concatenate([spread[0], np.ones((spread[0].shape[0], 1))], 1), spread[1]
+
+
+def _display_color(path: Path, prim: Any, part: Part, counts: np.ndarray, found: Any
                    ) -> tuple[np.ndarray, np.ndarray | None, str]:
-    """(constant factor (4,), per-point/corner colours (n, 4) or None, per)."""
+    """(constant factor (4,), per-point/corner colours (n, 4) or None, per) from the
+    flattened ``displayColor`` ``found`` and the prim's ``displayOpacity``."""
     where = str(prim.GetPath())
     factor = np.ones(4, np.float32)
     colors: np.ndarray | None = None
     per = "point"
-    found = _primvar(prim, "displayColor")
     opacity = _primvar(prim, "displayOpacity")
     if found is not None and found[0].shape[1] == 3 and found[0].shape[0]:
-        spread = _spread(found[0], found[1], counts, part.n_points, where + ".displayColor",
-                         path)
-        if spread is None:
-            factor[:3] = found[0][0]
-        else:
-            colors = np.concatenate([spread[0], np.ones((spread[0].shape[0], 1))], 1)
-            per = spread[1]
+        rgb, colors, per = _colour_primvar(found, counts, part, where + ".displayColor", path)
+        if rgb is not None:
+            factor[:3] = rgb
     if opacity is not None and opacity[0].shape[1] == 1 and opacity[0].shape[0]:
         spread = _spread(opacity[0], opacity[1], counts, part.n_points,
                          where + ".displayOpacity", path)
@@ -235,9 +241,10 @@ def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
     where = str(prim.GetPath())
     shader = _surface(prim)
     if shader is None:
-        if _primvar(prim, "displayColor") is None:
+        found = _primvar(prim, "displayColor")
+        if found is None:
             return PartLook(part.name), False
-        factor, colors, per = _display_color(path, prim, part, counts)
+        factor, colors, per = _display_color(path, prim, part, counts, found)
         return PartLook(part.name, factor, colors=colors, colors_per=per), True
     factor = np.ones(4, np.float32)
     factor[:3] = 0.18  # UsdPreviewSurface's diffuseColor fallback
@@ -260,13 +267,10 @@ def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
             varname = str(_earliest(name.GetAttr())) if name else ""
             found = _primvar(prim, varname) if varname else None
             if found is not None and found[0].shape[1] == 3:
-                spread = _spread(found[0], found[1], counts, part.n_points,
-                                 f"{where}.{varname}", path)
-                if spread is None:
-                    factor[:3] = found[0][0]
-                else:
-                    colors = np.concatenate([spread[0], np.ones((spread[0].shape[0], 1))], 1)
-                    colors_per = spread[1]
+                rgb, colors, colors_per = _colour_primvar(found, counts, part,
+                                                          f"{where}.{varname}", path)
+                if rgb is not None:
+                    factor[:3] = rgb
     mode, cutoff = "OPAQUE", 0.5
     opacity = shader.GetInput("opacity")
     value = _earliest(opacity.GetAttr()) if opacity and _connected(opacity) is None else None
