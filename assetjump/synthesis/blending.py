@@ -66,7 +66,7 @@ import numpy as np
 __all__ = [
     "BLEND_MODES", "HOLD_SECONDS", "HOLD_SPREAD", "alpha", "assemble", "blend_lengths",
     "blend_weights", "distances", "ease", "holds", "jump_distances", "landing_anchor",
-    "mean_step", "old_weights",
+    "natural_steps", "old_weights",
 ]
 
 BLEND_MODES = ("crossfade", "freeze")
@@ -95,16 +95,14 @@ def distances(w64: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(acc)
 
 
-def mean_step(w64: np.ndarray, natural: np.ndarray) -> float:
-    """Mean distance ``s`` of natural steps ``f -> f+1`` (``natural[f]`` True).
-
-    Returns 0.0 when there are no natural steps.
-    """
+def natural_steps(w64: np.ndarray, natural: np.ndarray) -> tuple[float, float]:
+    """Mean distance ``s`` and largest distance of natural steps ``f -> f+1``
+    (``natural[f]`` True); (0.0, 0.0) when there are none."""
     src = np.flatnonzero(natural)
     if src.size == 0:
-        return 0.0
+        return 0.0, 0.0
     d = distances(w64, src + 1, src)
-    return float(np.cumsum(d)[-1] / src.size)
+    return float(np.cumsum(d)[-1] / src.size), float(d.max())
 
 
 def landing_anchor(dst: np.ndarray, natural: np.ndarray) -> np.ndarray:

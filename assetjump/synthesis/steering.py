@@ -163,7 +163,7 @@ def landings(base: Any, goal_range: tuple[int, int], blend: Any, mode: str,
     """
     from . import blending
 
-    rows = np.repeat(np.arange(base.l), np.diff(base.indptr))
+    rows = base.entry_rows
     j = base.indices
     nat = (j == rows + 1) & base.natural[rows]
     b = np.zeros(j.shape[0], np.int64)
@@ -209,7 +209,7 @@ def cost_to_go(base: Any, goal: np.ndarray, landing: np.ndarray | None = None,
         w = np.maximum(base.costs, 0.0) + STEP
         g = sparse.csr_matrix((w, base.indices, base.indptr), shape=(l, l))
     else:
-        rows = np.repeat(np.arange(l), np.diff(base.indptr))
+        rows = base.entry_rows
         ex, plain = _detour(base, landing)
         r = np.concatenate([rows, rows[ex]])
         c = np.concatenate([landing, base.indices[ex]])
@@ -248,7 +248,7 @@ def target_table(base: Any, name: str, target: tuple[int, ...], blend: Any, mode
     entry_score[ex] = np.minimum(entry_score[ex], plain + togo[base.indices[ex]])
     tg_rows: list[Any] = [None] * l
     pr_rows: list[Any] = [None] * l
-    rows = np.repeat(np.arange(l), np.diff(base.indptr))
+    rows = base.entry_rows
     # per row the lowest score, first in index order on ties (one sort for all rows)
     order = np.lexsort((np.arange(rows.shape[0]), entry_score, rows))
     stays = in_g[rows] & in_g[base.indices]

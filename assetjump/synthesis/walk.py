@@ -85,6 +85,7 @@ import weakref
 from bisect import bisect_left, bisect_right
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from functools import cached_property
 from itertools import accumulate, chain
 from typing import Any, NamedTuple
 
@@ -153,6 +154,13 @@ class WalkBase:
     top: float = 0.0
     far_cap: int = 0
     tables: dict[Any, Any] = field(default_factory=dict)
+
+    @cached_property
+    def entry_rows(self) -> np.ndarray:
+        """Source frame (row) of every CSR entry, int64 (nnz,); read only."""
+        rows = np.repeat(np.arange(self.l, dtype=np.int64), np.diff(self.indptr))
+        rows.setflags(write=False)
+        return rows
 
     def row(self, f: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Targets, probabilities and costs of row ``f``."""
@@ -236,9 +244,7 @@ def _build_base(analysis: Analysis) -> WalkBase:
         if natural[f]:
             navail[f] = navail[f + 1] + 1
     w64 = analysis.weights.astype(np.float64)
-    step = blending.mean_step(w64, natural)
-    src = np.flatnonzero(natural)
-    top = float(blending.distances(w64, src + 1, src).max()) if src.size else 0.0
+    step, top = blending.natural_steps(w64, natural)
     far_cap = int(np.floor(float(analysis.frame_rate) + 0.5))
     return WalkBase(l, keep, indptr, indices, probs, costs, natural, navail, w64,
                     step, clip_of, top, far_cap)
@@ -334,7 +340,7 @@ def build_table(base: WalkBase, row_targets: list[np.ndarray | None],
 
 def _entry_costs(base: WalkBase, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Base costs of arbitrary kept edges ``src -> dst`` (inf when not an entry)."""
-    rows = np.repeat(np.arange(base.l, dtype=np.int64), np.diff(base.indptr))
+    rows = base.entry_rows
     keys = rows * base.l + base.indices  # sorted: CSR rows in order, sorted indices
     want = np.asarray(src, np.int64) * base.l + np.asarray(dst, np.int64)
     at = np.minimum(np.searchsorted(keys, want), max(keys.shape[0] - 1, 0))
@@ -371,7 +377,7 @@ def smooth_entries(base: WalkBase) -> np.ndarray:
     Addition (issue 19): such jumps show two unlike poses at once for their whole blend
     (ghosting) and were taken by choice, not by need.
     """
-    rows = np.repeat(np.arange(base.l, dtype=np.int64), np.diff(base.indptr))
+    rows = base.entry_rows
     j = base.indices
     d = blending.jump_distances(base.w64, base.navail, base.natural, rows, j)
     near = d <= base.top
