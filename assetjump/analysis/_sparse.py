@@ -304,7 +304,14 @@ def jump_map(
     """
     from scipy.sparse.csgraph import connected_components
 
-    from .deadends import _largest, _reaches, motion_arc, near_transitions, stochastic_csr
+    from .deadends import (
+        _largest,
+        _reaches,
+        bridge_sources,
+        motion_arc,
+        near_transitions,
+        stochastic_csr,
+    )
 
     l = weights.shape[0]
     w = np.ascontiguousarray(weights, dtype=np.float64)
@@ -466,8 +473,7 @@ def jump_map(
         ar, ac = kr.astype(np.int64), kc.astype(np.int64)
         av, acost = kd / sums[kr], kcost.astype(np.float64)
         if de_options.dead_ends == "future-cost" and de_options.connect:
-            lead = (np.arange(l) - segments.bounds[segments.label, 0] >= de_options.bridge_lead
-                    if de_options.bridge_lead > 0 else None)
+            lead = bridge_sources(segments, de_options.bridge_lead)
             g = jm
             for _ in range(l):
                 n, labels = connected_components(g, directed=True, connection="strong")

@@ -480,6 +480,14 @@ def _largest(labels: np.ndarray, n: int) -> int:
     return int(np.lexsort((first, -sizes))[0])
 
 
+def bridge_sources(segments: Any, lead: int) -> np.ndarray | None:
+    """Frames at least ``lead`` frames into their clip, bool (l,): where bridges leave
+    (a walk blending into a clip never stands on its first frames); None for no rule."""
+    if segments is None or lead <= 0:
+        return None
+    return np.arange(segments.n_frames) - segments.bounds[segments.label, 0] >= lead
+
+
 def bridge(jump_map: Any, scores: np.ndarray, costs: np.ndarray,
            sources: np.ndarray | None = None) -> tuple[Any, list[list[Any]]]:
     """Add the cheapest transitions that make a jump map strongly connected.
@@ -607,10 +615,7 @@ def restrict(
                     "dropped_frames": [], "redirected_frames": [], "removed_transitions": 0}
     bridges: list[list[Any]] = []
     if opts.dead_ends == "future-cost" and opts.connect:
-        lead = None
-        if segments is not None and opts.bridge_lead > 0:
-            lead = np.arange(l) - segments.bounds[segments.label, 0] >= opts.bridge_lead
-        jm, bridges = bridge(jm, scores, costs, lead)
+        jm, bridges = bridge(jm, scores, costs, bridge_sources(segments, opts.bridge_lead))
     n, labels = connected_components(jm, directed=True, connection="strong")
     sizes = np.bincount(labels, minlength=n)
     best = _largest(labels, n)
