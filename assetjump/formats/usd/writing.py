@@ -334,7 +334,20 @@ def _analysis_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -> No
     _set_aj(root, "errors", _dumps(an.errors))
     _set_aj(root, "diagnostics", _dumps(an.diagnostics))
     _set_aj(root, "metadata", _dumps({k: v for k, v in an.metadata.items() if k != "source"}))
-    _set_aj(root, "parts", _dumps([p.to_json() for p in an.parts]))
+    _parts_attr(root, an.parts)
+
+
+def _parts_attr(root: Any, parts: Any) -> None:
+    _set_aj(root, "parts", _dumps([p.to_json() for p in parts]))
+
+
+def _weight_remap_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -> None:
+    """What a sequence baked as weights needs to be read back: the component count, the
+    mean and the [0, 1] remap of its weights."""
+    _set_aj(root, "nComponents", an.n_components)
+    _set_aj(root, "mean", an.mean)
+    _set_aj(root, "weightOffsets", lo)
+    _set_aj(root, "weightScales", scale)
 
 
 def _conservative_bounds(rest: np.ndarray, offsets: np.ndarray,
@@ -509,11 +522,8 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights",
 
             def author(w: _layering.Written) -> None:
                 _sequence_attrs(w.root, seq, bake)
-                _set_aj(w.root, "nComponents", an.n_components)
-                _set_aj(w.root, "mean", an.mean)
-                _set_aj(w.root, "weightOffsets", lo)
-                _set_aj(w.root, "weightScales", scale)
-                _set_aj(w.root, "parts", _dumps([p.to_json() for p in an.parts]))
+                _weight_remap_attrs(w.root, an, lo, scale)
+                _parts_attr(w.root, an.parts)
                 _author_parts(w, an.parts, shapes)
 
             _layering.layer_over(path, src, tc, seq.frame_rate, layer_data, shapes.names,
@@ -522,7 +532,7 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights",
         else:
             def author_points(w: _layering.Written) -> None:
                 _sequence_attrs(w.root, seq, bake)
-                _set_aj(w.root, "parts", _dumps([p.to_json() for p in an.parts]))
+                _parts_attr(w.root, an.parts)
                 _set_aj(w.root, "partMeshes", [str(m.GetPath()) for m in w.meshes])
                 _sample_meshes([(m, p.point_start, p.point_stop)
                                 for p, m in zip(an.parts, w.meshes)], tc,
@@ -538,10 +548,7 @@ def write_sequence(seq: Any, path: Path, *, bake: str = "weights",
             root = _stage_setup(stage, name, "SkelRoot", tc, seq.frame_rate, meta, layer_data)
             root.AddAppliedSchema(SCHEMA_NAME)  # works with or without the plugin
             _sequence_attrs(root, seq, bake)
-            _set_aj(root, "nComponents", an.n_components)
-            _set_aj(root, "mean", an.mean)
-            _set_aj(root, "weightOffsets", lo)
-            _set_aj(root, "weightScales", scale)
+            _weight_remap_attrs(root, an, lo, scale)
             _skel_asset(stage, root, an, lo, scale, unit_weights(seq.weights, lo, scale), tc)
         else:
             root = _stage_setup(stage, name, "Xform", tc, seq.frame_rate, meta, layer_data)
