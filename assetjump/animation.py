@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from .errors import AnimationError
-from .look import PartLook
+from .look import PartLook, Scenery
 
 __all__ = ["Animation", "Clip", "Part", "Topology", "vertex_normals"]
 
@@ -319,6 +319,12 @@ class Animation:
         order; empty when unknown (renderers then draw a neutral grey). Filled by the
         readers from the asset's materials; not stored by writers (the written assets keep
         the source's own materials).
+    scenery : Scenery, optional
+        The asset's meshes that are not parts (:class:`~assetjump.look.Scenery`: a
+        truck's body under its animated wheels, a static ground), read on first use, in
+        the same space as ``points``; contact sheets draw them in every frame. Filled by
+        the readers; None when unknown. Not stored by writers (the written assets keep
+        the source's other meshes).
 
     All arrays are stored read-only. Construction validates shapes, dtypes, finite values,
     strictly increasing times and topology index ranges, raising :class:`AnimationError`
@@ -338,6 +344,7 @@ class Animation:
     velocities: np.ndarray | None = None
     parts: tuple[Part, ...] = ()
     looks: tuple[PartLook, ...] = ()
+    scenery: Scenery | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -437,6 +444,8 @@ class Animation:
         set_(self, "clips", clips)
         set_(self, "parts", check_parts(self.parts, n_points, counts.shape[0]))
         set_(self, "looks", check_looks(self.looks, self.part_ranges(), counts))
+        if self.scenery is not None and not isinstance(self.scenery, Scenery):
+            raise AnimationError(f"scenery: expected Scenery, got {type(self.scenery).__name__}")
         set_(self, "name", str(self.name))
         set_(self, "metadata", dict(self.metadata))
 

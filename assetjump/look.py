@@ -13,6 +13,11 @@ Conventions
   grows downwards (USD's ``st`` is converted by its reader: ``v = 1 - t``).
 - Texture pixels are decoded to RGBA as stored (sRGB-encoded for a colour texture;
   :attr:`Texture.srgb` says so): uint8 (0..255) for 8-bit images, else float32 in [0, 1].
+
+The asset's meshes that are not parts (a truck's body under its animated wheels, a static
+ground) travel beside the parts as :class:`Scenery`: a handle whose :meth:`Scenery.meshes`
+reads them (world positions, faces, normals, part table and looks) on first use, so an
+animation that is never drawn pays nothing for them.
 """
 
 from __future__ import annotations
@@ -20,13 +25,16 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import AnimationError
 
-__all__ = ["WRAPS", "PartLook", "Texture"]
+if TYPE_CHECKING:
+    from .animation import Part
+
+__all__ = ["WRAPS", "PartLook", "Scenery", "StaticMeshes", "Texture"]
 
 #: texture wrap modes (glTF sampler wrapS / wrapT, USD UsdUVTexture wrapS / wrapT)
 WRAPS = ("repeat", "mirror", "clamp")
@@ -178,3 +186,98 @@ class PartLook:
             if arr is not None and arr.shape[0] != want:
                 raise AnimationError(f"look of {self.part!r}: {name} has {arr.shape[0]} rows "
                                      f"for {want} {per}s")
+
+
+@dataclass(frozen=True, eq=False)
+class StaticMeshes:
+    """The meshes of an asset that are not parts, in one still point set.
+
+    Parameters
+    ----------
+    points : ndarray of float32, shape (n_points, 3)
+        Positions in the space of the animation they accompany (world space, or the
+        parts' shared local space when the animation is in local space).
+    face_vertex_counts : ndarray of int32, shape (n_faces,)
+    face_vertex_indices : ndarray of int32, shape (sum(face_vertex_counts),)
+        Faces indexing ``points``.
+    normals : ndarray of float32, shape (n_points, 3), optional
+        Authored vertex normals; None to let the renderer compute them.
+    parts : tuple of Part
+        One record per source mesh (glTF node/primitive, USD prim), point and face ranges
+        into the arrays above.
+    looks : tuple of PartLook
+        One per part, or empty (the renderer's neutral colour).
+    """
+
+    points: np.ndarray
+    face_vertex_counts: np.ndarray
+    face_vertex_indices: np.ndarray
+    normals: np.ndarray | None
+    parts: tuple[Part, ...]
+    looks: tuple[PartLook, ...] = ()
+
+    def __post_init__(self) -> None:
+        from .animation import Topology, check_looks, check_parts
+
+        set_ = object.__setattr__
+        pts = np.ascontiguousarray(self.points, np.float32)
+        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
+            raise AnimationError(f"static meshes: points must be finite (n, 3), got "
+                                 f"{pts.shape}")
+        counts = np.ascontiguousarray(self.face_vertex_counts, np.int32).reshape(-1)
+        fvi = np.ascontiguousarray(self.face_vertex_indices, np.int32).reshape(-1)
+        if (counts.size and counts.min() < 3) or int(counts.sum(dtype=np.int64)) != fvi.size \
+                or (fvi.size and (fvi.min() < 0 or int(fvi.max()) >= pts.shape[0])):
+            raise AnimationError("static meshes: faces do not fit the points (counts < 3, "
+                                 "index count or index range)")
+        topo = Topology(counts, fvi)
+        set_(self, "points", pts)
+        set_(self, "face_vertex_counts", counts)
+        set_(self, "face_vertex_indices", fvi)
+        if self.normals is not None:
+            nrm = np.ascontiguousarray(self.normals, np.float32)
+            if nrm.shape != pts.shape or not np.isfinite(nrm).all():
+                raise AnimationError(f"static meshes: normals must be finite {pts.shape}")
+            set_(self, "normals", nrm)
+        set_(self, "parts", check_parts(self.parts, pts.shape[0], topo.n_faces))
+        set_(self, "looks", check_looks(self.looks, self.parts, topo.face_vertex_counts))
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[0])
+
+
+class Scenery:
+    """The asset's still meshes, read when first asked (:class:`StaticMeshes`).
+
+    Parameters
+    ----------
+    name : str
+        Where they come from, for messages ("CesiumMilkTruck.glb").
+    load : callable
+        ``load()`` returns a :class:`StaticMeshes`, or None when the asset has no mesh
+        besides its parts; raises an :class:`~assetjump.errors.AssetJumpError` naming the
+        file when they cannot be read.
+    """
+
+    def __init__(self, name: str, load: Callable[[], StaticMeshes | None]) -> None:
+        self.name = str(name)
+        self._load = load
+        self._lock = threading.Lock()
+        self._done = False
+        self._value: StaticMeshes | None = None
+
+    def meshes(self) -> StaticMeshes | None:
+        """The static meshes (read once, then kept), or None when there are none."""
+        with self._lock:
+            if not self._done:
+                value = self._load()
+                if value is not None and not isinstance(value, StaticMeshes):
+                    raise AnimationError(f"scenery of {self.name}: the loader returned "
+                                         f"{type(value).__name__}, not StaticMeshes")
+                self._value = value if value is not None and value.n_points else None
+                self._done = True
+            return self._value
+
+    def __repr__(self) -> str:
+        return f"Scenery({self.name!r})"

@@ -254,6 +254,7 @@ def analyze(
         parts=animation.parts,
         transition_costs=costs,
         looks=animation.looks,
+        scenery=animation.scenery,
     )
     clock.lap("diagnostics")
     log.info("analysed %s: %d frames x %d points, c=%d, c*=%d, %d transitions, %d loops",

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..animation import Clip, Part, Topology, check_looks, check_parts, whole_part
 from ..errors import AnalysisError, AnimationError
-from ..look import PartLook
+from ..look import PartLook, Scenery
 
 __all__ = ["Analysis", "Loop", "LoopTable", "cycle_frames"]
 
@@ -200,6 +200,10 @@ class Analysis:
         The source animation's :attr:`assetjump.Animation.looks` (one per part, or
         empty), for contact sheets; not stored (written assets keep the source's
         materials, and reading them back fills the looks again).
+    scenery : Scenery, optional
+        The source's meshes that are not parts (:attr:`assetjump.Animation.scenery`),
+        for contact sheets; not stored (written assets keep those meshes, and reading
+        them back fills it again).
     """
 
     mean: np.ndarray
@@ -227,6 +231,7 @@ class Analysis:
     parts: tuple[Part, ...] = ()
     transition_costs: Any = None  # scipy.sparse.csr_matrix, like jump_map
     looks: tuple[PartLook, ...] = ()
+    scenery: Scenery | None = None
 
     def __post_init__(self) -> None:
         from . import jumpmap

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -14,7 +15,7 @@ import numpy as np
 
 from .._version import __version__
 from ..animation import Animation, Clip, Topology, check_looks, vertex_normals
-from ..errors import AnimationError, RenderError
+from ..errors import AnimationError, AssetJumpError, RenderError
 from ._image import write_image
 from ._text import Label, draw_labels, text_width
 from .camera import Camera, fit_camera
@@ -26,7 +27,7 @@ log = logging.getLogger("assetjump.render")
 __all__ = ["contact_sheet", "pick_frames", "render_cells"]
 
 _VIEW_OPTIONS = ("azimuth", "elevation", "fov", "up_axis")
-_SHEET_OPTIONS = ("labels", "title", "threads", "camera", "source_frames", "looks")
+_SHEET_OPTIONS = ("labels", "title", "threads", "camera", "source_frames", "looks", "scenery")
 
 
 def pick_frames(n_frames: int, count: int = 16, frames: Iterable[int] | None = None) -> np.ndarray:
@@ -81,6 +82,9 @@ class _Source:
     source_frames: np.ndarray | None = None
     parts: tuple[Any, ...] = ()
     looks: tuple[Any, ...] = ()
+    scenery: Any = None
+    n_points: int = 0
+    statics: dict[str, int] | None = None
 
     def short_label(self, i: int) -> str:
         """Frame number, and ``>source`` (``>b`` in a blend) for sequences."""
@@ -124,7 +128,7 @@ def _animation_source(anim: Animation) -> _Source:
 
     return _Source("animation", anim.name, anim.n_frames, anim.topology, lo, hi,
                    dict(anim.metadata), geometry, labels, {}, None, anim.part_ranges(),
-                   anim.looks)
+                   anim.looks, anim.scenery, anim.n_points)
 
 
 def _axis_bounds(points: np.ndarray, reduce: Any) -> np.ndarray:
@@ -156,7 +160,8 @@ def _reconstructed_source(analysis: Any, weights: np.ndarray, kind: str,
         return anim.points, nrm
 
     return _Source(kind, analysis.name, int(w.shape[0]), topo, lo, hi, dict(analysis.metadata),
-                   geometry, labels, {}, None, analysis.part_ranges(), analysis.looks)
+                   geometry, labels, {}, None, analysis.part_ranges(), analysis.looks,
+                   analysis.scenery, int(analysis.mean.shape[0]))
 
 
 def _source(obj: Any, source_frames: Any = None) -> _Source:
@@ -256,7 +261,7 @@ def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
         The camera used (fitted once to the bounds of all frames unless given).
     """
     style, view, sheet = _split_options(dict(opts))
-    src = _source(obj, sheet.get("source_frames"))
+    src, sheet = _with_scenery(_source(obj, sheet.get("source_frames")), sheet)
     idx = np.arange(src.n_frames) if frames is None else pick_frames(src.n_frames, 1, frames)
     cells, cam = _render(src, idx, int(size), style, view, sheet)
     return cells, cam
@@ -313,8 +318,65 @@ def _looks(src: _Source, sheet: dict[str, Any]) -> tuple[Any, ...]:
         raise RenderError(f"looks: {exc}") from None
 
 
+def _with_scenery(src: _Source, sheet: dict[str, Any]) -> tuple[_Source, dict[str, Any]]:
+    """``src`` with the asset's still meshes (:attr:`Animation.scenery`) appended to every
+    frame: their points after the animated ones, their faces, parts and looks after the
+    parts', their bounds in the framing. The sheet options come back with ``looks``
+    resolved (the merged looks are the source's from then on).
+
+    ``scenery=False`` leaves them out; ``looks=()`` draws them plain like the parts.
+    """
+    if not sheet.get("scenery", True) or src.scenery is None:
+        return src, sheet
+    try:
+        st = src.scenery.meshes()
+    except AssetJumpError as exc:
+        raise RenderError(f"scenery of {src.scenery.name}: {exc.message}",
+                          getattr(exc, "path", None)) from None
+    if st is None:
+        return src, sheet
+    looks = _looks(src, sheet)
+    plain = "looks" in sheet and not looks  # looks=(): everything in the style's colour
+    sheet = {k: v for k, v in sheet.items() if k != "looks"}
+    n0 = int(src.n_points)
+    f0 = src.topology.n_faces
+    topo = Topology(np.concatenate([src.topology.face_vertex_counts, st.face_vertex_counts]),
+                    np.concatenate([src.topology.face_vertex_indices,
+                                    st.face_vertex_indices + np.int32(n0)]))
+    parts = tuple(src.parts) + tuple(
+        dataclasses.replace(p, point_start=p.point_start + n0, point_stop=p.point_stop + n0,
+                            face_start=p.face_start + f0, face_stop=p.face_stop + f0)
+        for p in st.parts)
+    if not plain and (looks or st.looks):
+        merged: tuple[Any, ...] = (tuple(looks) or (None,) * len(src.parts)) + (
+            tuple(st.looks) or (None,) * len(st.parts))
+    else:
+        merged = ()
+    lo = np.minimum(src.lo, _axis_bounds(st.points, np.min))
+    hi = np.maximum(src.hi, _axis_bounds(st.points, np.max))
+    still_n = st.normals if st.normals is not None else _normals(
+        st.points, Topology(st.face_vertex_counts, st.face_vertex_indices), lo, hi)
+    still_p = st.points
+    animated = src.geometry
+
+    def geometry(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        pts, nrm = animated(idx)
+        k = pts.shape[0]
+        pts = np.concatenate([pts, np.broadcast_to(still_p, (k, *still_p.shape))], axis=1)
+        if nrm is not None:
+            nrm = np.concatenate([nrm, np.broadcast_to(still_n, (k, *still_n.shape))], axis=1)
+        return pts, nrm
+
+    out = dataclasses.replace(src, topology=topo, lo=lo, hi=hi, geometry=geometry,
+                              parts=parts, looks=merged, scenery=None,
+                              n_points=n0 + st.n_points,
+                              statics={"meshes": len(st.parts), "points": st.n_points})
+    return out, sheet
+
+
 def _look_summary(looks: tuple[Any, ...]) -> dict[str, int]:
     """How many parts the sheet drew with a look, a texture, vertex colours."""
+    looks = tuple(lk for lk in looks if lk is not None)
     return {"parts": len(looks),
             "textured": sum(1 for lk in looks if lk.texture is not None and lk.uv is not None),
             "vertex_colors": sum(1 for lk in looks if lk.colors is not None)}
@@ -386,6 +448,8 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
     show_labels = bool(sheet.get("labels", True))
     show_title = bool(sheet.get("title", True))
     src = _source(obj, sheet.get("source_frames"))
+    n_pts = int(src.topology.face_vertex_indices.max()) + 1 if src.topology.n_faces else 0
+    src, sheet = _with_scenery(src, sheet)
     idx = pick_frames(src.n_frames, count, frames)
     k = idx.size
     if columns is None:
@@ -425,7 +489,6 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
             labels.append(Label(x0 + pad, y0 + size - pad, bottom, max(8, font * 4 // 5),
                                 (0.85, 0.88, 0.95), aligny="bottom"))
     if show_title:
-        n_pts = int(src.topology.face_vertex_indices.max()) + 1 if src.topology.n_faces else 0
         title = f"{src.name}  ({src.kind}, {src.n_frames} frames, {k} shown"
         title += f", {n_pts} points)" if n_pts else ")"
         if text_width(title, font) > width - 2 * gap:
@@ -441,6 +504,8 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         "camera": cam.to_json(), "style": style.to_json(),
         "looks": _look_summary(_looks(src, sheet)),
     }
+    if src.statics:
+        provenance["scenery"] = src.statics
     recorded = sheet.get("source_frames")
     if recorded is None and src.kind == "sequence":
         recorded = obj.source_frames

@@ -143,7 +143,7 @@ def mip_levels(tex: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def build_surface(topology: Topology, parts: Sequence[Part],
-                  looks: Sequence[PartLook]) -> Surface | None:
+                  looks: Sequence[PartLook | None]) -> Surface | None:
     """Per-triangle colouring of a mesh from its parts' looks.
 
     Parameters
@@ -151,8 +151,8 @@ def build_surface(topology: Topology, parts: Sequence[Part],
     topology : Topology
     parts : sequence of Part
         The part table (``part_ranges()``); faces outside every part keep the style colour.
-    looks : sequence of PartLook
-        One per part, in order, or empty.
+    looks : sequence of PartLook or None
+        One per part, in order (None: that part has no look), or empty.
 
     Returns
     -------
@@ -164,7 +164,7 @@ def build_surface(topology: Topology, parts: Sequence[Part],
     RenderError
         A texture that cannot be decoded (the message names it and the part).
     """
-    if not looks:
+    if not looks or all(lk is None for lk in looks):
         return None
     if len(looks) != len(parts):
         raise RenderError(f"looks: {len(looks)} looks for {len(parts)} parts")
@@ -175,13 +175,16 @@ def build_surface(topology: Topology, parts: Sequence[Part],
     tri_start = np.concatenate([[0], np.cumsum(counts - 2)])
     corner_start = np.concatenate([[0], np.cumsum(counts)])
     material = np.full(corner_of.shape[0], -1, np.int32)
-    any_uv = any(lk.uv is not None and lk.texture is not None for lk in looks)
-    any_color = any(lk.colors is not None for lk in looks)
+    any_uv = any(lk is not None and lk.uv is not None and lk.texture is not None
+                 for lk in looks)
+    any_color = any(lk is not None and lk.colors is not None for lk in looks)
     uv_c = np.zeros((n_corners, 2), np.float32) if any_uv else None
     col_c = np.ones((n_corners, 4), np.float32) if any_color else None
     decoded: dict[tuple[int, bool], tuple[np.ndarray, ...]] = {}
     materials: list[Material] = []
     for part, look in zip(parts, looks):
+        if look is None:  # no look (a part beside still meshes that have one)
+            continue
         c0, c1 = int(corner_start[part.face_start]), int(corner_start[part.face_stop])
         t0, t1 = int(tri_start[part.face_start]), int(tri_start[part.face_stop])
         tex = None

@@ -85,5 +85,10 @@ class Sequence:
         """The analysis's part looks (:attr:`assetjump.Animation.looks`)."""
         return self.analysis.looks
 
+    @property
+    def scenery(self) -> Any:
+        """The analysis's still meshes (:attr:`assetjump.Animation.scenery`)."""
+        return self.analysis.scenery
+
     def __len__(self) -> int:
         return self.n_frames

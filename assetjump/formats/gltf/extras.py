@@ -11,7 +11,7 @@ import numpy as np
 
 from ..._json import jsonable
 from ..._version import __version__
-from ...animation import Clip, Topology
+from ...animation import Clip, Part, Topology
 from ...errors import AssetJumpError, ReadError
 from .accessors import DEFAULT_MAX_ELEMENTS, Document, load_document
 from .build import f32_list
@@ -227,7 +227,12 @@ def read_analysis(path: str | os.PathLike[str], *,
         counts, indices = _regroup(b, tris, np.full(tris.shape[0], 3, np.int32),
                                    tris.reshape(-1))
         parts = _parts(b.get("parts", []))
-        from .look import part_looks
+        from .look import part_looks, scenery
+        from .skin import node_parents
+
+        # the analysis parts are the part mesh nodes; the nodes the writer kept beside them
+        # are the source's still meshes
+        part_nodes = (*parts, Part("assetjump", {"node": node_index}, 0, 0, 0, 0))
 
         return Analysis(
             mean=mean.astype(np.float32), eigenframes=eig.astype(np.float32), weights=weights,
@@ -246,6 +251,7 @@ def read_analysis(path: str | os.PathLike[str], *,
             parts=parts,
             transition_costs=tcosts,
             looks=part_looks(doc, parts) if parts else (),
+            scenery=scenery(doc, node_parents(doc), part_nodes),
         )
     except AssetJumpError as exc:
         if isinstance(exc, ReadError):

@@ -20,11 +20,11 @@ import numpy as np
 
 from ...animation import Part
 from ...errors import ReadError
-from ...look import PartLook, Texture
+from ...look import PartLook, Scenery, StaticMeshes, Texture
 from ..images import LazyImage, decode_image
 from .accessors import Document, resolve_uri
 
-__all__ = ["part_looks"]
+__all__ = ["part_looks", "scenery"]
 
 log = logging.getLogger("assetjump.formats.gltf")
 
@@ -223,3 +223,66 @@ def _part_look(doc: Document, part: Part, loaders: dict[int, _ImageLoader]
     cutoff = _numbers(mat.get("alphaCutoff"), 1, (0.5,), f"{mwhere}.alphaCutoff", doc)
     return PartLook(part.name, factor, uv, "point", colors, "point", texture, str(mode),
                     float(cutoff[0]), bool(mat.get("doubleSided", False))), True
+
+
+def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
+            moves: Callable[[int], bool] | None = None) -> Scenery:
+    """The mesh nodes of the default scene that are not parts, as a lazy :class:`Scenery`.
+
+    Parameters
+    ----------
+    doc : Document
+        The document the parts were read from (a source asset, or an analysis / sequence
+        asset, whose still meshes are the source's, kept).
+    parents : ndarray of int64, shape (n_nodes,)
+        :func:`.skin.node_parents` of ``doc``.
+    parts : sequence of Part
+        The parts read; their nodes are left out.
+    moves : callable, optional
+        ``moves(node)`` is True for a node the read clips move although it is not a part
+        (``mesh=`` chose another): it is left out rather than drawn at a pose it does not
+        have in those frames.
+
+    Returns
+    -------
+    Scenery
+        Loads, on first use, every other mesh node at its rest pose in world space (node
+        transforms, default morph weights, skins at the joints' rest transforms), with
+        its authored normals when every such node has them, one Part and look per
+        primitive (:func:`part_looks`).
+    """
+    from . import reading
+
+    part_nodes = {int(p.source["node"]) for p in parts if isinstance(p.source.get("node"), int)}
+
+    def load() -> StaticMeshes | None:
+        nodes = [i for i in reading._scene_mesh_nodes(doc, parents)
+                 if i not in part_nodes and not (moves is not None and moves(i))]
+        sources = []
+        for i in nodes:
+            try:
+                sources.append(reading._source(doc, i))
+            except ReadError as exc:
+                raise reading._part_error(doc, i, exc) from None
+        if not sources:
+            return None
+        n = 0
+        for s in sources:
+            s.point_start = n
+            n += s.n_points
+        doc.check_elements(n * 6, "static meshes")
+        points = np.empty((1, n, 3), np.float32)
+        with_normals = all(s.geo.normals is not None for s in sources)
+        normals = np.empty_like(points) if with_normals else None
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            reading._evaluate_all(doc, parents, sources, [(None, [], np.zeros(1))], "world",
+                                  points, normals, np.float64, False)
+        if not np.isfinite(points).all():
+            raise ReadError("a mesh that is not a part has non-finite positions at rest",
+                            doc.path)
+        counts, indices, static_parts = reading._topology(doc, sources)
+        return StaticMeshes(points[0], counts, indices,
+                            None if normals is None else normals[0], static_parts,
+                            part_looks(doc, static_parts))
+
+    return Scenery(doc.path.name, load)

@@ -554,7 +554,10 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
         ``up_axis`` "Y", ``meters_per_unit`` 1.0, ``skinned``, ``space``, ``clip_times``
         (per clip: name, animation index, start and stop time in seconds),
         ``morph_targets``; ``looks`` from the parts' materials
-        (:func:`.look.part_looks`; textures decoded when first drawn).
+        (:func:`.look.part_looks`; textures decoded when first drawn); ``scenery``, the
+        default scene's other mesh nodes at rest (:func:`.look.scenery`; read when first
+        drawn; None with ``space="local"``, and nodes the read clips move but ``mesh=``
+        left out are not in it).
     """
     p = Path(path)
     if world_space is not None:
@@ -685,12 +688,16 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
     else:
         name = p.stem
     from ...errors import AnimationError
-    from .look import part_looks
+    from .look import part_looks, scenery
 
+    read_clips = [ci for ci, _, _ in plan if ci is not None]
+    # world-space statics cannot sit beside local-space parts
+    statics = scenery(doc, parents, parts, lambda i: any(moved(i)[a] for a in read_clips)
+                      ) if space == "world" else None
     try:
         return Animation(points, counts, indices, times=times, frame_rate=rate,
                          normals=normals, clips=tuple(clips), name=str(name), metadata=meta,
-                         parts=parts, looks=part_looks(doc, parts))
+                         parts=parts, looks=part_looks(doc, parts), scenery=statics)
     except AnimationError as exc:
         raise ReadError(exc.message, p) from None
 
