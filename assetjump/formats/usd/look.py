@@ -22,10 +22,10 @@ import numpy as np
 
 from ...animation import Part
 from ...errors import ReadError
-from ...look import PartLook, Texture
+from ...look import PartLook, Scenery, StaticMeshes, Texture
 from ..images import LazyImage, decode_image
 
-__all__ = ["part_looks"]
+__all__ = ["part_looks", "scenery"]
 
 log = logging.getLogger("assetjump.formats.usd")
 
@@ -325,3 +325,98 @@ def _uv_texture(path: Path, prim: Any, part: Part, counts: np.ndarray, node: Any
         wraps.append(_WRAP.get(str(w_val), "repeat") if w_val is not None else "repeat")
     texture = Texture(f"{asset.path} of {path.name}", files[key], wraps[0], wraps[1])
     return texture, uv, per, scale
+
+
+def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: float,
+            local_to_world: np.ndarray | None = None) -> Scenery:
+    """The ``Mesh`` prims under ``scope`` that are not parts and never move, lazily.
+
+    Parameters
+    ----------
+    path : Path
+        The file read; it is opened again when the meshes are first asked for (no stage
+        is kept alive with the animation).
+    scope : str or None
+        Prim path whose subtree was read (``root=``); None for the default prim.
+    parts : sequence of Part
+        The parts read (``source["prim"]``); left out.
+    time_code : float
+        The first frame's time code: points and transforms are taken there.
+    local_to_world : ndarray of float64, shape (4, 4), optional
+        The parts' shared local-to-world matrix (Gf row-vector convention) when the
+        animation is in local space; the meshes are brought into that space. None when
+        the animation is in world space.
+
+    Returns
+    -------
+    Scenery
+        Every visible, non-guide ``Mesh`` prim (instance proxies included) whose points,
+        transform and skinning do not vary, in world space (or the parts' local space),
+        with its look (:func:`part_looks`) and no normals (the renderer computes them from
+        the faces). Meshes that move but were not read (``mesh=`` chose another) are left
+        out, not drawn at a pose they do not have. Gprims other than ``Mesh`` (Cube,
+        Sphere, curves) are not drawn.
+    """
+    part_prims = {str(p.source.get("prim", "")) for p in parts}
+
+    def load() -> StaticMeshes | None:
+        from pxr import Tf, Usd, UsdGeom
+
+        from .common import open_stage
+        from .reading import _candidates, _scope, _topology
+
+        stage = open_stage(path)
+        try:
+            prim_scope = _scope(path, stage, scope)
+            _, _, still = _candidates(stage, prim_scope)
+            cache = UsdGeom.XformCache(float(time_code))
+            to_local = None if local_to_world is None else np.linalg.inv(local_to_world)
+            chunks, recs = [], []
+            n = f = 0
+            for prim_path in still:
+                if prim_path in part_prims:
+                    continue
+                prim = stage.GetPrimAtPath(prim_path)
+                img = UsdGeom.Imageable(prim)
+                if img.ComputeVisibility(Usd.TimeCode(time_code)) == UsdGeom.Tokens.invisible \
+                        or img.ComputePurpose() in (UsdGeom.Tokens.guide, UsdGeom.Tokens.proxy):
+                    continue
+                mesh = UsdGeom.Mesh(prim)
+                pts = mesh.GetPointsAttr().Get(Usd.TimeCode(time_code))
+                if pts is None or len(pts) == 0:
+                    continue
+                pts = np.asarray(pts, np.float64).reshape(-1, 3)
+                counts, indices = _topology(path, mesh)
+                if indices.size and int(indices.max()) >= pts.shape[0]:
+                    raise ReadError(f"{prim_path}: faceVertexIndices exceed its "
+                                    f"{pts.shape[0]} points", path)
+                m = np.array(cache.GetLocalToWorldTransform(prim), np.float64)
+                if to_local is not None:
+                    m = m @ to_local
+                world = pts @ m[:3, :3] + m[3, :3]
+                recs.append(Part(prim.GetName(), {"prim": prim_path}, n, n + pts.shape[0],
+                                 f, f + counts.size, None))
+                chunks.append((world.astype(np.float32), counts, indices + np.int32(n)))
+                n += pts.shape[0]
+                f += counts.size
+            if not chunks:
+                return None
+            names: dict[str, int] = {}
+            uniq = []
+            for r in recs:  # two meshes of one name under different parents
+                k = names.get(r.name, 0)
+                names[r.name] = k + 1
+                uniq.append(r if not k else Part(f"{r.name}#{k}", r.source, r.point_start,
+                                                 r.point_stop, r.face_start, r.face_stop))
+            counts_all = np.concatenate([c[1] for c in chunks])
+            static_parts = tuple(uniq)
+            return StaticMeshes(np.concatenate([c[0] for c in chunks]), counts_all,
+                                np.concatenate([c[2] for c in chunks]), None, static_parts,
+                                part_looks(path, stage, static_parts, counts_all))
+        except Tf.ErrorException as exc:
+            from .common import tf_message
+
+            raise ReadError(f"USD error while reading the still meshes: {tf_message(exc)}",
+                            path) from None
+
+    return Scenery(path.name, load)

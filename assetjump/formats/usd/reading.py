@@ -621,13 +621,15 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         normals.setflags(write=False)
     name = _get(aj_root, "name") or (first.GetName() if single or scope.IsPseudoRoot()
                                      else scope.GetName())
-    from .look import part_looks
+    from .look import part_looks, scenery
 
     try:
         anim = Animation(points, counts, indices, times=times, frame_rate=tcps,
                          normals=normals, clips=_clips_of(aj_root, tc.size),
                          name=name, metadata=metadata, parts=parts,
-                         looks=part_looks(path, stage, parts, counts))
+                         looks=part_looks(path, stage, parts, counts),
+                         scenery=scenery(path, root, parts, float(tc[0]),
+                                         None if world else m0))
     except AnimationError as exc:
         # Animation checks finiteness anyway; only on failure find the part and time code
         for d in data:
@@ -743,6 +745,25 @@ def read_analysis(path: Path) -> Any:
     return analysis_of_stage(path, open_stage(path))
 
 
+def _analysis_scenery(path: Path, stage: Any, parts: Sequence[Part], meshes: Sequence[Any],
+                      meta: dict[str, Any]) -> Any:
+    """The source's still meshes the analysis layer keeps (:func:`.look.scenery`), in the
+    analysis's space (its recorded ``local_to_world`` when local)."""
+    from .look import scenery
+
+    m = meta.get("local_to_world")
+    try:
+        l2w = (np.asarray(m, np.float64).reshape(4, 4)
+               if meta.get("space") == "local" and m is not None else None)
+    except (TypeError, ValueError):
+        l2w = None
+    if l2w is not None and (not np.isfinite(l2w).all() or abs(np.linalg.det(l2w)) < 1e-300):
+        l2w = None
+    skip = [*parts, *(Part(str(p[0].GetPath()), {"prim": str(p[0].GetPath())}, 0, 0, 0, 0)
+                      for p in meshes if p and p[0])]
+    return scenery(path, None, skip, stage.GetStartTimeCode(), l2w)
+
+
 def analysis_of_stage(path: Path, stage: Any) -> Any:
     """The Analysis stored in an open stage (``path`` names it in errors)."""
     from pxr import Tf, UsdGeom, UsdSkel
@@ -847,6 +868,7 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
             parts=parts,
             transition_costs=costs,
             looks=part_looks(path, stage, parts, counts) if parts else (),
+            scenery=_analysis_scenery(path, stage, parts, meshes, meta),
         )
     except Tf.ErrorException as exc:
         raise ReadError(f"USD error while reading the analysis: {tf_message(exc)}",
