@@ -62,7 +62,11 @@ over "InterpolationTest"
 
 
 def view_of(anim: aj.Animation) -> tuple[np.ndarray, np.ndarray, float]:
+    """A camera framing frame 0 and the still meshes (the sheet draws both)."""
     pts = anim.points[0].astype(np.float64)
+    still = anim.scenery.meshes() if anim.scenery is not None else None
+    if still is not None:
+        pts = np.concatenate([pts, still.points])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     center, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
     eye = center + np.array([0.55, 0.35, 0.75]) * 1.35 * size
@@ -106,8 +110,7 @@ def test_cell_matches_three_js(key, tmp_path):
     ours = cell(anim, cam)
     ct = anim.metadata["clip_times"][0]
     query = (f"eye={','.join(map(str, eye))}&at={','.join(map(str, at))}"
-             f"&near={size / 50}&far={size * 20}&size={SIZE}&unlit=1"
-             f"&nodes={','.join(str(p.source['node']) for p in anim.parts)}")
+             f"&near={size / 50}&far={size * 20}&size={SIZE}&unlit=1&sided=1")
     with serve({"/three/": JS / "node_modules" / "three", "/src/": path.parent}) as base:
         shot = tmp_path / f"{key}.three.png"
         result = render(f"{base}/render_page.html?file=/src/{path.name}"
@@ -117,10 +120,14 @@ def test_cell_matches_three_js(key, tmp_path):
     assert result["textured"] >= 1
     ma, mb = silhouette(theirs), silhouette(ours)
     assert ma.sum() > 300, "the three.js render is empty"
-    # three.js draws only the parts' nodes, as the sheet does (the truck's body stands
-    # still and is no part)
+    # three.js draws the whole scene, as the sheet does (the truck's body stands still
+    # and is no part: it comes from the scenery), culling single-sided back faces
     both = ma & mb
     assert both.sum() > 0.9 * (ma | mb).sum(), (both.sum(), (ma | mb).sum())
+    if anim.scenery is not None and anim.scenery.meshes() is not None:
+        # the parts alone (the sheet before it drew the still meshes) do not match
+        bare = silhouette(cell(anim, cam, scenery=False))
+        assert (ma & bare).sum() < 0.5 * (ma | bare).sum()
     mean_a, mean_b = theirs[both].mean(axis=0), ours[both].mean(axis=0)
     # measured within 0.3 / 255 on every channel (mip-mapped sampling, as WebGL)
     assert np.abs(mean_a - mean_b).max() < 0.02 * 255, (mean_a, mean_b)

@@ -14,7 +14,7 @@ opposite sign: pixel centres on a shared edge are never lost (no cracks).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -228,18 +228,34 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int,
     """Index (into the setup arrays) of the nearest triangle per pixel, -1 where empty,
     and the inverse depth there (float32, 0 where empty).
 
-    Triangles are grouped by the size class of their pixel bounding box, so each group is
-    one dense (triangles x candidate pixels) block evaluated by broadcasting, without
-    per-fragment gathers. ``alpha_test(setup_index, bary)`` (alpha-masked materials)
-    returns which fragments of the triangles flagged ``setup["masked"]`` survive, from
-    their perspective-correct barycentrics (k, 3).
+    ``alpha_test(setup_index, bary)`` (alpha-masked materials) returns which fragments of
+    the triangles flagged ``setup["masked"]`` survive, from their perspective-correct
+    barycentrics (k, 3).
     """
     n_pix = width * height
     zbuf = np.zeros(n_pix, np.float32)  # inverse depth; 0 = infinitely far
     ids = np.full(n_pix, -1, np.int64)
+    for pix, iz, tri in _fragments(setup, width, alpha_test):
+        np.maximum.at(zbuf, pix, iz)
+        win = np.flatnonzero(iz >= _take(zbuf, pix))
+        np.put(ids, _take(pix, win), _take(tri, win))
+    return ids, zbuf
+
+
+def _fragments(setup: dict[str, np.ndarray], width: int,
+               alpha_test: AlphaTest | None = None
+               ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Every covered pixel sample of every setup triangle, a chunk at a time:
+    ``(pixel index int64 (k,), inverse depth float32 (k,), setup index int64 (k,))``.
+
+    Triangles are grouped by the size class of their pixel bounding box, so each group is
+    one dense (triangles x candidate pixels) block evaluated by broadcasting, without
+    per-fragment gathers. Fragments of ``setup["masked"]`` triangles that fail
+    ``alpha_test`` are dropped.
+    """
     n_tri = setup["w"].size
     if n_tri == 0:
-        return ids, zbuf
+        return
     masked = setup.get("masked") if alpha_test is not None else None
     cw, ch = _size_class(setup["w"]), _size_class(setup["h"])
     key = cw * 65536 + ch
@@ -299,10 +315,39 @@ def _visibility(setup: dict[str, np.ndarray], width: int, height: int,
                         if sel.size == 0:
                             continue
             pix = np.take(py, sel) * width + np.take(px, sel)
-            np.maximum.at(zbuf, pix, iz)
-            win = np.flatnonzero(iz >= _take(zbuf, pix))
-            np.put(ids, _take(pix, win), _take(order[a:b], _take(tri, win)))
-    return ids, zbuf
+            yield pix, iz, _take(order[a:b], tri)
+
+
+def _composite_blended(frame: _Frame, setup: dict[str, np.ndarray], zbuf: np.ndarray,
+                       linear: np.ndarray, cover: np.ndarray) -> None:
+    """Composite every blended fragment in front of the opaque image, back to front.
+
+    All fragments of the blended triangles nearer than the opaque surface are sorted per
+    pixel by depth (ties by triangle, so the order is deterministic) and blended with the
+    "over" operator from the farthest to the nearest: each layer's colour times its alpha
+    over what lies behind it, as a depth-sorted engine does, but sorted per pixel
+    rather than per object, so intersecting or interleaved layers come out right too.
+    ``linear`` (n_pix, 3) and ``cover`` (n_pix,) are updated in place.
+    """
+    chunks = [(p[m], z[m], t[m]) for p, z, t in _fragments(setup, frame.big_w)
+              for m in [z > _take(zbuf, p)] if m.any()]
+    if not chunks:
+        return
+    pix = np.concatenate([c[0] for c in chunks])
+    iz = np.concatenate([c[1] for c in chunks])
+    tri = np.concatenate([c[2] for c in chunks])
+    order = np.lexsort((tri, -iz, pix))  # per pixel, nearest first
+    pix, tri = pix[order], tri[order]
+    shade, a = frame.shade(setup, pix, tri)
+    a = np.clip(a, 0.0, 1.0)
+    first = np.concatenate([[True], pix[1:] != pix[:-1]])
+    starts = np.flatnonzero(first)
+    rank = np.arange(pix.size) - np.repeat(starts, np.diff(np.append(starts, pix.size)))
+    for r in range(int(rank.max()), -1, -1):  # each rank holds a pixel at most once
+        sel = np.flatnonzero(rank == r)
+        p, ar = _take(pix, sel), _take(a, sel)[:, None]
+        linear[p] = _take(shade, sel) * ar + _take(linear, p) * (1 - ar)
+        cover[p] = 1 - (1 - _take(cover, p)) * (1 - ar[:, 0])
 
 
 def winding_flipped(points: np.ndarray, triangles: np.ndarray, normals: np.ndarray) -> bool:
@@ -351,8 +396,9 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         base colour (factor x vertex colour x texture at perspective-correct UVs, from the
         mip level of each sample's footprint) replaces
         ``style.color`` on triangles with a material; alpha-masked materials drop
-        fragments below their cutoff, blended ones are composited (the nearest blended
-        layer) over the opaque image.
+        fragments below their cutoff, blended ones are composited over the opaque image
+        (every layer, sorted by depth per pixel, back to front); single-sided materials
+        cull back faces, double-sided ones show them lit from the other side.
 
     Returns
     -------
@@ -402,6 +448,12 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     setup = _tri_setup(screen, tris_v, big_w, big_h, style.backfaces == "cull", flip)
     # index of each setup triangle in the caller's triangle list
     glob = _take(tri_sel, setup["idx"])
+    if surface is not None and surface.material.shape == (tris.shape[0],):
+        # single-sided materials cull their back faces, as engines do (glTF doubleSided)
+        culled = _take(surface.single_sided, glob) & ~setup["front"]
+        if culled.any():
+            setup = _setup_subset(setup, ~culled)
+            glob = _take(tri_sel, setup["idx"])
     alpha_test = None
     blend_setup = None
     if surface is not None:
@@ -420,7 +472,7 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
 
         blend = _take(surface.blended, glob)
         if blend.any():
-            # one transparent layer: the nearest blended surface over the opaque image
+            # blended layers are composited over the opaque image afterwards
             blend_setup = _setup_subset(setup, blend)
             setup = _setup_subset(setup, ~blend)
     ids, zbuf = _visibility(setup, big_w, big_h, alpha_test)
@@ -435,13 +487,7 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         linear[q] = shade
         np.put(cover, q, 1.0)
     if blend_setup is not None:
-        ids_b, zbuf_b = _visibility(blend_setup, big_w, big_h)
-        qb = np.flatnonzero((ids_b >= 0) & (zbuf_b > zbuf))
-        if qb.size:
-            shade, a = frame.shade(blend_setup, qb, _take(ids_b, qb))
-            a = np.clip(a, 0.0, 1.0)[:, None]
-            linear[qb] = shade * a + _take(linear, qb) * (1 - a)
-            np.put(cover, qb, np.maximum(_take(cover, qb), a[:, 0]))
+        _composite_blended(frame, blend_setup, zbuf, linear, cover)
     img = linear.reshape(big_h, big_w, 3)
     alpha = cover.reshape(big_h, big_w)
     if ss > 1:
@@ -538,7 +584,7 @@ class _Frame:
             dwy = (r[:, 1:9:3] * rz).astype(np.float32)
             dbx = (dwx - persp * dwx.sum(axis=1, keepdims=True)) * inv
             dby = (dwy - persp * dwy.sum(axis=1, keepdims=True)) * inv
-            # parts with a look show it on both sides (as their material does)
+            # a double-sided look shows on both sides (single-sided back faces are culled)
             rgb, alpha = _surface_albedo(self.surface, _take(self.tri_sel, setup_idx), persp,
                                          (dbx, dby))
             alpha = np.where(np.isnan(alpha), np.float32(1), alpha)

@@ -42,6 +42,8 @@ class Material:
         UV transform applied before sampling.
     alpha_mode : str
     alpha_cutoff : float
+    double_sided : bool
+        Back faces are drawn (else culled).
     """
 
     factor: np.ndarray
@@ -51,6 +53,7 @@ class Material:
     alpha_mode: str
     alpha_cutoff: float
     levels: tuple[np.ndarray, ...] = ()
+    double_sided: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,6 +92,15 @@ class Surface:
     def blended(self) -> np.ndarray:
         """Triangles of an alpha-``BLEND`` material, bool (n_triangles,)."""
         return self._mode_mask("BLEND")
+
+    @cached_property
+    def single_sided(self) -> np.ndarray:
+        """Triangles whose material culls back faces, bool (n_triangles,) (triangles
+        without a material follow the style's ``backfaces``)."""
+        ids = [i for i, m in enumerate(self.materials) if not m.double_sided]
+        if not ids:
+            return np.zeros(self.material.shape, bool)
+        return np.isin(self.material, ids)
 
     @cached_property
     def cutoffs(self) -> np.ndarray:
@@ -213,7 +225,7 @@ def build_surface(topology: Topology, parts: Sequence[Part],
             look.base_color, tex,
             (texture.wrap_s, texture.wrap_t) if texture is not None else ("repeat", "repeat"),
             texture.transform if texture is not None else np.eye(3, dtype=np.float32),
-            look.alpha_mode, look.alpha_cutoff, levels))
+            look.alpha_mode, look.alpha_cutoff, levels, look.double_sided))
     uv = np.take(uv_c, corner_of, axis=0) if uv_c is not None else None
     color = np.take(col_c, corner_of, axis=0) if col_c is not None else None
     return Surface(material, uv, color, tuple(materials))

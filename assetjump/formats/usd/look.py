@@ -192,6 +192,7 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
             continue
         try:
             look, has_any = _part_look(path, prim, part, counts, files)
+            look = _sided(prim, look)
         except (Tf.ErrorException, ReadError) as exc:
             # the geometry is sound: a broken material costs the part its look, not the read
             reason = exc.message if isinstance(exc, ReadError) else " ".join(str(exc).split())
@@ -201,6 +202,18 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
         looks.append(look)
         meaningful |= has_any
     return tuple(looks) if meaningful else ()
+
+
+def _sided(prim: Any, look: PartLook) -> PartLook:
+    """The look with the gprim's ``doubleSided`` (USD's default: single-sided, back faces
+    culled)."""
+    import dataclasses
+
+    from pxr import UsdGeom
+
+    gprim = UsdGeom.Gprim(prim)
+    value = gprim.GetDoubleSidedAttr().Get() if gprim else None
+    return dataclasses.replace(look, double_sided=True) if value else look
 
 
 def _colour_primvar(found: Any, counts: np.ndarray, part: Part, what: str, path: Path
