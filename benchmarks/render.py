@@ -4,7 +4,10 @@ Run by hand: ``python3 benchmarks/render.py [--repeat 5]``. Prints the best-of-N
 time of ``aj.contact_sheet`` (render + labels + PNG write), its ratio to the 2 s budget,
 the single-thread wall and CPU time and the thread speed-up, the cost of drawing the
 asset's look (the same mesh with a 1024 px texture at per-point UVs, and the real Fox
-from ``../shared/data`` textured against its plain grey sheet, as ratios in this run), and
+from ``../shared/data`` textured against its plain grey sheet, as ratios in this run), the
+cost of the still meshes (the CesiumMilkTruck's body beside its wheels, against
+``scenery=False``) and of alpha blending (the avatar as one BLEND layer at alpha 0.5,
+double-sided, so every layer behind a pixel is composited, against the opaque look), and
 the moderngl path when installed (it is not a dependency; without it that line says so).
 """
 
@@ -104,6 +107,27 @@ def main() -> None:
                      f"ratio to grey {fox_tex / fox_grey:.2f}"),
                     ("Fox sheet, textured, CPU time", fox_tex_cpu,
                      f"ratio to grey CPU {fox_tex_cpu / fox_grey_cpu:.2f}")]
+
+    truck_path = shared / "data" / "gltf" / "CesiumMilkTruck" / "CesiumMilkTruck.glb"
+    if truck_path.is_file():
+        truck = aj.read(truck_path)
+        whole = best(lambda: aj.contact_sheet(truck, out, count=16, size=256, threads=1),
+                     args.repeat, cpu_clock)
+        wheels = best(lambda: aj.contact_sheet(truck, out, count=16, size=256, threads=1,
+                                               scenery=False), args.repeat, cpu_clock)
+        fox_rows += [("truck sheet, wheels only, CPU", wheels, "scenery=False"),
+                     ("truck sheet, whole asset, CPU", whole,
+                      f"ratio to wheels only {whole / wheels:.2f}")]
+    import dataclasses
+
+    opaque = textured.looks[0]
+    glass = dataclasses.replace(textured, looks=(dataclasses.replace(
+        opaque, base_color=np.array([1.0, 0.9, 0.8, 0.5]), alpha_mode="BLEND",
+        double_sided=True),))
+    blend_cpu = best(lambda: aj.contact_sheet(glass, out, count=16, size=256, threads=1),
+                     args.repeat, cpu_clock)
+    fox_rows.append(("contact_sheet, BLEND layers, CPU", blend_cpu,
+                     f"ratio to the opaque textured CPU {blend_cpu / tex_cpu:.2f}"))
 
     import os
 

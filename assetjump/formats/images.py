@@ -1,4 +1,5 @@
-"""Decoding texture images (PNG, JPEG, ... anything OpenImageIO reads) for part looks.
+"""Decoding texture images (PNG, JPEG, ... anything OpenImageIO reads, and KTX2 / Basis
+Universal through ``opengl_basisu``) for part looks.
 
 Readers hand the bytes (a GLB bufferView, a data URI, a usdz member) or a checked file path
 to :func:`decode_image`; the renderer gets float pixels and never sees a file.
@@ -20,8 +21,12 @@ __all__ = ["MAX_IMAGE_PIXELS", "LazyImage", "decode_image"]
 #: largest texture decoded (width x height); bigger images are refused, not allocated
 MAX_IMAGE_PIXELS = 1 << 26
 
-_MAGIC = ((b"\x89PNG", ".png"), (b"\xff\xd8", ".jpg"), (b"RIFF", ".webp"),
-          (b"GIF8", ".gif"), (b"BM", ".bmp"), (b"II*\x00", ".tif"), (b"MM\x00*", ".tif"),
+#: KTX 2.0 file identifier (glTF KHR_texture_basisu images)
+KTX2_MAGIC = b"\xabKTX 20\xbb\r\n\x1a\n"
+
+_MAGIC = ((KTX2_MAGIC[:8], ".ktx2"), (b"\x89PNG", ".png"), (b"\xff\xd8", ".jpg"),
+          (b"RIFF", ".webp"), (b"GIF8", ".gif"), (b"BM", ".bmp"), (b"II*\x00", ".tif"),
+          (b"MM\x00*", ".tif"),
           (b"\x76\x2f\x31\x01", ".exr"))
 
 
@@ -77,6 +82,12 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
     ------
     ReadError
         The image cannot be decoded or is larger than :data:`MAX_IMAGE_PIXELS`.
+    MissingDependencyError
+        A KTX2 / ``.basis`` image and ``opengl_basisu`` is not installed.
+
+    KTX2 and ``.basis`` images (recognised by their signature, or by ``hint`` / the file
+    suffix) are transcoded from their Basis Universal payload (ETC1S or UASTC, the codecs
+    ``KHR_texture_basisu`` allows) to RGBA8, level 0.
     """
     try:
         import OpenImageIO as oiio
@@ -84,6 +95,8 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
         raise MissingDependencyError(f"OpenImageIO is needed to read textures ({exc})") from None
     if data is None and file is None:
         raise ReadError(f"{what}: no image data", source)
+    if _is_basis(data, file, hint):
+        return _decode_basis(source, what, data, file)
     with tempfile.TemporaryDirectory(prefix="assetjump-image-") as tmp:
         if file is None:
             assert data is not None
@@ -126,3 +139,52 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
     if not eight:
         np.clip(out, 0.0, 1.0, out=out)
     return out
+
+
+def _is_basis(data: bytes | memoryview | None, file: Path | None, hint: str) -> bool:
+    if data is not None:
+        head = bytes(data[:12])
+        known = any(head.startswith(magic) for magic, _ in _MAGIC)
+        return head.startswith(KTX2_MAGIC) or (hint in (".ktx2", ".basis") and not known)
+    assert file is not None
+    if file.suffix.lower() in (".ktx2", ".basis"):
+        return True
+    try:
+        with open(file, "rb") as fh:
+            return fh.read(12).startswith(KTX2_MAGIC)
+    except OSError:
+        return False  # OpenImageIO then reports the file
+
+
+def _decode_basis(source: Path, what: str, data: bytes | memoryview | None,
+                  file: Path | None) -> np.ndarray:
+    """A KTX2 / .basis image transcoded to RGBA8, (height, width, 4) uint8."""
+    try:
+        import opengl_basisu as basisu
+    except ImportError:
+        raise MissingDependencyError(
+            f"{source}: {what} is a KTX2 / Basis Universal texture; decoding it needs the "
+            "opengl_basisu package (pip install opengl_basisu)") from None
+    try:
+        if data is not None:
+            raw = bytes(data)
+        else:
+            assert file is not None
+            raw = file.read_bytes()
+    except OSError as exc:
+        raise ReadError(f"{what}: cannot read the image ({exc.strerror or exc})", source) from None
+    try:
+        tex = basisu.open(raw)
+        w, h = int(tex.width), int(tex.height)
+        if w < 1 or h < 1 or w * h > MAX_IMAGE_PIXELS:
+            raise ReadError(f"{what}: image of {w}x{h} pixels refused (limit "
+                            f"{MAX_IMAGE_PIXELS} pixels)", source)
+        img = tex.transcode(basisu.Target.RGBA8)
+        px = np.asarray(img.data, np.uint8).reshape(int(img.height), int(img.width), 4)
+    except (basisu.BasisuError, basisu.UnsupportedError, ValueError) as exc:
+        reason = " ".join(str(exc).split())[:160]
+        raise ReadError(f"{what}: cannot decode the KTX2 / Basis image ({reason})",
+                        source) from None
+    if getattr(tex, "y_flipped", False):  # a .basis flag: rows stored bottom-up
+        px = px[::-1]
+    return np.ascontiguousarray(px)
