@@ -66,6 +66,14 @@ def test_scenery_is_read_on_first_use_only(monkeypatch):
     assert anim.scenery.meshes() is first and len(calls) == n + 1
 
 
+def test_mesh_selection_leaves_out_meshes_the_clips_move():
+    anim = aj.read(truck(), mesh="Wheels")
+    assert [p.name for p in anim.parts] == ["Wheels"]
+    # the body stands still and is drawn; the other wheel turns in these frames but was
+    # not read, so it is left out rather than drawn at rest
+    assert {p.source["node"] for p in anim.scenery.meshes().parts} == {4}
+
+
 def test_local_space_reads_no_world_scenery():
     assert aj.read(truck(), space="local").scenery is None
 

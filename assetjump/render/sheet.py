@@ -250,8 +250,8 @@ def render_cells(obj: Any, frames: np.ndarray | None = None, size: int = 256,
         Cell size in pixels.
     **opts
         :class:`~assetjump.render.raster.Style` fields, and ``azimuth``, ``elevation``,
-        ``fov``, ``up_axis``, ``camera`` (a :class:`Camera`), ``threads``, ``looks``
-        (see :func:`contact_sheet`).
+        ``fov``, ``up_axis``, ``camera`` (a :class:`Camera`), ``threads``, ``looks``,
+        ``scenery`` (see :func:`contact_sheet`).
 
     Returns
     -------
@@ -420,7 +420,8 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
         (default True); ``threads``; ``source_frames`` (int array, one per frame) to
         label an Animation baked from a generated sequence like a Sequence; ``looks``
         (a tuple of :class:`~assetjump.look.PartLook`, one per part) to override the
-        object's own ``looks``, ``()`` for the plain grey style colour.
+        object's own ``looks``, ``()`` for the plain grey style colour (still meshes
+        included); ``scenery`` (default True; False draws the parts alone).
 
     Returns
     -------
@@ -440,7 +441,14 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
     Parts are drawn with their look (``obj.looks``, filled by the readers from the
     asset's materials: base colour factor, vertex colours, base-colour texture at
     perspective-correct UVs, alpha mask and blend) times the style's lighting; parts
-    without a look, and animations without looks, use ``color``.
+    without a look, and animations without looks, use ``color``. Alpha-blended layers
+    are all composited, sorted by depth per pixel, back to front; single-sided materials
+    cull back faces as engines do (double-sided ones show them, lit from their side).
+
+    The asset's other meshes (``obj.scenery``: a truck's body under its rotating wheels,
+    a static ground; for an analysis or sequence asset, the source meshes it kept) are
+    drawn with their own looks in every cell, still, and the camera framing includes
+    them. The provenance records their count and points (``scenery``).
     """
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 16 <= size <= 4096:
         raise RenderError(f"size: expected an integer 16..4096, got {size!r}")
