@@ -297,3 +297,19 @@ def test_blend_over_blend_shows_both():
                                    look((0, 1, 0, 0.5), "BLEND")])
     got = centre(anim)
     assert got[0] > 0.2 and got[1] > 0.4  # the far red layer shows through the green
+
+
+@pytest.mark.parametrize("suffix", ["usda", "usdz"])
+def test_usd_analysis_and_sequence_assets_keep_the_ground(tmp_path, suffix):
+    pytest.importorskip("pxr")
+    path = tmp_path / "ground.usda"
+    path.write_text(GROUND_STAGE)
+    an = aj.analyze(aj.read(path))
+    aj.write(an, tmp_path / f"an.{suffix}")
+    aj.write(aj.generate(an, n_frames=10, seed=1), tmp_path / f"seq.{suffix}")
+    for back in (aj.read_analysis(tmp_path / f"an.{suffix}"),
+                 aj.read(tmp_path / f"seq.{suffix}")):
+        still = back.scenery.meshes()
+        assert [p.name for p in still.parts] == ["Ground"]
+        # the parts' local space (under World's translation), as the parts' points
+        np.testing.assert_allclose(still.points[0], (-5, -1, -5), atol=1e-5)
