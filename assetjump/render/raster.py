@@ -165,8 +165,11 @@ def fan_edge_mask(topology: Topology) -> np.ndarray:
 
 
 def _tri_setup(screen: np.ndarray, tris: np.ndarray, width: int, height: int,
-               cull: bool, flip: bool) -> dict[str, np.ndarray]:
-    """Per-triangle edge coefficients, inverse depths and pixel bounding boxes."""
+               cull: bool | np.ndarray, flip: bool) -> dict[str, np.ndarray]:
+    """Per-triangle edge coefficients, inverse depths and pixel bounding boxes.
+
+    ``cull``: drop back faces of every triangle, or of those where the bool array
+    (one per row of ``tris``) is set."""
     x, y, depth = screen[:, 0], screen[:, 1], screen[:, 2]
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
     xa, xb, xc = np.take(x, a), np.take(x, b), np.take(x, c)
@@ -175,7 +178,9 @@ def _tri_setup(screen: np.ndarray, tris: np.ndarray, width: int, height: int,
     # screen y points down, so counter-clockwise (front, right-handed) triangles have area < 0
     front = (area2 > 0) if flip else (area2 < 0)
     keep = np.abs(area2) > 1e-12
-    if cull:
+    if isinstance(cull, np.ndarray):
+        keep &= front | ~cull
+    elif cull:
         keep &= front
     # elementwise min/max: reductions over a length-3 axis are several times slower
     x0 = np.maximum(np.ceil(np.minimum(np.minimum(xa, xb), xc) - 0.5), 0)
@@ -445,15 +450,14 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         nrm_view = (nrm @ rot.T).astype(np.float32)
         flip = winding_flipped(pts, tris_v, nrm) if flipped is None else bool(flipped)
 
-    setup = _tri_setup(screen, tris_v, big_w, big_h, style.backfaces == "cull", flip)
+    cull: bool | np.ndarray = style.backfaces == "cull"
+    if not cull and surface is not None and surface.material.shape == (tris.shape[0],):
+        # single-sided materials cull their back faces, as engines do (glTF doubleSided)
+        single = _take(surface.single_sided, tri_sel)
+        cull = single if single.any() else False
+    setup = _tri_setup(screen, tris_v, big_w, big_h, cull, flip)
     # index of each setup triangle in the caller's triangle list
     glob = _take(tri_sel, setup["idx"])
-    if surface is not None and surface.material.shape == (tris.shape[0],):
-        # single-sided materials cull their back faces, as engines do (glTF doubleSided)
-        culled = _take(surface.single_sided, glob) & ~setup["front"]
-        if culled.any():
-            setup = _setup_subset(setup, ~culled)
-            glob = _take(tri_sel, setup["idx"])
     alpha_test = None
     blend_setup = None
     if surface is not None:
