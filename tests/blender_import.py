@@ -34,6 +34,11 @@ try:
         keys = [k for k in obj.data.shape_keys.key_blocks
                 if k != obj.data.shape_keys.reference_key]
         for k, w in zip(keys, weights):
+            # the importer widens a key's slider range only to the first key of each
+            # animation (io_scene_gltf2 animation_weight.py, ``coords[1:2]``) and Blender
+            # clamps values to it: widen it as a user must for weights above 1
+            k.slider_min = min(k.slider_min, w)
+            k.slider_max = max(k.slider_max, w)
             k.value = w
     deps = bpy.context.evaluated_depsgraph_get()
 

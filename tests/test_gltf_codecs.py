@@ -157,10 +157,10 @@ def test_compressed_analysis_reads_back(fox_outputs, mode):
     assert (back.transition_costs != an.transition_costs).nnz == 0
     np.testing.assert_array_equal(back.times, an.times)
     np.testing.assert_array_equal(back.loop_table.costs, an.loop_table.costs)
-    # the velocity basis and mean normals within the reported fraction of their largest
-    # value (normalized int8)
+    # the velocity basis within the reported fraction of its largest value (normalized
+    # int8); the mean normals are derived from the mesh (tested below)
     assert 0 < rep["dataRelativeError"] <= 0.5 / 127
-    for key in ("velocity_eigenframes", "velocity_mean", "velocity_weights", "normal_mean"):
+    for key in ("velocity_eigenframes", "velocity_mean", "velocity_weights"):
         a, b = getattr(an, key), getattr(back, key)
         # (plus float32 rounding of the decoded values)
         assert np.abs(b - a).max() <= (rep["dataRelativeError"] + 1e-6) * np.abs(a).max(), key
@@ -175,6 +175,51 @@ def test_compressed_analysis_reads_back(fox_outputs, mode):
                          an.reconstruct_points(an.weights), axis=-1).max()
     assert err <= rep["meshes"][0]["errorBound"] + 1e-4 * diag
     assert err <= 1e-3 * diag
+
+
+def _frame_normals(an) -> np.ndarray:
+    n = an.normal_mean[None].astype(np.float64) + np.einsum(
+        "fk,kvi->fvi", an.weights.astype(np.float64), an.normal_offsets.astype(np.float64))
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def _compact_normal_angles(an, path) -> tuple[np.ndarray, dict]:
+    """Degrees between the analysis' normals and those read back from ``path``, per frame
+    and vertex, and the file's report."""
+    back = aj.read_analysis(path)
+    cos = (_frame_normals(back) * _frame_normals(an)).sum(-1)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1))), path.report
+
+
+@pytest.mark.parametrize("mode", ["quantize", "meshopt"])
+def test_compact_normals_follow_the_analysis(fox_outputs, mode):
+    """Normal deltas larger than int8's [-1, 1] are carried by weights above 1, not
+    clipped (clipped, the Fox's normals were up to 159 degrees off at 45 % of its
+    vertices); the report's angle is what a reader of the file shows, and the mean normals
+    (not stored in compact files) are derived exactly as engines combine the deltas."""
+    an, files = fox_outputs
+    ang, rep = _compact_normal_angles(an, files[mode])
+    assert rep["maxNormalError"] == pytest.approx(ang.max(), abs=0.05)
+    assert ang.max() <= 25.0 and np.percentile(ang, 99) <= 3.0 and ang.mean() <= 1.0
+    from assetjump.formats.gltf.accessors import load_document
+
+    doc = load_document(files[mode])
+    names = {a.get("name") for a in doc.array("accessors")}
+    assert "assetjump.normalMean" not in names and "assetjump.normalScale" in names
+    # the Fox's factors exceed 1: its weight keys are float32 and reach above 1
+    keys = [doc.accessor(an_["samplers"][ch["sampler"]]["output"])
+            for an_ in doc.array("animations") for ch in an_["channels"]
+            if ch["target"]["path"] == "weights"]
+    assert keys and max(float(k.max()) for k in keys) > 1.0
+
+
+def test_compact_normals_of_a_multi_part_character(tmp_path):
+    an = aj.analyze(aj.read(data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb")))
+    for mode in ("quantize", "meshopt"):
+        path = aj.write(an, tmp_path / f"matt.{mode}.glb", compression=mode)
+        ang, rep = _compact_normal_angles(an, path)
+        assert rep["maxNormalError"] == pytest.approx(ang.max(), abs=0.05)
+        assert ang.max() <= 20.0 and np.percentile(ang, 99) <= 3.0, mode
 
 
 def test_compressed_sizes_shrink(fox_outputs):
@@ -409,7 +454,10 @@ def test_blender_imports_quantized_fox(fox_outputs, tmp_path):
     scale = np.asarray(block["weightRemap"]["scale"])
     frame = an.n_frames // 3
     u = (an.weights[frame].astype(np.float64) - offset) / scale
-    assert u.min() >= 0 and u.max() <= 1  # Blender clamps shape keys to [0, 1]
+    # the Fox's normal deltas need weights above 1 (compress._group_factor); Blender clamps
+    # shape keys to slider ranges its importer sets from each animation's first key only
+    # (blender_import.py widens them, as the README tells Blender users to)
+    assert u.max() > 1
     result = _blender_import(path, u, tmp_path)
     assert result["names"] == [f"eigenframe_{k + 1}" for k in range(an.n_components)]
     got = np.array(result["points"])

@@ -209,7 +209,7 @@ def reference_influences(an, block, times, **kw):
         pos = t * fps
         i = int(np.floor(pos))
         f = pos - i
-        out.append(np.clip(((1 - f) * w[i] + f * w[i + 1] - offset) / scale, 0, 1))
+        out.append(((1 - f) * w[i] + f * w[i + 1] - offset) / scale)
     return np.array(out), seq
 
 

@@ -1537,10 +1537,11 @@ export function createPlayer(target, options = {}) {
       frameWeights(base, buf, loopN ? (i + 1) % loopN : i + 1, wb);
       for (let k = 0; k < base.c; k++) wa[k] = (1 - frac) * wa[k] + frac * wb[k];
     }
+    // not clamped to [0, 1]: a compact file's remap may span [0, a_k] with a_k > 1 (normal
+    // deltas larger than their normalized range, see formats/gltf/compress.py)
     for (let k = 0; k < base.c; k++) {
       const u = (wa[k] - offset[k]) / scale[k];
-      const v = u < 0 ? 0 : u > 1 ? 1 : u;
-      for (const influences of parts) influences[first + k] = v;
+      for (const influences of parts) influences[first + k] = u;
     }
     const at = o - buf.offset;
     state.time = time;

@@ -23,7 +23,7 @@ function expected(weights, t) {
   const out = [];
   for (let k = 0; k < c; k++) {
     const w = (1 - f) * weights[i * c + k] + f * weights[(i + 1) * c + k];
-    out.push(Math.min(1, Math.max(0, (w - offset[k]) / scale[k])));
+    out.push((w - offset[k]) / scale[k]);
   }
   return out;
 }

@@ -225,8 +225,9 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
 
 
 def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0,)
-              ) -> tuple[dict[int, _Stream], dict[str, Any]]:
-    """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report).
+              ) -> tuple[dict[int, _Stream], dict[str, Any], dict[int, np.ndarray]]:
+    """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report,
+    a_k per quantized mesh node).
 
     Mesh nodes whose weights come from the same sampler outputs (the parts of one
     analysis) form a group sharing one ``a_k`` per target, since one weight drives target
@@ -265,6 +266,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0
     for ni in mesh_nodes:
         groups.setdefault(root(ni), []).append(ni)
     report: dict[str, Any] = {"meshes": []}
+    factors: dict[int, np.ndarray] = {}
     for members in groups.values():
         info = {ni: _mesh_stats(doc, ni, _node_ok(doc, ni, nodes[ni], users))
                 for ni in members}
@@ -285,6 +287,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0
         for ni in members:
             local, entry, scale = results[ni]
             streams.update(local)
+            factors[ni] = a
             node = nodes[ni]
             _fold_json(node, doc.item("meshes", node["mesh"]), a)
             if info[ni]["with_node"]:
@@ -299,7 +302,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0
     report["meshes"].sort(key=lambda e: e["node"])
     rel = [m["relativeError"] for m in report["meshes"]]
     report["maxRelativeError"] = max(rel, default=0.0)
-    return streams, report
+    return streams, report, factors
 
 
 def _mesh_stats(doc: Document, ni: int, with_node: bool) -> dict[str, Any]:
@@ -332,7 +335,14 @@ def _mesh_stats(doc: Document, ni: int, with_node: bool) -> dict[str, Any]:
 def _group_factor(info: dict[int, dict[str, Any]], coarsen: float) -> np.ndarray:
     """a_k for a group: the smallest factor keeping every part's target positions (int16
     parts) and normal deltas inside [-1, 1], so a small target still spans the int16
-    range; at most 1, so the weights stay inside [0, 1]."""
+    range.
+
+    Below 1 the weight keys stay inside [0, 1] (normalized uint16). Normal deltas are
+    scaled by the base normal's ``1 / |a|`` (see ``writing._analysis_arrays``), which is
+    large where a vertex's normal swings across the animation: there a_k exceeds 1 and the
+    weight keys become float32. Clipping the deltas to [-1, 1] instead turned the Fox's
+    normals up to 159 degrees at 45 % of its vertices (Matt: 42 %).
+    """
     n_t = max(st["n_t"] for st in info.values())
     need = np.zeros(n_t)
     for st in info.values():
@@ -343,7 +353,7 @@ def _group_factor(info: dict[int, dict[str, Any]], coarsen: float) -> np.ndarray
             need = np.maximum(need, st["m_k"] / (st["scale"] * coarsen))
         else:
             need = np.maximum(need, 1.0)  # float targets: nothing to gain from a_k
-    return np.where(need > 0, np.clip(need, 1e-6, 1.0), 1.0)
+    return np.where(need > 0, np.maximum(need, 1e-6), 1.0)
 
 
 def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a: np.ndarray
@@ -404,8 +414,8 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a
                                                      minmax=True)
             nt = st["tnrm"][id(p)][k]
             if nt is not None:
-                streams[t["NORMAL"]] = _Stream(_q(np.clip(nt / a[k], -1, 1), np.int8, _I8, 4),
-                                               3, normalized=True, target=ARRAY_BUFFER,
+                streams[t["NORMAL"]] = _Stream(_q(nt / a[k], np.int8, _I8, 4), 3,
+                                               normalized=True, target=ARRAY_BUFFER,
                                                minmax=False)
         decoded_t[id(p)] = dec
     if n_t:
@@ -501,6 +511,77 @@ def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> float:
     return worst
 
 
+def _keys(doc: Document, ni: int, a: np.ndarray, streams: dict[int, _Stream]
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Every weight key of node ``ni`` and the rest pose: (original u, stored v), each
+    (n_keys + 1, n_targets) float64; v is about ``u * a`` as the engine reads it."""
+    olds = [np.zeros((1, a.size))]
+    news = [np.zeros((1, a.size))]
+    for out in _weights_channels(doc, ni):
+        orig = doc.accessor(out).astype(np.float64).reshape(-1, a.size)
+        s = streams.get(out)
+        olds.append(orig)
+        news.append(s.rows[:, 0].astype(np.float64).reshape(-1, a.size) / _U16
+                    if s is not None and s.normalized else orig * a)
+    return np.concatenate(olds), np.concatenate(news)
+
+
+def _stored_normals(s: _Stream, meshopt: bool) -> np.ndarray:
+    """(n, 3) float64 values an engine reads from a normalized int8 normal stream: meshopt's
+    OCTAHEDRAL filter decoded as ``meshopt_decodeFilterOct`` does (8-bit, unit length)."""
+    rows = s.rows.astype(np.float64)
+    if not (meshopt and s.filter == "OCTAHEDRAL"):
+        return rows[:, :3] / _I8
+    x, y = rows[:, 0] / rows[:, 2], rows[:, 1] / rows[:, 2]
+    z = 1.0 - np.abs(x) - np.abs(y)
+    t = np.maximum(-z, 0.0)
+    x = x - np.where(x >= 0, t, -t)
+    y = y - np.where(y >= 0, t, -t)
+    v = np.stack([x, y, z], axis=1)
+    v = np.rint(v / np.linalg.norm(v, axis=1, keepdims=True) * _I8)
+    return v / _I8
+
+
+def _normal_errors(doc: Document, factors: dict[int, np.ndarray],
+                   streams: dict[int, _Stream], meshopt: bool) -> dict[int, float]:
+    """Largest angle (degrees) between each node's shaded normal as written and as
+    quantized, over every weight key and the rest pose (both normalised, as engines do).
+
+    Vertices whose exact normal vanishes at a key are skipped there (no direction to
+    miss). Nodes without morph normals are left out.
+    """
+    out: dict[int, float] = {}
+    for ni, a in factors.items():
+        prims = doc.item("meshes", doc.array("nodes")[ni]["mesh"])["primitives"]
+        keys: tuple[np.ndarray, np.ndarray] | None = None
+        worst = 0.0
+        for p in prims:
+            attrs, targets = p["attributes"], p.get("targets", [])
+            if "NORMAL" not in attrs or attrs["NORMAL"] not in streams or not targets or \
+                    not all("NORMAL" in t and t["NORMAL"] in streams for t in targets):
+                continue
+            if keys is None:
+                keys = _keys(doc, ni, a, streams)
+            u_all, v_all = keys
+            n0 = unit_vectors(doc.accessor(attrs["NORMAL"]), np.float64)
+            d = np.stack([doc.accessor(t["NORMAL"]).astype(np.float64) for t in targets])
+            q0 = _stored_normals(streams[attrs["NORMAL"]], meshopt)
+            dq = np.stack([_stored_normals(streams[t["NORMAL"]], meshopt) for t in targets])
+            step = max(1, (1 << 22) // max(1, n0.size * len(targets)))  # bounded memory
+            for i in range(0, u_all.shape[0], step):
+                exact = n0[None] + np.einsum("fk,kvi->fvi", u_all[i:i + step], d)
+                shown = q0[None] + np.einsum("fk,kvi->fvi", v_all[i:i + step], dq)
+                ne = np.linalg.norm(exact, axis=-1)
+                ns = np.linalg.norm(shown, axis=-1)
+                ok = (ne > 1e-6) & (ns > 1e-12)
+                cos = (exact * shown).sum(-1)[ok] / (ne[ok] * ns[ok])
+                if cos.size:
+                    worst = max(worst, float(np.degrees(np.arccos(np.clip(cos.min(), -1, 1)))))
+        if keys is not None:
+            out[ni] = worst
+    return out
+
+
 def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
                     base: dict[int, np.ndarray], tpos: dict[int, list[Any]],
                     dbase: dict[int, np.ndarray], dtpos: dict[int, list[Any]],
@@ -512,15 +593,7 @@ def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
     error is affine in the weights, so its largest norm along a LINEAR segment is at a
     key: the keys bound the whole animation.
     """
-    olds = [np.zeros((1, a.size))]
-    news = [np.zeros((1, a.size))]
-    for out in _weights_channels(doc, ni):
-        orig = doc.accessor(out).astype(np.float64).reshape(-1, a.size)
-        s = streams.get(out)
-        olds.append(orig)
-        news.append(s.rows[:, 0].astype(np.float64).reshape(-1, a.size) / _U16
-                    if s is not None and s.normalized else orig * a)
-    u_all, v_all = np.concatenate(olds), np.concatenate(news)
+    u_all, v_all = _keys(doc, ni, a, streams)
     worst = 0.0
     for p in prims:
         b, db = base[id(p)], dbase[id(p)]
@@ -807,12 +880,15 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
     -------
     dict
         ``{"compression": mode, "meshes": [{"mesh", "node", "positions", "bboxDiagonal",
-        "maxError", "errorBound", "relativeError"}, ...], "maxRelativeError": float,
-        "dataRelativeError": float, "bytes": int}``. ``maxError`` is measured on every
+        "maxError", "errorBound", "relativeError", "maxNormalError"}, ...],
+        "maxRelativeError": float, "dataRelativeError": float, "maxNormalError": float,
+        "bytes": int}``. ``maxError`` is measured on every
         weight key and the rest pose (the error is affine in the weights, so between
         LINEAR keys it is no larger); ``errorBound`` holds for any influences in [0, 1].
-        ``dataRelativeError``: the largest error of a velocity-basis or mean-normal value
-        as a fraction of its array's largest magnitude (at most 0.5 / 127).
+        ``dataRelativeError``: the largest error of a velocity-basis value as a fraction
+        of its array's largest magnitude (at most 0.5 / 127). ``maxNormalError`` (per
+        mesh and overall): the largest angle in degrees between a shaded normal as
+        written and as quantized, over the same keys (engines normalise base + deltas).
     """
     p = Path(path)
     binary = p.suffix.lower() == ".glb"
@@ -827,9 +903,14 @@ def compress_builder(builder: Builder, path: str | Path, mode: str, *,
     js["buffers"] = [{"byteLength": len(blob)}] if blob else []
     doc = Document(p, js, memoryview(blob) if blob else None)
     meshopt = mode == "meshopt"
-    streams, report = _quantize(doc, max_error, _COARSEN if meshopt else (1.0,))
+    streams, report, factors = _quantize(doc, max_error, _COARSEN if meshopt else (1.0,))
     if mode == "meshopt":
         _meshopt_normals(streams)
+    angles = _normal_errors(doc, factors, streams, meshopt)
+    for entry in report["meshes"]:
+        if entry["node"] in angles:
+            entry["maxNormalError"] = angles[entry["node"]]
+    report["maxNormalError"] = max(angles.values(), default=0.0)
     packer, fallback = _layout(doc, streams, mode == "meshopt")
     js = packer.doc
     if any(s.rows.dtype.kind in "iu" and s.target == ARRAY_BUFFER for s in streams.values()):

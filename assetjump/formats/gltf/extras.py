@@ -186,17 +186,24 @@ def read_analysis(path: str | os.PathLike[str], *,
             veig = np.zeros((0, n_pts, 3), np.float32)
             vw = np.zeros((l, 0), np.float32)
         normal_mean = data("normalMean", (n_pts, 3))
+        inv = data("normalScale", (n_pts,))  # per-vertex delta scale of the writer
         normal_offsets = None
-        if normal_mean is not None and geo.target_normals is not None:
-            normal_offsets = geo.target_normals[first:first + c].astype(np.float64) / scale[
-                :, None, None]
-            inv = data("normalScale", (n_pts,))  # per-vertex delta scale of the writer
+        if (normal_mean is not None or inv is not None) and geo.target_normals is not None:
+            no = geo.target_normals[first:first + c].astype(np.float64) / scale[:, None, None]
             if inv is not None:
                 if not (np.isfinite(inv).all() and np.all(inv > 0)):
                     raise ReadError("extras.assetjump.accessors.normalScale: expected "
                                     "positive finite values", p)
-                normal_offsets = normal_offsets / inv.astype(np.float64)[None, :, None]
-            normal_offsets = normal_offsets.astype(np.float32)
+                no = no / inv.astype(np.float64)[None, :, None]
+            if normal_mean is None:
+                if geo.normals is None or inv is None:
+                    raise ReadError("extras.assetjump: normal deltas without the mesh's "
+                                    "NORMAL to derive the mean normals from", p)
+                # compact files: the base NORMAL is unit(a) for a = mean + sum_k offset_k
+                # n_k and normalScale is 1 / |a| (writing._analysis_arrays)
+                a = geo.normals.astype(np.float64) / inv.astype(np.float64)[:, None]
+                normal_mean = (a - np.einsum("k,kvi->vi", offset, no)).astype(np.float32)
+            normal_offsets = no.astype(np.float32)
         jm = b["jumpMap"]
         data_ = array("jumpMap.data", np.float64)
         cols = array("jumpMap.indices", np.int64)

@@ -219,7 +219,10 @@ def _clip_animations(meta: Any) -> dict[str, int]:
     return out
 
 
-def _write_analysis(an: Any, path: Path, binary: bool) -> _Built:
+def _write_analysis(an: Any, path: Path, binary: bool, compact: bool = False) -> _Built:
+    """``compact`` (quantized outputs): leave out the mean normals when the mesh's NORMAL,
+    its normal deltas and ``normalScale`` determine them (the reader derives them; stored
+    as int8 they were a fifth of Matt's compact file's analysis data)."""
     offset, scale = _remap(an.weights)
     u = _influences(an.weights, offset, scale)
     morph = _eigen_morph(an, offset, scale, u[0] if u.size else np.zeros(0))
@@ -239,7 +242,8 @@ def _write_analysis(an: Any, path: Path, binary: bool) -> _Built:
             acc["velocityWeights"] = b.accessor(
                 an.velocity_weights.astype(np.float32).reshape(-1),
                 name="assetjump.velocityWeights")
-        if an.normal_mean is not None:
+        derived = compact and an.normal_offsets is not None and an.n_components > 0
+        if an.normal_mean is not None and not derived:
             acc["normalMean"] = b.accessor(an.normal_mean.astype(np.float32),
                                            name="assetjump.normalMean")
         if an.normal_mean is not None and an.normal_offsets is not None:
@@ -930,7 +934,7 @@ def write(obj: Any, path: str | os.PathLike[str], *, bake: str | None = None,
     if isinstance(obj, Sequence):
         built = _write_sequence(obj, p, binary, bake or "weights")
     elif isinstance(obj, Analysis):
-        built = _write_analysis(obj, p, binary)
+        built = _write_analysis(obj, p, binary, compact=compression != "none")
     elif isinstance(obj, Animation):
         if bake == "weights":
             raise WriteError("an Animation has no eigenframes to bake weights over; use "
