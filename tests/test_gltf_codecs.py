@@ -856,3 +856,33 @@ def test_static_mesh_of_a_quantized_analysis_keeps_its_scale(tmp_path):
     (want,) = _static_positions(path, "Prop")
     (got,) = _static_positions(seq, "Prop")
     np.testing.assert_allclose(got, want, atol=1e-3 * float(np.linalg.norm(np.ptp(want, 0))))
+
+
+def test_compact_fox_shades_like_the_float_file(fox_outputs, tmp_path):
+    """three.js in Chromium, MeshNormalMaterial, 2.3 s into the Fox's first clip: the
+    quantized file's normals look like the float file's (with clipped normal deltas 22 %
+    of the silhouette differed by more than 32/255; now 0.2 %)."""
+    import test_gltf_asset as ta
+
+    if not ((ta.JS / "node_modules" / "three").is_dir()
+            and (ta.JS / "node_modules" / "playwright-core").is_dir()):
+        pytest.skip("needs node, chromium and tests/js/node_modules")
+    an, files = fox_outputs
+    pts = an.mean.astype(np.float64)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    center, size = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    eye = center + np.array([0.55, 0.35, 0.75]) * 1.2 * size
+    cam = (f"eye={','.join(map(str, eye))}&at={','.join(map(str, center))}"
+           f"&near={size / 50}&far={size * 20}&normals=1")
+    roots = {"/three/": ta.JS / "node_modules" / "three", "/asset/": files["none"].parent}
+    with ta.serve(roots) as base:
+        shots = {}
+        for mode in ("none", "quantize"):
+            shots[mode] = tmp_path / f"{mode}.png"
+            ta.render(f"{base}/render_page.html?file=/asset/{files[mode].name}&anim=0"
+                      f"&time=2.3&{cam}", shots[mode])
+    ref, got = ta.pixels(shots["none"]), ta.pixels(shots["quantize"])
+    inside = ta.silhouette(ref)
+    assert inside.mean() > 0.05
+    diff = np.abs(got - ref).max(axis=-1)[inside]
+    assert (diff > 32).mean() <= 0.01 and diff.mean() <= 4.0
