@@ -41,6 +41,7 @@ within ``max_error`` (default 0.1 %) of the mesh's bounding-box diagonal.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -567,14 +568,18 @@ def _normal_errors(doc: Document, factors: dict[int, np.ndarray],
             d = np.stack([doc.accessor(t["NORMAL"]).astype(np.float64) for t in targets])
             q0 = _stored_normals(streams[attrs["NORMAL"]], meshopt)
             dq = np.stack([_stored_normals(streams[t["NORMAL"]], meshopt) for t in targets])
-            step = max(1, (1 << 22) // max(1, n0.size * len(targets)))  # bounded memory
-            for i in range(0, u_all.shape[0], step):
-                exact = n0[None] + np.einsum("fk,kvi->fvi", u_all[i:i + step], d)
-                shown = q0[None] + np.einsum("fk,kvi->fvi", v_all[i:i + step], dq)
-                ne = np.linalg.norm(exact, axis=-1)
-                ns = np.linalg.norm(shown, axis=-1)
+            exact_basis = np.concatenate([n0.reshape(1, -1), d.reshape(len(targets), -1)])
+            shown_basis = np.concatenate([q0.reshape(1, -1), dq.reshape(len(targets), -1)])
+            for u, v in _key_chunks(u_all, v_all, n0.size):
+                one = np.ones((u.shape[0], 1))
+                exact = (np.concatenate([one, u], axis=1) @ exact_basis).reshape(
+                    u.shape[0], -1, 3)
+                shown = (np.concatenate([one, v], axis=1) @ shown_basis).reshape(
+                    u.shape[0], -1, 3)
+                ne = np.sqrt(np.einsum("fvi,fvi->fv", exact, exact))
+                ns = np.sqrt(np.einsum("fvi,fvi->fv", shown, shown))
                 ok = (ne > 1e-6) & (ns > 1e-12)
-                cos = (exact * shown).sum(-1)[ok] / (ne[ok] * ns[ok])
+                cos = np.einsum("fvi,fvi->fv", exact, shown)[ok] / (ne[ok] * ns[ok])
                 if cos.size:
                     worst = max(worst, float(np.degrees(np.arccos(np.clip(cos.min(), -1, 1)))))
         if keys is not None:
@@ -598,15 +603,23 @@ def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
     for p in prims:
         b, db = base[id(p)], dbase[id(p)]
         ks = [k for k, t in enumerate(tpos[id(p)]) if t is not None]
-        t = np.stack([tpos[id(p)][k] for k in ks]) if ks else np.zeros((0,) + b.shape)
-        dt = np.stack([dtpos[id(p)][k] for k in ks]) if ks else np.zeros((0,) + b.shape)
-        step = max(1, (1 << 22) // max(1, b.size * max(1, len(ks))))  # bounded memory
-        for i in range(0, u_all.shape[0], step):
-            u, v = u_all[i:i + step][:, ks], v_all[i:i + step][:, ks]
-            err = (db - b)[None] + np.einsum("fk,kvi->fvi", v, dt) - \
-                np.einsum("fk,kvi->fvi", u, t)
-            worst = max(worst, float(np.sqrt((err * err).sum(-1)).max()))
+        # err_f = (db - b) + sum_k v_fk dt_k - u_fk t_k: one matrix product per chunk of keys
+        basis = np.concatenate([(db - b).reshape(1, -1)] +
+                               [dtpos[id(p)][k].reshape(1, -1) for k in ks] +
+                               [tpos[id(p)][k].reshape(1, -1) for k in ks])
+        for u, v in _key_chunks(u_all[:, ks], v_all[:, ks], b.size):
+            err = (np.concatenate([np.ones((u.shape[0], 1)), v, -u], axis=1) @ basis)
+            err = err.reshape(u.shape[0], -1, 3)
+            worst = max(worst, float(np.sqrt(np.einsum("fvi,fvi->fv", err, err).max())))
     return worst
+
+
+def _key_chunks(u: np.ndarray, v: np.ndarray, width: int
+                ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(u, v) rows in chunks of about 4 M values of a (keys, ``width``) product."""
+    step = max(1, (1 << 22) // max(1, width))
+    for i in range(0, u.shape[0], step):
+        yield u[i:i + step], v[i:i + step]
 
 
 # ======================================================================================
