@@ -278,13 +278,19 @@ def sizes(folder: Path) -> None:
         an = aj.analyze(aj.read(src))
         print(f"analysis GLB of {file} ({src.stat().st_size / 1e3:.1f} kB, "
               f"c={an.n_components}, c*={an.n_velocity_components}):")
+        seconds: dict[str, float] = {}
         for mode, target in SIZE_TARGETS.items():
-            out = aj.write(an, folder / f"{name}.{mode}.glb", compression=mode)
+            dest = folder / f"{name}.{mode}.glb"
+            seconds[mode] = min(best([lambda m=mode, d=dest: aj.write(an, d, compression=m)],
+                                     repeat=3))
+            out = aj.write(an, dest, compression=mode)
             ratio = out.stat().st_size / src.stat().st_size
             verdict = "" if target is None else \
                 f" (target {target}x: {'ok' if ratio <= target else 'OVER'})"
-            print(f"  {mode:9s} {out.stat().st_size / 1e3:8.1f} kB   ratio {ratio:.2f}{verdict}"
-                  f"   max error {out.report['maxRelativeError']:.2e} of the bbox diagonal")
+            print(f"  {mode:9s} {out.stat().st_size / 1e3:8.1f} kB   ratio {ratio:.4f}{verdict}"
+                  f"   max error {out.report['maxRelativeError']:.2e} of the bbox diagonal, "
+                  f"normals {out.report.get('maxNormalError', 0.0):.1f} deg; write "
+                  f"{seconds[mode]:.3f} s ({seconds[mode] / seconds['none']:.1f}x none)")
             kinds = size_breakdown(out)
             print("            " + ", ".join(f"{k} {v / 1e3:.1f}" for k, v in sorted(
                 kinds.items(), key=lambda kv: -kv[1]) if v >= 500) + " (kB)")
