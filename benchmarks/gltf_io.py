@@ -281,7 +281,7 @@ def sizes(folder: Path) -> None:
         seconds: dict[str, float] = {}
         for mode, target in SIZE_TARGETS.items():
             dest = folder / f"{name}.{mode}.glb"
-            seconds[mode] = min(best([lambda m=mode, d=dest: aj.write(an, d, compression=m)],
+            seconds[mode] = min(best([lambda m=mode, d=dest, a=an: aj.write(a, d, compression=m)],
                                      repeat=3))
             out = aj.write(an, dest, compression=mode)
             ratio = out.stat().st_size / src.stat().st_size
