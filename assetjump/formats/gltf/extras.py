@@ -121,8 +121,7 @@ def read_analysis(path: str | os.PathLike[str], *,
         # tools such as gltf-transform prune and renumber accessors referenced only from
         # extras: find them by name. Files from writers before the names (no accessor named
         # "assetjump.*") keep their stored indices, which nothing has renumbered then.
-        named = {a.get("name"): i for i, a in enumerate(doc.array("accessors"))
-                 if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
+        named = data_accessors(doc)
 
         def data(key: str, shape: tuple[int, ...]) -> np.ndarray | None:
             index = named.get(f"assetjump.{key}") if named else acc.get(key)
@@ -156,7 +155,7 @@ def read_analysis(path: str | os.PathLike[str], *,
                 return start + np.arange(l, dtype=np.float64) / float(b["frameRate"])
             if key in acc and acc[key] is None and f"assetjump.{key}" not in named:
                 return np.zeros(0, dtype)
-            index = named.get(f"assetjump.{key}", acc.get(key))
+            index = stored_accessor(b, key, named)
             if index is None:
                 raise ReadError(f"extras.assetjump.accessors.{key}: no accessor named "
                                 f"assetjump.{key}", p)
@@ -313,15 +312,20 @@ def _parts(raw: Any) -> tuple[Any, ...]:
                  for x in raw)
 
 
-def stored_accessor(doc: Document, block: dict[str, Any], key: str) -> int | None:
+def data_accessors(doc: Document) -> dict[str, int]:
+    """Index of each accessor named ``assetjump.<key>`` (tools such as gltf-transform
+    renumber accessors, so the writer names them)."""
+    return {a["name"]: i for i, a in enumerate(doc.array("accessors"))
+            if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
+
+
+def stored_accessor(block: dict[str, Any], key: str, named: dict[str, int]) -> int | None:
     """Index of the accessor holding ``key`` of a version-3 block: the one named
-    ``assetjump.<key>`` (tools renumber accessors), else the stored index; None for an
-    empty array."""
-    acc = block.get("accessors") or {}
-    for i, a in enumerate(doc.array("accessors")):
-        if isinstance(a, dict) and a.get("name") == f"assetjump.{key}":
-            return i
-    index = acc.get(key)
+    ``assetjump.<key>`` in ``named`` (:func:`data_accessors`), else the stored index; None
+    for an empty array."""
+    if f"assetjump.{key}" in named:
+        return named[f"assetjump.{key}"]
+    index = (block.get("accessors") or {}).get(key)
     return None if index is None else int(index)
 
 
@@ -415,11 +419,10 @@ def _errors(doc: Document, block: dict[str, Any], named: dict[Any, int], path: P
     pf = errors.get("per_frame") if isinstance(errors, dict) else None
     if not isinstance(pf, dict):
         return errors
-    acc = block.get("accessors") or {}
     filled = dict(pf)
     for name, value in pf.items():
         key = f"errors.per_frame.{name}"
-        index = named.get(f"assetjump.{key}", acc.get(key))
+        index = stored_accessor(block, key, named)
         if value is None and index is not None:
             filled[name] = _binary_array(doc, index, key, "float64", path).tolist()
     return {**errors, "per_frame": filled}

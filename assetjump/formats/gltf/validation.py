@@ -171,7 +171,7 @@ def _consistency(doc: Document, node: dict[str, Any], b: dict[str, Any], where: 
 
 def _binary_counts(doc: Document, b: dict[str, Any], where: str, err: Any) -> None:
     """Element counts of a version-3 block's accessors against its sizes."""
-    from .extras import stored_accessor
+    from .extras import data_accessors, stored_accessor
 
     l, c = int(b["nFrames"]), int(b["nComponents"])
     nnz, loops = int(b["jumpMap"]["nnz"]), int(b["loopTable"]["count"])
@@ -182,8 +182,9 @@ def _binary_counts(doc: Document, b: dict[str, Any], where: str, err: Any) -> No
             "jumpMap": "ASSETJUMP_JUMPMAP", "loopTable": "ASSETJUMP_LOOPS"}
     if "timesStart" in b:  # regular times: no accessor
         del want["times"]
+    named = data_accessors(doc)
     for key, n in want.items():
-        index = stored_accessor(doc, b, key)
+        index = stored_accessor(b, key, named)
         count = 0 if index is None else int(doc.accessor_info(index)[1])  # VEC2 for float64
         if count != n:
             err(code[key.split(".")[0]], f"{where}/accessors/{key}: {count} values, expected {n}")
