@@ -323,6 +323,78 @@ def test_remap_maps_into_unit_interval_and_preserves_geometry(rows):
     np.testing.assert_allclose(offset + scale * u, w, atol=1e-6 * (np.abs(w).max() + 1) * 8)
 
 
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(width=32, allow_nan=False), min_size=64, max_size=160),
+       st.integers(-40, 38))
+def test_f32_json_is_the_nine_digit_decimal_of_each_value(values, exponent):
+    """The vectorised rounding of accessor bounds equals formatting each value with .9g
+    (what the JSON has always held), for any float32, ties and extremes included."""
+    from assetjump.formats.gltf.build import f32_json
+
+    v = np.asarray(values, np.float32)
+    with np.errstate(over="ignore"):  # infinities are values too
+        v[::3] = (v[::3].astype(np.float64) * 10.0 ** exponent).astype(np.float32)
+    v[1::7] = np.float32(0.5) * 10.0 ** (exponent % 9)  # exact halves at 9 digits
+    expected = [float(f"{x:.9g}") for x in v.astype(np.float64).tolist()]
+    got = f32_json(v)
+    assert json.dumps(got) == json.dumps(expected)
+    assert [np.signbit(x) for x in got] == [np.signbit(x) for x in expected]
+    np.testing.assert_array_equal(np.float32(got), v)  # round trip to the same float32
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 30), st.integers(1, 12)), min_size=1, max_size=8),
+       st.integers(0, 3))
+def test_range_bounds_equal_each_ranges_own_min_max(spans, n_targets):
+    """The batched part bounds are each range's own min/max, whether ranges tile the
+    points, overlap, repeat or leave gaps (also after the last range)."""
+    from assetjump.animation import Topology
+    from assetjump.formats.gltf import writing
+    from assetjump.formats.gltf.build import f32_json
+
+    rng = np.random.default_rng(len(spans) * 7 + n_targets)
+    n = 45
+    morph = writing._Morph("m", rng.standard_normal((n, 3)).astype(np.float32), None,
+                           rng.standard_normal((n_targets, n, 3)).astype(np.float32), None,
+                           Topology(np.zeros(0, np.int32), np.zeros(0, np.int32)), [],
+                           np.zeros(n_targets, np.float32))
+    ranges = [(a, min(a + k, n)) for a, k in spans]
+    got = writing._range_bounds(morph, ranges)
+    assert set(got) == set(ranges)
+    for p0, p1 in ranges:
+        a = np.concatenate([morph.base[None], morph.tpos])[:, p0:p1]
+        assert got[(p0, p1)] == (f32_json(a.min(axis=1)), f32_json(a.max(axis=1)))
+
+
+def test_builder_writes_every_chunk_when_writev_writes_less(tmp_path, monkeypatch):
+    """The GLB buffer is written chunk list by chunk list; a short ``writev`` (allowed by
+    POSIX) resumes where it stopped, so the file is the joined chunks."""
+    import os
+
+    from assetjump.formats.gltf import build
+
+    if not hasattr(os, "writev"):
+        pytest.skip("no os.writev on this platform (chunks are written one by one)")
+    real = os.writev
+    calls = []
+
+    def short(fd, buffers):
+        calls.append(len(buffers))
+        return real(fd, [bytes(b"".join(bytes(x) for x in buffers)[:1000])])
+
+    rng = np.random.default_rng(3)
+    b = build.Builder({"asset": {"version": "2.0"}})
+    for k in range(5):
+        b.accessor(rng.standard_normal((100 + k, 3)).astype(np.float32))
+    monkeypatch.setattr(build, "_IOV_MAX", 2)
+    monkeypatch.setattr(os, "writev", short)
+    b.write(tmp_path / "a.glb", binary=True)
+    raw = (tmp_path / "a.glb").read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    assert raw[20 + n + 8:] == b.blob() and len(calls) > 5
+    assert struct.unpack_from("<I", raw, 8)[0] == len(raw)
+
 VALIDATOR = validation._tools_dir() is not None and shutil.which("node") is not None
 
 

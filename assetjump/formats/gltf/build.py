@@ -12,6 +12,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import os
 import struct
 from pathlib import Path
 from typing import Any
@@ -38,10 +39,50 @@ def f32_json(a: np.ndarray) -> list[float]:
 
     Ten times faster than :func:`f32_list` (numpy's shortest float32 decimals take ~4 us a
     number) and shorter in JSON than the exact doubles; for the many accessor bounds of
-    assets with many parts.
+    assets with many parts. Each value is exactly ``float(f"{v:.9g}")``: arrays of more
+    than a few dozen values are rounded arithmetically (:func:`_round9`), the rest, and
+    any value that arithmetic cannot decide, through the string.
     """
-    return [float(f"{v:.9g}") for v in np.asarray(a, np.float32).astype(np.float64).ravel()
-            .tolist()]
+    v = np.asarray(a, np.float32).astype(np.float64).ravel()
+    if v.size < _ROUND9_MIN:
+        return [float(f"{x:.9g}") for x in v.tolist()]
+    return _round9(v).tolist()
+
+
+#: Below this many values the per-call numpy overhead of :func:`_round9` costs more than
+#: formatting each value.
+_ROUND9_MIN = 64
+_POW10 = 10.0 ** np.arange(23)  # exact doubles
+
+
+def _round9(v: np.ndarray) -> np.ndarray:
+    """``float(f"{x:.9g}")`` of every x in float64 ``v`` (n,), vectorised.
+
+    With ``e = floor(log10 |x|)`` and ``k = 8 - e``, the 9-digit decimal is
+    ``m * 10**-k`` for the integer ``m = round(|x| * 10**k)`` in [1e8, 1e9]. For
+    ``|k| <= 22`` the power of ten is an exact double, so ``m / 10**k`` (or
+    ``m * 10**-k``) is one correctly rounded operation on exact operands: the double the
+    decimal string parses to. The product ``|x| * 10**k`` is off by at most half an ulp
+    (about 1e-7 at 1e9), so ``m`` is certain unless the product is within 1e-6 of a
+    half; such values, a wrong ``e`` (``m`` outside [1e8, 1e9]) and values outside
+    1e-14..1e30 go through the string. Zeros, infinities and NaN are kept.
+    """
+    out = v.copy()
+    av = np.abs(v)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        k = 8 - np.floor(np.log10(av))
+        ok = np.isfinite(k) & (np.abs(k) <= 22)
+        kk = np.where(ok, k, 0).astype(np.int64)
+        p = _POW10[np.abs(kk)]
+        down = kk < 0
+        r = np.where(down, av / p, av * p)
+        m = np.rint(r)
+        ok &= (m >= 1e8) & (m <= 1e9) & (np.abs(r - np.floor(r) - 0.5) > 1e-6)
+        out[ok] = np.copysign(np.where(down, m * p, m / p), v)[ok]
+    for i in np.flatnonzero(~ok & (v != 0) & np.isfinite(v)).tolist():
+        out[i] = float(f"{out[i]:.9g}")
+    out[np.isnan(v)] = np.nan  # the string path's NaN has no sign
+    return out
 
 
 def unit_vectors(v: np.ndarray, dtype: Any = np.float32) -> np.ndarray:
@@ -168,12 +209,12 @@ class Builder:
 
     def write(self, path: Path, *, binary: bool) -> None:
         """Write a GLB (``binary``) or a .gltf with the buffer embedded as a data URI."""
-        blob = self.blob()
-        if blob:
-            buf: dict[str, Any] = {"byteLength": len(blob)}
+        size = self._size + (-self._size % 4)  # the blob's length, 4-byte padded
+        if size:
+            buf: dict[str, Any] = {"byteLength": size}
             if not binary:
                 buf["uri"] = "data:application/octet-stream;base64," + \
-                    base64.b64encode(blob).decode("ascii")
+                    base64.b64encode(self.blob()).decode("ascii")
             self.doc["buffers"] = [buf, *self.extra_buffers]
         else:
             self.doc.pop("bufferViews", None)
@@ -185,14 +226,44 @@ class Builder:
         js = json.dumps(self.doc, separators=(",", ":"), allow_nan=False,
                         ensure_ascii=False).encode("utf-8")
         js += b" " * (-len(js) % 4)
-        total = 12 + 8 + len(js) + (8 + len(blob) if blob else 0)
+        total = 12 + 8 + len(js) + (8 + size if size else 0)
         with open(path, "wb") as fh:
             fh.write(struct.pack("<III", 0x46546C67, 2, total))
             fh.write(struct.pack("<II", len(js), 0x4E4F534A))
             fh.write(js)
-            if blob:
-                fh.write(struct.pack("<II", len(blob), 0x004E4942))
-                fh.write(blob)
+            if size:
+                fh.write(struct.pack("<II", size, 0x004E4942))
+                # the chunks as they are: joining them first costs a copy of the whole
+                # buffer in fresh pages (page faults), several ms on assets of many parts
+                _write_all(fh, [*self._chunks, b"\0" * (size - self._size)])
+
+
+def _write_all(fh: Any, chunks: list[bytes]) -> None:
+    """Write ``chunks`` to the binary file ``fh`` in order, few system calls for many.
+
+    ``os.writev`` takes up to ``IOV_MAX`` chunks a call (one ``write`` a chunk costs
+    about 15 us each on ext4, a millisecond on assets of many parts); it may write less
+    than asked, so the rest is written again. Where there is no ``writev``, chunk by chunk.
+    """
+    if not hasattr(os, "writev"):
+        for chunk in chunks:
+            fh.write(chunk)
+        return
+    fh.flush()
+    fd = fh.fileno()
+    pending = [m for m in (memoryview(c).cast("B") for c in chunks) if m.nbytes]
+    first = 0
+    while first < len(pending):
+        done = os.writev(fd, pending[first:first + _IOV_MAX])
+        while first < len(pending) and done >= pending[first].nbytes:
+            done -= pending[first].nbytes
+            first += 1
+        if done:
+            pending[first] = pending[first][done:]
+
+
+_IOV_MAX = os.sysconf("SC_IOV_MAX") if hasattr(os, "sysconf") and \
+    "SC_IOV_MAX" in os.sysconf_names else 16
 
 
 class Carrier:

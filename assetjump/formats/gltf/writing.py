@@ -749,25 +749,31 @@ def _range_bounds(morph: _Morph, ranges: list[tuple[int, int]]
                   ) -> dict[tuple[int, int], tuple[list[float], list[float]]]:
     """Min/max of the base and of every target over each point range, as JSON floats.
 
-    One ``reduceat`` per array for all ranges: per-accessor reductions cost more than the
-    data they reduce on assets of many small parts.
+    A fixed number of numpy calls for all ranges: per-accessor (or per-range) reductions
+    cost more than the data they reduce on assets of many small parts.
     """
     ranges = [r for r in dict.fromkeys(ranges) if r[1] > r[0]]
     if not ranges:
         return {}
     order = sorted(ranges)
-    # reduceat over [start_i, start_{i+1}); ranges may overlap or leave gaps, so reduce
-    # over every boundary and combine the pieces of each range
+    # reduce over the pieces between consecutive boundaries (ranges may overlap or leave
+    # gaps), then each range over its run of pieces
     cuts = sorted({c for r in order for c in r})
     at = {c: i for i, c in enumerate(cuts)}
-    pieces = []
+    # each range's first piece and its end, as reduceat start pairs (a spare piece at the
+    # end keeps the last end a valid index; the odd results are discarded)
+    pairs = np.array([at[c] for r in order for c in r])
+    lo_parts: list[np.ndarray] = []
+    hi_parts: list[np.ndarray] = []
     for a in (morph.base[None], morph.tpos):  # (1 | T, V, 3)
-        pieces.append((np.minimum.reduceat(a, cuts[:-1], axis=1),
-                       np.maximum.reduceat(a, cuts[:-1], axis=1)))
-    lo = np.stack([np.concatenate([p[0][:, at[r[0]]:at[r[1]]].min(axis=1) for p in pieces])
-                   for r in order])  # (ranges, T + 1, 3)
-    hi = np.stack([np.concatenate([p[1][:, at[r[0]]:at[r[1]]].max(axis=1) for p in pieces])
-                   for r in order])
+        a = a[:, :cuts[-1]]
+        for fn, out in ((np.minimum, lo_parts), (np.maximum, hi_parts)):
+            pieces = fn.reduceat(a, cuts[:-1], axis=1)  # (1 | T, pieces, 3)
+            pieces = np.concatenate([pieces, pieces[:, -1:]], axis=1)
+            out.append(fn.reduceat(pieces, pairs, axis=1)[:, ::2])
+    # (ranges, T + 1, 3)
+    lo = np.concatenate(lo_parts).transpose(1, 0, 2)
+    hi = np.concatenate(hi_parts).transpose(1, 0, 2)
     lo_l, hi_l = f32_json(lo), f32_json(hi)
     width = lo.shape[1] * 3
     return {r: (lo_l[i * width:(i + 1) * width], hi_l[i * width:(i + 1) * width])
