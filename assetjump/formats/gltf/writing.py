@@ -444,9 +444,22 @@ def _layout(src: Document, parts: tuple[Part, ...], morph: _Morph, meta: Any
     tris = topo.triangles()
     if not explicit and int(tri_start[-1]) != plist[-1].face_stop:
         return None  # faces regrouped into polygons: the primitive boundaries are gone
+    # each part's triangle rows, and whether its faces stay inside its point range: one
+    # reduction for all parts (per-part numpy calls cost more than the data on many parts)
+    faces = np.array([(p.face_start, p.face_stop) for p in plist], np.int64).reshape(-1, 2)
+    if explicit:
+        bad = np.flatnonzero(((faces < 0) | (faces > topo.n_faces)).any(axis=1))
+        if bad.size:
+            part = plist[int(bad[0])]
+            raise WriteError(f"part {part.name!r}: faces [{part.face_start}, "
+                             f"{part.face_stop}) outside the {topo.n_faces} faces", src.path)
+        faces = tri_start[faces]
+    rows = np.clip(faces, 0, len(tris))
+    outside = _rows_outside(tris, rows, np.array([(p.point_start, p.point_stop)
+                                                  for p in plist], np.int64).reshape(-1, 2))
     groups: dict[int, list[int]] = {}
     local = []
-    for k, part in enumerate(plist):
+    for k, (part, (t0, t1)) in enumerate(zip(plist, rows.tolist())):
         node, m, pi = (int(part.source[key]) for key in ("node", "mesh", "primitive"))
         where = f"part {part.name!r} (nodes[{node}] mesh {m} primitive {pi})"
         try:
@@ -463,16 +476,30 @@ def _layout(src: Document, parts: tuple[Part, ...], morph: _Morph, meta: Any
             raise WriteError(f"{where} has {count} vertices in the source, the analysis "
                              f"{part.n_points}; did the source change since it was read?",
                              src.path)
-        if explicit:
-            t0, t1 = int(tri_start[part.face_start]), int(tri_start[part.face_stop])
-        else:
-            t0, t1 = part.face_start, part.face_stop
-        t = tris[t0:t1] - part.point_start
-        if t.size and (t.min() < 0 or t.max() >= part.n_points):
+        if outside[k]:
             raise WriteError(f"{where}: its faces use points outside its range", src.path)
-        local.append(t.astype(np.int32, copy=False))
+        local.append((tris[t0:t1] - part.point_start).astype(np.int32, copy=False))
         groups.setdefault(node, []).append(k)
     return _Layout(plist, groups, local)
+
+
+def _rows_outside(tris: np.ndarray, rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Whether any of the triangles ``tris[r0:r1]`` of each range uses a point outside
+    ``[p0, p1)``: ``rows`` and ``points`` are (n, 2) int64, the result (n,) bool.
+
+    Ranges may be empty, overlap or repeat: ``reduceat`` over (start, stop) index pairs
+    reduces each, and a spare last row keeps a stop at the end a valid index.
+    """
+    n = rows.shape[0]
+    if not tris.size or not n:
+        return np.zeros(n, bool)
+    # columnwise: a reduction along a 3-long axis is 20 times slower
+    lo = np.append(np.minimum(np.minimum(tris[:, 0], tris[:, 1]), tris[:, 2]), 0)
+    hi = np.append(np.maximum(np.maximum(tris[:, 0], tris[:, 1]), tris[:, 2]), 0)
+    pairs = rows.ravel()
+    first = np.minimum.reduceat(lo, pairs)[::2]
+    last = np.maximum.reduceat(hi, pairs)[::2]
+    return (rows[:, 1] > rows[:, 0]) & ((first < points[:, 0]) | (last >= points[:, 1]))
 
 
 def _baked_nodes(src: Document, parents: np.ndarray, part_nodes: set[int]) -> set[int]:
