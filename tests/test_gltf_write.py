@@ -364,7 +364,8 @@ def test_range_bounds_equal_each_ranges_own_min_max(spans, n_targets):
     assert set(got) == set(ranges)
     for p0, p1 in ranges:
         a = np.concatenate([morph.base[None], morph.tpos])[:, p0:p1]
-        assert got[(p0, p1)] == (f32_json(a.min(axis=1)), f32_json(a.max(axis=1)))
+        assert got[(p0, p1)] == [(f32_json(lo), f32_json(hi))
+                                 for lo, hi in zip(a.min(axis=1), a.max(axis=1))]
 
 
 def test_builder_writes_every_chunk_when_writev_writes_less(tmp_path, monkeypatch):

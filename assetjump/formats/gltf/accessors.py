@@ -141,6 +141,12 @@ class Document:
 
     def item(self, key: str, index: Any) -> dict[str, Any]:
         """Element ``index`` of the top-level array ``key``, range-checked."""
+        items = self.json.get(key)
+        # the common case in one test: writers of many-part assets look up hundreds
+        if type(items) is list and type(index) is int and 0 <= index < len(items):
+            found = items[index]
+            if type(found) is dict:
+                return found
         items = self.array(key)
         i = _int(index, f"{key} index", self.path)
         if i >= len(items):

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import struct
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -106,15 +107,17 @@ class Builder:
 
     def __init__(self, doc: dict[str, Any]) -> None:
         self.doc = doc
-        self._chunks: list[bytes] = []
+        self._chunks: list[bytes | memoryview] = []
         self._size = 0
         #: buffers after the one holding the data (meshopt's fallback buffer)
         self.extra_buffers: list[dict[str, Any]] = []
         doc.setdefault("bufferViews", [])
         doc.setdefault("accessors", [])
 
-    def view(self, data: bytes, target: int | None = None, stride: int | None = None) -> int:
-        """Append ``data`` as a new bufferView (4-byte aligned); returns its index."""
+    def view(self, data: bytes | memoryview, target: int | None = None,
+             stride: int | None = None) -> int:
+        """Append ``data`` (bytes, or a byte memoryview kept as it is) as a new bufferView
+        (4-byte aligned); returns its index."""
         pad = -self._size % 4
         if pad:
             self._chunks.append(b"\0" * pad)
@@ -155,27 +158,28 @@ class Builder:
         self.doc["accessors"].append(acc)
         return len(self.doc["accessors"]) - 1
 
-    def vec3_block(self, block: np.ndarray, bounds: list[tuple[list[Any], list[Any]] | None]
-                   ) -> list[int]:
+    def vec3_block(self, block: np.ndarray,
+                   bounds: Sequence[tuple[list[Any], list[Any]] | None]) -> list[int]:
         """Store float32 ``block`` (k, n, 3) as k VEC3 vertex accessors in one bufferView.
 
         One view (byteStride 12) for many attributes of the same vertices keeps the JSON
         of assets with many small parts short. ``bounds[i]``: min/max of accessor i, or
-        None for none.
+        None for none (missing trailing entries are None). A C-contiguous float32
+        ``block`` is kept as the view's bytes, not copied: it must not change afterwards.
         """
         a = np.ascontiguousarray(block, dtype="<f4")
-        k, n = a.shape[0], a.shape[1]
-        bv = self.view(a.tobytes(), ARRAY_BUFFER, stride=12)
-        out = []
+        k, n = a.shape[0], int(a.shape[1])
+        bv = self.view(a.reshape(-1).data.cast("B"), ARRAY_BUFFER, stride=12)
+        accessors = self.doc["accessors"]
+        first = len(accessors)
         for i in range(k):
             acc: dict[str, Any] = {"bufferView": bv, "byteOffset": 12 * n * i,
-                                   "componentType": 5126, "count": int(n), "type": "VEC3"}
-            span = bounds[i]
+                                   "componentType": 5126, "count": n, "type": "VEC3"}
+            span = bounds[i] if i < len(bounds) else None
             if span is not None:
                 acc["min"], acc["max"] = span
-            self.doc["accessors"].append(acc)
-            out.append(len(self.doc["accessors"]) - 1)
-        return out
+            accessors.append(acc)
+        return list(range(first, first + k))
 
     @staticmethod
     def bounds(flat: np.ndarray) -> tuple[list[Any], list[Any]]:
@@ -238,7 +242,7 @@ class Builder:
                 _write_all(fh, [*self._chunks, b"\0" * (size - self._size)])
 
 
-def _write_all(fh: Any, chunks: list[bytes]) -> None:
+def _write_all(fh: Any, chunks: list[bytes | memoryview]) -> None:
     """Write ``chunks`` to the binary file ``fh`` in order, few system calls for many.
 
     ``os.writev`` takes up to ``IOV_MAX`` chunks a call (one ``write`` a chunk costs

@@ -773,8 +773,9 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
 
 
 def _range_bounds(morph: _Morph, ranges: list[tuple[int, int]]
-                  ) -> dict[tuple[int, int], tuple[list[float], list[float]]]:
-    """Min/max of the base and of every target over each point range, as JSON floats.
+                  ) -> dict[tuple[int, int], list[tuple[list[float], list[float]]]]:
+    """Min/max of the base and of every target over each point range, as JSON floats:
+    per range, one (min (3,), max (3,)) pair per accessor, the base's first.
 
     A fixed number of numpy calls for all ranges: per-accessor (or per-range) reductions
     cost more than the data they reduce on assets of many small parts.
@@ -802,8 +803,8 @@ def _range_bounds(morph: _Morph, ranges: list[tuple[int, int]]
     lo = np.concatenate(lo_parts).transpose(1, 0, 2)
     hi = np.concatenate(hi_parts).transpose(1, 0, 2)
     lo_l, hi_l = f32_json(lo), f32_json(hi)
-    width = lo.shape[1] * 3
-    return {r: (lo_l[i * width:(i + 1) * width], hi_l[i * width:(i + 1) * width])
+    n = lo.shape[1]
+    return {r: [(lo_l[j:j + 3], hi_l[j:j + 3]) for j in range(3 * n * i, 3 * n * (i + 1), 3)]
             for i, r in enumerate(order)}
 
 
@@ -823,34 +824,27 @@ def _rest_worlds(src: Document, parents: np.ndarray, part_nodes: set[int]
 
 
 def _part_vertices(b: Builder, morph: _Morph, p0: int, p1: int,
-                   bounds: tuple[list[float], list[float]]) -> dict[str, Any]:
+                   bounds: list[tuple[list[float], list[float]]]) -> dict[str, Any]:
     """POSITION, NORMAL and morph targets of points [p0, p1) (shared by primitives).
 
-    ``bounds``: the range's (min, max) of the base then of each target, flattened. All
-    of a part's vertex arrays share one bufferView.
+    ``bounds``: the range's (min, max) of the base then of each target. All of a part's
+    vertex arrays share one bufferView, whose bytes are the one copy made here.
     """
-    lo, hi = bounds
     n_t = morph.tpos.shape[0]
-    arrays = [morph.base[p0:p1][None], morph.tpos[:, p0:p1]]
-    spans: list[tuple[list[Any], list[Any]] | None] = [
-        (lo[3 * k:3 * k + 3], hi[3 * k:3 * k + 3]) for k in range(n_t + 1)]
+    arrays = [morph.base[None, p0:p1], morph.tpos[:, p0:p1]]
     if morph.base_n is not None:
-        arrays.append(morph.base_n[p0:p1][None])
-        spans.append(None)
+        arrays.append(morph.base_n[None, p0:p1])
     if morph.tnrm is not None:
         arrays.append(morph.tnrm[:, p0:p1])
-        spans += [None] * n_t
-    acc = b.vec3_block(np.concatenate(arrays), spans)
+    acc = b.vec3_block(np.concatenate(arrays, dtype=np.float32), bounds)
     attrs = {"POSITION": acc[0]}
     if morph.base_n is not None:
         attrs["NORMAL"] = acc[n_t + 1]
-    first_n = n_t + 2 if morph.base_n is not None else n_t + 1
-    targets = []
-    for k in range(n_t):
-        t = {"POSITION": acc[1 + k]}
-        if morph.tnrm is not None:
-            t["NORMAL"] = acc[first_n + k]
-        targets.append(t)
+    if morph.tnrm is not None:
+        first_n = n_t + 2 if morph.base_n is not None else n_t + 1
+        targets = [{"POSITION": acc[1 + k], "NORMAL": acc[first_n + k]} for k in range(n_t)]
+    else:
+        targets = [{"POSITION": acc[1 + k]} for k in range(n_t)]
     return {"attributes": attrs, "targets": targets}
 
 
