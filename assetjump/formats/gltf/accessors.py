@@ -232,6 +232,13 @@ class Document:
 
     def accessor_info(self, index: Any) -> tuple[dict[str, Any], int, int, np.dtype[Any]]:
         """(accessor JSON, count, components, dtype), validated."""
+        acc, count, ncomp, dtype, _ = self._info(index)
+        return acc, count, ncomp, dtype
+
+    def _info(self, index: Any) -> tuple[dict[str, Any], int, int, np.dtype[Any],
+                                         tuple[bytes | memoryview, int, int, int | None] | None]:
+        """:meth:`accessor_info` plus the :meth:`_view` of its bufferView (None without
+        one, or when decoded), which the check needed anyway: the decoder reuses it."""
         acc = self.item("accessors", index)
         what = f"accessors[{index}]"
         count = _int(acc.get("count"), f"{what}.count", self.path, minimum=1)
@@ -245,15 +252,16 @@ class Document:
         ncomp = TYPE_SIZES[atype]
         self.check_elements(count * ncomp, what)
         dtype = COMPONENT_DTYPES[ctype]
+        view = None
         if "bufferView" in acc and index not in self.decoded:
             # bound the count by the bytes behind it before any caller sizes arrays by it
             bv = acc["bufferView"]
-            view_len = self._view(bv, f"bufferViews[{bv}]")[2]
-            if count * ncomp * dtype.itemsize > view_len:
+            view = self._view(bv, f"bufferViews[{bv}]")
+            if count * ncomp * dtype.itemsize > view[2]:
                 raise ReadError(f"{what}: {count} elements need "
                                 f"{count * ncomp * dtype.itemsize} bytes, bufferView {bv} has "
-                                f"{view_len}", self.path)
-        return acc, count, ncomp, dtype
+                                f"{view[2]}", self.path)
+        return acc, count, ncomp, dtype, view
 
     def accessor(self, index: Any, *, as_float: bool = True, view: bool = False) -> np.ndarray:
         """Decode accessor ``index``.
@@ -275,7 +283,7 @@ class Document:
             Matrices are returned row-major (``m[i, row, col]``), converted from glTF's
             column-major storage. A fresh writable array.
         """
-        acc, count, ncomp, dtype = self.accessor_info(index)
+        acc, count, ncomp, dtype, view_info = self._info(index)
         what = f"accessors[{index}]"
         atype = acc["type"]
         dim = _MATRIX_DIMS.get(atype)
@@ -290,8 +298,8 @@ class Document:
             out = self.decoded[index].reshape(
                 (count, dim, dim) if dim is not None else (count, -1)).copy()
         elif "bufferView" in acc:
-            data, view_off, view_len, stride = self._view(acc["bufferView"],
-                                                          f"bufferViews[{acc['bufferView']}]")
+            assert view_info is not None  # _info read it: not decoded, has a bufferView
+            data, view_off, view_len, stride = view_info
             off = _int(acc.get("byteOffset", 0), f"{what}.byteOffset", self.path)
             if off % item:
                 raise ReadError(f"{what}.byteOffset {off} not a multiple of the component "

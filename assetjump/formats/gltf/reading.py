@@ -799,6 +799,11 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
         return
     whole = out_p.flags.c_contiguous and dtype == np.float32
     step = t.size if whole else max(1, BLOCK_ELEMENTS // (s.n_points * 3))
+    unit = None
+    if out_n is not None and geo.normal_block is None and geo.normals is not None:
+        # the same normals every frame: normalised once, not once per frame
+        unit = np.array(geo.normals, dtype=out_n.dtype)
+        sk._normalise(unit)
     for a in range(0, t.size, step):
         b = min(t.size, a + step)
         w1 = _morph_weights(doc, s, channel, t[a:b], clip, dtype)
@@ -808,13 +813,19 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
         else:
             out_p[a:b] = (w1 @ flat).reshape(b - a, -1, 3)
         if out_n is not None:
-            if geo.normal_block is None:
+            if unit is not None:
+                out_n[a:b] = unit
+            elif geo.normal_block is None:
                 out_n[a:b] = geo.normals
+                sk._normalise(out_n[a:b])
             else:
                 nflat: np.ndarray = geo.normal_block.reshape(s.n_targets + 1, -1).astype(
                     dtype, copy=False)
-                out_n[a:b] = (w1 @ nflat).reshape(b - a, -1, 3)
-            sk._normalise(out_n[a:b])
+                nn = (w1 @ nflat).reshape(b - a, -1, 3)
+                # normalised while contiguous: in place in a part's (strided) slice of
+                # the output it took 3x as long, most of a many-part read
+                sk._normalise(nn)
+                out_n[a:b] = nn
 
 
 def _morph_weights(doc: Document, s: _Source, channel: sk.Channel | None, t: np.ndarray,

@@ -381,8 +381,19 @@ def cofactor(m: np.ndarray) -> np.ndarray:
 
 
 def _normalise(v: np.ndarray) -> None:
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
-    np.divide(v, length, out=v, where=length > 0)
+    """Scale the (..., 3) vectors of ``v`` to unit length in place (zero ones stay).
+
+    Columnwise: the sum of squares in ``np.linalg.norm``'s order (so the same floats)
+    but several times faster than its reduction over a trailing axis of 3, and a divisor
+    of 1 where the length is 0 (or NaN) instead of a masked division.
+    """
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    length = x * x
+    length += y * y
+    length += z * z
+    np.sqrt(length, out=length)
+    length[~(length > 0)] = 1
+    np.divide(v, length[..., None], out=v)
 
 
 def weight_matrix(joints: np.ndarray, weights: np.ndarray, n_joints: int) -> sparse.csr_matrix:
