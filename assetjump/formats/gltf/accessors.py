@@ -83,9 +83,16 @@ _GEOMETRY_NEUTRAL = frozenset({
 })
 
 
-def _int(value: Any, what: str, path: Path, *, minimum: int = 0) -> int:
+def _int(value: Any, what: str, path: Path, *, minimum: int = 0, field: str | None = None
+         ) -> int:
+    """``value`` checked to be an integer >= ``minimum`` (not a bool); the error names
+    ``what``, or ``what.field`` (joined only then: most files have no error, and the
+    accessor decoder checks several fields per accessor)."""
+    if type(value) is int and value >= minimum:
+        return value
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ReadError(f"{what}: expected an integer >= {minimum}, got {value!r}", path)
+        name = what if field is None else f"{what}.{field}"
+        raise ReadError(f"{name}: expected an integer >= {minimum}, got {value!r}", path)
     return value
 
 
@@ -208,8 +215,8 @@ class Document:
     def _view(self, index: Any, what: str) -> tuple[bytes | memoryview, int, int, int | None]:
         """(buffer bytes, absolute offset, byteLength, byteStride) of a bufferView."""
         bv = self.item("bufferViews", index)
-        length = _int(bv.get("byteLength"), f"{what}.byteLength", self.path, minimum=1)
-        meshopt = meshopt_extension(bv)
+        length = _int(bv.get("byteLength"), what, self.path, minimum=1, field="byteLength")
+        meshopt = meshopt_extension(bv) if "extensions" in bv else None
         if meshopt is not None:
             # the plain bytes replace the fallback buffer (which may hold nothing)
             if index not in self._views:
@@ -217,14 +224,14 @@ class Document:
             data: bytes | memoryview = self._views[index]
             off = 0
         else:
-            data = self.buffer(_int(bv.get("buffer"), f"{what}.buffer", self.path))
-            off = _int(bv.get("byteOffset", 0), f"{what}.byteOffset", self.path)
+            data = self.buffer(_int(bv.get("buffer"), what, self.path, field="buffer"))
+            off = _int(bv.get("byteOffset", 0), what, self.path, field="byteOffset")
         if off + length > len(data):
             raise ReadError(f"{what}: bytes [{off}, {off + length}) exceed buffer "
                             f"{bv.get('buffer')} of {len(data)} bytes", self.path)
         stride = bv.get("byteStride")
         if stride is not None:
-            stride = _int(stride, f"{what}.byteStride", self.path, minimum=4)
+            stride = _int(stride, what, self.path, minimum=4, field="byteStride")
             if stride > 252 or stride % 4:
                 raise ReadError(f"{what}.byteStride {stride} not a multiple of 4 in [4, 252]",
                                 self.path)
@@ -241,7 +248,7 @@ class Document:
         one, or when decoded), which the check needed anyway: the decoder reuses it."""
         acc = self.item("accessors", index)
         what = f"accessors[{index}]"
-        count = _int(acc.get("count"), f"{what}.count", self.path, minimum=1)
+        count = _int(acc.get("count"), what, self.path, minimum=1, field="count")
         ctype = acc.get("componentType")
         if not isinstance(ctype, int) or ctype not in COMPONENT_DTYPES:
             raise ReadError(f"{what}.componentType {ctype!r} is not a glTF component type",
@@ -300,7 +307,7 @@ class Document:
         elif "bufferView" in acc:
             assert view_info is not None  # _info read it: not decoded, has a bufferView
             data, view_off, view_len, stride = view_info
-            off = _int(acc.get("byteOffset", 0), f"{what}.byteOffset", self.path)
+            off = _int(acc.get("byteOffset", 0), what, self.path, field="byteOffset")
             if off % item:
                 raise ReadError(f"{what}.byteOffset {off} not a multiple of the component "
                                 f"size {item}", self.path)

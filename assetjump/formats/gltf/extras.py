@@ -287,14 +287,16 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
     def join(arrays: list[Any], axis: int) -> Any:
         return None if any(a is None for a in arrays) else np.concatenate(arrays, axis=axis)
 
-    pos = np.concatenate([g.positions for g in geos])
-    tpos = np.concatenate([g.target_positions for g in geos], axis=1)
+    # one (T + 1, V, 3) block, base last, as one mesh's: the parts' blocks side by side
+    # (joining positions and targets first, then the block, copied everything twice)
+    block = np.concatenate([g.position_block for g in geos], axis=1)
+    n_t = block.shape[0] - 1
     prims = [(i, v0 + int(o), n, t0 + int(to), nt, mat)
              for g, o, to in zip(geos, offsets, tri_offsets)
              for i, v0, n, t0, nt, mat in g.primitives]
-    return _Geometry(pos, join(normals, 0), tpos, join(tnrm, 1),
+    return _Geometry(block[n_t], join(normals, 0), block[:n_t], join(tnrm, 1),
                      np.concatenate([g.triangles + o for g, o in zip(geos, offsets)]),
-                     None, None, np.concatenate([tpos, pos[None]]), None, prims)
+                     None, None, block, None, prims)
 
 
 def _parts(raw: Any) -> tuple[Any, ...]:

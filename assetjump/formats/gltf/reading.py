@@ -430,7 +430,11 @@ def _source(doc: Document, node_index: int) -> _Source:
                         "mesh", doc.path, node_index)
             joints, ibm = [], None
         used = np.zeros(1, np.int64)
-        weights = sparse.csr_matrix(np.ones((n_verts, 1)))
+        # every vertex fully on the one slot; built from its arrays (from a dense column
+        # scipy takes a COO detour costing more than the part's geometry on small parts)
+        weights = sparse.csr_matrix((np.ones(n_verts), np.zeros(n_verts, np.int32),
+                                     np.arange(n_verts + 1, dtype=np.int32)),
+                                    shape=(n_verts, 1))
     default_w = _default_weights(doc, node, mesh_index, geo.target_positions.shape[0])
     return _Source(node_index, mesh_index, str(name), geo, joints, ibm, used, weights,
                    default_w)
