@@ -25,6 +25,8 @@ these rows.
 Whole assets: an analysis of 24,000 points written into its source asset, as 12 parts (12
 textured mesh nodes of 2,000 points; 24 of 1,000 also shown) and as one mesh of the same
 points; the time per point of the 12-part write must stay within 1.2x of the single mesh's.
+The written assets are read back the same way (``aj.read``: all part meshes jointly;
+``aj.read_analysis``), with the same budget.
 """
 
 from __future__ import annotations
@@ -452,6 +454,32 @@ def whole_asset(folder: Path, repeat: int) -> None:
         print(f"  {n_parts:2d} parts of {ASSET_POINTS // n_parts:5d} points         "
               f"{t * 1e3:8.1f} / {c * 1e3:.1f} ms   per-point ratio {ratio:.2f} / "
               f"{cpu_ratio:.2f}{verdict}")
+    whole_asset_read(runs, repeat)
+
+
+def whole_asset_read(runs: list, repeat: int) -> None:
+    """The reading side: the written assets read back, per point against the one mesh.
+
+    ``aj.read`` reads every part mesh (12 or 24 morph meshes driven by one weights
+    channel each, 300 frames) jointly, as a whole multi-part animated asset is read;
+    ``aj.read_analysis`` restores the analysis and its part table.
+    """
+    for name, fn in (("aj.read", aj.read), ("aj.read_analysis", aj.read_analysis)):
+        reads = [lambda r=r, fn=fn: fn(r[2]) for r in runs]
+        wall = best(reads, repeat)
+        cpu = best(reads, repeat, time.process_time)
+        print(f"whole asset read back with {name} (wall / CPU time):")
+        print(f"  1 mesh                             {wall[0] * 1e3:8.1f} / "
+              f"{cpu[0] * 1e3:.1f} ms")
+        for (n_parts, _, _), t, c in zip(runs[1:], wall[1:], cpu[1:]):
+            ratio, cpu_ratio = t / wall[0], c / cpu[0]
+            verdict = ""
+            if n_parts == ASSET_PARTS:
+                ok = min(ratio, cpu_ratio) <= ASSET_BUDGET
+                verdict = f" (budget {ASSET_BUDGET}x: {'ok' if ok else 'OVER'})"
+            print(f"  {n_parts:2d} parts of {ASSET_POINTS // n_parts:5d} points         "
+                  f"{t * 1e3:8.1f} / {c * 1e3:.1f} ms   per-point ratio {ratio:.2f} / "
+                  f"{cpu_ratio:.2f}{verdict}")
 
 if __name__ == "__main__":
     main()
