@@ -121,8 +121,10 @@ def read_analysis(path: str | os.PathLike[str], *,
         # tools such as gltf-transform prune and renumber accessors referenced only from
         # extras: find them by name. Files from writers before the names (no accessor named
         # "assetjump.*") keep their stored indices, which nothing has renumbered then.
-        named = {a.get("name"): i for i, a in enumerate(doc.array("accessors"))
-                 if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
+        # (a JSON name that is no string cannot start with "assetjump." as str() of it)
+        named = {a["name"]: i for i, a in enumerate(doc.array("accessors"))
+                 if isinstance(a, dict) and isinstance(a.get("name"), str)
+                 and a["name"].startswith("assetjump.")}
 
         def data(key: str, shape: tuple[int, ...]) -> np.ndarray | None:
             index = named.get(f"assetjump.{key}") if named else acc.get(key)
@@ -289,14 +291,14 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
 
     # one (T + 1, V, 3) block, base last, as one mesh's: the parts' blocks side by side
     # (joining positions and targets first, then the block, copied everything twice)
-    block = np.concatenate([g.position_block for g in geos], axis=1)
-    n_t = block.shape[0] - 1
+    joined = np.concatenate([g.position_block for g in geos], axis=1)
+    n_t = joined.shape[0] - 1
     prims = [(i, v0 + int(o), n, t0 + int(to), nt, mat)
              for g, o, to in zip(geos, offsets, tri_offsets)
              for i, v0, n, t0, nt, mat in g.primitives]
-    return _Geometry(block[n_t], join(normals, 0), block[:n_t], join(tnrm, 1),
+    return _Geometry(joined[n_t], join(normals, 0), joined[:n_t], join(tnrm, 1),
                      np.concatenate([g.triangles + o for g, o in zip(geos, offsets)]),
-                     None, None, block, None, prims)
+                     None, None, joined, None, prims)
 
 
 def _parts(raw: Any) -> tuple[Any, ...]:
