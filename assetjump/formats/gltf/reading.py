@@ -801,7 +801,10 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
             out_n[...] = geo.normals
             sk._normalise(out_n)
         return
-    whole = out_p.flags.c_contiguous and dtype == np.float32
+    # the product straight into the output when a frame's part is one run of floats (the
+    # whole mesh, or a part's slice of the points: BLAS writes rows at any stride)
+    rows = _row_view(out_p) if dtype == np.float32 else None
+    whole = rows is not None
     step = t.size if whole else max(1, BLOCK_ELEMENTS // (s.n_points * 3))
     unit = None
     if out_n is not None and geo.normal_block is None and geo.normals is not None:
@@ -812,8 +815,8 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
         b = min(t.size, a + step)
         w1 = _morph_weights(doc, s, channel, t[a:b], clip, dtype)
         flat: np.ndarray = geo.position_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
-        if whole:
-            np.matmul(w1, flat, out=out_p[a:b].reshape(b - a, -1))
+        if rows is not None:
+            np.matmul(w1, flat, out=rows[a:b])
         else:
             out_p[a:b] = (w1 @ flat).reshape(b - a, -1, 3)
         if out_n is not None:
@@ -830,6 +833,15 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
                 # the output it took 3x as long, most of a many-part read
                 sk._normalise(nn)
                 out_n[a:b] = nn
+
+
+def _row_view(out: np.ndarray) -> np.ndarray | None:
+    """``out`` (F, n, 3) as an (F, 3 n) view when each frame's values are contiguous,
+    else None."""
+    f, n, k = out.shape
+    if out.strides[2] != out.itemsize or out.strides[1] != k * out.itemsize:
+        return None
+    return np.lib.stride_tricks.as_strided(out, (f, n * k), (out.strides[0], out.itemsize))
 
 
 def _morph_weights(doc: Document, s: _Source, channel: sk.Channel | None, t: np.ndarray,
