@@ -83,9 +83,16 @@ _GEOMETRY_NEUTRAL = frozenset({
 })
 
 
-def _int(value: Any, what: str, path: Path, *, minimum: int = 0) -> int:
+def _int(value: Any, what: str, path: Path, *, minimum: int = 0, field: str | None = None
+         ) -> int:
+    """``value`` checked to be an integer >= ``minimum`` (not a bool); the error names
+    ``what``, or ``what.field`` (joined only then: most files have no error, and the
+    accessor decoder checks several fields per accessor)."""
+    if type(value) is int and value >= minimum:
+        return value
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ReadError(f"{what}: expected an integer >= {minimum}, got {value!r}", path)
+        name = what if field is None else f"{what}.{field}"
+        raise ReadError(f"{name}: expected an integer >= {minimum}, got {value!r}", path)
     return value
 
 
@@ -141,6 +148,12 @@ class Document:
 
     def item(self, key: str, index: Any) -> dict[str, Any]:
         """Element ``index`` of the top-level array ``key``, range-checked."""
+        items = self.json.get(key)
+        # the common case in one test: writers of many-part assets look up hundreds
+        if type(items) is list and type(index) is int and 0 <= index < len(items):
+            found = items[index]
+            if type(found) is dict:
+                return found
         items = self.array(key)
         i = _int(index, f"{key} index", self.path)
         if i >= len(items):
@@ -202,8 +215,8 @@ class Document:
     def _view(self, index: Any, what: str) -> tuple[bytes | memoryview, int, int, int | None]:
         """(buffer bytes, absolute offset, byteLength, byteStride) of a bufferView."""
         bv = self.item("bufferViews", index)
-        length = _int(bv.get("byteLength"), f"{what}.byteLength", self.path, minimum=1)
-        meshopt = meshopt_extension(bv)
+        length = _int(bv.get("byteLength"), what, self.path, minimum=1, field="byteLength")
+        meshopt = meshopt_extension(bv) if "extensions" in bv else None
         if meshopt is not None:
             # the plain bytes replace the fallback buffer (which may hold nothing)
             if index not in self._views:
@@ -211,14 +224,14 @@ class Document:
             data: bytes | memoryview = self._views[index]
             off = 0
         else:
-            data = self.buffer(_int(bv.get("buffer"), f"{what}.buffer", self.path))
-            off = _int(bv.get("byteOffset", 0), f"{what}.byteOffset", self.path)
+            data = self.buffer(_int(bv.get("buffer"), what, self.path, field="buffer"))
+            off = _int(bv.get("byteOffset", 0), what, self.path, field="byteOffset")
         if off + length > len(data):
             raise ReadError(f"{what}: bytes [{off}, {off + length}) exceed buffer "
                             f"{bv.get('buffer')} of {len(data)} bytes", self.path)
         stride = bv.get("byteStride")
         if stride is not None:
-            stride = _int(stride, f"{what}.byteStride", self.path, minimum=4)
+            stride = _int(stride, what, self.path, minimum=4, field="byteStride")
             if stride > 252 or stride % 4:
                 raise ReadError(f"{what}.byteStride {stride} not a multiple of 4 in [4, 252]",
                                 self.path)
@@ -226,9 +239,16 @@ class Document:
 
     def accessor_info(self, index: Any) -> tuple[dict[str, Any], int, int, np.dtype[Any]]:
         """(accessor JSON, count, components, dtype), validated."""
+        acc, count, ncomp, dtype, _ = self._info(index)
+        return acc, count, ncomp, dtype
+
+    def _info(self, index: Any) -> tuple[dict[str, Any], int, int, np.dtype[Any],
+                                         tuple[bytes | memoryview, int, int, int | None] | None]:
+        """:meth:`accessor_info` plus the :meth:`_view` of its bufferView (None without
+        one, or when decoded), which the check needed anyway: the decoder reuses it."""
         acc = self.item("accessors", index)
         what = f"accessors[{index}]"
-        count = _int(acc.get("count"), f"{what}.count", self.path, minimum=1)
+        count = _int(acc.get("count"), what, self.path, minimum=1, field="count")
         ctype = acc.get("componentType")
         if not isinstance(ctype, int) or ctype not in COMPONENT_DTYPES:
             raise ReadError(f"{what}.componentType {ctype!r} is not a glTF component type",
@@ -239,15 +259,16 @@ class Document:
         ncomp = TYPE_SIZES[atype]
         self.check_elements(count * ncomp, what)
         dtype = COMPONENT_DTYPES[ctype]
+        view = None
         if "bufferView" in acc and index not in self.decoded:
             # bound the count by the bytes behind it before any caller sizes arrays by it
             bv = acc["bufferView"]
-            view_len = self._view(bv, f"bufferViews[{bv}]")[2]
-            if count * ncomp * dtype.itemsize > view_len:
+            view = self._view(bv, f"bufferViews[{bv}]")
+            if count * ncomp * dtype.itemsize > view[2]:
                 raise ReadError(f"{what}: {count} elements need "
                                 f"{count * ncomp * dtype.itemsize} bytes, bufferView {bv} has "
-                                f"{view_len}", self.path)
-        return acc, count, ncomp, dtype
+                                f"{view[2]}", self.path)
+        return acc, count, ncomp, dtype, view
 
     def accessor(self, index: Any, *, as_float: bool = True, view: bool = False) -> np.ndarray:
         """Decode accessor ``index``.
@@ -269,7 +290,7 @@ class Document:
             Matrices are returned row-major (``m[i, row, col]``), converted from glTF's
             column-major storage. A fresh writable array.
         """
-        acc, count, ncomp, dtype = self.accessor_info(index)
+        acc, count, ncomp, dtype, view_info = self._info(index)
         what = f"accessors[{index}]"
         atype = acc["type"]
         dim = _MATRIX_DIMS.get(atype)
@@ -284,9 +305,9 @@ class Document:
             out = self.decoded[index].reshape(
                 (count, dim, dim) if dim is not None else (count, -1)).copy()
         elif "bufferView" in acc:
-            data, view_off, view_len, stride = self._view(acc["bufferView"],
-                                                          f"bufferViews[{acc['bufferView']}]")
-            off = _int(acc.get("byteOffset", 0), f"{what}.byteOffset", self.path)
+            assert view_info is not None  # _info read it: not decoded, has a bufferView
+            data, view_off, view_len, stride = view_info
+            off = _int(acc.get("byteOffset", 0), what, self.path, field="byteOffset")
             if off % item:
                 raise ReadError(f"{what}.byteOffset {off} not a multiple of the component "
                                 f"size {item}", self.path)

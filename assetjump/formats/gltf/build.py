@@ -12,7 +12,9 @@ from __future__ import annotations
 import base64
 import json
 import math
+import os
 import struct
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -38,10 +40,50 @@ def f32_json(a: np.ndarray) -> list[float]:
 
     Ten times faster than :func:`f32_list` (numpy's shortest float32 decimals take ~4 us a
     number) and shorter in JSON than the exact doubles; for the many accessor bounds of
-    assets with many parts.
+    assets with many parts. Each value is exactly ``float(f"{v:.9g}")``: arrays of more
+    than a few dozen values are rounded arithmetically (:func:`_round9`), the rest, and
+    any value that arithmetic cannot decide, through the string.
     """
-    return [float(f"{v:.9g}") for v in np.asarray(a, np.float32).astype(np.float64).ravel()
-            .tolist()]
+    v = np.asarray(a, np.float32).astype(np.float64).ravel()
+    if v.size < _ROUND9_MIN:
+        return [float(f"{x:.9g}") for x in v.tolist()]
+    return _round9(v).tolist()
+
+
+#: Below this many values the per-call numpy overhead of :func:`_round9` costs more than
+#: formatting each value.
+_ROUND9_MIN = 64
+_POW10 = 10.0 ** np.arange(23)  # exact doubles
+
+
+def _round9(v: np.ndarray) -> np.ndarray:
+    """``float(f"{x:.9g}")`` of every x in float64 ``v`` (n,), vectorised.
+
+    With ``e = floor(log10 |x|)`` and ``k = 8 - e``, the 9-digit decimal is
+    ``m * 10**-k`` for the integer ``m = round(|x| * 10**k)`` in [1e8, 1e9]. For
+    ``|k| <= 22`` the power of ten is an exact double, so ``m / 10**k`` (or
+    ``m * 10**-k``) is one correctly rounded operation on exact operands: the double the
+    decimal string parses to. The product ``|x| * 10**k`` is off by at most half an ulp
+    (about 1e-7 at 1e9), so ``m`` is certain unless the product is within 1e-6 of a
+    half; such values, a wrong ``e`` (``m`` outside [1e8, 1e9]) and values outside
+    1e-14..1e30 go through the string. Zeros, infinities and NaN are kept.
+    """
+    out = v.copy()
+    av = np.abs(v)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        k = 8 - np.floor(np.log10(av))
+        ok = np.isfinite(k) & (np.abs(k) <= 22)
+        kk = np.where(ok, k, 0).astype(np.int64)
+        p = _POW10[np.abs(kk)]
+        down = kk < 0
+        r = np.where(down, av / p, av * p)
+        m = np.rint(r)
+        ok &= (m >= 1e8) & (m <= 1e9) & (np.abs(r - np.floor(r) - 0.5) > 1e-6)
+        out[ok] = np.copysign(np.where(down, m * p, m / p), v)[ok]
+    for i in np.flatnonzero(~ok & (v != 0) & np.isfinite(v)).tolist():
+        out[i] = float(f"{out[i]:.9g}")
+    out[np.isnan(v)] = np.nan  # the string path's NaN has no sign
+    return out
 
 
 def unit_vectors(v: np.ndarray, dtype: Any = np.float32) -> np.ndarray:
@@ -65,15 +107,17 @@ class Builder:
 
     def __init__(self, doc: dict[str, Any]) -> None:
         self.doc = doc
-        self._chunks: list[bytes] = []
+        self._chunks: list[bytes | memoryview] = []
         self._size = 0
         #: buffers after the one holding the data (meshopt's fallback buffer)
         self.extra_buffers: list[dict[str, Any]] = []
         doc.setdefault("bufferViews", [])
         doc.setdefault("accessors", [])
 
-    def view(self, data: bytes, target: int | None = None, stride: int | None = None) -> int:
-        """Append ``data`` as a new bufferView (4-byte aligned); returns its index."""
+    def view(self, data: bytes | memoryview, target: int | None = None,
+             stride: int | None = None) -> int:
+        """Append ``data`` (bytes, or a byte memoryview kept as it is) as a new bufferView
+        (4-byte aligned); returns its index."""
         pad = -self._size % 4
         if pad:
             self._chunks.append(b"\0" * pad)
@@ -114,27 +158,28 @@ class Builder:
         self.doc["accessors"].append(acc)
         return len(self.doc["accessors"]) - 1
 
-    def vec3_block(self, block: np.ndarray, bounds: list[tuple[list[Any], list[Any]] | None]
-                   ) -> list[int]:
+    def vec3_block(self, block: np.ndarray,
+                   bounds: Sequence[tuple[list[Any], list[Any]] | None]) -> list[int]:
         """Store float32 ``block`` (k, n, 3) as k VEC3 vertex accessors in one bufferView.
 
         One view (byteStride 12) for many attributes of the same vertices keeps the JSON
         of assets with many small parts short. ``bounds[i]``: min/max of accessor i, or
-        None for none.
+        None for none (missing trailing entries are None). A C-contiguous float32
+        ``block`` is kept as the view's bytes, not copied: it must not change afterwards.
         """
         a = np.ascontiguousarray(block, dtype="<f4")
-        k, n = a.shape[0], a.shape[1]
-        bv = self.view(a.tobytes(), ARRAY_BUFFER, stride=12)
-        out = []
+        k, n = a.shape[0], int(a.shape[1])
+        bv = self.view(a.reshape(-1).data.cast("B"), ARRAY_BUFFER, stride=12)
+        accessors = self.doc["accessors"]
+        first = len(accessors)
         for i in range(k):
             acc: dict[str, Any] = {"bufferView": bv, "byteOffset": 12 * n * i,
-                                   "componentType": 5126, "count": int(n), "type": "VEC3"}
-            span = bounds[i]
+                                   "componentType": 5126, "count": n, "type": "VEC3"}
+            span = bounds[i] if i < len(bounds) else None
             if span is not None:
                 acc["min"], acc["max"] = span
-            self.doc["accessors"].append(acc)
-            out.append(len(self.doc["accessors"]) - 1)
-        return out
+            accessors.append(acc)
+        return list(range(first, first + k))
 
     @staticmethod
     def bounds(flat: np.ndarray) -> tuple[list[Any], list[Any]]:
@@ -168,12 +213,12 @@ class Builder:
 
     def write(self, path: Path, *, binary: bool) -> None:
         """Write a GLB (``binary``) or a .gltf with the buffer embedded as a data URI."""
-        blob = self.blob()
-        if blob:
-            buf: dict[str, Any] = {"byteLength": len(blob)}
+        size = self._size + (-self._size % 4)  # the blob's length, 4-byte padded
+        if size:
+            buf: dict[str, Any] = {"byteLength": size}
             if not binary:
                 buf["uri"] = "data:application/octet-stream;base64," + \
-                    base64.b64encode(blob).decode("ascii")
+                    base64.b64encode(self.blob()).decode("ascii")
             self.doc["buffers"] = [buf, *self.extra_buffers]
         else:
             self.doc.pop("bufferViews", None)
@@ -185,14 +230,44 @@ class Builder:
         js = json.dumps(self.doc, separators=(",", ":"), allow_nan=False,
                         ensure_ascii=False).encode("utf-8")
         js += b" " * (-len(js) % 4)
-        total = 12 + 8 + len(js) + (8 + len(blob) if blob else 0)
+        total = 12 + 8 + len(js) + (8 + size if size else 0)
         with open(path, "wb") as fh:
             fh.write(struct.pack("<III", 0x46546C67, 2, total))
             fh.write(struct.pack("<II", len(js), 0x4E4F534A))
             fh.write(js)
-            if blob:
-                fh.write(struct.pack("<II", len(blob), 0x004E4942))
-                fh.write(blob)
+            if size:
+                fh.write(struct.pack("<II", size, 0x004E4942))
+                # the chunks as they are: joining them first costs a copy of the whole
+                # buffer in fresh pages (page faults), several ms on assets of many parts
+                _write_all(fh, [*self._chunks, b"\0" * (size - self._size)])
+
+
+def _write_all(fh: Any, chunks: list[bytes | memoryview]) -> None:
+    """Write ``chunks`` to the binary file ``fh`` in order, few system calls for many.
+
+    ``os.writev`` takes up to ``IOV_MAX`` chunks a call (one ``write`` a chunk costs
+    about 15 us each on ext4, a millisecond on assets of many parts); it may write less
+    than asked, so the rest is written again. Where there is no ``writev``, chunk by chunk.
+    """
+    if not hasattr(os, "writev"):
+        for chunk in chunks:
+            fh.write(chunk)
+        return
+    fh.flush()
+    fd = fh.fileno()
+    pending = [m for m in (memoryview(c).cast("B") for c in chunks) if m.nbytes]
+    first = 0
+    while first < len(pending):
+        done = os.writev(fd, pending[first:first + _IOV_MAX])
+        while first < len(pending) and done >= pending[first].nbytes:
+            done -= pending[first].nbytes
+            first += 1
+        if done:
+            pending[first] = pending[first][done:]
+
+
+_IOV_MAX = os.sysconf("SC_IOV_MAX") if hasattr(os, "sysconf") and \
+    "SC_IOV_MAX" in os.sysconf_names else 16
 
 
 class Carrier:

@@ -299,14 +299,16 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
     def join(arrays: list[Any], axis: int) -> Any:
         return None if any(a is None for a in arrays) else np.concatenate(arrays, axis=axis)
 
-    pos = np.concatenate([g.positions for g in geos])
-    tpos = np.concatenate([g.target_positions for g in geos], axis=1)
+    # one (T + 1, V, 3) block, base last, as one mesh's: the parts' blocks side by side
+    # (joining positions and targets first, then the block, copied everything twice)
+    joined = np.concatenate([g.position_block for g in geos], axis=1)
+    n_t = joined.shape[0] - 1
     prims = [(i, v0 + int(o), n, t0 + int(to), nt, mat)
              for g, o, to in zip(geos, offsets, tri_offsets)
              for i, v0, n, t0, nt, mat in g.primitives]
-    return _Geometry(pos, join(normals, 0), tpos, join(tnrm, 1),
+    return _Geometry(joined[n_t], join(normals, 0), joined[:n_t], join(tnrm, 1),
                      np.concatenate([g.triangles + o for g, o in zip(geos, offsets)]),
-                     None, None, np.concatenate([tpos, pos[None]]), None, prims)
+                     None, None, joined, None, prims)
 
 
 def _parts(raw: Any) -> tuple[Any, ...]:
@@ -322,7 +324,8 @@ def data_accessors(doc: Document) -> dict[str, int]:
     """Index of each accessor named ``assetjump.<key>`` (tools such as gltf-transform
     renumber accessors, so the writer names them)."""
     return {a["name"]: i for i, a in enumerate(doc.array("accessors"))
-            if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
+            if isinstance(a, dict) and isinstance(a.get("name"), str)
+            and a["name"].startswith("assetjump.")}
 
 
 def stored_accessor(block: dict[str, Any], key: str, named: dict[str, int]) -> int | None:

@@ -448,9 +448,22 @@ def _layout(src: Document, parts: tuple[Part, ...], morph: _Morph, meta: Any
     tris = topo.triangles()
     if not explicit and int(tri_start[-1]) != plist[-1].face_stop:
         return None  # faces regrouped into polygons: the primitive boundaries are gone
+    # each part's triangle rows, and whether its faces stay inside its point range: one
+    # reduction for all parts (per-part numpy calls cost more than the data on many parts)
+    faces = np.array([(p.face_start, p.face_stop) for p in plist], np.int64).reshape(-1, 2)
+    if explicit:
+        bad = np.flatnonzero(((faces < 0) | (faces > topo.n_faces)).any(axis=1))
+        if bad.size:
+            part = plist[int(bad[0])]
+            raise WriteError(f"part {part.name!r}: faces [{part.face_start}, "
+                             f"{part.face_stop}) outside the {topo.n_faces} faces", src.path)
+        faces = tri_start[faces]
+    rows = np.clip(faces, 0, len(tris))
+    outside = _rows_outside(tris, rows, np.array([(p.point_start, p.point_stop)
+                                                  for p in plist], np.int64).reshape(-1, 2))
     groups: dict[int, list[int]] = {}
     local = []
-    for k, part in enumerate(plist):
+    for k, (part, (t0, t1)) in enumerate(zip(plist, rows.tolist())):
         node, m, pi = (int(part.source[key]) for key in ("node", "mesh", "primitive"))
         where = f"part {part.name!r} (nodes[{node}] mesh {m} primitive {pi})"
         try:
@@ -467,16 +480,30 @@ def _layout(src: Document, parts: tuple[Part, ...], morph: _Morph, meta: Any
             raise WriteError(f"{where} has {count} vertices in the source, the analysis "
                              f"{part.n_points}; did the source change since it was read?",
                              src.path)
-        if explicit:
-            t0, t1 = int(tri_start[part.face_start]), int(tri_start[part.face_stop])
-        else:
-            t0, t1 = part.face_start, part.face_stop
-        t = tris[t0:t1] - part.point_start
-        if t.size and (t.min() < 0 or t.max() >= part.n_points):
+        if outside[k]:
             raise WriteError(f"{where}: its faces use points outside its range", src.path)
-        local.append(t.astype(np.int32, copy=False))
+        local.append((tris[t0:t1] - part.point_start).astype(np.int32, copy=False))
         groups.setdefault(node, []).append(k)
     return _Layout(plist, groups, local)
+
+
+def _rows_outside(tris: np.ndarray, rows: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Whether any of the triangles ``tris[r0:r1]`` of each range uses a point outside
+    ``[p0, p1)``: ``rows`` and ``points`` are (n, 2) int64, the result (n,) bool.
+
+    Ranges may be empty, overlap or repeat: ``reduceat`` over (start, stop) index pairs
+    reduces each, and a spare last row keeps a stop at the end a valid index.
+    """
+    n = rows.shape[0]
+    if not tris.size or not n:
+        return np.zeros(n, bool)
+    # columnwise: a reduction along a 3-long axis is 20 times slower
+    lo = np.append(np.minimum(np.minimum(tris[:, 0], tris[:, 1]), tris[:, 2]), 0)
+    hi = np.append(np.maximum(np.maximum(tris[:, 0], tris[:, 1]), tris[:, 2]), 0)
+    pairs = rows.ravel()
+    first = np.minimum.reduceat(lo, pairs)[::2]
+    last = np.maximum.reduceat(hi, pairs)[::2]
+    return (rows[:, 1] > rows[:, 0]) & ((first < points[:, 0]) | (last >= points[:, 1]))
 
 
 def _baked_nodes(src: Document, parents: np.ndarray, part_nodes: set[int]) -> set[int]:
@@ -750,31 +777,38 @@ def _asset_document(src: Document, layout: _Layout, morph: _Morph, tracks: list[
 
 
 def _range_bounds(morph: _Morph, ranges: list[tuple[int, int]]
-                  ) -> dict[tuple[int, int], tuple[list[float], list[float]]]:
-    """Min/max of the base and of every target over each point range, as JSON floats.
+                  ) -> dict[tuple[int, int], list[tuple[list[float], list[float]]]]:
+    """Min/max of the base and of every target over each point range, as JSON floats:
+    per range, one (min (3,), max (3,)) pair per accessor, the base's first.
 
-    One ``reduceat`` per array for all ranges: per-accessor reductions cost more than the
-    data they reduce on assets of many small parts.
+    A fixed number of numpy calls for all ranges: per-accessor (or per-range) reductions
+    cost more than the data they reduce on assets of many small parts.
     """
     ranges = [r for r in dict.fromkeys(ranges) if r[1] > r[0]]
     if not ranges:
         return {}
     order = sorted(ranges)
-    # reduceat over [start_i, start_{i+1}); ranges may overlap or leave gaps, so reduce
-    # over every boundary and combine the pieces of each range
+    # reduce over the pieces between consecutive boundaries (ranges may overlap or leave
+    # gaps), then each range over its run of pieces
     cuts = sorted({c for r in order for c in r})
     at = {c: i for i, c in enumerate(cuts)}
-    pieces = []
+    # each range's first piece and its end, as reduceat start pairs (a spare piece at the
+    # end keeps the last end a valid index; the odd results are discarded)
+    pairs = np.array([at[c] for r in order for c in r])
+    lo_parts: list[np.ndarray] = []
+    hi_parts: list[np.ndarray] = []
     for a in (morph.base[None], morph.tpos):  # (1 | T, V, 3)
-        pieces.append((np.minimum.reduceat(a, cuts[:-1], axis=1),
-                       np.maximum.reduceat(a, cuts[:-1], axis=1)))
-    lo = np.stack([np.concatenate([p[0][:, at[r[0]]:at[r[1]]].min(axis=1) for p in pieces])
-                   for r in order])  # (ranges, T + 1, 3)
-    hi = np.stack([np.concatenate([p[1][:, at[r[0]]:at[r[1]]].max(axis=1) for p in pieces])
-                   for r in order])
+        a = a[:, :cuts[-1]]
+        for fn, out in ((np.minimum, lo_parts), (np.maximum, hi_parts)):
+            pieces = fn.reduceat(a, cuts[:-1], axis=1)  # (1 | T, pieces, 3)
+            pieces = np.concatenate([pieces, pieces[:, -1:]], axis=1)
+            out.append(fn.reduceat(pieces, pairs, axis=1)[:, ::2])
+    # (ranges, T + 1, 3)
+    lo = np.concatenate(lo_parts).transpose(1, 0, 2)
+    hi = np.concatenate(hi_parts).transpose(1, 0, 2)
     lo_l, hi_l = f32_json(lo), f32_json(hi)
-    width = lo.shape[1] * 3
-    return {r: (lo_l[i * width:(i + 1) * width], hi_l[i * width:(i + 1) * width])
+    n = lo.shape[1]
+    return {r: [(lo_l[j:j + 3], hi_l[j:j + 3]) for j in range(3 * n * i, 3 * n * (i + 1), 3)]
             for i, r in enumerate(order)}
 
 
@@ -794,34 +828,27 @@ def _rest_worlds(src: Document, parents: np.ndarray, part_nodes: set[int]
 
 
 def _part_vertices(b: Builder, morph: _Morph, p0: int, p1: int,
-                   bounds: tuple[list[float], list[float]]) -> dict[str, Any]:
+                   bounds: list[tuple[list[float], list[float]]]) -> dict[str, Any]:
     """POSITION, NORMAL and morph targets of points [p0, p1) (shared by primitives).
 
-    ``bounds``: the range's (min, max) of the base then of each target, flattened. All
-    of a part's vertex arrays share one bufferView.
+    ``bounds``: the range's (min, max) of the base then of each target. All of a part's
+    vertex arrays share one bufferView, whose bytes are the one copy made here.
     """
-    lo, hi = bounds
     n_t = morph.tpos.shape[0]
-    arrays = [morph.base[p0:p1][None], morph.tpos[:, p0:p1]]
-    spans: list[tuple[list[Any], list[Any]] | None] = [
-        (lo[3 * k:3 * k + 3], hi[3 * k:3 * k + 3]) for k in range(n_t + 1)]
+    arrays = [morph.base[None, p0:p1], morph.tpos[:, p0:p1]]
     if morph.base_n is not None:
-        arrays.append(morph.base_n[p0:p1][None])
-        spans.append(None)
+        arrays.append(morph.base_n[None, p0:p1])
     if morph.tnrm is not None:
         arrays.append(morph.tnrm[:, p0:p1])
-        spans += [None] * n_t
-    acc = b.vec3_block(np.concatenate(arrays), spans)
+    acc = b.vec3_block(np.concatenate(arrays, dtype=np.float32), bounds)
     attrs = {"POSITION": acc[0]}
     if morph.base_n is not None:
         attrs["NORMAL"] = acc[n_t + 1]
-    first_n = n_t + 2 if morph.base_n is not None else n_t + 1
-    targets = []
-    for k in range(n_t):
-        t = {"POSITION": acc[1 + k]}
-        if morph.tnrm is not None:
-            t["NORMAL"] = acc[first_n + k]
-        targets.append(t)
+    if morph.tnrm is not None:
+        first_n = n_t + 2 if morph.base_n is not None else n_t + 1
+        targets = [{"POSITION": acc[1 + k], "NORMAL": acc[first_n + k]} for k in range(n_t)]
+    else:
+        targets = [{"POSITION": acc[1 + k]} for k in range(n_t)]
     return {"attributes": attrs, "targets": targets}
 
 
