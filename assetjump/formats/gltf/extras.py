@@ -285,30 +285,7 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
                             "objects", doc.path)
         if m not in meshes:
             meshes.append(m)
-    if len(meshes) <= 1:
-        return _geometry(doc, int(meshes[0] if meshes else node["mesh"]))
-    geos = [_geometry(doc, m) for m in meshes]
-    if len({g.target_positions.shape[0] for g in geos}) != 1:
-        raise ReadError("extras.assetjump.partMeshes: the part meshes have different morph "
-                        "target counts", doc.path)
-    offsets = np.cumsum([0] + [g.positions.shape[0] for g in geos[:-1]])
-    tri_offsets = np.cumsum([0] + [g.triangles.shape[0] for g in geos[:-1]])
-    normals = [g.normals for g in geos]
-    tnrm = [g.target_normals for g in geos]
-
-    def join(arrays: list[Any], axis: int) -> Any:
-        return None if any(a is None for a in arrays) else np.concatenate(arrays, axis=axis)
-
-    # one (T + 1, V, 3) block, base last, as one mesh's: the parts' blocks side by side
-    # (joining positions and targets first, then the block, copied everything twice)
-    joined = np.concatenate([g.position_block for g in geos], axis=1)
-    n_t = joined.shape[0] - 1
-    prims = [(i, v0 + int(o), n, t0 + int(to), nt, mat)
-             for g, o, to in zip(geos, offsets, tri_offsets)
-             for i, v0, n, t0, nt, mat in g.primitives]
-    return _Geometry(joined[n_t], join(normals, 0), joined[:n_t], join(tnrm, 1),
-                     np.concatenate([g.triangles + o for g, o in zip(geos, offsets)]),
-                     None, None, joined, None, prims)
+    return _geometry(doc, meshes if meshes else int(node["mesh"]))
 
 
 def _parts(raw: Any) -> tuple[Any, ...]:

@@ -64,23 +64,28 @@ def _triangles_of(doc: Document, prim: dict[str, Any], n_verts: int, where: str
     return np.stack([idx[i + 1], idx[i + 2], np.full_like(i, idx[0])], axis=1)  # fan
 
 
-def _geometry(doc: Document, mesh_index: int, n_joints: int = 0) -> _Geometry:
-    """Merged vertices and triangles of a mesh; skin attributes read when ``n_joints``
-    (the joint count they are checked against)."""
+def _geometry(doc: Document, mesh_index: int | list[int], n_joints: int = 0) -> _Geometry:
+    """Merged vertices and triangles of a mesh, or of several meshes joined in the given
+    order (an analysis asset's part meshes: one block, no second copy); skin attributes
+    read when ``n_joints`` (the joint count they are checked against)."""
     skinned = n_joints > 0
-    mesh = doc.item("meshes", mesh_index)
-    prims = mesh.get("primitives")
-    if not isinstance(prims, list) or not prims:
-        raise ReadError(f"meshes[{mesh_index}] has no primitives", doc.path)
+    indices = mesh_index if isinstance(mesh_index, list) else [mesh_index]
+    listed: list[tuple[int, int, Any]] = []
+    for mi in indices:
+        prims = doc.item("meshes", mi).get("primitives")
+        if not isinstance(prims, list) or not prims:
+            raise ReadError(f"meshes[{mi}] has no primitives", doc.path)
+        listed.extend((mi, pi, prim) for pi, prim in enumerate(prims))
     parts: list[dict[str, Any]] = []
     seen: dict[tuple[Any, ...], int] = {}
     tris_all: list[np.ndarray] = []
     records: list[tuple[int, int, int, int, int, int | None]] = []
+    with_triangles: set[int] = set()
     n_tris = 0
     n_targets: int | None = None
     total = 0
-    for pi, prim in enumerate(prims):
-        where = f"meshes[{mesh_index}].primitives[{pi}]"
+    for mi, pi, prim in listed:
+        where = f"meshes[{mi}].primitives[{pi}]"
         if not isinstance(prim, dict) or not isinstance(prim.get("attributes"), dict):
             raise ReadError(f"{where}: malformed primitive", doc.path)
         attrs = prim["attributes"]
@@ -96,8 +101,9 @@ def _geometry(doc: Document, mesh_index: int, n_joints: int = 0) -> _Geometry:
         if n_targets is None:
             n_targets = len(targets)
         elif len(targets) != n_targets:
-            raise ReadError(f"{where}: {len(targets)} morph targets, the mesh's first "
-                            f"primitive has {n_targets}", doc.path)
+            first = "mesh's first primitive" if len(indices) == 1 else "first part mesh"
+            raise ReadError(f"{where}: {len(targets)} morph targets, the {first} has "
+                            f"{n_targets}", doc.path)
         _, count, _, _ = doc.accessor_info(attrs["POSITION"])
         skin_keys = tuple(sorted((k, v) for k, v in attrs.items()
                                  if k.startswith(("JOINTS_", "WEIGHTS_"))))
@@ -112,16 +118,19 @@ def _geometry(doc: Document, mesh_index: int, n_joints: int = 0) -> _Geometry:
             total += count
         tris = _triangles_of(doc, prim, count, where)
         if tris is not None:
+            with_triangles.add(mi)
             tris_all.append(tris + offset)
             material = prim.get("material")
             records.append((pi, offset, count, n_tris, tris.shape[0],
                             material if isinstance(material, int)
                             and not isinstance(material, bool) else None))
             n_tris += tris.shape[0]
-    if not tris_all:
-        raise ReadError(f"meshes[{mesh_index}] has no triangle primitives", doc.path)
+    for mi in indices:
+        if mi not in with_triangles:
+            raise ReadError(f"meshes[{mi}] has no triangle primitives", doc.path)
     t_count = n_targets or 0
-    doc.check_elements(total * 3 * (t_count + 2), f"meshes[{mesh_index}] vertices")
+    doc.check_elements(total * 3 * (t_count + 2),
+                       f"meshes[{', '.join(map(str, indices))}] vertices")
     # targets and base share one (T + 1, V, 3) block, base last: evaluation is then a single
     # product [w, 1] @ block instead of a product plus a pass adding the base
     full = all("POSITION" in t for p in parts for t in p["targets"])
