@@ -226,9 +226,10 @@ def _weights_channels(doc: Document, ni: int) -> list[int]:
 
 
 def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0,)
-              ) -> tuple[dict[int, _Stream], dict[str, Any], dict[int, np.ndarray]]:
+              ) -> tuple[dict[int, _Stream], dict[str, Any],
+                         dict[int, tuple[np.ndarray, dict[str, Any]]]]:
     """Choose the quantized form of every accessor; edits ``doc.json``; (streams, report,
-    a_k per quantized mesh node).
+    per quantized mesh node its a_k and :func:`_mesh_stats`).
 
     Mesh nodes whose weights come from the same sampler outputs (the parts of one
     analysis) form a group sharing one ``a_k`` per target, since one weight drives target
@@ -267,7 +268,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0
     for ni in mesh_nodes:
         groups.setdefault(root(ni), []).append(ni)
     report: dict[str, Any] = {"meshes": []}
-    factors: dict[int, np.ndarray] = {}
+    factors: dict[int, tuple[np.ndarray, dict[str, Any]]] = {}
     for members in groups.values():
         info = {ni: _mesh_stats(doc, ni, _node_ok(doc, ni, nodes[ni], users))
                 for ni in members}
@@ -288,7 +289,7 @@ def _quantize(doc: Document, max_error: float, coarsen: tuple[float, ...] = (1.0
         for ni in members:
             local, entry, scale = results[ni]
             streams.update(local)
-            factors[ni] = a
+            factors[ni] = a, info[ni]
             node = nodes[ni]
             _fold_json(node, doc.item("meshes", node["mesh"]), a)
             if info[ni]["with_node"]:
@@ -327,8 +328,10 @@ def _mesh_stats(doc: Document, ni: int, with_node: bool) -> dict[str, Any]:
                 m_k[k] = max(m_k[k], float(np.abs(t).max()))
             if nt is not None and nt.size:
                 n_k[k] = max(n_k[k], float(np.abs(nt).max()))
+    normals = {id(p): unit_vectors(doc.accessor(p["attributes"]["NORMAL"]), np.float64)
+               for p in prims if "NORMAL" in p["attributes"]}
     return {"mesh": mesh, "prims": prims, "n_t": n_t, "base": base, "tpos": tpos,
-            "tnrm": tnrm, "lo": lo, "hi": hi, "m_k": m_k, "n_k": n_k,
+            "tnrm": tnrm, "normals": normals, "lo": lo, "hi": hi, "m_k": m_k, "n_k": n_k,
             "with_node": with_node, "offset": (lo + hi) / 2,
             "scale": max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30)}
 
@@ -382,8 +385,7 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a
         else:
             decoded_base[id(p)] = b
         if "NORMAL" in attrs:
-            nrm = unit_vectors(doc.accessor(attrs["NORMAL"]), np.float64)
-            streams[attrs["NORMAL"]] = _Stream(_q(nrm, np.int8, _I8, 4), 3,
+            streams[attrs["NORMAL"]] = _Stream(_q(st["normals"][id(p)], np.int8, _I8, 4), 3,
                                                normalized=True, target=ARRAY_BUFFER,
                                                minmax=False, filt="OCTAHEDRAL")
         for name, idx in attrs.items():
@@ -528,22 +530,19 @@ def _keys(doc: Document, ni: int, a: np.ndarray, streams: dict[int, _Stream]
 
 
 def _stored_normals(s: _Stream, meshopt: bool) -> np.ndarray:
-    """(n, 3) float64 values an engine reads from a normalized int8 normal stream: meshopt's
-    OCTAHEDRAL filter decoded as ``meshopt_decodeFilterOct`` does (8-bit, unit length)."""
-    rows = s.rows.astype(np.float64)
-    if not (meshopt and s.filter == "OCTAHEDRAL"):
-        return rows[:, :3] / _I8
-    x, y = rows[:, 0] / rows[:, 2], rows[:, 1] / rows[:, 2]
-    z = 1.0 - np.abs(x) - np.abs(y)
-    t = np.maximum(-z, 0.0)
-    x = x - np.where(x >= 0, t, -t)
-    y = y - np.where(y >= 0, t, -t)
-    v = np.stack([x, y, z], axis=1)
-    v = np.rint(v / np.linalg.norm(v, axis=1, keepdims=True) * _I8)
-    return v / _I8
+    """(n, 3) float64 values an engine reads from a normalized int8 normal stream; meshopt's
+    OCTAHEDRAL filter decoded by meshoptimizer itself (as the reader does)."""
+    rows = s.rows
+    if meshopt and s.filter == "OCTAHEDRAL":
+        import meshoptimizer as mo
+
+        raw = np.ascontiguousarray(rows).view(np.uint8).reshape(-1)
+        rows = np.asarray(mo.decode_filter_oct(raw, rows.shape[0], rows.shape[1]),
+                          np.uint8).view(np.int8).reshape(rows.shape)
+    return rows[:, :3].astype(np.float64) / _I8
 
 
-def _normal_errors(doc: Document, factors: dict[int, np.ndarray],
+def _normal_errors(doc: Document, factors: dict[int, tuple[np.ndarray, dict[str, Any]]],
                    streams: dict[int, _Stream], meshopt: bool) -> dict[int, float]:
     """Largest angle (degrees) between each node's shaded normal as written and as
     quantized, over every weight key and the rest pose (both normalised, as engines do).
@@ -552,11 +551,10 @@ def _normal_errors(doc: Document, factors: dict[int, np.ndarray],
     miss). Nodes without morph normals are left out.
     """
     out: dict[int, float] = {}
-    for ni, a in factors.items():
-        prims = doc.item("meshes", doc.array("nodes")[ni]["mesh"])["primitives"]
+    for ni, (a, st) in factors.items():
         keys: tuple[np.ndarray, np.ndarray] | None = None
         worst = 0.0
-        for p in prims:
+        for p in st["prims"]:
             attrs, targets = p["attributes"], p.get("targets", [])
             if "NORMAL" not in attrs or attrs["NORMAL"] not in streams or not targets or \
                     not all("NORMAL" in t and t["NORMAL"] in streams for t in targets):
@@ -564,8 +562,8 @@ def _normal_errors(doc: Document, factors: dict[int, np.ndarray],
             if keys is None:
                 keys = _keys(doc, ni, a, streams)
             u_all, v_all = keys
-            n0 = unit_vectors(doc.accessor(attrs["NORMAL"]), np.float64)
-            d = np.stack([doc.accessor(t["NORMAL"]).astype(np.float64) for t in targets])
+            n0 = st["normals"][id(p)]
+            d = np.stack(st["tnrm"][id(p)])
             q0 = _stored_normals(streams[attrs["NORMAL"]], meshopt)
             dq = np.stack([_stored_normals(streams[t["NORMAL"]], meshopt) for t in targets])
             exact_basis = np.concatenate([n0.reshape(1, -1), d.reshape(len(targets), -1)])
