@@ -283,9 +283,10 @@ def sizes(folder: Path) -> None:
         seconds: dict[str, float] = {}
         for mode, target in SIZE_TARGETS.items():
             dest = folder / f"{name}.{mode}.glb"
-            seconds[mode] = min(best([lambda m=mode, d=dest, a=an: aj.write(a, d, compression=m)],
-                                     repeat=3))
-            out = aj.write(an, dest, compression=mode)
+            written: list = []
+            (seconds[mode],) = best([lambda m=mode, d=dest, a=an, w=written: w.append(
+                aj.write(a, d, compression=m))], repeat=3)
+            out = written[-1]
             ratio = out.stat().st_size / src.stat().st_size
             verdict = "" if target is None else \
                 f" (target {target}x: {'ok' if ratio <= target else 'OVER'})"
@@ -450,16 +451,7 @@ def whole_asset(folder: Path, repeat: int) -> None:
     print(f"whole asset: {ASSET_POINTS} points, 12 eigenframes, 300 frames, written into "
           "the source asset (wall / CPU time; the same points each time, so the per-point "
           "ratio is the time ratio):")
-    print(f"  1 mesh                             {wall[0] * 1e3:8.1f} / {cpu[0] * 1e3:.1f} ms")
-    for (n_parts, _, _), t, c in zip(runs[1:], wall[1:], cpu[1:]):
-        ratio, cpu_ratio = t / wall[0], c / cpu[0]
-        verdict = ""
-        if n_parts == ASSET_PARTS:
-            ok = min(ratio, cpu_ratio) <= ASSET_BUDGET
-            verdict = f" (budget {ASSET_BUDGET}x: {'ok' if ok else 'OVER'})"
-        print(f"  {n_parts:2d} parts of {ASSET_POINTS // n_parts:5d} points         "
-              f"{t * 1e3:8.1f} / {c * 1e3:.1f} ms   per-point ratio {ratio:.2f} / "
-              f"{cpu_ratio:.2f}{verdict}")
+    _ratio_rows(runs, wall, cpu)
     whole_asset_read(runs, repeat)
 
 
@@ -475,17 +467,22 @@ def whole_asset_read(runs: list, repeat: int) -> None:
         wall = best(reads, repeat)
         cpu = best(reads, repeat, time.process_time)
         print(f"whole asset read back with {name} (wall / CPU time):")
-        print(f"  1 mesh                             {wall[0] * 1e3:8.1f} / "
-              f"{cpu[0] * 1e3:.1f} ms")
-        for (n_parts, _, _), t, c in zip(runs[1:], wall[1:], cpu[1:]):
-            ratio, cpu_ratio = t / wall[0], c / cpu[0]
-            verdict = ""
-            if n_parts == ASSET_PARTS:
-                ok = min(ratio, cpu_ratio) <= ASSET_BUDGET
-                verdict = f" (budget {ASSET_BUDGET}x: {'ok' if ok else 'OVER'})"
-            print(f"  {n_parts:2d} parts of {ASSET_POINTS // n_parts:5d} points         "
-                  f"{t * 1e3:8.1f} / {c * 1e3:.1f} ms   per-point ratio {ratio:.2f} / "
-                  f"{cpu_ratio:.2f}{verdict}")
+        _ratio_rows(runs, wall, cpu)
+
+
+def _ratio_rows(runs: list, wall: list[float], cpu: list[float]) -> None:
+    """The one-mesh row, then each many-part row as a per-point ratio to it."""
+    print(f"  1 mesh                             {wall[0] * 1e3:8.1f} / {cpu[0] * 1e3:.1f} ms")
+    for (n_parts, _, _), t, c in zip(runs[1:], wall[1:], cpu[1:]):
+        ratio, cpu_ratio = t / wall[0], c / cpu[0]
+        verdict = ""
+        if n_parts == ASSET_PARTS:
+            ok = min(ratio, cpu_ratio) <= ASSET_BUDGET
+            verdict = f" (budget {ASSET_BUDGET}x: {'ok' if ok else 'OVER'})"
+        print(f"  {n_parts:2d} parts of {ASSET_POINTS // n_parts:5d} points         "
+              f"{t * 1e3:8.1f} / {c * 1e3:.1f} ms   per-point ratio {ratio:.2f} / "
+              f"{cpu_ratio:.2f}{verdict}")
+
 
 if __name__ == "__main__":
     main()

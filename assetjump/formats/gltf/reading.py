@@ -820,8 +820,7 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
     # the product straight into the output when a frame's part is one run of floats (the
     # whole mesh, or a part's slice of the points: BLAS writes rows at any stride)
     rows = _row_view(out_p) if dtype == np.float32 else None
-    whole = rows is not None
-    step = t.size if whole else max(1, BLOCK_ELEMENTS // (s.n_points * 3))
+    step = t.size if rows is not None else max(1, BLOCK_ELEMENTS // (s.n_points * 3))
     unit = None
     if out_n is not None and geo.normal_block is None and geo.normals is not None:
         # the same normals every frame: normalised once, not once per frame
@@ -836,11 +835,8 @@ def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.nda
         else:
             out_p[a:b] = (w1 @ flat).reshape(b - a, -1, 3)
         if out_n is not None:
-            if unit is not None:
+            if unit is not None or geo.normal_block is None:  # (unit is set then)
                 out_n[a:b] = unit
-            elif geo.normal_block is None:
-                out_n[a:b] = geo.normals
-                sk._normalise(out_n[a:b])
             else:
                 nflat: np.ndarray = geo.normal_block.reshape(s.n_targets + 1, -1).astype(
                     dtype, copy=False)
