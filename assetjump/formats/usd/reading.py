@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -297,37 +297,157 @@ def _points_count(path: Path, attr: Any, t: float, prim_path: str) -> int:
 #: arrays, not views of the layer, so a whole read's would double the memory)
 _BLOCK_BYTES = 64 << 20
 
+#: bytes of whole time-sample maps (one ``GetInfo("timeSamples")`` per part) a read may
+#: hold at once: views of a memory-mapped usdc layer, copies for other layers; parts past
+#: it read their samples from the layer one by one
+_MAP_BYTES = 256 << 20
+
+
+def _has_clips(prim: Any, seen: dict[Any, bool]) -> bool:
+    """True when value clips are authored on ``prim`` or an ancestor (they apply below).
+
+    ``seen``: answers by prim path, shared by the parts of one read (siblings would walk
+    the same ancestors again).
+    """
+    path = prim.GetPath()
+    if path not in seen:
+        parent = prim.GetParent()
+        seen[path] = prim.HasAuthoredMetadata("clips") or bool(
+            parent and not parent.IsPseudoRoot() and _has_clips(parent, seen))
+    return seen[path]
+
+
+def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = None
+                  ) -> tuple[Any, int] | None:
+    """The one layer spec whose authored time samples *are* ``attr``'s values at ``times``.
+
+    USD's value resolution (``UsdAttribute.Get``, ~1.6 us a call) is provably trivial
+    when: the value's source is time samples, with no weaker opinion it composes over;
+    the attribute has exactly one spec in its property stack (no stronger opinion, e.g.
+    in the session layer, and nothing weaker); that spec's layer offset to the stage
+    (sublayer, reference, timeCodesPerSecond scaling) and its node's are the identity;
+    no value clips are authored on the prim or its ancestors; and every time code read is
+    an authored sample (nothing is interpolated). Then the value at ``t`` is the layer's
+    sample at ``t``, bit for bit, and all of them are one call.
+
+    Parameters
+    ----------
+    attr : Usd.Attribute
+        A ``points`` attribute.
+    times : set of float
+        The stage time codes to be read.
+    seen : dict, optional
+        Clip answers by prim path, shared by the parts of one read.
+
+    Returns
+    -------
+    (Sdf.AttributeSpec, int) or None
+        The spec and its number of authored samples, or None when USD's resolution must
+        run (the caller then reads with ``Get``, which interpolates as usdview does).
+    """
+    from pxr import Usd
+
+    t0 = Usd.TimeCode(min(times))
+    info = attr.GetResolveInfo(t0)
+    if info.GetSource() != Usd.ResolveInfoSourceTimeSamples or info.HasNextWeakerInfo():
+        return None
+    stack = attr.GetPropertyStackWithLayerOffsets(t0)
+    if len(stack) != 1:
+        return None
+    spec, offset = stack[0]
+    if not offset.IsIdentity() or not info.GetNode().mapToRoot.timeOffset.IsIdentity():
+        return None
+    if _has_clips(attr.GetPrim(), {} if seen is None else seen):
+        return None
+    layer, where = spec.layer, spec.path
+    count = layer.GetNumTimeSamplesForPath(where)
+    # the cheap necessary condition first; the exact one where the samples are read
+    if count < len(times):
+        return None
+    return spec, count
+
+
+_Fetch = Callable[[list[float]], list[Any]]
+
+
+def _usd_fetch(attr: Any) -> _Fetch:
+    """Values by USD's resolution: ``UsdAttributeQuery`` resolves the value's source once
+    (measured 25-45% less per-sample overhead than ``UsdAttribute.Get``)."""
+    from pxr import Usd
+
+    get = Usd.AttributeQuery(attr).Get
+    return lambda block: [get(t) for t in block]
+
+
+def _fetchers(parts: Sequence[tuple[Any, str]], tc: np.ndarray, sizes: list[int]
+              ) -> list[tuple[_Fetch, bool]]:
+    """Per part, (function of a list of time codes giving the values there, True when
+    it reads the layer directly).
+
+    Parts whose resolution is trivial (:func:`layer_samples`) read their layer: one map of
+    all samples (while within ``_MAP_BYTES``), else ``Sdf.Layer.QueryTimeSample`` per code
+    (0.8 us); the others USD's ``Get``.
+    """
+    budget = _MAP_BYTES
+    times = set(tc.tolist())
+    seen: dict[Any, bool] = {}
+    out: list[tuple[_Fetch, bool]] = []
+    for (attr, _), n in zip(parts, sizes):
+        found = layer_samples(attr, times, seen)
+        fetch: _Fetch | None = None
+        if found is not None:
+            spec, count = found
+            if 12 * n * count <= budget:
+                samples = spec.GetInfo("timeSamples")
+                if samples.keys() >= times:
+                    budget -= 12 * n * count
+                    get = samples.__getitem__
+                    fetch = lambda block, get=get: list(map(get, block))  # noqa: E731
+            elif set(spec.layer.ListTimeSamplesForPath(spec.path)) >= times:
+                query, where = spec.layer.QueryTimeSample, spec.path
+                fetch = lambda block, q=query, w=where: [q(w, t) for t in block]  # noqa: E731
+        out.append((fetch, True) if fetch is not None else (_usd_fetch(attr), False))
+    return out
+
 
 def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
                    out: np.ndarray, offsets: np.ndarray) -> None:
     """Points of every part at every time code into ``out`` float32 (n_frames, n, 3).
 
     ``parts``: (points attribute, prim path) in point order; part ``k`` fills
-    ``out[:, offsets[k]:offsets[k + 1]]``. The values of a block of frames are gathered
-    first and copied by one ``np.concatenate`` in frame order: the joint array is written
-    front to back once (a part-by-part fill revisits every frame's cache lines once per
-    part), and numpy loops over the chunks in C (a Python assignment per part and frame
-    costs ~2 us, as much as copying 2,000 points). ``np.asarray`` first: handed the Vt
-    arrays themselves, numpy's coercion raises and clears an AttributeError per array.
+    ``out[:, offsets[k]:offsets[k + 1]]``. Where USD's resolution is trivial the values
+    come straight from the layer (:func:`layer_samples`: a many-part asset of small
+    meshes pays USD's per-call cost most), else from USD. The values of a block of frames
+    are gathered first and copied by one ``np.concatenate`` in frame order: the joint
+    array is written front to back once, and numpy loops over the chunks in C (a Python
+    assignment per part and frame costs ~2 us, as much as copying 2,000 points).
+    ``np.asarray`` first: handed the Vt arrays themselves, numpy's coercion raises and
+    clears an AttributeError per array.
     """
-    from pxr import Usd
+    from pxr import Vt
 
     times = tc.tolist()
     sizes = np.diff(offsets).tolist()
     flat = out.reshape(-1, 3)
     n_points = out.shape[1]
     step = max(1, _BLOCK_BYTES // max(1, 12 * n_points))
-    # resolves the value's source once (measured 25-45% less per-sample overhead than
-    # UsdAttribute.Get, which is what a many-part asset of small meshes pays most)
-    gets = [Usd.AttributeQuery(attr).Get for attr, _ in parts]
+    fetch = _fetchers(parts, tc, sizes)
+    vec3f = {Vt.Vec3fArray}
     asarray = np.asarray
     for a in range(0, len(times), step):
         block = times[a:a + step]
         cols = []
-        for get, n, (_, prim_path) in zip(gets, sizes, parts):
-            col = [get(t) for t in block]
-            try:
-                ok = set(map(len, col)) == {n}
+        for k, (n, (attr, prim_path)) in enumerate(zip(sizes, parts)):
+            get, direct = fetch[k]
+            col = get(block)
+            if direct and set(map(type, col)) != vec3f:
+                # not the type USD would return as it is (an array edit, a block, a
+                # point3d sample): USD resolves this part from here on
+                fetch[k] = get, _ = _usd_fetch(attr), False
+                col = get(block)
+            arrays = list(map(asarray, col))
+            try:  # len of a numpy array: a third of a Vt array's through boost.python
+                ok = set(map(len, arrays)) == {n}
             except TypeError:  # None: no value
                 ok = False
             if not ok:
@@ -335,7 +455,7 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
                 got = "no value" if v is None else f"{len(v)} points"
                 raise ReadError(f"{prim_path}.points has {got} at time code {t:g} but {n} "
                                 f"at {times[0]:g} (topology changes over time)", path)
-            cols.append(list(map(asarray, col)))
+            cols.append(arrays)
         np.concatenate([v for row in zip(*cols) for v in row], axis=0,
                        out=flat[a * n_points:(a + len(block)) * n_points])
 
