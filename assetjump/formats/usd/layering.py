@@ -128,7 +128,9 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Sou
 def _copy_stage_metadata(src_layer: Any, layer: Any, stage: Any, src: Source) -> None:
     from pxr import UsdGeom
 
-    for key in src_layer.pseudoRoot.ListInfoKeys():
+    # sorted: a usdc layer lists its keys in a different order in every process, and the
+    # order they are authored in is the order a usdc output stores them
+    for key in sorted(src_layer.pseudoRoot.ListInfoKeys()):
         if key not in _TIMING_KEYS:
             layer.pseudoRoot.SetInfo(key, src_layer.pseudoRoot.GetInfo(key))
     # the composed values, authored explicitly (a source without them fails validation)
