@@ -166,27 +166,91 @@ def skeleton(stage: Any, parent: Any, names: list[str], unit_weights: np.ndarray
     if unit_weights is not None:
         anim = UsdSkel.Animation.Define(stage, parent.AppendChild(anim_name))
         anim.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
-        w_attr = anim.CreateBlendShapeWeightsAttr()
+        w_path = anim.CreateBlendShapeWeightsAttr().GetPath()
         from_numpy = Vt.FloatArray.FromNumpy
-        with Sdf.ChangeBlock():
+        set_sample = stage.GetEditTarget().GetLayer().SetTimeSample
+        with Sdf.ChangeBlock():  # Sdf level: 1.6 us a sample against Usd Set's 4
             for i in range(unit_weights.shape[0]):
-                w_attr.Set(from_numpy(unit_weights[i]), float(tc[i]))
+                set_sample(w_path, float(tc[i]), from_numpy(unit_weights[i]))
         UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
             [anim.GetPath()])
     return skel
 
 
+# -- Sdf-level authoring ------------------------------------------------------------------
+#
+# Per part mesh, USD's schema calls (``Define``, ``CreateXAttr().Set``, ``SetTargets``) cost
+# 3.5-50 us each in change processing and value checks, which an asset of many small parts
+# pays per part; these author the same specs with the same fields in the same order
+# straight into the edit layer (outputs byte-identical), inside one ``Sdf.ChangeBlock``.
+
+def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = False) -> Any:
+    """The attribute spec ``name`` of ``prim_spec``, created as ``UsdPrim.CreateAttribute``
+    creates a schema attribute (not custom) when the layer has none."""
+    from pxr import Sdf
+
+    spec = prim_spec.attributes.get(name)
+    if spec is None:
+        spec = Sdf.AttributeSpec(prim_spec, name, type_name,
+                                 Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying)
+    return spec
+
+
+def set_targets(prim_spec: Any, name: str, targets: list[Any]) -> None:
+    """``UsdPrim.CreateRelationship(name).SetTargets(targets)`` at the Sdf level."""
+    from pxr import Sdf
+
+    spec = prim_spec.relationships.get(name)
+    if spec is None:
+        spec = Sdf.RelationshipSpec(prim_spec, name, False)
+    spec.targetPathList.ClearEditsAndMakeExplicit()
+    spec.targetPathList.explicitItems = targets
+
+
+def apply_schema(prim_spec: Any, schema: str) -> None:
+    """``UsdPrim.ApplyAPI``: ``schema`` prepended to the spec's apiSchemas unless listed."""
+    from pxr import Sdf
+
+    op = prim_spec.GetInfo("apiSchemas") if prim_spec.HasInfo("apiSchemas") else None
+    if op is not None and schema in (*op.explicitItems, *op.prependedItems,
+                                     *op.appendedItems, *op.addedItems):
+        return
+    op = op if op is not None else Sdf.TokenListOp()
+    op.prependedItems = [*op.prependedItems, schema]
+    prim_spec.SetInfo("apiSchemas", op)
+
+
 def bind_rigidly(prim: Any, skel: Any) -> Any:
     """Bind a mesh prim to the one joint of :func:`skeleton` with weight 1 (a
-    blend-shape-only mesh may draw wrongly in usdview without a skeleton binding)."""
-    from pxr import Gf, UsdSkel, Vt
+    blend-shape-only mesh may draw wrongly in usdview without a skeleton binding).
 
-    binding = UsdSkel.BindingAPI.Apply(prim)
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
-    return binding
+    Returns the prim's spec in the edit layer.
+    """
+    from pxr import Sdf
+
+    with Sdf.ChangeBlock():
+        spec = Sdf.CreatePrimInLayer(prim.GetStage().GetEditTarget().GetLayer(),
+                                     prim.GetPath())
+        bind_spec(spec, skel.GetPath())
+    return spec
+
+
+def bind_spec(spec: Any, skel_path: Any) -> None:
+    """:func:`bind_rigidly` on a prim spec of the edit layer."""
+    from pxr import Gf, Sdf, Vt
+
+    names = Sdf.ValueTypeNames
+    apply_schema(spec, "SkelBindingAPI")
+    set_targets(spec, "skel:skeleton", [skel_path])
+    for name, type_name, value in (("primvars:skel:jointIndices", names.IntArray,
+                                    Vt.IntArray([0])),
+                                   ("primvars:skel:jointWeights", names.FloatArray,
+                                    Vt.FloatArray([1.0]))):
+        a = attr_spec(spec, name, type_name)
+        a.SetInfo("interpolation", "constant")
+        a.SetInfo("elementSize", 1)
+        a.default = value
+    attr_spec(spec, "primvars:skel:geomBindTransform", names.Matrix4d).default = Gf.Matrix4d(1)
 
 
 def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -310,7 +374,7 @@ def _block(prim: Any, name: str) -> None:
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
                    has_normals: bool) -> Any:
     """The part mesh as an override: its own transform and skinning neutralised."""
-    from pxr import UsdGeom
+    from pxr import Sdf, UsdGeom
 
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
@@ -325,11 +389,13 @@ def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
         _block(prim, "primvars:normals")
         _block(prim, "normals")
     if skel is not None:
-        binding = bind_rigidly(prim, skel)
+        spec = bind_rigidly(prim, skel)
+        prim = stage.GetPrimAtPath(mesh_path)
         _block(prim, "skel:joints")
         _block(prim, "skel:skinningMethod")
         _block(prim, "skel:blendShapes")
-        binding.GetBlendShapeTargetsRel().SetTargets([])
+        with Sdf.ChangeBlock():
+            set_targets(spec, "skel:blendShapeTargets", [])
     return mesh
 
 
@@ -392,9 +458,14 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
             root.AddAppliedSchema(SCHEMA_NAME)
             skel = skeleton(stage, src.root, names, unit_weights if skinned else None, tc,
                             placement=src.placement) if any(bind) else None
-            meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
-                      for m, b in zip(src.meshes, bind)]
-            author(Written(stage, root, skel, meshes))
+            # one change block for every part: USD's change processing after each part's
+            # edits (a resync per mesh and its new children) is the per-part cost of a
+            # many-part asset; inside it only properties are authored, and the stage is
+            # read only where the source composes it (nothing new is defined)
+            with Sdf.ChangeBlock():
+                meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
+                          for m, b in zip(src.meshes, bind)]
+                author(Written(stage, root, skel, meshes))
             if package or flatten:
                 # one spec per property after flattening, so a re-declared type is clean
                 # (over a sublayer it would clash with the source's spec instead)

@@ -234,10 +234,17 @@ def _time_sampled_mesh(stage: Any, mesh_path: Any, topology: Topology, tc: np.nd
 def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
                    frames: _Frames) -> None:
     """Author points/normals/velocities/extent samples on meshes, each taking the point
-    range ``[a, b)`` of every frame (``b`` None: to the end)."""
+    range ``[a, b)`` of every frame (``b`` None: to the end).
+
+    The samples go straight into the edit layer (``Sdf.Layer.SetTimeSample``, 1.6 us a
+    sample against 4 us for ``UsdAttribute.Set``, which also checks and maps each value):
+    four per part mesh and frame, what an asset of many parts pays most.
+    """
     from pxr import Sdf, UsdGeom, Vt
 
-    attrs = [(m, m.CreatePointsAttr(), m.CreateExtentAttr()) for m, _, _ in targets]
+    layer = targets[0][0].GetPrim().GetStage().GetEditTarget().GetLayer() if targets else None
+    attrs = [(m, m.CreatePointsAttr().GetPath(), m.CreateExtentAttr().GetPath())
+             for m, _, _ in targets]
     nrm_attrs: list[Any] = [None] * len(targets)
     vel_attrs: list[Any] = [None] * len(targets)
     from_numpy = Vt.Vec3fArray.FromNumpy
@@ -245,10 +252,12 @@ def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
     for start, pts, nrm, vel in frames:
         for i, (mesh, _, _) in enumerate(targets):
             if nrm is not None and nrm_attrs[i] is None:
-                nrm_attrs[i] = mesh.CreateNormalsAttr()
+                nrm_attrs[i] = mesh.CreateNormalsAttr().GetPath()
                 mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
             if vel is not None and vel_attrs[i] is None:
-                vel_attrs[i] = mesh.CreateVelocitiesAttr()
+                vel_attrs[i] = mesh.CreateVelocitiesAttr().GetPath()
+        assert layer is not None
+        set_sample = layer.SetTimeSample
         with Sdf.ChangeBlock():
             for i, (_, a, b) in enumerate(targets):
                 _, pts_attr, ext_attr = attrs[i]
@@ -260,13 +269,13 @@ def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
                 for j in range(p.shape[0]):
                     t = float(tc[start + j])
                     vp = from_numpy(p[j])
-                    pts_attr.Set(vp, t)
+                    set_sample(pts_attr, t, vp)
                     # C++ per frame: a numpy min/max over (frames, N, 3) is a strided pass
-                    ext_attr.Set(compute_extent(vp), t)
+                    set_sample(ext_attr, t, compute_extent(vp))
                     if nn is not None:
-                        nrm_attr.Set(from_numpy(nn[j]), t)
+                        set_sample(nrm_attr, t, from_numpy(nn[j]))
                     if vv is not None:
-                        vel_attr.Set(from_numpy(vv[j]), t)
+                        set_sample(vel_attr, t, from_numpy(vv[j]))
 
 
 def write_animation(anim: Animation, path: Path) -> None:
@@ -382,27 +391,40 @@ class _Shapes:
                      else np.zeros(an.n_components, np.float32))
 
     def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "") -> None:
-        """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``."""
-        from pxr import UsdGeom, UsdSkel, Vt
+        """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``.
 
+        Authored at the Sdf level (what the schema calls would author, in their order):
+        the per-part cost of a many-part asset, 12 blend shapes a part.
+        """
+        from pxr import Sdf, Vt
+
+        names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
-        mesh.CreatePointsAttr().Set(from_numpy(np.ascontiguousarray(self.rest[a:b])))
-        if self.nrest is not None:
-            mesh.CreateNormalsAttr().Set(from_numpy(np.ascontiguousarray(self.nrest[a:b])))
-            mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
         blo, bhi = _conservative_bounds(self.rest64[a:b], self.offsets[:, a:b], self.wmax)
-        mesh.CreateExtentAttr().Set(_extent(blo, bhi))
-        binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-        binding.CreateBlendShapesAttr().Set(Vt.TokenArray(self.names))
-        targets = []
-        for k, name in enumerate(self.names):
-            bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(prefix + name))
-            bs.CreateOffsetsAttr().Set(from_numpy(np.ascontiguousarray(self.offsets[k, a:b])))
-            if self.noffsets is not None:
-                bs.CreateNormalOffsetsAttr().Set(from_numpy(
-                    np.ascontiguousarray(self.noffsets[k, a:b])))
-            targets.append(bs.GetPath())
-        binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+        with Sdf.ChangeBlock():
+            spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), mesh.GetPath())
+            _layering.attr_spec(spec, "points", names.Point3fArray).default = from_numpy(
+                np.ascontiguousarray(self.rest[a:b]))
+            if self.nrest is not None:
+                nrm = _layering.attr_spec(spec, "normals", names.Normal3fArray)
+                nrm.default = from_numpy(np.ascontiguousarray(self.nrest[a:b]))
+                nrm.SetInfo("interpolation", "vertex")
+            _layering.attr_spec(spec, "extent", names.Float3Array).default = _extent(blo, bhi)
+            _layering.apply_schema(spec, "SkelBindingAPI")
+            _layering.attr_spec(spec, "skel:blendShapes", names.TokenArray,
+                                uniform=True).default = Vt.TokenArray(self.names)
+            targets = []
+            for k, name in enumerate(self.names):
+                bs = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef, "BlendShape")
+                _layering.attr_spec(bs, "offsets", names.Vector3fArray,
+                                    uniform=True).default = from_numpy(
+                    np.ascontiguousarray(self.offsets[k, a:b]))
+                if self.noffsets is not None:
+                    _layering.attr_spec(bs, "normalOffsets", names.Vector3fArray,
+                                        uniform=True).default = from_numpy(
+                        np.ascontiguousarray(self.noffsets[k, a:b]))
+                targets.append(bs.path)
+            _layering.set_targets(spec, "skel:blendShapeTargets", targets)
 
 
 def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
