@@ -268,8 +268,10 @@ def _bake(path: Path, stage: Any, root: Any, tc: np.ndarray) -> None:
 
 def _topology(path: Path, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
     counts_attr, idx_attr = mesh.GetFaceVertexCountsAttr(), mesh.GetFaceVertexIndicesAttr()
+    first_code = []
     for attr in (counts_attr, idx_attr):
         samples = attr.GetTimeSamples()
+        first_code.append(samples[0] if samples else 0)
         if len(samples) > 1:
             first = np.asarray(attr.Get(samples[0]))
             for t in samples[1:]:
@@ -278,9 +280,7 @@ def _topology(path: Path, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
                     raise ReadError(
                         f"topology of {mesh.GetPath()} changes over time ({attr.GetName()} "
                         f"differs at time code {t:g}); assetjump needs constant topology", path)
-    counts = counts_attr.Get(counts_attr.GetTimeSamples()[0] if counts_attr.GetNumTimeSamples()
-                             else 0)
-    indices = idx_attr.Get(idx_attr.GetTimeSamples()[0] if idx_attr.GetNumTimeSamples() else 0)
+    counts, indices = counts_attr.Get(first_code[0]), idx_attr.Get(first_code[1])
     if counts is None or indices is None:
         raise ReadError(f"mesh {mesh.GetPath()} has no faceVertexCounts/faceVertexIndices", path)
     return (np.array(counts, dtype=np.int32), np.array(indices, dtype=np.int32))
@@ -606,16 +606,16 @@ class _PartData:
                                 f"time codes", path)
         self.counts, self.indices = _topology(path, geom)
         self.points_vary = self.skinned or attr.ValueMightBeTimeVarying()
-        with diagnostics(str(path)):
-            self.points = out  # filled by _sample_points, jointly for all parts
-            n = self.points.shape[1]
-            if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
-                raise ReadError(f"mesh {self.prim_path}: face_vertex_indices "
-                                f"(faceVertexIndices) outside its {n} points", path)
-            self.normals, self.normals_kind = _sample_normals(geom, tc, n, self.indices,
-                                                              self.points_vary)
-            if self.normals is not None and not np.isfinite(self.normals).all():
-                self.normals, self.normals_kind = None, "non-finite (ignored)"
+        # USD diagnostics: the caller traps them (one trap for all parts)
+        self.points = out  # filled by _sample_points, jointly for all parts
+        n = self.points.shape[1]
+        if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
+            raise ReadError(f"mesh {self.prim_path}: face_vertex_indices "
+                            f"(faceVertexIndices) outside its {n} points", path)
+        self.normals, self.normals_kind = _sample_normals(geom, tc, n, self.indices,
+                                                          self.points_vary)
+        if self.normals is not None and not np.isfinite(self.normals).all():
+            self.normals, self.normals_kind = None, "non-finite (ignored)"
         # "might vary" includes constant samples (UsdSkel bakes a rigid binding into xform
         # ops of the same value at every code): only real motion makes world space
         self.mats = _matrices(prim, tc if _xform_varies(prim, seen) else tc[:1])
@@ -631,12 +631,13 @@ def _part_names(prims: list[Any]) -> list[str]:
     return [n if names.count(n) == 1 else str(p.GetPath()) for n, p in zip(names, prims)]
 
 
-def _bound_material(prim: Any) -> str | None:
+def _bound_materials(prims: list[Any]) -> list[str | None]:
+    """The path of each prim's bound material (all purposes), or None: one call for all
+    parts (UsdShade shares its binding caches across them)."""
     from pxr import UsdShade
 
-    with diagnostics():
-        material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
-    return str(material.GetPath()) if material else None
+    materials, _ = UsdShade.MaterialBindingAPI.ComputeBoundMaterials(prims)
+    return [str(m.GetPath()) if m else None for m in materials]
 
 
 def read(path: Path, *, mesh: str | None = None, root: str | None = None,
@@ -677,15 +678,17 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         offsets = np.cumsum([0] + sizes)
         points = np.empty((tc.size, int(offsets[-1]), 3), np.float32)
         seen: dict[Any, bool] = {}  # after the bakes: they may author xform ops
-        data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]], seen)
-                for i, (p, skinned) in enumerate(prims)]
         with diagnostics(str(path)):
+            data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]],
+                              seen) for i, (p, skinned) in enumerate(prims)]
             _sample_points(path, [(UsdGeom.Mesh(p).GetPointsAttr(), d.prim_path)
                                   for (p, _), d in zip(prims, data)], tc, points, offsets)
+            materials = _bound_materials([d.prim for d in data])
         m0 = data[0].mats[0]
-        # one local space only when every part sits still under the same transform
-        world = bool(world_space) or any(d.varies for d in data) or any(
-            not np.allclose(d.mats[0], m0, rtol=0, atol=1e-9) for d in data[1:])
+        # one local space only when every part sits still under the same transform (one
+        # comparison for all parts: np.allclose costs 25 us a call)
+        world = bool(world_space) or any(d.varies for d in data) or not bool((np.abs(
+            np.stack([d.mats[0] for d in data]) - m0) <= 1e-9).all())
         with diagnostics(str(path)):
             if world:
                 for d in data:
@@ -715,7 +718,7 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
     indices = np.concatenate([d.indices + np.int32(o) for d, o in zip(data, offsets)])
     names = _part_names([d.prim for d in data])
     parts = tuple(Part(nm, {"prim": d.prim_path}, int(offsets[i]), int(offsets[i + 1]),
-                       int(face_offsets[i]), int(face_offsets[i + 1]), _bound_material(d.prim))
+                       int(face_offsets[i]), int(face_offsets[i + 1]), materials[i])
                   for i, (nm, d) in enumerate(zip(names, data)))
     single = len(data) == 1
     metadata = {
