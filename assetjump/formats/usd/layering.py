@@ -25,6 +25,7 @@ is self-contained.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import tempfile
@@ -184,15 +185,22 @@ def skeleton(stage: Any, parent: Any, names: list[str], unit_weights: np.ndarray
 # pays per part; these author the same specs with the same fields in the same order
 # straight into the edit layer (outputs byte-identical), inside one ``Sdf.ChangeBlock``.
 
-def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = False) -> Any:
+def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = False,
+              new: bool = False) -> Any:
     """The attribute spec ``name`` of ``prim_spec``, created as ``UsdPrim.CreateAttribute``
-    creates a schema attribute (not custom) when the layer has none."""
+    creates a schema attribute (not custom) when the layer has none (``new``: the prim
+    spec was just created, there is none)."""
     from pxr import Sdf
 
-    spec = prim_spec.attributes.get(name)
+    spec = None if new else prim_spec.attributes.get(name)
     if spec is None:
-        spec = Sdf.AttributeSpec(prim_spec, name, type_name,
-                                 Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying)
+        # half the cost of the Sdf.AttributeSpec constructor; the same spec
+        path = prim_spec.path.AppendProperty(name)
+        layer = prim_spec.layer
+        Sdf.JustCreatePrimAttributeInLayer(
+            layer, path, type_name,
+            Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying, False)
+        spec = layer.GetAttributeAtPath(path)
     return spec
 
 
@@ -235,22 +243,30 @@ def bind_rigidly(prim: Any, skel: Any) -> Any:
     return spec
 
 
-def bind_spec(spec: Any, skel_path: Any) -> None:
-    """:func:`bind_rigidly` on a prim spec of the edit layer."""
+@functools.cache
+def _rigid_binding() -> tuple[tuple[str, Any, Any], ...]:
+    """(name, Sdf type, value) of the rigid binding's primvars, built once (Vt and Gf
+    values cost 4-5 us each to build, and are shared, not copied, by every spec)."""
     from pxr import Gf, Sdf, Vt
 
     names = Sdf.ValueTypeNames
+    return (("primvars:skel:jointIndices", names.IntArray, Vt.IntArray([0])),
+            ("primvars:skel:jointWeights", names.FloatArray, Vt.FloatArray([1.0])),
+            ("primvars:skel:geomBindTransform", names.Matrix4d, Gf.Matrix4d(1)))
+
+
+def bind_spec(spec: Any, skel_path: Any) -> None:
+    """:func:`bind_rigidly` on a prim spec of the edit layer."""
     apply_schema(spec, "SkelBindingAPI")
     set_targets(spec, "skel:skeleton", [skel_path])
-    for name, type_name, value in (("primvars:skel:jointIndices", names.IntArray,
-                                    Vt.IntArray([0])),
-                                   ("primvars:skel:jointWeights", names.FloatArray,
-                                    Vt.FloatArray([1.0]))):
+    (ji, ji_type, ji_value), (jw, jw_type, jw_value), (gb, gb_type, gb_value) = (
+        _rigid_binding())
+    for name, type_name, value in ((ji, ji_type, ji_value), (jw, jw_type, jw_value)):
         a = attr_spec(spec, name, type_name)
         a.SetInfo("interpolation", "constant")
         a.SetInfo("elementSize", 1)
         a.default = value
-    attr_spec(spec, "primvars:skel:geomBindTransform", names.Matrix4d).default = Gf.Matrix4d(1)
+    attr_spec(spec, gb, gb_type).default = gb_value
 
 
 def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -365,8 +381,10 @@ def _replace_mistyped_shaders(stage: Any, src: Source) -> None:
         stage.GetPrimAtPath(old).SetActive(False)
 
 
-def _block(prim: Any, name: str) -> None:
-    attr = prim.GetAttribute(name)
+def _block(prim: Any, name: str, authored: set[str]) -> None:
+    """Block the source's value of ``name`` (``authored``: the prim's authored property
+    names, asked once a part: most of the names are not there)."""
+    attr = prim.GetAttribute(name) if name in authored else None
     if attr and attr.HasAuthoredValue():
         attr.Block()
 
@@ -374,28 +392,27 @@ def _block(prim: Any, name: str) -> None:
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
                    has_normals: bool) -> Any:
     """The part mesh as an override: its own transform and skinning neutralised."""
-    from pxr import Sdf, UsdGeom
+    from pxr import UsdGeom
 
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
+    authored = set(prim.GetAuthoredPropertyNames())
     if src.world:
         # the points carry the (animated) transforms of the mesh and its ancestors
         UsdGeom.Xformable(prim).SetXformOpOrder([], True)
     for name in ("velocities", "accelerations", "primvars:normals:indices"):
-        _block(prim, name)
+        _block(prim, name, authored)
     if has_normals:
-        _block(prim, "primvars:normals")
+        _block(prim, "primvars:normals", authored)
     else:
-        _block(prim, "primvars:normals")
-        _block(prim, "normals")
+        _block(prim, "primvars:normals", authored)
+        _block(prim, "normals", authored)
     if skel is not None:
         spec = bind_rigidly(prim, skel)
         prim = stage.GetPrimAtPath(mesh_path)
-        _block(prim, "skel:joints")
-        _block(prim, "skel:skinningMethod")
-        _block(prim, "skel:blendShapes")
-        with Sdf.ChangeBlock():
-            set_targets(spec, "skel:blendShapeTargets", [])
+        for name in ("skel:joints", "skel:skinningMethod", "skel:blendShapes"):
+            _block(prim, name, authored)
+        set_targets(spec, "skel:blendShapeTargets", [])
     return mesh
 
 
@@ -504,7 +521,9 @@ def _asset_attrs(stage: Any) -> Iterator[tuple[Any, Any]]:
 
     asset, asset_array = Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray
     for prim in stage.Traverse(Usd.PrimAllPrimsPredicate):
-        for attr in prim.GetAttributes():
+        # authored only: an attribute without an opinion has no asset value, and a mesh
+        # has twice as many schema attributes as authored ones
+        for attr in prim.GetAuthoredAttributes():
             tn = attr.GetTypeName()
             if tn not in (asset, asset_array) or not attr.HasAuthoredValue():
                 continue

@@ -416,12 +416,12 @@ class _Shapes:
             targets = []
             for k, name in enumerate(self.names):
                 bs = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef, "BlendShape")
-                _layering.attr_spec(bs, "offsets", names.Vector3fArray,
-                                    uniform=True).default = from_numpy(
+                _layering.attr_spec(bs, "offsets", names.Vector3fArray, uniform=True,
+                                    new=True).default = from_numpy(
                     np.ascontiguousarray(self.offsets[k, a:b]))
                 if self.noffsets is not None:
                     _layering.attr_spec(bs, "normalOffsets", names.Vector3fArray,
-                                        uniform=True).default = from_numpy(
+                                        uniform=True, new=True).default = from_numpy(
                         np.ascontiguousarray(self.noffsets[k, a:b]))
                 targets.append(bs.path)
             _layering.set_targets(spec, "skel:blendShapeTargets", targets)
