@@ -7,6 +7,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 import assetjump.formats.usd  # noqa: F401  (registers the schema before stages open)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,3 +55,123 @@ def test_layers_over_a_usdc_source_are_the_same_bytes_in_every_process(tmp_path:
                        check=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": ""})
         outs.append((an.read_bytes(), seq.read_bytes()))
     assert outs[0] == outs[1] == outs[2]
+
+
+# -- the Sdf-level authoring against the schema calls it replaces --------------------------
+
+def _usd_author(stage, mesh, shapes, a: int, b: int, prefix: str) -> None:  # type: ignore[no-untyped-def]
+    """The blend shapes of points [a, b) through UsdGeom/UsdSkel schema calls (the
+    writer's former code, kept here as the oracle)."""
+    from pxr import UsdGeom, UsdSkel, Vt
+
+    from assetjump.formats.usd.writing import _conservative_bounds, _extent
+
+    from_numpy = Vt.Vec3fArray.FromNumpy
+    mesh.CreatePointsAttr().Set(from_numpy(np.ascontiguousarray(shapes.rest[a:b])))
+    mesh.CreateNormalsAttr().Set(from_numpy(np.ascontiguousarray(shapes.nrest[a:b])))
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    lo, hi = _conservative_bounds(shapes.rest64[a:b], shapes.offsets[:, a:b], shapes.wmax)
+    mesh.CreateExtentAttr().Set(_extent(lo, hi))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateBlendShapesAttr().Set(Vt.TokenArray(shapes.names))
+    targets = []
+    for k, name in enumerate(shapes.names):
+        bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(prefix + name))
+        bs.CreateOffsetsAttr().Set(from_numpy(np.ascontiguousarray(shapes.offsets[k, a:b])))
+        bs.CreateNormalOffsetsAttr().Set(from_numpy(
+            np.ascontiguousarray(shapes.noffsets[k, a:b])))
+        targets.append(bs.GetPath())
+    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+
+
+def _usd_bind(prim, skel) -> None:  # type: ignore[no-untyped-def]
+    from pxr import Gf, UsdSkel, Vt
+
+    binding = UsdSkel.BindingAPI.Apply(prim)
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+
+
+def _usd_samples(meshes, tc, points) -> None:  # type: ignore[no-untyped-def]
+    from pxr import Sdf, UsdGeom, Vt
+
+    attrs = [(m.CreatePointsAttr(), m.CreateExtentAttr()) for m, _ in meshes]
+    normals = []
+    for m, _ in meshes:
+        normals.append(m.CreateNormalsAttr())
+        m.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    with Sdf.ChangeBlock():
+        for (_, (a, b)), (pa, ea), na in zip(meshes, attrs, normals):
+            for i, t in enumerate(tc):
+                v = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points[i, a:b]))
+                pa.Set(v, float(t))
+                ea.Set(UsdGeom.PointBased.ComputeExtent(v), float(t))
+                na.Set(v, float(t))
+
+
+def _stages(suffix: str):  # type: ignore[no-untyped-def]
+    from pxr import Sdf, Usd
+
+    out = []
+    for _ in range(2):
+        layer = Sdf.Layer.CreateAnonymous("x" + suffix)
+        out.append((layer, Usd.Stage.Open(layer)))
+    return out
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_sdf_authoring_writes_what_the_schema_calls_write(tmp_path: Path, suffix: str
+                                                          ) -> None:
+    from types import SimpleNamespace
+
+    from pxr import Sdf, UsdGeom, UsdSkel, Vt
+
+    from assetjump.formats.usd import layering, writing
+
+    rng = np.random.default_rng(5)
+    c, n = 3, 50
+    an = SimpleNamespace(n_components=c, eigenframes=rng.normal(size=(c, n, 3)),
+                         mean=rng.normal(size=(n, 3)), normal_mean=rng.normal(size=(n, 3)),
+                         normal_offsets=rng.normal(size=(c, n, 3)))
+    weights = rng.random((7, c)).astype(np.float32)
+    shapes = writing._Shapes(an, np.zeros(c, np.float32), np.ones(c, np.float32), weights)
+    tc = np.arange(7.0)
+    points = rng.normal(size=(7, n, 3)).astype(np.float32)
+    ranges = [(0, 20), (20, 50)]
+    written = []
+    for k, (layer, stage) in enumerate(_stages(suffix)):
+        root = UsdGeom.Xform.Define(stage, "/Asset")
+        meshes = [UsdGeom.Mesh.Define(stage, f"/Asset/Part{i}") for i in range(2)]
+        seqs = [UsdGeom.Mesh.Define(stage, f"/Asset/Seq{i}") for i in range(2)]
+        if k == 0:  # the schema calls
+            skel = layering.skeleton(stage, root.GetPath(), shapes.names, None, tc)
+            anim = UsdSkel.Animation.Define(stage, "/Asset/Anim")
+            w = anim.CreateBlendShapeWeightsAttr()
+            with Sdf.ChangeBlock():
+                for i, t in enumerate(tc):
+                    w.Set(Vt.FloatArray.FromNumpy(weights[i]), float(t))
+            for m, (a, b) in zip(meshes, ranges):
+                _usd_bind(m.GetPrim(), skel)
+                _usd_author(stage, m, shapes, a, b, "aj_")
+            _usd_samples(list(zip(seqs, ranges)), tc, points)
+        else:  # the writer's Sdf-level authoring
+            skel = layering.skeleton(stage, root.GetPath(), shapes.names, None, tc)
+            anim = UsdSkel.Animation.Define(stage, "/Asset/Anim")
+            path = anim.CreateBlendShapeWeightsAttr().GetPath()
+            for i, t in enumerate(tc):
+                layer.SetTimeSample(path, float(t), Vt.FloatArray.FromNumpy(weights[i]))
+            with Sdf.ChangeBlock():
+                for m, (a, b) in zip(meshes, ranges):
+                    layering.bind_rigidly(m.GetPrim(), skel)
+                    shapes.author(stage, m, a, b, "aj_")
+            frames = iter([(0, points, points, None)])
+            writing._sample_meshes([(m, a, b) for m, (a, b) in zip(seqs, ranges)], tc,
+                                   frames)
+        out = tmp_path / f"{k}{suffix}"
+        assert layer.Export(str(out))
+        written.append(out.read_bytes())
+    if suffix == ".usda":
+        assert written[0].decode() == written[1].decode()
+    assert written[0] == written[1]
