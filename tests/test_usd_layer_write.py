@@ -175,3 +175,20 @@ def test_sdf_authoring_writes_what_the_schema_calls_write(tmp_path: Path, suffix
     if suffix == ".usda":
         assert written[0].decode() == written[1].decode()
     assert written[0] == written[1]
+
+
+def test_extent_rounds_float64_corners_as_gf_vec3f() -> None:
+    # the writer builds extents with one FromNumpy; Gf.Vec3f (the former code) is the oracle
+    from pxr import Gf
+
+    from assetjump.formats.usd.writing import _extent
+
+    rng = np.random.default_rng(5)
+    corners = rng.normal(0, 1e3, (200, 2, 3)) * rng.choice([1e-30, 1e-3, 1.0, 1e30], (200, 1, 1))
+    # halfway between two float32 neighbours: round-half-to-even in both
+    f = np.float32(1.5)
+    half = (np.float64(f) + np.float64(np.nextafter(f, np.float32(2)))) / 2
+    corners[0] = [[half, -half, 0.0], [1.0, 2.0, 3.0]]
+    for lo, hi in corners:
+        got = list(_extent(lo, hi))
+        assert got == [Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]

@@ -36,6 +36,11 @@ from typing import Any
 
 import numpy as np
 
+# pxr at module level: this module is imported only for USD work (which needs it
+# anyway), and ``from pxr import X`` inside a function costs 4.4 us a call (measured,
+# usd-core 26.11), paid by every per-part helper of a many-part asset
+from pxr import Gf, Sdf, Sdr, Tf, Usd, UsdGeom, UsdShade, UsdSkel, UsdUtils, Vt
+
 from ..._version import __version__
 from ...animation import Part
 from ...errors import AssetJumpError, WriteError
@@ -64,8 +69,6 @@ class Source:
 def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Source | None:
     """The USD source to write over, or None when the object has none (then the writer
     builds a standalone asset)."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     from . import SUFFIXES
 
     src = meta.get("source")
@@ -127,8 +130,6 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Sou
 # -- the override layer -----------------------------------------------------------------
 
 def _copy_stage_metadata(src_layer: Any, layer: Any, stage: Any, src: Source) -> None:
-    from pxr import UsdGeom
-
     # sorted: a usdc layer lists its keys in a different order in every process, and the
     # order they are authored in is the order a usdc output stores them
     for key in sorted(src_layer.pseudoRoot.ListInfoKeys()):
@@ -153,8 +154,6 @@ def skeleton(stage: Any, parent: Any, names: list[str], unit_weights: np.ndarray
     shared ``placement`` (4, 4), whatever its parents do); a standalone asset's skeleton
     sits in its root's space (``reset_xform=False``).
     """
-    from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
-
     skel = UsdSkel.Skeleton.Define(stage, parent.AppendChild(skel_name))
     skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
     skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
@@ -190,8 +189,6 @@ def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = Fals
     """The attribute spec ``name`` of ``prim_spec``, created as ``UsdPrim.CreateAttribute``
     creates a schema attribute (not custom) when the layer has none (``new``: the prim
     spec was just created, there is none)."""
-    from pxr import Sdf
-
     spec = None if new else prim_spec.attributes.get(name)
     if spec is None:
         # half the cost of the Sdf.AttributeSpec constructor; the same spec
@@ -206,8 +203,6 @@ def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = Fals
 
 def set_targets(prim_spec: Any, name: str, targets: list[Any]) -> None:
     """``UsdPrim.CreateRelationship(name).SetTargets(targets)`` at the Sdf level."""
-    from pxr import Sdf
-
     spec = prim_spec.relationships.get(name)
     if spec is None:
         spec = Sdf.RelationshipSpec(prim_spec, name, False)
@@ -217,8 +212,6 @@ def set_targets(prim_spec: Any, name: str, targets: list[Any]) -> None:
 
 def apply_schema(prim_spec: Any, schema: str) -> None:
     """``UsdPrim.ApplyAPI``: ``schema`` prepended to the spec's apiSchemas unless listed."""
-    from pxr import Sdf
-
     op = prim_spec.GetInfo("apiSchemas") if prim_spec.HasInfo("apiSchemas") else None
     if op is not None and schema in (*op.explicitItems, *op.prependedItems,
                                      *op.appendedItems, *op.addedItems):
@@ -234,8 +227,6 @@ def bind_rigidly(prim: Any, skel: Any) -> Any:
 
     Returns the prim's spec in the edit layer.
     """
-    from pxr import Sdf
-
     with Sdf.ChangeBlock():
         spec = Sdf.CreatePrimInLayer(prim.GetStage().GetEditTarget().GetLayer(),
                                      prim.GetPath())
@@ -247,8 +238,6 @@ def bind_rigidly(prim: Any, skel: Any) -> Any:
 def _rigid_binding() -> tuple[tuple[str, Any, Any], ...]:
     """(name, Sdf type, value) of the rigid binding's primvars, built once (Vt and Gf
     values cost 4-5 us each to build, and are shared, not copied, by every spec)."""
-    from pxr import Gf, Sdf, Vt
-
     names = Sdf.ValueTypeNames
     return (("primvars:skel:jointIndices", names.IntArray, Vt.IntArray([0])),
             ("primvars:skel:jointWeights", names.FloatArray, Vt.FloatArray([1.0])),
@@ -275,8 +264,6 @@ def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
     ``string`` or the reverse (usdzconvert's ``token inputs:varname``, a legacy habit of
     converters that UsdValidation's ShaderSdrCompliance rejects). Inputs with time samples
     are left alone."""
-    from pxr import Sdf, Sdr, UsdShade
-
     registry = Sdr.Registry()
     pair = {Sdf.ValueTypeNames.Token, Sdf.ValueTypeNames.String}
     for prim in stage.Traverse():
@@ -304,8 +291,6 @@ def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
 def _conform_shader_inputs(stage: Any, src: Source) -> None:
     """Mistyped shader inputs re-declared with the defined type, for flattened outputs:
     the value is the same text; flattening keeps only the (stronger) re-declaration."""
-    from pxr import Sdf
-
     for prim, fixes in _mistyped_inputs(src.stage):
         for name, want in fixes.items():
             attr = prim.GetAttribute(name)
@@ -331,8 +316,6 @@ def _replace_mistyped_shaders(stage: Any, src: Source) -> None:
     source is never modified. A shader with children or asset-valued attributes (whose
     relative paths would resolve against this layer instead) keeps the error.
     """
-    from pxr import Sdf, UsdShade
-
     moved: dict[Any, Any] = {}
     for prim, fixes in _mistyped_inputs(src.stage):
         attrs = prim.GetAuthoredAttributes()
@@ -392,8 +375,6 @@ def _block(prim: Any, name: str, authored: set[str]) -> None:
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
                    has_normals: bool) -> Any:
     """The part mesh as an override: its own transform and skinning neutralised."""
-    from pxr import UsdGeom
-
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
     authored = set(prim.GetAuthoredPropertyNames())
@@ -446,8 +427,6 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
     ``author`` fills in the part meshes (points, blend shapes) and the ``assetjump:``
     attributes of ``root``; everything else is done here.
     """
-    from pxr import Sdf, Tf, Usd
-
     from . import schema as _usd_schema
     from .schema import SCHEMA_NAME
 
@@ -503,8 +482,6 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
 
 
 def _under_skel_root(stage: Any, mesh_path: Any) -> bool:
-    from pxr import UsdSkel
-
     p = stage.GetPrimAtPath(mesh_path).GetParent()
     while p and not p.IsPseudoRoot():
         if p.IsA(UsdSkel.Root):
@@ -517,8 +494,6 @@ def _under_skel_root(stage: Any, mesh_path: Any) -> bool:
 
 def _asset_attrs(stage: Any) -> Iterator[tuple[Any, Any]]:
     """(attribute, Sdf.AssetPath) of every asset value in the composed stage."""
-    from pxr import Sdf, Usd
-
     asset, asset_array = Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray
     for prim in stage.Traverse(Usd.PrimAllPrimsPredicate):
         # authored only: an attribute without an opinion has no asset value, and a mesh
@@ -546,8 +521,6 @@ def check_assets(path: Path, src: Source) -> None:
 
 def _read_asset(resolved: str) -> bytes:
     """Bytes of a resolved asset path (a file, or ``package.usdz[inner/file]``)."""
-    from pxr import Sdf
-
     if resolved.endswith("]") and "[" in resolved:
         pkg, inner = resolved[:-1].split("[", 1)
         zf = Sdf.ZipFile.Open(pkg)
@@ -558,8 +531,6 @@ def _read_asset(resolved: str) -> bytes:
 
 
 def _write_flat(path: Path, stage: Any, out_dir: Path, package: bool) -> None:
-    from pxr import UsdUtils
-
     flat = stage.Flatten(False)  # no "generated by" comment naming a temp layer
     tmpdir = Path(tempfile.mkdtemp(prefix="assetjump-usd-")) if package else None
     try:

@@ -9,6 +9,11 @@ from typing import Any
 
 import numpy as np
 
+# pxr at module level: this module is imported only for USD work (which needs it
+# anyway), and ``from pxr import X`` inside a function costs 4.4 us a call (measured,
+# usd-core 26.11), paid by every per-part helper of a many-part asset
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+
 from ...animation import Animation, Clip, Part, Topology
 from ...errors import AnimationError, AssetJumpError, ReadError
 from .common import diagnostics, open_stage, stage_meta, tf_message
@@ -21,8 +26,6 @@ _NS = "assetjump:"
 
 def _skinned_meshes(stage: Any) -> dict[str, Any]:
     """Mesh path -> its SkelRoot prim, for meshes UsdSkel deforms over time."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     found: dict[str, Any] = {}
     cache = UsdSkel.Cache()
     for prim in stage.Traverse():
@@ -55,8 +58,6 @@ def _xform_varies(prim: Any, seen: dict[Any, bool] | None = None) -> bool:
     ``seen``: answers by ancestor path, shared across the meshes of one read (siblings
     would otherwise walk the same ancestors again).
     """
-    from pxr import UsdGeom
-
     p = prim
     walked = []
     varies = False
@@ -78,8 +79,6 @@ def _xform_varies(prim: Any, seen: dict[Any, bool] | None = None) -> bool:
 
 def _scope(path: Path, stage: Any, root: str | None) -> Any:
     """The prim whose subtree is read: ``root=``, else the default prim, else everything."""
-    from pxr import Sdf
-
     if root is None:
         return stage.GetDefaultPrim() or stage.GetPseudoRoot()
     if not Sdf.Path.IsValidPathString(str(root)) or not str(root).startswith("/"):
@@ -94,8 +93,6 @@ def _scope(path: Path, stage: Any, root: str | None) -> Any:
 def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
     """Animated mesh paths under ``scope`` in traversal order, their SkelRoots, and the
     points sample count (0 or 1) of every mesh that does not move."""
-    from pxr import Usd, UsdGeom
-
     skinned = _skinned_meshes(stage)
     animated: list[str] = []
     counts: dict[str, int] = {}
@@ -118,8 +115,6 @@ def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict
 def _select(path: Path, stage: Any, scope: Any, mesh: str | None
             ) -> list[tuple[Any, Any | None]]:
     """The parts to read: (mesh prim, its SkelRoot or None), in traversal order."""
-    from pxr import Sdf, UsdGeom
-
     animated, skinned, counts = _candidates(stage, scope)
     listing = ", ".join(animated) or "none"
     if mesh is not None:
@@ -155,8 +150,6 @@ def _select(path: Path, stage: Any, scope: Any, mesh: str | None
 
 def _authored_times(stage: Any, prim: Any, skel_root: Any | None) -> set[float]:
     """Every authored time code that moves ``prim``: points, skel animation, transforms."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     times = set(UsdGeom.Mesh(prim).GetPointsAttr().GetTimeSamples())
     p = prim
     while p and not p.IsPseudoRoot():
@@ -217,8 +210,6 @@ def _time_codes(path: Path, stage: Any, parts: list[tuple[Any, Any | None]]) -> 
 
 
 def _points_at(prim: Any, t: float) -> Any:
-    from pxr import UsdGeom
-
     return UsdGeom.Mesh(prim).GetPointsAttr().Get(t) or []
 
 
@@ -229,8 +220,6 @@ def _normals_for_baking(mesh: Any) -> None:
     static (which would then be wrong on every moved frame). The primvar is blocked in the
     session layer so the baked attribute is the one read back.
     """
-    from pxr import UsdGeom
-
     pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
     if not pv or not pv.HasAuthoredValue() or pv.GetAttr().ValueMightBeTimeVarying():
         return
@@ -246,8 +235,6 @@ def _normals_for_baking(mesh: Any) -> None:
 
 def _bake(path: Path, stage: Any, root: Any, tc: np.ndarray) -> None:
     """UsdSkel's own skinning at ``tc``, written into the session layer (file untouched)."""
-    from pxr import Gf, Tf, UsdSkel
-
     session = stage.GetSessionLayer()
     stage.SetEditTarget(session)
     # measured (usd-core 26.11): BakeSkinning authors whole time codes of the edit layer,
@@ -345,8 +332,6 @@ def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = N
         The spec and its number of authored samples, or None when USD's resolution must
         run (the caller then reads with ``Get``, which interpolates as usdview does).
     """
-    from pxr import Usd
-
     t0 = Usd.TimeCode(min(times))
     info = attr.GetResolveInfo(t0)
     if info.GetSource() != Usd.ResolveInfoSourceTimeSamples or info.HasNextWeakerInfo():
@@ -373,8 +358,6 @@ _Fetch = Callable[[list[float]], list[Any]]
 def _usd_fetch(attr: Any) -> _Fetch:
     """Values by USD's resolution: ``UsdAttributeQuery`` resolves the value's source once
     (measured 25-45% less per-sample overhead than ``UsdAttribute.Get``)."""
-    from pxr import Usd
-
     get = Usd.AttributeQuery(attr).Get
     return lambda block: [get(t) for t in block]
 
@@ -424,8 +407,6 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
     ``np.asarray`` first: handed the Vt arrays themselves, numpy's coercion raises and
     clears an AttributeError per array.
     """
-    from pxr import Vt
-
     times = tc.tolist()
     sizes = np.diff(offsets).tolist()
     flat = out.reshape(-1, 3)
@@ -462,8 +443,6 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
 
 def _normals_source(mesh: Any) -> tuple[Any, str] | None:
     """The normals primvar (which wins, per UsdGeom) or the ``normals`` attribute."""
-    from pxr import UsdGeom
-
     pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
     if pv and pv.HasAuthoredValue():
         return pv, pv.GetInterpolation()
@@ -475,8 +454,6 @@ def _normals_source(mesh: Any) -> tuple[Any, str] | None:
 
 def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarray,
                     points_vary: bool) -> tuple[np.ndarray | None, str]:
-    from pxr import UsdGeom
-
     src = _normals_source(mesh)
     if src is None:
         return None, "none"
@@ -513,8 +490,6 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
 
 def _matrices(prim: Any, tc: np.ndarray) -> np.ndarray:
     """Local-to-world matrices of ``prim`` at every time code, float64 (n_frames, 4, 4)."""
-    from pxr import UsdGeom
-
     cache = UsdGeom.XformCache(float(tc[0]))
     out = np.empty((tc.size, 4, 4), np.float64)
     for i, t in enumerate(tc):
@@ -590,8 +565,6 @@ class _PartData:
 
     def __init__(self, path: Path, prim: Any, skinned: bool, tc: np.ndarray,
                  out: np.ndarray, seen: dict[Any, bool]) -> None:
-        from pxr import UsdGeom
-
         geom = UsdGeom.Mesh(prim)
         self.prim = prim
         self.prim_path = str(prim.GetPath())
@@ -634,8 +607,6 @@ def _part_names(prims: list[Any]) -> list[str]:
 def _bound_materials(prims: list[Any]) -> list[str | None]:
     """The path of each prim's bound material (all purposes), or None: one call for all
     parts (UsdShade shares its binding caches across them)."""
-    from pxr import UsdShade
-
     materials, _ = UsdShade.MaterialBindingAPI.ComputeBoundMaterials(prims)
     return [str(m.GetPath()) if m else None for m in materials]
 
@@ -647,8 +618,6 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
 
     See :func:`assetjump.formats.usd.read` for the parameters.
     """
-    from pxr import Tf, UsdGeom, UsdSkel
-
     stage = open_stage(path)
     where = mesh or root or "the meshes"
     try:
@@ -812,8 +781,6 @@ def _need(path: Path, prim: Any, name: str, dtype: Any = None, shape: tuple[int,
 
 def skel_mesh(path: Path, root: Any) -> tuple[Any, list[Any]]:
     """The mesh under ``root`` and its blend shape prims in ``skel:blendShapes`` order."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     for prim in Usd.PrimRange(root):
         if prim.IsA(UsdGeom.Mesh):
             binding = UsdSkel.BindingAPI(prim)
@@ -868,8 +835,6 @@ def read_analysis(path: Path) -> Any:
 
 def analysis_of_stage(path: Path, stage: Any) -> Any:
     """The Analysis stored in an open stage (``path`` names it in errors)."""
-    from pxr import Tf, UsdGeom, UsdSkel
-
     from ...analysis.result import Analysis, LoopTable
     from ...analysis.schema import csr
     from .look import part_looks

@@ -15,6 +15,11 @@ from typing import Any
 
 import numpy as np
 
+# pxr at module level: this module is imported only for USD work (which needs it
+# anyway), and ``from pxr import X`` inside a function costs 4.4 us a call (measured,
+# usd-core 26.11), paid by every per-part helper of a many-part asset
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
+
 from ..._json import jsonable
 from ..._version import __version__
 from ...analysis.schema import power_of_two_scales, unit_weights
@@ -37,16 +42,12 @@ def _dumps(value: Any) -> str:
 
 
 def _identifier(name: str, fallback: str) -> str:
-    from pxr import Tf
-
     ident = Tf.MakeValidIdentifier(str(name)) if name else ""
     return ident if ident and ident.strip("_") else fallback
 
 
 def _vt(value: Any, type_name: str) -> Any:
     """A Vt array of the right type from numpy (FromNumpy copies; that is fine here)."""
-    from pxr import Vt
-
     base = type_name[:-2]
 
     def arr(dtype: Any) -> np.ndarray:
@@ -73,8 +74,6 @@ def _vt(value: Any, type_name: str) -> Any:
 
 def _set_aj(prim: Any, name: str, value: Any) -> None:
     """Author ``assetjump:<name>`` with the schema's exact type (uniform)."""
-    from pxr import Sdf
-
     full = f"{NAMESPACE}:{name}"
     type_name = TYPES[full]
     attr = prim.CreateAttribute(full, Sdf.ValueTypeNames.Find(type_name), False,
@@ -100,8 +99,6 @@ def _output_layer(path: Path) -> Iterator[tuple[Any, Path]]:
 
     Yields ``(stage, layer_path)``; the caller saves nothing, this does.
     """
-    from pxr import Sdf, Tf, Usd
-
     from . import schema as _usd_schema
 
     _usd_schema.register()
@@ -147,8 +144,6 @@ def _package(path: Path, layer_path: Path) -> None:
 
 def _package_files(path: Path, files: list[tuple[Path, str]]) -> None:
     """A usdz of ``(file, name in the package)``, the root layer first, deterministic."""
-    from pxr import Sdf
-
     if path.exists():
         path.unlink()
     # the zip entry's date is the layer file's mtime in local time: pin it to local noon of
@@ -165,8 +160,6 @@ def _package_files(path: Path, files: list[tuple[Path, str]]) -> None:
 
 def _stage_setup(stage: Any, root_name: str, root_type: str, tc: np.ndarray, fps: float,
                  meta: dict[str, Any], layer_data: dict[str, Any]) -> Any:
-    from pxr import Gf, Sdf, UsdGeom
-
     root = stage.DefinePrim(Sdf.Path.absoluteRootPath.AppendChild(root_name), root_type)
     stage.SetDefaultPrim(root)
     m = meta.get("local_to_world")
@@ -193,8 +186,6 @@ def _stage_setup(stage: Any, root_name: str, root_type: str, tc: np.ndarray, fps
 
 
 def _topology_attrs(mesh: Any, topology: Topology) -> None:
-    from pxr import UsdGeom, Vt
-
     mesh.CreateFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(
         np.ascontiguousarray(topology.face_vertex_counts, np.int32)))
     mesh.CreateFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(
@@ -204,9 +195,9 @@ def _topology_attrs(mesh: Any, topology: Topology) -> None:
 
 
 def _extent(lo: np.ndarray, hi: np.ndarray) -> Any:
-    from pxr import Gf, Vt
-
-    return Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))])
+    """An extent from float64 (3,) corners, rounded to float32 as ``Gf.Vec3f`` rounds: one
+    FromNumpy (2 us) instead of two Gf vectors (7.5 us a part)."""
+    return Vt.Vec3fArray.FromNumpy(np.array([lo, hi], np.float32))
 
 
 def _clip_attrs(prim: Any, clips: Any) -> None:
@@ -224,8 +215,6 @@ _Frames = Iterator[tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]]
 def _time_sampled_mesh(stage: Any, mesh_path: Any, topology: Topology, tc: np.ndarray,
                        frames: _Frames) -> None:
     """A new mesh with points/normals/velocities/extent samples from ``frames`` chunks."""
-    from pxr import UsdGeom
-
     mesh = UsdGeom.Mesh.Define(stage, mesh_path)
     _topology_attrs(mesh, topology)
     _sample_meshes([(mesh, 0, None)], tc, frames)
@@ -240,8 +229,6 @@ def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
     sample against 4 us for ``UsdAttribute.Set``, which also checks and maps each value):
     four per part mesh and frame, what an asset of many parts pays most.
     """
-    from pxr import Sdf, UsdGeom, Vt
-
     layer = targets[0][0].GetPrim().GetStage().GetEditTarget().GetLayer() if targets else None
     attrs = [(m, m.CreatePointsAttr().GetPath(), m.CreateExtentAttr().GetPath())
              for m, _, _ in targets]
@@ -396,8 +383,6 @@ class _Shapes:
         Authored at the Sdf level (what the schema calls would author, in their order):
         the per-part cost of a many-part asset, 12 blend shapes a part.
         """
-        from pxr import Sdf, Vt
-
         names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
         blo, bhi = _conservative_bounds(self.rest64[a:b], self.offsets[:, a:b], self.wmax)
@@ -430,8 +415,6 @@ class _Shapes:
 def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
                 unit_weights: np.ndarray, tc: np.ndarray) -> None:
     """Skeleton (one identity joint), Mesh with blend shapes, SkelAnimation of weights."""
-    from pxr import UsdGeom
-
     shapes = _Shapes(an, lo, scale, unit_weights)
     skel = _layering.skeleton(stage, root.GetPath(), shapes.names, unit_weights, tc,
                               skel_name="Skeleton", anim_name="Animation", reset_xform=False)
