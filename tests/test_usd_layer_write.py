@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import assetjump.formats.usd  # noqa: F401  (registers the schema before stages open)
 
@@ -192,3 +194,28 @@ def test_extent_rounds_float64_corners_as_gf_vec3f() -> None:
     for lo, hi in corners:
         got = list(_extent(lo, hi))
         assert got == [Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]
+
+
+@given(st.integers(1, 6), st.lists(st.integers(1, 40), min_size=1, max_size=6),
+       st.integers(0, 2**32 - 1))
+@settings(max_examples=60, deadline=None)
+def test_part_extents_from_the_whole_asset_point_bounds_are_the_slice_bounds(
+        n_components: int, sizes: list[int], seed: int) -> None:
+    # the writer computes the per-point bounds once for all parts and reduces each part's
+    # rows; the part's own computation (the former code) must give the same bits
+    from assetjump.formats.usd.writing import _conservative_bounds, _point_bounds
+
+    rng = np.random.default_rng(seed)
+    n = sum(sizes)
+    rest = rng.normal(0, 10, (n, 3))
+    offsets = (rng.normal(0, 1, (n_components, n, 3))
+               * rng.choice([1e-6, 1.0, 1e6], (n_components, 1, 1))).astype(np.float32)
+    wmax = rng.uniform(0, 1, n_components).astype(np.float32)
+    lo_points, hi_points = _point_bounds(rest, offsets, wmax)
+    a = 0
+    for size in sizes:
+        b = a + size
+        lo, hi = _conservative_bounds(rest[a:b], offsets[:, a:b], wmax)
+        assert lo.tobytes() == lo_points[a:b].min(axis=0).tobytes()
+        assert hi.tobytes() == hi_points[a:b].max(axis=0).tobytes()
+        a = b

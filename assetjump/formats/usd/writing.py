@@ -346,12 +346,21 @@ def _weight_remap_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -
     _set_aj(root, "weightScales", scale)
 
 
+def _point_bounds(rest: np.ndarray, offsets: np.ndarray,
+                  wmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the lowest and highest corner over every pose ``rest + sum_k u_k
+    offsets_k`` with ``u_k in [0, wmax_k]``: float64 (N, 3) each, from ``rest`` float64
+    (N, 3), ``offsets`` (C, N, 3) and ``wmax`` (C,). Point by point (the sum over the
+    components runs in the same order for any slice of the points), so the bounds of a
+    part are these rows' min and max, bit for bit."""
+    d = offsets.astype(np.float64) * wmax.astype(np.float64)[:, None, None]
+    return rest + np.minimum(d, 0).sum(axis=0), rest + np.maximum(d, 0).sum(axis=0)
+
+
 def _conservative_bounds(rest: np.ndarray, offsets: np.ndarray,
                          wmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A box holding every pose ``rest + sum_k u_k offsets_k`` with ``u_k in [0, wmax_k]``."""
-    d = offsets.astype(np.float64) * wmax.astype(np.float64)[:, None, None]
-    lo = rest + np.minimum(d, 0).sum(axis=0)
-    hi = rest + np.maximum(d, 0).sum(axis=0)
+    lo, hi = _point_bounds(rest, offsets, wmax)
     return lo.min(axis=0), hi.max(axis=0)
 
 
@@ -376,6 +385,8 @@ class _Shapes:
             self.noffsets = (an.normal_offsets * scale[:, None, None]).astype(np.float32)
         self.wmax = (unit_weights.max(axis=0) if unit_weights.size
                      else np.zeros(an.n_components, np.float32))
+        # once for all points: ~12 numpy calls a part mesh otherwise (25 us each)
+        self.lo_points, self.hi_points = _point_bounds(self.rest64, self.offsets, self.wmax)
 
     def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "") -> None:
         """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``.
@@ -385,7 +396,7 @@ class _Shapes:
         """
         names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
-        blo, bhi = _conservative_bounds(self.rest64[a:b], self.offsets[:, a:b], self.wmax)
+        blo, bhi = self.lo_points[a:b].min(axis=0), self.hi_points[a:b].max(axis=0)
         with Sdf.ChangeBlock():
             spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), mesh.GetPath())
             _layering.attr_spec(spec, "points", names.Point3fArray).default = from_numpy(
