@@ -8,7 +8,10 @@ Run by hand (not by pytest)::
 Prints one line per benchmark: assetjump's time, the baseline's, their ratio and the
 target. Times are the best of ``--repeat`` rounds (default 7), each round running both
 sides one after the other so machine load hits both alike; the median of the per-round
-ratios is printed beside the ratio of the best times.
+ratios is printed beside the ratio of the best times. ``--cpu`` times with the process's
+CPU time instead of the wall clock: on a loaded machine the wall time of both sides
+includes waiting for a core, which pulls every ratio towards 1 (measured: the 10-part
+import's 1.6 at load 1 read as 1.25 at load 5).
 
 1. import: ``aj.read`` of a usdc with 300 frames x 20,000 time-sampled points, against a
    bare ``attr.Get(t)`` loop into a preallocated numpy stack (Stage.Open included in
@@ -42,14 +45,17 @@ from pathlib import Path
 
 import numpy as np
 
+#: the clock of every timing: the wall clock, or the process's CPU time (``--cpu``)
+clock: Callable[[], float] = time.perf_counter
+
 
 def best_of(fn: Callable[[], object], repeat: int) -> float:
     times = []
     for _ in range(repeat):
         gc.collect()
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return min(times)
 
 
@@ -191,7 +197,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--cpu", action="store_true",
+                    help="time with the process's CPU time (robust to other load)")
     args = ap.parse_args()
+    global clock
+    if args.cpu:
+        clock = time.process_time
+        print("(times are process CPU seconds)")
     import assetjump as aj
     from assetjump.formats import usd  # registers the schema before any stage opens
 
