@@ -11,7 +11,7 @@ import numpy as np
 
 from ..._json import jsonable
 from ..._version import __version__
-from ...animation import Clip, Topology
+from ...animation import Clip, Part, Topology
 from ...errors import AssetJumpError, ReadError
 from .accessors import DEFAULT_MAX_ELEMENTS, Document, load_document
 from .build import f32_list
@@ -121,8 +121,7 @@ def read_analysis(path: str | os.PathLike[str], *,
         # tools such as gltf-transform prune and renumber accessors referenced only from
         # extras: find them by name. Files from writers before the names (no accessor named
         # "assetjump.*") keep their stored indices, which nothing has renumbered then.
-        named = {a.get("name"): i for i, a in enumerate(doc.array("accessors"))
-                 if isinstance(a, dict) and str(a.get("name", "")).startswith("assetjump.")}
+        named = data_accessors(doc)
 
         def data(key: str, shape: tuple[int, ...]) -> np.ndarray | None:
             index = named.get(f"assetjump.{key}") if named else acc.get(key)
@@ -156,7 +155,7 @@ def read_analysis(path: str | os.PathLike[str], *,
                 return start + np.arange(l, dtype=np.float64) / float(b["frameRate"])
             if key in acc and acc[key] is None and f"assetjump.{key}" not in named:
                 return np.zeros(0, dtype)
-            index = named.get(f"assetjump.{key}", acc.get(key))
+            index = stored_accessor(b, key, named)
             if index is None:
                 raise ReadError(f"extras.assetjump.accessors.{key}: no accessor named "
                                 f"assetjump.{key}", p)
@@ -186,17 +185,24 @@ def read_analysis(path: str | os.PathLike[str], *,
             veig = np.zeros((0, n_pts, 3), np.float32)
             vw = np.zeros((l, 0), np.float32)
         normal_mean = data("normalMean", (n_pts, 3))
+        inv = data("normalScale", (n_pts,))  # per-vertex delta scale of the writer
         normal_offsets = None
-        if normal_mean is not None and geo.target_normals is not None:
-            normal_offsets = geo.target_normals[first:first + c].astype(np.float64) / scale[
-                :, None, None]
-            inv = data("normalScale", (n_pts,))  # per-vertex delta scale of the writer
+        if (normal_mean is not None or inv is not None) and geo.target_normals is not None:
+            no = geo.target_normals[first:first + c].astype(np.float64) / scale[:, None, None]
             if inv is not None:
                 if not (np.isfinite(inv).all() and np.all(inv > 0)):
                     raise ReadError("extras.assetjump.accessors.normalScale: expected "
                                     "positive finite values", p)
-                normal_offsets = normal_offsets / inv.astype(np.float64)[None, :, None]
-            normal_offsets = normal_offsets.astype(np.float32)
+                no = no / inv.astype(np.float64)[None, :, None]
+            if normal_mean is None:
+                if geo.normals is None or inv is None:
+                    raise ReadError("extras.assetjump: normal deltas without the mesh's "
+                                    "NORMAL to derive the mean normals from", p)
+                # compact files: the base NORMAL is unit(a) for a = mean + sum_k offset_k
+                # n_k and normalScale is 1 / |a| (writing._analysis_arrays)
+                a = geo.normals.astype(np.float64) / inv.astype(np.float64)[:, None]
+                normal_mean = (a - np.einsum("k,kvi->vi", offset, no)).astype(np.float32)
+            normal_offsets = no.astype(np.float32)
         jm = b["jumpMap"]
         data_ = array("jumpMap.data", np.float64)
         cols = array("jumpMap.indices", np.int64)
@@ -227,7 +233,12 @@ def read_analysis(path: str | os.PathLike[str], *,
         counts, indices = _regroup(b, tris, np.full(tris.shape[0], 3, np.int32),
                                    tris.reshape(-1))
         parts = _parts(b.get("parts", []))
-        from .look import part_looks
+        from .look import part_looks, scenery
+        from .skin import node_parents
+
+        # the analysis parts are the part mesh nodes; the nodes the writer kept beside them
+        # are the source's still meshes
+        part_nodes = (*parts, Part("assetjump", {"node": node_index}, 0, 0, 0, 0))
 
         return Analysis(
             mean=mean.astype(np.float32), eigenframes=eig.astype(np.float32), weights=weights,
@@ -246,6 +257,7 @@ def read_analysis(path: str | os.PathLike[str], *,
             parts=parts,
             transition_costs=tcosts,
             looks=part_looks(doc, parts) if parts else (),
+            scenery=scenery(doc, node_parents(doc), part_nodes),
         )
     except AssetJumpError as exc:
         if isinstance(exc, ReadError):
@@ -287,14 +299,16 @@ def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any
     def join(arrays: list[Any], axis: int) -> Any:
         return None if any(a is None for a in arrays) else np.concatenate(arrays, axis=axis)
 
-    pos = np.concatenate([g.positions for g in geos])
-    tpos = np.concatenate([g.target_positions for g in geos], axis=1)
+    # one (T + 1, V, 3) block, base last, as one mesh's: the parts' blocks side by side
+    # (joining positions and targets first, then the block, copied everything twice)
+    joined = np.concatenate([g.position_block for g in geos], axis=1)
+    n_t = joined.shape[0] - 1
     prims = [(i, v0 + int(o), n, t0 + int(to), nt, mat)
              for g, o, to in zip(geos, offsets, tri_offsets)
              for i, v0, n, t0, nt, mat in g.primitives]
-    return _Geometry(pos, join(normals, 0), tpos, join(tnrm, 1),
+    return _Geometry(joined[n_t], join(normals, 0), joined[:n_t], join(tnrm, 1),
                      np.concatenate([g.triangles + o for g, o in zip(geos, offsets)]),
-                     None, None, np.concatenate([tpos, pos[None]]), None, prims)
+                     None, None, joined, None, prims)
 
 
 def _parts(raw: Any) -> tuple[Any, ...]:
@@ -306,15 +320,21 @@ def _parts(raw: Any) -> tuple[Any, ...]:
                  for x in raw)
 
 
-def stored_accessor(doc: Document, block: dict[str, Any], key: str) -> int | None:
+def data_accessors(doc: Document) -> dict[str, int]:
+    """Index of each accessor named ``assetjump.<key>`` (tools such as gltf-transform
+    renumber accessors, so the writer names them)."""
+    return {a["name"]: i for i, a in enumerate(doc.array("accessors"))
+            if isinstance(a, dict) and isinstance(a.get("name"), str)
+            and a["name"].startswith("assetjump.")}
+
+
+def stored_accessor(block: dict[str, Any], key: str, named: dict[str, int]) -> int | None:
     """Index of the accessor holding ``key`` of a version-3 block: the one named
-    ``assetjump.<key>`` (tools renumber accessors), else the stored index; None for an
-    empty array."""
-    acc = block.get("accessors") or {}
-    for i, a in enumerate(doc.array("accessors")):
-        if isinstance(a, dict) and a.get("name") == f"assetjump.{key}":
-            return i
-    index = acc.get(key)
+    ``assetjump.<key>`` in ``named`` (:func:`data_accessors`), else the stored index; None
+    for an empty array."""
+    if f"assetjump.{key}" in named:
+        return named[f"assetjump.{key}"]
+    index = (block.get("accessors") or {}).get(key)
     return None if index is None else int(index)
 
 
@@ -408,11 +428,10 @@ def _errors(doc: Document, block: dict[str, Any], named: dict[Any, int], path: P
     pf = errors.get("per_frame") if isinstance(errors, dict) else None
     if not isinstance(pf, dict):
         return errors
-    acc = block.get("accessors") or {}
     filled = dict(pf)
     for name, value in pf.items():
         key = f"errors.per_frame.{name}"
-        index = named.get(f"assetjump.{key}", acc.get(key))
+        index = stored_accessor(block, key, named)
         if value is None and index is not None:
             filled[name] = _binary_array(doc, index, key, "float64", path).tolist()
     return {**errors, "per_frame": filled}
