@@ -25,6 +25,7 @@ is self-contained.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import tempfile
@@ -34,6 +35,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+# pxr at module level: this module is imported only for USD work (which needs it
+# anyway), and ``from pxr import X`` inside a function costs 4.4 us a call (measured,
+# usd-core 26.11), paid by every per-part helper of a many-part asset
+from pxr import Gf, Sdf, Sdr, Tf, Usd, UsdGeom, UsdShade, UsdSkel, UsdUtils, Vt
 
 from ..._version import __version__
 from ...animation import Part
@@ -63,8 +69,6 @@ class Source:
 def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Source | None:
     """The USD source to write over, or None when the object has none (then the writer
     builds a standalone asset)."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     from . import SUFFIXES
 
     src = meta.get("source")
@@ -126,9 +130,9 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Sou
 # -- the override layer -----------------------------------------------------------------
 
 def _copy_stage_metadata(src_layer: Any, layer: Any, stage: Any, src: Source) -> None:
-    from pxr import UsdGeom
-
-    for key in src_layer.pseudoRoot.ListInfoKeys():
+    # sorted: a usdc layer lists its keys in a different order in every process, and the
+    # order they are authored in is the order a usdc output stores them
+    for key in sorted(src_layer.pseudoRoot.ListInfoKeys()):
         if key not in _TIMING_KEYS:
             layer.pseudoRoot.SetInfo(key, src_layer.pseudoRoot.GetInfo(key))
     # the composed values, authored explicitly (a source without them fails validation)
@@ -150,8 +154,6 @@ def skeleton(stage: Any, parent: Any, names: list[str], unit_weights: np.ndarray
     shared ``placement`` (4, 4), whatever its parents do); a standalone asset's skeleton
     sits in its root's space (``reset_xform=False``).
     """
-    from pxr import Gf, Sdf, UsdGeom, UsdSkel, Vt
-
     skel = UsdSkel.Skeleton.Define(stage, parent.AppendChild(skel_name))
     skel.CreateJointsAttr().Set(Vt.TokenArray(["root"]))
     skel.CreateBindTransformsAttr().Set(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
@@ -164,27 +166,96 @@ def skeleton(stage: Any, parent: Any, names: list[str], unit_weights: np.ndarray
     if unit_weights is not None:
         anim = UsdSkel.Animation.Define(stage, parent.AppendChild(anim_name))
         anim.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
-        w_attr = anim.CreateBlendShapeWeightsAttr()
+        w_path = anim.CreateBlendShapeWeightsAttr().GetPath()
         from_numpy = Vt.FloatArray.FromNumpy
-        with Sdf.ChangeBlock():
+        set_sample = stage.GetEditTarget().GetLayer().SetTimeSample
+        with Sdf.ChangeBlock():  # Sdf level: 1.6 us a sample against Usd Set's 4
             for i in range(unit_weights.shape[0]):
-                w_attr.Set(from_numpy(unit_weights[i]), float(tc[i]))
+                set_sample(w_path, float(tc[i]), from_numpy(unit_weights[i]))
         UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
             [anim.GetPath()])
     return skel
 
 
+# -- Sdf-level authoring ------------------------------------------------------------------
+#
+# Per part mesh, USD's schema calls (``Define``, ``CreateXAttr().Set``, ``SetTargets``) cost
+# 3.5-50 us each in change processing and value checks, which an asset of many small parts
+# pays per part; these author the same specs with the same fields in the same order
+# straight into the edit layer (outputs byte-identical), inside one ``Sdf.ChangeBlock``.
+
+def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = False,
+              new: bool = False) -> Any:
+    """The attribute spec ``name`` of ``prim_spec``, created as ``UsdPrim.CreateAttribute``
+    creates a schema attribute (not custom) when the layer has none (``new``: the prim
+    spec was just created, there is none)."""
+    spec = None if new else prim_spec.attributes.get(name)
+    if spec is None:
+        # half the cost of the Sdf.AttributeSpec constructor; the same spec
+        path = prim_spec.path.AppendProperty(name)
+        layer = prim_spec.layer
+        Sdf.JustCreatePrimAttributeInLayer(
+            layer, path, type_name,
+            Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying, False)
+        spec = layer.GetAttributeAtPath(path)
+    return spec
+
+
+def set_targets(prim_spec: Any, name: str, targets: list[Any]) -> None:
+    """``UsdPrim.CreateRelationship(name).SetTargets(targets)`` at the Sdf level."""
+    spec = prim_spec.relationships.get(name)
+    if spec is None:
+        spec = Sdf.RelationshipSpec(prim_spec, name, False)
+    spec.targetPathList.ClearEditsAndMakeExplicit()
+    spec.targetPathList.explicitItems = targets
+
+
+def apply_schema(prim_spec: Any, schema: str) -> None:
+    """``UsdPrim.ApplyAPI``: ``schema`` prepended to the spec's apiSchemas unless listed."""
+    op = prim_spec.GetInfo("apiSchemas") if prim_spec.HasInfo("apiSchemas") else None
+    if op is not None and schema in (*op.explicitItems, *op.prependedItems,
+                                     *op.appendedItems, *op.addedItems):
+        return
+    op = op if op is not None else Sdf.TokenListOp()
+    op.prependedItems = [*op.prependedItems, schema]
+    prim_spec.SetInfo("apiSchemas", op)
+
+
 def bind_rigidly(prim: Any, skel: Any) -> Any:
     """Bind a mesh prim to the one joint of :func:`skeleton` with weight 1 (a
-    blend-shape-only mesh may draw wrongly in usdview without a skeleton binding)."""
-    from pxr import Gf, UsdSkel, Vt
+    blend-shape-only mesh may draw wrongly in usdview without a skeleton binding).
 
-    binding = UsdSkel.BindingAPI.Apply(prim)
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
-    return binding
+    Returns the prim's spec in the edit layer.
+    """
+    with Sdf.ChangeBlock():
+        spec = Sdf.CreatePrimInLayer(prim.GetStage().GetEditTarget().GetLayer(),
+                                     prim.GetPath())
+        bind_spec(spec, skel.GetPath())
+    return spec
+
+
+@functools.cache
+def _rigid_binding() -> tuple[tuple[str, Any, Any], ...]:
+    """(name, Sdf type, value) of the rigid binding's primvars, built once (Vt and Gf
+    values cost 4-5 us each to build, and are shared, not copied, by every spec)."""
+    names = Sdf.ValueTypeNames
+    return (("primvars:skel:jointIndices", names.IntArray, Vt.IntArray([0])),
+            ("primvars:skel:jointWeights", names.FloatArray, Vt.FloatArray([1.0])),
+            ("primvars:skel:geomBindTransform", names.Matrix4d, Gf.Matrix4d(1)))
+
+
+def bind_spec(spec: Any, skel_path: Any) -> None:
+    """:func:`bind_rigidly` on a prim spec of the edit layer."""
+    apply_schema(spec, "SkelBindingAPI")
+    set_targets(spec, "skel:skeleton", [skel_path])
+    (ji, ji_type, ji_value), (jw, jw_type, jw_value), (gb, gb_type, gb_value) = (
+        _rigid_binding())
+    for name, type_name, value in ((ji, ji_type, ji_value), (jw, jw_type, jw_value)):
+        a = attr_spec(spec, name, type_name)
+        a.SetInfo("interpolation", "constant")
+        a.SetInfo("elementSize", 1)
+        a.default = value
+    attr_spec(spec, gb, gb_type).default = gb_value
 
 
 def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -193,8 +264,6 @@ def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
     ``string`` or the reverse (usdzconvert's ``token inputs:varname``, a legacy habit of
     converters that UsdValidation's ShaderSdrCompliance rejects). Inputs with time samples
     are left alone."""
-    from pxr import Sdf, Sdr, UsdShade
-
     registry = Sdr.Registry()
     pair = {Sdf.ValueTypeNames.Token, Sdf.ValueTypeNames.String}
     for prim in stage.Traverse():
@@ -222,8 +291,6 @@ def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
 def _conform_shader_inputs(stage: Any, src: Source) -> None:
     """Mistyped shader inputs re-declared with the defined type, for flattened outputs:
     the value is the same text; flattening keeps only the (stronger) re-declaration."""
-    from pxr import Sdf
-
     for prim, fixes in _mistyped_inputs(src.stage):
         for name, want in fixes.items():
             attr = prim.GetAttribute(name)
@@ -249,8 +316,6 @@ def _replace_mistyped_shaders(stage: Any, src: Source) -> None:
     source is never modified. A shader with children or asset-valued attributes (whose
     relative paths would resolve against this layer instead) keeps the error.
     """
-    from pxr import Sdf, UsdShade
-
     moved: dict[Any, Any] = {}
     for prim, fixes in _mistyped_inputs(src.stage):
         attrs = prim.GetAuthoredAttributes()
@@ -299,8 +364,10 @@ def _replace_mistyped_shaders(stage: Any, src: Source) -> None:
         stage.GetPrimAtPath(old).SetActive(False)
 
 
-def _block(prim: Any, name: str) -> None:
-    attr = prim.GetAttribute(name)
+def _block(prim: Any, name: str, authored: set[str]) -> None:
+    """Block the source's value of ``name`` (``authored``: the prim's authored property
+    names, asked once a part: most of the names are not there)."""
+    attr = prim.GetAttribute(name) if name in authored else None
     if attr and attr.HasAuthoredValue():
         attr.Block()
 
@@ -308,26 +375,25 @@ def _block(prim: Any, name: str) -> None:
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
                    has_normals: bool) -> Any:
     """The part mesh as an override: its own transform and skinning neutralised."""
-    from pxr import UsdGeom
-
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
+    authored = set(prim.GetAuthoredPropertyNames())
     if src.world:
         # the points carry the (animated) transforms of the mesh and its ancestors
         UsdGeom.Xformable(prim).SetXformOpOrder([], True)
     for name in ("velocities", "accelerations", "primvars:normals:indices"):
-        _block(prim, name)
+        _block(prim, name, authored)
     if has_normals:
-        _block(prim, "primvars:normals")
+        _block(prim, "primvars:normals", authored)
     else:
-        _block(prim, "primvars:normals")
-        _block(prim, "normals")
+        _block(prim, "primvars:normals", authored)
+        _block(prim, "normals", authored)
     if skel is not None:
-        binding = bind_rigidly(prim, skel)
-        _block(prim, "skel:joints")
-        _block(prim, "skel:skinningMethod")
-        _block(prim, "skel:blendShapes")
-        binding.GetBlendShapeTargetsRel().SetTargets([])
+        spec = bind_rigidly(prim, skel)
+        prim = stage.GetPrimAtPath(mesh_path)
+        for name in ("skel:joints", "skel:skinningMethod", "skel:blendShapes"):
+            _block(prim, name, authored)
+        set_targets(spec, "skel:blendShapeTargets", [])
     return mesh
 
 
@@ -361,8 +427,6 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
     ``author`` fills in the part meshes (points, blend shapes) and the ``assetjump:``
     attributes of ``root``; everything else is done here.
     """
-    from pxr import Sdf, Tf, Usd
-
     from . import schema as _usd_schema
     from .schema import SCHEMA_NAME
 
@@ -390,9 +454,14 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
             root.AddAppliedSchema(SCHEMA_NAME)
             skel = skeleton(stage, src.root, names, unit_weights if skinned else None, tc,
                             placement=src.placement) if any(bind) else None
-            meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
-                      for m, b in zip(src.meshes, bind)]
-            author(Written(stage, root, skel, meshes))
+            # one change block for every part: USD's change processing after each part's
+            # edits (a resync per mesh and its new children) is the per-part cost of a
+            # many-part asset; inside it only properties are authored, and the stage is
+            # read only where the source composes it (nothing new is defined)
+            with Sdf.ChangeBlock():
+                meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
+                          for m, b in zip(src.meshes, bind)]
+                author(Written(stage, root, skel, meshes))
             if package or flatten:
                 # one spec per property after flattening, so a re-declared type is clean
                 # (over a sublayer it would clash with the source's spec instead)
@@ -413,8 +482,6 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
 
 
 def _under_skel_root(stage: Any, mesh_path: Any) -> bool:
-    from pxr import UsdSkel
-
     p = stage.GetPrimAtPath(mesh_path).GetParent()
     while p and not p.IsPseudoRoot():
         if p.IsA(UsdSkel.Root):
@@ -427,11 +494,11 @@ def _under_skel_root(stage: Any, mesh_path: Any) -> bool:
 
 def _asset_attrs(stage: Any) -> Iterator[tuple[Any, Any]]:
     """(attribute, Sdf.AssetPath) of every asset value in the composed stage."""
-    from pxr import Sdf, Usd
-
     asset, asset_array = Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray
     for prim in stage.Traverse(Usd.PrimAllPrimsPredicate):
-        for attr in prim.GetAttributes():
+        # authored only: an attribute without an opinion has no asset value, and a mesh
+        # has twice as many schema attributes as authored ones
+        for attr in prim.GetAuthoredAttributes():
             tn = attr.GetTypeName()
             if tn not in (asset, asset_array) or not attr.HasAuthoredValue():
                 continue
@@ -454,8 +521,6 @@ def check_assets(path: Path, src: Source) -> None:
 
 def _read_asset(resolved: str) -> bytes:
     """Bytes of a resolved asset path (a file, or ``package.usdz[inner/file]``)."""
-    from pxr import Sdf
-
     if resolved.endswith("]") and "[" in resolved:
         pkg, inner = resolved[:-1].split("[", 1)
         zf = Sdf.ZipFile.Open(pkg)
@@ -466,8 +531,6 @@ def _read_asset(resolved: str) -> bytes:
 
 
 def _write_flat(path: Path, stage: Any, out_dir: Path, package: bool) -> None:
-    from pxr import UsdUtils
-
     flat = stage.Flatten(False)  # no "generated by" comment naming a temp layer
     tmpdir = Path(tempfile.mkdtemp(prefix="assetjump-usd-")) if package else None
     try:

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+# pxr at module level: this module is imported only for USD work (which needs it
+# anyway), and ``from pxr import X`` inside a function costs 4.4 us a call (measured,
+# usd-core 26.11), paid by every per-part helper of a many-part asset
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from ...animation import Animation, Clip, Part, Topology
 from ...errors import AnimationError, AssetJumpError, ReadError
@@ -21,8 +26,6 @@ _NS = "assetjump:"
 
 def _skinned_meshes(stage: Any) -> dict[str, Any]:
     """Mesh path -> its SkelRoot prim, for meshes UsdSkel deforms over time."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     found: dict[str, Any] = {}
     cache = UsdSkel.Cache()
     for prim in stage.Traverse():
@@ -55,8 +58,6 @@ def _xform_varies(prim: Any, seen: dict[Any, bool] | None = None) -> bool:
     ``seen``: answers by ancestor path, shared across the meshes of one read (siblings
     would otherwise walk the same ancestors again).
     """
-    from pxr import UsdGeom
-
     p = prim
     walked = []
     varies = False
@@ -78,8 +79,6 @@ def _xform_varies(prim: Any, seen: dict[Any, bool] | None = None) -> bool:
 
 def _scope(path: Path, stage: Any, root: str | None) -> Any:
     """The prim whose subtree is read: ``root=``, else the default prim, else everything."""
-    from pxr import Sdf
-
     if root is None:
         return stage.GetDefaultPrim() or stage.GetPseudoRoot()
     if not Sdf.Path.IsValidPathString(str(root)) or not str(root).startswith("/"):
@@ -94,8 +93,6 @@ def _scope(path: Path, stage: Any, root: str | None) -> Any:
 def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict[str, int]]:
     """Animated mesh paths under ``scope`` in traversal order, their SkelRoots, and the
     points sample count (0 or 1) of every mesh that does not move."""
-    from pxr import Usd, UsdGeom
-
     skinned = _skinned_meshes(stage)
     animated: list[str] = []
     counts: dict[str, int] = {}
@@ -118,8 +115,6 @@ def _candidates(stage: Any, scope: Any) -> tuple[list[str], dict[str, Any], dict
 def _select(path: Path, stage: Any, scope: Any, mesh: str | None
             ) -> list[tuple[Any, Any | None]]:
     """The parts to read: (mesh prim, its SkelRoot or None), in traversal order."""
-    from pxr import Sdf, UsdGeom
-
     animated, skinned, counts = _candidates(stage, scope)
     listing = ", ".join(animated) or "none"
     if mesh is not None:
@@ -155,8 +150,6 @@ def _select(path: Path, stage: Any, scope: Any, mesh: str | None
 
 def _authored_times(stage: Any, prim: Any, skel_root: Any | None) -> set[float]:
     """Every authored time code that moves ``prim``: points, skel animation, transforms."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     times = set(UsdGeom.Mesh(prim).GetPointsAttr().GetTimeSamples())
     p = prim
     while p and not p.IsPseudoRoot():
@@ -217,8 +210,6 @@ def _time_codes(path: Path, stage: Any, parts: list[tuple[Any, Any | None]]) -> 
 
 
 def _points_at(prim: Any, t: float) -> Any:
-    from pxr import UsdGeom
-
     return UsdGeom.Mesh(prim).GetPointsAttr().Get(t) or []
 
 
@@ -229,8 +220,6 @@ def _normals_for_baking(mesh: Any) -> None:
     static (which would then be wrong on every moved frame). The primvar is blocked in the
     session layer so the baked attribute is the one read back.
     """
-    from pxr import UsdGeom
-
     pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
     if not pv or not pv.HasAuthoredValue() or pv.GetAttr().ValueMightBeTimeVarying():
         return
@@ -246,8 +235,6 @@ def _normals_for_baking(mesh: Any) -> None:
 
 def _bake(path: Path, stage: Any, root: Any, tc: np.ndarray) -> None:
     """UsdSkel's own skinning at ``tc``, written into the session layer (file untouched)."""
-    from pxr import Gf, Tf, UsdSkel
-
     session = stage.GetSessionLayer()
     stage.SetEditTarget(session)
     # measured (usd-core 26.11): BakeSkinning authors whole time codes of the edit layer,
@@ -268,8 +255,10 @@ def _bake(path: Path, stage: Any, root: Any, tc: np.ndarray) -> None:
 
 def _topology(path: Path, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
     counts_attr, idx_attr = mesh.GetFaceVertexCountsAttr(), mesh.GetFaceVertexIndicesAttr()
+    first_code = []
     for attr in (counts_attr, idx_attr):
         samples = attr.GetTimeSamples()
+        first_code.append(samples[0] if samples else 0)
         if len(samples) > 1:
             first = np.asarray(attr.Get(samples[0]))
             for t in samples[1:]:
@@ -278,9 +267,7 @@ def _topology(path: Path, mesh: Any) -> tuple[np.ndarray, np.ndarray]:
                     raise ReadError(
                         f"topology of {mesh.GetPath()} changes over time ({attr.GetName()} "
                         f"differs at time code {t:g}); assetjump needs constant topology", path)
-    counts = counts_attr.Get(counts_attr.GetTimeSamples()[0] if counts_attr.GetNumTimeSamples()
-                             else 0)
-    indices = idx_attr.Get(idx_attr.GetTimeSamples()[0] if idx_attr.GetNumTimeSamples() else 0)
+    counts, indices = counts_attr.Get(first_code[0]), idx_attr.Get(first_code[1])
     if counts is None or indices is None:
         raise ReadError(f"mesh {mesh.GetPath()} has no faceVertexCounts/faceVertexIndices", path)
     return (np.array(counts, dtype=np.int32), np.array(indices, dtype=np.int32))
@@ -297,37 +284,151 @@ def _points_count(path: Path, attr: Any, t: float, prim_path: str) -> int:
 #: arrays, not views of the layer, so a whole read's would double the memory)
 _BLOCK_BYTES = 64 << 20
 
+#: bytes of whole time-sample maps (one ``GetInfo("timeSamples")`` per part) a read may
+#: hold at once: views of a memory-mapped usdc layer, copies for other layers; parts past
+#: it read their samples from the layer one by one
+_MAP_BYTES = 256 << 20
+
+
+def _has_clips(prim: Any, seen: dict[Any, bool]) -> bool:
+    """True when value clips are authored on ``prim`` or an ancestor (they apply below).
+
+    ``seen``: answers by prim path, shared by the parts of one read (siblings would walk
+    the same ancestors again).
+    """
+    path = prim.GetPath()
+    if path not in seen:
+        parent = prim.GetParent()
+        seen[path] = prim.HasAuthoredMetadata("clips") or bool(
+            parent and not parent.IsPseudoRoot() and _has_clips(parent, seen))
+    return seen[path]
+
+
+def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = None
+                  ) -> tuple[Any, int] | None:
+    """The one layer spec whose authored time samples *are* ``attr``'s values at ``times``.
+
+    USD's value resolution (``UsdAttribute.Get``, ~1.6 us a call) is provably trivial
+    when: the value's source is time samples, with no weaker opinion it composes over;
+    the attribute has exactly one spec in its property stack (no stronger opinion, e.g.
+    in the session layer, and nothing weaker); that spec's layer offset to the stage
+    (sublayer, reference, timeCodesPerSecond scaling) and its node's are the identity;
+    no value clips are authored on the prim or its ancestors; and every time code read is
+    an authored sample (nothing is interpolated). Then the value at ``t`` is the layer's
+    sample at ``t``, bit for bit, and all of them are one call.
+
+    Parameters
+    ----------
+    attr : Usd.Attribute
+        A ``points`` attribute.
+    times : set of float
+        The stage time codes to be read.
+    seen : dict, optional
+        Clip answers by prim path, shared by the parts of one read.
+
+    Returns
+    -------
+    (Sdf.AttributeSpec, int) or None
+        The spec and its number of authored samples, or None when USD's resolution must
+        run (the caller then reads with ``Get``, which interpolates as usdview does).
+    """
+    t0 = Usd.TimeCode(min(times))
+    info = attr.GetResolveInfo(t0)
+    if info.GetSource() != Usd.ResolveInfoSourceTimeSamples or info.HasNextWeakerInfo():
+        return None
+    stack = attr.GetPropertyStackWithLayerOffsets(t0)
+    if len(stack) != 1:
+        return None
+    spec, offset = stack[0]
+    if not offset.IsIdentity() or not info.GetNode().mapToRoot.timeOffset.IsIdentity():
+        return None
+    if _has_clips(attr.GetPrim(), {} if seen is None else seen):
+        return None
+    layer, where = spec.layer, spec.path
+    count = layer.GetNumTimeSamplesForPath(where)
+    # the cheap necessary condition first; the exact one where the samples are read
+    if count < len(times):
+        return None
+    return spec, count
+
+
+_Fetch = Callable[[list[float]], list[Any]]
+
+
+def _usd_fetch(attr: Any) -> _Fetch:
+    """Values by USD's resolution: ``UsdAttributeQuery`` resolves the value's source once
+    (measured 25-45% less per-sample overhead than ``UsdAttribute.Get``)."""
+    get = Usd.AttributeQuery(attr).Get
+    return lambda block: [get(t) for t in block]
+
+
+def _fetchers(parts: Sequence[tuple[Any, str]], tc: np.ndarray, sizes: list[int]
+              ) -> list[tuple[_Fetch, bool]]:
+    """Per part, (function of a list of time codes giving the values there, True when
+    it reads the layer directly).
+
+    Parts whose resolution is trivial (:func:`layer_samples`) read their layer: one map of
+    all samples (while within ``_MAP_BYTES``), else ``Sdf.Layer.QueryTimeSample`` per code
+    (0.8 us); the others USD's ``Get``.
+    """
+    budget = _MAP_BYTES
+    times = set(tc.tolist())
+    seen: dict[Any, bool] = {}
+    out: list[tuple[_Fetch, bool]] = []
+    for (attr, _), n in zip(parts, sizes):
+        found = layer_samples(attr, times, seen)
+        fetch: _Fetch | None = None
+        if found is not None:
+            spec, count = found
+            if 12 * n * count <= budget:
+                samples = spec.GetInfo("timeSamples")
+                if samples.keys() >= times:
+                    budget -= 12 * n * count
+                    get = samples.__getitem__
+                    fetch = lambda block, get=get: list(map(get, block))  # noqa: E731
+            elif set(spec.layer.ListTimeSamplesForPath(spec.path)) >= times:
+                query, where = spec.layer.QueryTimeSample, spec.path
+                fetch = lambda block, q=query, w=where: [q(w, t) for t in block]  # noqa: E731
+        out.append((fetch, True) if fetch is not None else (_usd_fetch(attr), False))
+    return out
+
 
 def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
                    out: np.ndarray, offsets: np.ndarray) -> None:
     """Points of every part at every time code into ``out`` float32 (n_frames, n, 3).
 
     ``parts``: (points attribute, prim path) in point order; part ``k`` fills
-    ``out[:, offsets[k]:offsets[k + 1]]``. The values of a block of frames are gathered
-    first and copied by one ``np.concatenate`` in frame order: the joint array is written
-    front to back once (a part-by-part fill revisits every frame's cache lines once per
-    part), and numpy loops over the chunks in C (a Python assignment per part and frame
-    costs ~2 us, as much as copying 2,000 points). ``np.asarray`` first: handed the Vt
-    arrays themselves, numpy's coercion raises and clears an AttributeError per array.
+    ``out[:, offsets[k]:offsets[k + 1]]``. Where USD's resolution is trivial the values
+    come straight from the layer (:func:`layer_samples`: a many-part asset of small
+    meshes pays USD's per-call cost most), else from USD. The values of a block of frames
+    are gathered first and copied by one ``np.concatenate`` in frame order: the joint
+    array is written front to back once, and numpy loops over the chunks in C (a Python
+    assignment per part and frame costs ~2 us, as much as copying 2,000 points).
+    ``np.asarray`` first: handed the Vt arrays themselves, numpy's coercion raises and
+    clears an AttributeError per array.
     """
-    from pxr import Usd
-
     times = tc.tolist()
     sizes = np.diff(offsets).tolist()
     flat = out.reshape(-1, 3)
     n_points = out.shape[1]
     step = max(1, _BLOCK_BYTES // max(1, 12 * n_points))
-    # resolves the value's source once (measured 25-45% less per-sample overhead than
-    # UsdAttribute.Get, which is what a many-part asset of small meshes pays most)
-    gets = [Usd.AttributeQuery(attr).Get for attr, _ in parts]
+    fetch = _fetchers(parts, tc, sizes)
+    vec3f = {Vt.Vec3fArray}
     asarray = np.asarray
     for a in range(0, len(times), step):
         block = times[a:a + step]
         cols = []
-        for get, n, (_, prim_path) in zip(gets, sizes, parts):
-            col = [get(t) for t in block]
-            try:
-                ok = set(map(len, col)) == {n}
+        for k, (n, (attr, prim_path)) in enumerate(zip(sizes, parts)):
+            get, direct = fetch[k]
+            col = get(block)
+            if direct and set(map(type, col)) != vec3f:
+                # not the type USD would return as it is (an array edit, a block, a
+                # point3d sample): USD resolves this part from here on
+                fetch[k] = get, _ = _usd_fetch(attr), False
+                col = get(block)
+            arrays = list(map(asarray, col))
+            try:  # len of a numpy array: a third of a Vt array's through boost.python
+                ok = set(map(len, arrays)) == {n}
             except TypeError:  # None: no value
                 ok = False
             if not ok:
@@ -335,15 +436,13 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
                 got = "no value" if v is None else f"{len(v)} points"
                 raise ReadError(f"{prim_path}.points has {got} at time code {t:g} but {n} "
                                 f"at {times[0]:g} (topology changes over time)", path)
-            cols.append(list(map(asarray, col)))
+            cols.append(arrays)
         np.concatenate([v for row in zip(*cols) for v in row], axis=0,
                        out=flat[a * n_points:(a + len(block)) * n_points])
 
 
 def _normals_source(mesh: Any) -> tuple[Any, str] | None:
     """The normals primvar (which wins, per UsdGeom) or the ``normals`` attribute."""
-    from pxr import UsdGeom
-
     pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
     if pv and pv.HasAuthoredValue():
         return pv, pv.GetInterpolation()
@@ -355,8 +454,6 @@ def _normals_source(mesh: Any) -> tuple[Any, str] | None:
 
 def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarray,
                     points_vary: bool) -> tuple[np.ndarray | None, str]:
-    from pxr import UsdGeom
-
     src = _normals_source(mesh)
     if src is None:
         return None, "none"
@@ -393,8 +490,6 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
 
 def _matrices(prim: Any, tc: np.ndarray) -> np.ndarray:
     """Local-to-world matrices of ``prim`` at every time code, float64 (n_frames, 4, 4)."""
-    from pxr import UsdGeom
-
     cache = UsdGeom.XformCache(float(tc[0]))
     out = np.empty((tc.size, 4, 4), np.float64)
     for i, t in enumerate(tc):
@@ -470,8 +565,6 @@ class _PartData:
 
     def __init__(self, path: Path, prim: Any, skinned: bool, tc: np.ndarray,
                  out: np.ndarray, seen: dict[Any, bool]) -> None:
-        from pxr import UsdGeom
-
         geom = UsdGeom.Mesh(prim)
         self.prim = prim
         self.prim_path = str(prim.GetPath())
@@ -486,16 +579,16 @@ class _PartData:
                                 f"time codes", path)
         self.counts, self.indices = _topology(path, geom)
         self.points_vary = self.skinned or attr.ValueMightBeTimeVarying()
-        with diagnostics(str(path)):
-            self.points = out  # filled by _sample_points, jointly for all parts
-            n = self.points.shape[1]
-            if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
-                raise ReadError(f"mesh {self.prim_path}: face_vertex_indices "
-                                f"(faceVertexIndices) outside its {n} points", path)
-            self.normals, self.normals_kind = _sample_normals(geom, tc, n, self.indices,
-                                                              self.points_vary)
-            if self.normals is not None and not np.isfinite(self.normals).all():
-                self.normals, self.normals_kind = None, "non-finite (ignored)"
+        # USD diagnostics: the caller traps them (one trap for all parts)
+        self.points = out  # filled by _sample_points, jointly for all parts
+        n = self.points.shape[1]
+        if self.indices.size and (self.indices.min() < 0 or self.indices.max() >= n):
+            raise ReadError(f"mesh {self.prim_path}: face_vertex_indices "
+                            f"(faceVertexIndices) outside its {n} points", path)
+        self.normals, self.normals_kind = _sample_normals(geom, tc, n, self.indices,
+                                                          self.points_vary)
+        if self.normals is not None and not np.isfinite(self.normals).all():
+            self.normals, self.normals_kind = None, "non-finite (ignored)"
         # "might vary" includes constant samples (UsdSkel bakes a rigid binding into xform
         # ops of the same value at every code): only real motion makes world space
         self.mats = _matrices(prim, tc if _xform_varies(prim, seen) else tc[:1])
@@ -511,12 +604,11 @@ def _part_names(prims: list[Any]) -> list[str]:
     return [n if names.count(n) == 1 else str(p.GetPath()) for n, p in zip(names, prims)]
 
 
-def _bound_material(prim: Any) -> str | None:
-    from pxr import UsdShade
-
-    with diagnostics():
-        material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
-    return str(material.GetPath()) if material else None
+def _bound_materials(prims: list[Any]) -> list[str | None]:
+    """The path of each prim's bound material (all purposes), or None: one call for all
+    parts (UsdShade shares its binding caches across them)."""
+    materials, _ = UsdShade.MaterialBindingAPI.ComputeBoundMaterials(prims)
+    return [str(m.GetPath()) if m else None for m in materials]
 
 
 def read(path: Path, *, mesh: str | None = None, root: str | None = None,
@@ -526,8 +618,6 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
 
     See :func:`assetjump.formats.usd.read` for the parameters.
     """
-    from pxr import Tf, UsdGeom, UsdSkel
-
     stage = open_stage(path)
     where = mesh or root or "the meshes"
     try:
@@ -557,15 +647,17 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         offsets = np.cumsum([0] + sizes)
         points = np.empty((tc.size, int(offsets[-1]), 3), np.float32)
         seen: dict[Any, bool] = {}  # after the bakes: they may author xform ops
-        data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]], seen)
-                for i, (p, skinned) in enumerate(prims)]
         with diagnostics(str(path)):
+            data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]],
+                              seen) for i, (p, skinned) in enumerate(prims)]
             _sample_points(path, [(UsdGeom.Mesh(p).GetPointsAttr(), d.prim_path)
                                   for (p, _), d in zip(prims, data)], tc, points, offsets)
+            materials = _bound_materials([d.prim for d in data])
         m0 = data[0].mats[0]
-        # one local space only when every part sits still under the same transform
-        world = bool(world_space) or any(d.varies for d in data) or any(
-            not np.allclose(d.mats[0], m0, rtol=0, atol=1e-9) for d in data[1:])
+        # one local space only when every part sits still under the same transform (one
+        # comparison for all parts: np.allclose costs 25 us a call)
+        world = bool(world_space) or any(d.varies for d in data) or not bool((np.abs(
+            np.stack([d.mats[0] for d in data]) - m0) <= 1e-9).all())
         with diagnostics(str(path)):
             if world:
                 for d in data:
@@ -595,7 +687,7 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
     indices = np.concatenate([d.indices + np.int32(o) for d, o in zip(data, offsets)])
     names = _part_names([d.prim for d in data])
     parts = tuple(Part(nm, {"prim": d.prim_path}, int(offsets[i]), int(offsets[i + 1]),
-                       int(face_offsets[i]), int(face_offsets[i + 1]), _bound_material(d.prim))
+                       int(face_offsets[i]), int(face_offsets[i + 1]), materials[i])
                   for i, (nm, d) in enumerate(zip(names, data)))
     single = len(data) == 1
     metadata = {
@@ -691,8 +783,6 @@ def _need(path: Path, prim: Any, name: str, dtype: Any = None, shape: tuple[int,
 
 def skel_mesh(path: Path, root: Any) -> tuple[Any, list[Any]]:
     """The mesh under ``root`` and its blend shape prims in ``skel:blendShapes`` order."""
-    from pxr import Usd, UsdGeom, UsdSkel
-
     for prim in Usd.PrimRange(root):
         if prim.IsA(UsdGeom.Mesh):
             binding = UsdSkel.BindingAPI(prim)
@@ -766,8 +856,6 @@ def _analysis_scenery(path: Path, stage: Any, parts: Sequence[Part], meshes: Seq
 
 def analysis_of_stage(path: Path, stage: Any) -> Any:
     """The Analysis stored in an open stage (``path`` names it in errors)."""
-    from pxr import Tf, UsdGeom, UsdSkel
-
     from ...analysis.result import Analysis, LoopTable
     from ...analysis.schema import csr
     from .look import part_looks

@@ -15,6 +15,11 @@ from typing import Any
 
 import numpy as np
 
+# pxr at module level: this module is imported only for USD work (which needs it
+# anyway), and ``from pxr import X`` inside a function costs 4.4 us a call (measured,
+# usd-core 26.11), paid by every per-part helper of a many-part asset
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
+
 from ..._json import jsonable
 from ..._version import __version__
 from ...analysis.schema import power_of_two_scales, unit_weights
@@ -37,16 +42,12 @@ def _dumps(value: Any) -> str:
 
 
 def _identifier(name: str, fallback: str) -> str:
-    from pxr import Tf
-
     ident = Tf.MakeValidIdentifier(str(name)) if name else ""
     return ident if ident and ident.strip("_") else fallback
 
 
 def _vt(value: Any, type_name: str) -> Any:
     """A Vt array of the right type from numpy (FromNumpy copies; that is fine here)."""
-    from pxr import Vt
-
     base = type_name[:-2]
 
     def arr(dtype: Any) -> np.ndarray:
@@ -73,8 +74,6 @@ def _vt(value: Any, type_name: str) -> Any:
 
 def _set_aj(prim: Any, name: str, value: Any) -> None:
     """Author ``assetjump:<name>`` with the schema's exact type (uniform)."""
-    from pxr import Sdf
-
     full = f"{NAMESPACE}:{name}"
     type_name = TYPES[full]
     attr = prim.CreateAttribute(full, Sdf.ValueTypeNames.Find(type_name), False,
@@ -100,8 +99,6 @@ def _output_layer(path: Path) -> Iterator[tuple[Any, Path]]:
 
     Yields ``(stage, layer_path)``; the caller saves nothing, this does.
     """
-    from pxr import Sdf, Tf, Usd
-
     from . import schema as _usd_schema
 
     _usd_schema.register()
@@ -147,8 +144,6 @@ def _package(path: Path, layer_path: Path) -> None:
 
 def _package_files(path: Path, files: list[tuple[Path, str]]) -> None:
     """A usdz of ``(file, name in the package)``, the root layer first, deterministic."""
-    from pxr import Sdf
-
     if path.exists():
         path.unlink()
     # the zip entry's date is the layer file's mtime in local time: pin it to local noon of
@@ -165,8 +160,6 @@ def _package_files(path: Path, files: list[tuple[Path, str]]) -> None:
 
 def _stage_setup(stage: Any, root_name: str, root_type: str, tc: np.ndarray, fps: float,
                  meta: dict[str, Any], layer_data: dict[str, Any]) -> Any:
-    from pxr import Gf, Sdf, UsdGeom
-
     root = stage.DefinePrim(Sdf.Path.absoluteRootPath.AppendChild(root_name), root_type)
     stage.SetDefaultPrim(root)
     m = meta.get("local_to_world")
@@ -193,8 +186,6 @@ def _stage_setup(stage: Any, root_name: str, root_type: str, tc: np.ndarray, fps
 
 
 def _topology_attrs(mesh: Any, topology: Topology) -> None:
-    from pxr import UsdGeom, Vt
-
     mesh.CreateFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(
         np.ascontiguousarray(topology.face_vertex_counts, np.int32)))
     mesh.CreateFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(
@@ -204,9 +195,9 @@ def _topology_attrs(mesh: Any, topology: Topology) -> None:
 
 
 def _extent(lo: np.ndarray, hi: np.ndarray) -> Any:
-    from pxr import Gf, Vt
-
-    return Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))])
+    """An extent from float64 (3,) corners, rounded to float32 as ``Gf.Vec3f`` rounds: one
+    FromNumpy (2 us) instead of two Gf vectors (7.5 us a part)."""
+    return Vt.Vec3fArray.FromNumpy(np.array([lo, hi], np.float32))
 
 
 def _clip_attrs(prim: Any, clips: Any) -> None:
@@ -224,8 +215,6 @@ _Frames = Iterator[tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None]]
 def _time_sampled_mesh(stage: Any, mesh_path: Any, topology: Topology, tc: np.ndarray,
                        frames: _Frames) -> None:
     """A new mesh with points/normals/velocities/extent samples from ``frames`` chunks."""
-    from pxr import UsdGeom
-
     mesh = UsdGeom.Mesh.Define(stage, mesh_path)
     _topology_attrs(mesh, topology)
     _sample_meshes([(mesh, 0, None)], tc, frames)
@@ -234,10 +223,15 @@ def _time_sampled_mesh(stage: Any, mesh_path: Any, topology: Topology, tc: np.nd
 def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
                    frames: _Frames) -> None:
     """Author points/normals/velocities/extent samples on meshes, each taking the point
-    range ``[a, b)`` of every frame (``b`` None: to the end)."""
-    from pxr import Sdf, UsdGeom, Vt
+    range ``[a, b)`` of every frame (``b`` None: to the end).
 
-    attrs = [(m, m.CreatePointsAttr(), m.CreateExtentAttr()) for m, _, _ in targets]
+    The samples go straight into the edit layer (``Sdf.Layer.SetTimeSample``, 1.6 us a
+    sample against 4 us for ``UsdAttribute.Set``, which also checks and maps each value):
+    four per part mesh and frame, what an asset of many parts pays most.
+    """
+    layer = targets[0][0].GetPrim().GetStage().GetEditTarget().GetLayer() if targets else None
+    attrs = [(m, m.CreatePointsAttr().GetPath(), m.CreateExtentAttr().GetPath())
+             for m, _, _ in targets]
     nrm_attrs: list[Any] = [None] * len(targets)
     vel_attrs: list[Any] = [None] * len(targets)
     from_numpy = Vt.Vec3fArray.FromNumpy
@@ -245,10 +239,12 @@ def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
     for start, pts, nrm, vel in frames:
         for i, (mesh, _, _) in enumerate(targets):
             if nrm is not None and nrm_attrs[i] is None:
-                nrm_attrs[i] = mesh.CreateNormalsAttr()
+                nrm_attrs[i] = mesh.CreateNormalsAttr().GetPath()
                 mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
             if vel is not None and vel_attrs[i] is None:
-                vel_attrs[i] = mesh.CreateVelocitiesAttr()
+                vel_attrs[i] = mesh.CreateVelocitiesAttr().GetPath()
+        assert layer is not None
+        set_sample = layer.SetTimeSample
         with Sdf.ChangeBlock():
             for i, (_, a, b) in enumerate(targets):
                 _, pts_attr, ext_attr = attrs[i]
@@ -260,13 +256,13 @@ def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
                 for j in range(p.shape[0]):
                     t = float(tc[start + j])
                     vp = from_numpy(p[j])
-                    pts_attr.Set(vp, t)
+                    set_sample(pts_attr, t, vp)
                     # C++ per frame: a numpy min/max over (frames, N, 3) is a strided pass
-                    ext_attr.Set(compute_extent(vp), t)
+                    set_sample(ext_attr, t, compute_extent(vp))
                     if nn is not None:
-                        nrm_attr.Set(from_numpy(nn[j]), t)
+                        set_sample(nrm_attr, t, from_numpy(nn[j]))
                     if vv is not None:
-                        vel_attr.Set(from_numpy(vv[j]), t)
+                        set_sample(vel_attr, t, from_numpy(vv[j]))
 
 
 def write_animation(anim: Animation, path: Path) -> None:
@@ -350,12 +346,21 @@ def _weight_remap_attrs(root: Any, an: Any, lo: np.ndarray, scale: np.ndarray) -
     _set_aj(root, "weightScales", scale)
 
 
+def _point_bounds(rest: np.ndarray, offsets: np.ndarray,
+                  wmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the lowest and highest corner over every pose ``rest + sum_k u_k
+    offsets_k`` with ``u_k in [0, wmax_k]``: float64 (N, 3) each, from ``rest`` float64
+    (N, 3), ``offsets`` (C, N, 3) and ``wmax`` (C,). Point by point (the sum over the
+    components runs in the same order for any slice of the points), so the bounds of a
+    part are these rows' min and max, bit for bit."""
+    d = offsets.astype(np.float64) * wmax.astype(np.float64)[:, None, None]
+    return rest + np.minimum(d, 0).sum(axis=0), rest + np.maximum(d, 0).sum(axis=0)
+
+
 def _conservative_bounds(rest: np.ndarray, offsets: np.ndarray,
                          wmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A box holding every pose ``rest + sum_k u_k offsets_k`` with ``u_k in [0, wmax_k]``."""
-    d = offsets.astype(np.float64) * wmax.astype(np.float64)[:, None, None]
-    lo = rest + np.minimum(d, 0).sum(axis=0)
-    hi = rest + np.maximum(d, 0).sum(axis=0)
+    lo, hi = _point_bounds(rest, offsets, wmax)
     return lo.min(axis=0), hi.max(axis=0)
 
 
@@ -380,36 +385,47 @@ class _Shapes:
             self.noffsets = (an.normal_offsets * scale[:, None, None]).astype(np.float32)
         self.wmax = (unit_weights.max(axis=0) if unit_weights.size
                      else np.zeros(an.n_components, np.float32))
+        # once for all points: ~12 numpy calls a part mesh otherwise (25 us each)
+        self.lo_points, self.hi_points = _point_bounds(self.rest64, self.offsets, self.wmax)
 
     def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "") -> None:
-        """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``."""
-        from pxr import UsdGeom, UsdSkel, Vt
+        """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``.
 
+        Authored at the Sdf level (what the schema calls would author, in their order):
+        the per-part cost of a many-part asset, 12 blend shapes a part.
+        """
+        names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
-        mesh.CreatePointsAttr().Set(from_numpy(np.ascontiguousarray(self.rest[a:b])))
-        if self.nrest is not None:
-            mesh.CreateNormalsAttr().Set(from_numpy(np.ascontiguousarray(self.nrest[a:b])))
-            mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-        blo, bhi = _conservative_bounds(self.rest64[a:b], self.offsets[:, a:b], self.wmax)
-        mesh.CreateExtentAttr().Set(_extent(blo, bhi))
-        binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-        binding.CreateBlendShapesAttr().Set(Vt.TokenArray(self.names))
-        targets = []
-        for k, name in enumerate(self.names):
-            bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(prefix + name))
-            bs.CreateOffsetsAttr().Set(from_numpy(np.ascontiguousarray(self.offsets[k, a:b])))
-            if self.noffsets is not None:
-                bs.CreateNormalOffsetsAttr().Set(from_numpy(
-                    np.ascontiguousarray(self.noffsets[k, a:b])))
-            targets.append(bs.GetPath())
-        binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+        blo, bhi = self.lo_points[a:b].min(axis=0), self.hi_points[a:b].max(axis=0)
+        with Sdf.ChangeBlock():
+            spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), mesh.GetPath())
+            _layering.attr_spec(spec, "points", names.Point3fArray).default = from_numpy(
+                np.ascontiguousarray(self.rest[a:b]))
+            if self.nrest is not None:
+                nrm = _layering.attr_spec(spec, "normals", names.Normal3fArray)
+                nrm.default = from_numpy(np.ascontiguousarray(self.nrest[a:b]))
+                nrm.SetInfo("interpolation", "vertex")
+            _layering.attr_spec(spec, "extent", names.Float3Array).default = _extent(blo, bhi)
+            _layering.apply_schema(spec, "SkelBindingAPI")
+            _layering.attr_spec(spec, "skel:blendShapes", names.TokenArray,
+                                uniform=True).default = Vt.TokenArray(self.names)
+            targets = []
+            for k, name in enumerate(self.names):
+                bs = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef, "BlendShape")
+                _layering.attr_spec(bs, "offsets", names.Vector3fArray, uniform=True,
+                                    new=True).default = from_numpy(
+                    np.ascontiguousarray(self.offsets[k, a:b]))
+                if self.noffsets is not None:
+                    _layering.attr_spec(bs, "normalOffsets", names.Vector3fArray,
+                                        uniform=True, new=True).default = from_numpy(
+                        np.ascontiguousarray(self.noffsets[k, a:b]))
+                targets.append(bs.path)
+            _layering.set_targets(spec, "skel:blendShapeTargets", targets)
 
 
 def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
                 unit_weights: np.ndarray, tc: np.ndarray) -> None:
     """Skeleton (one identity joint), Mesh with blend shapes, SkelAnimation of weights."""
-    from pxr import UsdGeom
-
     shapes = _Shapes(an, lo, scale, unit_weights)
     skel = _layering.skeleton(stage, root.GetPath(), shapes.names, unit_weights, tc,
                               skel_name="Skeleton", anim_name="Animation", reset_xform=False)

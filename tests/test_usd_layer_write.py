@@ -1,0 +1,221 @@
+"""USD writes over a source: deterministic bytes, and the layer authored at the Sdf level
+holds what USD's schema calls would author (the parts' overrides, blend shapes, samples)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import assetjump.formats.usd  # noqa: F401  (registers the schema before stages open)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _source(path: Path, n_parts: int, n_points: int, n_frames: int) -> Path:
+    """Time-sampled parts under one Xform, written as a usdc (the benchmark's fixture)."""
+    from test_usd_read_composed import _mesh, _new
+
+    stage = _new(path, 0, n_frames - 1)
+    for k in range(n_parts):
+        _mesh(stage, f"/Asset/Part{k:02d}", n_points // n_parts, range(n_frames), k)
+    stage.GetRootLayer().Save()
+    return path
+
+
+_WRITE = """
+import sys
+import assetjump as aj
+an = aj.analyze(aj.read(sys.argv[1]), n_components=3, n_velocity_components=2)
+aj.write(an, sys.argv[2])
+aj.write(aj.generate(an, n_frames=20, seed=1), sys.argv[3])
+"""
+
+
+def test_layers_over_a_usdc_source_are_the_same_bytes_in_every_process(tmp_path: Path
+                                                                        ) -> None:
+    # a usdc source lists its layer metadata in a different order in every process; the
+    # layer copies it in sorted order
+    from pxr import Sdf, UsdGeom
+
+    src = _source(tmp_path / "src.usdc", 3, 60, 12)
+    layer = Sdf.Layer.FindOrOpen(str(src))
+    layer.documentation, layer.comment = "three parts", "for a test"
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, 0.01)
+    layer.Save()
+    assert len(set(layer.pseudoRoot.ListInfoKeys()) - {"timeCodesPerSecond", "startTimeCode",
+                                                       "endTimeCode"}) == 5
+    outs = []
+    for run in range(3):
+        an, seq = tmp_path / f"an{run}.usdc", tmp_path / f"seq{run}.usdc"
+        subprocess.run([sys.executable, "-c", _WRITE, str(src), str(an), str(seq)],
+                       check=True, cwd=ROOT, env={"PYTHONPATH": str(ROOT), "PATH": ""})
+        outs.append((an.read_bytes(), seq.read_bytes()))
+    assert outs[0] == outs[1] == outs[2]
+
+
+# -- the Sdf-level authoring against the schema calls it replaces --------------------------
+
+def _usd_author(stage, mesh, shapes, a: int, b: int, prefix: str) -> None:  # type: ignore[no-untyped-def]
+    """The blend shapes of points [a, b) through UsdGeom/UsdSkel schema calls (the
+    writer's former code, kept here as the oracle)."""
+    from pxr import UsdGeom, UsdSkel, Vt
+
+    from assetjump.formats.usd.writing import _conservative_bounds, _extent
+
+    from_numpy = Vt.Vec3fArray.FromNumpy
+    mesh.CreatePointsAttr().Set(from_numpy(np.ascontiguousarray(shapes.rest[a:b])))
+    mesh.CreateNormalsAttr().Set(from_numpy(np.ascontiguousarray(shapes.nrest[a:b])))
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    lo, hi = _conservative_bounds(shapes.rest64[a:b], shapes.offsets[:, a:b], shapes.wmax)
+    mesh.CreateExtentAttr().Set(_extent(lo, hi))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateBlendShapesAttr().Set(Vt.TokenArray(shapes.names))
+    targets = []
+    for k, name in enumerate(shapes.names):
+        bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(prefix + name))
+        bs.CreateOffsetsAttr().Set(from_numpy(np.ascontiguousarray(shapes.offsets[k, a:b])))
+        bs.CreateNormalOffsetsAttr().Set(from_numpy(
+            np.ascontiguousarray(shapes.noffsets[k, a:b])))
+        targets.append(bs.GetPath())
+    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+
+
+def _usd_bind(prim, skel) -> None:  # type: ignore[no-untyped-def]
+    from pxr import Gf, UsdSkel, Vt
+
+    binding = UsdSkel.BindingAPI.Apply(prim)
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1))
+
+
+def _usd_samples(meshes, tc, points) -> None:  # type: ignore[no-untyped-def]
+    from pxr import Sdf, UsdGeom, Vt
+
+    attrs = [(m.CreatePointsAttr(), m.CreateExtentAttr()) for m, _ in meshes]
+    normals = []
+    for m, _ in meshes:
+        normals.append(m.CreateNormalsAttr())
+        m.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    with Sdf.ChangeBlock():
+        for (_, (a, b)), (pa, ea), na in zip(meshes, attrs, normals):
+            for i, t in enumerate(tc):
+                v = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points[i, a:b]))
+                pa.Set(v, float(t))
+                ea.Set(UsdGeom.PointBased.ComputeExtent(v), float(t))
+                na.Set(v, float(t))
+
+
+def _stages(suffix: str):  # type: ignore[no-untyped-def]
+    from pxr import Sdf, Usd
+
+    out = []
+    for _ in range(2):
+        layer = Sdf.Layer.CreateAnonymous("x" + suffix)
+        out.append((layer, Usd.Stage.Open(layer)))
+    return out
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_sdf_authoring_writes_what_the_schema_calls_write(tmp_path: Path, suffix: str
+                                                          ) -> None:
+    from types import SimpleNamespace
+
+    from pxr import Sdf, UsdGeom, UsdSkel, Vt
+
+    from assetjump.formats.usd import layering, writing
+
+    rng = np.random.default_rng(5)
+    c, n = 3, 50
+    an = SimpleNamespace(n_components=c, eigenframes=rng.normal(size=(c, n, 3)),
+                         mean=rng.normal(size=(n, 3)), normal_mean=rng.normal(size=(n, 3)),
+                         normal_offsets=rng.normal(size=(c, n, 3)))
+    weights = rng.random((7, c)).astype(np.float32)
+    shapes = writing._Shapes(an, np.zeros(c, np.float32), np.ones(c, np.float32), weights)
+    tc = np.arange(7.0)
+    points = rng.normal(size=(7, n, 3)).astype(np.float32)
+    ranges = [(0, 20), (20, 50)]
+    written = []
+    for k, (layer, stage) in enumerate(_stages(suffix)):
+        root = UsdGeom.Xform.Define(stage, "/Asset")
+        meshes = [UsdGeom.Mesh.Define(stage, f"/Asset/Part{i}") for i in range(2)]
+        seqs = [UsdGeom.Mesh.Define(stage, f"/Asset/Seq{i}") for i in range(2)]
+        if k == 0:  # the schema calls
+            skel = layering.skeleton(stage, root.GetPath(), shapes.names, None, tc)
+            anim = UsdSkel.Animation.Define(stage, "/Asset/Anim")
+            w = anim.CreateBlendShapeWeightsAttr()
+            with Sdf.ChangeBlock():
+                for i, t in enumerate(tc):
+                    w.Set(Vt.FloatArray.FromNumpy(weights[i]), float(t))
+            for m, (a, b) in zip(meshes, ranges):
+                _usd_bind(m.GetPrim(), skel)
+                _usd_author(stage, m, shapes, a, b, "aj_")
+            _usd_samples(list(zip(seqs, ranges)), tc, points)
+        else:  # the writer's Sdf-level authoring
+            skel = layering.skeleton(stage, root.GetPath(), shapes.names, None, tc)
+            anim = UsdSkel.Animation.Define(stage, "/Asset/Anim")
+            path = anim.CreateBlendShapeWeightsAttr().GetPath()
+            for i, t in enumerate(tc):
+                layer.SetTimeSample(path, float(t), Vt.FloatArray.FromNumpy(weights[i]))
+            with Sdf.ChangeBlock():
+                for m, (a, b) in zip(meshes, ranges):
+                    layering.bind_rigidly(m.GetPrim(), skel)
+                    shapes.author(stage, m, a, b, "aj_")
+            frames = iter([(0, points, points, None)])
+            writing._sample_meshes([(m, a, b) for m, (a, b) in zip(seqs, ranges)], tc,
+                                   frames)
+        out = tmp_path / f"{k}{suffix}"
+        assert layer.Export(str(out))
+        written.append(out.read_bytes())
+    if suffix == ".usda":
+        assert written[0].decode() == written[1].decode()
+    assert written[0] == written[1]
+
+
+def test_extent_rounds_float64_corners_as_gf_vec3f() -> None:
+    # the writer builds extents with one FromNumpy; Gf.Vec3f (the former code) is the oracle
+    from pxr import Gf
+
+    from assetjump.formats.usd.writing import _extent
+
+    rng = np.random.default_rng(5)
+    corners = rng.normal(0, 1e3, (200, 2, 3)) * rng.choice([1e-30, 1e-3, 1.0, 1e30], (200, 1, 1))
+    # halfway between two float32 neighbours: round-half-to-even in both
+    f = np.float32(1.5)
+    half = (np.float64(f) + np.float64(np.nextafter(f, np.float32(2)))) / 2
+    corners[0] = [[half, -half, 0.0], [1.0, 2.0, 3.0]]
+    for lo, hi in corners:
+        got = list(_extent(lo, hi))
+        assert got == [Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]
+
+
+@given(st.integers(1, 6), st.lists(st.integers(1, 40), min_size=1, max_size=6),
+       st.integers(0, 2**32 - 1))
+@settings(max_examples=60, deadline=None)
+def test_part_extents_from_the_whole_asset_point_bounds_are_the_slice_bounds(
+        n_components: int, sizes: list[int], seed: int) -> None:
+    # the writer computes the per-point bounds once for all parts and reduces each part's
+    # rows; the part's own computation (the former code) must give the same bits
+    from assetjump.formats.usd.writing import _conservative_bounds, _point_bounds
+
+    rng = np.random.default_rng(seed)
+    n = sum(sizes)
+    rest = rng.normal(0, 10, (n, 3))
+    offsets = (rng.normal(0, 1, (n_components, n, 3))
+               * rng.choice([1e-6, 1.0, 1e6], (n_components, 1, 1))).astype(np.float32)
+    wmax = rng.uniform(0, 1, n_components).astype(np.float32)
+    lo_points, hi_points = _point_bounds(rest, offsets, wmax)
+    a = 0
+    for size in sizes:
+        b = a + size
+        lo, hi = _conservative_bounds(rest[a:b], offsets[:, a:b], wmax)
+        assert lo.tobytes() == lo_points[a:b].min(axis=0).tobytes()
+        assert hi.tobytes() == hi_points[a:b].max(axis=0).tobytes()
+        a = b
