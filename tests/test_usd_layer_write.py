@@ -149,21 +149,21 @@ def test_sdf_authoring_writes_what_the_schema_calls_write(tmp_path: Path, suffix
         seqs = [UsdGeom.Mesh.Define(stage, f"/Asset/Seq{i}") for i in range(2)]
         if k == 0:  # the schema calls
             skel = layering.skeleton(stage, root.GetPath(), shapes.names, None, tc)
-            anim = UsdSkel.Animation.Define(stage, "/Asset/Anim")
+            anim = UsdSkel.Animation.Define(
+                stage, root.GetPath().AppendChild(layering.PREFIX + "animation"))
+            anim.CreateBlendShapesAttr().Set(Vt.TokenArray(shapes.names))
             w = anim.CreateBlendShapeWeightsAttr()
             with Sdf.ChangeBlock():
                 for i, t in enumerate(tc):
                     w.Set(Vt.FloatArray.FromNumpy(weights[i]), float(t))
+            UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+                [anim.GetPath()])
             for m, (a, b) in zip(meshes, ranges):
                 _usd_bind(m.GetPrim(), skel)
                 _usd_author(stage, m, shapes, a, b, "aj_")
             _usd_samples(list(zip(seqs, ranges)), tc, points)
         else:  # the writer's Sdf-level authoring
-            skel = layering.skeleton(stage, root.GetPath(), shapes.names, None, tc)
-            anim = UsdSkel.Animation.Define(stage, "/Asset/Anim")
-            path = anim.CreateBlendShapeWeightsAttr().GetPath()
-            for i, t in enumerate(tc):
-                layer.SetTimeSample(path, float(t), Vt.FloatArray.FromNumpy(weights[i]))
+            skel = layering.skeleton(stage, root.GetPath(), shapes.names, weights, tc)
             with Sdf.ChangeBlock():
                 for m, (a, b) in zip(meshes, ranges):
                     layering.bind_rigidly(m.GetPrim(), skel)
@@ -219,3 +219,28 @@ def test_part_extents_from_the_whole_asset_point_bounds_are_the_slice_bounds(
         assert lo.tobytes() == lo_points[a:b].min(axis=0).tobytes()
         assert hi.tobytes() == hi_points[a:b].max(axis=0).tobytes()
         a = b
+
+
+@pytest.mark.parametrize("existing", [None, "explicit", "prepended"])
+def test_apply_schema_lists_the_schema_as_usd_does(existing):
+    """The Sdf-level apply_schema leaves the same apiSchemas list op as UsdPrim.ApplyAPI,
+    whatever list op the spec already holds (an explicit one is extended, not replaced)."""
+    from pxr import Sdf, Usd
+
+    from assetjump.formats.usd import layering
+
+    ops = []
+    for k in range(2):
+        stage = Usd.Stage.CreateInMemory()
+        prim = stage.DefinePrim("/A")
+        spec = stage.GetRootLayer().GetPrimAtPath("/A")
+        if existing is not None:
+            op = Sdf.TokenListOp()
+            setattr(op, f"{existing}Items", ["MaterialBindingAPI"])
+            spec.SetInfo("apiSchemas", op)
+        if k == 0:
+            prim.ApplyAPI("SkelBindingAPI")
+        else:
+            layering.apply_schema(spec, "SkelBindingAPI")
+        ops.append(spec.GetInfo("apiSchemas"))
+    assert ops[0] == ops[1], ops

@@ -62,23 +62,23 @@ def _same(a: aj.Animation, b: aj.Animation) -> None:
     assert a.metadata == b.metadata and a.parts == b.parts
 
 
-@pytest.mark.parametrize("name, kw, direct", [
-    ("openusd/baseline/lbs.baked.usda", {}, [True, True, True]),
-    ("openusd/baseline/blendshapesWithNormals.baked.usda", {}, [True]),
+@pytest.mark.parametrize("name, direct", [
+    ("openusd/baseline/lbs.baked.usda", [True, True, True]),
+    ("openusd/baseline/blendshapesWithNormals.baked.usda", [True]),
     # the ground truth is time-sampled; the skinned mesh is baked into the session
     # layer, a stronger opinion over its rest points: USD resolves it
-    ("openusd/blendshapes.usda", {}, [True, False]),
-    ("openusd/lbs.usda", {}, [False, False, False]),
-    ("RiggedFigure.usdz", {}, [False]),
-    ("InterpolationTest.usdz", {}, [False] * 9),  # points are defaults, xforms move
+    ("openusd/blendshapes.usda", [True, False]),
+    ("openusd/lbs.usda", [False, False, False]),
+    ("RiggedFigure.usdz", [False]),
+    ("InterpolationTest.usdz", [False] * 9),  # points are defaults, xforms move
 ])
-def test_real_assets_read_the_same_bits_either_way(name: str, kw: dict[str, Any],
-                                                   direct: list[bool], taken: Taken,
+def test_real_assets_read_the_same_bits_either_way(name: str, direct: list[bool],
+                                                   taken: Taken,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     path = data_file("usd", *name.split("/"))
-    anim = aj.read(path, **kw)
+    anim = aj.read(path)
     assert list(taken().values()) == direct
-    _same(anim, _via_usd(monkeypatch, path, **kw))
+    _same(anim, _via_usd(monkeypatch, path))
 
 
 def _parts(path: Path, n_parts: int, n_points: int, n_frames: int) -> None:

@@ -211,13 +211,17 @@ def set_targets(prim_spec: Any, name: str, targets: list[Any]) -> None:
 
 
 def apply_schema(prim_spec: Any, schema: str) -> None:
-    """``UsdPrim.ApplyAPI``: ``schema`` prepended to the spec's apiSchemas unless listed."""
+    """``UsdPrim.ApplyAPI``: ``schema`` added to the spec's apiSchemas unless listed
+    (appended to an explicit list, as USD does; prepended otherwise)."""
     op = prim_spec.GetInfo("apiSchemas") if prim_spec.HasInfo("apiSchemas") else None
     if op is not None and schema in (*op.explicitItems, *op.prependedItems,
                                      *op.appendedItems, *op.addedItems):
         return
     op = op if op is not None else Sdf.TokenListOp()
-    op.prependedItems = [*op.prependedItems, schema]
+    if op.isExplicit:
+        op.explicitItems = [*op.explicitItems, schema]
+    else:
+        op.prependedItems = [*op.prependedItems, schema]
     prim_spec.SetInfo("apiSchemas", op)
 
 
@@ -248,9 +252,8 @@ def bind_spec(spec: Any, skel_path: Any) -> None:
     """:func:`bind_rigidly` on a prim spec of the edit layer."""
     apply_schema(spec, "SkelBindingAPI")
     set_targets(spec, "skel:skeleton", [skel_path])
-    (ji, ji_type, ji_value), (jw, jw_type, jw_value), (gb, gb_type, gb_value) = (
-        _rigid_binding())
-    for name, type_name, value in ((ji, ji_type, ji_value), (jw, jw_type, jw_value)):
+    *primvars, (gb, gb_type, gb_value) = _rigid_binding()
+    for name, type_name, value in primvars:
         a = attr_spec(spec, name, type_name)
         a.SetInfo("interpolation", "constant")
         a.SetInfo("elementSize", 1)

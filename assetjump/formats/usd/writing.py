@@ -229,7 +229,9 @@ def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
     sample against 4 us for ``UsdAttribute.Set``, which also checks and maps each value):
     four per part mesh and frame, what an asset of many parts pays most.
     """
-    layer = targets[0][0].GetPrim().GetStage().GetEditTarget().GetLayer() if targets else None
+    if not targets:
+        return
+    layer = targets[0][0].GetPrim().GetStage().GetEditTarget().GetLayer()
     attrs = [(m, m.CreatePointsAttr().GetPath(), m.CreateExtentAttr().GetPath())
              for m, _, _ in targets]
     nrm_attrs: list[Any] = [None] * len(targets)
@@ -243,7 +245,6 @@ def _sample_meshes(targets: list[tuple[Any, int, int | None]], tc: np.ndarray,
                 mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
             if vel is not None and vel_attrs[i] is None:
                 vel_attrs[i] = mesh.CreateVelocitiesAttr().GetPath()
-        assert layer is not None
         set_sample = layer.SetTimeSample
         with Sdf.ChangeBlock():
             for i, (_, a, b) in enumerate(targets):
