@@ -11,7 +11,7 @@ import numpy as np
 
 from ..._json import jsonable
 from ..._version import __version__
-from ...animation import Clip, Part, Topology
+from ...animation import Clip, Topology
 from ...errors import AssetJumpError, ReadError
 from .accessors import DEFAULT_MAX_ELEMENTS, Document, load_document
 from .build import f32_list
@@ -238,7 +238,8 @@ def read_analysis(path: str | os.PathLike[str], *,
 
         # the analysis parts are the part mesh nodes; the nodes the writer kept beside them
         # are the source's still meshes
-        part_nodes = (*parts, Part("assetjump", {"node": node_index}, 0, 0, 0, 0))
+        part_nodes = {node_index, *(int(q.source["node"]) for q in parts
+                                    if isinstance(q.source.get("node"), int))}
 
         return Analysis(
             mean=mean.astype(np.float32), eigenframes=eig.astype(np.float32), weights=weights,
@@ -257,7 +258,7 @@ def read_analysis(path: str | os.PathLike[str], *,
             parts=parts,
             transition_costs=tcosts,
             looks=part_looks(doc, parts) if parts else (),
-            scenery=scenery(doc, node_parents(doc), part_nodes),
+            scenery=scenery(doc, node_parents(doc), part_nodes.__contains__),
         )
     except AssetJumpError as exc:
         if isinstance(exc, ReadError):

@@ -225,8 +225,7 @@ def _part_look(doc: Document, part: Part, loaders: dict[int, _ImageLoader]
                     float(cutoff[0]), bool(mat.get("doubleSided", False))), True
 
 
-def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
-            moves: Callable[[int], bool] | None = None) -> Scenery:
+def scenery(doc: Document, parents: np.ndarray, skip: Callable[[int], bool]) -> Scenery:
     """The mesh nodes of the default scene that are not parts, as a lazy :class:`Scenery`.
 
     Parameters
@@ -236,12 +235,10 @@ def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
         asset, whose still meshes are the source's, kept).
     parents : ndarray of int64, shape (n_nodes,)
         :func:`.skin.node_parents` of ``doc``.
-    parts : sequence of Part
-        The parts read; their nodes are left out.
-    moves : callable, optional
-        ``moves(node)`` is True for a node the read clips move although it is not a part
-        (``mesh=`` chose another): it is left out rather than drawn at a pose it does not
-        have in those frames.
+    skip : callable
+        ``skip(node)`` is True for a node left out: a part's node, or a node the read clips
+        move although it is not a part (``mesh=`` chose another), which would otherwise be
+        drawn at a pose it does not have in those frames.
 
     Returns
     -------
@@ -253,11 +250,8 @@ def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
     """
     from . import reading
 
-    part_nodes = {int(p.source["node"]) for p in parts if isinstance(p.source.get("node"), int)}
-
     def load() -> StaticMeshes | None:
-        nodes = [i for i in reading._scene_mesh_nodes(doc, parents)
-                 if i not in part_nodes and not (moves is not None and moves(i))]
+        nodes = [i for i in reading._scene_mesh_nodes(doc, parents) if not skip(i)]
         sources = []
         for i in nodes:
             try:

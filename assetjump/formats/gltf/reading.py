@@ -705,8 +705,9 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
 
     read_clips = [ci for ci, _, _ in plan if ci is not None]
     # world-space statics cannot sit beside local-space parts
-    statics = scenery(doc, parents, parts, lambda i: any(moved(i)[a] for a in read_clips)
-                      ) if space == "world" else None
+    part_nodes = {s.node for s in sources}
+    statics = scenery(doc, parents, lambda i: i in part_nodes
+                      or any(moved(i)[a] for a in read_clips)) if space == "world" else None
     try:
         return Animation(points, counts, indices, times=times, frame_rate=rate,
                          normals=normals, clips=tuple(clips), name=str(name), metadata=meta,

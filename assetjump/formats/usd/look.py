@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -340,7 +340,7 @@ def _uv_texture(path: Path, prim: Any, part: Part, counts: np.ndarray, node: Any
     return texture, uv, per, scale
 
 
-def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: float,
+def scenery(path: Path, scope: str | None, skip: Collection[str], time_code: float,
             local_to_world: np.ndarray | None = None) -> Scenery:
     """The ``Mesh`` prims under ``scope`` that are not parts and never move, lazily.
 
@@ -351,8 +351,8 @@ def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: flo
         is kept alive with the animation).
     scope : str or None
         Prim path whose subtree was read (``root=``); None for the default prim.
-    parts : sequence of Part
-        The parts read (``source["prim"]``); left out.
+    skip : collection of str
+        Prim paths left out: the parts read (and, for an analysis, its own meshes).
     time_code : float
         The first frame's time code: points and transforms are taken there.
     local_to_world : ndarray of float64, shape (4, 4), optional
@@ -370,7 +370,7 @@ def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: flo
         out, not drawn at a pose they do not have. Gprims other than ``Mesh`` (Cube,
         Sphere, curves) are not drawn.
     """
-    part_prims = {str(p.source.get("prim", "")) for p in parts}
+    skip = frozenset(skip)
 
     def load() -> StaticMeshes | None:
         from pxr import Tf, Usd, UsdGeom
@@ -387,7 +387,7 @@ def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: flo
             chunks, recs = [], []
             n = f = 0
             for prim_path in still:
-                if prim_path in part_prims:
+                if prim_path in skip:
                     continue
                 prim = stage.GetPrimAtPath(prim_path)
                 img = UsdGeom.Imageable(prim)

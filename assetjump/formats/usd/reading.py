@@ -628,8 +628,8 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
                          normals=normals, clips=_clips_of(aj_root, tc.size),
                          name=name, metadata=metadata, parts=parts,
                          looks=part_looks(path, stage, parts, counts),
-                         scenery=scenery(path, root, parts, float(tc[0]),
-                                         None if world else m0))
+                         scenery=scenery(path, root, {d.prim_path for d in data},
+                                         float(tc[0]), None if world else m0))
     except AnimationError as exc:
         # Animation checks finiteness anyway; only on failure find the part and time code
         for d in data:
@@ -759,8 +759,8 @@ def _analysis_scenery(path: Path, stage: Any, parts: Sequence[Part], meshes: Seq
         l2w = None
     if l2w is not None and (not np.isfinite(l2w).all() or abs(np.linalg.det(l2w)) < 1e-300):
         l2w = None
-    skip = [*parts, *(Part(str(p[0].GetPath()), {"prim": str(p[0].GetPath())}, 0, 0, 0, 0)
-                      for p in meshes if p and p[0])]
+    skip = {*(str(p.source.get("prim", "")) for p in parts),
+            *(str(p[0].GetPath()) for p in meshes if p and p[0])}
     return scenery(path, None, skip, stage.GetStartTimeCode(), l2w)
 
 
