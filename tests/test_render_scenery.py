@@ -313,3 +313,75 @@ def test_usd_analysis_and_sequence_assets_keep_the_ground(tmp_path, suffix):
         assert [p.name for p in still.parts] == ["Ground"]
         # the parts' local space (under World's translation), as the parts' points
         np.testing.assert_allclose(still.points[0], (-5, -1, -5), atol=1e-5)
+
+
+BROKEN_MATERIAL_STAGE = """#usda 1.0
+(
+    defaultPrim = "World"
+    startTimeCode = 0
+    endTimeCode = 2
+    upAxis = "Y"
+)
+def Xform "World"
+{
+    def Mesh "Good"
+    {
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 1, 2, 3]
+        point3f[] points.timeSamples = {
+            0: [(10, 0, 0), (11, 0, 0), (11, 1, 0), (10, 1, 0)],
+            2: [(10, 0, 0), (11, 0, 0), (11, 2, 0), (10, 2, 0)],
+        }
+        color3f[] primvars:displayColor = [(0.2, 0.6, 0.1)]
+    }
+    def Mesh "Back" (prepend apiSchemas = ["MaterialBindingAPI"])
+    {
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 3, 2, 1]
+        point3f[] points.timeSamples = {
+            0: [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)],
+            2: [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)],
+        }
+        texCoord2f[] primvars:st = [(0, 0), (1, 0)] (interpolation = "vertex")
+        uniform bool doubleSided = 1
+        rel material:binding = </World/Mat>
+    }
+    def Material "Mat"
+    {
+        token outputs:surface.connect = </World/Mat/Surface.outputs:surface>
+        def Shader "Surface"
+        {
+            uniform token info:id = "UsdPreviewSurface"
+            color3f inputs:diffuseColor.connect = </World/Mat/Tex.outputs:rgb>
+            token outputs:surface
+        }
+        def Shader "Tex"
+        {
+            uniform token info:id = "UsdUVTexture"
+            asset inputs:file = @missing.png@
+            float3 outputs:rgb
+        }
+    }
+}
+"""
+
+
+def test_usd_double_sided_survives_a_broken_material(tmp_path, monkeypatch):
+    # the Back quad's UV primvar fits neither its points, faces nor corners: its material
+    # is dropped (a warning), its doubleSided = 1 is not
+    pytest.importorskip("pxr")
+    from assetjump.formats.usd import look as usd_look
+
+    warnings: list[str] = []
+    # the CLI tests reconfigure the assetjump loggers: record the warning at its source
+    monkeypatch.setattr(usd_look.log, "warning", lambda msg, *a: warnings.append(msg % a))
+    path = tmp_path / "broken.usda"
+    path.write_text(BROKEN_MATERIAL_STAGE)
+    anim = aj.read(path)
+    assert [p.name for p in anim.parts] == ["Good", "Back"]
+    assert any("/World/Back" in w and "drawn without its material" in w for w in warnings)
+    back = anim.looks[1]
+    assert back.texture is None and back.double_sided
+    assert not anim.looks[0].double_sided  # USD's default: single-sided
+    # its front faces -z: the camera on +z sees its back, drawn in the default white
+    assert centre(anim).min() > 0.5

@@ -190,30 +190,30 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
         if not prim:
             looks.append(PartLook(part.name))
             continue
+        # read before the material: a part that loses its material keeps its sides
+        sided = _double_sided(prim)
         try:
-            look, has_any = _part_look(path, prim, part, counts, files)
-            look = _sided(prim, look)
+            look, has_any = _part_look(path, prim, part, counts, files, sided)
         except (Tf.ErrorException, ReadError) as exc:
             # the geometry is sound: a broken material costs the part its look, not the read
             reason = exc.message if isinstance(exc, ReadError) else " ".join(str(exc).split())
             log.warning("%s: %s: %s; drawn without its material", path, prim.GetPath(),
                         reason[:200])
-            look, has_any = PartLook(part.name), False
+            look, has_any = PartLook(part.name, double_sided=sided), False
         looks.append(look)
         meaningful |= has_any
     return tuple(looks) if meaningful else ()
 
 
-def _sided(prim: Any, look: PartLook) -> PartLook:
-    """The look with the gprim's ``doubleSided`` (USD's default: single-sided, back faces
-    culled)."""
-    import dataclasses
-
-    from pxr import UsdGeom
+def _double_sided(prim: Any) -> bool:
+    """The gprim's ``doubleSided`` (USD's default: single-sided, back faces culled)."""
+    from pxr import Tf, UsdGeom
 
     gprim = UsdGeom.Gprim(prim)
-    value = gprim.GetDoubleSidedAttr().Get() if gprim else None
-    return dataclasses.replace(look, double_sided=True) if value else look
+    try:
+        return bool(gprim.GetDoubleSidedAttr().Get()) if gprim else False
+    except Tf.ErrorException:
+        return False
 
 
 def _colour_primvar(found: Any, counts: np.ndarray, part: Part, what: str, path: Path
@@ -250,15 +250,16 @@ def _display_color(path: Path, prim: Any, part: Part, counts: np.ndarray, found:
 
 
 def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
-               files: dict[str, _TextureFile]) -> tuple[PartLook, bool]:
+               files: dict[str, _TextureFile], double_sided: bool) -> tuple[PartLook, bool]:
     where = str(prim.GetPath())
     shader = _surface(prim)
     if shader is None:
         found = _primvar(prim, "displayColor")
         if found is None:
-            return PartLook(part.name), False
+            return PartLook(part.name, double_sided=double_sided), False
         factor, colors, per = _display_color(path, prim, part, counts, found)
-        return PartLook(part.name, factor, colors=colors, colors_per=per), True
+        return PartLook(part.name, factor, colors=colors, colors_per=per,
+                        double_sided=double_sided), True
     factor = np.ones(4, np.float32)
     factor[:3] = 0.18  # UsdPreviewSurface's diffuseColor fallback
     texture = uv = colors = None
@@ -296,7 +297,7 @@ def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
     elif factor[3] < 1 or (opacity and _connected(opacity) is not None):
         mode = "BLEND"
     return PartLook(part.name, factor, uv, uv_per, colors, colors_per, texture, mode,
-                    cutoff), True
+                    cutoff, double_sided), True
 
 
 def _uv_texture(path: Path, prim: Any, part: Part, counts: np.ndarray, node: Any,
