@@ -252,18 +252,10 @@ def scenery(doc: Document, parents: np.ndarray, skip: Callable[[int], bool]) -> 
 
     def load() -> StaticMeshes | None:
         nodes = [i for i in reading._scene_mesh_nodes(doc, parents) if not skip(i)]
-        sources = []
-        for i in nodes:
-            try:
-                sources.append(reading._source(doc, i))
-            except ReadError as exc:
-                raise reading._part_error(doc, i, exc) from None
+        sources = reading._sources(doc, nodes)
         if not sources:
             return None
-        n = 0
-        for s in sources:
-            s.point_start = n
-            n += s.n_points
+        n = sum(s.n_points for s in sources)
         doc.check_elements(n * 6, "static meshes")
         points = np.empty((1, n, 3), np.float32)
         with_normals = all(s.geo.normals is not None for s in sources)

@@ -615,16 +615,8 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
                                       if isinstance(n, dict) and "mesh" in n])[:1]
         clip_ids = [a for a in wanted if any(moved(i)[a] for i in chosen)]
 
-    sources = []
-    for i in chosen:
-        try:
-            sources.append(_source(doc, i))
-        except ReadError as exc:
-            raise _part_error(doc, i, exc) from None
-    n_points = 0
-    for s in sources:
-        s.point_start = n_points
-        n_points += s.n_points
+    sources = _sources(doc, chosen)
+    n_points = sum(s.n_points for s in sources)
 
     relevant: set[int] = set()
     for s in sources:
@@ -714,6 +706,22 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
                          parts=parts, looks=part_looks(doc, parts), scenery=statics)
     except AnimationError as exc:
         raise ReadError(exc.message, p) from None
+
+
+def _sources(doc: Document, nodes: SequenceABC[int]) -> list[_Source]:
+    """The mesh nodes ``nodes`` decoded, laid out one after another (``point_start``); an
+    unreadable one raises the ReadError naming its node."""
+    sources = []
+    start = 0
+    for i in nodes:
+        try:
+            s = _source(doc, i)
+        except ReadError as exc:
+            raise _part_error(doc, i, exc) from None
+        s.point_start = start
+        start += s.n_points
+        sources.append(s)
+    return sources
 
 
 def _topology(doc: Document, sources: list[_Source]
