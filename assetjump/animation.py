@@ -146,6 +146,29 @@ def check_parts(parts: Sequence[Part], n_points: int, n_faces: int) -> tuple[Par
     return out
 
 
+def check_faces(counts: np.ndarray, indices: np.ndarray, n_points: int, what: str = ""
+                ) -> None:
+    """Validate faces in USD's face-vertex form against the points they index.
+
+    ``counts`` (n_faces,) and ``indices`` (sum(counts),) are integer arrays; raises
+    :class:`AnimationError` (its message prefixed with ``what``) unless both are 1-D, every
+    face has >= 3 corners, the lengths agree and every index lies in ``[0, n_points)``.
+    """
+    if counts.ndim != 1 or indices.ndim != 1:
+        raise AnimationError(f"{what}face_vertex_counts/face_vertex_indices: expected 1-D "
+                             "arrays")
+    if counts.size and counts.min() < 3:
+        raise AnimationError(f"{what}face_vertex_counts: every face needs >= 3 corners, "
+                             f"found {int(counts.min())}")
+    total = int(counts.sum(dtype=np.int64))
+    if total != indices.size:
+        raise AnimationError(f"{what}face_vertex_indices: length {indices.size} != "
+                             f"sum(face_vertex_counts) {total}")
+    if indices.size and (indices.min() < 0 or indices.max() >= n_points):
+        raise AnimationError(f"{what}face_vertex_indices: values must lie in [0, {n_points}), "
+                             f"found [{int(indices.min())}, {int(indices.max())}]")
+
+
 def check_looks(looks: Sequence[PartLook], parts: Sequence[Part],
                 face_vertex_counts: np.ndarray) -> tuple[PartLook, ...]:
     """Validate :class:`~assetjump.look.PartLook` records against the parts they colour.
@@ -394,22 +417,7 @@ class Animation:
 
         counts = _as_array(self.face_vertex_counts, np.int32, "face_vertex_counts")
         indices = _as_array(self.face_vertex_indices, np.int32, "face_vertex_indices")
-        if counts.ndim != 1 or indices.ndim != 1:
-            raise AnimationError("face_vertex_counts/face_vertex_indices: expected 1-D arrays")
-        if counts.size and counts.min() < 3:
-            raise AnimationError(
-                f"face_vertex_counts: every face needs >= 3 corners, found {int(counts.min())}"
-            )
-        if int(counts.astype(np.int64).sum()) != indices.size:
-            raise AnimationError(
-                f"face_vertex_indices: length {indices.size} != sum(face_vertex_counts) "
-                f"{int(counts.astype(np.int64).sum())}"
-            )
-        if indices.size and (indices.min() < 0 or indices.max() >= n_points):
-            raise AnimationError(
-                f"face_vertex_indices: values must lie in [0, {n_points}), found "
-                f"[{int(indices.min())}, {int(indices.max())}]"
-            )
+        check_faces(counts, indices, n_points)
         set_(self, "face_vertex_counts", counts)
         set_(self, "face_vertex_indices", indices)
 

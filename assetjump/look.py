@@ -32,7 +32,7 @@ import numpy as np
 from .errors import AnimationError
 
 if TYPE_CHECKING:
-    from .animation import Part
+    from .animation import Part, Topology
 
 __all__ = ["WRAPS", "PartLook", "Scenery", "StaticMeshes", "Texture"]
 
@@ -215,9 +215,11 @@ class StaticMeshes:
     normals: np.ndarray | None
     parts: tuple[Part, ...]
     looks: tuple[PartLook, ...] = ()
+    #: the faces above as a Topology, made once here (the renderer triangulates it)
+    topology: Topology = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        from .animation import Topology, check_looks, check_parts
+        from .animation import Topology, check_faces, check_looks, check_parts
 
         set_ = object.__setattr__
         pts = np.ascontiguousarray(self.points, np.float32)
@@ -226,11 +228,7 @@ class StaticMeshes:
                                  f"{pts.shape}")
         counts = np.ascontiguousarray(self.face_vertex_counts, np.int32).reshape(-1)
         fvi = np.ascontiguousarray(self.face_vertex_indices, np.int32).reshape(-1)
-        if (counts.size and counts.min() < 3) or int(counts.sum(dtype=np.int64)) != fvi.size \
-                or (fvi.size and (fvi.min() < 0 or int(fvi.max()) >= pts.shape[0])):
-            raise AnimationError("static meshes: faces do not fit the points (counts < 3, "
-                                 "index count or index range)")
-        topo = Topology(counts, fvi)
+        check_faces(counts, fvi, pts.shape[0], "static meshes: ")
         set_(self, "points", pts)
         set_(self, "face_vertex_counts", counts)
         set_(self, "face_vertex_indices", fvi)
@@ -239,8 +237,9 @@ class StaticMeshes:
             if nrm.shape != pts.shape or not np.isfinite(nrm).all():
                 raise AnimationError(f"static meshes: normals must be finite {pts.shape}")
             set_(self, "normals", nrm)
-        set_(self, "parts", check_parts(self.parts, pts.shape[0], topo.n_faces))
-        set_(self, "looks", check_looks(self.looks, self.parts, topo.face_vertex_counts))
+        set_(self, "parts", check_parts(self.parts, pts.shape[0], counts.size))
+        set_(self, "looks", check_looks(self.looks, self.parts, counts))
+        set_(self, "topology", Topology(counts, fvi))
 
     @property
     def n_points(self) -> int:

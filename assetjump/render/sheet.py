@@ -354,8 +354,7 @@ def _with_scenery(src: _Source, sheet: dict[str, Any]) -> tuple[_Source, dict[st
         merged = ()
     lo = np.minimum(src.lo, _axis_bounds(st.points, np.min))
     hi = np.maximum(src.hi, _axis_bounds(st.points, np.max))
-    still_n = st.normals if st.normals is not None else _normals(
-        st.points, Topology(st.face_vertex_counts, st.face_vertex_indices), lo, hi)
+    still_n = st.normals if st.normals is not None else _normals(st.points, st.topology, lo, hi)
     still_p = st.points
     animated = src.geometry
 
