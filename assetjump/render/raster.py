@@ -450,8 +450,11 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
         nrm_view = (nrm @ rot.T).astype(np.float32)
         flip = winding_flipped(pts, tris_v, nrm) if flipped is None else bool(flipped)
 
+    if surface is not None and surface.material.shape != (tris.shape[0],):
+        raise RenderError(f"surface: expected {tris.shape[0]} triangle materials, got "
+                          f"{surface.material.shape}")
     cull: bool | np.ndarray = style.backfaces == "cull"
-    if not cull and surface is not None and surface.material.shape == (tris.shape[0],):
+    if not cull and surface is not None:
         # single-sided materials cull their back faces, as engines do (glTF doubleSided)
         single = _take(surface.single_sided, tri_sel)
         cull = single if single.any() else False
@@ -461,9 +464,6 @@ def render(points: np.ndarray, triangles: np.ndarray, camera: Camera, width: int
     alpha_test = None
     blend_setup = None
     if surface is not None:
-        if surface.material.shape != (tris.shape[0],):
-            raise RenderError(f"surface: expected {tris.shape[0]} triangle materials, got "
-                              f"{surface.material.shape}")
         masked = _take(surface.masked, glob)
         if masked.any():
             setup["masked"] = masked
