@@ -385,3 +385,29 @@ def test_usd_double_sided_survives_a_broken_material(tmp_path, monkeypatch):
     assert not anim.looks[0].double_sided  # USD's default: single-sided
     # its front faces -z: the camera on +z sees its back, drawn in the default white
     assert centre(anim).min() > 0.5
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.floats(0.0, 1.0), st.floats(0.0, 1.0)),
+                max_size=40))
+def test_over_back_to_front_matches_a_per_pixel_loop(frags):
+    # fragments (pixel, grey, alpha) of up to 6 pixels, any number per pixel, listed nearest
+    # first per pixel as the compositor sorts them
+    from assetjump.render.raster import _over_back_to_front
+
+    frags = sorted(enumerate(frags), key=lambda f: (f[1][0], f[0]))
+    pix = np.array([f[1][0] for f in frags], np.int64)
+    shade = np.repeat(np.array([[f[1][1]] for f in frags], np.float32).reshape(-1, 1), 3, 1)
+    alpha = np.array([f[1][2] for f in frags], np.float32)
+    rng = np.random.default_rng(len(frags))
+    linear0 = rng.random((6, 3)).astype(np.float32)
+    cover0 = rng.random(6).astype(np.float32)
+    linear, cover = linear0.copy(), cover0.copy()
+    _over_back_to_front(pix, shade, alpha, linear, cover)
+    want_l, want_c = linear0.astype(np.float64), cover0.astype(np.float64)
+    for i in reversed(range(pix.size)):  # farthest first per pixel
+        p, a = pix[i], float(alpha[i])
+        want_l[p] = shade[i] * a + want_l[p] * (1 - a)
+        want_c[p] = 1 - (1 - want_c[p]) * (1 - a)
+    np.testing.assert_allclose(linear, want_l, atol=1e-5)
+    np.testing.assert_allclose(cover, want_c, atol=1e-5)

@@ -344,13 +344,28 @@ def _composite_blended(frame: _Frame, setup: dict[str, np.ndarray], zbuf: np.nda
     order = np.lexsort((tri, -iz, pix))  # per pixel, nearest first
     pix, tri = pix[order], tri[order]
     shade, a = frame.shade(setup, pix, tri)
-    a = np.clip(a, 0.0, 1.0)
+    _over_back_to_front(pix, shade, np.clip(a, 0.0, 1.0), linear, cover)
+
+
+def _over_back_to_front(pix: np.ndarray, shade: np.ndarray, alpha: np.ndarray,
+                        linear: np.ndarray, cover: np.ndarray) -> None:
+    """Blend fragments over ``linear`` / ``cover`` with "over", farthest first per pixel.
+
+    ``pix`` (n,) int64 is sorted, each pixel's fragments nearest first; ``shade`` (n, 3)
+    float32 and ``alpha`` (n,) float32 in [0, 1] are their colours and opacities.
+    ``linear`` (n_pix, 3) and ``cover`` (n_pix,) are updated in place.
+    """
+    if pix.size == 0:
+        return
     first = np.concatenate([[True], pix[1:] != pix[:-1]])
     starts = np.flatnonzero(first)
     rank = np.arange(pix.size) - np.repeat(starts, np.diff(np.append(starts, pix.size)))
-    for r in range(int(rank.max()), -1, -1):  # each rank holds a pixel at most once
-        sel = np.flatnonzero(rank == r)
-        p, ar = _take(pix, sel), _take(a, sel)[:, None]
+    # fragments grouped by rank once (stable: each group in pixel order), then sliced
+    by_rank = np.argsort(rank, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(np.bincount(rank))])
+    for r in range(bounds.size - 2, -1, -1):  # each rank holds a pixel at most once
+        sel = by_rank[bounds[r]:bounds[r + 1]]
+        p, ar = _take(pix, sel), _take(alpha, sel)[:, None]
         linear[p] = _take(shade, sel) * ar + _take(linear, p) * (1 - ar)
         cover[p] = 1 - (1 - _take(cover, p)) * (1 - ar[:, 0])
 
