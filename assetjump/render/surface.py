@@ -9,7 +9,7 @@ from perspective-correct barycentrics.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -76,8 +76,9 @@ class Surface:
     color: np.ndarray | None
     materials: tuple[Material, ...]
 
-    def _mode_mask(self, mode: str) -> np.ndarray:
-        ids = [i for i, m in enumerate(self.materials) if m.alpha_mode == mode]
+    def _mask(self, pred: Callable[[Material], bool]) -> np.ndarray:
+        """Triangles whose material satisfies ``pred``, bool (n_triangles,)."""
+        ids = [i for i, m in enumerate(self.materials) if pred(m)]
         if not ids:
             return np.zeros(self.material.shape, bool)
         return np.isin(self.material, ids)
@@ -86,21 +87,18 @@ class Surface:
     @cached_property
     def masked(self) -> np.ndarray:
         """Triangles of an alpha-``MASK`` material, bool (n_triangles,)."""
-        return self._mode_mask("MASK")
+        return self._mask(lambda m: m.alpha_mode == "MASK")
 
     @cached_property
     def blended(self) -> np.ndarray:
         """Triangles of an alpha-``BLEND`` material, bool (n_triangles,)."""
-        return self._mode_mask("BLEND")
+        return self._mask(lambda m: m.alpha_mode == "BLEND")
 
     @cached_property
     def single_sided(self) -> np.ndarray:
         """Triangles whose material culls back faces, bool (n_triangles,) (triangles
         without a material follow the style's ``backfaces``)."""
-        ids = [i for i, m in enumerate(self.materials) if not m.double_sided]
-        if not ids:
-            return np.zeros(self.material.shape, bool)
-        return np.isin(self.material, ids)
+        return self._mask(lambda m: not m.double_sided)
 
     @cached_property
     def cutoffs(self) -> np.ndarray:
