@@ -223,9 +223,12 @@ class StaticMeshes:
 
         set_ = object.__setattr__
         pts = np.ascontiguousarray(self.points, np.float32)
-        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
-            raise AnimationError(f"static meshes: points must be finite (n, 3), got "
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise AnimationError(f"static meshes: points must have shape (n, 3), got "
                                  f"{pts.shape}")
+        # the one finiteness check of still meshes (the readers leave it to this)
+        if not np.isfinite(pts).all():
+            raise AnimationError("static meshes: non-finite positions (NaN or Inf) at rest")
         counts = np.ascontiguousarray(self.face_vertex_counts, np.int32).reshape(-1)
         fvi = np.ascontiguousarray(self.face_vertex_indices, np.int32).reshape(-1)
         check_faces(counts, fvi, pts.shape[0], "static meshes: ")

@@ -52,8 +52,8 @@ class Material:
     transform: np.ndarray
     alpha_mode: str
     alpha_cutoff: float
-    levels: tuple[np.ndarray, ...] = ()
-    double_sided: bool = True
+    levels: tuple[np.ndarray, ...]
+    double_sided: bool
 
 
 @dataclass(frozen=True, eq=False)

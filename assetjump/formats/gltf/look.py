@@ -263,9 +263,6 @@ def scenery(doc: Document, parents: np.ndarray, skip: Callable[[int], bool]) -> 
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             reading._evaluate_all(doc, parents, sources, [(None, [], np.zeros(1))], "world",
                                   points, normals, np.float64, False)
-        if not np.isfinite(points).all():
-            raise ReadError("a mesh that is not a part has non-finite positions at rest",
-                            doc.path)
         counts, indices, static_parts = reading._topology(doc, sources)
         return StaticMeshes(points[0], counts, indices,
                             None if normals is None else normals[0], static_parts,
