@@ -39,6 +39,29 @@ def test_decode_ktx2(name, tol):
         assert (px[..., 3] == 255).all()
 
 
+def test_ktx2_file_is_sniffed_only_without_a_known_suffix(tmp_path, monkeypatch):
+    import builtins
+
+    from assetjump.formats import images
+
+    odd = tmp_path / "quad.bin"  # an unknown suffix: the file's magic decides
+    shutil.copy(DATA / "quad_uastc.ktx2", odd)
+    assert images._is_basis(None, odd, "")
+    png = tmp_path / "t.PNG"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n")
+    opened = []
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, "open", lambda f, *a, **k: opened.append(f) or real_open(
+        f, *a, **k))
+    assert not images._is_basis(None, png, "")  # trusted by its suffix, not opened
+    assert images._is_basis(None, tmp_path / "x.ktx2", "")
+    assert opened == []
+    # bytes: the magic wins over the hint, the hint decides unknown bytes
+    assert images._is_basis(b"\x89PNG\r\n\x1a\n", None, ".ktx2") is False
+    assert images._is_basis(b"\x00" * 12, None, ".basis")
+    assert images._is_basis((DATA / "quad_uastc.ktx2").read_bytes(), None, ".png")
+
+
 def test_broken_ktx2_is_one_read_error():
     raw = (DATA / "quad_uastc.ktx2").read_bytes()
     with pytest.raises(aj.ReadError, match=r"images\[3\]: cannot decode the KTX2") as info:

@@ -28,6 +28,9 @@ _MAGIC = ((KTX2_MAGIC[:8], ".ktx2"), (b"\x89PNG", ".png"), (b"\xff\xd8", ".jpg")
           (b"RIFF", ".webp"), (b"GIF8", ".gif"), (b"BM", ".bmp"), (b"II*\x00", ".tif"),
           (b"MM\x00*", ".tif"),
           (b"\x76\x2f\x31\x01", ".exr"))
+#: suffixes trusted without sniffing the file
+_KNOWN = frozenset({s for _, s in _MAGIC} | {".jpeg", ".tiff"})
+_BASIS = (".ktx2", ".basis")
 
 
 class LazyImage:
@@ -143,15 +146,14 @@ def decode_image(source: Path, what: str, *, data: bytes | memoryview | None = N
 
 def _is_basis(data: bytes | memoryview | None, file: Path | None, hint: str) -> bool:
     if data is not None:
-        head = bytes(data[:12])
-        known = any(head.startswith(magic) for magic, _ in _MAGIC)
-        return head.startswith(KTX2_MAGIC) or (hint in (".ktx2", ".basis") and not known)
+        return _suffix(bytes(data[:12]), hint) in _BASIS
     assert file is not None
-    if file.suffix.lower() in (".ktx2", ".basis"):
-        return True
-    try:
+    suffix = file.suffix.lower()
+    if suffix in _BASIS or suffix in _KNOWN:
+        return suffix in _BASIS
+    try:  # an unknown suffix: sniff (a PNG or JPEG is not opened twice)
         with open(file, "rb") as fh:
-            return fh.read(12).startswith(KTX2_MAGIC)
+            return _suffix(fh.read(12), suffix) in _BASIS
     except OSError:
         return False  # OpenImageIO then reports the file
 
