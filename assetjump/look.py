@@ -25,7 +25,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar, cast
 
 import numpy as np
 
@@ -41,6 +41,27 @@ WRAPS = ("repeat", "mirror", "clamp")
 
 _ALPHA_MODES = ("OPAQUE", "MASK", "BLEND")
 _PER = ("point", "corner")
+
+T = TypeVar("T")
+
+
+class Once(Generic[T]):
+    """``load()`` called on the first call only, under a lock (sheets render frames in
+    threads), its result (None included) returned to every caller after that; a load that
+    raises is tried again on the next call."""
+
+    def __init__(self, load: Callable[[], T]) -> None:
+        self._load = load
+        self._lock = threading.Lock()
+        self._done = False
+        self._value: T | None = None
+
+    def __call__(self) -> T:
+        with self._lock:
+            if not self._done:
+                self._value = self._load()
+                self._done = True
+            return cast(T, self._value)  # set once _done
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,8 +93,7 @@ class Texture:
     wrap_t: str = "repeat"
     transform: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
     srgb: bool = True
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
-    _lock: Any = field(default_factory=threading.Lock, repr=False)
+    _pixels: Once[np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("wrap_s", "wrap_t"):
@@ -85,20 +105,21 @@ class Texture:
             raise AnimationError(f"texture {self.name}: transform must be a finite 3x3 "
                                  f"matrix, got shape {m.shape}")
         object.__setattr__(self, "transform", m)
+        object.__setattr__(self, "_pixels", Once(self._decode))
 
     def pixels(self) -> np.ndarray:
         """The decoded image, ndarray of uint8 or float32, shape (height, width, 4),
-        read-only."""
-        with self._lock:  # sheets render frames in threads; decode once
-            if "pixels" not in self._cache:
-                px = np.asarray(self.load())
-                px = np.ascontiguousarray(px, np.uint8 if px.dtype == np.uint8 else np.float32)
-                if px.ndim != 3 or px.shape[2] != 4 or px.shape[0] < 1 or px.shape[1] < 1:
-                    raise AnimationError(f"texture {self.name}: decoded to shape {px.shape}, "
-                                         "expected (height, width, 4)")
-                px.setflags(write=False)
-                self._cache["pixels"] = px
-            return self._cache["pixels"]
+        read-only (decoded once)."""
+        return self._pixels()
+
+    def _decode(self) -> np.ndarray:
+        px = np.asarray(self.load())
+        px = np.ascontiguousarray(px, np.uint8 if px.dtype == np.uint8 else np.float32)
+        if px.ndim != 3 or px.shape[2] != 4 or px.shape[0] < 1 or px.shape[1] < 1:
+            raise AnimationError(f"texture {self.name}: decoded to shape {px.shape}, "
+                                 "expected (height, width, 4)")
+        px.setflags(write=False)
+        return px
 
 
 def _per_array(value: Any, n_cols: int, name: str, part: str) -> np.ndarray | None:
@@ -265,21 +286,18 @@ class Scenery:
     def __init__(self, name: str, load: Callable[[], StaticMeshes | None]) -> None:
         self.name = str(name)
         self._load = load
-        self._lock = threading.Lock()
-        self._done = False
-        self._value: StaticMeshes | None = None
+        self._meshes = Once(self._checked)
 
     def meshes(self) -> StaticMeshes | None:
         """The static meshes (read once, then kept), or None when there are none."""
-        with self._lock:
-            if not self._done:
-                value = self._load()
-                if value is not None and not isinstance(value, StaticMeshes):
-                    raise AnimationError(f"scenery of {self.name}: the loader returned "
-                                         f"{type(value).__name__}, not StaticMeshes")
-                self._value = value if value is not None and value.n_points else None
-                self._done = True
-            return self._value
+        return self._meshes()
+
+    def _checked(self) -> StaticMeshes | None:
+        value = self._load()
+        if value is not None and not isinstance(value, StaticMeshes):
+            raise AnimationError(f"scenery of {self.name}: the loader returned "
+                                 f"{type(value).__name__}, not StaticMeshes")
+        return value if value is not None and value.n_points else None
 
     def __repr__(self) -> str:
         return f"Scenery({self.name!r})"

@@ -411,3 +411,21 @@ def test_over_back_to_front_matches_a_per_pixel_loop(frags):
         want_c[p] = 1 - (1 - want_c[p]) * (1 - a)
     np.testing.assert_allclose(linear, want_l, atol=1e-5)
     np.testing.assert_allclose(cover, want_c, atol=1e-5)
+
+
+def test_once_keeps_none_and_retries_a_failure():
+    from assetjump.look import Once
+
+    calls = []
+
+    def load():
+        calls.append(1)
+        if len(calls) == 1:
+            raise aj.ReadError("first read fails", Path("x.glb"))
+        return None
+
+    once = Once(load)
+    with pytest.raises(aj.ReadError):
+        once()
+    assert once() is None and once() is None  # None is a result: loaded once more only
+    assert len(calls) == 2

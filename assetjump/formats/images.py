@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import os
 import tempfile
-import threading
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import MissingDependencyError, ReadError
+from ..look import Once
 
 __all__ = ["MAX_IMAGE_PIXELS", "LazyImage", "decode_image"]
 
@@ -38,14 +38,10 @@ class LazyImage:
     shared by every caller and render thread after that. Subclasses define ``_decode``."""
 
     def __init__(self) -> None:
-        self._pixels: np.ndarray | None = None
-        self._lock = threading.Lock()
+        self._pixels = Once(self._decode)
 
     def __call__(self) -> np.ndarray:
-        with self._lock:
-            if self._pixels is None:
-                self._pixels = self._decode()
-            return self._pixels
+        return self._pixels()
 
     def _decode(self) -> np.ndarray:
         raise NotImplementedError
