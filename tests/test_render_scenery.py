@@ -429,3 +429,22 @@ def test_once_keeps_none_and_retries_a_failure():
         once()
     assert once() is None and once() is None  # None is a result: loaded once more only
     assert len(calls) == 2
+
+
+def test_usd_still_meshes_sharing_a_name_are_named_by_path(tmp_path):
+    # as the reader names parts: a name two still meshes share becomes their prim paths
+    pytest.importorskip("pxr")
+    rock = """def Mesh "Rock"
+        {
+            int[] faceVertexCounts = [3]
+            int[] faceVertexIndices = [0, 1, 2]
+            point3f[] points = [(0, 0, 0), (1, 0, 0), (0, 1, 0)]
+        }"""
+    text = GROUND_STAGE.replace('def Mesh "Hidden"', f'def Xform "A"\n{{\n{rock}\n}}\n'
+                                f'def Xform "B"\n{{\n{rock}\n}}\ndef Mesh "Hidden"')
+    path = tmp_path / "rocks.usda"
+    path.write_text(text)
+    still = aj.read(path).scenery.meshes()
+    assert [p.name for p in still.parts] == ["Ground", "/World/Stage/A/Rock",
+                                             "/World/Stage/B/Rock"]
+    assert [p.source["prim"] for p in still.parts][1:] == [p.name for p in still.parts][1:]

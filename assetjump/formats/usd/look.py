@@ -377,7 +377,7 @@ def scenery(path: Path, scope: str | None, skip: Collection[str], time_code: flo
         from pxr import Tf, Usd, UsdGeom
 
         from .common import open_stage
-        from .reading import _candidates, _scope, _topology
+        from .reading import _candidates, _part_names, _scope, _topology
 
         stage = open_stage(path)
         try:
@@ -385,7 +385,7 @@ def scenery(path: Path, scope: str | None, skip: Collection[str], time_code: flo
             _, _, still = _candidates(stage, prim_scope)
             cache = UsdGeom.XformCache(float(time_code))
             to_local = None if local_to_world is None else np.linalg.inv(local_to_world)
-            chunks, recs = [], []
+            chunks, prims, ranges = [], [], []
             n = f = 0
             for prim_path in still:
                 if prim_path in skip:
@@ -408,22 +408,17 @@ def scenery(path: Path, scope: str | None, skip: Collection[str], time_code: flo
                 if to_local is not None:
                     m = m @ to_local
                 world = pts @ m[:3, :3] + m[3, :3]
-                recs.append(Part(prim.GetName(), {"prim": prim_path}, n, n + pts.shape[0],
-                                 f, f + counts.size, None))
+                prims.append(prim)
+                ranges.append((n, n + pts.shape[0], f, f + counts.size))
                 chunks.append((world.astype(np.float32), counts, indices + np.int32(n)))
                 n += pts.shape[0]
                 f += counts.size
             if not chunks:
                 return None
-            names: dict[str, int] = {}
-            uniq = []
-            for r in recs:  # two meshes of one name under different parents
-                k = names.get(r.name, 0)
-                names[r.name] = k + 1
-                uniq.append(r if not k else Part(f"{r.name}#{k}", r.source, r.point_start,
-                                                 r.point_stop, r.face_start, r.face_stop))
+            # named as the reader names parts: prim paths where two share a name
+            static_parts = tuple(Part(name, {"prim": str(prim.GetPath())}, *r, None)
+                                 for name, prim, r in zip(_part_names(prims), prims, ranges))
             counts_all = np.concatenate([c[1] for c in chunks])
-            static_parts = tuple(uniq)
             return StaticMeshes(np.concatenate([c[0] for c in chunks]), counts_all,
                                 np.concatenate([c[2] for c in chunks]), None, static_parts,
                                 part_looks(path, stage, static_parts, counts_all))
