@@ -360,8 +360,10 @@ def _over_back_to_front(pix: np.ndarray, shade: np.ndarray, alpha: np.ndarray,
     first = np.concatenate([[True], pix[1:] != pix[:-1]])
     starts = np.flatnonzero(first)
     rank = np.arange(pix.size) - np.repeat(starts, np.diff(np.append(starts, pix.size)))
-    # fragments grouped by rank once (stable: each group in pixel order), then sliced
-    by_rank = np.argsort(rank, kind="stable")
+    # fragments grouped by rank once (stable: each group in pixel order), then sliced;
+    # 16-bit keys take numpy's radix sort (a pixel rarely holds 65,536 layers)
+    key = rank.astype(np.uint16) if int(rank.max()) < 65536 else rank
+    by_rank = np.argsort(key, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(np.bincount(rank))])
     for r in range(bounds.size - 2, -1, -1):  # each rank holds a pixel at most once
         sel = by_rank[bounds[r]:bounds[r + 1]]
