@@ -6,7 +6,8 @@
   scope, in world and in the parts' local space. (The three.js comparison of the truck's
   frame-0 cell, body included, is ``test_render_look.test_cell_matches_three_js``.)
 - Alpha BLEND: every layer in front of the opaque surface is composited back to front.
-- ``double_sided``: single-sided looks cull back faces, double-sided ones do not.
+- ``double_sided``: single-sided looks cull back faces, double-sided ones do not; a USD
+  gprim's ``doubleSided`` survives a material that fails to read.
 """
 
 from __future__ import annotations
