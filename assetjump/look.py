@@ -25,14 +25,14 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar, cast
 
 import numpy as np
 
 from .errors import AnimationError
 
 if TYPE_CHECKING:
-    from .animation import Part
+    from .animation import Part, Topology
 
 __all__ = ["WRAPS", "PartLook", "Scenery", "StaticMeshes", "Texture"]
 
@@ -41,6 +41,27 @@ WRAPS = ("repeat", "mirror", "clamp")
 
 _ALPHA_MODES = ("OPAQUE", "MASK", "BLEND")
 _PER = ("point", "corner")
+
+T = TypeVar("T")
+
+
+class Once(Generic[T]):
+    """``load()`` called on the first call only, under a lock (sheets render frames in
+    threads), its result (None included) returned to every caller after that; a load that
+    raises is tried again on the next call."""
+
+    def __init__(self, load: Callable[[], T]) -> None:
+        self._load = load
+        self._lock = threading.Lock()
+        self._done = False
+        self._value: T | None = None
+
+    def __call__(self) -> T:
+        with self._lock:
+            if not self._done:
+                self._value = self._load()
+                self._done = True
+            return cast(T, self._value)  # set once _done
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,8 +93,7 @@ class Texture:
     wrap_t: str = "repeat"
     transform: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
     srgb: bool = True
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
-    _lock: Any = field(default_factory=threading.Lock, repr=False)
+    _pixels: Once[np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("wrap_s", "wrap_t"):
@@ -85,20 +105,21 @@ class Texture:
             raise AnimationError(f"texture {self.name}: transform must be a finite 3x3 "
                                  f"matrix, got shape {m.shape}")
         object.__setattr__(self, "transform", m)
+        object.__setattr__(self, "_pixels", Once(self._decode))
 
     def pixels(self) -> np.ndarray:
         """The decoded image, ndarray of uint8 or float32, shape (height, width, 4),
-        read-only."""
-        with self._lock:  # sheets render frames in threads; decode once
-            if "pixels" not in self._cache:
-                px = np.asarray(self.load())
-                px = np.ascontiguousarray(px, np.uint8 if px.dtype == np.uint8 else np.float32)
-                if px.ndim != 3 or px.shape[2] != 4 or px.shape[0] < 1 or px.shape[1] < 1:
-                    raise AnimationError(f"texture {self.name}: decoded to shape {px.shape}, "
-                                         "expected (height, width, 4)")
-                px.setflags(write=False)
-                self._cache["pixels"] = px
-            return self._cache["pixels"]
+        read-only (decoded once)."""
+        return self._pixels()
+
+    def _decode(self) -> np.ndarray:
+        px = np.asarray(self.load())
+        px = np.ascontiguousarray(px, np.uint8 if px.dtype == np.uint8 else np.float32)
+        if px.ndim != 3 or px.shape[2] != 4 or px.shape[0] < 1 or px.shape[1] < 1:
+            raise AnimationError(f"texture {self.name}: decoded to shape {px.shape}, "
+                                 "expected (height, width, 4)")
+        px.setflags(write=False)
+        return px
 
 
 def _per_array(value: Any, n_cols: int, name: str, part: str) -> np.ndarray | None:
@@ -215,22 +236,23 @@ class StaticMeshes:
     normals: np.ndarray | None
     parts: tuple[Part, ...]
     looks: tuple[PartLook, ...] = ()
+    #: the faces above as a Topology, made once here (the renderer triangulates it)
+    topology: Topology = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        from .animation import Topology, check_looks, check_parts
+        from .animation import Topology, check_faces, check_looks, check_parts
 
         set_ = object.__setattr__
         pts = np.ascontiguousarray(self.points, np.float32)
-        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
-            raise AnimationError(f"static meshes: points must be finite (n, 3), got "
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise AnimationError(f"static meshes: points must have shape (n, 3), got "
                                  f"{pts.shape}")
+        # the one finiteness check of still meshes (the readers leave it to this)
+        if not np.isfinite(pts).all():
+            raise AnimationError("static meshes: non-finite positions (NaN or Inf) at rest")
         counts = np.ascontiguousarray(self.face_vertex_counts, np.int32).reshape(-1)
         fvi = np.ascontiguousarray(self.face_vertex_indices, np.int32).reshape(-1)
-        if (counts.size and counts.min() < 3) or int(counts.sum(dtype=np.int64)) != fvi.size \
-                or (fvi.size and (fvi.min() < 0 or int(fvi.max()) >= pts.shape[0])):
-            raise AnimationError("static meshes: faces do not fit the points (counts < 3, "
-                                 "index count or index range)")
-        topo = Topology(counts, fvi)
+        check_faces(counts, fvi, pts.shape[0], "static meshes: ")
         set_(self, "points", pts)
         set_(self, "face_vertex_counts", counts)
         set_(self, "face_vertex_indices", fvi)
@@ -239,8 +261,9 @@ class StaticMeshes:
             if nrm.shape != pts.shape or not np.isfinite(nrm).all():
                 raise AnimationError(f"static meshes: normals must be finite {pts.shape}")
             set_(self, "normals", nrm)
-        set_(self, "parts", check_parts(self.parts, pts.shape[0], topo.n_faces))
-        set_(self, "looks", check_looks(self.looks, self.parts, topo.face_vertex_counts))
+        set_(self, "parts", check_parts(self.parts, pts.shape[0], counts.size))
+        set_(self, "looks", check_looks(self.looks, self.parts, counts))
+        set_(self, "topology", Topology(counts, fvi))
 
     @property
     def n_points(self) -> int:
@@ -263,21 +286,18 @@ class Scenery:
     def __init__(self, name: str, load: Callable[[], StaticMeshes | None]) -> None:
         self.name = str(name)
         self._load = load
-        self._lock = threading.Lock()
-        self._done = False
-        self._value: StaticMeshes | None = None
+        self._meshes = Once(self._checked)
 
     def meshes(self) -> StaticMeshes | None:
         """The static meshes (read once, then kept), or None when there are none."""
-        with self._lock:
-            if not self._done:
-                value = self._load()
-                if value is not None and not isinstance(value, StaticMeshes):
-                    raise AnimationError(f"scenery of {self.name}: the loader returned "
-                                         f"{type(value).__name__}, not StaticMeshes")
-                self._value = value if value is not None and value.n_points else None
-                self._done = True
-            return self._value
+        return self._meshes()
+
+    def _checked(self) -> StaticMeshes | None:
+        value = self._load()
+        if value is not None and not isinstance(value, StaticMeshes):
+            raise AnimationError(f"scenery of {self.name}: the loader returned "
+                                 f"{type(value).__name__}, not StaticMeshes")
+        return value if value is not None and value.n_points else None
 
     def __repr__(self) -> str:
         return f"Scenery({self.name!r})"

@@ -6,7 +6,8 @@
   scope, in world and in the parts' local space. (The three.js comparison of the truck's
   frame-0 cell, body included, is ``test_render_look.test_cell_matches_three_js``.)
 - Alpha BLEND: every layer in front of the opaque surface is composited back to front.
-- ``double_sided``: single-sided looks cull back faces, double-sided ones do not.
+- ``double_sided``: single-sided looks cull back faces, double-sided ones do not; a USD
+  gprim's ``doubleSided`` survives a material that fails to read.
 """
 
 from __future__ import annotations
@@ -313,3 +314,138 @@ def test_usd_analysis_and_sequence_assets_keep_the_ground(tmp_path, suffix):
         assert [p.name for p in still.parts] == ["Ground"]
         # the parts' local space (under World's translation), as the parts' points
         np.testing.assert_allclose(still.points[0], (-5, -1, -5), atol=1e-5)
+
+
+BROKEN_MATERIAL_STAGE = """#usda 1.0
+(
+    defaultPrim = "World"
+    startTimeCode = 0
+    endTimeCode = 2
+    upAxis = "Y"
+)
+def Xform "World"
+{
+    def Mesh "Good"
+    {
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 1, 2, 3]
+        point3f[] points.timeSamples = {
+            0: [(10, 0, 0), (11, 0, 0), (11, 1, 0), (10, 1, 0)],
+            2: [(10, 0, 0), (11, 0, 0), (11, 2, 0), (10, 2, 0)],
+        }
+        color3f[] primvars:displayColor = [(0.2, 0.6, 0.1)]
+    }
+    def Mesh "Back" (prepend apiSchemas = ["MaterialBindingAPI"])
+    {
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 3, 2, 1]
+        point3f[] points.timeSamples = {
+            0: [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)],
+            2: [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)],
+        }
+        texCoord2f[] primvars:st = [(0, 0), (1, 0)] (interpolation = "vertex")
+        uniform bool doubleSided = 1
+        rel material:binding = </World/Mat>
+    }
+    def Material "Mat"
+    {
+        token outputs:surface.connect = </World/Mat/Surface.outputs:surface>
+        def Shader "Surface"
+        {
+            uniform token info:id = "UsdPreviewSurface"
+            color3f inputs:diffuseColor.connect = </World/Mat/Tex.outputs:rgb>
+            token outputs:surface
+        }
+        def Shader "Tex"
+        {
+            uniform token info:id = "UsdUVTexture"
+            asset inputs:file = @missing.png@
+            float3 outputs:rgb
+        }
+    }
+}
+"""
+
+
+def test_usd_double_sided_survives_a_broken_material(tmp_path, monkeypatch):
+    # the Back quad's UV primvar fits neither its points, faces nor corners: its material
+    # is dropped (a warning), its doubleSided = 1 is not
+    pytest.importorskip("pxr")
+    from assetjump.formats.usd import look as usd_look
+
+    warnings: list[str] = []
+    # the CLI tests reconfigure the assetjump loggers: record the warning at its source
+    monkeypatch.setattr(usd_look.log, "warning", lambda msg, *a: warnings.append(msg % a))
+    path = tmp_path / "broken.usda"
+    path.write_text(BROKEN_MATERIAL_STAGE)
+    anim = aj.read(path)
+    assert [p.name for p in anim.parts] == ["Good", "Back"]
+    assert any("/World/Back" in w and "drawn without its material" in w for w in warnings)
+    back = anim.looks[1]
+    assert back.texture is None and back.double_sided
+    assert not anim.looks[0].double_sided  # USD's default: single-sided
+    # its front faces -z: the camera on +z sees its back, drawn in the default white
+    assert centre(anim).min() > 0.5
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.floats(0.0, 1.0), st.floats(0.0, 1.0)),
+                max_size=40))
+def test_over_back_to_front_matches_a_per_pixel_loop(frags):
+    # fragments (pixel, grey, alpha) of up to 6 pixels, any number per pixel, listed nearest
+    # first per pixel as the compositor sorts them
+    from assetjump.render.raster import _over_back_to_front
+
+    frags = sorted(enumerate(frags), key=lambda f: (f[1][0], f[0]))
+    pix = np.array([f[1][0] for f in frags], np.int64)
+    shade = np.repeat(np.array([[f[1][1]] for f in frags], np.float32).reshape(-1, 1), 3, 1)
+    alpha = np.array([f[1][2] for f in frags], np.float32)
+    rng = np.random.default_rng(len(frags))
+    linear0 = rng.random((6, 3)).astype(np.float32)
+    cover0 = rng.random(6).astype(np.float32)
+    linear, cover = linear0.copy(), cover0.copy()
+    _over_back_to_front(pix, shade, alpha, linear, cover)
+    want_l, want_c = linear0.astype(np.float64), cover0.astype(np.float64)
+    for i in reversed(range(pix.size)):  # farthest first per pixel
+        p, a = pix[i], float(alpha[i])
+        want_l[p] = shade[i] * a + want_l[p] * (1 - a)
+        want_c[p] = 1 - (1 - want_c[p]) * (1 - a)
+    np.testing.assert_allclose(linear, want_l, atol=1e-5)
+    np.testing.assert_allclose(cover, want_c, atol=1e-5)
+
+
+def test_once_keeps_none_and_retries_a_failure():
+    from assetjump.look import Once
+
+    calls = []
+
+    def load():
+        calls.append(1)
+        if len(calls) == 1:
+            raise aj.ReadError("first read fails", Path("x.glb"))
+        return None
+
+    once = Once(load)
+    with pytest.raises(aj.ReadError):
+        once()
+    assert once() is None and once() is None  # None is a result: loaded once more only
+    assert len(calls) == 2
+
+
+def test_usd_still_meshes_sharing_a_name_are_named_by_path(tmp_path):
+    # as the reader names parts: a name two still meshes share becomes their prim paths
+    pytest.importorskip("pxr")
+    rock = """def Mesh "Rock"
+        {
+            int[] faceVertexCounts = [3]
+            int[] faceVertexIndices = [0, 1, 2]
+            point3f[] points = [(0, 0, 0), (1, 0, 0), (0, 1, 0)]
+        }"""
+    text = GROUND_STAGE.replace('def Mesh "Hidden"', f'def Xform "A"\n{{\n{rock}\n}}\n'
+                                f'def Xform "B"\n{{\n{rock}\n}}\ndef Mesh "Hidden"')
+    path = tmp_path / "rocks.usda"
+    path.write_text(text)
+    still = aj.read(path).scenery.meshes()
+    assert [p.name for p in still.parts] == ["Ground", "/World/Stage/A/Rock",
+                                             "/World/Stage/B/Rock"]
+    assert [p.source["prim"] for p in still.parts][1:] == [p.name for p in still.parts][1:]

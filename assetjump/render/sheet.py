@@ -354,8 +354,7 @@ def _with_scenery(src: _Source, sheet: dict[str, Any]) -> tuple[_Source, dict[st
         merged = ()
     lo = np.minimum(src.lo, _axis_bounds(st.points, np.min))
     hi = np.maximum(src.hi, _axis_bounds(st.points, np.max))
-    still_n = st.normals if st.normals is not None else _normals(
-        st.points, Topology(st.face_vertex_counts, st.face_vertex_indices), lo, hi)
+    still_n = st.normals if st.normals is not None else _normals(st.points, st.topology, lo, hi)
     still_p = st.points
     animated = src.geometry
 
@@ -456,7 +455,7 @@ def contact_sheet(obj: Any, path: str | os.PathLike[str], count: int = 16, size:
     show_labels = bool(sheet.get("labels", True))
     show_title = bool(sheet.get("title", True))
     src = _source(obj, sheet.get("source_frames"))
-    n_pts = int(src.topology.face_vertex_indices.max()) + 1 if src.topology.n_faces else 0
+    n_pts = int(src.n_points)  # the title counts the animated points, not the scenery's
     src, sheet = _with_scenery(src, sheet)
     idx = pick_frames(src.n_frames, count, frames)
     k = idx.size

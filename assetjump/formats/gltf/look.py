@@ -225,8 +225,7 @@ def _part_look(doc: Document, part: Part, loaders: dict[int, _ImageLoader]
                     float(cutoff[0]), bool(mat.get("doubleSided", False))), True
 
 
-def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
-            moves: Callable[[int], bool] | None = None) -> Scenery:
+def scenery(doc: Document, parents: np.ndarray, skip: Callable[[int], bool]) -> Scenery:
     """The mesh nodes of the default scene that are not parts, as a lazy :class:`Scenery`.
 
     Parameters
@@ -236,12 +235,10 @@ def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
         asset, whose still meshes are the source's, kept).
     parents : ndarray of int64, shape (n_nodes,)
         :func:`.skin.node_parents` of ``doc``.
-    parts : sequence of Part
-        The parts read; their nodes are left out.
-    moves : callable, optional
-        ``moves(node)`` is True for a node the read clips move although it is not a part
-        (``mesh=`` chose another): it is left out rather than drawn at a pose it does not
-        have in those frames.
+    skip : callable
+        ``skip(node)`` is True for a node left out: a part's node, or a node the read clips
+        move although it is not a part (``mesh=`` chose another), which would otherwise be
+        drawn at a pose it does not have in those frames.
 
     Returns
     -------
@@ -253,23 +250,12 @@ def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
     """
     from . import reading
 
-    part_nodes = {int(p.source["node"]) for p in parts if isinstance(p.source.get("node"), int)}
-
     def load() -> StaticMeshes | None:
-        nodes = [i for i in reading._scene_mesh_nodes(doc, parents)
-                 if i not in part_nodes and not (moves is not None and moves(i))]
-        sources = []
-        for i in nodes:
-            try:
-                sources.append(reading._source(doc, i))
-            except ReadError as exc:
-                raise reading._part_error(doc, i, exc) from None
+        nodes = [i for i in reading._scene_mesh_nodes(doc, parents) if not skip(i)]
+        sources = reading._sources(doc, nodes)
         if not sources:
             return None
-        n = 0
-        for s in sources:
-            s.point_start = n
-            n += s.n_points
+        n = sum(s.n_points for s in sources)
         doc.check_elements(n * 6, "static meshes")
         points = np.empty((1, n, 3), np.float32)
         with_normals = all(s.geo.normals is not None for s in sources)
@@ -277,9 +263,6 @@ def scenery(doc: Document, parents: np.ndarray, parts: Sequence[Part],
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             reading._evaluate_all(doc, parents, sources, [(None, [], np.zeros(1))], "world",
                                   points, normals, np.float64, False)
-        if not np.isfinite(points).all():
-            raise ReadError("a mesh that is not a part has non-finite positions at rest",
-                            doc.path)
         counts, indices, static_parts = reading._topology(doc, sources)
         return StaticMeshes(points[0], counts, indices,
                             None if normals is None else normals[0], static_parts,

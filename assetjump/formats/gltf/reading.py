@@ -615,16 +615,8 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
                                       if isinstance(n, dict) and "mesh" in n])[:1]
         clip_ids = [a for a in wanted if any(moved(i)[a] for i in chosen)]
 
-    sources = []
-    for i in chosen:
-        try:
-            sources.append(_source(doc, i))
-        except ReadError as exc:
-            raise _part_error(doc, i, exc) from None
-    n_points = 0
-    for s in sources:
-        s.point_start = n_points
-        n_points += s.n_points
+    sources = _sources(doc, chosen)
+    n_points = sum(s.n_points for s in sources)
 
     relevant: set[int] = set()
     for s in sources:
@@ -705,14 +697,31 @@ def read(path: str | os.PathLike[str], *, mesh: int | str | None = None,
 
     read_clips = [ci for ci, _, _ in plan if ci is not None]
     # world-space statics cannot sit beside local-space parts
-    statics = scenery(doc, parents, parts, lambda i: any(moved(i)[a] for a in read_clips)
-                      ) if space == "world" else None
+    part_nodes = {s.node for s in sources}
+    statics = scenery(doc, parents, lambda i: i in part_nodes
+                      or any(moved(i)[a] for a in read_clips)) if space == "world" else None
     try:
         return Animation(points, counts, indices, times=times, frame_rate=rate,
                          normals=normals, clips=tuple(clips), name=str(name), metadata=meta,
                          parts=parts, looks=part_looks(doc, parts), scenery=statics)
     except AnimationError as exc:
         raise ReadError(exc.message, p) from None
+
+
+def _sources(doc: Document, nodes: SequenceABC[int]) -> list[_Source]:
+    """The mesh nodes ``nodes`` decoded, laid out one after another (``point_start``); an
+    unreadable one raises the ReadError naming its node."""
+    sources = []
+    start = 0
+    for i in nodes:
+        try:
+            s = _source(doc, i)
+        except ReadError as exc:
+            raise _part_error(doc, i, exc) from None
+        s.point_start = start
+        start += s.n_points
+        sources.append(s)
+    return sources
 
 
 def _topology(doc: Document, sources: list[_Source]

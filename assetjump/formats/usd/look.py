@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -190,30 +190,30 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
         if not prim:
             looks.append(PartLook(part.name))
             continue
+        # read before the material: a part that loses its material keeps its sides
+        sided = _double_sided(prim)
         try:
-            look, has_any = _part_look(path, prim, part, counts, files)
-            look = _sided(prim, look)
+            look, has_any = _part_look(path, prim, part, counts, files, sided)
         except (Tf.ErrorException, ReadError) as exc:
             # the geometry is sound: a broken material costs the part its look, not the read
             reason = exc.message if isinstance(exc, ReadError) else " ".join(str(exc).split())
             log.warning("%s: %s: %s; drawn without its material", path, prim.GetPath(),
                         reason[:200])
-            look, has_any = PartLook(part.name), False
+            look, has_any = PartLook(part.name, double_sided=sided), False
         looks.append(look)
         meaningful |= has_any
     return tuple(looks) if meaningful else ()
 
 
-def _sided(prim: Any, look: PartLook) -> PartLook:
-    """The look with the gprim's ``doubleSided`` (USD's default: single-sided, back faces
-    culled)."""
-    import dataclasses
-
-    from pxr import UsdGeom
+def _double_sided(prim: Any) -> bool:
+    """The gprim's ``doubleSided`` (USD's default: single-sided, back faces culled)."""
+    from pxr import Tf, UsdGeom
 
     gprim = UsdGeom.Gprim(prim)
-    value = gprim.GetDoubleSidedAttr().Get() if gprim else None
-    return dataclasses.replace(look, double_sided=True) if value else look
+    try:
+        return bool(gprim.GetDoubleSidedAttr().Get()) if gprim else False
+    except Tf.ErrorException:
+        return False
 
 
 def _colour_primvar(found: Any, counts: np.ndarray, part: Part, what: str, path: Path
@@ -250,15 +250,16 @@ def _display_color(path: Path, prim: Any, part: Part, counts: np.ndarray, found:
 
 
 def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
-               files: dict[str, _TextureFile]) -> tuple[PartLook, bool]:
+               files: dict[str, _TextureFile], double_sided: bool) -> tuple[PartLook, bool]:
     where = str(prim.GetPath())
     shader = _surface(prim)
     if shader is None:
         found = _primvar(prim, "displayColor")
         if found is None:
-            return PartLook(part.name), False
+            return PartLook(part.name, double_sided=double_sided), False
         factor, colors, per = _display_color(path, prim, part, counts, found)
-        return PartLook(part.name, factor, colors=colors, colors_per=per), True
+        return PartLook(part.name, factor, colors=colors, colors_per=per,
+                        double_sided=double_sided), True
     factor = np.ones(4, np.float32)
     factor[:3] = 0.18  # UsdPreviewSurface's diffuseColor fallback
     texture = uv = colors = None
@@ -296,7 +297,7 @@ def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
     elif factor[3] < 1 or (opacity and _connected(opacity) is not None):
         mode = "BLEND"
     return PartLook(part.name, factor, uv, uv_per, colors, colors_per, texture, mode,
-                    cutoff), True
+                    cutoff, double_sided), True
 
 
 def _uv_texture(path: Path, prim: Any, part: Part, counts: np.ndarray, node: Any,
@@ -340,7 +341,7 @@ def _uv_texture(path: Path, prim: Any, part: Part, counts: np.ndarray, node: Any
     return texture, uv, per, scale
 
 
-def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: float,
+def scenery(path: Path, scope: str | None, skip: Collection[str], time_code: float,
             local_to_world: np.ndarray | None = None) -> Scenery:
     """The ``Mesh`` prims under ``scope`` that are not parts and never move, lazily.
 
@@ -351,8 +352,8 @@ def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: flo
         is kept alive with the animation).
     scope : str or None
         Prim path whose subtree was read (``root=``); None for the default prim.
-    parts : sequence of Part
-        The parts read (``source["prim"]``); left out.
+    skip : collection of str
+        Prim paths left out: the parts read (and, for an analysis, its own meshes).
     time_code : float
         The first frame's time code: points and transforms are taken there.
     local_to_world : ndarray of float64, shape (4, 4), optional
@@ -370,13 +371,13 @@ def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: flo
         out, not drawn at a pose they do not have. Gprims other than ``Mesh`` (Cube,
         Sphere, curves) are not drawn.
     """
-    part_prims = {str(p.source.get("prim", "")) for p in parts}
+    skip = frozenset(skip)
 
     def load() -> StaticMeshes | None:
         from pxr import Tf, Usd, UsdGeom
 
         from .common import open_stage
-        from .reading import _candidates, _scope, _topology
+        from .reading import _candidates, _part_names, _scope, _topology
 
         stage = open_stage(path)
         try:
@@ -384,10 +385,10 @@ def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: flo
             _, _, still = _candidates(stage, prim_scope)
             cache = UsdGeom.XformCache(float(time_code))
             to_local = None if local_to_world is None else np.linalg.inv(local_to_world)
-            chunks, recs = [], []
+            chunks, prims, ranges = [], [], []
             n = f = 0
             for prim_path in still:
-                if prim_path in part_prims:
+                if prim_path in skip:
                     continue
                 prim = stage.GetPrimAtPath(prim_path)
                 img = UsdGeom.Imageable(prim)
@@ -407,22 +408,17 @@ def scenery(path: Path, scope: str | None, parts: Sequence[Part], time_code: flo
                 if to_local is not None:
                     m = m @ to_local
                 world = pts @ m[:3, :3] + m[3, :3]
-                recs.append(Part(prim.GetName(), {"prim": prim_path}, n, n + pts.shape[0],
-                                 f, f + counts.size, None))
+                prims.append(prim)
+                ranges.append((n, n + pts.shape[0], f, f + counts.size))
                 chunks.append((world.astype(np.float32), counts, indices + np.int32(n)))
                 n += pts.shape[0]
                 f += counts.size
             if not chunks:
                 return None
-            names: dict[str, int] = {}
-            uniq = []
-            for r in recs:  # two meshes of one name under different parents
-                k = names.get(r.name, 0)
-                names[r.name] = k + 1
-                uniq.append(r if not k else Part(f"{r.name}#{k}", r.source, r.point_start,
-                                                 r.point_stop, r.face_start, r.face_stop))
+            # named as the reader names parts: prim paths where two share a name
+            static_parts = tuple(Part(name, {"prim": str(prim.GetPath())}, *r, None)
+                                 for name, prim, r in zip(_part_names(prims), prims, ranges))
             counts_all = np.concatenate([c[1] for c in chunks])
-            static_parts = tuple(uniq)
             return StaticMeshes(np.concatenate([c[0] for c in chunks]), counts_all,
                                 np.concatenate([c[2] for c in chunks]), None, static_parts,
                                 part_looks(path, stage, static_parts, counts_all))
