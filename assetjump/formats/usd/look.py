@@ -143,10 +143,14 @@ def _shader_id(shader: Any) -> str:
     return str(value) if value else ""
 
 
-def _surface(prim: Any) -> Any | None:
+def _surface(prim: Any, bound: str | None) -> Any | None:
+    """The UsdPreviewSurface of ``prim``'s bound material; ``bound`` is the material path
+    the reader already resolved for a part (``Part.material``), computed here otherwise."""
     from pxr import UsdShade
 
-    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    material = UsdShade.Material(prim.GetStage().GetPrimAtPath(bound)) if bound else None
+    if not material:
+        material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
     if not material:
         return None
     shader = material.ComputeSurfaceSource()[0]
@@ -252,7 +256,7 @@ def _display_color(path: Path, prim: Any, part: Part, counts: np.ndarray, found:
 def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
                files: dict[str, _TextureFile], double_sided: bool) -> tuple[PartLook, bool]:
     where = str(prim.GetPath())
-    shader = _surface(prim)
+    shader = _surface(prim, part.material if isinstance(part.material, str) else None)
     if shader is None:
         found = _primvar(prim, "displayColor")
         if found is None:
