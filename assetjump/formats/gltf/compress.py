@@ -13,15 +13,19 @@
       the largest target), so a small target uses the whole int16 range instead of being
       rounded away by a mesh-wide scale. ``a_k`` is folded into the target's weights
       (animation keys, ``mesh.weights``, ``node.weights`` and, for assetjump analyses and
-      sequences, ``extras.assetjump.weightRemap.scale``), which stay inside [0, 1].
-    - Normals: normalized int8; normal deltas: normalized int8 of ``dN_k / a_k`` (float
-      where that leaves [-1, 1]); texture coordinates inside [0, 1]: normalized uint16.
-    - Weights animation keys inside [0, 1]: normalized uint16.
+      sequences, ``extras.assetjump.weightRemap.scale``).
+    - Normals: normalized int8; normal deltas: normalized int8 of ``dN_k / a_k``, where
+      ``a_k`` also covers ``max|dN_k|`` (it then exceeds 1: see :func:`_group_factor`);
+      texture coordinates inside [0, 1]: normalized uint16. The shaded normals' angle
+      error is measured on every key and reported (``maxNormalError``).
+    - Weights animation keys inside [0, 1]: normalized uint16; beyond (``a_k > 1``):
+      float32.
     - Integer positions, normals and their morph deltas are sparse accessors substituting
       every vertex (packed values, one shared 0..n-1 index view per vertex count): vertex
       rows would be padded to 4 bytes.
-    - assetjump's own data: the velocity basis and mean normals as normalized int8, the
-      normal delta scale as int16, each with a scale in ``accessor.extras.quantization``;
+    - assetjump's own data: the velocity basis (and mean normals, when an analysis has no
+      normal deltas to derive them from) as normalized int8, the normal delta scale as
+      int16, each with a scale in ``accessor.extras.quantization``;
       the analysis arrays of :data:`.extras.BINARY` (weights, jump map, loop table) are
       never quantized.
 ``"meshopt"``
@@ -473,7 +477,8 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
     return streams
 
 
-#: the velocity basis and the mean normals in compact files: normalized int8 with one
+#: the velocity basis (and mean normals, stored only without normal deltas) in compact
+#: files: normalized int8 with one
 #: scale per array, every value within 0.5 / 127 (0.4 %) of the array's largest magnitude
 #: (mean normals: 0.23 degrees); a quarter of the float32 bytes, a fifth of Matt's file
 _COARSE = ("assetjump.velocity", "assetjump.normalMean")
