@@ -503,23 +503,32 @@ def test_golden_paths_of_the_portable_walk():
         assert np.array_equal(generate(an, n_frames=40, seed=seed, **kw).source_frames, src)
 
 
+def _drawn_analysis(data, min_frames: int, jumps: list[float], natural: list[float],
+                    shortest_clip: int):
+    """A hypothesis-drawn hand analysis of 2-D weights: a small dense jump map whose
+    natural successor dominates (as in real maps), the last frame wrapping to the first,
+    and two clips cut where both keep at least ``shortest_clip`` frames (or none)."""
+    l = data.draw(st.integers(min_value=min_frames, max_value=14), label="frames")
+    dense = data.draw(st.lists(st.lists(st.sampled_from(jumps), min_size=l, max_size=l),
+                               min_size=l, max_size=l))
+    p = np.array(dense)
+    np.fill_diagonal(p, 0.0)
+    for f in range(l - 1):
+        p[f, f + 1] += data.draw(st.sampled_from(natural))
+    p[l - 1, 0] += 1.0
+    cut = data.draw(st.integers(min_value=0, max_value=l - shortest_clip))
+    clips = (Clip("a", 0, cut), Clip("b", cut, l)) if cut >= shortest_clip else ()
+    w = np.asarray(data.draw(st.lists(st.floats(-2, 2, width=32), min_size=2 * l,
+                                      max_size=2 * l)), np.float32).reshape(l, 2)
+    return hand_analysis(p, weights=w, clips=clips)
+
+
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_random_maps_match_reference(data):
     # arbitrary small jump maps, clips, weights and options: engine == literal reference
-    l = data.draw(st.integers(min_value=3, max_value=14), label="frames")
-    dense = data.draw(st.lists(st.lists(st.sampled_from([0.0, 0.0, 0.0, 0.1, 0.5, 1.0, 3.0]),
-                                        min_size=l, max_size=l), min_size=l, max_size=l))
-    p = np.array(dense)
-    np.fill_diagonal(p, 0.0)
-    for f in range(l - 1):  # natural play dominates, as in real maps
-        p[f, f + 1] += data.draw(st.sampled_from([0.5, 2.0, 8.0, 50.0]))
-    p[l - 1, 0] += 1.0
-    cut = data.draw(st.integers(min_value=0, max_value=l - 1))
-    clips = (Clip("a", 0, cut), Clip("b", cut, l)) if cut > 0 else ()
-    w = np.asarray(data.draw(st.lists(st.floats(-2, 2, width=32), min_size=2 * l,
-                                      max_size=2 * l)), np.float32).reshape(l, 2)
-    an = hand_analysis(p, weights=w, clips=clips)
+    an = _drawn_analysis(data, 3, [0.0, 0.0, 0.0, 0.1, 0.5, 1.0, 3.0],
+                         [0.5, 2.0, 8.0, 50.0], shortest_clip=1)
     seed = data.draw(st.integers(min_value=0, max_value=2**64 - 1))
     m = data.draw(st.integers(min_value=0, max_value=4))
     mode = data.draw(st.sampled_from(["crossfade", "freeze"]))
@@ -563,19 +572,8 @@ def test_every_blended_step_stays_within_a_quarter_of_the_largest_natural_step(d
     from assetjump.synthesis import blending
     from assetjump.synthesis.walk import base_for
 
-    l = data.draw(st.integers(min_value=4, max_value=14), label="frames")
-    dense = data.draw(st.lists(st.lists(st.sampled_from([0.0, 0.0, 0.1, 0.5, 1.0, 3.0]),
-                                        min_size=l, max_size=l), min_size=l, max_size=l))
-    p = np.array(dense)
-    np.fill_diagonal(p, 0.0)
-    for f in range(l - 1):
-        p[f, f + 1] += data.draw(st.sampled_from([0.5, 2.0, 8.0]))
-    p[l - 1, 0] += 1.0
-    cut = data.draw(st.integers(min_value=0, max_value=l - 2))
-    clips = (Clip("a", 0, cut), Clip("b", cut, l)) if cut > 1 else ()
-    w = np.asarray(data.draw(st.lists(st.floats(-2, 2, width=32), min_size=2 * l,
-                                      max_size=2 * l)), np.float32).reshape(l, 2)
-    an = hand_analysis(p, weights=w, clips=clips)
+    an = _drawn_analysis(data, 4, [0.0, 0.0, 0.1, 0.5, 1.0, 3.0], [0.5, 2.0, 8.0],
+                         shortest_clip=2)
     blend = data.draw(st.sampled_from([1, 2, 3, 5]))
     seq = generate(an, n_frames=300, seed=data.draw(st.integers(0, 2**32)), blend=blend,
                    history=data.draw(st.integers(0, 3)), max_blend=5)
