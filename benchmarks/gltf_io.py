@@ -232,7 +232,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=9)
     parser.add_argument("--sizes-only", action="store_true",
-                        help="only the analysis GLB sizes (deterministic, no timing)")
+                        help="only the analysis GLB sizes (deterministic) and their write times")
     args = parser.parse_args()
     if args.sizes_only:
         sizes(Path(tempfile.mkdtemp()))

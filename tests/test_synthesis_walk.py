@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy import sparse, stats
 from scipy.sparse import csgraph
@@ -575,18 +575,18 @@ def test_every_blended_step_stays_within_a_quarter_of_the_largest_natural_step(d
     an = _drawn_analysis(data, 4, [0.0, 0.0, 0.1, 0.5, 1.0, 3.0], [0.5, 2.0, 8.0],
                          shortest_clip=2)
     blend = data.draw(st.sampled_from([1, 2, 3, 5]))
+    max_blend = 5
     seq = generate(an, n_frames=300, seed=data.draw(st.integers(0, 2**32)), blend=blend,
-                   history=data.draw(st.integers(0, 3)), max_blend=5)
+                   history=data.draw(st.integers(0, 3)), max_blend=max_blend)
     base = base_for(an)
-    if base.top <= 0:
-        return
+    assume(base.top > 0)  # no natural motion: nothing to bound (counted as discarded)
     out = seq.weights.astype(np.float64)
     steps = np.sqrt((np.diff(out, axis=0) ** 2).sum(axis=1))  # step into output i + 1
     exempt = np.zeros(steps.shape, bool)
     tr = seq.transitions
     hold = blending.holds(base.w64, base.navail, tr["from"], tr["to"], blend, "crossfade",
                           top=base.top, natural=base.natural)
-    cap = max(2 * base.far_cap, 5, blend)
+    cap = max(blending.HOLD_SECONDS * base.far_cap, max_blend, blend)
     for t, h in zip(tr, hold):
         s, b = int(t["start"]), int(t["blend"])
         if (b == 0 and not h) or (h and b >= cap):

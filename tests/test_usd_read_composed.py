@@ -175,7 +175,7 @@ def test_value_clips(tmp_path: Path) -> None:
     np.testing.assert_allclose(anim.points[7, :, 1], 1.2, rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("block", [1, 12 * 50 * 3, 64 << 20])
+@pytest.mark.parametrize("block", [1, 12 * 110 * 5, 64 << 20])
 def test_parts_of_different_sizes_mixed_sources_and_blocks(tmp_path: Path, block: int,
                                                            monkeypatch: pytest.MonkeyPatch
                                                            ) -> None:

@@ -26,14 +26,9 @@ import numpy as np
 
 from ..errors import AnalysisError
 
-__all__ = ["FIELDS", "FORMAT_VERSION", "Field", "check_analysis", "csr", "power_of_two_scales",
+__all__ = ["FIELDS", "Field", "check_analysis", "csr", "power_of_two_scales",
            "unit_weights"]
 
-#: Version of the stored analysis layout shared by the formats. 2: transition costs and
-#: the part table are stored; version-1 files are read with the costs recomputed. 3: glTF
-#: keeps the weights, times, jump map and loop table in buffer accessors (the ``gltf``
-#: column; npz and USD, unchanged, still write their version 2).
-FORMAT_VERSION = 3
 
 
 @dataclass(frozen=True)

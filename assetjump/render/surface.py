@@ -116,7 +116,7 @@ def linear_texture(px: np.ndarray, srgb: bool) -> np.ndarray:
     """Decoded texture pixels as linear float32 RGBA, shape (h, w, 4).
 
     ``px`` is uint8 (0..255) or float32 in [0, 1]; ``srgb`` decodes the colour channels
-    (a 256-entry table for uint8 images, about 20x faster than the curve per pixel).
+    (a 256-entry table for uint8 images instead of the curve per pixel).
     """
     if px.dtype == np.uint8:
         ramp = np.arange(256, dtype=np.float32) / np.float32(255)
@@ -285,7 +285,7 @@ def sample_texture(tex: np.ndarray, uv: np.ndarray, wrap: tuple[str, str] = ("re
 
 def _mix(weights: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """Per-fragment weighted sum of corner values: (s, 3) x (s, 3, c) -> (s, c) float32
-    (three multiply-adds beat einsum's generic loop ~4x on these short rows)."""
+    (three multiply-adds, in this order: the sheets' pixels depend on the rounding)."""
     w = weights.astype(np.float32, copy=False)
     return (w[:, 0:1] * corners[:, 0] + w[:, 1:2] * corners[:, 1]
             + w[:, 2:3] * corners[:, 2]).astype(np.float32, copy=False)

@@ -23,6 +23,7 @@ from ..analysis.result import Analysis
 from ..errors import SynthesisError
 from . import blending
 from .sequence import TRANSITION_DTYPE, Sequence
+from .walk import DEFAULT_BLEND, DEFAULT_BLEND_MODE, DEFAULT_MAX_BLEND
 
 __all__ = ["achievable_lengths", "loop_sequence"]
 
@@ -54,8 +55,9 @@ def _blends(analysis: Analysis, jumps: np.ndarray, blend: int | str, mode: str,
     return np.maximum(b, 0)
 
 
-def achievable_lengths(analysis: Analysis, blend: int | str = 3, blend_mode: str = "crossfade",
-                       max_blend: int = 10) -> dict[int, tuple[float, int]]:
+def achievable_lengths(analysis: Analysis, blend: int | str = DEFAULT_BLEND,
+                       blend_mode: str = DEFAULT_BLEND_MODE,
+                       max_blend: int = DEFAULT_MAX_BLEND) -> dict[int, tuple[float, int]]:
     """Output length -> (cost, loop index) of the cheapest loop giving that length."""
     table = analysis.loop_table
     best: dict[int, tuple[float, int]] = {}
@@ -83,9 +85,9 @@ def _cost_lookup(analysis: Analysis, jumps: np.ndarray) -> list[float]:
     return out
 
 
-def loop_sequence(analysis: Analysis, loop_length: int, *, blend: int | str = 3,
-                  blend_mode: str = "crossfade", start: int | str | None = None,
-                  max_blend: int = 10, seed: int | None = None) -> Sequence:
+def loop_sequence(analysis: Analysis, loop_length: int, *, blend: int | str = DEFAULT_BLEND,
+                  blend_mode: str = DEFAULT_BLEND_MODE, start: int | str | None = None,
+                  max_blend: int = DEFAULT_MAX_BLEND, seed: int | None = None) -> Sequence:
     """A sequence of exactly ``loop_length`` frames that closes on itself.
 
     Parameters

@@ -480,7 +480,8 @@ def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]
 #: the velocity basis (and mean normals, stored only without normal deltas) in compact
 #: files: normalized int8 with one
 #: scale per array, every value within 0.5 / 127 (0.4 %) of the array's largest magnitude
-#: (mean normals: 0.23 degrees); a quarter of the float32 bytes, a fifth of Matt's file
+#: (mean normals: at most 0.23 degrees); a quarter of the float32 bytes (Matt's velocity
+#: basis: 414 kB as float32, 103 kB as int8)
 _COARSE = ("assetjump.velocity", "assetjump.normalMean")
 #: meshopt's node-scale multipliers, coarsest first (half-bit steps: the error is about
 #: linear in it, so the kept one uses 70-100 % of the bound)

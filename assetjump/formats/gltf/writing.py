@@ -222,7 +222,7 @@ def _clip_animations(meta: Any) -> dict[str, int]:
 def _write_analysis(an: Any, path: Path, binary: bool, compact: bool = False) -> _Built:
     """``compact`` (quantized outputs): leave out the mean normals when the mesh's NORMAL,
     its normal deltas and ``normalScale`` determine them (the reader derives them; stored
-    as int8 they were a fifth of Matt's compact file's analysis data)."""
+    as int8 they were 21 kB of Matt's 1,136 kB quantized file)."""
     offset, scale = _remap(an.weights)
     u = _influences(an.weights, offset, scale)
     morph = _eigen_morph(an, offset, scale, u[0] if u.size else np.zeros(0))

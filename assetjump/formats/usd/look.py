@@ -291,14 +291,15 @@ def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
                     factor[:3] = rgb
     mode, cutoff = "OPAQUE", 0.5
     opacity = shader.GetInput("opacity")
-    value = _earliest(opacity.GetAttr()) if opacity and _connected(opacity) is None else None
+    opacity_src = _connected(opacity) if opacity else None
+    value = _earliest(opacity.GetAttr()) if opacity and opacity_src is None else None
     if value is not None:
         factor[3] = float(value)
     threshold = shader.GetInput("opacityThreshold")
     t_value = _earliest(threshold.GetAttr()) if threshold else None
     if t_value is not None and float(t_value) > 0:
         mode, cutoff = "MASK", float(t_value)
-    elif factor[3] < 1 or (opacity and _connected(opacity) is not None):
+    elif factor[3] < 1 or opacity_src is not None:
         mode = "BLEND"
     return PartLook(part.name, factor, uv, uv_per, colors, colors_per, texture, mode,
                     cutoff, double_sided), True
@@ -405,8 +406,8 @@ def scenery(path: Path, scope: str | None, skip: Collection[str], time_code: flo
                     continue
                 pts = np.asarray(pts, np.float64).reshape(-1, 3)
                 counts, indices = _topology(path, mesh)
-                if indices.size and int(indices.max()) >= pts.shape[0]:
-                    raise ReadError(f"{prim_path}: faceVertexIndices exceed its "
+                if indices.size and (indices.min() < 0 or int(indices.max()) >= pts.shape[0]):
+                    raise ReadError(f"{prim_path}: faceVertexIndices outside its "
                                     f"{pts.shape[0]} points", path)
                 m = np.array(cache.GetLocalToWorldTransform(prim), np.float64)
                 if to_local is not None:

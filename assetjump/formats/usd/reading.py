@@ -850,7 +850,7 @@ def _analysis_scenery(path: Path, stage: Any, parts: Sequence[Part], meshes: Seq
     if l2w is not None and (not np.isfinite(l2w).all() or abs(np.linalg.det(l2w)) < 1e-300):
         l2w = None
     skip = {*(str(p.source.get("prim", "")) for p in parts),
-            *(str(p[0].GetPath()) for p in meshes if p and p[0])}
+            *(str(p[0].GetPath()) for p in meshes if p[0])}
     return scenery(path, None, skip, stage.GetStartTimeCode(), l2w)
 
 
