@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import struct
 from pathlib import Path
@@ -157,3 +158,46 @@ def test_index_out_of_range(tmp_path):
     (p.parent / "g.bin").write_bytes(blob)
     with pytest.raises(ReadError, match=r"index 7 out of range"):
         aj.read(p)
+
+
+def _targets_doc(tmp_path, offsets, view_length):
+    """A 3-vertex mesh with morph targets whose accessors sit at ``offsets`` in one
+    bufferView of ``view_length`` bytes (the base in a view of its own)."""
+    rng = np.random.default_rng(3)
+    blob = BASE.tobytes() + rng.standard_normal(view_length // 4).astype("<f4").tobytes()
+    accessors = [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                  "min": [0, 0, 0], "max": [1, 1, 0]}]
+    accessors += [{"bufferView": 1, "byteOffset": o, "componentType": 5126, "count": 3,
+                   "type": "VEC3"} for o in offsets]
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+           "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "targets": [
+               {"POSITION": i + 1} for i in range(len(offsets))]}]}],
+           "accessors": accessors,
+           "bufferViews": [{"buffer": 0, "byteLength": 36},
+                           {"buffer": 0, "byteOffset": 36, "byteLength": view_length}],
+           "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64,"
+                        + base64.b64encode(blob).decode()}]}
+    return _write(tmp_path, doc), blob
+
+
+@pytest.mark.parametrize("offsets", [[0, 36, 72, 108], [0, 48, 96], [0, 72, 36], [0, 36, 80]])
+def test_morph_targets_read_alike_in_one_run_or_one_by_one(tmp_path, offsets):
+    """Targets back to back (or at any one step) are read as one view of their
+    bufferView, others one by one: the values are the same bytes either way."""
+    from assetjump.formats.gltf.accessors import load_document
+    from assetjump.formats.gltf.reading import _geometry
+
+    path, blob = _targets_doc(tmp_path, offsets, 160)
+    geo = _geometry(load_document(path), 0)
+    for k, o in enumerate(offsets):
+        want = np.frombuffer(blob, "<f4", 9, 36 + o).reshape(3, 3)
+        np.testing.assert_array_equal(geo.target_positions[k], want)
+
+
+def test_morph_target_run_past_its_buffer_view_is_refused(tmp_path):
+    """The last target of a run reaching past its bufferView is refused naming its
+    accessor, as each target read alone is."""
+    path, _ = _targets_doc(tmp_path, [0, 36, 72, 108], 140)  # the last needs 144 bytes
+    with pytest.raises(ReadError, match=r"accessors\[4\]"):
+        aj.read(path)

@@ -235,3 +235,65 @@ def _write_glb(path: Path, doc: dict, rest: bytes) -> None:
     head = (b"glTF" + (2).to_bytes(4, "little") + (20 + len(js) + len(rest)).to_bytes(4, "little")
             + len(js).to_bytes(4, "little") + b"JSON")
     path.write_bytes(head + js + rest)
+
+
+def test_parts_driven_alike_take_one_product_with_the_same_floats(tmp_path, monkeypatch):
+    """An analysis asset drives every part mesh with one weights sampler: the reader
+    morphs neighbouring such parts with one product (:func:`_runs`), and every float is
+    the one the part-by-part evaluation gives (Matt: body, bat and knife, 20 clips)."""
+    from assetjump.formats.gltf import reading
+
+    an = aj.analyze(aj.read(data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb")),
+                    n_components=6)
+    out = aj.write(an, tmp_path / "matt.jump.glb")
+    sizes: list[list[int]] = []
+    runs = reading._runs
+
+    def spy(*args):
+        found = runs(*args)
+        sizes.append([len(group) for group, _ in found])
+        return found
+
+    monkeypatch.setattr(reading, "_runs", spy)
+    joint = aj.read(out)
+    assert sizes and all(s == [3] for s in sizes), sizes  # one product per clip
+
+    def alone(doc, direct, wch, t, clip, dtype):
+        return [([s], reading._morph_weights(doc, s, wch.get(s.node), t, clip, dtype)
+                 if s.n_targets else None) for s in direct]
+
+    monkeypatch.setattr(reading, "_runs", alone)
+    single = aj.read(out)
+    assert joint.normals is not None and single.normals is not None
+    np.testing.assert_array_equal(joint.points, single.points)
+    np.testing.assert_array_equal(joint.normals, single.normals)
+
+
+def test_parts_with_their_own_weights_are_not_joined(tmp_path):
+    """Two morph parts whose weights differ keep their own products: each part moves as
+    its own channel says (a per-part evaluation in float64 is the reference)."""
+    from assetjump.formats.gltf.build import ARRAY_BUFFER, Builder
+
+    rng = np.random.default_rng(5)
+    doc: dict = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 1]}],
+                 "meshes": [], "nodes": [], "animations": [{"samplers": [], "channels": []}]}
+    b = Builder(doc)
+    times = b.accessor(np.float32([0, 1, 2]), minmax=True)
+    expected = []
+    for k in range(2):
+        base = rng.standard_normal((4, 3)).astype(np.float32)
+        target = rng.standard_normal((4, 3)).astype(np.float32)
+        doc["meshes"].append({"primitives": [{
+            "attributes": {"POSITION": b.accessor(base, target=ARRAY_BUFFER, minmax=True)},
+            "indices": b.accessor(np.uint32([0, 1, 2, 0, 2, 3])),
+            "targets": [{"POSITION": b.accessor(target, target=ARRAY_BUFFER, minmax=True)}]}]})
+        doc["nodes"].append({"mesh": k})
+        w = np.float32([0, 1, 0.5]) if k == 0 else np.float32([1, 0, 0.25])
+        doc["animations"][0]["samplers"].append({"input": times, "output": b.accessor(w)})
+        doc["animations"][0]["channels"].append({"sampler": k,
+                                                 "target": {"node": k, "path": "weights"}})
+        expected.append(base[None] + w.astype(np.float64)[:, None, None] * target[None])
+    path = tmp_path / "two.glb"
+    b.write(path, binary=True)
+    anim = aj.read(path, fps=1)
+    np.testing.assert_allclose(anim.points, np.concatenate(expected, axis=1), atol=1e-6)

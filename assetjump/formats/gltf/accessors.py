@@ -14,6 +14,7 @@ a limit first.
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 import logging
 import re
@@ -351,6 +352,55 @@ class Document:
             s, o = self.dequantize[index]
             f = (f.astype(np.float64) * s + o).astype(np.float32)
         return f
+
+    def accessor_run(self, indices: list[Any]) -> np.ndarray | None:
+        """Accessors ``indices`` as one read-only ``(k, count, n_components)`` float32 view
+        of their bufferView, or None when they are not such a run.
+
+        A run: plain float32 vectors (no sparse, normalised, quantization extras or
+        dequantization), one bufferView, one count and type, byte offsets stepping by one
+        positive constant (a writer's morph targets, back to back). The first and the
+        last are checked as :meth:`accessor` checks them, which bounds every one between;
+        one call instead of ``k`` (a part's targets cost ~6 us each to decode singly).
+        """
+        if len(indices) < 2:
+            return None
+        items = self.json.get("accessors")
+        if type(items) is not list:
+            return None
+        first: dict[str, Any] | None = None
+        offsets = []
+        for index in indices:
+            if type(index) is not int or not 0 <= index < len(items) or \
+                    index in self.decoded or index in self.dequantize:
+                return None
+            acc = items[index]
+            if type(acc) is not dict or "sparse" in acc or acc.get("normalized") or \
+                    "extras" in acc or acc.get("componentType") != 5126:
+                return None
+            if first is None:
+                first = acc
+            elif (acc.get("bufferView"), acc.get("count"), acc.get("type")) != (
+                    first.get("bufferView"), first.get("count"), first.get("type")):
+                return None
+            offsets.append(acc.get("byteOffset", 0))
+        assert first is not None
+        if not all(type(o) is int for o in offsets):
+            return None
+        step = offsets[1] - offsets[0]
+        if step <= 0 or any(b - a != step for a, b in itertools.pairwise(offsets)):
+            return None
+        if first.get("type") not in ("SCALAR", "VEC2", "VEC3", "VEC4"):
+            return None
+        head = self.accessor(indices[0], view=True)  # the checks of the first and last
+        self.accessor(indices[-1], view=True)
+        data, view_off, _, _ = self._view(first["bufferView"], "")
+        # numpy refuses a view reaching past ``data``; the last accessor's checks keep it
+        # inside its bufferView
+        out = np.ndarray((len(indices), *head.shape), np.float32, data,
+                         view_off + offsets[0], (step, *head.strides))
+        out.flags.writeable = False
+        return out
 
     def _apply_sparse(self, sparse: Any, out: np.ndarray, count: int, ncomp: int,
                       dtype: np.dtype[Any], what: str) -> None:

@@ -155,11 +155,20 @@ def _geometry(doc: Document, mesh_index: int | list[int], n_joints: int = 0) -> 
         pos[sl] = _vec3(doc, attrs["POSITION"], n, p["where"] + ".POSITION")
         if nrm is not None:
             nrm[sl] = _vec3(doc, attrs["NORMAL"], n, p["where"] + ".NORMAL")
-        for ti, target in enumerate(p["targets"]):
-            if "POSITION" in target:
-                tpos[ti, sl] = _vec3(doc, target["POSITION"], n, f"{p['where']}.targets[{ti}]")
-            if tnrm is not None and "NORMAL" in target:
-                tnrm[ti, sl] = _vec3(doc, target["NORMAL"], n, f"{p['where']}.targets[{ti}]")
+        for semantic, block in (("POSITION", tpos), ("NORMAL", tnrm)):
+            if block is None:
+                continue
+            run = None
+            if all(semantic in t for t in p["targets"]):
+                # a writer's targets back to back: one view, one copy
+                run = doc.accessor_run([t[semantic] for t in p["targets"]])
+            if run is not None and run.shape[1:] == (n, 3):
+                block[:, sl] = run
+                continue
+            for ti, target in enumerate(p["targets"]):
+                if semantic in target:
+                    block[ti, sl] = _vec3(doc, target[semantic], n,
+                                          f"{p['where']}.targets[{ti}]")
         if joints is not None and weights is not None:
             for s in range(sets):
                 jk, wk = f"JOINTS_{s}", f"WEIGHTS_{s}"
@@ -777,6 +786,7 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
     rest_world = sk.global_transforms(doc, parents, [s.node for s in sources], [],
                                       np.zeros(1), rest_cache)
     work = np.float64 if reference else np.float32
+    fused: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray | None]] = {}
     start = 0
     for ci, chs, t in plan:
         wch = {c.node: c for c in chs if c.path == "weights"}
@@ -788,9 +798,9 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
                 not moving.intersection(sk.ancestors(parents, s.node))
                 and np.abs(rest_world[s.node][0] - _EYE).max() <= 1e-12))
             (direct if still else deformed).append(s)
-        for s in direct:
-            sl = slice(s.point_start, s.point_start + s.n_points)
-            _morph_into(doc, s, wch.get(s.node), t, ci, points[start:start + t.size, sl],
+        for group, w1 in _runs(doc, direct, wch, t, ci, work):
+            sl = slice(group[0].point_start, group[-1].point_start + group[-1].n_points)
+            _morph_into(group, w1, fused, points[start:start + t.size, sl],
                         None if normals is None else normals[start:start + t.size, sl], work)
         need: set[int] = set()
         for s in deformed:
@@ -811,45 +821,105 @@ def _evaluate_all(doc: Document, parents: np.ndarray, sources: list[_Source],
     return lo, hi, float(np.max(np.abs(np.concatenate([lo, hi]))))
 
 
-def _morph_into(doc: Document, s: _Source, channel: sk.Channel | None, t: np.ndarray,
-                clip: int | None, out_p: np.ndarray, out_n: np.ndarray | None,
-                dtype: type) -> None:
-    """Morphed positions/normals of a part that stays in place, written into the output.
+def _runs(doc: Document, direct: list[_Source], wch: dict[int, sk.Channel],
+          t: np.ndarray, clip: int | None, dtype: type
+          ) -> list[tuple[list[_Source], np.ndarray | None]]:
+    """The parts left in place, as runs of neighbours (in point order) that one product
+    can morph: the same ``(F, T + 1)`` weights (an analysis or sequence asset drives every
+    part mesh with one channel) and the same kind of normals. Each run with its weights
+    (None without targets).
 
-    One product per clip straight into ``out_p`` when the part is all the points (as the
-    one-mesh reader did); else per block through a temporary.
+    Twelve products of a part's width cost 1.4x one of their joint width (measured on
+    the 12-part benchmark asset, 300 frames), most of a many-part read.
     """
-    geo = s.geo
-    if not s.n_targets:
+    runs: list[tuple[list[_Source], np.ndarray | None]] = []
+    for s in direct:
+        ch = wch.get(s.node)
+        prev = runs[-1][0][-1] if runs else None
+        pch = None if prev is None else wch.get(prev.node)
+        if (prev is not None and ch is not None and pch is not None
+                and prev.n_targets == s.n_targets and ch.times is pch.times
+                and ch.values is pch.values and ch.interpolation == pch.interpolation):
+            w1 = runs[-1][1]  # one sampler (shared decoded arrays): the same weights
+        else:
+            w1 = _morph_weights(doc, s, ch, t, clip, dtype) if s.n_targets else None
+        if prev is not None and w1 is not None and dtype == np.float32:
+            lw = runs[-1][1]
+            if (lw is not None and prev.point_start + prev.n_points == s.point_start
+                    and (prev.geo.normal_block is None) == (s.geo.normal_block is None)
+                    and (prev.geo.normals is None) == (s.geo.normals is None)
+                    and lw.shape == w1.shape and (lw is w1 or np.array_equal(lw, w1))):
+                runs[-1][0].append(s)
+                continue
+        runs.append(([s], w1))
+    return runs
+
+
+def _blocks(run: list[_Source], fused: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray | None]]
+            ) -> tuple[np.ndarray, np.ndarray | None]:
+    """A run's joint ``(T + 1, V, 3)`` position and normal blocks (the part's own for a
+    run of one; joined once per read for longer runs, which every clip reuses)."""
+    if len(run) == 1:
+        return run[0].geo.position_block, run[0].geo.normal_block
+    key = tuple(id(s) for s in run)
+    if key not in fused:
+        pos = np.concatenate([s.geo.position_block for s in run], axis=1)
+        nrm = None if run[0].geo.normal_block is None else np.concatenate(
+            [s.geo.normal_block for s in run], axis=1)
+        fused[key] = pos, nrm
+    return fused[key]
+
+
+def _morph_into(run: list[_Source], w1: np.ndarray | None,
+                fused: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray | None]],
+                out_p: np.ndarray, out_n: np.ndarray | None, dtype: type) -> None:
+    """Morphed positions/normals of a run of parts that stay in place (:func:`_runs`),
+    written into the output ``(F, V, 3)``.
+
+    One product per clip straight into ``out_p`` when the output is float32 (BLAS
+    writes a part's rows at any stride); else per block through a temporary.
+    """
+    if w1 is None:
+        geo = run[0].geo
         out_p[...] = geo.positions
         if out_n is not None and geo.normals is not None:
             out_n[...] = geo.normals
             sk._normalise(out_n)
         return
-    # the product straight into the output when a frame's part is one run of floats (the
-    # whole mesh, or a part's slice of the points: BLAS writes rows at any stride)
+    pblock, nblock = _blocks(run, fused)
+    n_t = w1.shape[1] - 1
+    n_frames, n_points = out_p.shape[:2]
     rows = _row_view(out_p) if dtype == np.float32 else None
-    step = t.size if rows is not None else max(1, BLOCK_ELEMENTS // (s.n_points * 3))
-    unit = None
-    if out_n is not None and geo.normal_block is None and geo.normals is not None:
+    step = n_frames if rows is not None else max(1, BLOCK_ELEMENTS // (n_points * 3))
+    flat: np.ndarray = pblock.reshape(n_t + 1, -1).astype(dtype, copy=False)
+    nflat: np.ndarray | None = None if nblock is None else nblock.reshape(n_t + 1, -1).astype(
+        dtype, copy=False)
+    units = []
+    if out_n is not None and nflat is None:
         # the same normals every frame: normalised once, not once per frame
-        unit = np.array(geo.normals, dtype=out_n.dtype)
-        sk._normalise(unit)
-    for a in range(0, t.size, step):
-        b = min(t.size, a + step)
-        w1 = _morph_weights(doc, s, channel, t[a:b], clip, dtype)
-        flat: np.ndarray = geo.position_block.reshape(s.n_targets + 1, -1).astype(dtype, copy=False)
+        for s in run:
+            if s.geo.normals is not None:
+                unit = np.array(s.geo.normals, dtype=out_n.dtype)
+                sk._normalise(unit)
+                units.append((s.point_start - run[0].point_start, unit))
+    for a in range(0, n_frames, step):
+        b = min(n_frames, a + step)
         if rows is not None:
-            np.matmul(w1, flat, out=rows[a:b])
+            np.matmul(w1[a:b], flat, out=rows[a:b])
         else:
-            out_p[a:b] = (w1 @ flat).reshape(b - a, -1, 3)
-        if out_n is not None:
-            if unit is not None or geo.normal_block is None:  # (unit is set then)
-                out_n[a:b] = unit
+            out_p[a:b] = (w1[a:b] @ flat).reshape(b - a, -1, 3)
+        if out_n is None:
+            continue
+        for at, unit in units:
+            out_n[a:b, at:at + len(unit)] = unit
+        if nflat is not None:
+            block = out_n[a:b]
+            if block.flags.c_contiguous and block.dtype == dtype:
+                # the run is every point: the product and its normalisation in place
+                np.matmul(w1[a:b], nflat, out=block.reshape(b - a, -1))
+                sk._normalise(block)
             else:
-                nflat: np.ndarray = geo.normal_block.reshape(s.n_targets + 1, -1).astype(
-                    dtype, copy=False)
-                nn = (w1 @ nflat).reshape(b - a, -1, 3)
+                nn = (w1[a:b] @ nflat).reshape(b - a, -1, 3)
                 # normalised while contiguous: in place in a part's (strided) slice of
                 # the output it took 3x as long, most of a many-part read
                 sk._normalise(nn)
@@ -981,6 +1051,10 @@ def _regroup(block: dict[str, Any], tris: np.ndarray, counts: np.ndarray,
     # every face is at least one triangle: bound the runs before expanding them (a tiny
     # file claiming 10^8 faces allocated 1.6 GB here)
     if runs.size == 0 or runs.min() < 0 or int(runs.sum()) > tris.shape[0]:
+        return counts, indices
+    if (sizes == 3).all():
+        # triangles only: the faces are the triangles the caller passed (the common case;
+        # the general path took 4 ms of a 45,000-triangle read to find that)
         return counts, indices
     fvc = np.repeat(sizes, runs)
     if fvc.size == 0 or fvc.min() < 3 or int((fvc - 2).sum()) != tris.shape[0]:

@@ -162,6 +162,8 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None,
 
     ``times_cache`` (a dict the caller keeps across animations) decodes each key-time
     accessor once: exporters share one input accessor among a clip's hundred channels.
+    Channels of one sampler and path share their decoded values (the same array objects:
+    an analysis asset drives every part mesh with one weights sampler).
     """
     anim = doc.item("animations", index)
     what = f"animations[{index}]"
@@ -170,6 +172,7 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None,
     if not isinstance(samplers, list) or not isinstance(channels, list):
         raise ReadError(f"{what}: samplers/channels must be arrays", doc.path)
     out = []
+    shared: dict[tuple[int, str], Channel] = {}
     for ci, ch in enumerate(channels):
         if not isinstance(ch, dict) or not isinstance(ch.get("target"), dict):
             raise ReadError(f"{what}.channels[{ci}]: malformed channel", doc.path)
@@ -183,6 +186,10 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None,
         si = ch.get("sampler")
         if isinstance(si, bool) or not isinstance(si, int) or not 0 <= si < len(samplers):
             raise ReadError(f"{what}.channels[{ci}].sampler: bad index {si!r}", doc.path)
+        if (si, path) in shared:
+            first = shared[si, path]
+            out.append(Channel(int(node), path, first.times, first.values, first.interpolation))
+            continue
         smp = samplers[si]
         if not isinstance(smp, dict):
             raise ReadError(f"{what}.samplers[{si}]: expected a JSON object", doc.path)
@@ -216,7 +223,8 @@ def animation_channels(doc: Document, index: int, nodes: set[int] | None = None,
                 raise ReadError(f"{what}.samplers[{si}].output: expected {k * per_key} "
                                 f"{path} values for {k} keys", doc.path)
         vals = values.reshape(k, per_key, width) if per_key == 3 else values.reshape(k, width)
-        out.append(Channel(int(node), path, times, vals, interp))
+        shared[si, path] = Channel(int(node), path, times, vals, interp)
+        out.append(shared[si, path])
     return out
 
 
