@@ -541,3 +541,25 @@ def test_matrix_accessors_with_column_padding():
         "buffers": [{"byteLength": len(blob)}]}, glb_bin=blob)
     np.testing.assert_allclose(doc.accessor(0)[0], [[1, 0.2], [0, 0.4]], atol=1e-7)
     np.testing.assert_array_equal(doc.accessor(1)[0], cols.T)  # row-major from column-major
+
+
+@settings(max_examples=40, deadline=None)
+@given(c=st.integers(1, 24), n=st.integers(1, 300), seed=st.integers(0, 2**32 - 1),
+       per_vertex=st.booleans())
+def test_eigenframes_from_targets_one_at_a_time_are_the_stacked_floats(c, n, seed, per_vertex):
+    """``read_analysis`` undoes the weight remap one eigenframe at a time: the floats are
+    those of the stacked float64 formulation it replaced (division, then the offsets'
+    sum in k order as ``np.einsum`` takes it)."""
+    from assetjump.formats.gltf.extras import _unremapped
+
+    rng = np.random.default_rng(seed)
+    targets = (rng.standard_normal((c, n, 3)) * 10.0 ** rng.uniform(-3, 3, (c, 1, 1))
+               ).astype(np.float32)
+    offset, scale = rng.standard_normal(c), rng.uniform(0.01, 10, c) * rng.choice([-1, 1], c)
+    inv = rng.uniform(0.2, 5, n) if per_vertex else None
+    stacked = targets.astype(np.float64) / scale[:, None, None]
+    if inv is not None:
+        stacked = stacked / inv[None, :, None]
+    eig, shift = _unremapped(targets, offset, scale, inv)
+    np.testing.assert_array_equal(eig, stacked.astype(np.float32))
+    np.testing.assert_array_equal(shift, np.einsum("k,kvi->vi", offset, stacked))

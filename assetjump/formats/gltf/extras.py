@@ -111,9 +111,8 @@ def read_analysis(path: str | os.PathLike[str], *,
         if offset.shape != (c,) or scale.shape != (c,) or np.any(scale == 0):
             raise ReadError("extras.assetjump.weightRemap: need c offsets and non-zero scales",
                             p)
-        tp = geo.target_positions[first:first + c].astype(np.float64)
-        eig = tp / scale[:, None, None]
-        mean = geo.positions.astype(np.float64) - np.einsum("k,kvi->vi", offset, eig)
+        eig, shift = _unremapped(geo.target_positions[first:first + c], offset, scale)
+        mean = geo.positions.astype(np.float64) - shift
         acc = b.get("accessors", {})
         if not isinstance(acc, dict):
             raise ReadError("extras.assetjump.accessors: expected an object", p)
@@ -188,12 +187,11 @@ def read_analysis(path: str | os.PathLike[str], *,
         inv = data("normalScale", (n_pts,))  # per-vertex delta scale of the writer
         normal_offsets = None
         if (normal_mean is not None or inv is not None) and geo.target_normals is not None:
-            no = geo.target_normals[first:first + c].astype(np.float64) / scale[:, None, None]
-            if inv is not None:
-                if not (np.isfinite(inv).all() and np.all(inv > 0)):
-                    raise ReadError("extras.assetjump.accessors.normalScale: expected "
-                                    "positive finite values", p)
-                no = no / inv.astype(np.float64)[None, :, None]
+            if inv is not None and not (np.isfinite(inv).all() and np.all(inv > 0)):
+                raise ReadError("extras.assetjump.accessors.normalScale: expected "
+                                "positive finite values", p)
+            normal_offsets, nshift = _unremapped(geo.target_normals[first:first + c], offset,
+                                                 scale, inv)
             if normal_mean is None:
                 if geo.normals is None or inv is None:
                     raise ReadError("extras.assetjump: normal deltas without the mesh's "
@@ -201,8 +199,7 @@ def read_analysis(path: str | os.PathLike[str], *,
                 # compact files: the base NORMAL is unit(a) for a = mean + sum_k offset_k
                 # n_k and normalScale is 1 / |a| (writing._analysis_arrays)
                 a = geo.normals.astype(np.float64) / inv.astype(np.float64)[:, None]
-                normal_mean = (a - np.einsum("k,kvi->vi", offset, no)).astype(np.float32)
-            normal_offsets = no.astype(np.float32)
+                normal_mean = (a - nshift).astype(np.float32)
         jm = b["jumpMap"]
         data_ = array("jumpMap.data", np.float64)
         cols = array("jumpMap.indices", np.int64)
@@ -242,7 +239,7 @@ def read_analysis(path: str | os.PathLike[str], *,
                                     if isinstance(q.source.get("node"), int))}
 
         return Analysis(
-            mean=mean.astype(np.float32), eigenframes=eig.astype(np.float32), weights=weights,
+            mean=mean.astype(np.float32), eigenframes=eig, weights=weights,
             eigenvalues=np.asarray(b.get("eigenvalues", np.zeros(c)), np.float64),
             explained_variance=np.asarray(b.get("explainedVariance", np.zeros(c)), np.float64),
             velocity_mean=vmean, velocity_eigenframes=veig, velocity_weights=vw,
@@ -267,6 +264,45 @@ def read_analysis(path: str | os.PathLike[str], *,
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         raise ReadError(f"extras.assetjump: malformed analysis block ({type(exc).__name__}: "
                         f"{exc})", p) from None
+
+
+def _unremapped(targets: np.ndarray, offset: np.ndarray, scale: np.ndarray,
+                inv: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenframes from their remapped morph targets, and the shift the remap's offsets
+    put into the base.
+
+    Parameters
+    ----------
+    targets : ndarray of float32, shape (c, n, 3)
+    offset, scale : ndarray of float64, shape (c,)
+        ``extras.assetjump.weightRemap``.
+    inv : ndarray, shape (n,), optional
+        The per-vertex delta scale of normal targets (``normalScale``).
+
+    Returns
+    -------
+    eigenframes : ndarray of float32, shape (c, n, 3)
+        ``targets_k / scale_k (/ inv)`` computed in float64, rounded once.
+    shift : ndarray of float64, shape (n, 3)
+        ``sum_k offset_k F_k`` in float64, summed in k order (the floats of
+        ``np.einsum("k,kvi->vi", offset, F)``).
+
+    One eigenframe at a time: the float64 stack of all of them (7 MB for 24,000 points
+    and 12 components) cost more in fresh pages than the arithmetic.
+    """
+    c, n = targets.shape[:2]
+    out = np.empty((c, n, 3), np.float32)
+    shift = np.zeros((n, 3))
+    per_vertex = None if inv is None else inv.astype(np.float64)[:, None]
+    for k in range(c):
+        f = targets[k].astype(np.float64)
+        f /= scale[k]
+        if per_vertex is not None:
+            f /= per_vertex
+        out[k] = f
+        f *= offset[k]
+        shift += f
+    return out, shift
 
 
 def _analysis_geometry(doc: Document, node: dict[str, Any], block: dict[str, Any]
