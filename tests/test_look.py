@@ -410,6 +410,93 @@ def Xform "Root"
     assert img[32, 16][0] > 0.9 and img[32, 48][2] > 0.9
 
 
+def _look_fields(look: PartLook) -> tuple:
+    arrays = tuple(None if a is None else a.tobytes() for a in (look.base_color, look.uv,
+                                                                 look.colors))
+    texture = None if look.texture is None else (look.texture.name, look.texture.wrap_s,
+                                                 look.texture.wrap_t)
+    return (look.part, arrays, look.uv_per, look.colors_per, texture, look.alpha_mode,
+            look.alpha_cutoff, look.double_sided)
+
+
+def _mixed_parts(tmp_path: Path) -> Path:
+    """Three animated parts: textured (bound), displayColor (unbound), plain (unbound)."""
+    (tmp_path / "tex.png").write_bytes(png_bytes(red_over_blue(), tmp_path, "src.png"))
+    quad = usd_quad(tmp_path, "./tex.png").read_text()
+    plain = """
+    def Mesh "{name}" {{
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 1, 2, 3]
+        point3f[] points.timeSamples = {{
+            0: [(2, -1, 0), (4, -1, 0), (4, 1, 0), (2, 1, 0)],
+            2: [(2, -1, 1), (4, -1, 1), (4, 1, 1), (2, 1, 1)],
+        }}
+        {extra}
+    }}
+"""
+    extra = (plain.format(name="Coloured", extra='color3f[] primvars:displayColor = '
+                          '[(0, 1, 0)] (interpolation = "constant")\n        uniform bool '
+                          'doubleSided = 1')
+             + plain.format(name="Plain", extra="uniform bool doubleSided = 1"))
+    path = tmp_path / "mixed.usda"
+    path.write_text(quad.replace('    def Material "Mat"', extra + '    def Material "Mat"'))
+    return path
+
+
+def test_usd_looks_of_bound_and_unbound_parts(tmp_path):
+    from assetjump.formats.usd import look as usd_look
+    from assetjump.formats.usd.common import open_stage
+
+    path = _mixed_parts(tmp_path)
+    anim = aj.read(path)
+    assert [p.name for p in anim.parts] == ["Quad", "Coloured", "Plain"]
+    assert [p.material for p in anim.parts] == ["/Root/Mat", None, None]
+    textured, coloured, plain = anim.looks
+    assert textured.texture is not None and textured.uv_per == "corner"
+    np.testing.assert_array_equal(coloured.base_color, [0, 1, 0, 1])
+    assert coloured.double_sided and coloured.texture is None
+    # the default look, built only because the other parts have one; its sides kept
+    assert plain.double_sided and plain.texture is None and plain.colors is None
+    np.testing.assert_array_equal(plain.base_color, [1, 1, 1, 1])
+    # the reader's one binding query for all parts answers what a query per part would
+    stage = open_stage(path)
+    counts = anim.topology.face_vertex_counts
+    per_part = usd_look.part_looks(path, stage, anim.parts, counts)
+    assert [_look_fields(k) for k in per_part] == [_look_fields(k) for k in anim.looks]
+    # a part the reader found unbound is not looked up again, one it found bound is used
+    unbound = tuple(dataclasses.replace(p, material=None) for p in anim.parts)
+    looks = usd_look.part_looks(path, stage, unbound, counts, materials_resolved=True)
+    assert looks[0].texture is None and looks[1].texture is None
+    assert usd_look.part_looks(path, stage, unbound, counts)[0].texture is not None
+
+
+def test_usd_parts_without_any_look_have_no_looks(tmp_path):
+    from assetjump.formats.usd import look as usd_look
+    from assetjump.formats.usd.common import open_stage
+
+    path = _mixed_parts(tmp_path)
+    anim = aj.read(path, mesh="/Root/Plain")
+    assert anim.looks == ()
+    stage = open_stage(path)
+    assert usd_look.part_looks(path, stage, anim.parts, anim.topology.face_vertex_counts,
+                               materials_resolved=True) == ()
+
+
+@pytest.mark.parametrize("name", ["RiggedFigure.usdz", "InterpolationTest.usdz",
+                                  "openusd/lbs.usda", "openusd/blendshapesWithNormals.usda"])
+def test_usd_reader_bindings_give_the_looks_of_per_part_queries(name):
+    from conftest import data_file
+
+    from assetjump.formats.usd import look as usd_look
+    from assetjump.formats.usd.common import open_stage
+
+    path = data_file("usd", *name.split("/"))
+    anim = aj.read(path)
+    per_part = usd_look.part_looks(path, open_stage(path), anim.parts,
+                                   anim.topology.face_vertex_counts)
+    assert [_look_fields(k) for k in per_part] == [_look_fields(k) for k in anim.looks]
+
+
 def test_gltf_broken_material_costs_the_look_not_the_read(tmp_path):
     import logging
 

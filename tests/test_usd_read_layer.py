@@ -194,6 +194,23 @@ def test_codes_between_samples_take_usd(tmp_path: Path, taken: Taken) -> None:
     assert taken() == {"/Asset/A": True, "/Asset/B": False, "/Asset/C": True}
 
 
+@pytest.mark.parametrize("block_bytes", [64 << 20, 1])
+def test_as_many_samples_as_codes_but_one_code_between_takes_usd(
+        tmp_path: Path, taken: Taken, block_bytes: int,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # enough samples to pass the count check, but code 7 lies between two of them: the
+    # map lookup misses there and the part is handed to USD, which interpolates. With
+    # one-frame blocks the miss comes after frames already read from the layer.
+    monkeypatch.setattr(reading, "_BLOCK_BYTES", block_bytes)
+    stage = _new(tmp_path / "a.usdc", 0, 8)
+    _mesh(stage, "/Asset/A", 30, range(9))
+    _mesh(stage, "/Asset/B", 30, (0, 1, 2, 3, 4, 5, 6, 7.5, 8))
+    stage.GetRootLayer().Save()
+    anim = _check(tmp_path / "a.usdc", 2, 9)
+    assert taken() == {"/Asset/A": True, "/Asset/B": False}
+    _same(anim, _via_usd(monkeypatch, tmp_path / "a.usdc"))
+
+
 def test_a_blocked_sample_is_reported_as_before(tmp_path: Path, taken: Taken,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     from pxr import Sdf

@@ -20,6 +20,11 @@ from typing import Any
 
 import numpy as np
 
+# pxr at module level: this module is imported only for USD reads (which need it anyway),
+# and ``from pxr import X`` inside a function costs 4.4 us a call (measured, usd-core
+# 26.11), paid ~5 times by every part of a many-part asset
+from pxr import Tf, Usd, UsdGeom, UsdShade
+
 from ...animation import Part
 from ...errors import ReadError
 from ...look import PartLook, Scenery, StaticMeshes, Texture
@@ -34,8 +39,6 @@ _WRAP = {"repeat": "repeat", "mirror": "mirror", "clamp": "clamp", "black": "cla
 
 
 def _earliest(attr: Any) -> Any:
-    from pxr import Usd
-
     return attr.Get(Usd.TimeCode.EarliestTime()) if attr and attr.HasValue() else None
 
 
@@ -87,13 +90,9 @@ def _layer_folder(attr: Any) -> Path | None:
 
 def _primvar(prim: Any, name: str) -> tuple[np.ndarray, str] | None:
     """A primvar's flattened values (float64, (n, k)) and interpolation, or None."""
-    from pxr import UsdGeom
-
     pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
     if not pv or not pv.HasValue():
         return None
-    from pxr import Usd
-
     values = pv.ComputeFlattened(Usd.TimeCode.EarliestTime())
     if values is None:
         return None
@@ -121,8 +120,6 @@ def _spread(values: np.ndarray, interp: str, counts: np.ndarray, n_points: int,
 
 def _connected(inp: Any) -> tuple[Any, str] | None:
     """(source shader, output name) an input is connected to, following node graphs."""
-    from pxr import UsdShade
-
     if not inp:
         return None
     found = inp.GetConnectedSources()[0] if hasattr(inp, "GetConnectedSources") else []
@@ -143,13 +140,13 @@ def _shader_id(shader: Any) -> str:
     return str(value) if value else ""
 
 
-def _surface(prim: Any, bound: str | None) -> Any | None:
+def _surface(prim: Any, bound: str | None, resolved: bool = False) -> Any | None:
     """The UsdPreviewSurface of ``prim``'s bound material; ``bound`` is the material path
-    the reader already resolved for a part (``Part.material``), computed here otherwise."""
-    from pxr import UsdShade
-
+    the reader already resolved for a part (``Part.material``), computed here otherwise
+    (``resolved``: the reader resolved every part on this stage, so None means unbound)."""
     material = UsdShade.Material(prim.GetStage().GetPrimAtPath(bound)) if bound else None
-    if not material:
+    if not material and (bound or not resolved):
+        # ~30 us a prim: what a many-part read's batch query already answered
         material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
     if not material:
         return None
@@ -160,7 +157,8 @@ def _surface(prim: Any, bound: str | None) -> Any | None:
 
 
 def part_looks(path: Path, stage: Any, parts: Sequence[Part],
-               face_vertex_counts: np.ndarray) -> tuple[PartLook, ...]:
+               face_vertex_counts: np.ndarray, *,
+               materials_resolved: bool = False) -> tuple[PartLook, ...]:
     """The look of every part of a USD read.
 
     Parameters
@@ -173,6 +171,10 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
         ``source["prim"]`` prim paths, point and face ranges of the read animation.
     face_vertex_counts : ndarray of int32, shape (n_faces,)
         The read animation's faces (the parts index into them).
+    materials_resolved : bool, optional
+        True when every part's ``material`` is the binding computed on ``stage`` for all
+        purposes (None: unbound), as :func:`.reading.read` resolves it for all parts in
+        one query; False (default) computes the binding of parts without one again.
 
     Returns
     -------
@@ -184,35 +186,38 @@ def part_looks(path: Path, stage: Any, parts: Sequence[Part],
     gets the default look. Textures are decoded when first drawn (an unreadable one then
     raises :class:`ReadError`).
     """
-    from pxr import Tf
-
     files: dict[str, _TextureFile] = {}
-    looks, meaningful = [], False
+    # None for a part with the default look: built only when another part has a look
+    # (a PartLook costs 12 us, and without any look none is kept)
+    looks: list[PartLook | None] = []
+    sides: list[bool] = []
     for part in parts:
         prim = stage.GetPrimAtPath(str(part.source.get("prim", "")))
-        counts = np.asarray(face_vertex_counts[part.face_start:part.face_stop], np.int64)
         if not prim:
-            looks.append(PartLook(part.name))
+            looks.append(None)
+            sides.append(False)
             continue
         # read before the material: a part that loses its material keeps its sides
         sided = _double_sided(prim)
+        sides.append(sided)
         try:
-            look, has_any = _part_look(path, prim, part, counts, files, sided)
+            look = _part_look(path, prim, part, face_vertex_counts, files, sided,
+                              materials_resolved)
         except (Tf.ErrorException, ReadError) as exc:
             # the geometry is sound: a broken material costs the part its look, not the read
             reason = exc.message if isinstance(exc, ReadError) else " ".join(str(exc).split())
             log.warning("%s: %s: %s; drawn without its material", path, prim.GetPath(),
                         reason[:200])
-            look, has_any = PartLook(part.name, double_sided=sided), False
+            look = None
         looks.append(look)
-        meaningful |= has_any
-    return tuple(looks) if meaningful else ()
+    if not any(look is not None for look in looks):
+        return ()
+    return tuple(look if look is not None else PartLook(part.name, double_sided=sided)
+                 for look, part, sided in zip(looks, parts, sides))
 
 
 def _double_sided(prim: Any) -> bool:
     """The gprim's ``doubleSided`` (USD's default: single-sided, back faces culled)."""
-    from pxr import Tf, UsdGeom
-
     gprim = UsdGeom.Gprim(prim)
     try:
         return bool(gprim.GetDoubleSidedAttr().Get()) if gprim else False
@@ -253,17 +258,22 @@ def _display_color(path: Path, prim: Any, part: Part, counts: np.ndarray, found:
     return factor, None if colors is None else colors.astype(np.float32), per
 
 
-def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
-               files: dict[str, _TextureFile], double_sided: bool) -> tuple[PartLook, bool]:
+def _part_look(path: Path, prim: Any, part: Part, face_vertex_counts: np.ndarray,
+               files: dict[str, _TextureFile], double_sided: bool,
+               resolved: bool = False) -> PartLook | None:
+    """The look of one part, or None when it has neither a UsdPreviewSurface nor a
+    ``displayColor`` (the default look)."""
     where = str(prim.GetPath())
-    shader = _surface(prim, part.material if isinstance(part.material, str) else None)
+    shader = _surface(prim, part.material if isinstance(part.material, str) else None,
+                      resolved)
+    found = _primvar(prim, "displayColor") if shader is None else None
+    if shader is None and found is None:
+        return None
+    counts = np.asarray(face_vertex_counts[part.face_start:part.face_stop], np.int64)
     if shader is None:
-        found = _primvar(prim, "displayColor")
-        if found is None:
-            return PartLook(part.name, double_sided=double_sided), False
         factor, colors, per = _display_color(path, prim, part, counts, found)
         return PartLook(part.name, factor, colors=colors, colors_per=per,
-                        double_sided=double_sided), True
+                        double_sided=double_sided)
     factor = np.ones(4, np.float32)
     factor[:3] = 0.18  # UsdPreviewSurface's diffuseColor fallback
     texture = uv = colors = None
@@ -302,7 +312,7 @@ def _part_look(path: Path, prim: Any, part: Part, counts: np.ndarray,
     elif factor[3] < 1 or opacity_src is not None:
         mode = "BLEND"
     return PartLook(part.name, factor, uv, uv_per, colors, colors_per, texture, mode,
-                    cutoff, double_sided), True
+                    cutoff, double_sided)
 
 
 def _uv_texture(path: Path, prim: Any, part: Part, counts: np.ndarray, node: Any,
@@ -379,8 +389,6 @@ def scenery(path: Path, scope: str | None, skip: Collection[str], time_code: flo
     skip = frozenset(skip)
 
     def load() -> StaticMeshes | None:
-        from pxr import Tf, Usd, UsdGeom
-
         from .common import open_stage
         from .reading import _candidates, _part_names, _scope, _topology
 

@@ -369,7 +369,9 @@ def _fetchers(parts: Sequence[tuple[Any, str]], tc: np.ndarray, sizes: list[int]
 
     Parts whose resolution is trivial (:func:`layer_samples`) read their layer: one map of
     all samples (while within ``_MAP_BYTES``), else ``Sdf.Layer.QueryTimeSample`` per code
-    (0.8 us); the others USD's ``Get``.
+    (0.8 us); the others USD's ``Get``. A map's function raises ``KeyError`` at a code the
+    layer has no sample at (the caller hands that part to USD, which interpolates): the
+    lookups are the check, not a comparison of every map's keys (12 us a part).
     """
     budget = _MAP_BYTES
     times = set(tc.tolist())
@@ -381,11 +383,9 @@ def _fetchers(parts: Sequence[tuple[Any, str]], tc: np.ndarray, sizes: list[int]
         if found is not None:
             spec, count = found
             if 12 * n * count <= budget:
-                samples = spec.GetInfo("timeSamples")
-                if samples.keys() >= times:
-                    budget -= 12 * n * count
-                    get = samples.__getitem__
-                    fetch = lambda block, get=get: list(map(get, block))  # noqa: E731
+                budget -= 12 * n * count
+                get = spec.GetInfo("timeSamples").__getitem__
+                fetch = lambda block, get=get: list(map(get, block))  # noqa: E731
             elif set(spec.layer.ListTimeSamplesForPath(spec.path)) >= times:
                 query, where = spec.layer.QueryTimeSample, spec.path
                 fetch = lambda block, q=query, w=where: [q(w, t) for t in block]  # noqa: E731
@@ -420,10 +420,14 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
         cols = []
         for k, (n, (attr, prim_path)) in enumerate(zip(sizes, parts)):
             get, direct = fetch[k]
-            col = get(block)
-            if direct and set(map(type, col)) != vec3f:
+            try:
+                col = get(block)
+            except KeyError:  # a code between the layer's samples: USD interpolates
+                col = None
+            if direct and (col is None or set(map(type, col)) != vec3f):
                 # not the type USD would return as it is (an array edit, a block, a
-                # point3d sample): USD resolves this part from here on
+                # point3d sample), or no sample at a code: USD resolves this part from
+                # here on
                 fetch[k] = get, _ = _usd_fetch(attr), False
                 col = get(block)
             arrays = list(map(asarray, col))
@@ -488,8 +492,15 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
     return out, str(interp)
 
 
-def _matrices(prim: Any, tc: np.ndarray) -> np.ndarray:
-    """Local-to-world matrices of ``prim`` at every time code, float64 (n_frames, 4, 4)."""
+def _matrices(prim: Any, tc: np.ndarray, first: Any = None) -> np.ndarray:
+    """Local-to-world matrices of ``prim`` at every time code, float64 (n_frames, 4, 4).
+
+    ``first``: an ``UsdGeom.XformCache`` at ``tc[0]`` shared by the parts of one read, for
+    a single time code (a cache of its own costs a part 13 us, and siblings share their
+    ancestors' transforms).
+    """
+    if first is not None and tc.size == 1:
+        return np.array(first.GetLocalToWorldTransform(prim), np.float64)[None]
     cache = UsdGeom.XformCache(float(tc[0]))
     out = np.empty((tc.size, 4, 4), np.float64)
     for i, t in enumerate(tc):
@@ -564,7 +575,7 @@ class _PartData:
     """One mesh prim sampled at the animation's time codes (local space)."""
 
     def __init__(self, path: Path, prim: Any, skinned: bool, tc: np.ndarray,
-                 out: np.ndarray, seen: dict[Any, bool]) -> None:
+                 out: np.ndarray, seen: dict[Any, bool], first: Any = None) -> None:
         geom = UsdGeom.Mesh(prim)
         self.prim = prim
         self.prim_path = str(prim.GetPath())
@@ -591,7 +602,7 @@ class _PartData:
             self.normals, self.normals_kind = None, "non-finite (ignored)"
         # "might vary" includes constant samples (UsdSkel bakes a rigid binding into xform
         # ops of the same value at every code): only real motion makes world space
-        self.mats = _matrices(prim, tc if _xform_varies(prim, seen) else tc[:1])
+        self.mats = _matrices(prim, tc if _xform_varies(prim, seen) else tc[:1], first)
         self.varies = bool(self.mats.shape[0] > 1 and not np.allclose(
             self.mats, self.mats[:1], rtol=0, atol=1e-9))
         if not self.varies:
@@ -647,9 +658,10 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         offsets = np.cumsum([0] + sizes)
         points = np.empty((tc.size, int(offsets[-1]), 3), np.float32)
         seen: dict[Any, bool] = {}  # after the bakes: they may author xform ops
+        first = UsdGeom.XformCache(float(tc[0]))
         with diagnostics(str(path)):
             data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]],
-                              seen) for i, (p, skinned) in enumerate(prims)]
+                              seen, first) for i, (p, skinned) in enumerate(prims)]
             _sample_points(path, [(UsdGeom.Mesh(p).GetPointsAttr(), d.prim_path)
                                   for (p, _), d in zip(prims, data)], tc, points, offsets)
             materials = _bound_materials([d.prim for d in data])
@@ -719,7 +731,8 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         anim = Animation(points, counts, indices, times=times, frame_rate=tcps,
                          normals=normals, clips=_clips_of(aj_root, tc.size),
                          name=name, metadata=metadata, parts=parts,
-                         looks=part_looks(path, stage, parts, counts),
+                         looks=part_looks(path, stage, parts, counts,
+                                          materials_resolved=True),
                          scenery=scenery(path, root, {d.prim_path for d in data},
                                          float(tc[0]), None if world else m0))
     except AnimationError as exc:
