@@ -422,12 +422,12 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
             get, direct = fetch[k]
             try:
                 col = get(block)
-            except KeyError:  # a code between the layer's samples: USD interpolates
-                col = None
-            if direct and (col is None or set(map(type, col)) != vec3f):
                 # not the type USD would return as it is (an array edit, a block, a
-                # point3d sample), or no sample at a code: USD resolves this part from
-                # here on
+                # point3d sample): USD resolves this part from here on
+                switch = direct and set(map(type, col)) != vec3f
+            except KeyError:  # a code between the layer's samples: USD interpolates
+                switch = True
+            if switch:
                 fetch[k] = get, _ = _usd_fetch(attr), False
                 col = get(block)
             arrays = list(map(asarray, col))
