@@ -28,7 +28,12 @@ import's 1.6 at load 1 read as 1.25 at load 5).
    mesh (one part) in the same layout; and both against bare ``attr.Get`` loops over the
    same meshes, which shows USD's own cost of ten meshes (a ``Get`` per mesh and sample).
    Target: 10 parts cost no more than 1 part of the same points, ratio <= 1.2; assetjump's
-   cost over the bare loops is printed for both.
+   cost over the bare loops is printed for both. A third row times the floor of any
+   reader that takes one Python object per mesh and time code from usd-core: one
+   ``GetInfo("timeSamples")`` map per mesh, a dict lookup and ``np.asarray`` per sample,
+   one ``np.concatenate`` into the joint array (no check of any kind); its ratio is what
+   ten meshes cost before assetjump does anything, and assetjump's milliseconds over it
+   are printed for 10 parts and for 1.
 5. whole asset, export over the source: the analysis of each and a 2,000-frame sequence
    (``bake="points"`` and ``"weights"``) written as layers over their sources, 10 parts
    against 1 part. Target: ratio <= 1.2.
@@ -152,6 +157,27 @@ def bare_read_all(path: Path) -> np.ndarray:
     return out
 
 
+def floor_read_all(path: Path) -> np.ndarray:
+    """The minimal multi-mesh read: every mesh's samples straight from its one layer spec
+    (``GetInfo("timeSamples")``), ``np.asarray`` views concatenated once, frame-major."""
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(path))
+    layer = stage.GetRootLayer()
+    specs = [layer.GetAttributeAtPath(UsdGeom.Mesh(p).GetPointsAttr().GetPath())
+             for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+    times = [float(t) for t in range(int(stage.GetStartTimeCode()),
+                                     int(stage.GetEndTimeCode()) + 1)]
+    maps = [s.GetInfo("timeSamples") for s in specs]
+    cols = [[np.asarray(m[t]) for t in times] for m in maps]
+    out = np.empty((len(times), sum(c[0].shape[0] for c in cols), 3), np.float32)
+    np.concatenate([v for row in zip(*cols) for v in row], axis=0, out=out.reshape(-1, 3))
+    # the views of the layer's memory go before the stage: a usdc layer closed under
+    # live zero-copy arrays copies them out first (measured ~100 ms for these 72 MB)
+    del cols, maps
+    return out
+
+
 def bare_read(path: Path) -> np.ndarray:
     from pxr import Usd, UsdGeom
 
@@ -254,6 +280,13 @@ def main() -> None:
               f"meshes); "
               f"assetjump over bare: 10 parts {tm / tbm:.2f}, 1 part {ts / tbs:.2f}, "
               f"ratio {(tm / tbm) / (ts / tbs):.2f}")
+        tfm, tfs = interleaved(lambda: floor_read_all(multi), lambda: floor_read_all(single),
+                               args.repeat)
+        assert np.array_equal(floor_read_all(multi), am.points)
+        print(f"whole asset import  the floor (a GetInfo('timeSamples') map a mesh, "
+              f"np.asarray a sample, one concatenate, no checks): 10 meshes {tfm:.3f} s, "
+              f"1 mesh {tfs:.3f} s, ratio {tfm / tfs:.2f} ({med()}); assetjump over the "
+              f"floor: 10 parts +{(tm - tfm) * 1e3:.1f} ms, 1 part +{(ts - tfs) * 1e3:.1f} ms")
         an_m = aj.analyze(am.subset(np.arange(0, frames, 3)), n_components=10,
                           n_velocity_components=5)
         an_1 = aj.analyze(a1.subset(np.arange(0, frames, 3)), n_components=10,
