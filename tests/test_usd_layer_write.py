@@ -244,3 +244,59 @@ def test_apply_schema_lists_the_schema_as_usd_does(existing):
             layering.apply_schema(spec, "SkelBindingAPI")
         ops.append(spec.GetInfo("apiSchemas"))
     assert ops[0] == ops[1], ops
+
+
+@pytest.mark.parametrize("existing", [None, "explicit", "prepended"])
+@pytest.mark.parametrize("targets", [[], ["/T/A"], ["/T/A", "/T/B"]])
+def test_set_targets_authors_what_usd_set_targets_authors(existing, targets):
+    """The Sdf-level set_targets leaves the relationship USD's SetTargets leaves, for a
+    new relationship (``new=True``: no lookup, and explicit items set without clearing
+    first unless there are none) and for one already in the layer (explicit or not)."""
+    from pxr import Sdf, Usd
+
+    from assetjump.formats.usd import layering
+
+    paths = [Sdf.Path(t) for t in targets]
+    texts = []
+    for k in range(3):
+        stage = Usd.Stage.CreateInMemory()
+        prim = stage.DefinePrim("/A")
+        layer = stage.GetRootLayer()
+        if existing is not None:
+            rel = prim.CreateRelationship("r", False)
+            if existing == "explicit":
+                rel.SetTargets([Sdf.Path("/T/Old")])
+            else:
+                rel.AddTarget("/T/Old", Usd.ListPositionFrontOfPrependList)
+        spec = layer.GetPrimAtPath("/A")
+        if k == 0:
+            prim.CreateRelationship("r", False).SetTargets(paths)
+        else:
+            layering.set_targets(spec, "r", paths, new=(k == 2 and existing is None))
+        texts.append(layer.ExportToString())
+    assert texts[0] == texts[1] == texts[2], texts
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_a_new_rigid_binding_is_the_same_bytes_as_a_looked_up_one(tmp_path: Path,
+                                                                  suffix: str) -> None:
+    # the layered writer binds its just-made overrides with new=True (no lookups)
+    from pxr import Sdf, UsdGeom
+
+    from assetjump.formats.usd import layering
+
+    written = []
+    for k, (layer, stage) in enumerate(_stages(suffix)):
+        root = UsdGeom.Xform.Define(stage, "/Asset")
+        skel = layering.skeleton(stage, root.GetPath(), ["a"], None, np.arange(3.0))
+        prims = [stage.OverridePrim(f"/Asset/Part{i}") for i in range(3)]
+        with Sdf.ChangeBlock():
+            for prim in prims:
+                spec = layering.bind_rigidly(prim, skel, new=k == 1)
+                layering.set_targets(spec, "skel:blendShapeTargets", [], new=k == 1)
+                layering.set_targets(spec, "skel:blendShapeTargets",
+                                     [spec.path.AppendChild("bs")])
+        out = tmp_path / f"{k}{suffix}"
+        assert layer.Export(str(out))
+        written.append(out.read_bytes())
+    assert written[0] == written[1]

@@ -189,11 +189,12 @@ def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = Fals
     """The attribute spec ``name`` of ``prim_spec``, created as ``UsdPrim.CreateAttribute``
     creates a schema attribute (not custom) when the layer has none (``new``: the prim
     spec was just created, there is none)."""
-    spec = None if new else prim_spec.attributes.get(name)
+    # the layer's lookup by path: 1.3 us less than the spec's ``attributes`` proxy
+    path = prim_spec.path.AppendProperty(name)
+    layer = prim_spec.layer
+    spec = None if new else layer.GetAttributeAtPath(path)
     if spec is None:
         # half the cost of the Sdf.AttributeSpec constructor; the same spec
-        path = prim_spec.path.AppendProperty(name)
-        layer = prim_spec.layer
         Sdf.JustCreatePrimAttributeInLayer(
             layer, path, type_name,
             Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying, False)
@@ -201,23 +202,34 @@ def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = Fals
     return spec
 
 
-def set_targets(prim_spec: Any, name: str, targets: list[Any]) -> None:
-    """``UsdPrim.CreateRelationship(name).SetTargets(targets)`` at the Sdf level."""
-    spec = prim_spec.relationships.get(name)
+def set_targets(prim_spec: Any, name: str, targets: list[Any], *, new: bool = False) -> None:
+    """``UsdPrim.CreateRelationship(name).SetTargets(targets)`` at the Sdf level (``new``:
+    the layer has no such relationship yet)."""
+    spec = None if new else prim_spec.layer.GetRelationshipAtPath(
+        prim_spec.path.AppendProperty(name))
     if spec is None:
         spec = Sdf.RelationshipSpec(prim_spec, name, False)
-    spec.targetPathList.ClearEditsAndMakeExplicit()
-    spec.targetPathList.explicitItems = targets
+        if targets:
+            # explicit items make a new spec's list op explicit: the same field as
+            # clearing it first (5-8 us through the list editor); an empty list does not
+            spec.targetPathList.explicitItems = targets
+            return
+    editor = spec.targetPathList
+    if not (editor.isExplicit and targets):
+        editor.ClearEditsAndMakeExplicit()
+    editor.explicitItems = targets
 
 
 def apply_schema(prim_spec: Any, schema: str) -> None:
     """``UsdPrim.ApplyAPI``: ``schema`` added to the spec's apiSchemas unless listed
     (appended to an explicit list, as USD does; prepended otherwise)."""
-    op = prim_spec.GetInfo("apiSchemas") if prim_spec.HasInfo("apiSchemas") else None
-    if op is not None and schema in (*op.explicitItems, *op.prependedItems,
+    if not prim_spec.HasInfo("apiSchemas"):
+        prim_spec.SetInfo("apiSchemas", _prepended(schema))
+        return
+    op = prim_spec.GetInfo("apiSchemas")
+    if schema in (*op.explicitItems, *op.prependedItems,
                                      *op.appendedItems, *op.addedItems):
         return
-    op = op if op is not None else Sdf.TokenListOp()
     if op.isExplicit:
         op.explicitItems = [*op.explicitItems, schema]
     else:
@@ -225,16 +237,26 @@ def apply_schema(prim_spec: Any, schema: str) -> None:
     prim_spec.SetInfo("apiSchemas", op)
 
 
-def bind_rigidly(prim: Any, skel: Any) -> Any:
+@functools.cache
+def _prepended(schema: str) -> Any:
+    """The apiSchemas list op prepending ``schema`` (built once; SetInfo copies it)."""
+    op = Sdf.TokenListOp()
+    op.prependedItems = [schema]
+    return op
+
+
+def bind_rigidly(prim: Any, skel: Any, *, new: bool = False) -> Any:
     """Bind a mesh prim to the one joint of :func:`skeleton` with weight 1 (a
     blend-shape-only mesh may draw wrongly in usdview without a skeleton binding).
 
-    Returns the prim's spec in the edit layer.
+    ``new``: the edit layer has no binding properties on the prim yet. Returns the prim's
+    spec in the edit layer.
     """
     with Sdf.ChangeBlock():
-        spec = Sdf.CreatePrimInLayer(prim.GetStage().GetEditTarget().GetLayer(),
-                                     prim.GetPath())
-        bind_spec(spec, skel.GetPath())
+        layer, path = prim.GetStage().GetEditTarget().GetLayer(), prim.GetPath()
+        # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
+        spec = layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
+        bind_spec(spec, skel.GetPath(), new=new)
     return spec
 
 
@@ -248,17 +270,18 @@ def _rigid_binding() -> tuple[tuple[str, Any, Any], ...]:
             ("primvars:skel:geomBindTransform", names.Matrix4d, Gf.Matrix4d(1)))
 
 
-def bind_spec(spec: Any, skel_path: Any) -> None:
-    """:func:`bind_rigidly` on a prim spec of the edit layer."""
+def bind_spec(spec: Any, skel_path: Any, *, new: bool = False) -> None:
+    """:func:`bind_rigidly` on a prim spec of the edit layer (``new``: none of the
+    binding's properties is in the layer yet)."""
     apply_schema(spec, "SkelBindingAPI")
-    set_targets(spec, "skel:skeleton", [skel_path])
+    set_targets(spec, "skel:skeleton", [skel_path], new=new)
     *primvars, (gb, gb_type, gb_value) = _rigid_binding()
     for name, type_name, value in primvars:
-        a = attr_spec(spec, name, type_name)
+        a = attr_spec(spec, name, type_name, new=new)
         a.SetInfo("interpolation", "constant")
         a.SetInfo("elementSize", 1)
         a.default = value
-    attr_spec(spec, gb, gb_type).default = gb_value
+    attr_spec(spec, gb, gb_type, new=new).default = gb_value
 
 
 def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -392,11 +415,12 @@ def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
         _block(prim, "primvars:normals", authored)
         _block(prim, "normals", authored)
     if skel is not None:
-        spec = bind_rigidly(prim, skel)
+        # the override was made just above: only blocks are in the layer, none of these
+        spec = bind_rigidly(prim, skel, new=True)
         prim = stage.GetPrimAtPath(mesh_path)
         for name in ("skel:joints", "skel:skinningMethod", "skel:blendShapes"):
             _block(prim, name, authored)
-        set_targets(spec, "skel:blendShapeTargets", [])
+        set_targets(spec, "skel:blendShapeTargets", [], new=True)
     return mesh
 
 

@@ -399,7 +399,9 @@ class _Shapes:
         from_numpy = Vt.Vec3fArray.FromNumpy
         blo, bhi = self.lo_points[a:b].min(axis=0), self.hi_points[a:b].max(axis=0)
         with Sdf.ChangeBlock():
-            spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), mesh.GetPath())
+            layer, path = stage.GetEditTarget().GetLayer(), mesh.GetPath()
+            # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
+            spec = layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
             _layering.attr_spec(spec, "points", names.Point3fArray).default = from_numpy(
                 np.ascontiguousarray(self.rest[a:b]))
             if self.nrest is not None:
@@ -411,16 +413,21 @@ class _Shapes:
             _layering.attr_spec(spec, "skel:blendShapes", names.TokenArray,
                                 uniform=True).default = Vt.TokenArray(self.names)
             targets = []
+            # attr_spec(new=True) inlined: the blend shapes are most of a part's specs
+            just_create, get_attr = Sdf.JustCreatePrimAttributeInLayer, layer.GetAttributeAtPath
+            vec3f, uniform = names.Vector3fArray, Sdf.VariabilityUniform
             for k, name in enumerate(self.names):
                 bs = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef, "BlendShape")
-                _layering.attr_spec(bs, "offsets", names.Vector3fArray, uniform=True,
-                                    new=True).default = from_numpy(
-                    np.ascontiguousarray(self.offsets[k, a:b]))
+                bs_path = bs.path
+                where = bs_path.AppendProperty("offsets")
+                just_create(layer, where, vec3f, uniform, False)
+                get_attr(where).default = from_numpy(np.ascontiguousarray(self.offsets[k, a:b]))
                 if self.noffsets is not None:
-                    _layering.attr_spec(bs, "normalOffsets", names.Vector3fArray,
-                                        uniform=True, new=True).default = from_numpy(
+                    where = bs_path.AppendProperty("normalOffsets")
+                    just_create(layer, where, vec3f, uniform, False)
+                    get_attr(where).default = from_numpy(
                         np.ascontiguousarray(self.noffsets[k, a:b]))
-                targets.append(bs.path)
+                targets.append(bs_path)
             _layering.set_targets(spec, "skel:blendShapeTargets", targets)
 
 
