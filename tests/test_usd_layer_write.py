@@ -300,3 +300,41 @@ def test_a_new_rigid_binding_is_the_same_bytes_as_a_looked_up_one(tmp_path: Path
         assert layer.Export(str(out))
         written.append(out.read_bytes())
     assert written[0] == written[1]
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+@pytest.mark.parametrize("source", ["parts", "openusd/lbs.usda", "RiggedFigure.usdz",
+                                    "openusd/blendshapes.usda"])
+def test_blend_shapes_made_after_the_stage_closes_are_the_same_bytes(
+        tmp_path: Path, suffix: str, source: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # over a source the part meshes' blend shape prims are created once the output stage
+    # is closed (Written.later); created at once, inside the change block, they are the
+    # same file
+    from conftest import data_file
+
+    import assetjump as aj
+    from assetjump.formats.usd import writing
+
+    src = (_source(tmp_path / "src.usdc", 4, 80, 10) if source == "parts"
+           else data_file("usd", *source.split("/")))
+    anim = aj.read(src)
+    an = aj.analyze(anim, n_components=min(4, anim.n_frames - 2), n_velocity_components=2)
+    seq = aj.generate(an, n_frames=15, seed=2)
+    made = []
+    orig = writing._Shapes.author
+
+    def at_once(self, stage, mesh, a, b, prefix="", later=None):  # type: ignore[no-untyped-def]
+        made.append(later is not None)
+        orig(self, stage, mesh, a, b, prefix, None)
+
+    outs = []
+    for k in range(2):
+        with monkeypatch.context() as m:
+            if k == 1:
+                m.setattr(writing._Shapes, "author", at_once)
+            aj.write(an, tmp_path / f"an{k}{suffix}")
+            aj.write(seq, tmp_path / f"w{k}{suffix}")
+        outs.append(((tmp_path / f"an{k}{suffix}").read_bytes(),
+                     (tmp_path / f"w{k}{suffix}").read_bytes()))
+    assert made and all(made)  # the writer did hand over a list of later work
+    assert outs[0] == outs[1]

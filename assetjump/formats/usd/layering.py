@@ -437,12 +437,20 @@ def _rel(target: Path, start: Path) -> str:
 
 @dataclass
 class Written:
-    """What :func:`layer_over` hands to the caller's ``author`` function."""
+    """What :func:`layer_over` hands to the caller's ``author`` function.
+
+    ``later``: where ``author`` may leave functions of the layer that create new prim
+    specs (the part meshes' blend shapes), run once the stage is closed, so USD does not
+    compose prims nothing reads again (measured ~19 us a new prim when the change block
+    ends); None when the stage needs them (a flattened or packaged output), then
+    ``author`` creates them at once.
+    """
 
     stage: Any
     root: Any
     skeleton: Any | None
     meshes: list[Any]
+    later: list[Callable[[Any], None]] | None = None
 
 
 def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
@@ -485,10 +493,11 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
             # edits (a resync per mesh and its new children) is the per-part cost of a
             # many-part asset; inside it only properties are authored, and the stage is
             # read only where the source composes it (nothing new is defined)
+            later: list[Callable[[Any], None]] | None = None if package or flatten else []
             with Sdf.ChangeBlock():
                 meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
                           for m, b in zip(src.meshes, bind)]
-                author(Written(stage, root, skel, meshes))
+                author(Written(stage, root, skel, meshes, later))
             if package or flatten:
                 # one spec per property after flattening, so a re-declared type is clean
                 # (over a sublayer it would clash with the source's spec instead)
@@ -501,6 +510,11 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                 # (measured: "Could not load sublayer" warnings and a recomposition per
                 # write, or another file of that name loaded)
                 del stage, root, skel, meshes
+                # the same specs with the same fields in the same order (a part mesh's
+                # children are the last of its fields either way): outputs byte-identical
+                with Sdf.ChangeBlock():
+                    for make in later or ():
+                        make(layer)
                 layer.subLayerPaths[0] = _rel(src.path.resolve(), out_dir)
                 if not layer.Export(str(path)):
                     raise WriteError("USD could not write the layer", path)

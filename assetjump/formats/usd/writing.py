@@ -389,11 +389,14 @@ class _Shapes:
         # once for all points: ~12 numpy calls a part mesh otherwise (25 us each)
         self.lo_points, self.hi_points = _point_bounds(self.rest64, self.offsets, self.wmax)
 
-    def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "") -> None:
+    def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "",
+               later: list[Any] | None = None) -> None:
         """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``.
 
         Authored at the Sdf level (what the schema calls would author, in their order):
-        the per-part cost of a many-part asset, 12 blend shapes a part.
+        the per-part cost of a many-part asset, 12 blend shapes a part. ``later``: the
+        blend shape prims are left there as a function of the layer (see
+        :class:`.layering.Written`) instead of created now.
         """
         names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
@@ -412,13 +415,29 @@ class _Shapes:
             _layering.apply_schema(spec, "SkelBindingAPI")
             _layering.attr_spec(spec, "skel:blendShapes", names.TokenArray,
                                 uniform=True).default = Vt.TokenArray(self.names)
-            targets = []
-            # attr_spec(new=True) inlined: the blend shapes are most of a part's specs
-            just_create, get_attr = Sdf.JustCreatePrimAttributeInLayer, layer.GetAttributeAtPath
-            vec3f, uniform = names.Vector3fArray, Sdf.VariabilityUniform
+            targets = [path.AppendChild(prefix + name) for name in self.names]
+            if later is None or not layer.GetRelationshipAtPath(
+                    path.AppendProperty("skel:blendShapeTargets")):
+                self._blend_shapes(layer, path, a, b, prefix)
+                _layering.set_targets(spec, "skel:blendShapeTargets", targets)
+            else:
+                # the relationship is the override's (made by _override_mesh): its targets
+                # before the prims give the same bytes; a new relationship's (a standalone
+                # asset) must follow them, as before, or a usdc stores it differently
+                _layering.set_targets(spec, "skel:blendShapeTargets", targets)
+                later.append(lambda layer: self._blend_shapes(layer, path, a, b, prefix))
+
+    def _blend_shapes(self, layer: Any, path: Any, a: int, b: int, prefix: str) -> None:
+        """The blend shape prims of points ``[a, b)`` under the mesh spec at ``path``."""
+        from_numpy = Vt.Vec3fArray.FromNumpy
+        spec = layer.GetPrimAtPath(path)
+        # attr_spec(new=True) inlined: the blend shapes are most of a part's specs
+        just_create, get_attr = Sdf.JustCreatePrimAttributeInLayer, layer.GetAttributeAtPath
+        vec3f, uniform = Sdf.ValueTypeNames.Vector3fArray, Sdf.VariabilityUniform
+        with Sdf.ChangeBlock():
             for k, name in enumerate(self.names):
-                bs = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef, "BlendShape")
-                bs_path = bs.path
+                bs_path = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef,
+                                       "BlendShape").path
                 where = bs_path.AppendProperty("offsets")
                 just_create(layer, where, vec3f, uniform, False)
                 get_attr(where).default = from_numpy(np.ascontiguousarray(self.offsets[k, a:b]))
@@ -427,8 +446,6 @@ class _Shapes:
                     just_create(layer, where, vec3f, uniform, False)
                     get_attr(where).default = from_numpy(
                         np.ascontiguousarray(self.noffsets[k, a:b]))
-                targets.append(bs_path)
-            _layering.set_targets(spec, "skel:blendShapeTargets", targets)
 
 
 def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
@@ -480,7 +497,7 @@ def _author_parts(w: Any, parts: Any, shapes: _Shapes) -> None:
 
     _set_aj(w.root, "partMeshes", [str(m.GetPath()) for m in w.meshes])
     for part, mesh in zip(parts, w.meshes):
-        shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX)
+        shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX, w.later)
 
 
 # -- sequences --------------------------------------------------------------------------
