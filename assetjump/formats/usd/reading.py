@@ -297,15 +297,19 @@ def _has_clips(prim: Any, seen: dict[Any, bool]) -> bool:
     the same ancestors again).
     """
     path = prim.GetPath()
-    if path not in seen:
-        parent = prim.GetParent()
-        seen[path] = prim.HasAuthoredMetadata("clips") or bool(
-            parent and not parent.IsPseudoRoot() and _has_clips(parent, seen))
-    return seen[path]
+    known = seen.get(path)
+    if known is None:
+        # a sibling asked already: the parent's answer without fetching the parent prim
+        above = seen.get(path.GetParentPath())
+        if above is None:
+            parent = prim.GetParent()
+            above = bool(parent and not parent.IsPseudoRoot() and _has_clips(parent, seen))
+        known = seen[path] = above or prim.HasAuthoredMetadata("clips")
+    return known
 
 
-def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = None
-                  ) -> tuple[Any, int] | None:
+def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = None,
+                  first: float | None = None) -> tuple[Any, int] | None:
     """The one layer spec whose authored time samples *are* ``attr``'s values at ``times``.
 
     USD's value resolution (``UsdAttribute.Get``, ~1.6 us a call) is provably trivial
@@ -325,6 +329,8 @@ def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = N
         The stage time codes to be read.
     seen : dict, optional
         Clip answers by prim path, shared by the parts of one read.
+    first : float, optional
+        ``min(times)``, computed once by a caller asking for many parts (6 us a part).
 
     Returns
     -------
@@ -332,7 +338,7 @@ def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = N
         The spec and its number of authored samples, or None when USD's resolution must
         run (the caller then reads with ``Get``, which interpolates as usdview does).
     """
-    t0 = Usd.TimeCode(min(times))
+    t0 = Usd.TimeCode(min(times) if first is None else first)
     info = attr.GetResolveInfo(t0)
     if info.GetSource() != Usd.ResolveInfoSourceTimeSamples or info.HasNextWeakerInfo():
         return None
@@ -375,10 +381,11 @@ def _fetchers(parts: Sequence[tuple[Any, str]], tc: np.ndarray, sizes: list[int]
     """
     budget = _MAP_BYTES
     times = set(tc.tolist())
+    first = float(tc.min())
     seen: dict[Any, bool] = {}
     out: list[tuple[_Fetch, bool]] = []
     for (attr, _), n in zip(parts, sizes):
-        found = layer_samples(attr, times, seen)
+        found = layer_samples(attr, times, seen, first)
         fetch: _Fetch | None = None
         if found is not None:
             spec, count = found
