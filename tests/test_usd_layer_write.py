@@ -338,3 +338,70 @@ def test_blend_shapes_made_after_the_stage_closes_are_the_same_bytes(
                      (tmp_path / f"w{k}{suffix}").read_bytes()))
     assert made and all(made)  # the writer did hand over a list of later work
     assert outs[0] == outs[1]
+
+
+@given(st.lists(st.integers(1, 30), min_size=1, max_size=8), st.integers(0, 2**32 - 1))
+@settings(max_examples=40, deadline=None)
+def test_prepared_part_extents_are_the_part_slices_bounds(sizes: list[int], seed: int
+                                                          ) -> None:
+    # the writer reduces every part's rows in two reduceat calls; each part's own min and
+    # max (the former code) must give the same bits
+    from types import SimpleNamespace
+
+    from assetjump.formats.usd.writing import _Shapes
+
+    rng = np.random.default_rng(seed)
+    n, c = sum(sizes), 3
+    an = SimpleNamespace(n_components=c, eigenframes=rng.normal(size=(c, n, 3)),
+                         mean=rng.normal(0, 10, size=(n, 3)), normal_mean=None,
+                         normal_offsets=None)
+    shapes = _Shapes(an, np.zeros(c, np.float32), np.ones(c, np.float32),
+                     rng.random((5, c)).astype(np.float32))
+    stops = np.cumsum(sizes).tolist()
+    ranges = list(zip([0, *stops[:-1]], stops))
+    shapes.prepare(ranges)
+    assert set(shapes._bounds) == set(ranges)
+    for a, b in ranges:
+        lo, hi = shapes._bounds[(a, b)]
+        assert lo.tobytes() == shapes.lo_points[a:b].min(axis=0).tobytes()
+        assert hi.tobytes() == shapes.hi_points[a:b].max(axis=0).tobytes()
+    # ranges that do not tile the points: nothing prepared, each part reduces its own
+    for bad in ([(0, n - 1)] if n > 1 else [], ranges[1:], [*ranges, (n, n)]):
+        if bad and bad != ranges:
+            shapes._bounds = {}
+            shapes.prepare(bad)
+            assert shapes._bounds == {}
+
+
+def test_parts_under_shared_and_separate_parents_become_skel_roots_as_before(
+        tmp_path: Path) -> None:
+    # find_source walks up once per parent (siblings share the answer); the SkelRoots it
+    # plans: the asset root, and the top prim of parts outside it; parts inside a
+    # SkelRoot need none
+    from pxr import Sdf, UsdGeom, UsdSkel
+    from test_usd_read_composed import _mesh, _new
+
+    from assetjump.animation import Part
+    from assetjump.formats.usd import layering
+
+    stage = _new(tmp_path / "s.usda", 0, 3)
+    for path in ("/Asset/G/A", "/Asset/G/B", "/Asset/C", "/Other/D", "/Other/E"):
+        _mesh(stage, path, 12, range(4))
+    UsdSkel.Root.Define(stage, "/Rooted")
+    UsdGeom.Xform.Define(stage, "/Rooted/In")
+    _mesh(stage, "/Rooted/In/F", 12, range(4))
+    stage.GetRootLayer().Save()
+    names = ["/Asset/G/A", "/Asset/G/B", "/Asset/C", "/Other/D", "/Other/E", "/Rooted/In/F"]
+    parts = tuple(Part(p, {"prim": p}, 12 * i, 12 * (i + 1), 0, 0)
+                  for i, p in enumerate(names))
+    src = layering.find_source({"source": str(tmp_path / "s.usda")}, parts,
+                               tmp_path / "o.usda")
+    assert src is not None
+    assert src.meshes == [Sdf.Path(p) for p in names]
+    assert src.retype == [Sdf.Path("/Asset"), Sdf.Path("/Other")]
+    # a part whose top prim cannot become a SkelRoot: a standalone asset instead
+    UsdGeom.Scope.Define(stage, "/Other")
+    stage.GetPrimAtPath("/Other").SetTypeName("Mesh")
+    stage.GetRootLayer().Save()
+    assert layering.find_source({"source": str(tmp_path / "s.usda")}, parts,
+                                tmp_path / "o.usda") is None

@@ -105,14 +105,22 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Sou
     # every part and assetjump's skeleton must sit under a SkelRoot: the asset's root
     # becomes one unless it is inside one, and so does the top prim of any part that is not
     retype = []
+    # by the path the walk up starts at (siblings share their parent's answer): the top
+    # prim that must become a SkelRoot, or None when already inside one
+    tops: dict[Any, Any] = {}
     for m in [root, *meshes]:
-        prim = stage.GetPrimAtPath(m)
-        p = prim if m == root else prim.GetParent()
-        while p and not p.IsPseudoRoot() and not p.IsA(UsdSkel.Root):
-            p = p.GetParent()
-        if p and not p.IsPseudoRoot():
+        start = m if m == root else m.GetParentPath()
+        top = tops.get(start, False)
+        if top is False:
+            p = stage.GetPrimAtPath(start)
+            while p and not p.IsPseudoRoot() and not p.IsA(UsdSkel.Root):
+                p = p.GetParent()
+            top = None if p and not p.IsPseudoRoot() else stage.GetPrimAtPath(
+                m.GetPrefixes()[0])
+            if start != Sdf.Path.absoluteRootPath:  # top-level meshes are their own tops
+                tops[start] = top
+        if top is None:
             continue
-        top = stage.GetPrimAtPath(m.GetPrefixes()[0])
         if top.GetTypeName() not in _SKELROOT_HOSTS:
             log.info("%s: %s (%s) cannot become a SkelRoot; writing a standalone asset",
                      out, top.GetPath(), top.GetTypeName())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import re
@@ -388,6 +389,21 @@ class _Shapes:
                      else np.zeros(an.n_components, np.float32))
         # once for all points: ~12 numpy calls a part mesh otherwise (25 us each)
         self.lo_points, self.hi_points = _point_bounds(self.rest64, self.offsets, self.wmax)
+        self._bounds: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def prepare(self, ranges: list[tuple[int, int]]) -> None:
+        """The extents of the part meshes ``[a, b)`` (consecutive, covering every point)
+        in two numpy calls for all of them, not two a part (min and max are exact: the
+        same bits)."""
+        n = self.lo_points.shape[0]
+        if not ranges or ranges[0][0] != 0 or ranges[-1][1] != n or any(
+                b <= a for a, b in ranges) or any(
+                x[1] != y[0] for x, y in itertools.pairwise(ranges)):
+            return
+        starts = [a for a, _ in ranges]
+        lo = np.minimum.reduceat(self.lo_points, starts, axis=0)
+        hi = np.maximum.reduceat(self.hi_points, starts, axis=0)
+        self._bounds = {r: (lo[i], hi[i]) for i, r in enumerate(ranges)}
 
     def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "",
                later: list[Any] | None = None) -> None:
@@ -400,7 +416,8 @@ class _Shapes:
         """
         names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
-        blo, bhi = self.lo_points[a:b].min(axis=0), self.hi_points[a:b].max(axis=0)
+        blo, bhi = self._bounds.get((a, b)) or (self.lo_points[a:b].min(axis=0),
+                                                self.hi_points[a:b].max(axis=0))
         with Sdf.ChangeBlock():
             layer, path = stage.GetEditTarget().GetLayer(), mesh.GetPath()
             # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
@@ -496,6 +513,7 @@ def _author_parts(w: Any, parts: Any, shapes: _Shapes) -> None:
     from .layering import PREFIX
 
     _set_aj(w.root, "partMeshes", [str(m.GetPath()) for m in w.meshes])
+    shapes.prepare([(p.point_start, p.point_stop) for p in parts])
     for part, mesh in zip(parts, w.meshes):
         shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX, w.later)
 
