@@ -308,12 +308,12 @@ def test_a_new_rigid_binding_is_the_same_bytes_as_a_looked_up_one(tmp_path: Path
 def test_blend_shapes_made_after_the_stage_closes_are_the_same_bytes(
         tmp_path: Path, suffix: str, source: str, monkeypatch: pytest.MonkeyPatch) -> None:
     # over a source the part meshes' blend shape prims are created once the output stage
-    # is closed (Written.later); created at once, inside the change block, they are the
-    # same file
+    # is closed (Written.later), their relationship set once by _override_mesh
+    # (Written.targets); created at once, inside the change block, they are the same file
     from conftest import data_file
 
     import assetjump as aj
-    from assetjump.formats.usd import writing
+    from assetjump.formats.usd import layering, writing
 
     src = (_source(tmp_path / "src.usdc", 4, 80, 10) if source == "parts"
            else data_file("usd", *source.split("/")))
@@ -323,21 +323,34 @@ def test_blend_shapes_made_after_the_stage_closes_are_the_same_bytes(
     made = []
     orig = writing._Shapes.author
 
-    def at_once(self, stage, mesh, a, b, prefix="", later=None):  # type: ignore[no-untyped-def]
-        made.append(later is not None)
-        orig(self, stage, mesh, a, b, prefix, None)
+    def at_once(self, stage, mesh, a, b, prefix="", later=None,  # type: ignore[no-untyped-def]
+                targets_set=False):
+        made.append(later is not None and targets_set)
+        orig(self, stage, mesh, a, b, prefix, None, targets_set)
+
+    def as_before(self, stage, mesh, a, b, prefix="", later=None,  # type: ignore[no-untyped-def]
+                  targets_set=False):
+        orig(self, stage, mesh, a, b, prefix, None, False)
+
+    orig_override = layering._override_mesh
+
+    def emptied(stage, src, path, skel, has_normals, shapes=()):  # type: ignore[no-untyped-def]
+        return orig_override(stage, src, path, skel, has_normals, ())
 
     outs = []
-    for k in range(2):
+    for k in range(3):
         with monkeypatch.context() as m:
             if k == 1:
                 m.setattr(writing._Shapes, "author", at_once)
+            if k == 2:  # the former order: targets emptied, then set after the prims
+                m.setattr(writing._Shapes, "author", as_before)
+                m.setattr(layering, "_override_mesh", emptied)
             aj.write(an, tmp_path / f"an{k}{suffix}")
             aj.write(seq, tmp_path / f"w{k}{suffix}")
         outs.append(((tmp_path / f"an{k}{suffix}").read_bytes(),
                      (tmp_path / f"w{k}{suffix}").read_bytes()))
     assert made and all(made)  # the writer did hand over a list of later work
-    assert outs[0] == outs[1]
+    assert outs[0] == outs[1] == outs[2]
 
 
 @given(st.lists(st.integers(1, 30), min_size=1, max_size=8), st.integers(0, 2**32 - 1))

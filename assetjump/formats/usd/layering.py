@@ -29,7 +29,7 @@ import functools
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -407,8 +407,12 @@ def _block(prim: Any, name: str, authored: set[str]) -> None:
 
 
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
-                   has_normals: bool) -> Any:
-    """The part mesh as an override: its own transform and skinning neutralised."""
+                   has_normals: bool, shapes: Sequence[str] = ()) -> Any:
+    """The part mesh as an override: its own transform and skinning neutralised.
+
+    ``shapes``: names of the blend shape children the caller gives the mesh (its
+    ``skel:blendShapeTargets``, set once here rather than emptied here and set later).
+    """
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
     authored = set(prim.GetAuthoredPropertyNames())
@@ -428,7 +432,8 @@ def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
         prim = stage.GetPrimAtPath(mesh_path)
         for name in ("skel:joints", "skel:skinningMethod", "skel:blendShapes"):
             _block(prim, name, authored)
-        set_targets(spec, "skel:blendShapeTargets", [], new=True)
+        set_targets(spec, "skel:blendShapeTargets",
+                    [mesh_path.AppendChild(name) for name in shapes], new=True)
     return mesh
 
 
@@ -459,6 +464,9 @@ class Written:
     skeleton: Any | None
     meshes: list[Any]
     later: list[Callable[[Any], None]] | None = None
+    #: the part meshes' ``skel:blendShapeTargets`` already name ``PREFIX + name`` for the
+    #: blend shape ``names`` given to :func:`layer_over`
+    targets: bool = False
 
 
 def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
@@ -502,10 +510,11 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
             # many-part asset; inside it only properties are authored, and the stage is
             # read only where the source composes it (nothing new is defined)
             later: list[Callable[[Any], None]] | None = None if package or flatten else []
+            shapes = [PREFIX + name for name in names] if skinned else []
             with Sdf.ChangeBlock():
-                meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
-                          for m, b in zip(src.meshes, bind)]
-                author(Written(stage, root, skel, meshes, later))
+                meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals,
+                                         shapes) for m, b in zip(src.meshes, bind)]
+                author(Written(stage, root, skel, meshes, later, skinned))
             if package or flatten:
                 # one spec per property after flattening, so a re-declared type is clean
                 # (over a sublayer it would clash with the source's spec instead)

@@ -375,6 +375,7 @@ class _Shapes:
                  unit_weights: np.ndarray) -> None:
         eig = an.eigenframes.astype(np.float32)
         self.names = [f"eigenframe{k + 1:03d}" for k in range(an.n_components)]
+        self.tokens = Vt.TokenArray(self.names)  # one for every part (values are shared)
         self.offsets = eig * scale[:, None, None]  # exact: power-of-two scales
         self.rest64 = an.mean.astype(np.float64) + np.tensordot(
             lo.astype(np.float64), eig.astype(np.float64), axes=1)
@@ -406,13 +407,14 @@ class _Shapes:
         self._bounds = {r: (lo[i], hi[i]) for i, r in enumerate(ranges)}
 
     def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "",
-               later: list[Any] | None = None) -> None:
+               later: list[Any] | None = None, targets_set: bool = False) -> None:
         """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``.
 
         Authored at the Sdf level (what the schema calls would author, in their order):
         the per-part cost of a many-part asset, 12 blend shapes a part. ``later``: the
         blend shape prims are left there as a function of the layer (see
-        :class:`.layering.Written`) instead of created now.
+        :class:`.layering.Written`) instead of created now; ``targets_set``: the mesh's
+        ``skel:blendShapeTargets`` already name them (:attr:`.layering.Written.targets`).
         """
         names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
@@ -431,17 +433,19 @@ class _Shapes:
             _layering.attr_spec(spec, "extent", names.Float3Array).default = _extent(blo, bhi)
             _layering.apply_schema(spec, "SkelBindingAPI")
             _layering.attr_spec(spec, "skel:blendShapes", names.TokenArray,
-                                uniform=True).default = Vt.TokenArray(self.names)
-            targets = [path.AppendChild(prefix + name) for name in self.names]
-            if later is None or not layer.GetRelationshipAtPath(
-                    path.AppendProperty("skel:blendShapeTargets")):
+                                uniform=True).default = self.tokens
+            if later is None or not (targets_set or layer.GetRelationshipAtPath(
+                    path.AppendProperty("skel:blendShapeTargets"))):
                 self._blend_shapes(layer, path, a, b, prefix)
-                _layering.set_targets(spec, "skel:blendShapeTargets", targets)
+                _layering.set_targets(spec, "skel:blendShapeTargets",
+                                      [path.AppendChild(prefix + name) for name in self.names])
             else:
                 # the relationship is the override's (made by _override_mesh): its targets
                 # before the prims give the same bytes; a new relationship's (a standalone
                 # asset) must follow them, as before, or a usdc stores it differently
-                _layering.set_targets(spec, "skel:blendShapeTargets", targets)
+                if not targets_set:
+                    _layering.set_targets(spec, "skel:blendShapeTargets",
+                                          [path.AppendChild(prefix + n) for n in self.names])
                 later.append(lambda layer: self._blend_shapes(layer, path, a, b, prefix))
 
     def _blend_shapes(self, layer: Any, path: Any, a: int, b: int, prefix: str) -> None:
@@ -515,7 +519,8 @@ def _author_parts(w: Any, parts: Any, shapes: _Shapes) -> None:
     _set_aj(w.root, "partMeshes", [str(m.GetPath()) for m in w.meshes])
     shapes.prepare([(p.point_start, p.point_stop) for p in parts])
     for part, mesh in zip(parts, w.meshes):
-        shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX, w.later)
+        shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX, w.later,
+                      w.targets)
 
 
 # -- sequences --------------------------------------------------------------------------
