@@ -554,3 +554,23 @@ def test_a_sequence_from_a_read_back_analysis_layers_over_the_analysis(tmp_path:
     np.testing.assert_allclose(played, _placed(back, aj.reconstruct(back, seq).points),
                                atol=1e-5)
     assert _errors(out) == set()
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_analysis_of_parts_with_time_sampled_topology_reads_back(tmp_path: Path,
+                                                                 suffix: str) -> None:
+    # blendshapes.usda's ground-truth mesh authors faceVertexCounts/-Indices as one time
+    # sample (no default): read_analysis takes them as the reader does (it failed with
+    # "corrupt analysis asset (TypeError ...)")
+    need(SHAPES)
+    anim = aj.read(SHAPES)
+    an = aj.analyze(anim, n_components=1, n_velocity_components=1)
+    out = tmp_path / f"an{suffix}"
+    aj.write(an, out)
+    back = aj.read_analysis(out)
+    assert back.parts == an.parts
+    np.testing.assert_array_equal(back.topology.face_vertex_counts,
+                                  an.topology.face_vertex_counts)
+    np.testing.assert_array_equal(back.topology.face_vertex_indices,
+                                  an.topology.face_vertex_indices)
+    np.testing.assert_array_equal(back.eigenframes, an.eigenframes)

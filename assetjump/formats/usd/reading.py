@@ -922,10 +922,11 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
                     nrm_off[k, a:b] = np.asarray(no, dtype=np.float32) / scales[k]
                 else:
                     nrm_off = None
-            geom = UsdGeom.Mesh(mesh_prim)
-            counts_list.append(np.array(geom.GetFaceVertexCountsAttr().Get(), np.int32))
-            indices_list.append(np.array(geom.GetFaceVertexIndicesAttr().Get(), np.int32)
-                                + np.int32(a))
+            # as the reader takes it: a source's time-sampled (constant) topology has no
+            # default value (Get() gave None: the analysis could not be read back)
+            part_counts, part_indices = _topology(path, UsdGeom.Mesh(mesh_prim))
+            counts_list.append(part_counts)
+            indices_list.append(part_indices + np.int32(a))
         normal_mean = None
         if _get(root, "normalMean") is not None:
             normal_mean = _need(path, root, "normalMean", np.float32, (n, 3))
