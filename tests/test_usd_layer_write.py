@@ -244,3 +244,177 @@ def test_apply_schema_lists_the_schema_as_usd_does(existing):
             layering.apply_schema(spec, "SkelBindingAPI")
         ops.append(spec.GetInfo("apiSchemas"))
     assert ops[0] == ops[1], ops
+
+
+@pytest.mark.parametrize("existing", [None, "explicit", "prepended"])
+@pytest.mark.parametrize("targets", [[], ["/T/A"], ["/T/A", "/T/B"]])
+def test_set_targets_authors_what_usd_set_targets_authors(existing, targets):
+    """The Sdf-level set_targets leaves the relationship USD's SetTargets leaves, for a
+    new relationship (``new=True``: no lookup, and explicit items set without clearing
+    first unless there are none) and for one already in the layer (explicit or not)."""
+    from pxr import Sdf, Usd
+
+    from assetjump.formats.usd import layering
+
+    paths = [Sdf.Path(t) for t in targets]
+    texts = []
+    for k in range(3):
+        stage = Usd.Stage.CreateInMemory()
+        prim = stage.DefinePrim("/A")
+        layer = stage.GetRootLayer()
+        if existing is not None:
+            rel = prim.CreateRelationship("r", False)
+            if existing == "explicit":
+                rel.SetTargets([Sdf.Path("/T/Old")])
+            else:
+                rel.AddTarget("/T/Old", Usd.ListPositionFrontOfPrependList)
+        spec = layer.GetPrimAtPath("/A")
+        if k == 0:
+            prim.CreateRelationship("r", False).SetTargets(paths)
+        else:
+            layering.set_targets(spec, "r", paths, new=(k == 2 and existing is None))
+        texts.append(layer.ExportToString())
+    assert texts[0] == texts[1] == texts[2], texts
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_a_new_rigid_binding_is_the_same_bytes_as_a_looked_up_one(tmp_path: Path,
+                                                                  suffix: str) -> None:
+    # the layered writer binds its just-made overrides with new=True (no lookups)
+    from pxr import Sdf, UsdGeom
+
+    from assetjump.formats.usd import layering
+
+    written = []
+    for k, (layer, stage) in enumerate(_stages(suffix)):
+        root = UsdGeom.Xform.Define(stage, "/Asset")
+        skel = layering.skeleton(stage, root.GetPath(), ["a"], None, np.arange(3.0))
+        prims = [stage.OverridePrim(f"/Asset/Part{i}") for i in range(3)]
+        with Sdf.ChangeBlock():
+            for prim in prims:
+                spec = layering.bind_rigidly(prim, skel, new=k == 1)
+                layering.set_targets(spec, "skel:blendShapeTargets", [], new=k == 1)
+                layering.set_targets(spec, "skel:blendShapeTargets",
+                                     [spec.path.AppendChild("bs")])
+        out = tmp_path / f"{k}{suffix}"
+        assert layer.Export(str(out))
+        written.append(out.read_bytes())
+    assert written[0] == written[1]
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+@pytest.mark.parametrize("source", ["parts", "openusd/lbs.usda", "RiggedFigure.usdz",
+                                    "openusd/blendshapes.usda"])
+def test_blend_shapes_made_after_the_stage_closes_are_the_same_bytes(
+        tmp_path: Path, suffix: str, source: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # over a source the part meshes' blend shape prims are created once the output stage
+    # is closed (Written.later), their relationship set once by _override_mesh
+    # (Written.targets); created at once, inside the change block, they are the same file
+    from conftest import data_file
+
+    import assetjump as aj
+    from assetjump.formats.usd import layering, writing
+
+    src = (_source(tmp_path / "src.usdc", 4, 80, 10) if source == "parts"
+           else data_file("usd", *source.split("/")))
+    anim = aj.read(src)
+    an = aj.analyze(anim, n_components=min(4, anim.n_frames - 2), n_velocity_components=2)
+    seq = aj.generate(an, n_frames=15, seed=2)
+    made = []
+    orig = writing._Shapes.author
+
+    def at_once(self, stage, mesh, a, b, prefix="", later=None,  # type: ignore[no-untyped-def]
+                targets_set=False):
+        made.append(later is not None and targets_set)
+        orig(self, stage, mesh, a, b, prefix, None, targets_set)
+
+    def as_before(self, stage, mesh, a, b, prefix="", later=None,  # type: ignore[no-untyped-def]
+                  targets_set=False):
+        orig(self, stage, mesh, a, b, prefix, None, False)
+
+    orig_override = layering._override_mesh
+
+    def emptied(stage, src, path, skel, has_normals, shapes=()):  # type: ignore[no-untyped-def]
+        return orig_override(stage, src, path, skel, has_normals, ())
+
+    outs = []
+    for k in range(3):
+        with monkeypatch.context() as m:
+            if k == 1:
+                m.setattr(writing._Shapes, "author", at_once)
+            if k == 2:  # the former order: targets emptied, then set after the prims
+                m.setattr(writing._Shapes, "author", as_before)
+                m.setattr(layering, "_override_mesh", emptied)
+            aj.write(an, tmp_path / f"an{k}{suffix}")
+            aj.write(seq, tmp_path / f"w{k}{suffix}")
+        outs.append(((tmp_path / f"an{k}{suffix}").read_bytes(),
+                     (tmp_path / f"w{k}{suffix}").read_bytes()))
+    assert made and all(made)  # the writer did hand over a list of later work
+    assert outs[0] == outs[1] == outs[2]
+
+
+@given(st.lists(st.integers(1, 30), min_size=1, max_size=8), st.integers(0, 2**32 - 1))
+@settings(max_examples=40, deadline=None)
+def test_prepared_part_extents_are_the_part_slices_bounds(sizes: list[int], seed: int
+                                                          ) -> None:
+    # the writer reduces every part's rows in two reduceat calls; each part's own min and
+    # max (the former code) must give the same bits
+    from types import SimpleNamespace
+
+    from assetjump.formats.usd.writing import _Shapes
+
+    rng = np.random.default_rng(seed)
+    n, c = sum(sizes), 3
+    an = SimpleNamespace(n_components=c, eigenframes=rng.normal(size=(c, n, 3)),
+                         mean=rng.normal(0, 10, size=(n, 3)), normal_mean=None,
+                         normal_offsets=None)
+    shapes = _Shapes(an, np.zeros(c, np.float32), np.ones(c, np.float32),
+                     rng.random((5, c)).astype(np.float32))
+    stops = np.cumsum(sizes).tolist()
+    ranges = list(zip([0, *stops[:-1]], stops))
+    shapes.prepare(ranges)
+    assert set(shapes._bounds) == set(ranges)
+    for a, b in ranges:
+        lo, hi = shapes._bounds[(a, b)]
+        assert lo.tobytes() == shapes.lo_points[a:b].min(axis=0).tobytes()
+        assert hi.tobytes() == shapes.hi_points[a:b].max(axis=0).tobytes()
+    # ranges that do not tile the points: nothing prepared, each part reduces its own
+    for bad in ([(0, n - 1)] if n > 1 else [], ranges[1:], [*ranges, (n, n)]):
+        if bad and bad != ranges:
+            shapes._bounds = {}
+            shapes.prepare(bad)
+            assert shapes._bounds == {}
+
+
+def test_parts_under_shared_and_separate_parents_become_skel_roots_as_before(
+        tmp_path: Path) -> None:
+    # find_source walks up once per parent (siblings share the answer); the SkelRoots it
+    # plans: the asset root, and the top prim of parts outside it; parts inside a
+    # SkelRoot need none
+    from pxr import Sdf, UsdGeom, UsdSkel
+    from test_usd_read_composed import _mesh, _new
+
+    from assetjump.animation import Part
+    from assetjump.formats.usd import layering
+
+    stage = _new(tmp_path / "s.usda", 0, 3)
+    for path in ("/Asset/G/A", "/Asset/G/B", "/Asset/C", "/Other/D", "/Other/E"):
+        _mesh(stage, path, 12, range(4))
+    UsdSkel.Root.Define(stage, "/Rooted")
+    UsdGeom.Xform.Define(stage, "/Rooted/In")
+    _mesh(stage, "/Rooted/In/F", 12, range(4))
+    stage.GetRootLayer().Save()
+    names = ["/Asset/G/A", "/Asset/G/B", "/Asset/C", "/Other/D", "/Other/E", "/Rooted/In/F"]
+    parts = tuple(Part(p, {"prim": p}, 12 * i, 12 * (i + 1), 0, 0)
+                  for i, p in enumerate(names))
+    src = layering.find_source({"source": str(tmp_path / "s.usda")}, parts,
+                               tmp_path / "o.usda")
+    assert src is not None
+    assert src.meshes == [Sdf.Path(p) for p in names]
+    assert src.retype == [Sdf.Path("/Asset"), Sdf.Path("/Other")]
+    # a part whose top prim cannot become a SkelRoot: a standalone asset instead
+    UsdGeom.Scope.Define(stage, "/Other")
+    stage.GetPrimAtPath("/Other").SetTypeName("Mesh")
+    stage.GetRootLayer().Save()
+    assert layering.find_source({"source": str(tmp_path / "s.usda")}, parts,
+                                tmp_path / "o.usda") is None

@@ -29,7 +29,7 @@ import functools
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -105,14 +105,22 @@ def find_source(meta: dict[str, Any], parts: tuple[Part, ...], out: Path) -> Sou
     # every part and assetjump's skeleton must sit under a SkelRoot: the asset's root
     # becomes one unless it is inside one, and so does the top prim of any part that is not
     retype = []
+    # by the path the walk up starts at (siblings share their parent's answer): the top
+    # prim that must become a SkelRoot, or None when already inside one
+    tops: dict[Any, Any] = {}
     for m in [root, *meshes]:
-        prim = stage.GetPrimAtPath(m)
-        p = prim if m == root else prim.GetParent()
-        while p and not p.IsPseudoRoot() and not p.IsA(UsdSkel.Root):
-            p = p.GetParent()
-        if p and not p.IsPseudoRoot():
+        start = m if m == root else m.GetParentPath()
+        top = tops.get(start, False)
+        if top is False:
+            p = stage.GetPrimAtPath(start)
+            while p and not p.IsPseudoRoot() and not p.IsA(UsdSkel.Root):
+                p = p.GetParent()
+            top = None if p and not p.IsPseudoRoot() else stage.GetPrimAtPath(
+                m.GetPrefixes()[0])
+            if start != Sdf.Path.absoluteRootPath:  # top-level meshes are their own tops
+                tops[start] = top
+        if top is None:
             continue
-        top = stage.GetPrimAtPath(m.GetPrefixes()[0])
         if top.GetTypeName() not in _SKELROOT_HOSTS:
             log.info("%s: %s (%s) cannot become a SkelRoot; writing a standalone asset",
                      out, top.GetPath(), top.GetTypeName())
@@ -189,11 +197,12 @@ def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = Fals
     """The attribute spec ``name`` of ``prim_spec``, created as ``UsdPrim.CreateAttribute``
     creates a schema attribute (not custom) when the layer has none (``new``: the prim
     spec was just created, there is none)."""
-    spec = None if new else prim_spec.attributes.get(name)
+    # the layer's lookup by path: 1.3 us less than the spec's ``attributes`` proxy
+    path = prim_spec.path.AppendProperty(name)
+    layer = prim_spec.layer
+    spec = None if new else layer.GetAttributeAtPath(path)
     if spec is None:
         # half the cost of the Sdf.AttributeSpec constructor; the same spec
-        path = prim_spec.path.AppendProperty(name)
-        layer = prim_spec.layer
         Sdf.JustCreatePrimAttributeInLayer(
             layer, path, type_name,
             Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying, False)
@@ -201,23 +210,34 @@ def attr_spec(prim_spec: Any, name: str, type_name: Any, *, uniform: bool = Fals
     return spec
 
 
-def set_targets(prim_spec: Any, name: str, targets: list[Any]) -> None:
-    """``UsdPrim.CreateRelationship(name).SetTargets(targets)`` at the Sdf level."""
-    spec = prim_spec.relationships.get(name)
+def set_targets(prim_spec: Any, name: str, targets: list[Any], *, new: bool = False) -> None:
+    """``UsdPrim.CreateRelationship(name).SetTargets(targets)`` at the Sdf level (``new``:
+    the layer has no such relationship yet)."""
+    spec = None if new else prim_spec.layer.GetRelationshipAtPath(
+        prim_spec.path.AppendProperty(name))
     if spec is None:
         spec = Sdf.RelationshipSpec(prim_spec, name, False)
-    spec.targetPathList.ClearEditsAndMakeExplicit()
-    spec.targetPathList.explicitItems = targets
+        if targets:
+            # explicit items make a new spec's list op explicit: the same field as
+            # clearing it first (5-8 us through the list editor); an empty list does not
+            spec.targetPathList.explicitItems = targets
+            return
+    editor = spec.targetPathList
+    if not (editor.isExplicit and targets):
+        editor.ClearEditsAndMakeExplicit()
+    editor.explicitItems = targets
 
 
 def apply_schema(prim_spec: Any, schema: str) -> None:
     """``UsdPrim.ApplyAPI``: ``schema`` added to the spec's apiSchemas unless listed
     (appended to an explicit list, as USD does; prepended otherwise)."""
-    op = prim_spec.GetInfo("apiSchemas") if prim_spec.HasInfo("apiSchemas") else None
-    if op is not None and schema in (*op.explicitItems, *op.prependedItems,
+    if not prim_spec.HasInfo("apiSchemas"):
+        prim_spec.SetInfo("apiSchemas", _prepended(schema))
+        return
+    op = prim_spec.GetInfo("apiSchemas")
+    if schema in (*op.explicitItems, *op.prependedItems,
                                      *op.appendedItems, *op.addedItems):
         return
-    op = op if op is not None else Sdf.TokenListOp()
     if op.isExplicit:
         op.explicitItems = [*op.explicitItems, schema]
     else:
@@ -225,16 +245,26 @@ def apply_schema(prim_spec: Any, schema: str) -> None:
     prim_spec.SetInfo("apiSchemas", op)
 
 
-def bind_rigidly(prim: Any, skel: Any) -> Any:
+@functools.cache
+def _prepended(schema: str) -> Any:
+    """The apiSchemas list op prepending ``schema`` (built once; SetInfo copies it)."""
+    op = Sdf.TokenListOp()
+    op.prependedItems = [schema]
+    return op
+
+
+def bind_rigidly(prim: Any, skel: Any, *, new: bool = False) -> Any:
     """Bind a mesh prim to the one joint of :func:`skeleton` with weight 1 (a
     blend-shape-only mesh may draw wrongly in usdview without a skeleton binding).
 
-    Returns the prim's spec in the edit layer.
+    ``new``: the edit layer has no binding properties on the prim yet. Returns the prim's
+    spec in the edit layer.
     """
     with Sdf.ChangeBlock():
-        spec = Sdf.CreatePrimInLayer(prim.GetStage().GetEditTarget().GetLayer(),
-                                     prim.GetPath())
-        bind_spec(spec, skel.GetPath())
+        layer, path = prim.GetStage().GetEditTarget().GetLayer(), prim.GetPath()
+        # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
+        spec = layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
+        bind_spec(spec, skel.GetPath(), new=new)
     return spec
 
 
@@ -248,17 +278,18 @@ def _rigid_binding() -> tuple[tuple[str, Any, Any], ...]:
             ("primvars:skel:geomBindTransform", names.Matrix4d, Gf.Matrix4d(1)))
 
 
-def bind_spec(spec: Any, skel_path: Any) -> None:
-    """:func:`bind_rigidly` on a prim spec of the edit layer."""
+def bind_spec(spec: Any, skel_path: Any, *, new: bool = False) -> None:
+    """:func:`bind_rigidly` on a prim spec of the edit layer (``new``: none of the
+    binding's properties is in the layer yet)."""
     apply_schema(spec, "SkelBindingAPI")
-    set_targets(spec, "skel:skeleton", [skel_path])
+    set_targets(spec, "skel:skeleton", [skel_path], new=new)
     *primvars, (gb, gb_type, gb_value) = _rigid_binding()
     for name, type_name, value in primvars:
-        a = attr_spec(spec, name, type_name)
+        a = attr_spec(spec, name, type_name, new=new)
         a.SetInfo("interpolation", "constant")
         a.SetInfo("elementSize", 1)
         a.default = value
-    attr_spec(spec, gb, gb_type).default = gb_value
+    attr_spec(spec, gb, gb_type, new=new).default = gb_value
 
 
 def _mistyped_inputs(stage: Any) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -376,8 +407,12 @@ def _block(prim: Any, name: str, authored: set[str]) -> None:
 
 
 def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
-                   has_normals: bool) -> Any:
-    """The part mesh as an override: its own transform and skinning neutralised."""
+                   has_normals: bool, shapes: Sequence[str] = ()) -> Any:
+    """The part mesh as an override: its own transform and skinning neutralised.
+
+    ``shapes``: names of the blend shape children the caller gives the mesh (its
+    ``skel:blendShapeTargets``, set once here rather than emptied here and set later).
+    """
     prim = stage.OverridePrim(mesh_path)
     mesh = UsdGeom.Mesh(prim)
     authored = set(prim.GetAuthoredPropertyNames())
@@ -392,11 +427,13 @@ def _override_mesh(stage: Any, src: Source, mesh_path: Any, skel: Any | None,
         _block(prim, "primvars:normals", authored)
         _block(prim, "normals", authored)
     if skel is not None:
-        spec = bind_rigidly(prim, skel)
+        # the override was made just above: only blocks are in the layer, none of these
+        spec = bind_rigidly(prim, skel, new=True)
         prim = stage.GetPrimAtPath(mesh_path)
         for name in ("skel:joints", "skel:skinningMethod", "skel:blendShapes"):
             _block(prim, name, authored)
-        set_targets(spec, "skel:blendShapeTargets", [])
+        set_targets(spec, "skel:blendShapeTargets",
+                    [mesh_path.AppendChild(name) for name in shapes], new=True)
     return mesh
 
 
@@ -413,12 +450,23 @@ def _rel(target: Path, start: Path) -> str:
 
 @dataclass
 class Written:
-    """What :func:`layer_over` hands to the caller's ``author`` function."""
+    """What :func:`layer_over` hands to the caller's ``author`` function.
+
+    ``later``: where ``author`` may leave functions of the layer that create new prim
+    specs (the part meshes' blend shapes), run once the stage is closed, so USD does not
+    compose prims nothing reads again (measured ~19 us a new prim when the change block
+    ends); None when the stage needs them (a flattened or packaged output), then
+    ``author`` creates them at once.
+    """
 
     stage: Any
     root: Any
     skeleton: Any | None
     meshes: list[Any]
+    later: list[Callable[[Any], None]] | None = None
+    #: the part meshes' ``skel:blendShapeTargets`` already name ``PREFIX + name`` for the
+    #: blend shape ``names`` given to :func:`layer_over`
+    targets: bool = False
 
 
 def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
@@ -461,10 +509,12 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
             # edits (a resync per mesh and its new children) is the per-part cost of a
             # many-part asset; inside it only properties are authored, and the stage is
             # read only where the source composes it (nothing new is defined)
+            later: list[Callable[[Any], None]] | None = None if package or flatten else []
+            shapes = [PREFIX + name for name in names] if skinned else []
             with Sdf.ChangeBlock():
-                meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals)
-                          for m, b in zip(src.meshes, bind)]
-                author(Written(stage, root, skel, meshes))
+                meshes = [_override_mesh(stage, src, m, skel if b else None, has_normals,
+                                         shapes) for m, b in zip(src.meshes, bind)]
+                author(Written(stage, root, skel, meshes, later, skinned))
             if package or flatten:
                 # one spec per property after flattening, so a re-declared type is clean
                 # (over a sublayer it would clash with the source's spec instead)
@@ -477,6 +527,11 @@ def layer_over(path: Path, src: Source, tc: np.ndarray, fps: float,
                 # (measured: "Could not load sublayer" warnings and a recomposition per
                 # write, or another file of that name loaded)
                 del stage, root, skel, meshes
+                # the same specs with the same fields in the same order (a part mesh's
+                # children are the last of its fields either way): outputs byte-identical
+                with Sdf.ChangeBlock():
+                    for make in later or ():
+                        make(layer)
                 layer.subLayerPaths[0] = _rel(src.path.resolve(), out_dir)
                 if not layer.Export(str(path)):
                     raise WriteError("USD could not write the layer", path)

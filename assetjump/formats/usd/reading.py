@@ -297,15 +297,19 @@ def _has_clips(prim: Any, seen: dict[Any, bool]) -> bool:
     the same ancestors again).
     """
     path = prim.GetPath()
-    if path not in seen:
-        parent = prim.GetParent()
-        seen[path] = prim.HasAuthoredMetadata("clips") or bool(
-            parent and not parent.IsPseudoRoot() and _has_clips(parent, seen))
-    return seen[path]
+    known = seen.get(path)
+    if known is None:
+        # a sibling asked already: the parent's answer without fetching the parent prim
+        above = seen.get(path.GetParentPath())
+        if above is None:
+            parent = prim.GetParent()
+            above = bool(parent and not parent.IsPseudoRoot() and _has_clips(parent, seen))
+        known = seen[path] = above or prim.HasAuthoredMetadata("clips")
+    return known
 
 
-def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = None
-                  ) -> tuple[Any, int] | None:
+def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = None,
+                  first: float | None = None) -> tuple[Any, int] | None:
     """The one layer spec whose authored time samples *are* ``attr``'s values at ``times``.
 
     USD's value resolution (``UsdAttribute.Get``, ~1.6 us a call) is provably trivial
@@ -325,6 +329,8 @@ def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = N
         The stage time codes to be read.
     seen : dict, optional
         Clip answers by prim path, shared by the parts of one read.
+    first : float, optional
+        ``min(times)``, computed once by a caller asking for many parts (6 us a part).
 
     Returns
     -------
@@ -332,7 +338,7 @@ def layer_samples(attr: Any, times: set[float], seen: dict[Any, bool] | None = N
         The spec and its number of authored samples, or None when USD's resolution must
         run (the caller then reads with ``Get``, which interpolates as usdview does).
     """
-    t0 = Usd.TimeCode(min(times))
+    t0 = Usd.TimeCode(min(times) if first is None else first)
     info = attr.GetResolveInfo(t0)
     if info.GetSource() != Usd.ResolveInfoSourceTimeSamples or info.HasNextWeakerInfo():
         return None
@@ -369,23 +375,24 @@ def _fetchers(parts: Sequence[tuple[Any, str]], tc: np.ndarray, sizes: list[int]
 
     Parts whose resolution is trivial (:func:`layer_samples`) read their layer: one map of
     all samples (while within ``_MAP_BYTES``), else ``Sdf.Layer.QueryTimeSample`` per code
-    (0.8 us); the others USD's ``Get``.
+    (0.8 us); the others USD's ``Get``. A map's function raises ``KeyError`` at a code the
+    layer has no sample at (the caller hands that part to USD, which interpolates): the
+    lookups are the check, not a comparison of every map's keys (12 us a part).
     """
     budget = _MAP_BYTES
     times = set(tc.tolist())
+    first = float(tc.min())
     seen: dict[Any, bool] = {}
     out: list[tuple[_Fetch, bool]] = []
     for (attr, _), n in zip(parts, sizes):
-        found = layer_samples(attr, times, seen)
+        found = layer_samples(attr, times, seen, first)
         fetch: _Fetch | None = None
         if found is not None:
             spec, count = found
             if 12 * n * count <= budget:
-                samples = spec.GetInfo("timeSamples")
-                if samples.keys() >= times:
-                    budget -= 12 * n * count
-                    get = samples.__getitem__
-                    fetch = lambda block, get=get: list(map(get, block))  # noqa: E731
+                budget -= 12 * n * count
+                get = spec.GetInfo("timeSamples").__getitem__
+                fetch = lambda block, get=get: list(map(get, block))  # noqa: E731
             elif set(spec.layer.ListTimeSamplesForPath(spec.path)) >= times:
                 query, where = spec.layer.QueryTimeSample, spec.path
                 fetch = lambda block, q=query, w=where: [q(w, t) for t in block]  # noqa: E731
@@ -420,10 +427,14 @@ def _sample_points(path: Path, parts: Sequence[tuple[Any, str]], tc: np.ndarray,
         cols = []
         for k, (n, (attr, prim_path)) in enumerate(zip(sizes, parts)):
             get, direct = fetch[k]
-            col = get(block)
-            if direct and set(map(type, col)) != vec3f:
+            try:
+                col = get(block)
                 # not the type USD would return as it is (an array edit, a block, a
                 # point3d sample): USD resolves this part from here on
+                switch = direct and set(map(type, col)) != vec3f
+            except KeyError:  # a code between the layer's samples: USD interpolates
+                switch = True
+            if switch:
                 fetch[k] = get, _ = _usd_fetch(attr), False
                 col = get(block)
             arrays = list(map(asarray, col))
@@ -488,8 +499,15 @@ def _sample_normals(mesh: Any, tc: np.ndarray, n_points: int, indices: np.ndarra
     return out, str(interp)
 
 
-def _matrices(prim: Any, tc: np.ndarray) -> np.ndarray:
-    """Local-to-world matrices of ``prim`` at every time code, float64 (n_frames, 4, 4)."""
+def _matrices(prim: Any, tc: np.ndarray, first: Any = None) -> np.ndarray:
+    """Local-to-world matrices of ``prim`` at every time code, float64 (n_frames, 4, 4).
+
+    ``first``: an ``UsdGeom.XformCache`` at ``tc[0]`` shared by the parts of one read, for
+    a single time code (a cache of its own costs a part 13 us, and siblings share their
+    ancestors' transforms).
+    """
+    if first is not None and tc.size == 1:
+        return np.array(first.GetLocalToWorldTransform(prim), np.float64)[None]
     cache = UsdGeom.XformCache(float(tc[0]))
     out = np.empty((tc.size, 4, 4), np.float64)
     for i, t in enumerate(tc):
@@ -564,7 +582,7 @@ class _PartData:
     """One mesh prim sampled at the animation's time codes (local space)."""
 
     def __init__(self, path: Path, prim: Any, skinned: bool, tc: np.ndarray,
-                 out: np.ndarray, seen: dict[Any, bool]) -> None:
+                 out: np.ndarray, seen: dict[Any, bool], first: Any = None) -> None:
         geom = UsdGeom.Mesh(prim)
         self.prim = prim
         self.prim_path = str(prim.GetPath())
@@ -591,7 +609,7 @@ class _PartData:
             self.normals, self.normals_kind = None, "non-finite (ignored)"
         # "might vary" includes constant samples (UsdSkel bakes a rigid binding into xform
         # ops of the same value at every code): only real motion makes world space
-        self.mats = _matrices(prim, tc if _xform_varies(prim, seen) else tc[:1])
+        self.mats = _matrices(prim, tc if _xform_varies(prim, seen) else tc[:1], first)
         self.varies = bool(self.mats.shape[0] > 1 and not np.allclose(
             self.mats, self.mats[:1], rtol=0, atol=1e-9))
         if not self.varies:
@@ -647,9 +665,10 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         offsets = np.cumsum([0] + sizes)
         points = np.empty((tc.size, int(offsets[-1]), 3), np.float32)
         seen: dict[Any, bool] = {}  # after the bakes: they may author xform ops
+        first = UsdGeom.XformCache(float(tc[0]))
         with diagnostics(str(path)):
             data = [_PartData(path, p, skinned, tc, points[:, offsets[i]:offsets[i + 1]],
-                              seen) for i, (p, skinned) in enumerate(prims)]
+                              seen, first) for i, (p, skinned) in enumerate(prims)]
             _sample_points(path, [(UsdGeom.Mesh(p).GetPointsAttr(), d.prim_path)
                                   for (p, _), d in zip(prims, data)], tc, points, offsets)
             materials = _bound_materials([d.prim for d in data])
@@ -719,7 +738,8 @@ def read(path: Path, *, mesh: str | None = None, root: str | None = None,
         anim = Animation(points, counts, indices, times=times, frame_rate=tcps,
                          normals=normals, clips=_clips_of(aj_root, tc.size),
                          name=name, metadata=metadata, parts=parts,
-                         looks=part_looks(path, stage, parts, counts),
+                         looks=part_looks(path, stage, parts, counts,
+                                          materials_resolved=True),
                          scenery=scenery(path, root, {d.prim_path for d in data},
                                          float(tc[0]), None if world else m0))
     except AnimationError as exc:
@@ -902,10 +922,11 @@ def analysis_of_stage(path: Path, stage: Any) -> Any:
                     nrm_off[k, a:b] = np.asarray(no, dtype=np.float32) / scales[k]
                 else:
                     nrm_off = None
-            geom = UsdGeom.Mesh(mesh_prim)
-            counts_list.append(np.array(geom.GetFaceVertexCountsAttr().Get(), np.int32))
-            indices_list.append(np.array(geom.GetFaceVertexIndicesAttr().Get(), np.int32)
-                                + np.int32(a))
+            # as the reader takes it: a source's time-sampled (constant) topology has no
+            # default value (Get() gave None: the analysis could not be read back)
+            part_counts, part_indices = _topology(path, UsdGeom.Mesh(mesh_prim))
+            counts_list.append(part_counts)
+            indices_list.append(part_indices + np.int32(a))
         normal_mean = None
         if _get(root, "normalMean") is not None:
             normal_mean = _need(path, root, "normalMean", np.float32, (n, 3))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import re
@@ -374,6 +375,7 @@ class _Shapes:
                  unit_weights: np.ndarray) -> None:
         eig = an.eigenframes.astype(np.float32)
         self.names = [f"eigenframe{k + 1:03d}" for k in range(an.n_components)]
+        self.tokens = Vt.TokenArray(self.names)  # one for every part (values are shared)
         self.offsets = eig * scale[:, None, None]  # exact: power-of-two scales
         self.rest64 = an.mean.astype(np.float64) + np.tensordot(
             lo.astype(np.float64), eig.astype(np.float64), axes=1)
@@ -388,18 +390,40 @@ class _Shapes:
                      else np.zeros(an.n_components, np.float32))
         # once for all points: ~12 numpy calls a part mesh otherwise (25 us each)
         self.lo_points, self.hi_points = _point_bounds(self.rest64, self.offsets, self.wmax)
+        self._bounds: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
-    def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "") -> None:
+    def prepare(self, ranges: list[tuple[int, int]]) -> None:
+        """The extents of the part meshes ``[a, b)`` (consecutive, covering every point)
+        in two numpy calls for all of them, not two a part (min and max are exact: the
+        same bits)."""
+        n = self.lo_points.shape[0]
+        if not ranges or ranges[0][0] != 0 or ranges[-1][1] != n or any(
+                b <= a for a, b in ranges) or any(
+                x[1] != y[0] for x, y in itertools.pairwise(ranges)):
+            return
+        starts = [a for a, _ in ranges]
+        lo = np.minimum.reduceat(self.lo_points, starts, axis=0)
+        hi = np.maximum.reduceat(self.hi_points, starts, axis=0)
+        self._bounds = {r: (lo[i], hi[i]) for i, r in enumerate(ranges)}
+
+    def author(self, stage: Any, mesh: Any, a: int, b: int, prefix: str = "",
+               later: list[Any] | None = None, targets_set: bool = False) -> None:
         """Points, normals, extent and blend shapes of points ``[a, b)`` on ``mesh``.
 
         Authored at the Sdf level (what the schema calls would author, in their order):
-        the per-part cost of a many-part asset, 12 blend shapes a part.
+        the per-part cost of a many-part asset, 12 blend shapes a part. ``later``: the
+        blend shape prims are left there as a function of the layer (see
+        :class:`.layering.Written`) instead of created now; ``targets_set``: the mesh's
+        ``skel:blendShapeTargets`` already name them (:attr:`.layering.Written.targets`).
         """
         names = Sdf.ValueTypeNames
         from_numpy = Vt.Vec3fArray.FromNumpy
-        blo, bhi = self.lo_points[a:b].min(axis=0), self.hi_points[a:b].max(axis=0)
+        blo, bhi = self._bounds.get((a, b)) or (self.lo_points[a:b].min(axis=0),
+                                                self.hi_points[a:b].max(axis=0))
         with Sdf.ChangeBlock():
-            spec = Sdf.CreatePrimInLayer(stage.GetEditTarget().GetLayer(), mesh.GetPath())
+            layer, path = stage.GetEditTarget().GetLayer(), mesh.GetPath()
+            # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
+            spec = layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
             _layering.attr_spec(spec, "points", names.Point3fArray).default = from_numpy(
                 np.ascontiguousarray(self.rest[a:b]))
             if self.nrest is not None:
@@ -409,19 +433,40 @@ class _Shapes:
             _layering.attr_spec(spec, "extent", names.Float3Array).default = _extent(blo, bhi)
             _layering.apply_schema(spec, "SkelBindingAPI")
             _layering.attr_spec(spec, "skel:blendShapes", names.TokenArray,
-                                uniform=True).default = Vt.TokenArray(self.names)
-            targets = []
+                                uniform=True).default = self.tokens
+            if later is None or not (targets_set or layer.GetRelationshipAtPath(
+                    path.AppendProperty("skel:blendShapeTargets"))):
+                self._blend_shapes(layer, path, a, b, prefix)
+                _layering.set_targets(spec, "skel:blendShapeTargets",
+                                      [path.AppendChild(prefix + name) for name in self.names])
+            else:
+                # the relationship is the override's (made by _override_mesh): its targets
+                # before the prims give the same bytes; a new relationship's (a standalone
+                # asset) must follow them, as before, or a usdc stores it differently
+                if not targets_set:
+                    _layering.set_targets(spec, "skel:blendShapeTargets",
+                                          [path.AppendChild(prefix + n) for n in self.names])
+                later.append(lambda layer: self._blend_shapes(layer, path, a, b, prefix))
+
+    def _blend_shapes(self, layer: Any, path: Any, a: int, b: int, prefix: str) -> None:
+        """The blend shape prims of points ``[a, b)`` under the mesh spec at ``path``."""
+        from_numpy = Vt.Vec3fArray.FromNumpy
+        spec = layer.GetPrimAtPath(path)
+        # attr_spec(new=True) inlined: the blend shapes are most of a part's specs
+        just_create, get_attr = Sdf.JustCreatePrimAttributeInLayer, layer.GetAttributeAtPath
+        vec3f, uniform = Sdf.ValueTypeNames.Vector3fArray, Sdf.VariabilityUniform
+        with Sdf.ChangeBlock():
             for k, name in enumerate(self.names):
-                bs = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef, "BlendShape")
-                _layering.attr_spec(bs, "offsets", names.Vector3fArray, uniform=True,
-                                    new=True).default = from_numpy(
-                    np.ascontiguousarray(self.offsets[k, a:b]))
+                bs_path = Sdf.PrimSpec(spec, prefix + name, Sdf.SpecifierDef,
+                                       "BlendShape").path
+                where = bs_path.AppendProperty("offsets")
+                just_create(layer, where, vec3f, uniform, False)
+                get_attr(where).default = from_numpy(np.ascontiguousarray(self.offsets[k, a:b]))
                 if self.noffsets is not None:
-                    _layering.attr_spec(bs, "normalOffsets", names.Vector3fArray,
-                                        uniform=True, new=True).default = from_numpy(
+                    where = bs_path.AppendProperty("normalOffsets")
+                    just_create(layer, where, vec3f, uniform, False)
+                    get_attr(where).default = from_numpy(
                         np.ascontiguousarray(self.noffsets[k, a:b]))
-                targets.append(bs.path)
-            _layering.set_targets(spec, "skel:blendShapeTargets", targets)
 
 
 def _skel_asset(stage: Any, root: Any, an: Any, lo: np.ndarray, scale: np.ndarray,
@@ -472,8 +517,10 @@ def _author_parts(w: Any, parts: Any, shapes: _Shapes) -> None:
     from .layering import PREFIX
 
     _set_aj(w.root, "partMeshes", [str(m.GetPath()) for m in w.meshes])
+    shapes.prepare([(p.point_start, p.point_stop) for p in parts])
     for part, mesh in zip(parts, w.meshes):
-        shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX)
+        shapes.author(w.stage, mesh, part.point_start, part.point_stop, PREFIX, w.later,
+                      w.targets)
 
 
 # -- sequences --------------------------------------------------------------------------
