@@ -195,6 +195,27 @@ def test_morph_targets_read_alike_in_one_run_or_one_by_one(tmp_path, offsets):
         np.testing.assert_array_equal(geo.target_positions[k], want)
 
 
+@pytest.mark.parametrize("middle, match", [
+    ({"byteOffset": 18}, r"byteOffset 18 not a multiple"),  # a step of half floats
+    ({"count": 3.0}, r"accessors\[2\]\.count"),
+    ({"componentType": 5126.0}, r"accessors\[2\]\.componentType"),
+    ({"bufferView": True}, r"bufferViews index: expected an integer"),
+])
+def test_a_middle_target_of_a_run_is_checked_as_one_read_alone(tmp_path, middle, match):
+    """Only the first and last targets of a run are decoded singly: a middle one whose
+    fields only look equal to theirs (5126.0 == 5126, True == 1) or whose offset is
+    misaligned is not a run, and is refused as a target read alone is."""
+    import json as _json
+
+    offsets = [0, 36, 72] if "byteOffset" not in middle else [0, 18, 36]
+    path, _ = _targets_doc(tmp_path, offsets, 160)
+    doc = _json.loads(path.read_text())
+    doc["accessors"][2].update(middle)
+    path.write_text(_json.dumps(doc))
+    with pytest.raises(ReadError, match=match):
+        aj.read(path)
+
+
 def test_morph_target_run_past_its_buffer_view_is_refused(tmp_path):
     """The last target of a run reaching past its bufferView is refused naming its
     accessor, as each target read alone is."""

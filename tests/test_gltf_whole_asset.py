@@ -237,14 +237,15 @@ def _write_glb(path: Path, doc: dict, rest: bytes) -> None:
     path.write_bytes(head + js + rest)
 
 
-def test_parts_driven_alike_take_one_product_with_the_same_floats(tmp_path, monkeypatch):
+def test_parts_driven_alike_take_one_product(tmp_path, monkeypatch):
     """An analysis asset drives every part mesh with one weights sampler: the reader
-    morphs neighbouring such parts with one product (:func:`_runs`), and every float is
-    the one the part-by-part evaluation gives (Matt: body, bat and knife, 20 clips)."""
+    morphs neighbouring such parts with one product (:func:`_runs`), equal to the
+    part-by-part evaluation to float32 rounding (Matt: body, bat and knife, 20 clips; 12
+    components, where BLAS blocks the joint product differently)."""
     from assetjump.formats.gltf import reading
 
     an = aj.analyze(aj.read(data_file("gltf", "Matt", "Characters_Matt_SingleWeapon.glb")),
-                    n_components=6)
+                    n_components=12)
     out = aj.write(an, tmp_path / "matt.jump.glb")
     sizes: list[list[int]] = []
     runs = reading._runs
@@ -265,8 +266,10 @@ def test_parts_driven_alike_take_one_product_with_the_same_floats(tmp_path, monk
     monkeypatch.setattr(reading, "_runs", alone)
     single = aj.read(out)
     assert joint.normals is not None and single.normals is not None
-    np.testing.assert_array_equal(joint.points, single.points)
-    np.testing.assert_array_equal(joint.normals, single.normals)
+    eps = np.finfo(np.float32).eps
+    np.testing.assert_allclose(joint.points, single.points, rtol=0,
+                               atol=8 * eps * float(np.abs(single.points).max()))
+    np.testing.assert_allclose(joint.normals, single.normals, rtol=0, atol=8 * eps)
 
 
 def test_parts_with_their_own_weights_are_not_joined(tmp_path):

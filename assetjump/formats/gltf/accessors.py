@@ -369,6 +369,7 @@ class Document:
         if type(items) is not list:
             return None
         first: dict[str, Any] | None = None
+        first_key: tuple[Any, ...] = ()
         offsets = []
         for index in indices:
             if type(index) is not int or not 0 <= index < len(items) or \
@@ -376,19 +377,25 @@ class Document:
                 return None
             acc = items[index]
             if type(acc) is not dict or "sparse" in acc or acc.get("normalized") or \
-                    "extras" in acc or acc.get("componentType") != 5126:
+                    "extras" in acc:
+                return None
+            # the fields :meth:`_info` checks, as the same JSON types (5126.0 == 5126)
+            key = (acc.get("componentType"), acc.get("bufferView"), acc.get("count"),
+                   acc.get("type"))
+            if tuple(map(type, key)) != (int, int, int, str) or key[0] != 5126:
                 return None
             if first is None:
-                first = acc
-            elif (acc.get("bufferView"), acc.get("count"), acc.get("type")) != (
-                    first.get("bufferView"), first.get("count"), first.get("type")):
+                first, first_key = acc, key
+            elif key != first_key:
                 return None
             offsets.append(acc.get("byteOffset", 0))
         assert first is not None
         if not all(type(o) is int for o in offsets):
             return None
         step = offsets[1] - offsets[0]
-        if step <= 0 or any(b - a != step for a, b in itertools.pairwise(offsets)):
+        # a positive step of whole floats: every offset between the first and the last
+        # (both checked below) is then in range and aligned
+        if step <= 0 or step % 4 or any(b - a != step for a, b in itertools.pairwise(offsets)):
             return None
         if first.get("type") not in ("SCALAR", "VEC2", "VEC3", "VEC4"):
             return None
@@ -397,7 +404,7 @@ class Document:
         data, view_off, _, _ = self._view(first["bufferView"], "")
         # numpy refuses a view reaching past ``data``; the last accessor's checks keep it
         # inside its bufferView
-        out = np.ndarray((len(indices), *head.shape), np.float32, data,
+        out = np.ndarray((len(indices), *head.shape), COMPONENT_DTYPES[5126], data,
                          view_off + offsets[0], (step, *head.strides))
         out.flags.writeable = False
         return out

@@ -830,7 +830,9 @@ def _runs(doc: Document, direct: list[_Source], wch: dict[int, sk.Channel],
     (None without targets).
 
     Twelve products of a part's width cost 1.4x one of their joint width (measured on
-    the 12-part benchmark asset, 300 frames), most of a many-part read.
+    the 12-part benchmark asset, 300 frames), most of a many-part read. The joint
+    product's floats may differ from the parts' own products in the last bit (BLAS blocks
+    a wider product differently): the parts read as they would as one mesh.
     """
     runs: list[tuple[list[_Source], np.ndarray | None]] = []
     for s in direct:
@@ -845,10 +847,10 @@ def _runs(doc: Document, direct: list[_Source], wch: dict[int, sk.Channel],
             w1 = _morph_weights(doc, s, ch, t, clip, dtype) if s.n_targets else None
         if prev is not None and w1 is not None and dtype == np.float32:
             lw = runs[-1][1]
+            # (normals are read only when every part has them: their kind is the blocks')
             if (lw is not None and prev.point_start + prev.n_points == s.point_start
                     and (prev.geo.normal_block is None) == (s.geo.normal_block is None)
-                    and (prev.geo.normals is None) == (s.geo.normals is None)
-                    and lw.shape == w1.shape and (lw is w1 or np.array_equal(lw, w1))):
+                    and (lw is w1 or np.array_equal(lw, w1))):
                 runs[-1][0].append(s)
                 continue
         runs.append(([s], w1))
@@ -897,11 +899,10 @@ def _morph_into(run: list[_Source], w1: np.ndarray | None,
     units = []
     if out_n is not None and nflat is None:
         # the same normals every frame: normalised once, not once per frame
-        for s in run:
-            if s.geo.normals is not None:
-                unit = np.array(s.geo.normals, dtype=out_n.dtype)
-                sk._normalise(unit)
-                units.append((s.point_start - run[0].point_start, unit))
+        for s in run:  # (normals are read only when every part has them)
+            unit = np.array(s.geo.normals, dtype=out_n.dtype)
+            sk._normalise(unit)
+            units.append((s.point_start - run[0].point_start, unit))
     for a in range(0, n_frames, step):
         b = min(n_frames, a + step)
         if rows is not None:
