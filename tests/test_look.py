@@ -466,7 +466,8 @@ def test_usd_looks_of_bound_and_unbound_parts(tmp_path):
     # a part the reader found unbound is not looked up again, one it found bound is used
     unbound = tuple(dataclasses.replace(p, material=None) for p in anim.parts)
     looks = usd_look.part_looks(path, stage, unbound, counts, materials_resolved=True)
-    assert looks[0].texture is None and looks[1].texture is None
+    assert looks[0].texture is None
+    np.testing.assert_array_equal(looks[1].base_color, [0, 1, 0, 1])  # its displayColor
     assert usd_look.part_looks(path, stage, unbound, counts)[0].texture is not None
 
 
@@ -492,9 +493,13 @@ def test_usd_reader_bindings_give_the_looks_of_per_part_queries(name):
 
     path = data_file("usd", *name.split("/"))
     anim = aj.read(path)
-    per_part = usd_look.part_looks(path, open_stage(path), anim.parts,
+    # every part's binding looked up again, prim by prim (Part.material cleared)
+    unbound = tuple(dataclasses.replace(p, material=None) for p in anim.parts)
+    per_part = usd_look.part_looks(path, open_stage(path), unbound,
                                    anim.topology.face_vertex_counts)
     assert [_look_fields(k) for k in per_part] == [_look_fields(k) for k in anim.looks]
+    if name.endswith(".usdz"):  # bound materials: the comparison is not of empty looks
+        assert anim.looks and all(p.material for p in anim.parts)
 
 
 def test_gltf_broken_material_costs_the_look_not_the_read(tmp_path):

@@ -261,11 +261,15 @@ def bind_rigidly(prim: Any, skel: Any, *, new: bool = False) -> Any:
     spec in the edit layer.
     """
     with Sdf.ChangeBlock():
-        layer, path = prim.GetStage().GetEditTarget().GetLayer(), prim.GetPath()
-        # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
-        spec = layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
+        spec = prim_spec(prim.GetStage().GetEditTarget().GetLayer(), prim.GetPath())
         bind_spec(spec, skel.GetPath(), new=new)
     return spec
+
+
+def prim_spec(layer: Any, path: Any) -> Any:
+    """The prim spec at ``path`` in ``layer``, created (with its parents) if absent."""
+    # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
+    return layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
 
 
 @functools.cache

@@ -390,6 +390,8 @@ def _fetchers(parts: Sequence[tuple[Any, str]], tc: np.ndarray, sizes: list[int]
         if found is not None:
             spec, count = found
             if 12 * n * count <= budget:
+                # charged before a lookup may miss (the part then goes to USD): past the
+                # budget the later parts query the layer code by code, as exact, slower
                 budget -= 12 * n * count
                 get = spec.GetInfo("timeSamples").__getitem__
                 fetch = lambda block, get=get: list(map(get, block))  # noqa: E731

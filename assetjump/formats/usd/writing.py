@@ -422,8 +422,7 @@ class _Shapes:
                                                 self.hi_points[a:b].max(axis=0))
         with Sdf.ChangeBlock():
             layer, path = stage.GetEditTarget().GetLayer(), mesh.GetPath()
-            # the lookup first: CreatePrimInLayer costs 5 us where the spec exists
-            spec = layer.GetPrimAtPath(path) or Sdf.CreatePrimInLayer(layer, path)
+            spec = _layering.prim_spec(layer, path)
             _layering.attr_spec(spec, "points", names.Point3fArray).default = from_numpy(
                 np.ascontiguousarray(self.rest[a:b]))
             if self.nrest is not None:
@@ -434,19 +433,17 @@ class _Shapes:
             _layering.apply_schema(spec, "SkelBindingAPI")
             _layering.attr_spec(spec, "skel:blendShapes", names.TokenArray,
                                 uniform=True).default = self.tokens
-            if later is None or not (targets_set or layer.GetRelationshipAtPath(
-                    path.AppendProperty("skel:blendShapeTargets"))):
-                self._blend_shapes(layer, path, a, b, prefix)
+            if later is not None and targets_set:
+                # the relationship is the override's (made by _override_mesh, naming
+                # them): its targets before the prims give the same bytes
+                later.append(lambda layer: self._blend_shapes(layer, path, a, b, prefix))
+                return
+            self._blend_shapes(layer, path, a, b, prefix)
+            if not targets_set:
+                # a new relationship (a standalone asset) follows the prims, as before,
+                # or a usdc stores it differently
                 _layering.set_targets(spec, "skel:blendShapeTargets",
                                       [path.AppendChild(prefix + name) for name in self.names])
-            else:
-                # the relationship is the override's (made by _override_mesh): its targets
-                # before the prims give the same bytes; a new relationship's (a standalone
-                # asset) must follow them, as before, or a usdc stores it differently
-                if not targets_set:
-                    _layering.set_targets(spec, "skel:blendShapeTargets",
-                                          [path.AppendChild(prefix + n) for n in self.names])
-                later.append(lambda layer: self._blend_shapes(layer, path, a, b, prefix))
 
     def _blend_shapes(self, layer: Any, path: Any, a: int, b: int, prefix: str) -> None:
         """The blend shape prims of points ``[a, b)`` under the mesh spec at ``path``."""
