@@ -205,13 +205,11 @@ def test_a_middle_target_of_a_run_is_checked_as_one_read_alone(tmp_path, middle,
     """Only the first and last targets of a run are decoded singly: a middle one whose
     fields only look equal to theirs (5126.0 == 5126, True == 1) or whose offset is
     misaligned is not a run, and is refused as a target read alone is."""
-    import json as _json
-
     offsets = [0, 36, 72] if "byteOffset" not in middle else [0, 18, 36]
     path, _ = _targets_doc(tmp_path, offsets, 160)
-    doc = _json.loads(path.read_text())
+    doc = json.loads(path.read_text())
     doc["accessors"][2].update(middle)
-    path.write_text(_json.dumps(doc))
+    path.write_text(json.dumps(doc))
     with pytest.raises(ReadError, match=match):
         aj.read(path)
 
