@@ -31,11 +31,10 @@ class Material:
     ----------
     factor : ndarray of float32, shape (4,)
         Linear RGBA base colour factor.
-    texture : ndarray of float32, shape (h, w, 4) or None
-        Linear RGB (sRGB decoded) and alpha.
     levels : tuple of ndarray of float32
-        The texture's mip pyramid: ``texture``, then 2x2 box-filtered halvings down to one
-        texel (empty without a texture).
+        The texture's mip pyramid: the texture, shape (h, w, 4), linear RGB (sRGB
+        decoded) and alpha, then 2x2 box-filtered halvings down to one texel (empty
+        without a texture).
     wrap : tuple of str
         (wrap_s, wrap_t), see :data:`assetjump.look.WRAPS`.
     transform : ndarray of float32, shape (3, 3)
@@ -47,13 +46,17 @@ class Material:
     """
 
     factor: np.ndarray
-    texture: np.ndarray | None
     wrap: tuple[str, str]
     transform: np.ndarray
     alpha_mode: str
     alpha_cutoff: float
     levels: tuple[np.ndarray, ...]
     double_sided: bool
+
+    @property
+    def texture(self) -> np.ndarray | None:
+        """The full-resolution texture ``levels[0]`` (None without a texture)."""
+        return self.levels[0] if self.levels else None
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,7 +200,6 @@ def build_surface(topology: Topology, parts: Sequence[Part],
             continue
         c0, c1 = int(corner_start[part.face_start]), int(corner_start[part.face_stop])
         t0, t1 = int(tri_start[part.face_start]), int(tri_start[part.face_stop])
-        tex = None
         levels: tuple[np.ndarray, ...] = ()
         if look.texture is not None and look.uv is not None:
             try:
@@ -210,7 +212,6 @@ def build_surface(topology: Topology, parts: Sequence[Part],
             if key not in decoded:
                 decoded[key] = mip_levels(linear_texture(px, look.texture.srgb))
             levels = decoded[key]
-            tex = levels[0]
             assert uv_c is not None
             uv_c[c0:c1] = _per_corner(look.uv, look.uv_per, fvi[c0:c1] - part.point_start)
         if look.colors is not None:
@@ -220,7 +221,7 @@ def build_surface(topology: Topology, parts: Sequence[Part],
         material[t0:t1] = len(materials)
         texture = look.texture
         materials.append(Material(
-            look.base_color, tex,
+            look.base_color,
             (texture.wrap_s, texture.wrap_t) if texture is not None else ("repeat", "repeat"),
             texture.transform if texture is not None else np.eye(3, dtype=np.float32),
             look.alpha_mode, look.alpha_cutoff, levels, look.double_sided))
