@@ -596,18 +596,21 @@ class _Frame:
             albedo = np.broadcast_to(base, (q.size, 3))
         alpha = np.ones(q.size, np.float32)
         if self.surface is not None:
-            # screen derivatives of the perspective-correct barycentrics b_k = w_k / S,
-            # w_k = e_k r_k: db_k = (dw_k - b_k dS) / S, for choosing texture mip levels
-            rz = r[:, 9:12]
-            total = (e[:, 0] * rz[:, 0] + e[:, 1] * rz[:, 1] + e[:, 2] * rz[:, 2])[:, None]
-            inv = (1.0 / np.maximum(total, 1e-300)).astype(np.float32)
-            dwx = (r[:, 0:9:3] * rz).astype(np.float32)
-            dwy = (r[:, 1:9:3] * rz).astype(np.float32)
-            dbx = (dwx - persp * dwx.sum(axis=1, keepdims=True)) * inv
-            dby = (dwy - persp * dwy.sum(axis=1, keepdims=True)) * inv
+            dbary = None
+            if any(len(m.levels) > 1 for m in self.surface.materials):
+                # screen derivatives of the perspective-correct barycentrics b_k = w_k / S,
+                # w_k = e_k r_k: db_k = (dw_k - b_k dS) / S, for choosing texture mip
+                # levels (only mipmapped textures use them)
+                rz = r[:, 9:12]
+                total = (e[:, 0] * rz[:, 0] + e[:, 1] * rz[:, 1] + e[:, 2] * rz[:, 2])[:, None]
+                inv = (1.0 / np.maximum(total, 1e-300)).astype(np.float32)
+                dwx = (r[:, 0:9:3] * rz).astype(np.float32)
+                dwy = (r[:, 1:9:3] * rz).astype(np.float32)
+                dbary = ((dwx - persp * dwx.sum(axis=1, keepdims=True)) * inv,
+                         (dwy - persp * dwy.sum(axis=1, keepdims=True)) * inv)
             # a double-sided look shows on both sides (single-sided back faces are culled)
             rgb, alpha = _surface_albedo(self.surface, _take(self.tri_sel, setup_idx), persp,
-                                         (dbx, dby))
+                                         dbary)
             alpha = np.where(np.isnan(alpha), np.float32(1), alpha)
             albedo = np.where(np.isnan(rgb), albedo, rgb)
         shade = albedo * (np.float32(style.ambient)
