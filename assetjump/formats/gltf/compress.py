@@ -334,7 +334,10 @@ def _mesh_stats(doc: Document, ni: int, with_node: bool) -> dict[str, Any]:
                 n_k[k] = max(n_k[k], float(np.abs(nt).max()))
     normals = {id(p): unit_vectors(doc.accessor(p["attributes"]["NORMAL"]), np.float64)
                for p in prims if "NORMAL" in p["attributes"]}
-    return {"mesh": mesh, "prims": prims, "n_t": n_t, "base": base, "tpos": tpos,
+    # decoded once: every node-scale try of meshopt writes and measures them again
+    keys = {out: doc.accessor(out).astype(np.float64).ravel()
+            for out in _weights_channels(doc, ni)}
+    return {"mesh": mesh, "prims": prims, "n_t": n_t, "base": base, "tpos": tpos, "keys": keys,
             "tnrm": tnrm, "normals": normals, "lo": lo, "hi": hi, "m_k": m_k, "n_k": n_k,
             "with_node": with_node, "offset": (lo + hi) / 2,
             "scale": max(float((hi - lo).max()) / 2, float(m_k.max(initial=0.0)), 1e-30)}
@@ -426,8 +429,8 @@ def _quantize_mesh(doc: Document, ni: int, st: dict[str, Any], coarsen: float, a
                                                minmax=False)
         decoded_t[id(p)] = dec
     if n_t:
-        streams.update(_weight_streams(doc, ni, a))
-    measured = _measured_error(doc, ni, prims, st["base"], st["tpos"], decoded_base,
+        streams.update(_weight_streams(doc, st["keys"], a))
+    measured = _measured_error(st["keys"], prims, st["base"], st["tpos"], decoded_base,
                                decoded_t, a, streams)
     bound = err_base + float(err_t.sum()) + float(
         (m_k / np.maximum(a, 1e-30)).sum() * 0.5 / _U16)
@@ -457,11 +460,15 @@ def _fold_json(node: dict[str, Any], mesh: dict[str, Any], a: np.ndarray) -> Non
                 float(np.float32(s / a[first + k])) for k, s in enumerate(sc)]
 
 
-def _weight_streams(doc: Document, ni: int, a: np.ndarray) -> dict[int, _Stream]:
-    """Weight keys times a_k: uint16 when inside [0, 1], sparse ones stay sparse floats."""
+def _weight_streams(doc: Document, keys: dict[int, np.ndarray], a: np.ndarray
+                    ) -> dict[int, _Stream]:
+    """Weight keys times a_k: uint16 when inside [0, 1], sparse ones stay sparse floats.
+
+    ``keys``: the node's decoded weight keys by output accessor (:func:`_mesh_stats`).
+    """
     streams: dict[int, _Stream] = {}
-    for out in _weights_channels(doc, ni):
-        w = doc.accessor(out).astype(np.float64).reshape(-1, a.size) * a
+    for out, orig in keys.items():
+        w = orig.reshape(-1, a.size) * a
         acc = doc.item("accessors", out)
         if "sparse" in acc:
             streams[out] = _Stream(w.reshape(-1, 1).astype(np.float32), 1, normalized=False,
@@ -520,14 +527,15 @@ def _quantize_extras_data(doc: Document, streams: dict[int, _Stream]) -> float:
     return worst
 
 
-def _keys(doc: Document, ni: int, a: np.ndarray, streams: dict[int, _Stream]
+def _keys(keys: dict[int, np.ndarray], a: np.ndarray, streams: dict[int, _Stream]
           ) -> tuple[np.ndarray, np.ndarray]:
-    """Every weight key of node ``ni`` and the rest pose: (original u, stored v), each
-    (n_keys + 1, n_targets) float64; v is about ``u * a`` as the engine reads it."""
+    """Every weight key of a node and the rest pose: (original u, stored v), each
+    (n_keys + 1, n_targets) float64; v is about ``u * a`` as the engine reads it.
+    ``keys``: the node's decoded weight keys by output accessor (:func:`_mesh_stats`)."""
     olds = [np.zeros((1, a.size))]
     news = [np.zeros((1, a.size))]
-    for out in _weights_channels(doc, ni):
-        orig = doc.accessor(out).astype(np.float64).reshape(-1, a.size)
+    for out, flat in keys.items():
+        orig = flat.reshape(-1, a.size)
         s = streams.get(out)
         olds.append(orig)
         news.append(s.rows[:, 0].astype(np.float64).reshape(-1, a.size) / _U16
@@ -566,7 +574,7 @@ def _normal_errors(doc: Document, factors: dict[int, tuple[np.ndarray, dict[str,
                     not all("NORMAL" in t and t["NORMAL"] in streams for t in targets):
                 continue
             if keys is None:
-                keys = _keys(doc, ni, a, streams)
+                keys = _keys(st["keys"], a, streams)
             u_all, v_all = keys
             n0 = st["normals"][id(p)]
             d = np.stack(st["tnrm"][id(p)])
@@ -591,7 +599,7 @@ def _normal_errors(doc: Document, factors: dict[int, tuple[np.ndarray, dict[str,
     return out
 
 
-def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
+def _measured_error(keys: dict[int, np.ndarray], prims: list[dict[str, Any]],
                     base: dict[int, np.ndarray], tpos: dict[int, list[Any]],
                     dbase: dict[int, np.ndarray], dtpos: dict[int, list[Any]],
                     a: np.ndarray, streams: dict[int, _Stream]) -> float:
@@ -602,7 +610,7 @@ def _measured_error(doc: Document, ni: int, prims: list[dict[str, Any]],
     error is affine in the weights, so its largest norm along a LINEAR segment is at a
     key: the keys bound the whole animation.
     """
-    u_all, v_all = _keys(doc, ni, a, streams)
+    u_all, v_all = _keys(keys, a, streams)
     worst = 0.0
     for p in prims:
         b, db = base[id(p)], dbase[id(p)]
